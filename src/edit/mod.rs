@@ -1,0 +1,3 @@
+//! Motion editing: classic baselines now, test-time optimisation tasks later.
+
+pub mod baselines;

@@ -1,0 +1,83 @@
+//! Benchmarks behind `nemf bench`: numbers for closing notes, not tests.
+
+use std::path::Path;
+use std::time::Instant;
+
+use glam::{Quat, Vec3};
+
+use crate::motion::dataset::{self, CACHE_NAME};
+use crate::motion::skeleton::{Joint, Motion, Skeleton};
+
+#[derive(Debug, serde::Serialize)]
+pub struct LoadBench {
+    pub clips: usize,
+    pub frames: usize,
+    pub failed: usize,
+    pub cold_s: f64,
+    pub cached_s: f64,
+}
+
+/// Loads `dir` once without the cache (parsing every file) and once with it.
+pub fn load(dir: &Path) -> Result<LoadBench, dataset::DatasetError> {
+    let _ = std::fs::remove_file(dir.join(CACHE_NAME));
+    let t = Instant::now();
+    let set = dataset::load_dir(dir, true)?;
+    let cold_s = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let again = dataset::load_dir(dir, false)?;
+    let cached_s = t.elapsed().as_secs_f64();
+    if !again.from_cache {
+        eprintln!("warning: second load did not come from the cache");
+    }
+    Ok(LoadBench {
+        clips: set.motions.len(),
+        frames: set.motions.iter().map(|m| m.frames()).sum(),
+        failed: set.failed.len(),
+        cold_s,
+        cached_s,
+    })
+}
+
+/// A humanoid-sized chain (22 joints) with `frames` frames of varied rotations.
+pub fn synthetic_clip(frames: usize, joints: usize) -> Motion {
+    let joints_v: Vec<Joint> = (0..joints)
+        .map(|j| Joint {
+            name: format!("j{j}"),
+            parent: if j == 0 { None } else { Some((j - 1) / 2) },
+            offset: Vec3::new(0.0, 10.0, 1.0),
+            channels: vec![],
+        })
+        .collect();
+    let mut rotations = Vec::with_capacity(frames * joints);
+    let mut translations = Vec::with_capacity(frames * joints);
+    for f in 0..frames {
+        for j in 0..joints {
+            let a = (f * 7 + j * 13) as f32 * 0.01;
+            rotations.push(Quat::from_euler(glam::EulerRot::ZXY, a.sin(), a.cos() * 0.5, a * 0.1));
+            translations.push(if j == 0 { Vec3::new(f as f32 * 0.1, 90.0, 0.0) } else { joints_v[j].offset });
+        }
+    }
+    Motion { skeleton: Skeleton { joints: joints_v, end_sites: vec![] }, fps: 30.0, rotations, translations }
+}
+
+#[derive(Debug, serde::Serialize)]
+pub struct FkBench {
+    pub frames: usize,
+    pub joints: usize,
+    pub ms_median: f64,
+    pub ms_min: f64,
+}
+
+pub fn fk(frames: usize, joints: usize, reps: usize) -> FkBench {
+    let m = synthetic_clip(frames, joints);
+    let mut times: Vec<f64> = (0..reps.max(1))
+        .map(|_| {
+            let t = Instant::now();
+            let w = m.fk();
+            std::hint::black_box(&w);
+            t.elapsed().as_secs_f64() * 1e3
+        })
+        .collect();
+    times.sort_by(|a, b| a.total_cmp(b));
+    FkBench { frames, joints, ms_median: times[times.len() / 2], ms_min: times[0] }
+}

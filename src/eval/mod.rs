@@ -1,0 +1,4 @@
+//! Evaluation: metrics and benchmarks.
+
+pub mod bench;
+pub mod metrics;

@@ -1,0 +1,9 @@
+//! The motion core: every other module reads these types.
+
+pub mod bvh;
+pub mod dataset;
+pub mod features;
+pub mod rotation;
+pub mod skeleton;
+
+pub use skeleton::{Channel, EndSite, Joint, Motion, Skeleton, WorldPose};
