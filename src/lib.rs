@@ -6,4 +6,5 @@
 pub mod edit;
 pub mod eval;
 pub mod io;
+pub mod model;
 pub mod motion;

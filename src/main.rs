@@ -5,6 +5,11 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
+
+/// mimalloc reuses freed tensor buffers; glibc returned them to the OS and
+/// page-faulted them back in on every op, which dominated training time.
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 use nemf::motion::{Motion, bvh, rotation::EulerOrder};
 
 #[derive(Parser)]
@@ -38,11 +43,58 @@ enum Cmd {
         #[arg(long)]
         order: Option<String>,
     },
+    /// Train the generative NeMF (resumable; checkpoints in OUT).
+    Train(TrainCli),
+    /// Train the global motion predictor (resumable; checkpoints in OUT).
+    TrainGmp(TrainCli),
+    /// Copy a checkpoint's weights (as f16) into the shipped assets folder.
+    Export {
+        /// Checkpoint folder, e.g. runs/nemf/best.
+        ckpt: PathBuf,
+        /// `nemf` or `gmp`.
+        #[arg(long, default_value = "nemf")]
+        which: String,
+        #[arg(long, default_value = "assets")]
+        assets: PathBuf,
+    },
     /// Benchmarks: `load --data DIR` or `fk`.
     Bench {
         #[command(subcommand)]
         what: BenchCmd,
     },
+}
+
+#[derive(clap::Args)]
+struct TrainCli {
+    #[arg(long)]
+    data: PathBuf,
+    #[arg(long)]
+    out: PathBuf,
+    /// JSON training config (see `TrainConfig`); defaults otherwise.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Continue from OUT/latest.
+    #[arg(long)]
+    resume: bool,
+    /// Start from these weights when not resuming (e.g. assets/nemf.safetensors).
+    #[arg(long)]
+    init: Option<PathBuf>,
+    /// Stop after this many epochs in this run.
+    #[arg(long)]
+    epochs: Option<usize>,
+    /// Train on at most this many windows (quick runs).
+    #[arg(long)]
+    max_windows: Option<usize>,
+}
+
+impl TrainCli {
+    fn args(self) -> Result<nemf::model::train::TrainArgs, CliError> {
+        let mut config = nemf::model::train::TrainConfig::load(self.config.as_deref())?;
+        if self.max_windows.is_some() {
+            config.max_windows = self.max_windows;
+        }
+        Ok(nemf::model::train::TrainArgs { data: self.data, out: self.out, config, resume: self.resume, init: self.init, run_epochs: self.epochs })
+    }
 }
 
 #[derive(Subcommand)]
@@ -51,6 +103,17 @@ enum BenchCmd {
     Load {
         #[arg(long)]
         data: PathBuf,
+    },
+    /// Time the parts of one training step.
+    TrainStep {
+        #[arg(long)]
+        data: PathBuf,
+        #[arg(long, default_value_t = 16)]
+        batch: usize,
+        #[arg(long, default_value_t = 32)]
+        frames: usize,
+        #[arg(long, default_value = "cpu")]
+        preset: String,
     },
     /// Forward kinematics of a long 22-joint clip.
     Fk {
@@ -156,10 +219,20 @@ fn run(cli: Cli) -> Result<(), CliError> {
                 _ => return Err(CliError(format!("{}:0: unsupported output format '.{ext}' (use .bvh)", output.display()))),
             }
         }
+        Cmd::Train(t) => nemf::model::train::train(t.args()?).map_err(|e| CliError(format!("{e:#}")))?,
+        Cmd::TrainGmp(t) => nemf::model::train::train_gmp(t.args()?).map_err(|e| CliError(format!("{e:#}")))?,
+        Cmd::Export { ckpt, which, assets } => {
+            nemf::model::train::export(&ckpt, &assets, &which).map_err(|e| CliError(format!("{e:#}")))?;
+            eprintln!("exported {} from {} to {}", which, ckpt.display(), assets.display());
+        }
         Cmd::Bench { what } => match what {
             BenchCmd::Load { data } => {
                 let r = nemf::eval::bench::load(&data)?;
                 println!("{}", serde_json::to_string(&r)?);
+            }
+            BenchCmd::TrainStep { data, batch, frames, preset } => {
+                let r = nemf::model::train::profile_step(&data, batch, frames, &preset).map_err(|e| CliError(format!("{e:#}")))?;
+                println!("{r}");
             }
             BenchCmd::Fk { frames, joints } => {
                 let r = nemf::eval::bench::fk(frames, joints, 21);

@@ -1,0 +1,11 @@
+//! The NeMF prior in candle: networks, losses, training, weights on disk.
+
+pub mod adam;
+pub mod checkpoint;
+pub mod data;
+pub mod gmp;
+pub mod loss;
+pub mod nemf;
+pub mod ops;
+pub mod skelconv;
+pub mod train;

@@ -1,0 +1,232 @@
+//! Differentiable rotation and kinematics ops in candle, mirroring the glam
+//! versions in `motion::rotation` and `motion::features`.
+
+use candle_core::{CpuStorage, CustomOp1, DType, Layout, Module, Result, Shape, Tensor, D};
+use candle_nn::VarBuilder;
+
+/// arccos with a gradient; the input is clamped to (−1, 1) first so the
+/// gradient −1/√(1−x²) stays finite ("safe arccos").
+struct Acos;
+
+impl CustomOp1 for Acos {
+    fn name(&self) -> &'static str {
+        "acos"
+    }
+    fn cpu_fwd(&self, s: &CpuStorage, l: &Layout) -> Result<(CpuStorage, Shape)> {
+        let Some((a, b)) = l.contiguous_offsets() else {
+            candle_core::bail!("acos: input must be contiguous")
+        };
+        match s {
+            CpuStorage::F32(v) => Ok((CpuStorage::F32(v[a..b].iter().map(|x| x.acos()).collect()), l.shape().clone())),
+            CpuStorage::F64(v) => Ok((CpuStorage::F64(v[a..b].iter().map(|x| x.acos()).collect()), l.shape().clone())),
+            _ => candle_core::bail!("acos: only f32/f64"),
+        }
+    }
+    fn bwd(&self, arg: &Tensor, _res: &Tensor, grad: &Tensor) -> Result<Option<Tensor>> {
+        let d = (1.0 - arg.sqr()?)?.sqrt()?.recip()?.neg()?;
+        Ok(Some(grad.mul(&d)?))
+    }
+}
+
+pub fn safe_acos(x: &Tensor) -> Result<Tensor> {
+    x.clamp(-1.0 + 1e-6, 1.0 - 1e-6)?.contiguous()?.apply_op1(Acos)
+}
+
+/// 6D (…, 6) → rotation matrices (…, 3, 3) by Gram–Schmidt; columns x, y, z.
+pub fn sixd_to_mat(d: &Tensor) -> Result<Tensor> {
+    let a = d.narrow(D::Minus1, 0, 3)?;
+    let b = d.narrow(D::Minus1, 3, 3)?;
+    let x = normalize(&a)?;
+    let proj = (&x * (&x * &b)?.sum_keepdim(D::Minus1)?.broadcast_as(x.shape())?)?;
+    let y = normalize(&(b - proj)?)?;
+    let z = cross(&x, &y)?;
+    // Stack as columns: m[..., r, c] = col_c[r].
+    Tensor::stack(&[x, y, z], D::Minus1)
+}
+
+fn normalize(v: &Tensor) -> Result<Tensor> {
+    let n = (v.sqr()?.sum_keepdim(D::Minus1)? + 1e-8)?.sqrt()?;
+    v.broadcast_div(&n)
+}
+
+pub fn cross(a: &Tensor, b: &Tensor) -> Result<Tensor> {
+    let c = |t: &Tensor, i: usize| t.narrow(D::Minus1, i, 1);
+    let (a0, a1, a2) = (c(a, 0)?, c(a, 1)?, c(a, 2)?);
+    let (b0, b1, b2) = (c(b, 0)?, c(b, 1)?, c(b, 2)?);
+    Tensor::cat(
+        &[((&a1 * &b2)? - (&a2 * &b1)?)?, ((&a2 * &b0)? - (&a0 * &b2)?)?, ((&a0 * &b1)? - (&a1 * &b0)?)?],
+        D::Minus1,
+    )
+}
+
+/// Geodesic angle (radians) between rotation matrices (…, 3, 3): arccos((tr(A Bᵀ) − 1)/2).
+pub fn geodesic(a: &Tensor, b: &Tensor) -> Result<Tensor> {
+    // tr(A Bᵀ) = Σ A∘B.
+    let tr = (a * b)?.sum(D::Minus1)?.sum(D::Minus1)?;
+    safe_acos(&((tr - 1.0)? * 0.5)?)
+}
+
+/// Batched forward kinematics on rotation matrices.
+///
+/// `rot`: (N, J, 3, 3) local rotations; `offsets`: (J, 3) bone offsets;
+/// joints at the root and above sit at the origin (the root is placed there
+/// and its ancestors are ignored). Returns positions (N, J, 3).
+pub fn fk(rot: &Tensor, offsets: &Tensor, parents: &[Option<usize>], root: usize, skip: &[bool]) -> Result<Tensor> {
+    let n = rot.dim(0)?;
+    let nj = parents.len();
+    let mut world: Vec<Option<Tensor>> = vec![None; nj];
+    let mut pos: Vec<Tensor> = Vec::with_capacity(nj);
+    let zero = Tensor::zeros((n, 3), rot.dtype(), rot.device())?;
+    for j in 0..nj {
+        let local = rot.narrow(1, j, 1)?.squeeze(1)?;
+        if j == root || skip[j] {
+            world[j] = if j == root { Some(local) } else { None };
+            pos.push(zero.clone());
+            continue;
+        }
+        let p = parents[j].expect("non-root joint below the root has a parent");
+        let pr = world[p].as_ref().expect("parent of a body joint is a body joint").clone();
+        let off = offsets.narrow(0, j, 1)?.reshape((1, 3, 1))?.broadcast_as((n, 3, 1))?.contiguous()?;
+        let p_j = (&pos[p] + pr.matmul(&off)?.squeeze(2)?)?;
+        world[j] = Some(pr.matmul(&local)?);
+        pos.push(p_j);
+    }
+    Tensor::stack(&pos, 1)
+}
+
+/// LayerNorm from basic ops (candle's fused kernel has no backward pass).
+pub struct LayerNorm {
+    w: Tensor,
+    b: Tensor,
+}
+
+impl LayerNorm {
+    pub fn load(vb: VarBuilder, dim: usize) -> Result<Self> {
+        Ok(LayerNorm {
+            w: vb.get_with_hints(dim, "weight", candle_nn::Init::Const(1.0))?,
+            b: vb.get_with_hints(dim, "bias", candle_nn::Init::Const(0.0))?,
+        })
+    }
+}
+
+impl Module for LayerNorm {
+    fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        let mean = x.mean_keepdim(D::Minus1)?;
+        let xc = x.broadcast_sub(&mean)?;
+        let var = xc.sqr()?.mean_keepdim(D::Minus1)?;
+        let y = xc.broadcast_div(&(var + 1e-5)?.sqrt()?)?;
+        y.broadcast_mul(&self.w)?.broadcast_add(&self.b)
+    }
+}
+
+/// GroupNorm over (B, C, T) from basic ops.
+pub struct GroupNorm {
+    groups: usize,
+    w: Tensor,
+    b: Tensor,
+}
+
+impl GroupNorm {
+    pub fn load(vb: VarBuilder, groups: usize, channels: usize) -> Result<Self> {
+        Ok(GroupNorm {
+            groups,
+            w: vb.get_with_hints(channels, "weight", candle_nn::Init::Const(1.0))?,
+            b: vb.get_with_hints(channels, "bias", candle_nn::Init::Const(0.0))?,
+        })
+    }
+}
+
+impl Module for GroupNorm {
+    fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        let (b, c, t) = x.dims3()?;
+        let g = x.reshape((b, self.groups, (c / self.groups) * t))?;
+        let mean = g.mean_keepdim(D::Minus1)?;
+        let gc = g.broadcast_sub(&mean)?;
+        let var = gc.sqr()?.mean_keepdim(D::Minus1)?;
+        let y = gc.broadcast_div(&(var + 1e-5)?.sqrt()?)?.reshape((b, c, t))?;
+        y.broadcast_mul(&self.w.reshape((1, c, 1))?)?.broadcast_add(&self.b.reshape((1, c, 1))?)
+    }
+}
+
+/// PReLU with one slope per channel of (B, C, T) input.
+pub struct PRelu {
+    a: Tensor,
+}
+
+impl PRelu {
+    pub fn load(vb: VarBuilder, channels: usize) -> Result<Self> {
+        Ok(PRelu { a: vb.get_with_hints(channels, "weight", candle_nn::Init::Const(0.25))? })
+    }
+}
+
+impl Module for PRelu {
+    fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        let c = self.a.dim(0)?;
+        let pos = x.relu()?;
+        let neg = (x - &pos)?;
+        pos + neg.broadcast_mul(&self.a.reshape((1, c, 1))?)?
+    }
+}
+
+/// Mean L1 distance.
+pub fn l1(a: &Tensor, b: &Tensor) -> Result<Tensor> {
+    (a - b)?.abs()?.mean_all()
+}
+
+pub fn f32_vec(t: &Tensor) -> Result<Vec<f32>> {
+    t.to_dtype(DType::F32)?.flatten_all()?.to_vec1()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::motion::rotation::{geodesic as glam_geodesic, quat_to_6d};
+    use candle_core::Device;
+    use glam::{Mat3, Quat, Vec3};
+
+    #[test]
+    fn sixd_and_geodesic_match_glam() {
+        let qs = [Quat::from_rotation_y(0.3), Quat::from_euler(glam::EulerRot::ZXY, 0.4, -1.2, 2.0)];
+        let d: Vec<f32> = qs.iter().flat_map(|q| quat_to_6d(*q)).collect();
+        let t = Tensor::from_vec(d, (2, 6), &Device::Cpu).unwrap();
+        let m = sixd_to_mat(&t).unwrap();
+        let v: Vec<f32> = m.flatten_all().unwrap().to_vec1().unwrap();
+        for (k, q) in qs.iter().enumerate() {
+            let g = Mat3::from_quat(*q);
+            for r in 0..3 {
+                for c in 0..3 {
+                    assert!((v[k * 9 + r * 3 + c] - g.col(c)[r]).abs() < 1e-5);
+                }
+            }
+        }
+        let a = m.narrow(0, 0, 1).unwrap();
+        let b = m.narrow(0, 1, 1).unwrap();
+        let ang: Vec<f32> = geodesic(&a, &b).unwrap().to_vec1().unwrap();
+        assert!((ang[0] - glam_geodesic(qs[0], qs[1])).abs() < 1e-4);
+    }
+
+    #[test]
+    fn acos_gradient_is_finite_and_correct() {
+        let x = candle_core::Var::new(&[0.5f32, 1.0, -1.0], &Device::Cpu).unwrap();
+        let y = safe_acos(x.as_tensor()).unwrap().sum_all().unwrap();
+        let g = y.backward().unwrap();
+        let gx: Vec<f32> = g.get(x.as_tensor()).unwrap().to_vec1().unwrap();
+        assert!((gx[0] + 1.0 / 0.75f32.sqrt()).abs() < 1e-4);
+        assert!(gx.iter().all(|v| v.is_finite()));
+    }
+
+    #[test]
+    fn fk_matches_glam_chain() {
+        let parents = [None, Some(0), Some(1)];
+        let offsets = Tensor::from_vec(vec![0f32, 0.0, 0.0, 0.0, 10.0, 0.0, 0.0, 5.0, 0.0], (3, 3), &Device::Cpu).unwrap();
+        let qs = [Quat::from_rotation_x(0.3), Quat::from_rotation_z(1.0), Quat::IDENTITY];
+        let d: Vec<f32> = qs.iter().flat_map(|q| quat_to_6d(*q)).collect();
+        let rot = sixd_to_mat(&Tensor::from_vec(d, (1, 3, 6), &Device::Cpu).unwrap()).unwrap();
+        let p = fk(&rot, &offsets, &parents, 0, &[false; 3]).unwrap();
+        let v: Vec<f32> = p.flatten_all().unwrap().to_vec1().unwrap();
+        let w1 = qs[0] * Vec3::new(0.0, 10.0, 0.0);
+        let w2 = w1 + qs[0] * qs[1] * Vec3::new(0.0, 5.0, 0.0);
+        assert!((Vec3::new(v[3], v[4], v[5]) - w1).length() < 1e-4);
+        assert!((Vec3::new(v[6], v[7], v[8]) - w2).length() < 1e-4);
+    }
+}
