@@ -57,10 +57,55 @@ enum Cmd {
         #[arg(long, default_value = "assets")]
         assets: PathBuf,
     },
+    /// Evaluate the prior: `recon --data DIR`.
+    Eval {
+        #[command(subcommand)]
+        what: EvalCmd,
+    },
+    /// Decode a random latent code into a new motion.
+    Sample {
+        #[arg(long)]
+        out: PathBuf,
+        /// Duration in frames at --fps.
+        #[arg(long, default_value_t = 120)]
+        frames: usize,
+        #[arg(long, default_value_t = 30.0)]
+        fps: f32,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[arg(long)]
+        model: Option<PathBuf>,
+    },
+    /// Single-motion NeMF: overfit one clip, report errors at 30/60/120/240 fps.
+    Fit {
+        clip: PathBuf,
+        #[arg(long)]
+        iters: Option<usize>,
+        #[arg(long, default_value_t = 5e-4)]
+        lr: f64,
+        /// Use only the first N frames.
+        #[arg(long)]
+        frames: Option<usize>,
+        #[arg(long)]
+        json: bool,
+    },
     /// Benchmarks: `load --data DIR` or `fk`.
     Bench {
         #[command(subcommand)]
         what: BenchCmd,
+    },
+}
+
+#[derive(Subcommand)]
+enum EvalCmd {
+    /// Encode and decode every 128-frame window of every clip in DIR.
+    Recon {
+        #[arg(long)]
+        data: PathBuf,
+        #[arg(long)]
+        model: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
     },
 }
 
@@ -115,6 +160,11 @@ enum BenchCmd {
         #[arg(long, default_value = "cpu")]
         preset: String,
     },
+    /// BVH import → export → import over a folder: worst world-position error.
+    Roundtrip {
+        #[arg(long)]
+        data: PathBuf,
+    },
     /// Forward kinematics of a long 22-joint clip.
     Fk {
         #[arg(long, default_value_t = 10_000)]
@@ -147,6 +197,22 @@ fn main() -> ExitCode {
 
 fn load(path: &Path) -> Result<Motion, CliError> {
     Ok(bvh::load(path)?)
+}
+
+/// The shipped model unless `--model` names another.
+fn load_prior(path: Option<&Path>) -> Result<nemf::model::prior::Prior, CliError> {
+    let p = match path {
+        Some(p) => nemf::model::prior::Prior::load(p),
+        None => nemf::model::prior::Prior::load_default(),
+    };
+    p.map_err(|e| {
+        let s = e.to_string();
+        // Weights errors start with the file; give them the FILE:LINE form.
+        match s.split_once(": ") {
+            Some((f, rest)) if !f.contains(' ') => CliError(format!("{f}:0: {rest}")),
+            _ => CliError(s),
+        }
+    })
 }
 
 /// Indices of joints that have channels (End Sites are never joints here).
@@ -225,6 +291,45 @@ fn run(cli: Cli) -> Result<(), CliError> {
             nemf::model::train::export(&ckpt, &assets, &which).map_err(|e| CliError(format!("{e:#}")))?;
             eprintln!("exported {} from {} to {}", which, ckpt.display(), assets.display());
         }
+        Cmd::Eval { what: EvalCmd::Recon { data, model, json } } => {
+            let prior = load_prior(model.as_deref())?;
+            let r = nemf::eval::recon::run(&prior, &data, !json)?;
+            if json {
+                println!("{}", serde_json::to_string(&r)?);
+            } else {
+                println!(
+                    "{} clips, {} windows: MRE {:.2}°, MPE {:.2} cm, MOE {:.2}°, MTE {:.2} cm, FDE {:.2} cm",
+                    r.clips, r.windows, r.mre_deg, r.mpe_cm, r.moe_deg, r.mte_cm, r.fde_cm
+                );
+            }
+        }
+        Cmd::Sample { out, frames, fps, seed, model } => {
+            if frames == 0 || !(fps.is_finite() && fps > 0.0) {
+                return Err(CliError("--frames and --fps must be positive".into()));
+            }
+            let prior = load_prior(model.as_deref())?;
+            let m = nemf::edit::sample::sample(&prior, frames, fps, seed).map_err(|e| CliError(format!("{}:0: {e}", prior.path.display())))?;
+            bvh::save(&m, &out, None).map_err(|e| CliError(format!("{}:0: cannot write: {e}", out.display())))?;
+            eprintln!("wrote {} ({} frames at {} fps)", out.display(), m.frames(), m.fps);
+        }
+        Cmd::Fit { clip, iters, lr, frames, json } => {
+            let m = load(&clip)?;
+            let m = match frames {
+                Some(n) if n < m.frames() => m.slice(0, n),
+                _ => m,
+            };
+            let cfg = nemf::model::fit::FitConfig { iters, lr, ..Default::default() };
+            let r = nemf::model::fit::fit(&m, &cfg).map_err(|e| CliError(format!("{}:0: {e}", clip.display())))?;
+            if json {
+                println!("{}", serde_json::to_string(&r)?);
+            } else {
+                println!("fitted {} frames in {} iterations ({:.1} s), final loss {:.5}", r.frames, r.iters, r.seconds, r.final_loss);
+                println!("{:>6} {:>7} {:>9} {:>9} {:>9}", "fps", "frames", "MRE °", "MPE cm", "MOE °");
+                for row in &r.rows {
+                    println!("{:>6} {:>7} {:>9.3} {:>9.3} {:>9.3}", row.fps, row.frames, row.mre_deg, row.mpe_cm, row.moe_deg);
+                }
+            }
+        }
         Cmd::Bench { what } => match what {
             BenchCmd::Load { data } => {
                 let r = nemf::eval::bench::load(&data)?;
@@ -233,6 +338,10 @@ fn run(cli: Cli) -> Result<(), CliError> {
             BenchCmd::TrainStep { data, batch, frames, preset } => {
                 let r = nemf::model::train::profile_step(&data, batch, frames, &preset).map_err(|e| CliError(format!("{e:#}")))?;
                 println!("{r}");
+            }
+            BenchCmd::Roundtrip { data } => {
+                let r = nemf::eval::bench::roundtrip(&data)?;
+                println!("{}", serde_json::to_string(&r)?);
             }
             BenchCmd::Fk { frames, joints } => {
                 let r = nemf::eval::bench::fk(frames, joints, 21);

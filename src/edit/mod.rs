@@ -1,3 +1,4 @@
 //! Motion editing: classic baselines now, test-time optimisation tasks later.
 
 pub mod baselines;
+pub mod sample;

@@ -81,3 +81,43 @@ pub fn fk(frames: usize, joints: usize, reps: usize) -> FkBench {
     times.sort_by(|a, b| a.total_cmp(b));
     FkBench { frames, joints, ms_median: times[times.len() / 2], ms_min: times[0] }
 }
+
+#[derive(Debug, serde::Serialize)]
+pub struct RoundtripBench {
+    pub files: usize,
+    pub failed: usize,
+    pub frames: usize,
+    /// Worst world-position error over every joint and frame, file units.
+    pub max_error: f32,
+    pub worst_file: String,
+    pub seconds: f64,
+}
+
+/// Import → export (original channel orders) → import for every file.
+pub fn roundtrip(dir: &Path) -> Result<RoundtripBench, dataset::DatasetError> {
+    let files = dataset::list_bvh(dir)?;
+    let t = Instant::now();
+    let mut r = RoundtripBench { files: files.len(), failed: 0, frames: 0, max_error: 0.0, worst_file: String::new(), seconds: 0.0 };
+    for f in &files {
+        let Ok(m) = crate::motion::bvh::load(f) else {
+            r.failed += 1;
+            continue;
+        };
+        let back = match crate::motion::bvh::parse(&crate::motion::bvh::write(&m, None)) {
+            Ok(b) => b,
+            Err(_) => {
+                r.failed += 1;
+                continue;
+            }
+        };
+        let (a, b) = (m.fk(), back.fk());
+        let e = a.positions.iter().zip(&b.positions).map(|(p, q)| (*p - *q).length()).fold(0.0, f32::max);
+        r.frames += m.frames();
+        if e > r.max_error {
+            r.max_error = e;
+            r.worst_file = f.display().to_string();
+        }
+    }
+    r.seconds = t.elapsed().as_secs_f64();
+    Ok(r)
+}

@@ -7,5 +7,7 @@ pub mod gmp;
 pub mod loss;
 pub mod nemf;
 pub mod ops;
+pub mod prior;
+pub mod fit;
 pub mod skelconv;
 pub mod train;

@@ -111,7 +111,7 @@ struct State {
 /// Re-draws every weight matrix from a seeded generator with the spread
 /// (standard deviation) of candle's initialisation, so two runs with one seed
 /// start identically (candle's own init is unseeded).
-fn seed_init(varmap: &VarMap, seed: u64) -> candle_core::Result<()> {
+pub(crate) fn seed_init(varmap: &VarMap, seed: u64) -> candle_core::Result<()> {
     let data = varmap.data().lock().unwrap_or_else(|e| e.into_inner());
     let mut names: Vec<&String> = data.keys().collect();
     names.sort();

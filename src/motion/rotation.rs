@@ -91,18 +91,19 @@ impl EulerOrder {
         // Sign of the permutation (i, j, k): +1 for cyclic orders.
         let sign = if (j + 3 - i) % 3 == 1 { 1.0 } else { -1.0 };
         let e = |r: usize, c: usize| m.col(c)[r];
-        // For R = Ri(a) Rj(b) Rk(c): R[i][k] = sign * sin(b).
-        let sb = (sign * e(i, k)).clamp(-1.0, 1.0);
-        let b = sb.asin();
-        let (a, c);
-        if sb.abs() < 0.999_999_9 {
-            a = (-sign * e(j, k)).atan2(e(k, k));
-            c = (-sign * e(i, j)).atan2(e(i, i));
-        } else {
-            // Gimbal lock: only a ± c is determined; put it all in a.
-            c = 0.0;
-            a = (sign * e(k, j)).atan2(e(j, j));
-        }
+        // For R = Ri(a) Rj(b) Rk(c): R[i][k] = sign·sin b, and the rest of
+        // row i gives cos b; atan2 keeps b accurate near ±90° where asin is not.
+        let sb = sign * e(i, k);
+        let cb = (e(i, i) * e(i, i) + e(i, j) * e(i, j)).sqrt();
+        let b = sb.atan2(cb);
+        // a from column k while it is well conditioned (0 in gimbal lock),
+        // then c from the residual Rk(c) = (Ri(a) Rj(b))ᵀ R, which absorbs
+        // any error of a along the locked direction.
+        let a = if cb > 1e-6 { (-sign * e(j, k)).atan2(e(k, k)) } else { 0.0 };
+        let axis = |ax: Axis, ang: f64| glam::DMat3::from_axis_angle(ax.unit().as_dvec3(), ang);
+        let r = (axis(a0, a) * axis(a1, b)).transpose() * m;
+        let (p, q) = ((k + 1) % 3, (k + 2) % 3);
+        let c = r.col(p)[q].atan2(r.col(p)[p]);
         [a.to_degrees() as f32, b.to_degrees() as f32, c.to_degrees() as f32]
     }
 }
@@ -134,10 +135,12 @@ pub fn sixd_to_quat(d: &[f32]) -> Quat {
     Quat::from_mat3(&sixd_to_mat(d)).normalize()
 }
 
-/// Geodesic angle between two rotations, radians in [0, π].
+/// Geodesic angle between two rotations, radians in [0, π]. Uses atan2 on
+/// the relative rotation: acos of the dot product loses ~1e-4 rad near zero.
 pub fn geodesic(a: Quat, b: Quat) -> f32 {
-    let d = a.dot(b).abs().min(1.0);
-    2.0 * d.acos()
+    let d = a.inverse() * b;
+    let v = Vec3::new(d.x, d.y, d.z).length();
+    2.0 * v.atan2(d.w.abs())
 }
 
 /// SLERP along the shorter arc.

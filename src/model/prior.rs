@@ -1,0 +1,224 @@
+//! The trained prior as the rest of the program uses it: load (with checks),
+//! encode clips, decode at any frame rate, place the root with the global
+//! motion predictor.
+
+use std::path::{Path, PathBuf};
+
+use candle_core::{DType, Device, Tensor};
+use candle_nn::{VarBuilder, VarMap};
+use glam::{Quat, Vec3};
+
+use super::checkpoint::{self, GmpMeta, ModelMeta, WeightsError};
+use super::gmp::Gmp;
+use super::nemf::Nemf;
+use crate::motion::features::{Decomposed, GLOBAL_FEATURES, local_features};
+use crate::motion::rotation::sixd_to_quat;
+use crate::motion::skeleton::Motion;
+
+#[derive(Debug, thiserror::Error)]
+pub enum PriorError {
+    #[error(transparent)]
+    Weights(#[from] WeightsError),
+    #[error("clip skeleton does not match the model's: {0}")]
+    Skeleton(String),
+    #[error("model computation failed: {0}")]
+    Candle(#[from] candle_core::Error),
+    #[error("the model produced NaN or infinite values")]
+    NonFinite,
+}
+
+pub struct Prior {
+    pub model: Nemf,
+    pub meta: ModelMeta,
+    pub gmp: Option<(Gmp, GmpMeta)>,
+    pub path: PathBuf,
+}
+
+fn build<T>(path: &Path, r: candle_core::Result<T>) -> Result<T, WeightsError> {
+    r.map_err(|e| WeightsError::Build { path: path.display().to_string(), msg: e.to_string() })
+}
+
+impl Prior {
+    /// `path`: a folder with `nemf.{json,safetensors}` (and optionally
+    /// `gmp.{json,safetensors}`), or one of those files.
+    pub fn load(path: &Path) -> Result<Self, WeightsError> {
+        let (weights, json) = checkpoint::pair(path, "nemf");
+        let meta: ModelMeta = checkpoint::read_json(&json)?;
+        let varmap = VarMap::new();
+        let vb = VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu);
+        let model = build(&json, Nemf::load(vb, &meta.config))?;
+        checkpoint::load_into(&varmap, &weights)?;
+        let dir = weights.parent().map(Path::to_path_buf).unwrap_or_default();
+        let (gw, gj) = checkpoint::pair(&dir.join("gmp.json"), "gmp");
+        let gmp = if gj.exists() {
+            let gmeta: GmpMeta = checkpoint::read_json(&gj)?;
+            let gvm = VarMap::new();
+            let g = build(&gj, Gmp::load(VarBuilder::from_varmap(&gvm, DType::F32, &Device::Cpu), &gmeta.config))?;
+            checkpoint::load_into(&gvm, &gw)?;
+            Some((g, gmeta))
+        } else {
+            None
+        };
+        Ok(Prior { model, meta, gmp, path: weights })
+    }
+
+    /// A one-frame rest pose on the model's skeleton, the template for
+    /// motions the model makes up (sampling).
+    pub fn rest_template(&self) -> Motion {
+        let skel = self.meta.skeleton.clone();
+        Motion {
+            fps: self.meta.fps,
+            rotations: vec![Quat::IDENTITY; skel.len()],
+            translations: skel.joints.iter().map(|j| j.offset).collect(),
+            skeleton: skel,
+        }
+    }
+
+    /// The model shipped in `assets/`.
+    pub fn load_default() -> Result<Self, WeightsError> {
+        Self::load(&checkpoint::default_assets())
+    }
+
+    /// Clips must have the model's joints, in its order, with its parents.
+    pub fn check(&self, m: &Motion) -> Result<(), PriorError> {
+        let want = &self.meta.skeleton;
+        if m.skeleton.same_topology(want) {
+            return Ok(());
+        }
+        let diff = if m.joints() != want.len() {
+            format!("{} joints, the model has {}", m.joints(), want.len())
+        } else {
+            let k = (0..want.len()).find(|&k| m.skeleton.joints[k].name != want.joints[k].name || m.skeleton.joints[k].parent != want.joints[k].parent).unwrap_or(0);
+            format!("joint {k} is '{}', the model expects '{}'", m.skeleton.joints[k].name, want.joints[k].name)
+        };
+        Err(PriorError::Skeleton(diff))
+    }
+
+    pub fn window(&self) -> usize {
+        self.meta.config.window
+    }
+
+    /// Normalised time of frame `i` at `fps` (the decoder's t = 1 is the last
+    /// frame of a training window at the training rate).
+    pub fn t_of(&self, seconds: f32) -> f32 {
+        seconds * self.meta.fps / (self.window() - 1) as f32
+    }
+
+    /// Encodes canonical windows (each `window()` frames at the model rate)
+    /// to the posterior means (B, z_l), (B, z_g).
+    pub fn encode(&self, windows: &[Decomposed]) -> Result<(Tensor, Tensor), PriorError> {
+        let t = self.window();
+        let j = self.meta.config.joints;
+        let mut x = Vec::with_capacity(windows.len() * t * j * 15);
+        let mut r = Vec::with_capacity(windows.len() * t * 6);
+        for d in windows {
+            let mut f = d.local_features(&self.meta.skeleton, &self.meta.features);
+            self.meta.x_norm.apply(&mut f);
+            x.extend(f);
+            r.extend(d.root_orient_6d());
+        }
+        let b = windows.len();
+        let x = Tensor::from_vec(x, (b, t, j * 15), &Device::Cpu)?;
+        let r = Tensor::from_vec(r, (b, t, 6), &Device::Cpu)?;
+        let (ml, _, mg, _) = self.model.encode(&x, &r)?;
+        Ok((ml, mg))
+    }
+
+    /// Decodes `frames` frames at `fps` for each code (rows of z_l, z_g),
+    /// in the canonical frame; root positions come from the global motion
+    /// predictor when one is loaded (else they stay at the origin height 0).
+    pub fn decode(&self, z_l: &Tensor, z_g: &Tensor, frames: usize, fps: f32) -> Result<Vec<Decomposed>, PriorError> {
+        let b = z_l.dim(0)?;
+        let j = self.meta.config.joints;
+        let times: Vec<f32> = (0..frames).map(|i| self.t_of(i as f32 / fps)).collect();
+        let t = Tensor::from_vec(times.repeat(b), (b, frames, 1), &Device::Cpu)?;
+        let out = self.model.decode(&t, z_l, z_g)?;
+        let local: Vec<f32> = out.local.flatten_all()?.to_vec1()?;
+        let orient: Vec<f32> = out.orient.flatten_all()?.to_vec1()?;
+        if local.iter().chain(&orient).any(|v| !v.is_finite()) {
+            return Err(PriorError::NonFinite);
+        }
+        let anc = crate::motion::features::ancestors(&self.meta.skeleton, self.meta.features.root);
+        let mut res = Vec::with_capacity(b);
+        for bi in 0..b {
+            let mut d = Decomposed {
+                frames,
+                joints: j,
+                fps,
+                local: Vec::with_capacity(frames * j),
+                root_orient: Vec::with_capacity(frames),
+                root_pos: vec![Vec3::ZERO; frames],
+                heading: Vec::with_capacity(frames),
+            };
+            let mut prev = Quat::IDENTITY;
+            for f in 0..frames {
+                for k in 0..j {
+                    let o = ((bi * frames + f) * j + k) * 6;
+                    d.local.push(if anc.contains(&k) { Quat::IDENTITY } else { sixd_to_quat(&local[o..o + 6]) });
+                }
+                let o = (bi * frames + f) * 6;
+                let ro = sixd_to_quat(&orient[o..o + 6]);
+                let h = self.meta.features.heading(ro, prev);
+                prev = h;
+                d.root_orient.push(ro);
+                d.heading.push(h);
+            }
+            self.place_root(&mut d)?;
+            res.push(d);
+        }
+        Ok(res)
+    }
+
+    /// Root height and floor path from the global motion predictor, starting
+    /// above the origin; integrated by forward Euler in the heading frame.
+    pub fn place_root(&self, d: &mut Decomposed) -> Result<(), PriorError> {
+        let Some((gmp, gm)) = &self.gmp else {
+            return Ok(());
+        };
+        let mut x = local_features(&d.local, d.frames, d.fps, &self.meta.skeleton, &gm.features);
+        gm.x_norm.apply(&mut x);
+        let dx = self.meta.config.joints * 15;
+        let xt = Tensor::from_vec(x, (1, d.frames, dx), &Device::Cpu)?;
+        let mut g: Vec<f32> = gmp.forward(&xt)?.flatten_all()?.to_vec1()?;
+        gm.g_norm.invert(&mut g);
+        if g.iter().any(|v| !v.is_finite()) {
+            return Err(PriorError::NonFinite);
+        }
+        let up = gm.features.up;
+        let mut p = Vec3::ZERO;
+        for f in 0..d.frames {
+            let r = &g[f * GLOBAL_FEATURES..(f + 1) * GLOBAL_FEATURES];
+            let flat = p - up * up.dot(p);
+            d.root_pos[f] = flat + up * r[3];
+            let v = d.heading[f] * Vec3::new(r[0], r[1], r[2]);
+            p = flat + (v - up * up.dot(v)) / d.fps;
+        }
+        Ok(())
+    }
+
+    /// Reconstructs a clip window by window through the prior (encode with
+    /// the posterior mean, decode at the clip's rate). Returns the motion in
+    /// the clip's world frame with the root path from the predictor.
+    /// `m` must be at the model's frame rate (see [`Motion::resample`]).
+    pub fn reconstruct_window(&self, m: &Motion, start: usize, len: usize) -> Result<Motion, PriorError> {
+        self.check(m)?;
+        let fcfg = &self.meta.features;
+        let end = (start + len).min(m.frames());
+        let (d, _) = crate::motion::dataset::window(m, start, end, self.window(), fcfg);
+        let w0 = Decomposed::from_motion(&m.slice(start, start + 1), fcfg);
+        let (zl, zg) = self.encode(std::slice::from_ref(&d))?;
+        let mut out = self.decode(&zl, &zg, end - start, m.fps)?.remove(0);
+        if self.gmp.is_none() {
+            out.root_pos = d.root_pos[..end - start].to_vec();
+        }
+        // Back from the canonical frame to the clip's.
+        let h0 = w0.heading[0];
+        let p0 = w0.root_pos[0] - fcfg.up * fcfg.up.dot(w0.root_pos[0]);
+        for f in 0..out.frames {
+            out.root_orient[f] = (h0 * out.root_orient[f]).normalize();
+            out.heading[f] = (h0 * out.heading[f]).normalize();
+            out.root_pos[f] = h0 * out.root_pos[f] + p0;
+        }
+        Ok(out.to_motion(&m.slice(start, end), fcfg))
+    }
+}

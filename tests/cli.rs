@@ -1,0 +1,101 @@
+//! The CLI's JSON contracts and its error convention (exit 2, one line
+//! `error: FILE:LINE: reason` on stderr).
+
+mod common;
+
+use std::process::Command;
+
+fn nemf(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_nemf")).args(args).output().expect("run nemf")
+}
+
+fn write(dir: &std::path::Path, name: &str, text: &str) -> String {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p.display().to_string()
+}
+
+#[test]
+fn info_json_contract() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = common::walk(45, 30.0);
+    let p = write(dir.path(), "walk.bvh", &nemf::motion::bvh::write(&m, None));
+    let out = nemf(&["info", &p, "--json"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["joints"], 15);
+    assert_eq!(v["frames"], 45);
+    assert_eq!(v["fps"].as_f64().unwrap(), 30.0);
+    let names: Vec<&str> = v["names"].as_array().unwrap().iter().map(|n| n.as_str().unwrap()).collect();
+    assert_eq!(names[0], "Hips");
+    assert_eq!(names.len(), 15, "End Sites are not joints");
+    assert_eq!(names[14], "Toes_R");
+}
+
+#[test]
+fn fk_json_contract() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = common::walk(7, 30.0);
+    let p = write(dir.path(), "walk.bvh", &nemf::motion::bvh::write(&m, None));
+    let out = nemf(&["fk", &p, "--json"]);
+    assert!(out.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let pos = v["positions"].as_array().unwrap();
+    assert_eq!(pos.len(), 7);
+    assert_eq!(pos[0].as_array().unwrap().len(), 15);
+    assert_eq!(v["names"].as_array().unwrap().len(), 15);
+    let w = m.fk();
+    for f in [0, 6] {
+        for j in [0, 4, 14] {
+            let p = &pos[f][j];
+            let e = w.frame_positions(f)[j];
+            for (k, c) in [e.x, e.y, e.z].iter().enumerate() {
+                assert!((p[k].as_f64().unwrap() as f32 - c).abs() < 1e-3, "frame {f} joint {j}");
+            }
+        }
+    }
+}
+
+#[test]
+fn convert_resamples_and_reorders() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = common::walk(31, 30.0);
+    let src = write(dir.path(), "in.bvh", &nemf::motion::bvh::write(&m, None));
+    let dst = dir.path().join("out.bvh").display().to_string();
+    let out = nemf(&["convert", &src, &dst, "--fps", "60", "--order", "XYZ"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let back = nemf::motion::bvh::load(std::path::Path::new(&dst)).unwrap();
+    assert_eq!(back.fps, 60.0);
+    assert_eq!(back.frames(), 61);
+    assert!(back.skeleton.joints.iter().all(|j| j.rotation_order().name() == "XYZ"));
+    // Every second frame at 60 fps is an original frame.
+    let (wa, wb) = (m.fk(), back.fk());
+    for f in 0..31 {
+        for (a, b) in wa.frame_positions(f).iter().zip(wb.frame_positions(2 * f)) {
+            assert!((*a - *b).length() < 1e-3);
+        }
+    }
+}
+
+#[test]
+fn bad_input_exits_2_with_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = write(dir.path(), "bad.bvh", "HIERARCHY\nROOT a\n{\n  OFFSET 0 0 0\n  CHANNELS 3 Xrotation Yrotation Qrotation\n}\nMOTION\nFrames: 0\nFrame Time: 0.1\n");
+    for args in [vec!["info", &p, "--json"], vec!["fk", &p, "--json"], vec!["convert", &p, "/tmp/never.bvh"]] {
+        let out = nemf(&args);
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        let err = String::from_utf8(out.stderr).unwrap();
+        assert_eq!(err.lines().count(), 1, "{err}");
+        assert!(err.starts_with(&format!("error: {p}:5: unknown channel name 'Qrotation'")), "{err}");
+        assert!(out.stdout.is_empty());
+    }
+    let missing = dir.path().join("missing.bvh").display().to_string();
+    let out = nemf(&["info", &missing, "--json"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8(out.stderr).unwrap().starts_with(&format!("error: {missing}:0:")));
+    let good = write(dir.path(), "good.bvh", &nemf::motion::bvh::write(&common::walk(3, 30.0), None));
+    let out = nemf(&["convert", &good, "/tmp/x.bvh", "--order", "XXY"]);
+    assert_eq!(out.status.code(), Some(2));
+    let out = nemf(&["convert", &good, "/tmp/x.bvh", "--fps", "-3"]);
+    assert_eq!(out.status.code(), Some(2));
+}
