@@ -4,7 +4,7 @@
 use std::time::Instant;
 
 use candle_core::{DType, Device, Tensor};
-use candle_nn::{VarBuilder, VarMap};
+use candle_nn::VarMap;
 use glam::Vec3;
 use serde::Serialize;
 
@@ -85,8 +85,7 @@ pub fn fit(m: &Motion, cfg: &FitConfig) -> Result<FitReport, FitError> {
         pe_freqs: 7,
     };
     let varmap = VarMap::new();
-    let dec = Decoder::load(VarBuilder::from_varmap(&varmap, DType::F32, &dev), &mcfg)?;
-    super::train::seed_init(&varmap, cfg.seed)?;
+    let dec = Decoder::load(super::init::seeded(&varmap, cfg.seed), &mcfg)?;
     let cm = units_to_cm(m);
     let kin = Kinematics::new(&m.skeleton, &fcfg, cm)?;
     let gl: Vec<f32> = d.local.iter().flat_map(|q| quat_to_6d(*q)).collect();
@@ -95,8 +94,7 @@ pub fn fit(m: &Motion, cfg: &FitConfig) -> Result<FitReport, FitError> {
     let gt_orient = Tensor::from_vec(go, (n, 6), &dev)?;
     let t = Tensor::from_vec((0..n).map(|f| f as f32 / (n - 1) as f32).collect::<Vec<_>>(), (1, n, 1), &dev)?;
     let z = Tensor::zeros((1, 1), DType::F32, &dev)?;
-    let named: Vec<(String, candle_core::Var)> = varmap.data().lock().unwrap_or_else(|e| e.into_inner()).iter().map(|(k, v)| (k.clone(), v.clone())).collect();
-    let mut opt = Adam::new(named, cfg.lr, 0.0)?;
+    let mut opt = Adam::new(super::init::named_vars(&varmap), cfg.lr, 0.0)?;
     let iters = cfg.iters.unwrap_or_else(|| (500 * n).div_ceil(32));
     let start = Instant::now();
     let mut last = f32::NAN;

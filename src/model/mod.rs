@@ -4,6 +4,7 @@ pub mod adam;
 pub mod checkpoint;
 pub mod data;
 pub mod gmp;
+pub mod init;
 pub mod loss;
 pub mod nemf;
 pub mod ops;

@@ -27,6 +27,21 @@ pub enum PriorError {
     NonFinite,
 }
 
+/// Catmull–Rom through `p` at fractional index `s` (clamped at the ends).
+pub fn catmull_rom(p: &[Vec3], s: f32) -> Vec3 {
+    let n = p.len();
+    if n == 0 {
+        return Vec3::ZERO;
+    }
+    let s = s.clamp(0.0, (n - 1) as f32);
+    let i = (s.floor() as usize).min(n - 1);
+    let t = s - i as f32;
+    let at = |k: isize| p[k.clamp(0, n as isize - 1) as usize];
+    let (p0, p1, p2, p3) = (at(i as isize - 1), at(i as isize), at(i as isize + 1), at(i as isize + 2));
+    let (t2, t3) = (t * t, t * t * t);
+    0.5 * ((2.0 * p1) + (p2 - p0) * t + (2.0 * p0 - 5.0 * p1 + 4.0 * p2 - p3) * t2 + (3.0 * p1 - p0 - 3.0 * p2 + p3) * t3)
+}
+
 pub struct Prior {
     pub model: Nemf,
     pub meta: ModelMeta,
@@ -125,9 +140,39 @@ impl Prior {
     }
 
     /// Decodes `frames` frames at `fps` for each code (rows of z_l, z_g),
-    /// in the canonical frame; root positions come from the global motion
-    /// predictor when one is loaded (else they stay at the origin height 0).
+    /// in the canonical frame. Joint rotations and root orientation come from
+    /// the continuous field at exactly those times. The root path comes from
+    /// the global motion predictor, a frame-based network trained at the model
+    /// rate: it runs on a decode at that rate and the path is interpolated
+    /// (Catmull–Rom) to the requested times, so every rate gets the same path.
     pub fn decode(&self, z_l: &Tensor, z_g: &Tensor, frames: usize, fps: f32) -> Result<Vec<Decomposed>, PriorError> {
+        let mut out = self.decode_field(z_l, z_g, frames, fps)?;
+        if self.gmp.is_none() || frames == 0 {
+            return Ok(out);
+        }
+        let rate = self.meta.fps;
+        // Model-rate frames covering the span; the predictor normalises over
+        // time, so equal spans must give equal lengths at every rate.
+        let span = (frames - 1) as f32 / fps * rate;
+        let n = (span + 1e-3).floor() as usize + 1 + usize::from(span.fract() > 1e-3 && span.fract() < 1.0 - 1e-3);
+        if (fps - rate).abs() < 1e-3 && n == frames {
+            for d in out.iter_mut() {
+                self.place_root(d)?;
+            }
+            return Ok(out);
+        }
+        let coarse = self.decode_field(z_l, z_g, n, rate)?;
+        for (d, mut c) in out.iter_mut().zip(coarse) {
+            self.place_root(&mut c)?;
+            for f in 0..frames {
+                d.root_pos[f] = catmull_rom(&c.root_pos, f as f32 / fps * rate);
+            }
+        }
+        Ok(out)
+    }
+
+    /// The decoder alone: rotations at the requested times, root at the origin.
+    fn decode_field(&self, z_l: &Tensor, z_g: &Tensor, frames: usize, fps: f32) -> Result<Vec<Decomposed>, PriorError> {
         let b = z_l.dim(0)?;
         let j = self.meta.config.joints;
         let times: Vec<f32> = (0..frames).map(|i| self.t_of(i as f32 / fps)).collect();
@@ -163,7 +208,6 @@ impl Prior {
                 d.root_orient.push(ro);
                 d.heading.push(h);
             }
-            self.place_root(&mut d)?;
             res.push(d);
         }
         Ok(res)

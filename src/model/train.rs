@@ -11,8 +11,8 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::Context as _;
-use candle_core::{DType, Device, Tensor, D};
-use candle_nn::{VarBuilder, VarMap};
+use candle_core::{Device, Tensor, D};
+use candle_nn::VarMap;
 use rand::{Rng, SeedableRng, seq::SliceRandom};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -21,6 +21,7 @@ use super::adam::Adam;
 use super::checkpoint::{self, GmpMeta, ModelMeta, ValMetrics};
 use super::data::{self, Tensors};
 use super::gmp::{Gmp, GmpConfig};
+use super::init;
 use super::loss::{self, Kinematics};
 use super::nemf::{self, Config, Nemf};
 use super::ops::{geodesic, sixd_to_mat};
@@ -106,27 +107,6 @@ struct State {
     epoch: usize,
     step: usize,
     best: Option<f32>,
-}
-
-/// Re-draws every weight matrix from a seeded generator with the spread
-/// (standard deviation) of candle's initialisation, so two runs with one seed
-/// start identically (candle's own init is unseeded).
-pub(crate) fn seed_init(varmap: &VarMap, seed: u64) -> candle_core::Result<()> {
-    let data = varmap.data().lock().unwrap_or_else(|e| e.into_inner());
-    let mut names: Vec<&String> = data.keys().collect();
-    names.sort();
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    for n in names {
-        let v = &data[n];
-        if v.rank() < 2 {
-            continue;
-        }
-        let std = v.as_tensor().sqr()?.mean_all()?.sqrt()?.to_scalar::<f32>()?;
-        let bound = std * 3f32.sqrt();
-        let vals: Vec<f32> = (0..v.elem_count()).map(|_| rng.gen_range(-bound..=bound.max(1e-12))).collect();
-        v.set(&Tensor::from_vec(vals, v.shape(), v.device())?)?;
-    }
-    Ok(())
 }
 
 fn latest(out: &Path) -> Option<PathBuf> {
@@ -315,14 +295,8 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
         (None, None) => Config::cpu(prep.skeleton.len(), parents),
     };
     let varmap = VarMap::new();
-    let vb = VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu);
-    let model = Nemf::load(vb, &mcfg)?;
-    seed_init(&varmap, cfg.seed)?;
-    let named: Vec<(String, candle_core::Var)> = {
-        let data = varmap.data().lock().unwrap_or_else(|e| e.into_inner());
-        data.iter().map(|(k, v)| (k.clone(), v.clone())).collect()
-    };
-    let mut opt = Adam::new(named, cfg.lr, cfg.weight_decay)?;
+    let model = Nemf::load(init::seeded(&varmap, cfg.seed), &mcfg)?;
+    let mut opt = Adam::new(init::named_vars(&varmap), cfg.lr, cfg.weight_decay)?;
     let mut state = State { epoch: 0, step: 0, best: None };
     if let Some(d) = &resume_dir {
         checkpoint::load_into(&varmap, &d.join("nemf.safetensors"))?;
@@ -395,14 +369,20 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
         }
         pb.finish_and_clear();
         let train_s = t0.elapsed().as_secs_f64();
-        let val = validate(&model, &kin, &val_t)?;
-        let epoch_s = t0.elapsed().as_secs_f64();
         let u = used.max(1) as f64;
+        let val = if val_t.valid.is_empty() {
+            // No validation clips (tiny data sets): rank checkpoints by training loss.
+            ValMetrics { loss: (sums[0] / u) as f32, mpe_cm: f32::NAN, ..Default::default() }
+        } else {
+            validate(&model, &kin, &val_t)?
+        };
+        let epoch_s = t0.elapsed().as_secs_f64();
         let wps = n_train as f64 / train_s;
         state.epoch += 1;
-        let improved = state.best.is_none_or(|b| val.mpe_cm < b);
+        let score = if val.mpe_cm.is_finite() { val.mpe_cm } else { val.loss };
+        let improved = state.best.is_none_or(|b| score < b);
         if improved {
-            state.best = Some(val.mpe_cm);
+            state.best = Some(score);
         }
         let meta = ModelMeta {
             config: mcfg.clone(),
@@ -546,14 +526,8 @@ pub fn train_gmp(args: TrainArgs) -> anyhow::Result<()> {
         (None, None) => GmpConfig::cpu(prep.skeleton.len(), prep.skeleton.parents()),
     };
     let varmap = VarMap::new();
-    let vb = VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu);
-    let model = Gmp::load(vb, &gcfg)?;
-    seed_init(&varmap, cfg.seed)?;
-    let named: Vec<(String, candle_core::Var)> = {
-        let data = varmap.data().lock().unwrap_or_else(|e| e.into_inner());
-        data.iter().map(|(k, v)| (k.clone(), v.clone())).collect()
-    };
-    let mut opt = Adam::new(named, cfg.lr, cfg.weight_decay)?;
+    let model = Gmp::load(init::seeded(&varmap, cfg.seed), &gcfg)?;
+    let mut opt = Adam::new(init::named_vars(&varmap), cfg.lr, cfg.weight_decay)?;
     let mut state = State { epoch: 0, step: 0, best: None };
     if let Some(d) = &resume_dir {
         checkpoint::load_into(&varmap, &d.join("gmp.safetensors"))?;
@@ -681,11 +655,9 @@ pub fn profile_step(data: &Path, batch: usize, frames: usize, preset: &str) -> a
     let d = data::to_tensors(&prep.train, &norm)?;
     let mcfg = if preset == "paper" { Config::paper(prep.skeleton.len(), prep.skeleton.parents()) } else { Config::cpu(prep.skeleton.len(), prep.skeleton.parents()) };
     let varmap = VarMap::new();
-    let model = Nemf::load(VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu), &mcfg)?;
-    seed_init(&varmap, 1)?;
+    let model = Nemf::load(init::seeded(&varmap, 1), &mcfg)?;
     let kin = Kinematics::new(&prep.skeleton, &prep.features, prep.cm_per_unit)?;
-    let named: Vec<(String, candle_core::Var)> = varmap.data().lock().unwrap_or_else(|e| e.into_inner()).iter().map(|(k, v)| (k.clone(), v.clone())).collect();
-    let mut opt = Adam::new(named, 1e-4, 1e-4)?;
+    let mut opt = Adam::new(init::named_vars(&varmap), 1e-4, 1e-4)?;
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     let mut times = [0f64; 6];
     let reps = 6;

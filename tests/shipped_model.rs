@@ -1,0 +1,47 @@
+//! The model shipped in `assets/` loads and produces sane motion; checks that
+//! need the real data run only when `data/train` has been extracted.
+
+use std::path::Path;
+
+use nemf::model::prior::Prior;
+
+fn prior() -> Prior {
+    Prior::load_default().expect("assets/nemf.* must load")
+}
+
+#[test]
+fn shipped_model_samples_plausible_motion_at_any_rate() {
+    let p = prior();
+    assert_eq!(p.meta.skeleton.len(), 22);
+    assert!(p.gmp.is_some(), "the global motion predictor ships beside the model");
+    let m30 = nemf::edit::sample::sample(&p, 60, 30.0, 3).unwrap();
+    let m120 = nemf::edit::sample::sample(&p, 237, 120.0, 3).unwrap();
+    assert_eq!(m30.frames(), 60);
+    let (w30, w120) = (m30.fk(), m120.fk());
+    let hips = p.meta.features.root;
+    for f in 0..60 {
+        let h = w30.frame_positions(f)[hips].y;
+        assert!((40.0..160.0).contains(&h), "hip height {h} cm at frame {f}");
+        // The same instant decoded at 120 fps: the field is continuous in t.
+        for (a, b) in w30.frame_positions(f).iter().zip(w120.frame_positions(4 * f)) {
+            assert!((*a - *b).length() < 1e-2, "frame {f}");
+        }
+    }
+    // Different seeds give different motions.
+    let other = nemf::edit::sample::sample(&p, 60, 30.0, 4).unwrap();
+    let d: f32 = other.fk().positions.iter().zip(&w30.positions).map(|(a, b)| (*a - *b).length()).sum::<f32>() / w30.positions.len() as f32;
+    assert!(d > 1.0, "samples differ by {d} cm on average");
+}
+
+#[test]
+fn reconstruction_of_real_clips_when_available() {
+    let dir = Path::new("data/val");
+    if !dir.exists() {
+        eprintln!("data/val not present: skipped");
+        return;
+    }
+    let p = prior();
+    let r = nemf::eval::recon::run(&p, dir, false).unwrap();
+    assert!(r.windows > 100, "{r:?}");
+    assert!(r.mpe_cm < 10.0 && r.mre_deg < 15.0, "{r:?}");
+}
