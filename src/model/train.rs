@@ -372,14 +372,14 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
         let u = used.max(1) as f64;
         let val = if val_t.valid.is_empty() {
             // No validation clips (tiny data sets): rank checkpoints by training loss.
-            ValMetrics { loss: (sums[0] / u) as f32, mpe_cm: f32::NAN, ..Default::default() }
+            ValMetrics { loss: (sums[0] / u) as f32, ..Default::default() }
         } else {
             validate(&model, &kin, &val_t)?
         };
         let epoch_s = t0.elapsed().as_secs_f64();
         let wps = n_train as f64 / train_s;
         state.epoch += 1;
-        let score = if val.mpe_cm.is_finite() { val.mpe_cm } else { val.loss };
+        let score = if val_t.valid.is_empty() { val.loss } else { val.mpe_cm };
         let improved = state.best.is_none_or(|b| score < b);
         if improved {
             state.best = Some(score);
