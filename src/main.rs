@@ -62,6 +62,52 @@ enum Cmd {
         #[command(subcommand)]
         what: EvalCmd,
     },
+    /// Fill the frames between keys with the prior (keys are frames of IN).
+    Inbetween {
+        input: PathBuf,
+        /// Comma-separated key frames, e.g. 0,20,40.
+        #[arg(long)]
+        keys: String,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value_t = 30.0)]
+        fps: f32,
+        /// Also write K−1 alternatives (OUT.alt1.bvh, ...), ranked by energy.
+        #[arg(long, default_value_t = 1)]
+        alternatives: usize,
+        #[arg(long, default_value_t = 600)]
+        iters: usize,
+        #[arg(long)]
+        model: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Blend two clips in latent space (α for z_l, --alpha-g for z_g).
+    Blend {
+        a: PathBuf,
+        b: PathBuf,
+        #[arg(long, default_value_t = 0.5)]
+        alpha: f32,
+        #[arg(long)]
+        alpha_g: Option<f32>,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value_t = 30.0)]
+        fps: f32,
+        #[arg(long)]
+        model: Option<PathBuf>,
+    },
+    /// A's local motion (z_l) with B's root orientation (z_g).
+    Swap {
+        a: PathBuf,
+        b: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value_t = 30.0)]
+        fps: f32,
+        #[arg(long)]
+        model: Option<PathBuf>,
+    },
     /// Decode a random latent code into a new motion.
     Sample {
         #[arg(long)]
@@ -130,6 +176,9 @@ struct TrainCli {
     /// Train on at most this many windows (quick runs).
     #[arg(long)]
     max_windows: Option<usize>,
+    /// train-gmp: also train on this prior's reconstructions (e.g. assets).
+    #[arg(long)]
+    decoded_from: Option<PathBuf>,
 }
 
 impl TrainCli {
@@ -137,6 +186,9 @@ impl TrainCli {
         let mut config = nemf::model::train::TrainConfig::load(self.config.as_deref())?;
         if self.max_windows.is_some() {
             config.max_windows = self.max_windows;
+        }
+        if self.decoded_from.is_some() {
+            config.gmp_decoded_from = self.decoded_from;
         }
         Ok(nemf::model::train::TrainArgs { data: self.data, out: self.out, config, resume: self.resume, init: self.init, run_epochs: self.epochs })
     }
@@ -159,6 +211,13 @@ enum BenchCmd {
         frames: usize,
         #[arg(long, default_value = "cpu")]
         preset: String,
+    },
+    /// Test-time optimisation speed with the shipped model.
+    Tto {
+        #[arg(long)]
+        model: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
     },
     /// BVH import → export → import over a folder: worst world-position error.
     Roundtrip {
@@ -197,6 +256,10 @@ fn main() -> ExitCode {
 
 fn load(path: &Path) -> Result<Motion, CliError> {
     Ok(bvh::load(path)?)
+}
+
+fn check_fps(fps: f32) -> Result<(), CliError> {
+    if fps.is_finite() && fps > 0.0 && fps <= 10_000.0 { Ok(()) } else { Err(CliError(format!("--fps: {fps} is not a frame rate in (0, 10000]"))) }
 }
 
 /// The shipped model unless `--model` names another.
@@ -303,6 +366,54 @@ fn run(cli: Cli) -> Result<(), CliError> {
                 );
             }
         }
+        Cmd::Inbetween { input, keys, out, fps, alternatives, iters, model, json } => {
+            check_fps(fps)?;
+            let keys: Vec<usize> = keys
+                .split(',')
+                .map(|k| k.trim().parse::<usize>().map_err(|_| CliError(format!("--keys: '{k}' is not a frame number"))))
+                .collect::<Result<_, _>>()?;
+            let m = load(&input)?;
+            let prior = load_prior(model.as_deref())?;
+            let keys: Vec<nemf::edit::inbetween::Key> = keys.into_iter().map(nemf::edit::inbetween::Key::full).collect();
+            let cfg = nemf::edit::inbetween::InbetweenConfig {
+                fps,
+                alternatives: alternatives.max(1),
+                tto: nemf::edit::tto::TtoConfig { iters, ..Default::default() },
+                ..Default::default()
+            };
+            let cancel = std::sync::atomic::AtomicBool::new(false);
+            let r = nemf::edit::inbetween::inbetween(&prior, &m, &keys, &cfg, &cancel, &mut |_| {})
+                .map_err(|e| CliError(format!("{}:0: {e}", input.display())))?;
+            let mut rows = vec![];
+            for (i, s) in r.solutions.iter().enumerate() {
+                let path = if i == 0 { out.clone() } else { out.with_extension(format!("alt{i}.bvh")) };
+                bvh::save(&r.splice(&m, i), &path, None).map_err(|e| CliError(format!("{}:0: cannot write: {e}", path.display())))?;
+                rows.push(serde_json::json!({"file": path.display().to_string(), "energy": s.energy,
+                    "key_err_deg_raw": s.key_err_deg_raw, "key_err_deg": s.key_err_deg,
+                    "key_err_root_raw": s.key_err_root_raw, "key_err_root": s.key_err_root}));
+            }
+            if json {
+                println!("{}", serde_json::json!({ "solutions": rows }));
+            } else {
+                for r in rows {
+                    println!("{r}");
+                }
+            }
+        }
+        Cmd::Blend { a, b, alpha, alpha_g, out, fps, model } => {
+            check_fps(fps)?;
+            let (ma, mb) = (load(&a)?, load(&b)?);
+            let prior = load_prior(model.as_deref())?;
+            let m = nemf::edit::blend::blend(&prior, &ma, &mb, alpha, alpha_g.unwrap_or(alpha), fps).map_err(|e| CliError(format!("{}:0: {e}", b.display())))?;
+            bvh::save(&m, &out, None).map_err(|e| CliError(format!("{}:0: cannot write: {e}", out.display())))?;
+        }
+        Cmd::Swap { a, b, out, fps, model } => {
+            check_fps(fps)?;
+            let (ma, mb) = (load(&a)?, load(&b)?);
+            let prior = load_prior(model.as_deref())?;
+            let m = nemf::edit::blend::swap(&prior, &ma, &mb, fps).map_err(|e| CliError(format!("{}:0: {e}", b.display())))?;
+            bvh::save(&m, &out, None).map_err(|e| CliError(format!("{}:0: cannot write: {e}", out.display())))?;
+        }
         Cmd::Sample { out, frames, fps, seed, model } => {
             if frames == 0 || !(fps.is_finite() && fps > 0.0) {
                 return Err(CliError("--frames and --fps must be positive".into()));
@@ -338,6 +449,15 @@ fn run(cli: Cli) -> Result<(), CliError> {
             BenchCmd::TrainStep { data, batch, frames, preset } => {
                 let r = nemf::model::train::profile_step(&data, batch, frames, &preset).map_err(|e| CliError(format!("{e:#}")))?;
                 println!("{r}");
+            }
+            BenchCmd::Tto { model, json } => {
+                let prior = load_prior(model.as_deref())?;
+                let r = nemf::eval::bench::tto(&prior)?;
+                if json {
+                    println!("{}", serde_json::to_string(&r)?);
+                } else {
+                    println!("{r:?}");
+                }
             }
             BenchCmd::Roundtrip { data } => {
                 let r = nemf::eval::bench::roundtrip(&data)?;

@@ -1,4 +1,7 @@
 //! Motion editing: classic baselines now, test-time optimisation tasks later.
 
 pub mod baselines;
+pub mod blend;
+pub mod inbetween;
+pub mod tto;
 pub mod sample;

@@ -121,3 +121,41 @@ pub fn roundtrip(dir: &Path) -> Result<RoundtripBench, dataset::DatasetError> {
     r.seconds = t.elapsed().as_secs_f64();
     Ok(r)
 }
+
+#[derive(Debug, serde::Serialize)]
+pub struct TtoBench {
+    pub first_result_ms: f64,
+    pub iters_600_ms: f64,
+    pub ms_per_iter: f64,
+    pub decode_2400_frames_ms: f64,
+}
+
+/// In-betweening of a 128-frame clip with keys every 20 frames, through the
+/// shipped model. The clip is sampled from the prior so the benchmark needs
+/// no data; first_result_ms is the time from the request to the first
+/// progress report (initial encode + first energy evaluation).
+pub fn tto(prior: &crate::model::prior::Prior) -> Result<TtoBench, crate::edit::inbetween::InbetweenError> {
+    use crate::edit::inbetween::{InbetweenConfig, Key, inbetween};
+    let clip = crate::edit::sample::sample(prior, 128, prior.meta.fps, 11)?;
+    let keys: Vec<Key> = (0..128).step_by(20).map(Key::full).collect();
+    let cfg = InbetweenConfig::default();
+    let cancel = std::sync::atomic::AtomicBool::new(false);
+    let t = Instant::now();
+    let mut first = None;
+    let r = inbetween(prior, &clip, &keys, &cfg, &cancel, &mut |_| {
+        if first.is_none() {
+            first = Some(t.elapsed().as_secs_f64() * 1e3);
+        }
+    })?;
+    let total = t.elapsed().as_secs_f64() * 1e3;
+    let iters = r.solutions[0].iters.max(1);
+    let (zl, zg) = crate::edit::sample::random_codes(prior, 1, 5)?;
+    let mut best = f64::INFINITY;
+    for _ in 0..3 {
+        let t = Instant::now();
+        let d = prior.decode(&zl, &zg, 2400, 240.0)?;
+        std::hint::black_box(&d);
+        best = best.min(t.elapsed().as_secs_f64() * 1e3);
+    }
+    Ok(TtoBench { first_result_ms: first.unwrap_or(total), iters_600_ms: total, ms_per_iter: total / iters as f64, decode_2400_frames_ms: best })
+}

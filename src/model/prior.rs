@@ -213,6 +213,35 @@ impl Prior {
         Ok(res)
     }
 
+    /// Local motion features of the prior's reconstruction of each window
+    /// (`x_raw`: N × T × J·15 unnormalised, `root6`: N × T × 6): what the
+    /// global motion predictor sees at inference, used to train it.
+    pub fn reconstructed_features(&self, x_raw: &[f32], root6: &[f32], n: usize) -> Result<Vec<f32>, PriorError> {
+        let t = self.window();
+        let j = self.meta.config.joints;
+        let dx = j * 15;
+        let mut out = Vec::with_capacity(x_raw.len());
+        let times: Vec<f32> = (0..t).map(|i| self.t_of(i as f32 / self.meta.fps)).collect();
+        for c in (0..n).collect::<Vec<_>>().chunks(32) {
+            let b = c.len();
+            let mut x = x_raw[c[0] * t * dx..(c[0] + b) * t * dx].to_vec();
+            self.meta.x_norm.apply(&mut x);
+            let xt = Tensor::from_vec(x, (b, t, dx), &Device::Cpu)?;
+            let rt = Tensor::from_vec(root6[c[0] * t * 6..(c[0] + b) * t * 6].to_vec(), (b, t, 6), &Device::Cpu)?;
+            let (ml, _, mg, _) = self.model.encode(&xt, &rt)?;
+            let tt = Tensor::from_vec(times.repeat(b), (b, t, 1), &Device::Cpu)?;
+            let local: Vec<f32> = self.model.decode(&tt, &ml, &mg)?.local.flatten_all()?.to_vec1()?;
+            let anc = crate::motion::features::ancestors(&self.meta.skeleton, self.meta.features.root);
+            for bi in 0..b {
+                let q: Vec<Quat> = (0..t * j)
+                    .map(|i| if anc.contains(&(i % j)) { Quat::IDENTITY } else { sixd_to_quat(&local[(bi * t * j + i) * 6..][..6]) })
+                    .collect();
+                out.extend(local_features(&q, t, self.meta.fps, &self.meta.skeleton, &self.meta.features));
+            }
+        }
+        Ok(out)
+    }
+
     /// Root height and floor path from the global motion predictor, starting
     /// above the origin; integrated by forward Euler in the heading frame.
     pub fn place_root(&self, d: &mut Decomposed) -> Result<(), PriorError> {

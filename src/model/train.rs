@@ -50,6 +50,10 @@ pub struct TrainConfig {
     pub window: WindowConfig,
     /// Use at most this many training windows (quick runs and tests).
     pub max_windows: Option<usize>,
+    /// Global motion predictor only: also train (and validate) on the local
+    /// motion this prior reconstructs, which is what the predictor sees at
+    /// inference; trained on ground truth alone it drifted ~1 m per window.
+    pub gmp_decoded_from: Option<PathBuf>,
 }
 
 impl Default for TrainConfig {
@@ -69,6 +73,7 @@ impl Default for TrainConfig {
             seed: 1234,
             window: WindowConfig::default(),
             max_windows: None,
+            gmp_decoded_from: None,
         }
     }
 }
@@ -514,6 +519,21 @@ pub fn train_gmp(args: TrainArgs) -> anyhow::Result<()> {
             data::fit_norm(&prep.train.global, &prep.train.valid, cfg.window.len, GLOBAL_FEATURES),
         ),
     };
+    let mut prep = prep;
+    if let Some(p) = &cfg.gmp_decoded_from {
+        let prior = super::prior::Prior::load(p)?;
+        eprintln!("reconstructing the windows through {} for the predictor's inputs", p.display());
+        let w = &mut prep.train;
+        let rec = prior.reconstructed_features(&w.x, &w.root_orient, w.count())?;
+        // Ground truth and reconstruction side by side: same targets twice.
+        w.x.extend(rec);
+        w.root_orient.extend(w.root_orient.clone());
+        w.global.extend(w.global.clone());
+        w.valid.extend(w.valid.clone());
+        w.clip.extend(w.clip.clone());
+        let v = &mut prep.val;
+        v.x = prior.reconstructed_features(&v.x, &v.root_orient, v.count())?;
+    }
     let tr = gmp_data(&prep.train, &x_norm, prep.cm_per_unit, &prep.features)?;
     let va = gmp_data(&prep.val, &x_norm, prep.cm_per_unit, &prep.features)?;
     let mut n_train = prep.train.count();

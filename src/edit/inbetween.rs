@@ -1,0 +1,379 @@
+//! Sparse-keyframe in-betweening by test-time optimisation of z.
+//!
+//! Energy (paper §3.3): λ_rot L_rot + λ_ori L_ori + λ_pos L_pos on the keyed
+//! times only — the decoder is continuous in t, so each iteration evaluates
+//! it at the K keys, not at every frame. The global motion predictor stays
+//! out of the loop: after optimising, the full motion is decoded once, the
+//! predictor gives the root path, and a smooth residual correction makes
+//! every key exact (rotations and root positions blended between keys with
+//! smoothstep weights, so the correction has zero slope at each key: no pops).
+
+use std::sync::atomic::AtomicBool;
+
+use candle_core::{D, Device, Tensor};
+use glam::{Quat, Vec3};
+use rand::SeedableRng;
+use rand_distr::{Distribution, StandardNormal};
+
+use super::baselines::slerp_inbetween;
+use super::tto::{self, Progress, Term, TtoConfig};
+use crate::model::loss::Kinematics;
+use crate::model::ops::{geodesic, sixd_to_mat};
+use crate::model::prior::{Prior, PriorError};
+use crate::motion::features::{Decomposed, ancestors};
+use crate::motion::rotation::{geodesic as qgeo, quat_to_6d, quat_to_rotvec, rotvec_to_quat};
+use crate::motion::skeleton::Motion;
+
+#[derive(Debug, thiserror::Error)]
+pub enum InbetweenError {
+    #[error("need at least two keys, got {0}")]
+    TooFewKeys(usize),
+    #[error("key frame {0} is outside the clip (0..{1})")]
+    KeyOutside(usize, usize),
+    #[error("keys span {0:.2} s; the model covers at most {1:.2} s per in-between")]
+    SpanTooLong(f32, f32),
+    #[error("key frame {0} lists joint {1}, the skeleton has {2}")]
+    BadJoint(usize, usize, usize),
+    #[error(transparent)]
+    Prior(#[from] PriorError),
+}
+
+impl From<candle_core::Error> for InbetweenError {
+    fn from(e: candle_core::Error) -> Self {
+        InbetweenError::Prior(PriorError::Candle(e))
+    }
+}
+
+/// A key on frame `frame` of the clip: the full pose, or only some joints
+/// (`joints`) and/or the root position (`root`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Key {
+    pub frame: usize,
+    pub joints: Option<Vec<usize>>,
+    pub root: bool,
+}
+
+impl Key {
+    pub fn full(frame: usize) -> Self {
+        Key { frame, joints: None, root: true }
+    }
+}
+
+#[derive(Clone, Debug)]
+pub struct InbetweenConfig {
+    pub fps: f32,
+    pub alternatives: usize,
+    pub tto: TtoConfig,
+    /// Spread of the perturbed starts for alternatives.
+    pub sigma: f32,
+    pub seed: u64,
+}
+
+impl Default for InbetweenConfig {
+    fn default() -> Self {
+        InbetweenConfig { fps: 30.0, alternatives: 1, tto: TtoConfig::default(), sigma: 0.5, seed: 0 }
+    }
+}
+
+/// One in-between over the keyed span.
+#[derive(Clone, Debug)]
+pub struct Solution {
+    /// The keyed span `[first key, last key]`, at the requested rate, in the clip's world frame.
+    pub span: Motion,
+    pub energy: f32,
+    pub iters: usize,
+    /// Largest per-joint rotation error at the keys (°) before/after correction.
+    pub key_err_deg_raw: f32,
+    pub key_err_deg: f32,
+    /// Largest root position error at the keys (clip units) before/after correction.
+    pub key_err_root_raw: f32,
+    pub key_err_root: f32,
+    pub history: Vec<f32>,
+}
+
+/// Solutions sorted by energy (best first).
+pub struct Inbetween {
+    pub solutions: Vec<Solution>,
+    /// First and last key frame of the clip.
+    pub first: usize,
+    pub last: usize,
+}
+
+impl Inbetween {
+    /// The clip at `fps` with the keyed span replaced by solution `i`.
+    pub fn splice(&self, clip: &Motion, i: usize) -> Motion {
+        let fps = self.solutions[i].span.fps;
+        let r = clip.resample(fps);
+        let scale = fps / clip.fps;
+        let a = ((self.first as f32 * scale).round() as usize).min(r.frames());
+        let b = ((self.last as f32 * scale).round() as usize + 1).min(r.frames());
+        let mid = &self.solutions[i].span;
+        let mut out = r.slice(0, a);
+        out.rotations.extend_from_slice(&mid.rotations);
+        out.translations.extend_from_slice(&mid.translations);
+        let tail = r.slice(b, r.frames());
+        out.rotations.extend_from_slice(&tail.rotations);
+        out.translations.extend_from_slice(&tail.translations);
+        out
+    }
+}
+
+fn smoothstep(x: f32) -> f32 {
+    let x = x.clamp(0.0, 1.0);
+    x * x * (3.0 - 2.0 * x)
+}
+
+/// Offsets defined at sorted key times, blended between neighbours.
+fn blend(times: &[f32], offs: &[Vec3], t: f32) -> Vec3 {
+    if t <= times[0] {
+        return offs[0];
+    }
+    for k in 1..times.len() {
+        if t <= times[k] {
+            let w = smoothstep((t - times[k - 1]) / (times[k] - times[k - 1]).max(1e-9));
+            return offs[k - 1] * (1.0 - w) + offs[k] * w;
+        }
+    }
+    offs[offs.len() - 1]
+}
+
+pub fn inbetween(
+    prior: &Prior,
+    clip: &Motion,
+    keys: &[Key],
+    cfg: &InbetweenConfig,
+    cancel: &AtomicBool,
+    on_progress: &mut dyn FnMut(&Progress),
+) -> Result<Inbetween, InbetweenError> {
+    prior.check(clip)?;
+    let mut keys = keys.to_vec();
+    keys.sort_by_key(|k| k.frame);
+    keys.dedup_by_key(|k| k.frame);
+    if keys.len() < 2 {
+        return Err(InbetweenError::TooFewKeys(keys.len()));
+    }
+    let n = clip.frames();
+    let nj = clip.joints();
+    for k in &keys {
+        if k.frame >= n {
+            return Err(InbetweenError::KeyOutside(k.frame, n));
+        }
+        if let Some(js) = &k.joints {
+            if let Some(&bad) = js.iter().find(|&&j| j >= nj) {
+                return Err(InbetweenError::BadJoint(k.frame, bad, nj));
+            }
+        }
+    }
+    let (k0, k1) = (keys[0].frame, keys[keys.len() - 1].frame);
+    let span_s = (k1 - k0) as f32 / clip.fps;
+    let max_s = (prior.window() - 1) as f32 / prior.meta.fps;
+    if span_s > max_s + 1e-4 {
+        return Err(InbetweenError::SpanTooLong(span_s, max_s));
+    }
+    let fcfg = &prior.meta.features;
+    let up = fcfg.up;
+    let seg = clip.slice(k0, k1 + 1);
+    let mut gt = Decomposed::from_motion(&seg, fcfg);
+    let world0 = Decomposed::from_motion(&seg.slice(0, 1), fcfg);
+    gt.canonicalize(up);
+    let key_idx: Vec<usize> = keys.iter().map(|k| k.frame - k0).collect();
+    let key_t: Vec<f32> = key_idx.iter().map(|&i| i as f32 / clip.fps).collect();
+    let anc = ancestors(&clip.skeleton, fcfg.root);
+    let body: Vec<usize> = (0..nj).filter(|j| !anc.contains(j)).collect();
+
+    // Initialisation: encode the SLERP in-between of the keys.
+    let slerp = slerp_inbetween(&seg, &key_idx).map_err(|_| InbetweenError::TooFewKeys(keys.len()))?;
+    let slerp30 = slerp.resample(prior.meta.fps);
+    let (w, _) = crate::motion::dataset::window(&slerp30, 0, slerp30.frames(), prior.window(), fcfg);
+    let (zl0, zg0) = prior.encode(std::slice::from_ref(&w))?;
+
+    // Targets at the keys, as tensors.
+    let kk = keys.len();
+    let dev = Device::Cpu;
+    let gl = &gt.local;
+    let kl: Vec<f32> = key_idx.iter().flat_map(|&i| (0..nj).flat_map(move |j| quat_to_6d(gl[i * nj + j]))).collect();
+    let ko: Vec<f32> = key_idx.iter().flat_map(|&i| quat_to_6d(gt.root_orient[i])).collect();
+    let key_local = sixd_to_mat(&Tensor::from_vec(kl, (kk, nj, 6), &dev)?)?;
+    let key_orient = sixd_to_mat(&Tensor::from_vec(ko, (kk, 6), &dev)?)?;
+    let kin = Kinematics::new(&clip.skeleton, fcfg, prior.meta.cm_per_unit)?;
+    let key_pos = kin.positions(&key_local)?;
+    // Masks over (key, joint): which rotations/positions each key constrains.
+    let mut mask = vec![0f32; kk * nj];
+    let mut ori_mask = vec![0f32; kk];
+    for (i, k) in keys.iter().enumerate() {
+        match &k.joints {
+            None => {
+                for &j in &body {
+                    mask[i * nj + j] = 1.0;
+                }
+                ori_mask[i] = 1.0;
+            }
+            Some(js) => {
+                for &j in js {
+                    mask[i * nj + j] = 1.0;
+                    if j == fcfg.root {
+                        ori_mask[i] = 1.0;
+                    }
+                }
+            }
+        }
+    }
+    let mask_t = Tensor::from_vec(mask.clone(), (kk, nj), &dev)?;
+    let msum = mask.iter().sum::<f32>().max(1.0) as f64;
+    let ori_t = Tensor::from_vec(ori_mask.clone(), kk, &dev)?;
+    let osum = ori_mask.iter().sum::<f32>() as f64;
+    let times = Tensor::from_vec(key_t.iter().map(|&s| prior.t_of(s)).collect::<Vec<_>>(), (1, kk, 1), &dev)?;
+    let energy = |zl: &Tensor, zg: &Tensor| -> candle_core::Result<Vec<Term>> {
+        let out = prior.model.decode(&times, zl, zg)?;
+        let pr = sixd_to_mat(&out.local.reshape((kk, nj, 6))?)?;
+        let rot = (geodesic(&pr, &key_local)? * &mask_t)?.sum_all()?.affine(1.0 / msum, 0.0)?;
+        let pp = kin.positions(&pr)?;
+        let pos = ((pp - &key_pos)?.abs()?.sum(D::Minus1)?.affine(1.0 / 3.0, 0.0)? * &mask_t)?.sum_all()?.affine(1.0 / msum, 0.0)?;
+        let mut terms = vec![
+            Term { name: "rot", weight: crate::model::loss::LAMBDA_ROT, value: rot },
+            Term { name: "pos", weight: crate::model::loss::LAMBDA_POS, value: pos },
+        ];
+        if osum > 0.0 {
+            let po = sixd_to_mat(&out.orient.reshape((kk, 6))?)?;
+            let ori = (geodesic(&po, &key_orient)? * &ori_t)?.sum_all()?.affine(1.0 / osum, 0.0)?;
+            terms.push(Term { name: "ori", weight: crate::model::loss::LAMBDA_ORI, value: ori });
+        }
+        Ok(terms)
+    };
+
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(cfg.seed);
+    let mut solutions = Vec::new();
+    for a in 0..cfg.alternatives.max(1) {
+        let (zl, zg) = if a == 0 {
+            (zl0.clone(), zg0.clone())
+        } else {
+            let mut noise = |t: &Tensor| -> candle_core::Result<Tensor> {
+                let v: Vec<f32> = (0..t.elem_count()).map(|_| cfg.sigma * <StandardNormal as Distribution<f32>>::sample(&StandardNormal, &mut rng)).collect();
+                t + Tensor::from_vec(v, t.shape(), &dev)?
+            };
+            (noise(&zl0)?, noise(&zg0)?)
+        };
+        let r = tto::optimise(&zl, &zg, &cfg.tto, &energy, cancel, on_progress)?;
+        let frames = (span_s * cfg.fps + 1e-3).floor() as usize + 1;
+        let mut d = prior.decode(&r.z_l, &r.z_g, frames, cfg.fps)?.remove(0);
+        let (raw_deg, raw_root) = key_errors(&d, &gt, &keys, &key_idx, &key_t, cfg.fps, &body, fcfg.root);
+        correct(&mut d, &gt, &keys, &key_idx, &key_t, &body, fcfg);
+        let (deg, root) = key_errors(&d, &gt, &keys, &key_idx, &key_t, cfg.fps, &body, fcfg.root);
+        // Back to the clip's world frame.
+        let h0 = world0.heading[0];
+        let p0 = world0.root_pos[0] - up * up.dot(world0.root_pos[0]);
+        for f in 0..d.frames {
+            d.root_orient[f] = (h0 * d.root_orient[f]).normalize();
+            d.heading[f] = (h0 * d.heading[f]).normalize();
+            d.root_pos[f] = h0 * d.root_pos[f] + p0;
+        }
+        let span = d.to_motion(&seg, fcfg);
+        solutions.push(Solution {
+            span,
+            energy: r.loss,
+            iters: r.iters,
+            key_err_deg_raw: raw_deg,
+            key_err_deg: deg,
+            key_err_root_raw: raw_root,
+            key_err_root: root,
+            history: r.history,
+        });
+        if cancel.load(std::sync::atomic::Ordering::Relaxed) {
+            break;
+        }
+    }
+    solutions.sort_by(|a, b| a.energy.total_cmp(&b.energy));
+    Ok(Inbetween { solutions, first: k0, last: k1 })
+}
+
+/// Output frame nearest to a key time.
+fn frame_at(t: f32, fps: f32, frames: usize) -> usize {
+    ((t * fps).round() as usize).min(frames - 1)
+}
+
+/// Largest rotation error (°) over keyed joints and root error over keyed roots.
+#[allow(clippy::too_many_arguments)]
+fn key_errors(d: &Decomposed, gt: &Decomposed, keys: &[Key], idx: &[usize], times: &[f32], fps: f32, body: &[usize], root: usize) -> (f32, f32) {
+    let nj = d.joints;
+    let (mut deg, mut pos) = (0f32, 0f32);
+    for (k, key) in keys.iter().enumerate() {
+        let f = frame_at(times[k], fps, d.frames);
+        let g = idx[k];
+        let joints: Vec<usize> = key.joints.clone().unwrap_or_else(|| body.to_vec());
+        for &j in &joints {
+            if j == root {
+                deg = deg.max(qgeo(d.root_orient[f], gt.root_orient[g]).to_degrees());
+            }
+            deg = deg.max(qgeo(d.local[f * nj + j], gt.local[g * nj + j]).to_degrees());
+        }
+        if key.root {
+            pos = pos.max((d.root_pos[f] - gt.root_pos[g]).length());
+        }
+    }
+    (deg, pos)
+}
+
+/// Smooth residual correction: per joint (and for the root orientation and
+/// position) the offset needed at each key, blended between keys.
+fn correct(d: &mut Decomposed, gt: &Decomposed, keys: &[Key], idx: &[usize], times: &[f32], body: &[usize], fcfg: &crate::motion::features::FeatureConfig) {
+    let nj = d.joints;
+    let fps = d.fps;
+    let keyed = |k: &Key, j: usize| k.joints.as_ref().is_none_or(|js| js.contains(&j));
+    let at = |t: f32| frame_at(t, fps, d.frames);
+    // Rotation offsets of every body joint.
+    for &j in body {
+        let offs: Vec<Vec3> = keys
+            .iter()
+            .enumerate()
+            .map(|(k, key)| {
+                if !keyed(key, j) {
+                    return Vec3::ZERO;
+                }
+                let p = d.local[at(times[k]) * nj + j];
+                quat_to_rotvec(gt.local[idx[k] * nj + j] * p.inverse())
+            })
+            .collect();
+        for f in 0..d.frames {
+            let o = blend(times, &offs, f as f32 / fps);
+            d.local[f * nj + j] = (rotvec_to_quat(o) * d.local[f * nj + j]).normalize();
+        }
+    }
+    let root = fcfg.root;
+    let ooffs: Vec<Vec3> = keys
+        .iter()
+        .enumerate()
+        .map(|(k, key)| if keyed(key, root) { quat_to_rotvec(gt.root_orient[idx[k]] * d.root_orient[at(times[k])].inverse()) } else { Vec3::ZERO })
+        .collect();
+    let poffs: Vec<Vec3> = keys
+        .iter()
+        .enumerate()
+        .map(|(k, key)| if key.root { gt.root_pos[idx[k]] - d.root_pos[at(times[k])] } else { Vec3::ZERO })
+        .collect();
+    let mut prev = Quat::IDENTITY;
+    for f in 0..d.frames {
+        let t = f as f32 / fps;
+        d.root_orient[f] = (rotvec_to_quat(blend(times, &ooffs, t)) * d.root_orient[f]).normalize();
+        d.root_pos[f] += blend(times, &poffs, t);
+        let h = fcfg.heading(d.root_orient[f], prev);
+        prev = h;
+        d.heading[f] = h;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn blend_hits_keys_with_zero_slope() {
+        let times = [0.0, 1.0, 3.0];
+        let offs = [Vec3::X, Vec3::ZERO, Vec3::Y * 2.0];
+        assert_eq!(blend(&times, &offs, 0.0), Vec3::X);
+        assert_eq!(blend(&times, &offs, 1.0), Vec3::ZERO);
+        assert!((blend(&times, &offs, 3.0) - Vec3::Y * 2.0).length() < 1e-6);
+        let h = 1e-3;
+        let slope = (blend(&times, &offs, 1.0 + h) - blend(&times, &offs, 1.0)).length() / h;
+        assert!(slope < 1e-2, "{slope}");
+        assert!((blend(&times, &offs, 2.0) - Vec3::Y).length() < 1e-6);
+    }
+}

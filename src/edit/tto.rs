@@ -1,0 +1,172 @@
+//! The one optimisation engine behind every task (paper §3.3, supplement
+//! §2.2): Adam on (z_l, z_g) with lr 0.1, ×0.7 at iterations 200 and 400,
+//! 600 iterations, an energy made of named weighted terms, warm start,
+//! progress callbacks and a cancel flag checked every iteration.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use candle_core::{Result, Tensor, Var};
+
+use crate::model::adam::Adam;
+
+#[derive(Clone, Debug)]
+pub struct TtoConfig {
+    pub iters: usize,
+    pub lr: f64,
+    pub decay: f64,
+    pub milestones: Vec<usize>,
+    /// Report progress every this many iterations (and at the first and last).
+    pub report_every: usize,
+}
+
+impl Default for TtoConfig {
+    fn default() -> Self {
+        TtoConfig { iters: 600, lr: 0.1, decay: 0.7, milestones: vec![200, 400], report_every: 20 }
+    }
+}
+
+impl TtoConfig {
+    pub fn lr_at(&self, it: usize) -> f64 {
+        self.lr * self.decay.powi(self.milestones.iter().filter(|&&m| it >= m).count() as i32)
+    }
+}
+
+/// One weighted term of an energy.
+pub struct Term {
+    pub name: &'static str,
+    pub weight: f64,
+    pub value: Tensor,
+}
+
+/// What the engine reports while it runs.
+#[derive(Clone, Debug)]
+pub struct Progress {
+    pub iter: usize,
+    pub loss: f32,
+    pub terms: Vec<(&'static str, f32)>,
+    pub z_l: Tensor,
+    pub z_g: Tensor,
+}
+
+#[derive(Debug)]
+pub enum Outcome {
+    Finished,
+    Cancelled,
+    /// The energy became NaN/inf at this iteration; the result is the last good z.
+    NonFinite(usize),
+}
+
+pub struct TtoResult {
+    pub z_l: Tensor,
+    pub z_g: Tensor,
+    pub loss: f32,
+    pub iters: usize,
+    pub outcome: Outcome,
+    pub history: Vec<f32>,
+}
+
+/// Minimises `energy(z_l, z_g)` from the warm start (z_l0, z_g0).
+pub fn optimise(
+    z_l0: &Tensor,
+    z_g0: &Tensor,
+    cfg: &TtoConfig,
+    energy: &dyn Fn(&Tensor, &Tensor) -> Result<Vec<Term>>,
+    cancel: &AtomicBool,
+    on_progress: &mut dyn FnMut(&Progress),
+) -> Result<TtoResult> {
+    let zl = Var::from_tensor(&z_l0.detach())?;
+    let zg = Var::from_tensor(&z_g0.detach())?;
+    let mut opt = Adam::new(vec![("z_g".into(), zg.clone()), ("z_l".into(), zl.clone())], cfg.lr, 0.0)?;
+    let (mut best_l, mut best_g) = (z_l0.detach(), z_g0.detach());
+    let mut last = f32::INFINITY;
+    let mut history = Vec::with_capacity(cfg.iters);
+    for it in 0..cfg.iters {
+        if cancel.load(Ordering::Relaxed) {
+            return Ok(TtoResult { z_l: best_l, z_g: best_g, loss: last, iters: it, outcome: Outcome::Cancelled, history });
+        }
+        opt.lr = cfg.lr_at(it);
+        let terms = energy(zl.as_tensor(), zg.as_tensor())?;
+        let mut total = terms[0].value.affine(terms[0].weight, 0.0)?;
+        for t in &terms[1..] {
+            total = (total + t.value.affine(t.weight, 0.0)?)?;
+        }
+        let loss = total.to_scalar::<f32>()?;
+        if !loss.is_finite() {
+            return Ok(TtoResult { z_l: best_l, z_g: best_g, loss: last, iters: it, outcome: Outcome::NonFinite(it), history });
+        }
+        // The z that produced this (finite) energy is the last good one.
+        best_l = zl.as_tensor().detach().copy()?;
+        best_g = zg.as_tensor().detach().copy()?;
+        last = loss;
+        history.push(loss);
+        if it % cfg.report_every.max(1) == 0 || it + 1 == cfg.iters {
+            let named = terms.iter().map(|t| Ok((t.name, t.value.to_scalar::<f32>()?))).collect::<Result<Vec<_>>>()?;
+            on_progress(&Progress { iter: it, loss, terms: named, z_l: best_l.clone(), z_g: best_g.clone() });
+        }
+        opt.apply(&total.backward()?)?;
+    }
+    // Score the final step too.
+    let terms = energy(zl.as_tensor(), zg.as_tensor())?;
+    let mut total = 0f32;
+    for t in &terms {
+        total += (t.value.to_scalar::<f32>()? as f64 * t.weight) as f32;
+    }
+    if total.is_finite() && total <= last {
+        best_l = zl.as_tensor().detach().copy()?;
+        best_g = zg.as_tensor().detach().copy()?;
+        last = total;
+    }
+    Ok(TtoResult { z_l: best_l, z_g: best_g, loss: last, iters: cfg.iters, outcome: Outcome::Finished, history })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use candle_core::Device;
+
+    fn quad(zl: &Tensor, zg: &Tensor) -> Result<Vec<Term>> {
+        let t = Tensor::new(&[[1.0f32, -2.0]], &Device::Cpu)?;
+        Ok(vec![
+            Term { name: "l", weight: 1.0, value: (zl - &t)?.sqr()?.sum_all()? },
+            Term { name: "g", weight: 0.5, value: zg.sqr()?.sum_all()? },
+        ])
+    }
+
+    #[test]
+    fn converges_reports_and_cancels() {
+        let z0 = Tensor::zeros((1, 2), candle_core::DType::F32, &Device::Cpu).unwrap();
+        let g0 = Tensor::ones((1, 3), candle_core::DType::F32, &Device::Cpu).unwrap();
+        let mut reports = vec![];
+        let cancel = AtomicBool::new(false);
+        let r = optimise(&z0, &g0, &TtoConfig::default(), &quad, &cancel, &mut |p| reports.push(p.iter)).unwrap();
+        assert!(matches!(r.outcome, Outcome::Finished));
+        assert!(r.loss < 1e-3, "{}", r.loss);
+        assert_eq!(reports.first(), Some(&0));
+        assert_eq!(reports.last(), Some(&599));
+        assert_eq!(reports.len(), 31);
+        let zl: Vec<f32> = r.z_l.flatten_all().unwrap().to_vec1().unwrap();
+        assert!((zl[0] - 1.0).abs() < 0.03 && (zl[1] + 2.0).abs() < 0.03, "{zl:?}");
+        let cfg = TtoConfig::default();
+        assert!((cfg.lr_at(0) - 0.1).abs() < 1e-12 && (cfg.lr_at(200) - 0.07).abs() < 1e-12 && (cfg.lr_at(599) - 0.049).abs() < 1e-12);
+        // A set cancel flag stops before the first step.
+        cancel.store(true, Ordering::Relaxed);
+        let r = optimise(&z0, &g0, &cfg, &quad, &cancel, &mut |_| {}).unwrap();
+        assert!(matches!(r.outcome, Outcome::Cancelled) && r.iters == 0);
+    }
+
+    #[test]
+    fn nan_stops_with_last_good_code() {
+        let z0 = Tensor::zeros((1, 2), candle_core::DType::F32, &Device::Cpu).unwrap();
+        let bad = |zl: &Tensor, _: &Tensor| -> Result<Vec<Term>> {
+            // Finite until z_l[0] passes 0.25, then NaN.
+            let v: f32 = zl.flatten_all()?.to_vec1::<f32>()?[0];
+            let e = (zl - 1.0)?.sqr()?.sum_all()?;
+            let e = if v > 0.25 { (e * f64::NAN)? } else { e };
+            Ok(vec![Term { name: "e", weight: 1.0, value: e }])
+        };
+        let r = optimise(&z0, &z0, &TtoConfig::default(), &bad, &AtomicBool::new(false), &mut |_| {}).unwrap();
+        assert!(matches!(r.outcome, Outcome::NonFinite(_)));
+        let v: Vec<f32> = r.z_l.flatten_all().unwrap().to_vec1().unwrap();
+        assert!(v.iter().all(|x| x.is_finite() && *x <= 0.25 + 1e-6), "{v:?}");
+    }
+}

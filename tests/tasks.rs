@@ -1,0 +1,99 @@
+//! Motion tasks with the shipped model: in-betweening hits its keys, bad
+//! requests fail with clear errors, blending and swapping decode.
+
+mod common;
+
+use std::sync::atomic::AtomicBool;
+
+use nemf::edit::inbetween::{InbetweenConfig, InbetweenError, Key, inbetween};
+use nemf::edit::tto::TtoConfig;
+use nemf::model::prior::Prior;
+
+fn quick() -> InbetweenConfig {
+    InbetweenConfig { tto: TtoConfig { iters: 40, ..Default::default() }, alternatives: 2, ..Default::default() }
+}
+
+#[test]
+fn inbetween_hits_every_key_and_splices() {
+    let prior = Prior::load_default().unwrap();
+    let clip = nemf::edit::sample::sample(&prior, 100, 30.0, 21).unwrap();
+    let keys: Vec<Key> = [10, 30, 55, 90].into_iter().map(Key::full).collect();
+    let mut reports = 0;
+    let r = inbetween(&prior, &clip, &keys, &quick(), &AtomicBool::new(false), &mut |_| reports += 1).unwrap();
+    assert!(reports >= 2);
+    assert_eq!(r.solutions.len(), 2);
+    assert!(r.solutions[0].energy <= r.solutions[1].energy, "ranked by energy");
+    for s in &r.solutions {
+        assert!(s.key_err_deg <= 0.1, "{}", s.key_err_deg);
+        assert!(s.key_err_root * 10.0 <= 1.0, "root off by {} cm", s.key_err_root);
+        assert!(s.key_err_deg_raw >= s.key_err_deg);
+        assert_eq!(s.span.frames(), 81);
+    }
+    // The spliced clip keeps the frames outside the keys and hits the keys in world space.
+    let out = r.splice(&clip, 0);
+    assert_eq!(out.frames(), clip.frames());
+    let (wo, wc) = (out.fk(), clip.fk());
+    for f in [0, 5, 10, 30, 55, 90, 95, 99] {
+        for (a, b) in wo.frame_positions(f).iter().zip(wc.frame_positions(f)) {
+            assert!((*a - *b).length() < 0.05, "frame {f}: {a} vs {b}");
+        }
+    }
+    // Between keys the motion is new, not the source clip.
+    let mid: f32 = wo.frame_positions(42).iter().zip(wc.frame_positions(42)).map(|(a, b)| (*a - *b).length()).sum();
+    assert!(mid > 0.0);
+
+    // Same request at 60 fps: twice the frames, keys still exact.
+    let cfg = InbetweenConfig { fps: 60.0, alternatives: 1, ..quick() };
+    let r60 = inbetween(&prior, &clip, &keys, &cfg, &AtomicBool::new(false), &mut |_| {}).unwrap();
+    assert_eq!(r60.solutions[0].span.frames(), 161);
+    assert!(r60.solutions[0].key_err_deg <= 0.1);
+}
+
+#[test]
+fn partial_keys_constrain_only_their_joints() {
+    let prior = Prior::load_default().unwrap();
+    let clip = nemf::edit::sample::sample(&prior, 60, 30.0, 5).unwrap();
+    let keys = vec![Key::full(0), Key { frame: 30, joints: Some(vec![16, 20]), root: false }, Key::full(59)];
+    let r = inbetween(&prior, &clip, &keys, &quick(), &AtomicBool::new(false), &mut |_| {}).unwrap();
+    assert!(r.solutions[0].key_err_deg <= 0.1);
+}
+
+#[test]
+fn bad_requests_are_errors() {
+    let prior = Prior::load_default().unwrap();
+    let clip = nemf::edit::sample::sample(&prior, 60, 30.0, 1).unwrap();
+    let run = |keys: Vec<Key>| inbetween(&prior, &clip, &keys, &quick(), &AtomicBool::new(false), &mut |_| {}).err().expect("error");
+    assert!(matches!(run(vec![Key::full(3)]), InbetweenError::TooFewKeys(1)));
+    assert!(matches!(run(vec![Key::full(3), Key::full(3)]), InbetweenError::TooFewKeys(1)));
+    assert!(matches!(run(vec![Key::full(0), Key::full(60)]), InbetweenError::KeyOutside(60, 60)));
+    let e = run(vec![Key::full(0), Key { frame: 9, joints: Some(vec![40]), root: false }]);
+    assert!(matches!(e, InbetweenError::BadJoint(9, 40, 22)), "{e}");
+    let long = nemf::edit::sample::sample(&prior, 300, 30.0, 1).unwrap();
+    let e = inbetween(&prior, &long, &[Key::full(0), Key::full(200)], &quick(), &AtomicBool::new(false), &mut |_| {}).err().unwrap();
+    assert!(e.to_string().contains("6.67 s"), "{e}");
+    let other = common::walk(60, 30.0);
+    let e = inbetween(&prior, &other, &[Key::full(0), Key::full(20)], &quick(), &AtomicBool::new(false), &mut |_| {}).err().unwrap();
+    assert!(e.to_string().contains("skeleton"), "{e}");
+    // A cancelled job stops at once with the start code's result.
+    let r = inbetween(&prior, &clip, &[Key::full(0), Key::full(40)], &quick(), &AtomicBool::new(true), &mut |_| {}).unwrap();
+    assert_eq!(r.solutions[0].iters, 0);
+}
+
+#[test]
+fn blend_and_swap_decode_between_the_clips() {
+    let prior = Prior::load_default().unwrap();
+    let a = nemf::edit::sample::sample(&prior, 90, 30.0, 2).unwrap();
+    let b = nemf::edit::sample::sample(&prior, 90, 30.0, 3).unwrap();
+    let at = |alpha: f32| nemf::edit::blend::blend(&prior, &a, &b, alpha, alpha, 30.0).unwrap();
+    let (b0, b5, b1) = (at(0.0), at(0.5), at(1.0));
+    let dist = |x: &nemf::motion::Motion, y: &nemf::motion::Motion| -> f32 {
+        let (wx, wy) = (x.fk(), y.fk());
+        let n = wx.frames().min(wy.frames());
+        (0..n).map(|f| nemf::motion::rotation::geodesic(x.rot(f, 7), y.rot(f, 7))).sum::<f32>() / n as f32
+    };
+    assert!(dist(&b0, &b5) > 1e-4 && dist(&b5, &b1) > 1e-4);
+    assert!(dist(&b0, &b1) > dist(&b0, &b5), "halfway lies between");
+    let s = nemf::edit::blend::swap(&prior, &a, &b, 60.0).unwrap();
+    assert_eq!(s.fps, 60.0);
+    assert!(s.rotations.iter().all(|q| q.is_finite()));
+}
