@@ -345,7 +345,8 @@ fn run(cli: Cli) -> Result<(), CliError> {
             let ext = output.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
             match ext.as_str() {
                 "bvh" => bvh::save(&m, &output, order).map_err(|e| CliError(format!("{}:0: cannot write: {e}", output.display())))?,
-                _ => return Err(CliError(format!("{}:0: unsupported output format '.{ext}' (use .bvh)", output.display()))),
+                "glb" => nemf::io::gltf::save_glb(&m, nemf::eval::metrics::units_to_cm(&m), &output).map_err(|e| CliError(format!("{}:0: {e}", input.display())))?,
+                _ => return Err(CliError(format!("{}:0: unsupported output format '.{ext}' (use .bvh or .glb)", output.display()))),
             }
         }
         Cmd::Train(t) => nemf::model::train::train(t.args()?).map_err(|e| CliError(format!("{e:#}")))?,

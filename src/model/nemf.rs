@@ -202,6 +202,15 @@ impl SkipLayer {
         self.wz.forward(z)?.unsqueeze(1)
     }
 
+    /// The same layer without autograd, elementwise work fused.
+    fn forward_inference(&self, h: Option<&Tensor>, pe: &Tensor, zt: &Tensor) -> Result<Tensor> {
+        let mut a = self.wpe.forward(pe)?;
+        if let (Some(wh), Some(h)) = (&self.wh, h) {
+            a = (a + wh.forward(h)?)?;
+        }
+        self.ln.add_norm_relu(&a, zt)
+    }
+
     /// `h`: (B, S, hidden) or None; `pe`: (B, S, pe); `zt`: (B, 1, W).
     fn forward(&self, h: Option<&Tensor>, pe: &Tensor, zt: &Tensor) -> Result<Tensor> {
         let mut a = self.wpe.forward(pe)?;
@@ -273,17 +282,27 @@ impl Decoder {
 
     /// `t`: (B, S, 1) normalised times (frame / (window − 1) at 30 fps).
     pub fn forward(&self, t: &Tensor, zt: &ZTerms) -> Result<Decoded> {
+        self.run(t, zt, false)
+    }
+
+    /// Forward for display and export: no autograd graph, fused layers.
+    pub fn forward_inference(&self, t: &Tensor, zt: &ZTerms) -> Result<Decoded> {
+        self.run(&t.detach(), zt, true)
+    }
+
+    fn run(&self, t: &Tensor, zt: &ZTerms, fast: bool) -> Result<Decoded> {
         let (b, s, _) = t.dims3()?;
         let pe = positional_encoding(t, self.cfg.pe_freqs)?;
+        let layer = |l: &SkipLayer, h: Option<&Tensor>, z: &Tensor| if fast { l.forward_inference(h, &pe, &z.detach()) } else { l.forward(h, &pe, z) };
         let mut h: Option<Tensor> = None;
         for (l, z) in self.local.iter().zip(&zt.local) {
-            h = Some(l.forward(h.as_ref(), &pe, z)?);
+            h = Some(layer(l, h.as_ref(), z)?);
         }
         let h = h.expect("at least one local layer");
         let local = self.local_out.forward(&h)?.broadcast_add(&self.identity_local)?;
         let mut g = h;
         for (l, z) in self.global.iter().zip(&zt.global) {
-            g = l.forward(Some(&g), &pe, z)?;
+            g = layer(l, Some(&g), z)?;
         }
         let orient = self.global_out.forward(&g)?.broadcast_add(&self.identity_orient)?;
         Ok(Decoded { local: local.reshape((b, s, self.cfg.joints, 6))?, orient })
@@ -319,6 +338,12 @@ impl Nemf {
         let zt = self.decoder.z_terms(z_l, z_g)?;
         self.decoder.forward(t, &zt)
     }
+
+    /// [`Nemf::decode`] for display: no gradients, fused layers.
+    pub fn decode_inference(&self, t: &Tensor, z_l: &Tensor, z_g: &Tensor) -> Result<Decoded> {
+        let zt = self.decoder.z_terms(&z_l.detach(), &z_g.detach())?;
+        self.decoder.forward_inference(t, &zt)
+    }
 }
 
 /// KL(N(μ, σ²) ‖ N(0, I)), averaged over the batch, summed over dimensions.
@@ -326,4 +351,41 @@ pub fn kl(mu: &Tensor, logvar: &Tensor) -> Result<Tensor> {
     let b = mu.dim(0)? as f64;
     let term = ((logvar.exp()? + mu.sqr()?)? - logvar)? - 1.0;
     term?.sum_all()? * (0.5 / b)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use candle_core::Device;
+
+    #[test]
+    fn fused_inference_matches_autograd_path() {
+        let parents = vec![None, Some(0), Some(1), Some(1)];
+        let mut cfg = Config::cpu(4, parents);
+        cfg.width = 64;
+        cfg.z_local = 16;
+        cfg.z_global = 8;
+        let vm = candle_nn::VarMap::new();
+        let dec = Decoder::load(crate::model::init::seeded(&vm, 3), &cfg).unwrap();
+        let zl = Tensor::randn(0f32, 1.0, (2, 16), &Device::Cpu).unwrap();
+        let zg = Tensor::randn(0f32, 1.0, (2, 8), &Device::Cpu).unwrap();
+        let t = Tensor::rand(0f32, 1.0, (2, 37, 1), &Device::Cpu).unwrap();
+        let zt = dec.z_terms(&zl, &zg).unwrap();
+        let (a, b) = (dec.forward(&t, &zt).unwrap(), dec.forward_inference(&t, &zt).unwrap());
+        for (x, y) in [(&a.local, &b.local), (&a.orient, &b.orient)] {
+            let d = (x - y).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+            assert!(d < 1e-4, "{d}");
+        }
+    }
+
+    #[test]
+    fn positional_encoding_layout() {
+        let t = Tensor::new(&[[[0.25f32]]], &Device::Cpu).unwrap();
+        let pe: Vec<f32> = positional_encoding(&t, 2).unwrap().flatten_all().unwrap().to_vec1().unwrap();
+        let p = std::f32::consts::PI;
+        let want = [0.25, (p * 0.25).sin(), (p * 0.25).cos(), (2.0 * p * 0.25).sin(), (2.0 * p * 0.25).cos()];
+        for (a, b) in pe.iter().zip(want) {
+            assert!((a - b).abs() < 1e-6);
+        }
+    }
 }

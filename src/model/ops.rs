@@ -109,6 +109,50 @@ impl LayerNorm {
     }
 }
 
+impl LayerNorm {
+    /// Inference only: ReLU(LN(a + z)) in one pass over host memory, rows
+    /// split across cores. `a`: (B, S, W); `z`: (B, 1, W). Chaining the same
+    /// as a dozen candle ops cost ~2 ns per element per op in decoding.
+    pub fn add_norm_relu(&self, a: &Tensor, z: &Tensor) -> Result<Tensor> {
+        let (b, s, w) = a.dims3()?;
+        let mut av: Vec<f32> = a.flatten_all()?.to_vec1()?;
+        let zv: Vec<f32> = z.flatten_all()?.to_vec1()?;
+        let gw: Vec<f32> = self.w.to_vec1()?;
+        let gb: Vec<f32> = self.b.to_vec1()?;
+        let row = |r: &mut [f32], zr: &[f32]| {
+            let mut mean = 0f32;
+            for k in 0..w {
+                r[k] += zr[k];
+                mean += r[k];
+            }
+            mean /= w as f32;
+            let mut var = 0f32;
+            for v in r.iter() {
+                var += (v - mean) * (v - mean);
+            }
+            let inv = 1.0 / (var / w as f32 + 1e-5).sqrt();
+            for k in 0..w {
+                r[k] = ((r[k] - mean) * inv * gw[k] + gb[k]).max(0.0);
+            }
+        };
+        let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(8);
+        let rows_per = (b * s).div_ceil(threads).max(1);
+        std::thread::scope(|sc| {
+            for (ci, chunk) in av.chunks_mut(rows_per * w).enumerate() {
+                let zv = &zv;
+                let row = &row;
+                sc.spawn(move || {
+                    for (ri, r) in chunk.chunks_mut(w).enumerate() {
+                        let bi = (ci * rows_per + ri) / s;
+                        row(r, &zv[bi * w..(bi + 1) * w]);
+                    }
+                });
+            }
+        });
+        Tensor::from_vec(av, (b, s, w), a.device())
+    }
+}
+
 impl Module for LayerNorm {
     fn forward(&self, x: &Tensor) -> Result<Tensor> {
         let mean = x.mean_keepdim(D::Minus1)?;

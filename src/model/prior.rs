@@ -177,7 +177,7 @@ impl Prior {
         let j = self.meta.config.joints;
         let times: Vec<f32> = (0..frames).map(|i| self.t_of(i as f32 / fps)).collect();
         let t = Tensor::from_vec(times.repeat(b), (b, frames, 1), &Device::Cpu)?;
-        let out = self.model.decode(&t, z_l, z_g)?;
+        let out = self.model.decode_inference(&t, z_l, z_g)?;
         let local: Vec<f32> = out.local.flatten_all()?.to_vec1()?;
         let orient: Vec<f32> = out.orient.flatten_all()?.to_vec1()?;
         if local.iter().chain(&orient).any(|v| !v.is_finite()) {
