@@ -337,7 +337,12 @@ fn run(cli: Cli) -> Result<(), CliError> {
                     return Err(CliError(format!("--fps: {f} is not a frame rate in (0, 10000]")));
                 }
             }
-            let m = load(&input)?;
+            let in_ext = input.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
+            let m = if in_ext == "glb" || in_ext == "gltf" {
+                nemf::io::gltf::load(&input, fps.unwrap_or(30.0))?
+            } else {
+                load(&input)?
+            };
             let m = match fps {
                 Some(f) => m.resample(f),
                 None => m,

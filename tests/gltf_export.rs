@@ -67,3 +67,76 @@ fn khronos_validator_reports_no_errors_or_warnings() {
         }
     }
 }
+
+#[test]
+fn bvh_gltf_bvh_round_trip_within_a_millimetre() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = common::walk(61, 30.0);
+    let p = export(&m, dir.path(), "rt.glb");
+    let back = nemf::io::gltf::load(&p, 30.0).unwrap();
+    assert_eq!(back.frames(), m.frames());
+    assert_eq!(back.skeleton.names(), m.skeleton.names());
+    assert_eq!(back.skeleton.end_sites.len(), 5);
+    let err = common::max_position_error(&m, &back);
+    assert!(err < 0.1, "{err} cm");
+    // Through BVH text as well, and resampled on import.
+    let bvh = nemf::motion::bvh::parse(&nemf::motion::bvh::write(&back, None)).unwrap();
+    assert!(common::max_position_error(&m, &bvh) < 0.1);
+    let at60 = nemf::io::gltf::load(&p, 60.0).unwrap();
+    assert_eq!(at60.frames(), 121);
+    let (a, b) = (m.fk(), at60.fk());
+    for f in 0..61 {
+        for (x, y) in a.frame_positions(f).iter().zip(b.frame_positions(2 * f)) {
+            assert!((*x - *y).length() < 0.1);
+        }
+    }
+}
+
+fn rewrite_json(src: &Path, dst: &Path, edit: impl Fn(&mut serde_json::Value)) {
+    let bytes = std::fs::read(src).unwrap();
+    let glb = gltf::binary::Glb::from_slice(&bytes).unwrap();
+    let mut v: serde_json::Value = serde_json::from_slice(&glb.json).unwrap();
+    edit(&mut v);
+    let mut json = serde_json::to_vec(&v).unwrap();
+    while json.len() % 4 != 0 {
+        json.push(b' ');
+    }
+    let bin = glb.bin.clone().unwrap();
+    let out = gltf::binary::Glb {
+        header: gltf::binary::Header { magic: *b"glTF", version: 2, length: (28 + json.len() + bin.len()) as u32 },
+        json: std::borrow::Cow::Owned(json),
+        bin: Some(bin),
+    };
+    std::fs::write(dst, out.to_vec().unwrap()).unwrap();
+}
+
+#[test]
+fn unsupported_and_malformed_files_are_clear_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let good = export(&common::walk(10, 30.0), dir.path(), "good.glb");
+    let err = |p: &Path| nemf::io::gltf::load(p, 30.0).err().expect("error").to_string();
+    let cubic = dir.path().join("cubic.glb");
+    rewrite_json(&good, &cubic, |v| v["animations"][0]["samplers"][0]["interpolation"] = "CUBICSPLINE".into());
+    assert!(err(&cubic).contains("CUBICSPLINE"));
+    let two = dir.path().join("two.glb");
+    rewrite_json(&good, &two, |v| {
+        let s = v["skins"][0].clone();
+        v["skins"].as_array_mut().unwrap().push(s);
+    });
+    assert!(err(&two).contains("2 skins"));
+    let none = dir.path().join("none.gltf");
+    std::fs::write(&none, r#"{"asset":{"version":"2.0"},"nodes":[{"name":"a"}],"scenes":[{"nodes":[0]}]}"#).unwrap();
+    let e = err(&none);
+    assert!(e.contains("no skin") && e.contains("none.gltf:0:"), "{e}");
+    let junk = dir.path().join("junk.glb");
+    std::fs::write(&junk, b"glTF\x02\x00\x00\x00garbage").unwrap();
+    assert!(err(&junk).contains("not a valid glTF"));
+    let bytes = std::fs::read(&good).unwrap();
+    let cut = dir.path().join("cut.glb");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    assert!(err(&cut).contains("cut.glb"));
+    // The CLI turns these into exit code 2 and one line.
+    let out = Command::new(env!("CARGO_BIN_EXE_nemf")).args(["convert", cubic.to_str().unwrap(), "/tmp/x.bvh"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert_eq!(String::from_utf8_lossy(&out.stderr).lines().count(), 1);
+}
