@@ -69,29 +69,61 @@ pub fn geodesic(a: &Tensor, b: &Tensor) -> Result<Tensor> {
 /// Batched forward kinematics on rotation matrices.
 ///
 /// `rot`: (N, J, 3, 3) local rotations; `offsets`: (J, 3) bone offsets;
-/// joints at the root and above sit at the origin (the root is placed there
-/// and its ancestors are ignored). Returns positions (N, J, 3).
+/// the root is placed at the origin and joints above it (`skip`) are
+/// ignored (they stay at the origin). Returns positions (N, J, 3).
+///
+/// Joints are processed a depth level at a time (all joints of one depth in
+/// one batched matmul), so the op count grows with the skeleton's depth (8
+/// for a humanoid) rather than its joint count: candle's per-op overhead
+/// dominated the small per-joint matmuls of test-time optimisation.
 pub fn fk(rot: &Tensor, offsets: &Tensor, parents: &[Option<usize>], root: usize, skip: &[bool]) -> Result<Tensor> {
     let n = rot.dim(0)?;
     let nj = parents.len();
-    let mut world: Vec<Option<Tensor>> = vec![None; nj];
-    let mut pos: Vec<Tensor> = Vec::with_capacity(nj);
-    let zero = Tensor::zeros((n, 3), rot.dtype(), rot.device())?;
+    let dev = rot.device();
+    // Depth of every body joint below the root; levels of joint indices.
+    let mut depth = vec![usize::MAX; nj];
+    depth[root] = 0;
     for j in 0..nj {
-        let local = rot.narrow(1, j, 1)?.squeeze(1)?;
         if j == root || skip[j] {
-            world[j] = if j == root { Some(local) } else { None };
-            pos.push(zero.clone());
             continue;
         }
-        let p = parents[j].expect("non-root joint below the root has a parent");
-        let pr = world[p].as_ref().expect("parent of a body joint is a body joint").clone();
-        let off = offsets.narrow(0, j, 1)?.reshape((1, 3, 1))?.broadcast_as((n, 3, 1))?.contiguous()?;
-        let p_j = (&pos[p] + pr.matmul(&off)?.squeeze(2)?)?;
-        world[j] = Some(pr.matmul(&local)?);
-        pos.push(p_j);
+        let p = parents[j].expect("a joint below the root has a parent");
+        depth[j] = depth[p] + 1;
     }
-    Tensor::stack(&pos, 1)
+    let max_d = depth.iter().filter(|&&d| d != usize::MAX).max().copied().unwrap_or(0);
+    let levels: Vec<Vec<usize>> = (0..=max_d).map(|d| (0..nj).filter(|&j| depth[j] == d).collect()).collect();
+    let idx = |v: &[usize]| Tensor::from_vec(v.iter().map(|&i| i as u32).collect::<Vec<_>>(), v.len(), dev);
+    let rot = &rot.contiguous()?;
+    let mut world = rot.narrow(1, root, 1)?.contiguous()?;
+    let mut pos = Tensor::zeros((n, 1, 3), rot.dtype(), dev)?;
+    let mut parts = vec![pos.clone()];
+    for l in 1..levels.len() {
+        let prev = &levels[l - 1];
+        let cur = &levels[l];
+        let at_prev: Vec<usize> = cur.iter().map(|&j| prev.iter().position(|&q| Some(q) == parents[j]).expect("parent one level up")).collect();
+        let pi = idx(&at_prev)?;
+        let pr = world.index_select(&pi, 1)?;
+        let pp = pos.index_select(&pi, 1)?;
+        let ci = idx(cur)?;
+        let local = rot.index_select(&ci, 1)?;
+        let off = offsets.index_select(&ci, 0)?.reshape((1, cur.len(), 3, 1))?.broadcast_as((n, cur.len(), 3, 1))?.contiguous()?;
+        pos = (pp + pr.matmul(&off)?.squeeze(3)?)?;
+        world = pr.matmul(&local)?;
+        parts.push(pos.clone());
+    }
+    // Back to joint order; skipped joints at the origin.
+    let mut order: Vec<usize> = levels.concat();
+    let skipped: Vec<usize> = (0..nj).filter(|&j| depth[j] == usize::MAX).collect();
+    if !skipped.is_empty() {
+        parts.push(Tensor::zeros((n, skipped.len(), 3), rot.dtype(), dev)?);
+        order.extend(&skipped);
+    }
+    let stacked = Tensor::cat(&parts, 1)?;
+    let mut inv = vec![0usize; nj];
+    for (k, &j) in order.iter().enumerate() {
+        inv[j] = k;
+    }
+    stacked.index_select(&idx(&inv)?, 1)
 }
 
 /// LayerNorm from basic ops (candle's fused kernel has no backward pass).
@@ -257,6 +289,34 @@ mod tests {
         let gx: Vec<f32> = g.get(x.as_tensor()).unwrap().to_vec1().unwrap();
         assert!((gx[0] + 1.0 / 0.75f32.sqrt()).abs() < 1e-4);
         assert!(gx.iter().all(|v| v.is_finite()));
+    }
+
+    #[test]
+    fn fk_matches_glam_on_a_branching_skeleton() {
+        use crate::motion::features::{FeatureConfig, local_positions};
+        // 0 is above the root 1; 1 branches into two chains.
+        let parents = [None, Some(0), Some(1), Some(2), Some(1), Some(4), Some(5)];
+        let skel = crate::motion::Skeleton {
+            joints: parents
+                .iter()
+                .enumerate()
+                .map(|(i, p)| crate::motion::Joint { name: format!("j{i}"), parent: *p, offset: Vec3::new(i as f32, 2.0, -1.0), channels: vec![] })
+                .collect(),
+            end_sites: vec![],
+        };
+        let cfg = FeatureConfig { up: Vec3::Y, root: 1, forward: Vec3::Z };
+        let qs: Vec<Quat> = (0..14).map(|i| Quat::from_euler(glam::EulerRot::ZXY, 0.3 * i as f32, -0.2 * i as f32, 0.1)).collect();
+        let want = local_positions(&qs, 2, &skel, &cfg);
+        let d: Vec<f32> = qs.iter().flat_map(|q| quat_to_6d(*q)).collect();
+        let rot = sixd_to_mat(&Tensor::from_vec(d, (2, 7, 6), &Device::Cpu).unwrap()).unwrap();
+        let off: Vec<f32> = skel.joints.iter().flat_map(|j| j.offset.to_array()).collect();
+        let offsets = Tensor::from_vec(off, (7, 3), &Device::Cpu).unwrap();
+        let skip = [true, false, false, false, false, false, false];
+        let got: Vec<f32> = fk(&rot, &offsets, &parents, 1, &skip).unwrap().flatten_all().unwrap().to_vec1().unwrap();
+        for (k, w) in want.iter().enumerate() {
+            let g = Vec3::new(got[k * 3], got[k * 3 + 1], got[k * 3 + 2]);
+            assert!((g - *w).length() < 1e-4, "joint {}: {g} vs {w}", k % 7);
+        }
     }
 
     #[test]
