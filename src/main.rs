@@ -82,6 +82,20 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// Walk IN's motion along a new floor path (PATH.json: [[x, z], ...] in IN's units).
+    Renavigate {
+        input: PathBuf,
+        #[arg(long)]
+        path: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value_t = 30.0)]
+        fps: f32,
+        #[arg(long, default_value_t = 600)]
+        iters: usize,
+        #[arg(long)]
+        model: Option<PathBuf>,
+    },
     /// Blend two clips in latent space (α for z_l, --alpha-g for z_g).
     Blend {
         a: PathBuf,
@@ -405,6 +419,19 @@ fn run(cli: Cli) -> Result<(), CliError> {
                     println!("{r}");
                 }
             }
+        }
+        Cmd::Renavigate { input, path, out, fps, iters, model } => {
+            check_fps(fps)?;
+            let text = std::fs::read_to_string(&path).map_err(|e| CliError(format!("{}:0: cannot read: {e}", path.display())))?;
+            let pts: Vec<[f32; 2]> = serde_json::from_str(&text).map_err(|e| CliError(format!("{}:{}: expected [[x, z], ...]: {e}", path.display(), e.line())))?;
+            let m = load(&input)?;
+            let prior = load_prior(model.as_deref())?;
+            let cfg = nemf::edit::renav::RenavConfig { fps, tto: nemf::edit::tto::TtoConfig { iters, ..Default::default() }, ..Default::default() };
+            let r = nemf::edit::renav::renavigate(&prior, &m, &pts, &cfg, &std::sync::atomic::AtomicBool::new(false), &mut |_| {})
+                .map_err(|e| CliError(format!("{}:0: {e}", path.display())))?;
+            bvh::save(&r.motion, &out, None).map_err(|e| CliError(format!("{}:0: cannot write: {e}", out.display())))?;
+            let v = serde_json::json!({"file": out.display().to_string(), "energy": r.energy, "iters": r.iters, "path_err": r.path_err});
+            println!("{v}");
         }
         Cmd::Blend { a, b, alpha, alpha_g, out, fps, model } => {
             check_fps(fps)?;

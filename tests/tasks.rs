@@ -97,3 +97,27 @@ fn blend_and_swap_decode_between_the_clips() {
     assert_eq!(s.fps, 60.0);
     assert!(s.rotations.iter().all(|q| q.is_finite()));
 }
+
+#[test]
+fn renavigation_follows_the_drawn_path() {
+    use nemf::edit::renav::{RenavConfig, RenavError, renavigate};
+    let prior = Prior::load_default().unwrap();
+    let clip = nemf::edit::sample::sample(&prior, 90, 30.0, 9).unwrap();
+    let path = vec![[10.0f32, 20.0], [60.0, 120.0], [180.0, 200.0]];
+    let run = |iters: usize| {
+        let cfg = RenavConfig { tto: TtoConfig { iters, ..Default::default() }, ..Default::default() };
+        renavigate(&prior, &clip, &path, &cfg, &AtomicBool::new(false), &mut |_| {}).unwrap()
+    };
+    let (before, after) = (run(0), run(60));
+    assert!(after.path_err < 0.5 * before.path_err, "{} → {}", before.path_err, after.path_err);
+    assert_eq!(after.motion.frames(), 90);
+    // It starts on the path's first point.
+    let w = after.motion.fk();
+    let root = w.frame_positions(0)[prior.meta.features.root];
+    assert!((root.x - 10.0).abs() < 1.0 && (root.z - 20.0).abs() < 1.0, "{root}");
+    let cfg = RenavConfig { tto: TtoConfig { iters: 2, ..Default::default() }, ..Default::default() };
+    let err = |p: Vec<[f32; 2]>| renavigate(&prior, &clip, &p, &cfg, &AtomicBool::new(false), &mut |_| {}).err().expect("error");
+    assert!(matches!(err(vec![[0.0, 0.0]]), RenavError::TooFewPoints(1)));
+    assert!(matches!(err(vec![[0.0, 0.0], [f32::NAN, 1.0]]), RenavError::NonFinite(1)));
+    assert!(matches!(err(vec![[1.0, 1.0], [1.0, 1.0]]), RenavError::ZeroLength));
+}

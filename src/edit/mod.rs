@@ -4,4 +4,6 @@ pub mod baselines;
 pub mod blend;
 pub mod inbetween;
 pub mod tto;
+pub mod renav;
 pub mod sample;
+pub mod softdtw;

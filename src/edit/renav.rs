@@ -1,0 +1,228 @@
+//! Re-navigation (paper §3.3): the reference motion walks a new floor path
+//! in its own style. Energy = λ_sim soft-DTW between canonical joint
+//! positions + λ_traj L1 between the root path and the drawn path + λ_angle
+//! soft-DTW on the facing-vs-tangent angle (0.5, 1, 1). z_l starts from the
+//! reference's code, z_g from zero; the root path comes from the global
+//! motion predictor inside the loop, integrated differentiably.
+
+use std::sync::atomic::AtomicBool;
+
+use candle_core::{D, Device, Tensor};
+use glam::{Quat, Vec3};
+
+use super::softdtw::{soft_dtw, sq_dist};
+use super::tto::{self, Progress, Term, TtoConfig};
+use crate::model::loss::Kinematics;
+use crate::model::ops::sixd_to_mat;
+use crate::model::prior::{Prior, PriorError};
+use crate::motion::features::JOINT_FEATURES;
+use crate::motion::skeleton::Motion;
+
+#[derive(Debug, thiserror::Error)]
+pub enum RenavError {
+    #[error("path needs at least 2 points, got {0}")]
+    TooFewPoints(usize),
+    #[error("path point {0} is not finite")]
+    NonFinite(usize),
+    #[error("path has zero length")]
+    ZeroLength,
+    #[error("global motion predictor missing beside the model: re-navigation needs it")]
+    NoPredictor,
+    #[error(transparent)]
+    Prior(#[from] PriorError),
+}
+
+impl From<candle_core::Error> for RenavError {
+    fn from(e: candle_core::Error) -> Self {
+        RenavError::Prior(PriorError::Candle(e))
+    }
+}
+
+#[derive(Clone, Debug)]
+pub struct RenavConfig {
+    pub fps: f32,
+    pub tto: TtoConfig,
+    pub gamma: f64,
+    pub lambda_sim: f64,
+    pub lambda_traj: f64,
+    pub lambda_angle: f64,
+}
+
+impl Default for RenavConfig {
+    fn default() -> Self {
+        RenavConfig { fps: 30.0, tto: TtoConfig::default(), gamma: 0.1, lambda_sim: 0.5, lambda_traj: 1.0, lambda_angle: 1.0 }
+    }
+}
+
+pub struct Renav {
+    pub motion: Motion,
+    pub energy: f32,
+    pub iters: usize,
+    /// Mean floor distance between the result's root path and the drawn path (clip units).
+    pub path_err: f32,
+}
+
+/// `n` points spaced evenly along the polyline by arc length.
+pub fn resample_path(p: &[[f32; 2]], n: usize) -> Vec<[f32; 2]> {
+    let mut acc = vec![0f32];
+    for w in p.windows(2) {
+        let d = ((w[1][0] - w[0][0]).powi(2) + (w[1][1] - w[0][1]).powi(2)).sqrt();
+        acc.push(acc.last().unwrap() + d);
+    }
+    let total = *acc.last().unwrap();
+    (0..n)
+        .map(|i| {
+            let s = total * i as f32 / (n - 1).max(1) as f32;
+            let k = acc.partition_point(|&a| a <= s).clamp(1, p.len() - 1);
+            let seg = (acc[k] - acc[k - 1]).max(1e-9);
+            let t = ((s - acc[k - 1]) / seg).clamp(0.0, 1.0);
+            [p[k - 1][0] + (p[k][0] - p[k - 1][0]) * t, p[k - 1][1] + (p[k][1] - p[k - 1][1]) * t]
+        })
+        .collect()
+}
+
+/// Local-motion features X (T, J·15) from rotation matrices (T, J, 3, 3),
+/// differentiably: the same layout as `motion::features::local_features`
+/// (angular velocity by the small-angle vee map of R(t+1)R(t)ᵀ).
+fn features(kin: &Kinematics, rot: &Tensor, fps: f64, to_units: f64) -> candle_core::Result<Tensor> {
+    let (t, j) = (rot.dim(0)?, rot.dim(1)?);
+    let pos = (kin.positions(rot)? * to_units)?;
+    let next = |x: &Tensor| -> candle_core::Result<Tensor> { Tensor::cat(&[x.narrow(0, 1, t - 1)?, x.narrow(0, t - 1, 1)?], 0) };
+    let prev = |x: &Tensor| -> candle_core::Result<Tensor> { Tensor::cat(&[x.narrow(0, 0, t - 1)?, x.narrow(0, t - 2, 1)?], 0) };
+    let vel = ((next(&pos)? - prev(&pos)?)? * fps)?;
+    let col = |c: usize| rot.narrow(D::Minus1, c, 1).and_then(|x| x.squeeze(D::Minus1));
+    let six = Tensor::cat(&[col(0)?, col(1)?], D::Minus1)?;
+    let rel = next(rot)?.matmul(&prev(rot)?.transpose(2, 3)?.contiguous()?)?;
+    let e = |r: usize, c: usize| rel.narrow(2, r, 1).and_then(|x| x.narrow(3, c, 1)).and_then(|x| x.squeeze(3));
+    let w = (Tensor::cat(&[(e(2, 1)? - e(1, 2)?)?, (e(0, 2)? - e(2, 0)?)?, (e(1, 0)? - e(0, 1)?)?], D::Minus1)? * (0.5 * fps))?;
+    Tensor::cat(&[pos, vel, six, w], D::Minus1)?.reshape((t, j * JOINT_FEATURES))
+}
+
+pub fn renavigate(
+    prior: &Prior,
+    reference: &Motion,
+    path: &[[f32; 2]],
+    cfg: &RenavConfig,
+    cancel: &AtomicBool,
+    on_progress: &mut dyn FnMut(&Progress),
+) -> Result<Renav, RenavError> {
+    prior.check(reference)?;
+    if path.len() < 2 {
+        return Err(RenavError::TooFewPoints(path.len()));
+    }
+    if let Some(i) = path.iter().position(|p| !(p[0].is_finite() && p[1].is_finite())) {
+        return Err(RenavError::NonFinite(i));
+    }
+    let Some((gmp, gm)) = &prior.gmp else { return Err(RenavError::NoPredictor) };
+    let rate = prior.meta.fps;
+    let r30 = if (reference.fps - rate).abs() > 1e-3 { reference.resample(rate) } else { reference.clone() };
+    let t = r30.frames().min(prior.window());
+    if t < 4 {
+        return Err(RenavError::Prior(PriorError::Skeleton(format!("reference has {} frames; at least 4 are needed", r30.frames()))));
+    }
+    let length: f32 = path.windows(2).map(|w| ((w[1][0] - w[0][0]).powi(2) + (w[1][1] - w[0][1]).powi(2)).sqrt()).sum();
+    if length <= 1e-6 {
+        return Err(RenavError::ZeroLength);
+    }
+    let fcfg = &prior.meta.features;
+    let (d_ref, _) = crate::motion::dataset::window(&r30, 0, t, prior.window(), fcfg);
+    let (zl0, _) = prior.encode(std::slice::from_ref(&d_ref))?;
+    let zg0 = Tensor::zeros((1, prior.meta.config.z_global), candle_core::DType::F32, &Device::Cpu)?;
+    let dev = Device::Cpu;
+    let nj = prior.meta.config.joints;
+    let m = (prior.meta.cm_per_unit / 100.0) as f64;
+    let kin = Kinematics::new(&prior.meta.skeleton, fcfg, prior.meta.cm_per_unit)?;
+
+    // Reference: canonical joint positions (metres) and facing-vs-tangent.
+    let ref_local: Vec<f32> = d_ref.local[..t * nj].iter().flat_map(|q| crate::motion::rotation::quat_to_6d(*q)).collect();
+    let ref_rot = sixd_to_mat(&Tensor::from_vec(ref_local, (t, nj, 6), &dev)?)?;
+    let ref_pos = kin.positions(&ref_rot)?.reshape((t, nj * 3))?;
+    let facing = |q: Quat| -> Vec3 {
+        let f = q * fcfg.forward;
+        (f - fcfg.up * fcfg.up.dot(f)).normalize_or_zero()
+    };
+    let mut ref_ang = Vec::with_capacity(t * 2);
+    for f in 0..t {
+        let (a, b) = if f + 1 < t { (f, f + 1) } else { (f - 1, f) };
+        let v = d_ref.root_pos[b] - d_ref.root_pos[a];
+        let v = (v - fcfg.up * fcfg.up.dot(v)).normalize_or_zero();
+        let fa = facing(d_ref.root_orient[f]);
+        // Moving too slowly to have a direction: count as walking forward.
+        let (c, s) = if v == Vec3::ZERO { (1.0, 0.0) } else { (fa.dot(v), fa.cross(v).dot(fcfg.up)) };
+        ref_ang.extend_from_slice(&[c, s]);
+    }
+    let ref_ang = Tensor::from_vec(ref_ang, (t, 2), &dev)?;
+
+    // Drawn path relative to its start, metres, one point per frame.
+    let start = path[0];
+    let pts = resample_path(path, t);
+    let target: Vec<f32> = pts.iter().flat_map(|p| [((p[0] - start[0]) as f64 * m) as f32, ((p[1] - start[1]) as f64 * m) as f32]).collect();
+    let target = Tensor::from_vec(target, (t, 2), &dev)?;
+    let mut tang = Vec::with_capacity(t * 2);
+    for f in 0..t {
+        let (a, b) = if f + 1 < t { (f, f + 1) } else { (f - 1, f) };
+        let d = glam::Vec2::new(pts[b][0] - pts[a][0], pts[b][1] - pts[a][1]).normalize_or_zero();
+        tang.extend_from_slice(&[d.x, d.y]);
+    }
+    let tang = Tensor::from_vec(tang, (t, 2), &dev)?;
+    let times = Tensor::from_vec((0..t).map(|f| prior.t_of(f as f32 / rate)).collect::<Vec<_>>(), (1, t, 1), &dev)?;
+    let x_mean = Tensor::from_vec(gm.x_norm.mean.clone(), (1, nj * JOINT_FEATURES), &dev)?;
+    let x_std = Tensor::from_vec(gm.x_norm.std.clone(), (1, nj * JOINT_FEATURES), &dev)?;
+    let g_mean = Tensor::from_vec(gm.g_norm.mean.clone(), (1, 4), &dev)?;
+    let g_std = Tensor::from_vec(gm.g_norm.std.clone(), (1, 4), &dev)?;
+    let skip_mask = Tensor::from_vec((0..nj).flat_map(|j| if kin.skip[j] { [0f32; 6] } else { [1f32; 6] }).collect::<Vec<_>>(), (1, nj, 6), &dev)?;
+    let identity = Tensor::from_vec((0..nj).flat_map(|j| if kin.skip[j] { [1f32, 0., 0., 0., 1., 0.] } else { [0f32; 6] }).collect::<Vec<_>>(), (1, nj, 6), &dev)?;
+    let fwd = fcfg.forward;
+    let base = glam::Vec2::new(fwd.x, fwd.z).normalize_or_zero();
+    let fwd_t = Tensor::from_vec(vec![fwd.x, fwd.y, fwd.z], (1, 3, 1), &dev)?;
+    let (fps, gamma) = (rate as f64, cfg.gamma);
+    let energy = |zl: &Tensor, zg: &Tensor| -> candle_core::Result<Vec<Term>> {
+        let out = prior.model.decode(&times, zl, zg)?;
+        let local = (out.local.reshape((t, nj, 6))?.broadcast_mul(&skip_mask)? + identity.broadcast_as((t, nj, 6))?)?;
+        let rot = sixd_to_mat(&local)?;
+        let pos = kin.positions(&rot)?.reshape((t, nj * 3))?;
+        let sim = (soft_dtw(&(sq_dist(&pos, &ref_pos)? / nj as f64)?, gamma)? / t as f64)?;
+        // Root path through the predictor (units/s in the heading frame → metres).
+        let x = features(&kin, &rot, fps, 1.0 / m)?.broadcast_sub(&x_mean)?.broadcast_div(&x_std)?;
+        let g = gmp.forward(&x.unsqueeze(0)?)?.squeeze(0)?.broadcast_mul(&g_std)?.broadcast_add(&g_mean)?;
+        let ro = sixd_to_mat(&out.orient.reshape((t, 6))?)?;
+        let f = ro.matmul(&fwd_t.broadcast_as((t, 3, 1))?.contiguous()?)?.squeeze(2)?;
+        let (fx, fz) = (f.narrow(1, 0, 1)?, f.narrow(1, 2, 1)?);
+        let norm = (fx.sqr()? + fz.sqr()?)?.affine(1.0, 1e-8)?.sqrt()?;
+        let (ux, uz) = ((fx / &norm)?, (fz / &norm)?);
+        // Yaw of the heading frame: the rotation taking the rest facing
+        // (the forward axis on the floor) to the current facing.
+        let c = ((&ux * base.x as f64)? + (&uz * base.y as f64)?)?;
+        let s = ((&ux * base.y as f64)? - (&uz * base.x as f64)?)?;
+        let (vx, vz) = (g.narrow(1, 0, 1)?, g.narrow(1, 2, 1)?);
+        let wx = ((&c * &vx)? + (&s * &vz)?)?;
+        let wz = ((&c * &vz)? - (&s * &vx)?)?;
+        let steps = (Tensor::cat(&[wx, wz], 1)? * (m / fps))?.cumsum(0)?;
+        let root = Tensor::cat(&[Tensor::zeros((1, 2), candle_core::DType::F32, &dev)?, steps.narrow(0, 0, t - 1)?], 0)?;
+        let traj = (root - &target)?.abs()?.mean_all()?;
+        // Facing (sin, cos of the yaw) against the drawn tangent, as (cos, sin) of the difference.
+        let face = Tensor::cat(&[ux.clone(), uz.clone()], 1)?;
+        let (tx, tz) = (tang.narrow(1, 0, 1)?, tang.narrow(1, 1, 1)?);
+        let cosd = ((face.narrow(1, 0, 1)? * &tx)? + (face.narrow(1, 1, 1)? * &tz)?)?;
+        let sind = ((face.narrow(1, 1, 1)? * &tx)? - (face.narrow(1, 0, 1)? * &tz)?)?;
+        let ang = Tensor::cat(&[cosd, sind], 1)?;
+        let angle = (soft_dtw(&sq_dist(&ang, &ref_ang)?, gamma)? / t as f64)?;
+        Ok(vec![
+            Term { name: "sim", weight: cfg.lambda_sim, value: sim },
+            Term { name: "traj", weight: cfg.lambda_traj, value: traj },
+            Term { name: "angle", weight: cfg.lambda_angle, value: angle },
+        ])
+    };
+    let r = tto::optimise(&zl0, &zg0, &cfg.tto, &energy, cancel, on_progress)?;
+    let frames = ((t - 1) as f32 / rate * cfg.fps + 1e-3).floor() as usize + 1;
+    let mut d = prior.decode(&r.z_l, &r.z_g, frames, cfg.fps)?.remove(0);
+    let origin = Vec3::new(start[0], 0.0, start[1]);
+    let mut err = 0f32;
+    for f in 0..d.frames {
+        d.root_pos[f] += origin;
+        let p = pts[((f as f32 / cfg.fps * rate).round() as usize).min(t - 1)];
+        err += glam::Vec2::new(d.root_pos[f].x - p[0], d.root_pos[f].z - p[1]).length();
+    }
+    let motion = d.to_motion(&r30.slice(0, 1), fcfg);
+    Ok(Renav { motion, energy: r.loss, iters: r.iters, path_err: err / d.frames as f32 })
+}

@@ -1,0 +1,178 @@
+//! Differentiable soft-DTW (Cuturi & Blondel 2017) as a candle op on a cost
+//! matrix: the value is R[n][m] of the soft-min recursion, the gradient the
+//! expected alignment matrix E from the backward recursion.
+
+use candle_core::{CpuStorage, CustomOp1, Layout, Result, Shape, Tensor};
+
+struct SoftDtw {
+    gamma: f64,
+}
+
+fn softmin(a: f64, b: f64, c: f64, g: f64) -> f64 {
+    let m = a.min(b).min(c);
+    if !m.is_finite() {
+        return m;
+    }
+    m - g * ((-(a - m) / g).exp() + (-(b - m) / g).exp() + (-(c - m) / g).exp()).ln()
+}
+
+/// Forward table R (with a border row/column of +∞ and R[0][0] = 0).
+fn forward(d: &[f64], n: usize, m: usize, g: f64) -> Vec<f64> {
+    let w = m + 1;
+    let mut r = vec![f64::INFINITY; (n + 1) * w];
+    r[0] = 0.0;
+    for i in 1..=n {
+        for j in 1..=m {
+            r[i * w + j] = d[(i - 1) * m + (j - 1)] + softmin(r[(i - 1) * w + j - 1], r[(i - 1) * w + j], r[i * w + j - 1], g);
+        }
+    }
+    r
+}
+
+/// ∂R[n][m]/∂D by the backward recursion (Algorithm 2 of the paper).
+fn gradient(d: &[f64], n: usize, m: usize, g: f64) -> Vec<f64> {
+    let w = m + 2;
+    let r0 = forward(d, n, m, g);
+    let mut r = vec![f64::NEG_INFINITY; (n + 2) * w];
+    for i in 0..=n {
+        for j in 0..=m {
+            r[i * w + j] = r0[i * (m + 1) + j];
+        }
+    }
+    for i in 1..=n {
+        r[i * w + m + 1] = f64::NEG_INFINITY;
+    }
+    for j in 1..=m {
+        r[(n + 1) * w + j] = f64::NEG_INFINITY;
+    }
+    r[(n + 1) * w + m + 1] = r[n * w + m];
+    let dd = |i: usize, j: usize| if i >= 1 && i <= n && j >= 1 && j <= m { d[(i - 1) * m + (j - 1)] } else { 0.0 };
+    let mut e = vec![0f64; (n + 2) * w];
+    e[(n + 1) * w + m + 1] = 1.0;
+    for i in (1..=n).rev() {
+        for j in (1..=m).rev() {
+            let rij = r[i * w + j];
+            let term = |ri: usize, rj: usize| -> f64 {
+                let rn = r[ri * w + rj];
+                if rn == f64::NEG_INFINITY || !rij.is_finite() {
+                    return 0.0;
+                }
+                ((rn - rij - dd(ri, rj)) / g).exp() * e[ri * w + rj]
+            };
+            e[i * w + j] = term(i + 1, j) + term(i, j + 1) + term(i + 1, j + 1);
+        }
+    }
+    let mut out = vec![0f64; n * m];
+    for i in 1..=n {
+        for j in 1..=m {
+            out[(i - 1) * m + (j - 1)] = e[i * w + j];
+        }
+    }
+    out
+}
+
+impl CustomOp1 for SoftDtw {
+    fn name(&self) -> &'static str {
+        "soft-dtw"
+    }
+    fn cpu_fwd(&self, s: &CpuStorage, l: &Layout) -> Result<(CpuStorage, Shape)> {
+        let (n, m) = l.shape().dims2()?;
+        let Some((a, b)) = l.contiguous_offsets() else { candle_core::bail!("soft-dtw: contiguous input expected") };
+        let d: Vec<f64> = match s {
+            CpuStorage::F32(v) => v[a..b].iter().map(|&x| x as f64).collect(),
+            CpuStorage::F64(v) => v[a..b].to_vec(),
+            _ => candle_core::bail!("soft-dtw: f32/f64 only"),
+        };
+        let r = forward(&d, n, m, self.gamma);
+        let v = r[n * (m + 1) + m];
+        let st = match s {
+            CpuStorage::F64(_) => CpuStorage::F64(vec![v]),
+            _ => CpuStorage::F32(vec![v as f32]),
+        };
+        Ok((st, Shape::from(())))
+    }
+    fn bwd(&self, arg: &Tensor, _res: &Tensor, grad: &Tensor) -> Result<Option<Tensor>> {
+        let (n, m) = arg.dims2()?;
+        let d: Vec<f64> = arg.to_dtype(candle_core::DType::F64)?.flatten_all()?.to_vec1()?;
+        let e = gradient(&d, n, m, self.gamma);
+        let e = Tensor::from_vec(e, (n, m), arg.device())?.to_dtype(arg.dtype())?;
+        Ok(Some(e.broadcast_mul(grad)?))
+    }
+}
+
+/// Soft-DTW value of a cost matrix (n, m) with smoothing γ > 0.
+pub fn soft_dtw(cost: &Tensor, gamma: f64) -> Result<Tensor> {
+    cost.contiguous()?.apply_op1(SoftDtw { gamma })
+}
+
+/// Squared Euclidean cost between rows of x (n, d) and y (m, d).
+pub fn sq_dist(x: &Tensor, y: &Tensor) -> Result<Tensor> {
+    let (n, m) = (x.dim(0)?, y.dim(0)?);
+    let xx = x.sqr()?.sum_keepdim(1)?.broadcast_as((n, m))?;
+    let yy = y.sqr()?.sum_keepdim(1)?.t()?.broadcast_as((n, m))?;
+    let xy = x.matmul(&y.t()?)?;
+    (xx + yy)? - (xy * 2.0)?
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use candle_core::{Device, Var};
+
+    /// Brute force: −γ log Σ over all monotone alignment paths of exp(−cost/γ).
+    fn brute(d: &[f64], n: usize, m: usize, g: f64) -> f64 {
+        fn walk(i: usize, j: usize, acc: f64, d: &[f64], n: usize, m: usize, out: &mut Vec<f64>) {
+            let acc = acc + d[i * m + j];
+            if i == n - 1 && j == m - 1 {
+                out.push(acc);
+                return;
+            }
+            if i + 1 < n {
+                walk(i + 1, j, acc, d, n, m, out);
+            }
+            if j + 1 < m {
+                walk(i, j + 1, acc, d, n, m, out);
+            }
+            if i + 1 < n && j + 1 < m {
+                walk(i + 1, j + 1, acc, d, n, m, out);
+            }
+        }
+        let mut costs = vec![];
+        walk(0, 0, 0.0, d, n, m, &mut costs);
+        -g * costs.iter().map(|c| (-c / g).exp()).sum::<f64>().ln()
+    }
+
+    #[test]
+    fn value_and_gradient_match_brute_force() {
+        let (n, m) = (3, 4);
+        let d: Vec<f64> = (0..n * m).map(|k| ((k * 7919) % 13) as f64 * 0.3 + 0.1).collect();
+        for g in [0.1, 1.0, 3.0] {
+            let t = Tensor::from_vec(d.clone(), (n, m), &Device::Cpu).unwrap();
+            let v = soft_dtw(&t, g).unwrap().to_scalar::<f64>().unwrap();
+            assert!((v - brute(&d, n, m, g)).abs() < 1e-9, "γ={g}: {v} vs {}", brute(&d, n, m, g));
+            // Gradient against central differences of the brute force.
+            let var = Var::from_tensor(&t).unwrap();
+            let grads = soft_dtw(var.as_tensor(), g).unwrap().backward().unwrap();
+            let got: Vec<f64> = grads.get(var.as_tensor()).unwrap().flatten_all().unwrap().to_vec1().unwrap();
+            for k in 0..n * m {
+                let (mut a, mut b) = (d.clone(), d.clone());
+                a[k] += 1e-5;
+                b[k] -= 1e-5;
+                let fd = (brute(&a, n, m, g) - brute(&b, n, m, g)) / 2e-5;
+                assert!((got[k] - fd).abs() < 1e-5, "γ={g} k={k}: {} vs {fd}", got[k]);
+            }
+        }
+    }
+
+    #[test]
+    fn approaches_hard_dtw_for_small_gamma() {
+        // Identical sequences: the diagonal path costs 0.
+        let x = Tensor::new(&[[0f32], [1.0], [2.0], [3.0]], &Device::Cpu).unwrap();
+        let c = sq_dist(&x, &x).unwrap();
+        let v = soft_dtw(&c, 1e-3).unwrap().to_scalar::<f32>().unwrap();
+        assert!(v.abs() < 0.01, "{v}");
+        let cv: Vec<f32> = c.flatten_all().unwrap().to_vec1().unwrap();
+        assert_eq!(cv[1], 1.0);
+        assert_eq!(cv[3], 9.0);
+    }
+}
