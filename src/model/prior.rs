@@ -49,6 +49,13 @@ pub struct Prior {
     pub path: PathBuf,
 }
 
+/// The checked weights as plain tensors: optimising z then computes no
+/// gradients for the ~8 M weights (the backward pass was 7× the forward).
+fn frozen(varmap: &VarMap) -> VarBuilder<'static> {
+    let t = checkpoint::varmap_tensors(varmap).into_iter().map(|(k, v)| (k, v.detach())).collect();
+    VarBuilder::from_tensors(t, DType::F32, &Device::Cpu)
+}
+
 fn build<T>(path: &Path, r: candle_core::Result<T>) -> Result<T, WeightsError> {
     r.map_err(|e| WeightsError::Build { path: path.display().to_string(), msg: e.to_string() })
 }
@@ -61,15 +68,17 @@ impl Prior {
         let meta: ModelMeta = checkpoint::read_json(&json)?;
         let varmap = VarMap::new();
         let vb = VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu);
-        let model = build(&json, Nemf::load(vb, &meta.config))?;
+        build(&json, Nemf::load(vb, &meta.config))?;
         checkpoint::load_into(&varmap, &weights)?;
+        let model = build(&json, Nemf::load(frozen(&varmap), &meta.config))?;
         let dir = weights.parent().map(Path::to_path_buf).unwrap_or_default();
         let (gw, gj) = checkpoint::pair(&dir.join("gmp.json"), "gmp");
         let gmp = if gj.exists() {
             let gmeta: GmpMeta = checkpoint::read_json(&gj)?;
             let gvm = VarMap::new();
-            let g = build(&gj, Gmp::load(VarBuilder::from_varmap(&gvm, DType::F32, &Device::Cpu), &gmeta.config))?;
+            build(&gj, Gmp::load(VarBuilder::from_varmap(&gvm, DType::F32, &Device::Cpu), &gmeta.config))?;
             checkpoint::load_into(&gvm, &gw)?;
+            let g = build(&gj, Gmp::load(frozen(&gvm), &gmeta.config))?;
             Some((g, gmeta))
         } else {
             None
