@@ -141,6 +141,54 @@ fn commit_checkpoint(out: &Path, epoch: usize, write: impl FnOnce(&Path) -> anyh
     Ok(dir)
 }
 
+/// Where a run continues from: `OUT/latest` when resuming, and the
+/// description of the weights it starts from (resumed or `--init`).
+fn starting_point<M: for<'de> Deserialize<'de>>(args: &TrainArgs, stem: &str) -> anyhow::Result<(Option<PathBuf>, Option<M>)> {
+    std::fs::create_dir_all(&args.out).with_context(|| format!("{}: cannot create", args.out.display()))?;
+    let resume_dir = if args.resume { latest(&args.out) } else { None };
+    let meta = match (&resume_dir, &args.init) {
+        (Some(d), _) => Some(checkpoint::read_json(&d.join(format!("{stem}.json")))?),
+        (None, Some(p)) => Some(checkpoint::read_json(&checkpoint::pair(p, stem).1)?),
+        _ => None,
+    };
+    Ok((resume_dir, meta))
+}
+
+/// Loads weights, optimiser moments and counters from a checkpoint, or only
+/// weights from `--init`.
+fn restore(args: &TrainArgs, resume_dir: &Option<PathBuf>, stem: &str, varmap: &VarMap, opt: &mut Adam, state: &mut State) -> anyhow::Result<()> {
+    if let Some(d) = resume_dir {
+        checkpoint::load_into(varmap, &d.join(format!("{stem}.safetensors")))?;
+        *state = serde_json::from_str(&std::fs::read_to_string(d.join("state.json"))?)?;
+        opt.load_state(&checkpoint::read_tensors(&d.join("opt.safetensors"))?, state.step)?;
+        eprintln!("resumed from {} (epoch {})", d.display(), state.epoch);
+    } else if let Some(p) = &args.init {
+        checkpoint::load_into(varmap, &checkpoint::pair(p, stem).0)?;
+        eprintln!("initialised from {}", p.display());
+    }
+    Ok(())
+}
+
+/// Writes the epoch's checkpoint (and `OUT/best` when it improved).
+fn save_epoch<M: Serialize>(out: &Path, stem: &str, varmap: &VarMap, opt: &Adam, meta: &M, state: &State, improved: bool) -> anyhow::Result<PathBuf> {
+    let weights = format!("{stem}.safetensors");
+    let json = format!("{stem}.json");
+    let dir = commit_checkpoint(out, state.epoch, |d| {
+        checkpoint::save_tensors(&checkpoint::varmap_tensors(varmap), &d.join(&weights), false)?;
+        checkpoint::save_tensors(&opt.state(), &d.join("opt.safetensors"), false)?;
+        checkpoint::write_json(&d.join(&json), meta)?;
+        std::fs::write(d.join("state.json"), serde_json::to_string(state)?)?;
+        Ok(())
+    })?;
+    if improved {
+        let best = out.join("best");
+        std::fs::create_dir_all(&best)?;
+        checkpoint::save_tensors(&checkpoint::varmap_tensors(varmap), &best.join(&weights), false)?;
+        checkpoint::write_json(&best.join(&json), meta)?;
+    }
+    Ok(dir)
+}
+
 fn append_csv(path: &Path, header: &str, row: &str) -> std::io::Result<()> {
     let new = !path.exists();
     let mut f = std::fs::OpenOptions::new().create(true).append(true).open(path)?;
@@ -272,13 +320,7 @@ pub fn export(ckpt: &Path, assets: &Path, stem: &str) -> anyhow::Result<()> {
 
 pub fn train(args: TrainArgs) -> anyhow::Result<()> {
     let cfg = &args.config;
-    std::fs::create_dir_all(&args.out).with_context(|| format!("{}: cannot create", args.out.display()))?;
-    let resume_dir = if args.resume { latest(&args.out) } else { None };
-    let init_meta: Option<ModelMeta> = match (&resume_dir, &args.init) {
-        (Some(d), _) => Some(checkpoint::read_json(&d.join("nemf.json"))?),
-        (None, Some(p)) => Some(checkpoint::read_json(&checkpoint::pair(p, "nemf").1)?),
-        _ => None,
-    };
+    let (resume_dir, init_meta) = starting_point::<ModelMeta>(&args, "nemf")?;
     let prep = data::prepare(&args.data, &cfg.window, init_meta.as_ref().map(|m| m.features.clone()))?;
     let dx = prep.train.x_dim();
     let x_norm = match &init_meta {
@@ -303,16 +345,7 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
     let model = Nemf::load(init::seeded(&varmap, cfg.seed), &mcfg)?;
     let mut opt = Adam::new(init::named_vars(&varmap), cfg.lr, cfg.weight_decay)?;
     let mut state = State { epoch: 0, step: 0, best: None };
-    if let Some(d) = &resume_dir {
-        checkpoint::load_into(&varmap, &d.join("nemf.safetensors"))?;
-        state = serde_json::from_str(&std::fs::read_to_string(d.join("state.json"))?)?;
-        let st = checkpoint::read_tensors(&d.join("opt.safetensors"))?;
-        opt.load_state(&st, state.step)?;
-        eprintln!("resumed from {} (epoch {})", d.display(), state.epoch);
-    } else if let Some(p) = &args.init {
-        checkpoint::load_into(&varmap, &checkpoint::pair(p, "nemf").0)?;
-        eprintln!("initialised from {}", p.display());
-    }
+    restore(&args, &resume_dir, "nemf", &varmap, &mut opt, &mut state)?;
     let kin = Kinematics::new(&prep.skeleton, &prep.features, prep.cm_per_unit)?;
     let csv = args.out.join("log.csv");
     let header = "epoch,step,train_loss,rot,ori,pos,kl,kl_weight,val_loss,val_mpe_cm,val_mre_deg,val_moe_deg,windows_per_s,epoch_s,skipped";
@@ -399,19 +432,7 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
             epoch: state.epoch,
             val: Some(val),
         };
-        let dir = commit_checkpoint(&args.out, state.epoch, |d| {
-            checkpoint::save_tensors(&checkpoint::varmap_tensors(&varmap), &d.join("nemf.safetensors"), false)?;
-            checkpoint::save_tensors(&opt.state(), &d.join("opt.safetensors"), false)?;
-            checkpoint::write_json(&d.join("nemf.json"), &meta)?;
-            std::fs::write(d.join("state.json"), serde_json::to_string(&state)?)?;
-            Ok(())
-        })?;
-        if improved {
-            let best = args.out.join("best");
-            std::fs::create_dir_all(&best)?;
-            checkpoint::save_tensors(&checkpoint::varmap_tensors(&varmap), &best.join("nemf.safetensors"), false)?;
-            checkpoint::write_json(&best.join("nemf.json"), &meta)?;
-        }
+        let dir = save_epoch(&args.out, "nemf", &varmap, &opt, &meta, &state, improved)?;
         let row = format!(
             "{},{},{:.5},{:.5},{:.5},{:.5},{:.3},{:.3e},{:.5},{:.3},{:.3},{:.3},{:.2},{:.1},{}",
             state.epoch, state.step, sums[0] / u, sums[1] / u, sums[2] / u, sums[3] / u, sums[4] / u, kl_w,
@@ -503,13 +524,7 @@ fn gmp_loss(pred_norm: &Tensor, d: &GmpData, ids: &Tensor, mask: &Tensor, g_norm
 
 pub fn train_gmp(args: TrainArgs) -> anyhow::Result<()> {
     let cfg = &args.config;
-    std::fs::create_dir_all(&args.out).with_context(|| format!("{}: cannot create", args.out.display()))?;
-    let resume_dir = if args.resume { latest(&args.out) } else { None };
-    let init_meta: Option<GmpMeta> = match (&resume_dir, &args.init) {
-        (Some(d), _) => Some(checkpoint::read_json(&d.join("gmp.json"))?),
-        (None, Some(p)) => Some(checkpoint::read_json(&checkpoint::pair(p, "gmp").1)?),
-        _ => None,
-    };
+    let (resume_dir, init_meta) = starting_point::<GmpMeta>(&args, "gmp")?;
     let prep = data::prepare(&args.data, &cfg.window, init_meta.as_ref().map(|m| m.features.clone()))?;
     let dx = prep.train.x_dim();
     let (x_norm, g_norm) = match &init_meta {
@@ -549,14 +564,7 @@ pub fn train_gmp(args: TrainArgs) -> anyhow::Result<()> {
     let model = Gmp::load(init::seeded(&varmap, cfg.seed), &gcfg)?;
     let mut opt = Adam::new(init::named_vars(&varmap), cfg.lr, cfg.weight_decay)?;
     let mut state = State { epoch: 0, step: 0, best: None };
-    if let Some(d) = &resume_dir {
-        checkpoint::load_into(&varmap, &d.join("gmp.safetensors"))?;
-        state = serde_json::from_str(&std::fs::read_to_string(d.join("state.json"))?)?;
-        opt.load_state(&checkpoint::read_tensors(&d.join("opt.safetensors"))?, state.step)?;
-        eprintln!("resumed from {} (epoch {})", d.display(), state.epoch);
-    } else if let Some(p) = &args.init {
-        checkpoint::load_into(&varmap, &checkpoint::pair(p, "gmp").0)?;
-    }
+    restore(&args, &resume_dir, "gmp", &varmap, &mut opt, &mut state)?;
     let dev = Device::Cpu;
     let g_std = Tensor::from_vec(g_norm.std.clone(), (1, 1, GLOBAL_FEATURES), &dev)?;
     let g_mean = Tensor::from_vec(g_norm.mean.clone(), (1, 1, GLOBAL_FEATURES), &dev)?;
@@ -638,19 +646,7 @@ pub fn train_gmp(args: TrainArgs) -> anyhow::Result<()> {
             epoch: state.epoch,
             val: Some(val),
         };
-        commit_checkpoint(&args.out, state.epoch, |d| {
-            checkpoint::save_tensors(&checkpoint::varmap_tensors(&varmap), &d.join("gmp.safetensors"), false)?;
-            checkpoint::save_tensors(&opt.state(), &d.join("opt.safetensors"), false)?;
-            checkpoint::write_json(&d.join("gmp.json"), &meta)?;
-            std::fs::write(d.join("state.json"), serde_json::to_string(&state)?)?;
-            Ok(())
-        })?;
-        if improved {
-            let best = args.out.join("best");
-            std::fs::create_dir_all(&best)?;
-            checkpoint::save_tensors(&checkpoint::varmap_tensors(&varmap), &best.join("gmp.safetensors"), false)?;
-            checkpoint::write_json(&best.join("gmp.json"), &meta)?;
-        }
+        save_epoch(&args.out, "gmp", &varmap, &opt, &meta, &state, improved)?;
         let u = used.max(1) as f64;
         let epoch_s = t0.elapsed().as_secs_f64();
         append_csv(&csv, header, &format!(
