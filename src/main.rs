@@ -77,6 +77,9 @@ enum Cmd {
         alternatives: usize,
         #[arg(long, default_value_t = 600)]
         iters: usize,
+        /// Pin planted feet with two-bone IK after solving.
+        #[arg(long)]
+        foot_cleanup: bool,
         #[arg(long)]
         model: Option<PathBuf>,
         #[arg(long)]
@@ -386,7 +389,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
                 );
             }
         }
-        Cmd::Inbetween { input, keys, out, fps, alternatives, iters, model, json } => {
+        Cmd::Inbetween { input, keys, out, fps, alternatives, iters, foot_cleanup, model, json } => {
             check_fps(fps)?;
             let keys: Vec<usize> = keys
                 .split(',')
@@ -405,12 +408,25 @@ fn run(cli: Cli) -> Result<(), CliError> {
             let r = nemf::edit::inbetween::inbetween(&prior, &m, &keys, &cfg, &cancel, &mut |_| {})
                 .map_err(|e| CliError(format!("{}:0: {e}", input.display())))?;
             let mut rows = vec![];
+            let cm = nemf::eval::metrics::units_to_cm(&m);
+            let feet = nemf::eval::metrics::FootConfig::detect(&[&m], glam::Vec3::Y);
             for (i, s) in r.solutions.iter().enumerate() {
                 let path = if i == 0 { out.clone() } else { out.with_extension(format!("alt{i}.bvh")) };
-                bvh::save(&r.splice(&m, i), &path, None).map_err(|e| CliError(format!("{}:0: cannot write: {e}", path.display())))?;
+                let spliced = r.splice(&m, i);
+                let fs_raw = nemf::eval::metrics::foot_skating(&s.span, &feet, cm);
+                let (result, fs) = if foot_cleanup {
+                    let cleaned = nemf::edit::footlock::clean(&spliced, &feet, cm, &Default::default());
+                    let span = cleaned.slice(r.first * spliced.frames() / m.frames().max(1), cleaned.frames().min((r.last + 1) * spliced.frames() / m.frames().max(1)));
+                    let fs = nemf::eval::metrics::foot_skating(&span, &feet, cm);
+                    (cleaned, fs)
+                } else {
+                    (spliced, fs_raw)
+                };
+                bvh::save(&result, &path, None).map_err(|e| CliError(format!("{}:0: cannot write: {e}", path.display())))?;
                 rows.push(serde_json::json!({"file": path.display().to_string(), "energy": s.energy,
                     "key_err_deg_raw": s.key_err_deg_raw, "key_err_deg": s.key_err_deg,
-                    "key_err_root_raw": s.key_err_root_raw, "key_err_root": s.key_err_root}));
+                    "key_err_root_raw": s.key_err_root_raw, "key_err_root": s.key_err_root,
+                    "fs_cm": fs_raw, "fs_cm_cleaned": if foot_cleanup { Some(fs) } else { None }}));
             }
             if json {
                 println!("{}", serde_json::json!({ "solutions": rows }));

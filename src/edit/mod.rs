@@ -2,6 +2,7 @@
 
 pub mod baselines;
 pub mod blend;
+pub mod footlock;
 pub mod inbetween;
 pub mod tto;
 pub mod renav;

@@ -1,0 +1,182 @@
+//! Foot-contact cleanup (optional post-process): detect contacts from height
+//! and speed, pin the ankle where each contact starts, and reach the pin with
+//! analytic two-bone IK on hip–knee–ankle, blended in and out over a few
+//! frames so the correction never pops. The foot keeps its world orientation.
+
+use glam::{Quat, Vec3};
+
+use crate::eval::metrics::FootConfig;
+use crate::motion::skeleton::Motion;
+
+#[derive(Clone, Debug)]
+pub struct FootLockConfig {
+    /// Horizontal speed below which a low foot counts as planted (cm/s).
+    pub max_speed_cm_s: f32,
+    /// Frames over which the pin fades in and out.
+    pub blend_frames: usize,
+}
+
+impl Default for FootLockConfig {
+    fn default() -> Self {
+        FootLockConfig { max_speed_cm_s: 40.0, blend_frames: 3 }
+    }
+}
+
+/// One leg: ankle and its two parents.
+struct Leg {
+    hip: usize,
+    knee: usize,
+    ankle: usize,
+    threshold_cm: f32,
+    rest: f32,
+}
+
+fn legs(m: &Motion, feet: &FootConfig) -> Vec<Leg> {
+    let mut out = Vec::new();
+    for (k, &j) in feet.joints.iter().enumerate() {
+        let n = m.skeleton.joints[j].name.to_ascii_lowercase();
+        if n.contains("toe") {
+            continue;
+        }
+        let Some(knee) = m.skeleton.joints[j].parent else { continue };
+        let Some(hip) = m.skeleton.joints[knee].parent else { continue };
+        out.push(Leg { hip, knee, ankle: j, threshold_cm: feet.threshold_cm[k], rest: feet.rest_height[k] });
+    }
+    out
+}
+
+/// Contact frames per leg: low and slow.
+fn contacts(m: &Motion, leg: &Leg, up: Vec3, cm: f32, cfg: &FootLockConfig) -> Vec<bool> {
+    let w = m.fk();
+    let n = m.frames();
+    (0..n)
+        .map(|f| {
+            let p = w.frame_positions(f)[leg.ankle];
+            let h = (up.dot(p) - leg.rest) * cm;
+            let (a, b) = if f + 1 < n { (f, f + 1) } else { (f.saturating_sub(1), f) };
+            let d = w.frame_positions(b)[leg.ankle] - w.frame_positions(a)[leg.ankle];
+            let v = (d - up * up.dot(d)).length() * cm * m.fps;
+            h < leg.threshold_cm && v < cfg.max_speed_cm_s
+        })
+        .collect()
+}
+
+/// Rotates the leg so the ankle reaches `target` (clamped to the leg's reach).
+fn two_bone(m: &mut Motion, f: usize, leg: &Leg, target: Vec3) {
+    let w = m.fk();
+    let (p, r) = (w.frame_positions(f), w.frame_rotations(f));
+    let (a, b, c) = (p[leg.hip], p[leg.knee], p[leg.ankle]);
+    let (l1, l2) = ((b - a).length(), (c - b).length());
+    if l1 < 1e-6 || l2 < 1e-6 {
+        return;
+    }
+    let d = (target - a).length().clamp((l1 - l2).abs() + 1e-4, l1 + l2 - 1e-4);
+    let cur = ((a - b).normalize()).dot((c - b).normalize()).clamp(-1.0, 1.0).acos();
+    let want = ((l1 * l1 + l2 * l2 - d * d) / (2.0 * l1 * l2)).clamp(-1.0, 1.0).acos();
+    let mut axis = (c - a).cross(b - a);
+    if axis.length() < 1e-6 {
+        // A straight leg: bend forward, about the hip's own x axis.
+        axis = r[leg.hip] * Vec3::X;
+    }
+    let axis = axis.normalize();
+    // Opening the knee angle rotates the shin about the axis away from the thigh.
+    let dk = Quat::from_axis_angle(axis, cur - want);
+    let c2 = b + dk * (c - b);
+    let dh = Quat::from_rotation_arc((c2 - a).normalize(), (target - a).normalize());
+    let parent_h = m.skeleton.joints[leg.hip].parent.map_or(Quat::IDENTITY, |q| r[q]);
+    let (wh, wk, wa) = (r[leg.hip], r[leg.knee], r[leg.ankle]);
+    let nj = m.joints();
+    let wk_new = dh * dk * wk;
+    let wh_new = dh * wh;
+    m.rotations[f * nj + leg.hip] = (parent_h.inverse() * wh_new).normalize();
+    m.rotations[f * nj + leg.knee] = (wh_new.inverse() * wk_new).normalize();
+    m.rotations[f * nj + leg.ankle] = (wk_new.inverse() * wa).normalize();
+}
+
+/// Pins planted feet; returns the cleaned clip.
+pub fn clean(m: &Motion, feet: &FootConfig, cm: f32, cfg: &FootLockConfig) -> Motion {
+    let mut out = m.clone();
+    let n = m.frames();
+    let up = feet.up;
+    for leg in legs(m, feet) {
+        let contact = contacts(m, &leg, up, cm, cfg);
+        let w = m.fk();
+        // Contact segments [s, e).
+        let mut f = 0;
+        while f < n {
+            if !contact[f] {
+                f += 1;
+                continue;
+            }
+            let s = f;
+            while f < n && contact[f] {
+                f += 1;
+            }
+            let e = f;
+            let pin = w.frame_positions(s)[leg.ankle];
+            let bl = cfg.blend_frames;
+            for g in s.saturating_sub(bl)..(e + bl).min(n) {
+                let weight = if g < s {
+                    1.0 - (s - g) as f32 / (bl + 1) as f32
+                } else if g >= e {
+                    1.0 - (g + 1 - e) as f32 / (bl + 1) as f32
+                } else {
+                    1.0
+                };
+                let now = out.fk().frame_positions(g)[leg.ankle];
+                // Keep the current height; pin only the floor position.
+                let flat_pin = pin - up * up.dot(pin) + up * up.dot(now);
+                let target = now.lerp(flat_pin, weight);
+                two_bone(&mut out, g, &leg, target);
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::motion::skeleton::{Joint, Skeleton};
+
+    fn leg_clip(frames: usize) -> Motion {
+        let j = |name: &str, parent: Option<usize>, off: Vec3| Joint { name: name.into(), parent, offset: off, channels: vec![] };
+        let skel = Skeleton {
+            joints: vec![
+                j("Hips", None, Vec3::ZERO),
+                j("UpperLeg_L", Some(0), Vec3::new(10.0, 0.0, 0.0)),
+                j("LowerLeg_L", Some(1), Vec3::new(0.0, -45.0, 0.0)),
+                j("Foot_L", Some(2), Vec3::new(0.0, -45.0, 0.0)),
+            ],
+            end_sites: vec![],
+        };
+        let mut rotations = vec![];
+        let mut translations = vec![];
+        for f in 0..frames {
+            for k in 0..4 {
+                // The knee bends a little; the whole body slides 0.3 cm/frame.
+                rotations.push(if k == 2 { Quat::from_rotation_x(0.3) } else { Quat::IDENTITY });
+                translations.push(if k == 0 { Vec3::new(0.3 * f as f32, 89.0, 0.0) } else { skel.joints[k].offset });
+            }
+        }
+        Motion { skeleton: skel, fps: 30.0, rotations, translations }
+    }
+
+    #[test]
+    fn pins_a_sliding_planted_foot() {
+        let m = leg_clip(20);
+        let feet = FootConfig::detect(&[&m], Vec3::Y);
+        let before = crate::eval::metrics::foot_skating(&m, &feet, 1.0);
+        let out = clean(&m, &feet, 1.0, &FootLockConfig::default());
+        let after = crate::eval::metrics::foot_skating(&out, &feet, 1.0);
+        assert!(before > 0.2, "{before}");
+        assert!(after < 0.3 * before, "{before} → {after}");
+        // Bones keep their lengths and the hips stay where they were.
+        let (wa, wb) = (m.fk(), out.fk());
+        for f in 0..20 {
+            assert!((wa.frame_positions(f)[0] - wb.frame_positions(f)[0]).length() < 1e-5);
+            let p = wb.frame_positions(f);
+            assert!(((p[2] - p[1]).length() - 45.0).abs() < 1e-3 && ((p[3] - p[2]).length() - 45.0).abs() < 1e-3);
+        }
+    }
+}
