@@ -222,10 +222,10 @@ pub fn inbetween(
     let msum = mask.iter().sum::<f32>().max(1.0) as f64;
     let ori_t = Tensor::from_vec(ori_mask.clone(), kk, &dev)?;
     let osum = ori_mask.iter().sum::<f32>() as f64;
-    let times = Tensor::from_vec(key_t.iter().map(|&s| prior.t_of(s)).collect::<Vec<_>>(), (1, kk, 1), &dev)?;
+    let times: Vec<f32> = key_t.iter().map(|&s| prior.t_of(s)).collect();
     let energy = |zl: &Tensor, zg: &Tensor| -> candle_core::Result<Vec<Term>> {
-        let out = prior.model.decode(&times, zl, zg)?;
-        let pr = sixd_to_mat(&out.local.reshape((kk, nj, 6))?)?;
+        let (local, orient) = prior.decode_for_optimisation(&times, zl, zg)?;
+        let pr = sixd_to_mat(&local)?;
         let rot = (geodesic(&pr, &key_local)? * &mask_t)?.sum_all()?.affine(1.0 / msum, 0.0)?;
         let pp = kin.positions(&pr)?;
         let pos = ((pp - &key_pos)?.abs()?.sum(D::Minus1)?.affine(1.0 / 3.0, 0.0)? * &mask_t)?.sum_all()?.affine(1.0 / msum, 0.0)?;
@@ -234,7 +234,7 @@ pub fn inbetween(
             Term { name: "pos", weight: crate::model::loss::LAMBDA_POS, value: pos },
         ];
         if osum > 0.0 {
-            let po = sixd_to_mat(&out.orient.reshape((kk, 6))?)?;
+            let po = sixd_to_mat(&orient)?;
             let ori = (geodesic(&po, &key_orient)? * &ori_t)?.sum_all()?.affine(1.0 / osum, 0.0)?;
             terms.push(Term { name: "ori", weight: crate::model::loss::LAMBDA_ORI, value: ori });
         }

@@ -165,7 +165,7 @@ pub fn renavigate(
         tang.extend_from_slice(&[d.x, d.y]);
     }
     let tang = Tensor::from_vec(tang, (t, 2), &dev)?;
-    let times = Tensor::from_vec((0..t).map(|f| prior.t_of(f as f32 / rate)).collect::<Vec<_>>(), (1, t, 1), &dev)?;
+    let times: Vec<f32> = (0..t).map(|f| prior.t_of(f as f32 / rate)).collect();
     let x_mean = Tensor::from_vec(gm.x_norm.mean.clone(), (1, nj * JOINT_FEATURES), &dev)?;
     let x_std = Tensor::from_vec(gm.x_norm.std.clone(), (1, nj * JOINT_FEATURES), &dev)?;
     let g_mean = Tensor::from_vec(gm.g_norm.mean.clone(), (1, 4), &dev)?;
@@ -177,15 +177,15 @@ pub fn renavigate(
     let fwd_t = Tensor::from_vec(vec![fwd.x, fwd.y, fwd.z], (1, 3, 1), &dev)?;
     let (fps, gamma) = (rate as f64, cfg.gamma);
     let energy = |zl: &Tensor, zg: &Tensor| -> candle_core::Result<Vec<Term>> {
-        let out = prior.model.decode(&times, zl, zg)?;
-        let local = (out.local.reshape((t, nj, 6))?.broadcast_mul(&skip_mask)? + identity.broadcast_as((t, nj, 6))?)?;
+        let (local, orient) = prior.decode_for_optimisation(&times, zl, zg)?;
+        let local = (local.broadcast_mul(&skip_mask)? + identity.broadcast_as((t, nj, 6))?)?;
         let rot = sixd_to_mat(&local)?;
         let pos = kin.positions(&rot)?.reshape((t, nj * 3))?;
         let sim = (soft_dtw(&(sq_dist(&pos, &ref_pos)? / nj as f64)?, gamma)? / t as f64)?;
         // Root path through the predictor (units/s in the heading frame → metres).
         let x = features(&kin, &rot, fps, 1.0 / m)?.broadcast_sub(&x_mean)?.broadcast_div(&x_std)?;
         let g = gmp.forward(&x.unsqueeze(0)?)?.squeeze(0)?.broadcast_mul(&g_std)?.broadcast_add(&g_mean)?;
-        let ro = sixd_to_mat(&out.orient.reshape((t, 6))?)?;
+        let ro = sixd_to_mat(&orient)?;
         let f = ro.matmul(&fwd_t.broadcast_as((t, 3, 1))?.contiguous()?)?.squeeze(2)?;
         let (fx, fz) = (f.narrow(1, 0, 1)?, f.narrow(1, 2, 1)?);
         let norm = (fx.sqr()? + fz.sqr()?)?.affine(1.0, 1e-8)?.sqrt()?;

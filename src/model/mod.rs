@@ -3,6 +3,7 @@
 pub mod adam;
 pub mod checkpoint;
 pub mod data;
+pub mod fastdec;
 pub mod gmp;
 pub mod init;
 pub mod loss;

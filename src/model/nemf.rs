@@ -174,7 +174,7 @@ impl RootEncoder {
 }
 
 /// One skip-connected decoder layer: ReLU(LN(W_h h + W_pe PE(t) + W_z z + b)).
-struct SkipLayer {
+pub struct SkipLayer {
     wh: Option<Linear>,
     wpe: Linear,
     wz: Linear,
@@ -182,6 +182,11 @@ struct SkipLayer {
 }
 
 impl SkipLayer {
+    /// (W_h, W_pe, W_z, LayerNorm), for the hand-written TTO decoder.
+    pub(crate) fn parts(&self) -> (Option<&Linear>, &Linear, &Linear, &LayerNorm) {
+        (self.wh.as_ref(), &self.wpe, &self.wz, &self.ln)
+    }
+
     fn load(vb: VarBuilder, hidden: usize, pe: usize, z: usize, width: usize) -> Result<Self> {
         let lin = |vb: VarBuilder, i: usize, bias: bool| -> Result<Linear> {
             let bound = (3.0 / (hidden + pe + z) as f64).sqrt();
@@ -246,6 +251,10 @@ pub struct Decoder {
 }
 
 impl Decoder {
+    pub(crate) fn parts(&self) -> (&[SkipLayer], &Linear, &[SkipLayer], &Linear, &Config) {
+        (&self.local, &self.local_out, &self.global, &self.global_out, &self.cfg)
+    }
+
     pub fn load(vb: VarBuilder, cfg: &Config) -> Result<Self> {
         let (w, pe) = (cfg.width, cfg.pe_dim());
         let mut local = Vec::new();

@@ -142,6 +142,11 @@ impl LayerNorm {
 }
 
 impl LayerNorm {
+    /// (γ, β).
+    pub fn params(&self) -> (&Tensor, &Tensor) {
+        (&self.w, &self.b)
+    }
+
     /// Inference only: ReLU(LN(a + z)) in one pass over host memory, rows
     /// split across cores. `a`: (B, S, W); `z`: (B, 1, W). Chaining the same
     /// as a dozen candle ops cost ~2 ns per element per op in decoding.

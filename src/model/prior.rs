@@ -44,6 +44,8 @@ pub fn catmull_rom(p: &[Vec3], s: f32) -> Vec3 {
 
 pub struct Prior {
     pub model: Nemf,
+    /// The decoder for optimising one clip's z (hand-written backward).
+    pub fast: std::sync::Arc<super::fastdec::FastDecoder>,
     pub meta: ModelMeta,
     pub gmp: Option<(Gmp, GmpMeta)>,
     pub path: PathBuf,
@@ -83,7 +85,8 @@ impl Prior {
         } else {
             None
         };
-        Ok(Prior { model, meta, gmp, path: weights })
+        let fast = std::sync::Arc::new(build(&json, super::fastdec::FastDecoder::new(&model.decoder))?);
+        Ok(Prior { model, fast, meta, gmp, path: weights })
     }
 
     /// A one-frame rest pose on the model's skeleton, the template for
@@ -116,6 +119,12 @@ impl Prior {
             format!("joint {k} is '{}', the model expects '{}'", m.skeleton.joints[k].name, want.joints[k].name)
         };
         Err(PriorError::Skeleton(diff))
+    }
+
+    /// Decodes one code at normalised times, differentiable in z:
+    /// (local (K, J, 6), orient (K, 6)).
+    pub fn decode_for_optimisation(&self, t: &[f32], z_l: &Tensor, z_g: &Tensor) -> candle_core::Result<(Tensor, Tensor)> {
+        super::fastdec::decode(&self.fast, t, z_l, z_g)
     }
 
     pub fn window(&self) -> usize {

@@ -1,0 +1,342 @@
+//! The decoder for test-time optimisation: one clip, a handful of time
+//! samples, gradients only for z. Written out by hand — forward and backward
+//! as a few matrix products plus fused LayerNorm/ReLU loops — and exposed as
+//! one candle op, so the energies stay ordinary candle code. Through
+//! autograd the same computation cost ~400 small ops per iteration, whose
+//! fixed overhead (~25 µs each) dominated.
+
+use std::sync::Arc;
+
+use candle_core::{CpuStorage, CustomOp2, Layout, Result, Shape, Tensor};
+
+use super::nemf::{Config, Decoder};
+
+/// A linear map on host memory, W (out, in) row-major. Products run on one
+/// core: at K ≈ 10 rows, thread hand-off cost more than the arithmetic.
+struct Lin {
+    w: Vec<f32>,
+    n_out: usize,
+    n_in: usize,
+    b: Option<Vec<f32>>,
+}
+
+/// dst (m × n, row-major) = lhs (m × k) · rhs, with rhs element (i, j) at
+/// rhs[i·rs + j·cs].
+fn matmul(lhs: &[f32], m: usize, k: usize, rhs: &[f32], n: usize, rs: isize, cs: isize) -> Vec<f32> {
+    let mut dst = vec![0f32; m * n];
+    // SAFETY: the slices hold m·k, k·n and m·n elements at the given strides.
+    unsafe {
+        gemm::gemm(
+            m, n, k,
+            dst.as_mut_ptr(), 1, n as isize, false,
+            lhs.as_ptr(), 1, k as isize,
+            rhs.as_ptr(), cs, rs,
+            0.0, 1.0, false, false, false,
+            gemm::Parallelism::None,
+        );
+    }
+    dst
+}
+
+impl Lin {
+    fn new(w: &Tensor, b: Option<&Tensor>) -> Result<Self> {
+        let (n_out, n_in) = w.dims2()?;
+        Ok(Lin { w: w.flatten_all()?.to_vec1()?, n_out, n_in, b: b.map(|b| b.to_vec1()).transpose()? })
+    }
+    /// x (k, in) → x·Wᵀ + b (k, out).
+    fn apply(&self, x: &[f32], k: usize) -> Result<Vec<f32>> {
+        let mut y = matmul(x, k, self.n_in, &self.w, self.n_out, 1, self.n_in as isize);
+        if let Some(b) = &self.b {
+            for r in y.chunks_mut(self.n_out) {
+                for (v, bb) in r.iter_mut().zip(b) {
+                    *v += bb;
+                }
+            }
+        }
+        Ok(y)
+    }
+    /// dy (k, out) → dy·W (k, in).
+    fn back(&self, dy: &[f32], k: usize) -> Result<Vec<f32>> {
+        Ok(matmul(dy, k, self.n_out, &self.w, self.n_in, self.n_in as isize, 1))
+    }
+}
+
+struct Layer {
+    wh: Option<Lin>,
+    wpe: Lin,
+    wz: Lin,
+    gamma: Vec<f32>,
+    beta: Vec<f32>,
+}
+
+/// What one layer's backward needs from its forward.
+struct Saved {
+    xhat: Vec<f32>,
+    inv: Vec<f32>,
+    out: Vec<f32>,
+}
+
+pub struct FastDecoder {
+    local: Vec<Layer>,
+    local_out: Lin,
+    global: Vec<Layer>,
+    global_out: Lin,
+    cfg: Config,
+}
+
+fn pe(t: &[f32], freqs: usize) -> Vec<f32> {
+    let mut v = Vec::with_capacity(t.len() * (1 + 2 * freqs));
+    for &x in t {
+        v.push(x);
+        for k in 0..freqs {
+            let s = x as f64 * std::f64::consts::PI * (1u64 << k) as f64;
+            v.push(s.sin() as f32);
+            v.push(s.cos() as f32);
+        }
+    }
+    v
+}
+
+impl FastDecoder {
+    pub fn new(dec: &Decoder) -> Result<Self> {
+        let conv = |l: &super::nemf::SkipLayer| -> Result<Layer> {
+            let (wh, wpe, wz, ln) = l.parts();
+            let (g, b) = ln.params();
+            Ok(Layer {
+                wh: wh.map(|w| Lin::new(w.weight(), None)).transpose()?,
+                wpe: Lin::new(wpe.weight(), None)?,
+                wz: Lin::new(wz.weight(), wz.bias())?,
+                gamma: g.to_vec1()?,
+                beta: b.to_vec1()?,
+            })
+        };
+        let (local, lo, global, go, cfg) = dec.parts();
+        let lid: Vec<f32> = [1f32, 0.0, 0.0, 0.0, 1.0, 0.0].repeat(cfg.joints);
+        let mut local_out = Lin::new(lo.weight(), lo.bias())?;
+        if let Some(b) = &mut local_out.b {
+            for (v, i) in b.iter_mut().zip(&lid) {
+                *v += i;
+            }
+        }
+        let mut global_out = Lin::new(go.weight(), go.bias())?;
+        if let Some(b) = &mut global_out.b {
+            for (v, i) in b.iter_mut().zip([1f32, 0.0, 0.0, 0.0, 1.0, 0.0]) {
+                *v += i;
+            }
+        }
+        Ok(FastDecoder {
+            local: local.iter().map(conv).collect::<Result<_>>()?,
+            local_out,
+            global: global.iter().map(conv).collect::<Result<_>>()?,
+            global_out,
+            cfg: cfg.clone(),
+        })
+    }
+
+    fn layer_fwd(&self, l: &Layer, h: Option<&[f32]>, pe: &[f32], z: &[f32], k: usize) -> Result<Saved> {
+        let w = self.cfg.width;
+        let mut a = l.wpe.apply(pe, k)?;
+        if let (Some(wh), Some(h)) = (&l.wh, h) {
+            for (x, y) in a.iter_mut().zip(wh.apply(h, k)?) {
+                *x += y;
+            }
+        }
+        let zt = l.wz.apply(z, 1)?;
+        let mut xhat = vec![0f32; k * w];
+        let mut inv = vec![0f32; k];
+        let mut out = vec![0f32; k * w];
+        for r in 0..k {
+            let row = &mut a[r * w..(r + 1) * w];
+            for (x, zz) in row.iter_mut().zip(&zt) {
+                *x += zz;
+            }
+            let mean = row.iter().sum::<f32>() / w as f32;
+            let var = row.iter().map(|x| (x - mean) * (x - mean)).sum::<f32>() / w as f32;
+            let iv = 1.0 / (var + 1e-5).sqrt();
+            inv[r] = iv;
+            for c in 0..w {
+                let xh = (row[c] - mean) * iv;
+                xhat[r * w + c] = xh;
+                out[r * w + c] = (xh * l.gamma[c] + l.beta[c]).max(0.0);
+            }
+        }
+        Ok(Saved { xhat, inv, out })
+    }
+
+    /// dy of a layer's output → dA (pre-LayerNorm), in place of `dy`.
+    fn layer_bwd(&self, l: &Layer, s: &Saved, dy: &mut [f32], k: usize) {
+        let w = self.cfg.width;
+        for r in 0..k {
+            let (xh, d) = (&s.xhat[r * w..(r + 1) * w], &mut dy[r * w..(r + 1) * w]);
+            let (mut m1, mut m2) = (0f32, 0f32);
+            for c in 0..w {
+                let g = if s.out[r * w + c] > 0.0 { d[c] * l.gamma[c] } else { 0.0 };
+                d[c] = g;
+                m1 += g;
+                m2 += g * xh[c];
+            }
+            m1 /= w as f32;
+            m2 /= w as f32;
+            for c in 0..w {
+                d[c] = s.inv[r] * (d[c] - m1 - xh[c] * m2);
+            }
+        }
+    }
+
+    /// Outputs (k, J·6 + 6): local 6D rotations then root orientation.
+    fn forward(&self, t: &[f32], zl: &[f32], zg: &[f32], keep: bool) -> Result<(Vec<f32>, Vec<Saved>)> {
+        let k = t.len();
+        let p = pe(t, self.cfg.pe_freqs);
+        let zlg: Vec<f32> = zl.iter().chain(zg).copied().collect();
+        let mut saved = Vec::new();
+        let mut h: Option<Vec<f32>> = None;
+        for l in &self.local {
+            let s = self.layer_fwd(l, h.as_deref(), &p, zl, k)?;
+            h = Some(s.out.clone());
+            saved.push(s);
+        }
+        let h = h.expect("local layers");
+        let local = self.local_out.apply(&h, k)?;
+        let mut g = h;
+        for l in &self.global {
+            let s = self.layer_fwd(l, Some(&g), &p, &zlg, k)?;
+            g = s.out.clone();
+            saved.push(s);
+        }
+        let orient = self.global_out.apply(&g, k)?;
+        let j6 = self.cfg.joints * 6;
+        let mut out = Vec::with_capacity(k * (j6 + 6));
+        for r in 0..k {
+            out.extend_from_slice(&local[r * j6..(r + 1) * j6]);
+            out.extend_from_slice(&orient[r * 6..(r + 1) * 6]);
+        }
+        if !keep {
+            saved.clear();
+        }
+        Ok((out, saved))
+    }
+
+    fn backward(&self, saved: &[Saved], grad: &[f32], k: usize) -> Result<(Vec<f32>, Vec<f32>)> {
+        let (j6, w) = (self.cfg.joints * 6, self.cfg.width);
+        let (zl_n, zg_n) = (self.cfg.z_local, self.cfg.z_global);
+        let mut d_local = Vec::with_capacity(k * j6);
+        let mut d_orient = Vec::with_capacity(k * 6);
+        for r in 0..k {
+            d_local.extend_from_slice(&grad[r * (j6 + 6)..r * (j6 + 6) + j6]);
+            d_orient.extend_from_slice(&grad[r * (j6 + 6) + j6..(r + 1) * (j6 + 6)]);
+        }
+        let mut dzl = vec![0f32; zl_n];
+        let mut dzg = vec![0f32; zg_n];
+        let nl = self.local.len();
+        let mut dg = self.global_out.back(&d_orient, k)?;
+        for (i, l) in self.global.iter().enumerate().rev() {
+            self.layer_bwd(l, &saved[nl + i], &mut dg, k);
+            let sum: Vec<f32> = (0..w).map(|c| (0..k).map(|r| dg[r * w + c]).sum()).collect();
+            let dz = l.wz.back(&sum, 1)?;
+            for (a, b) in dzl.iter_mut().zip(&dz[..zl_n]) {
+                *a += b;
+            }
+            for (a, b) in dzg.iter_mut().zip(&dz[zl_n..]) {
+                *a += b;
+            }
+            dg = l.wh.as_ref().expect("global layers read the trunk").back(&dg, k)?;
+        }
+        let mut dh = self.local_out.back(&d_local, k)?;
+        for (a, b) in dh.iter_mut().zip(&dg) {
+            *a += b;
+        }
+        for (i, l) in self.local.iter().enumerate().rev() {
+            self.layer_bwd(l, &saved[i], &mut dh, k);
+            let sum: Vec<f32> = (0..w).map(|c| (0..k).map(|r| dh[r * w + c]).sum()).collect();
+            for (a, b) in dzl.iter_mut().zip(l.wz.back(&sum, 1)?) {
+                *a += b;
+            }
+            if let Some(wh) = &l.wh {
+                dh = wh.back(&dh, k)?;
+            }
+        }
+        Ok((dzl, dzg))
+    }
+}
+
+struct DecodeOp {
+    dec: Arc<FastDecoder>,
+    t: Vec<f32>,
+}
+
+fn f32s(s: &CpuStorage, l: &Layout) -> Result<Vec<f32>> {
+    let Some((a, b)) = l.contiguous_offsets() else { candle_core::bail!("fast decoder: contiguous z expected") };
+    match s {
+        CpuStorage::F32(v) => Ok(v[a..b].to_vec()),
+        _ => candle_core::bail!("fast decoder: f32 z expected"),
+    }
+}
+
+impl CustomOp2 for DecodeOp {
+    fn name(&self) -> &'static str {
+        "nemf-fast-decode"
+    }
+    fn cpu_fwd(&self, s1: &CpuStorage, l1: &Layout, s2: &CpuStorage, l2: &Layout) -> Result<(CpuStorage, Shape)> {
+        let (out, _) = self.dec.forward(&self.t, &f32s(s1, l1)?, &f32s(s2, l2)?, false)?;
+        let k = self.t.len();
+        Ok((CpuStorage::F32(out), Shape::from((k, self.dec.cfg.joints * 6 + 6))))
+    }
+    fn bwd(&self, zl: &Tensor, zg: &Tensor, _res: &Tensor, grad: &Tensor) -> Result<(Option<Tensor>, Option<Tensor>)> {
+        let zlv: Vec<f32> = zl.flatten_all()?.to_vec1()?;
+        let zgv: Vec<f32> = zg.flatten_all()?.to_vec1()?;
+        let (_, saved) = self.dec.forward(&self.t, &zlv, &zgv, true)?;
+        let g: Vec<f32> = grad.flatten_all()?.to_vec1()?;
+        let (dl, dg) = self.dec.backward(&saved, &g, self.t.len())?;
+        Ok((Some(Tensor::from_vec(dl, zl.shape(), zl.device())?), Some(Tensor::from_vec(dg, zg.shape(), zg.device())?)))
+    }
+}
+
+/// Decodes one clip's code at normalised times `t`: (local (K, J, 6), orient (K, 6)),
+/// differentiable with respect to z_l (1, Z_l) and z_g (1, Z_g).
+pub fn decode(dec: &Arc<FastDecoder>, t: &[f32], z_l: &Tensor, z_g: &Tensor) -> Result<(Tensor, Tensor)> {
+    let out = z_l.contiguous()?.apply_op2(&z_g.contiguous()?, DecodeOp { dec: dec.clone(), t: t.to_vec() })?;
+    let (k, j6) = (t.len(), dec.cfg.joints * 6);
+    let local = out.narrow(1, 0, j6)?.reshape((k, dec.cfg.joints, 6))?;
+    let orient = out.narrow(1, j6, 6)?;
+    Ok((local, orient))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use candle_core::Var;
+
+    #[test]
+    fn matches_the_autograd_decoder_values_and_gradients() {
+        let mut cfg = Config::cpu(4, vec![None, Some(0), Some(1), Some(1)]);
+        cfg.width = 32;
+        cfg.z_local = 8;
+        cfg.z_global = 4;
+        let vm = candle_nn::VarMap::new();
+        let dec = Decoder::load(crate::model::init::seeded(&vm, 9), &cfg).unwrap();
+        let fast = Arc::new(FastDecoder::new(&dec).unwrap());
+        let t = [0.0f32, 0.13, 0.5, 0.91];
+        let zl = Var::from_tensor(&Tensor::randn(0f32, 1.0, (1, 8), &Device::Cpu).unwrap()).unwrap();
+        let zg = Var::from_tensor(&Tensor::randn(0f32, 1.0, (1, 4), &Device::Cpu).unwrap()).unwrap();
+        let tt = Tensor::from_vec(t.to_vec(), (1, 4, 1), &Device::Cpu).unwrap();
+        let weights = Tensor::randn(0f32, 1.0, (4, 4 * 6 + 6), &Device::Cpu).unwrap();
+        // Autograd reference.
+        let zt = dec.z_terms(zl.as_tensor(), zg.as_tensor()).unwrap();
+        let out = dec.forward(&tt, &zt).unwrap();
+        let cat = Tensor::cat(&[out.local.reshape((4, 24)).unwrap(), out.orient.reshape((4, 6)).unwrap()], 1).unwrap();
+        let g1 = (cat.clone() * &weights).unwrap().sum_all().unwrap().backward().unwrap();
+        // Fast path.
+        let (l, o) = decode(&fast, &t, zl.as_tensor(), zg.as_tensor()).unwrap();
+        let cat2 = Tensor::cat(&[l.reshape((4, 24)).unwrap(), o], 1).unwrap();
+        let d = (&cat - &cat2).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+        assert!(d < 1e-4, "values differ by {d}");
+        let g2 = (cat2 * &weights).unwrap().sum_all().unwrap().backward().unwrap();
+        for v in [&zl, &zg] {
+            let a = g1.get(v.as_tensor()).unwrap();
+            let b = g2.get(v.as_tensor()).unwrap();
+            let d = (a - b).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+            let s = a.abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+            assert!(d < 1e-3 * s.max(1.0), "gradients differ by {d} (scale {s})");
+        }
+    }
+}
