@@ -304,7 +304,7 @@ pub fn decode(dec: &Arc<FastDecoder>, t: &[f32], z_l: &Tensor, z_g: &Tensor) -> 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use candle_core::Var;
+    use candle_core::{Device, Var};
 
     #[test]
     fn matches_the_autograd_decoder_values_and_gradients() {
