@@ -11,8 +11,9 @@ use candle_core::{CpuStorage, CustomOp2, Layout, Result, Shape, Tensor};
 
 use super::nemf::{Config, Decoder};
 
-/// A linear map on host memory, W (out, in) row-major. Products run on one
-/// core: at K ≈ 10 rows, thread hand-off cost more than the arithmetic.
+/// A linear map on host memory, W (out, in) row-major. Small products run
+/// on one core (at K ≈ 10 rows thread hand-off costs more than the
+/// arithmetic); large ones (decoding thousands of frames) on all cores.
 struct Lin {
     w: Vec<f32>,
     n_out: usize,
@@ -32,7 +33,7 @@ fn matmul(lhs: &[f32], m: usize, k: usize, rhs: &[f32], n: usize, rs: isize, cs:
             lhs.as_ptr(), 1, k as isize,
             rhs.as_ptr(), cs, rs,
             0.0, 1.0, false, false, false,
-            gemm::Parallelism::None,
+            if m * n * k > (1 << 22) { gemm::Parallelism::Rayon(0) } else { gemm::Parallelism::None },
         );
     }
     dst
@@ -288,6 +289,22 @@ impl CustomOp2 for DecodeOp {
         let g: Vec<f32> = grad.flatten_all()?.to_vec1()?;
         let (dl, dg) = self.dec.backward(&saved, &g, self.t.len())?;
         Ok((Some(Tensor::from_vec(dl, zl.shape(), zl.device())?), Some(Tensor::from_vec(dg, zg.shape(), zg.device())?)))
+    }
+}
+
+impl FastDecoder {
+    /// Plain decoding (no gradient) of one code at normalised times:
+    /// (K·J·6 local 6D, K·6 orientation 6D).
+    pub fn decode(&self, t: &[f32], z_l: &[f32], z_g: &[f32]) -> Result<(Vec<f32>, Vec<f32>)> {
+        let (out, _) = self.forward(t, z_l, z_g, false)?;
+        let j6 = self.cfg.joints * 6;
+        let mut local = Vec::with_capacity(t.len() * j6);
+        let mut orient = Vec::with_capacity(t.len() * 6);
+        for r in out.chunks_exact(j6 + 6) {
+            local.extend_from_slice(&r[..j6]);
+            orient.extend_from_slice(&r[j6..]);
+        }
+        Ok((local, orient))
     }
 }
 

@@ -194,10 +194,14 @@ impl Prior {
         let b = z_l.dim(0)?;
         let j = self.meta.config.joints;
         let times: Vec<f32> = (0..frames).map(|i| self.t_of(i as f32 / fps)).collect();
-        let t = Tensor::from_vec(times.repeat(b), (b, frames, 1), &Device::Cpu)?;
-        let out = self.model.decode_inference(&t, z_l, z_g)?;
-        let local: Vec<f32> = out.local.flatten_all()?.to_vec1()?;
-        let orient: Vec<f32> = out.orient.flatten_all()?.to_vec1()?;
+        let (zl, zg): (Vec<f32>, Vec<f32>) = (z_l.flatten_all()?.to_vec1()?, z_g.flatten_all()?.to_vec1()?);
+        let (nl, ng) = (self.meta.config.z_local, self.meta.config.z_global);
+        let (mut local, mut orient) = (Vec::new(), Vec::new());
+        for bi in 0..b {
+            let (l, o) = self.fast.decode(&times, &zl[bi * nl..(bi + 1) * nl], &zg[bi * ng..(bi + 1) * ng])?;
+            local.extend(l);
+            orient.extend(o);
+        }
         if local.iter().chain(&orient).any(|v| !v.is_finite()) {
             return Err(PriorError::NonFinite);
         }
