@@ -313,6 +313,38 @@ fn key_errors(d: &Decomposed, gt: &Decomposed, keys: &[Key], idx: &[usize], time
     (deg, pos)
 }
 
+/// Between consecutive root keys, maps the predicted floor path onto the
+/// keys with a similarity (rotation + scale about up) per segment, so the
+/// path keeps its shape and speed profile instead of absorbing a large
+/// constant offset that would make the feet slide. Segments where either
+/// displacement is tiny (standing) are left to the offset correction.
+fn fit_root_path(d: &mut Decomposed, gt: &Decomposed, keys: &[Key], idx: &[usize], times: &[f32], up: Vec3) {
+    let fps = d.fps;
+    let flat = |v: Vec3| v - up * up.dot(v);
+    let at = |t: f32| frame_at(t, fps, d.frames);
+    let rooted: Vec<usize> = (0..keys.len()).filter(|&k| keys[k].root).collect();
+    let orig = d.root_pos.clone();
+    for w in rooted.windows(2) {
+        let (ka, kb) = (w[0], w[1]);
+        let (fa, fb) = (at(times[ka]), at(times[kb]));
+        if fb <= fa {
+            continue;
+        }
+        let (pa, pb) = (flat(orig[fa]), flat(orig[fb]));
+        let (ta, tb) = (flat(gt.root_pos[idx[ka]]), flat(gt.root_pos[idx[kb]]));
+        let (dp, dt) = (pb - pa, tb - ta);
+        if dp.length() < 1.0 || dt.length() < 1.0 {
+            continue;
+        }
+        let rot = Quat::from_rotation_arc(dp.normalize(), dt.normalize());
+        let scale = (dt.length() / dp.length()).clamp(0.2, 5.0);
+        for f in fa..=fb {
+            let h = up * up.dot(orig[f]);
+            d.root_pos[f] = ta + rot * (flat(orig[f]) - pa) * scale + h;
+        }
+    }
+}
+
 /// Smooth residual correction: per joint (and for the root orientation and
 /// position) the offset needed at each key, blended between keys.
 fn correct(d: &mut Decomposed, gt: &Decomposed, keys: &[Key], idx: &[usize], times: &[f32], body: &[usize], fcfg: &crate::motion::features::FeatureConfig) {
@@ -344,6 +376,8 @@ fn correct(d: &mut Decomposed, gt: &Decomposed, keys: &[Key], idx: &[usize], tim
         .enumerate()
         .map(|(k, key)| if keyed(key, root) { quat_to_rotvec(gt.root_orient[idx[k]] * d.root_orient[at(times[k])].inverse()) } else { Vec3::ZERO })
         .collect();
+    fit_root_path(d, gt, keys, idx, times, fcfg.up);
+    let at = |t: f32| frame_at(t, fps, d.frames);
     let poffs: Vec<Vec3> = keys
         .iter()
         .enumerate()
