@@ -77,6 +77,10 @@ enum Cmd {
         alternatives: usize,
         #[arg(long, default_value_t = 600)]
         iters: usize,
+        /// Iterations of the second stage that fits the keyed root positions
+        /// through the global motion predictor (0: off).
+        #[arg(long, default_value_t = 100)]
+        root_iters: usize,
         /// Pin planted feet with two-bone IK after solving.
         #[arg(long)]
         foot_cleanup: bool,
@@ -389,7 +393,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
                 );
             }
         }
-        Cmd::Inbetween { input, keys, out, fps, alternatives, iters, foot_cleanup, model, json } => {
+        Cmd::Inbetween { input, keys, out, fps, alternatives, iters, root_iters, foot_cleanup, model, json } => {
             check_fps(fps)?;
             let keys: Vec<usize> = keys
                 .split(',')
@@ -402,6 +406,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
                 fps,
                 alternatives: alternatives.max(1),
                 tto: nemf::edit::tto::TtoConfig { iters, ..Default::default() },
+                root_iters,
                 ..Default::default()
             };
             let cancel = std::sync::atomic::AtomicBool::new(false);

@@ -10,7 +10,7 @@ use nemf::edit::tto::TtoConfig;
 use nemf::model::prior::Prior;
 
 fn quick() -> InbetweenConfig {
-    InbetweenConfig { tto: TtoConfig { iters: 40, ..Default::default() }, alternatives: 2, ..Default::default() }
+    InbetweenConfig { tto: TtoConfig { iters: 40, ..Default::default() }, root_iters: 5, alternatives: 2, ..Default::default() }
 }
 
 #[test]

@@ -64,6 +64,10 @@ pub struct InbetweenConfig {
     pub fps: f32,
     pub alternatives: usize,
     pub tto: TtoConfig,
+    /// Iterations of a second stage that adds λ_trans L_trans on the keyed
+    /// root positions, with the global motion predictor in the loop (about
+    /// 10× the cost of a first-stage iteration; 0 turns it off).
+    pub root_iters: usize,
     /// Spread of the perturbed starts for alternatives.
     pub sigma: f32,
     pub seed: u64,
@@ -71,7 +75,7 @@ pub struct InbetweenConfig {
 
 impl Default for InbetweenConfig {
     fn default() -> Self {
-        InbetweenConfig { fps: 30.0, alternatives: 1, tto: TtoConfig::default(), sigma: 0.5, seed: 0 }
+        InbetweenConfig { fps: 30.0, alternatives: 1, tto: TtoConfig::default(), root_iters: 100, sigma: 0.5, seed: 0 }
     }
 }
 
@@ -241,6 +245,11 @@ pub fn inbetween(
         Ok(terms)
     };
 
+    let root_stage = if cfg.root_iters > 0 && prior.gmp.is_some() && keys.iter().any(|k| k.root) {
+        Some(RootStage::new(prior, &gt, &keys, &key_idx, &key_t)?)
+    } else {
+        None
+    };
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(cfg.seed);
     let mut solutions = Vec::new();
     for a in 0..cfg.alternatives.max(1) {
@@ -253,7 +262,18 @@ pub fn inbetween(
             };
             (noise(&zl0)?, noise(&zg0)?)
         };
-        let r = tto::optimise(&zl, &zg, &cfg.tto, &energy, cancel, on_progress)?;
+        let mut r = tto::optimise(&zl, &zg, &cfg.tto, &energy, cancel, on_progress)?;
+        if let Some(stage2) = &root_stage {
+            let two = TtoConfig { iters: cfg.root_iters, lr: 0.02, milestones: vec![], ..cfg.tto.clone() };
+            let energy2 = |zl: &Tensor, zg: &Tensor| -> candle_core::Result<Vec<Term>> {
+                let mut t = energy(zl, zg)?;
+                t.push(stage2.term(zl, zg)?);
+                Ok(t)
+            };
+            let r2 = tto::optimise(&r.z_l, &r.z_g, &two, &energy2, cancel, on_progress)?;
+            r.history.extend(r2.history);
+            r = tto::TtoResult { history: r.history, iters: r.iters + r2.iters, ..r2 };
+        }
         let frames = (span_s * cfg.fps + 1e-3).floor() as usize + 1;
         let mut d = prior.decode(&r.z_l, &r.z_g, frames, cfg.fps)?.remove(0);
         let (raw_deg, raw_root) = key_errors(&d, &gt, &keys, &key_idx, &key_t, cfg.fps, &body, fcfg.root);
@@ -284,6 +304,54 @@ pub fn inbetween(
     }
     solutions.sort_by(|a, b| a.energy.total_cmp(&b.energy));
     Ok(Inbetween { solutions, first: k0, last: k1 })
+}
+
+/// L_trans: the predictor's root path (floor and height) at the keyed frames
+/// against the keyed root positions, metres.
+struct RootStage<'a> {
+    path: crate::edit::renav::RootPath<'a>,
+    times: Vec<f32>,
+    frames: Tensor,
+    target_floor: Tensor,
+    target_height: Tensor,
+}
+
+impl<'a> RootStage<'a> {
+    fn new(prior: &'a Prior, gt: &Decomposed, keys: &[Key], idx: &[usize], key_t: &[f32]) -> Result<Self, InbetweenError> {
+        let path = crate::edit::renav::RootPath::new(prior).map_err(|e| InbetweenError::Prior(PriorError::Skeleton(e.to_string())))?;
+        let rate = prior.meta.fps;
+        let last = key_t.last().copied().unwrap_or(0.0);
+        let n = (last * rate).round() as usize + 1;
+        let times: Vec<f32> = (0..n).map(|f| prior.t_of(f as f32 / rate)).collect();
+        let up = prior.meta.features.up;
+        let (mut fr, mut fl, mut ht) = (vec![], vec![], vec![]);
+        for (k, key) in keys.iter().enumerate() {
+            if !key.root {
+                continue;
+            }
+            fr.push(((key_t[k] * rate).round() as usize).min(n - 1) as u32);
+            let p = gt.root_pos[idx[k]];
+            let flat = p - up * up.dot(p);
+            fl.extend_from_slice(&[(flat.x as f64 * path.m) as f32, (flat.z as f64 * path.m) as f32]);
+            ht.push((up.dot(p) as f64 * path.m) as f32);
+        }
+        let dev = Device::Cpu;
+        let k = fr.len();
+        Ok(RootStage {
+            times,
+            frames: Tensor::from_vec(fr, k, &dev)?,
+            target_floor: Tensor::from_vec(fl, (k, 2), &dev)?,
+            target_height: Tensor::from_vec(ht, (k, 1), &dev)?,
+            path,
+        })
+    }
+
+    fn term(&self, zl: &Tensor, zg: &Tensor) -> candle_core::Result<Term> {
+        let d = self.path.decode(&self.times, zl, zg)?;
+        let floor = (d.floor.index_select(&self.frames, 0)? - &self.target_floor)?.abs()?.mean_all()?;
+        let height = (d.height.index_select(&self.frames, 0)? - &self.target_height)?.abs()?.mean_all()?;
+        Ok(Term { name: "trans", weight: crate::edit::tto::LAMBDA_TRANS, value: (floor + height)? })
+    }
 }
 
 /// Output frame nearest to a key time.

@@ -98,6 +98,94 @@ fn features(kin: &Kinematics, rot: &Tensor, fps: f64, to_units: f64) -> candle_c
     Tensor::cat(&[pos, vel, six, w], D::Minus1)?.reshape((t, j * JOINT_FEATURES))
 }
 
+/// The root path of a decoded clip, differentiable in the decoder outputs:
+/// local-motion features → global motion predictor → velocities turned by the
+/// decoded heading and integrated (forward Euler) from the origin.
+pub struct RootPath<'a> {
+    prior: &'a Prior,
+    kin: Kinematics,
+    x_mean: Tensor,
+    x_std: Tensor,
+    g_mean: Tensor,
+    g_std: Tensor,
+    skip_mask: Tensor,
+    identity: Tensor,
+    base: glam::Vec2,
+    fwd: Tensor,
+    /// Metres per clip unit.
+    pub m: f64,
+}
+
+/// Local rotations (as matrices), facing (unit floor vector) and root path.
+pub struct Decoded {
+    pub rot: Tensor,
+    pub facing: Tensor,
+    /// (T, 2) floor positions, metres.
+    pub floor: Tensor,
+    /// (T, 1) root height, metres.
+    pub height: Tensor,
+}
+
+impl<'a> RootPath<'a> {
+    pub fn new(prior: &'a Prior) -> Result<Self, RenavError> {
+        let Some((_, gm)) = &prior.gmp else { return Err(RenavError::NoPredictor) };
+        let dev = Device::Cpu;
+        let nj = prior.meta.config.joints;
+        let fcfg = &prior.meta.features;
+        let kin = Kinematics::new(&prior.meta.skeleton, fcfg, prior.meta.cm_per_unit)?;
+        let v = |x: &[f32], n: usize| Tensor::from_vec(x.to_vec(), (1, n), &dev);
+        let fwd = fcfg.forward;
+        Ok(RootPath {
+            prior,
+            x_mean: v(&gm.x_norm.mean, nj * JOINT_FEATURES)?,
+            x_std: v(&gm.x_norm.std, nj * JOINT_FEATURES)?,
+            g_mean: v(&gm.g_norm.mean, 4)?,
+            g_std: v(&gm.g_norm.std, 4)?,
+            skip_mask: Tensor::from_vec((0..nj).flat_map(|j| if kin.skip[j] { [0f32; 6] } else { [1f32; 6] }).collect::<Vec<_>>(), (1, nj, 6), &dev)?,
+            identity: Tensor::from_vec((0..nj).flat_map(|j| if kin.skip[j] { [1f32, 0., 0., 0., 1., 0.] } else { [0f32; 6] }).collect::<Vec<_>>(), (1, nj, 6), &dev)?,
+            base: glam::Vec2::new(fwd.x, fwd.z).normalize_or_zero(),
+            fwd: Tensor::from_vec(vec![fwd.x, fwd.y, fwd.z], (1, 3, 1), &dev)?,
+            m: (prior.meta.cm_per_unit / 100.0) as f64,
+            kin,
+        })
+    }
+
+    pub fn kin(&self) -> &Kinematics {
+        &self.kin
+    }
+
+    /// Decodes `times` (frames at the model rate) and places the root.
+    pub fn decode(&self, times: &[f32], zl: &Tensor, zg: &Tensor) -> candle_core::Result<Decoded> {
+        let t = times.len();
+        let nj = self.prior.meta.config.joints;
+        let fps = self.prior.meta.fps as f64;
+        let (gmp, _) = self.prior.gmp.as_ref().expect("checked in new");
+        let (local, orient) = self.prior.decode_for_optimisation(times, zl, zg)?;
+        let local = (local.broadcast_mul(&self.skip_mask)? + self.identity.broadcast_as((t, nj, 6))?)?;
+        let rot = sixd_to_mat(&local)?;
+        // Predictor input in clip units, as it was trained.
+        let x = features(&self.kin, &rot, fps, 1.0 / self.m)?.broadcast_sub(&self.x_mean)?.broadcast_div(&self.x_std)?;
+        let g = gmp.forward(&x.unsqueeze(0)?)?.squeeze(0)?.broadcast_mul(&self.g_std)?.broadcast_add(&self.g_mean)?;
+        let ro = sixd_to_mat(&orient)?;
+        let f = ro.matmul(&self.fwd.broadcast_as((t, 3, 1))?.contiguous()?)?.squeeze(2)?;
+        let (fx, fz) = (f.narrow(1, 0, 1)?, f.narrow(1, 2, 1)?);
+        let norm = (fx.sqr()? + fz.sqr()?)?.affine(1.0, 1e-8)?.sqrt()?;
+        let (ux, uz) = ((fx / &norm)?, (fz / &norm)?);
+        // Yaw of the heading frame: the rotation taking the rest facing
+        // (the forward axis on the floor) to the current facing.
+        let (bx, bz) = (self.base.x as f64, self.base.y as f64);
+        let c = ((&ux * bx)? + (&uz * bz)?)?;
+        let s = ((&ux * bz)? - (&uz * bx)?)?;
+        let (vx, vz) = (g.narrow(1, 0, 1)?, g.narrow(1, 2, 1)?);
+        let wx = ((&c * &vx)? + (&s * &vz)?)?;
+        let wz = ((&c * &vz)? - (&s * &vx)?)?;
+        let steps = (Tensor::cat(&[wx, wz], 1)? * (self.m / fps))?.cumsum(0)?;
+        let floor = Tensor::cat(&[Tensor::zeros((1, 2), candle_core::DType::F32, &Device::Cpu)?, steps.narrow(0, 0, t - 1)?], 0)?;
+        let height = (g.narrow(1, 3, 1)? * self.m)?;
+        Ok(Decoded { rot, facing: Tensor::cat(&[ux, uz], 1)?, floor, height })
+    }
+}
+
 pub fn renavigate(
     prior: &Prior,
     reference: &Motion,
@@ -113,7 +201,9 @@ pub fn renavigate(
     if let Some(i) = path.iter().position(|p| !(p[0].is_finite() && p[1].is_finite())) {
         return Err(RenavError::NonFinite(i));
     }
-    let Some((gmp, gm)) = &prior.gmp else { return Err(RenavError::NoPredictor) };
+    if prior.gmp.is_none() {
+        return Err(RenavError::NoPredictor);
+    }
     let rate = prior.meta.fps;
     let r30 = if (reference.fps - rate).abs() > 1e-3 { reference.resample(rate) } else { reference.clone() };
     let t = r30.frames().min(prior.window());
@@ -166,42 +256,15 @@ pub fn renavigate(
     }
     let tang = Tensor::from_vec(tang, (t, 2), &dev)?;
     let times: Vec<f32> = (0..t).map(|f| prior.t_of(f as f32 / rate)).collect();
-    let x_mean = Tensor::from_vec(gm.x_norm.mean.clone(), (1, nj * JOINT_FEATURES), &dev)?;
-    let x_std = Tensor::from_vec(gm.x_norm.std.clone(), (1, nj * JOINT_FEATURES), &dev)?;
-    let g_mean = Tensor::from_vec(gm.g_norm.mean.clone(), (1, 4), &dev)?;
-    let g_std = Tensor::from_vec(gm.g_norm.std.clone(), (1, 4), &dev)?;
-    let skip_mask = Tensor::from_vec((0..nj).flat_map(|j| if kin.skip[j] { [0f32; 6] } else { [1f32; 6] }).collect::<Vec<_>>(), (1, nj, 6), &dev)?;
-    let identity = Tensor::from_vec((0..nj).flat_map(|j| if kin.skip[j] { [1f32, 0., 0., 0., 1., 0.] } else { [0f32; 6] }).collect::<Vec<_>>(), (1, nj, 6), &dev)?;
-    let fwd = fcfg.forward;
-    let base = glam::Vec2::new(fwd.x, fwd.z).normalize_or_zero();
-    let fwd_t = Tensor::from_vec(vec![fwd.x, fwd.y, fwd.z], (1, 3, 1), &dev)?;
-    let (fps, gamma) = (rate as f64, cfg.gamma);
+    let rp = RootPath::new(prior)?;
+    let gamma = cfg.gamma;
     let energy = |zl: &Tensor, zg: &Tensor| -> candle_core::Result<Vec<Term>> {
-        let (local, orient) = prior.decode_for_optimisation(&times, zl, zg)?;
-        let local = (local.broadcast_mul(&skip_mask)? + identity.broadcast_as((t, nj, 6))?)?;
-        let rot = sixd_to_mat(&local)?;
-        let pos = kin.positions(&rot)?.reshape((t, nj * 3))?;
+        let dec = rp.decode(&times, zl, zg)?;
+        let pos = kin.positions(&dec.rot)?.reshape((t, nj * 3))?;
         let sim = (soft_dtw(&(sq_dist(&pos, &ref_pos)? / nj as f64)?, gamma)? / t as f64)?;
-        // Root path through the predictor (units/s in the heading frame → metres).
-        let x = features(&kin, &rot, fps, 1.0 / m)?.broadcast_sub(&x_mean)?.broadcast_div(&x_std)?;
-        let g = gmp.forward(&x.unsqueeze(0)?)?.squeeze(0)?.broadcast_mul(&g_std)?.broadcast_add(&g_mean)?;
-        let ro = sixd_to_mat(&orient)?;
-        let f = ro.matmul(&fwd_t.broadcast_as((t, 3, 1))?.contiguous()?)?.squeeze(2)?;
-        let (fx, fz) = (f.narrow(1, 0, 1)?, f.narrow(1, 2, 1)?);
-        let norm = (fx.sqr()? + fz.sqr()?)?.affine(1.0, 1e-8)?.sqrt()?;
-        let (ux, uz) = ((fx / &norm)?, (fz / &norm)?);
-        // Yaw of the heading frame: the rotation taking the rest facing
-        // (the forward axis on the floor) to the current facing.
-        let c = ((&ux * base.x as f64)? + (&uz * base.y as f64)?)?;
-        let s = ((&ux * base.y as f64)? - (&uz * base.x as f64)?)?;
-        let (vx, vz) = (g.narrow(1, 0, 1)?, g.narrow(1, 2, 1)?);
-        let wx = ((&c * &vx)? + (&s * &vz)?)?;
-        let wz = ((&c * &vz)? - (&s * &vx)?)?;
-        let steps = (Tensor::cat(&[wx, wz], 1)? * (m / fps))?.cumsum(0)?;
-        let root = Tensor::cat(&[Tensor::zeros((1, 2), candle_core::DType::F32, &dev)?, steps.narrow(0, 0, t - 1)?], 0)?;
-        let traj = (root - &target)?.abs()?.mean_all()?;
+        let traj = (&dec.floor - &target)?.abs()?.mean_all()?;
         // Facing (sin, cos of the yaw) against the drawn tangent, as (cos, sin) of the difference.
-        let face = Tensor::cat(&[ux.clone(), uz.clone()], 1)?;
+        let face = &dec.facing;
         let (tx, tz) = (tang.narrow(1, 0, 1)?, tang.narrow(1, 1, 1)?);
         let cosd = ((face.narrow(1, 0, 1)? * &tx)? + (face.narrow(1, 1, 1)? * &tz)?)?;
         let sind = ((face.narrow(1, 1, 1)? * &tx)? - (face.narrow(1, 0, 1)? * &tz)?)?;

@@ -9,6 +9,9 @@ use candle_core::{Result, Tensor, Var};
 
 use crate::model::adam::Adam;
 
+/// Weight of root-translation terms (supplement §2.2).
+pub const LAMBDA_TRANS: f64 = 1.0;
+
 #[derive(Clone, Debug)]
 pub struct TtoConfig {
     pub iters: usize,

@@ -138,7 +138,9 @@ pub fn tto(prior: &crate::model::prior::Prior) -> Result<TtoBench, crate::edit::
     use crate::edit::inbetween::{InbetweenConfig, Key, inbetween};
     let clip = crate::edit::sample::sample(prior, 128, prior.meta.fps, 11)?;
     let keys: Vec<Key> = (0..128).step_by(20).map(Key::full).collect();
-    let cfg = InbetweenConfig::default();
+    // The 600-iteration loop the editor streams; the optional root stage
+    // (predictor in the loop) is timed separately in the README.
+    let cfg = InbetweenConfig { root_iters: 0, ..Default::default() };
     let cancel = std::sync::atomic::AtomicBool::new(false);
     let t = Instant::now();
     let mut first = None;
