@@ -146,21 +146,36 @@ impl FastDecoder {
         let mut xhat = vec![0f32; k * w];
         let mut inv = vec![0f32; k];
         let mut out = vec![0f32; k * w];
-        for r in 0..k {
-            let row = &mut a[r * w..(r + 1) * w];
-            for (x, zz) in row.iter_mut().zip(&zt) {
-                *x += zz;
+        let norm_rows = |a: &mut [f32], xhat: &mut [f32], inv: &mut [f32], out: &mut [f32]| {
+            for r in 0..inv.len() {
+                let row = &mut a[r * w..(r + 1) * w];
+                for (x, zz) in row.iter_mut().zip(&zt) {
+                    *x += zz;
+                }
+                let mean = row.iter().sum::<f32>() / w as f32;
+                let var = row.iter().map(|x| (x - mean) * (x - mean)).sum::<f32>() / w as f32;
+                let iv = 1.0 / (var + 1e-5).sqrt();
+                inv[r] = iv;
+                for c in 0..w {
+                    let xh = (row[c] - mean) * iv;
+                    xhat[r * w + c] = xh;
+                    out[r * w + c] = (xh * l.gamma[c] + l.beta[c]).max(0.0);
+                }
             }
-            let mean = row.iter().sum::<f32>() / w as f32;
-            let var = row.iter().map(|x| (x - mean) * (x - mean)).sum::<f32>() / w as f32;
-            let iv = 1.0 / (var + 1e-5).sqrt();
-            inv[r] = iv;
-            for c in 0..w {
-                let xh = (row[c] - mean) * iv;
-                xhat[r * w + c] = xh;
-                out[r * w + c] = (xh * l.gamma[c] + l.beta[c]).max(0.0);
-            }
+        };
+        // Long decodes split the rows across cores.
+        let threads = if k >= 256 { std::thread::available_parallelism().map_or(1, |n| n.get()).min(8) } else { 1 };
+        let rows = k.div_ceil(threads);
+        if threads == 1 {
+            norm_rows(&mut a, &mut xhat, &mut inv, &mut out);
+            return Ok(Saved { xhat, inv, out });
         }
+        std::thread::scope(|s| {
+            for (((a, x), i), o) in a.chunks_mut(rows * w).zip(xhat.chunks_mut(rows * w)).zip(inv.chunks_mut(rows)).zip(out.chunks_mut(rows * w)) {
+                let f = &norm_rows;
+                s.spawn(move || f(a, x, i, o));
+            }
+        });
         Ok(Saved { xhat, inv, out })
     }
 

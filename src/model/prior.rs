@@ -27,6 +27,20 @@ pub enum PriorError {
     NonFinite,
 }
 
+/// Every `r`-th frame of `d` (n frames), as a clip at `fps`.
+fn subsample(d: &Decomposed, r: usize, n: usize, fps: f32) -> Decomposed {
+    let j = d.joints;
+    Decomposed {
+        frames: n,
+        joints: j,
+        fps,
+        local: (0..n).flat_map(|i| d.local[i * r * j..(i * r + 1) * j].iter().copied()).collect(),
+        root_orient: (0..n).map(|i| d.root_orient[i * r]).collect(),
+        root_pos: (0..n).map(|i| d.root_pos[i * r]).collect(),
+        heading: (0..n).map(|i| d.heading[i * r]).collect(),
+    }
+}
+
 /// Catmull–Rom through `p` at fractional index `s` (clamped at the ends).
 pub fn catmull_rom(p: &[Vec3], s: f32) -> Vec3 {
     let n = p.len();
@@ -179,7 +193,15 @@ impl Prior {
             }
             return Ok(out);
         }
-        let coarse = self.decode_field(z_l, z_g, n, rate)?;
+        // At a whole multiple of the model rate the model-rate frames are
+        // already decoded: every r-th frame. Otherwise decode them.
+        let ratio = fps / rate;
+        let r = ratio.round() as usize;
+        let coarse = if r >= 1 && (ratio - r as f32).abs() < 1e-4 && (n - 1) * r < frames {
+            out.iter().map(|d| subsample(d, r, n, rate)).collect()
+        } else {
+            self.decode_field(z_l, z_g, n, rate)?
+        };
         for (d, mut c) in out.iter_mut().zip(coarse) {
             self.place_root(&mut c)?;
             for f in 0..frames {
