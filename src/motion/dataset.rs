@@ -27,11 +27,11 @@ pub const CACHE_NAME: &str = ".nemf-cache.bin";
 
 #[derive(Debug, thiserror::Error)]
 pub enum DatasetError {
-    #[error("{0}: cannot read folder: {1}")]
+    #[error("{0}:0: cannot read folder: {1}")]
     Dir(String, std::io::Error),
-    #[error("{0}: no .bvh files found")]
+    #[error("{0}:0: no .bvh files found")]
     Empty(String),
-    #[error("{0}: clips use different skeletons ('{1}' differs from '{2}')")]
+    #[error("{0}:0: clips use different skeletons ('{1}' differs from '{2}')")]
     Skeleton(String, String, String),
 }
 
