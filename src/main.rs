@@ -289,14 +289,7 @@ fn load_prior(path: Option<&Path>) -> Result<nemf::model::prior::Prior, CliError
         Some(p) => nemf::model::prior::Prior::load(p),
         None => nemf::model::prior::Prior::load_default(),
     };
-    p.map_err(|e| {
-        let s = e.to_string();
-        // Weights errors start with the file; give them the FILE:LINE form.
-        match s.split_once(": ") {
-            Some((f, rest)) if !f.contains(' ') => CliError(format!("{f}:0: {rest}")),
-            _ => CliError(s),
-        }
-    })
+    p.map_err(|e| CliError(e.to_string()))
 }
 
 /// Indices of joints that have channels (End Sites are never joints here).

@@ -19,19 +19,19 @@ use crate::motion::skeleton::Skeleton;
 
 #[derive(Debug, thiserror::Error)]
 pub enum WeightsError {
-    #[error("{path}: cannot read: {msg}")]
+    #[error("{path}:0: cannot read: {msg}")]
     Io { path: String, msg: String },
-    #[error("{path}: not a valid safetensors file: {msg}")]
+    #[error("{path}:0: not a valid safetensors file: {msg}")]
     Format { path: String, msg: String },
-    #[error("{path}: missing tensor '{name}'")]
+    #[error("{path}:0: missing tensor '{name}'")]
     Missing { path: String, name: String },
-    #[error("{path}: tensor '{name}' has shape {got:?}, the model expects {want:?}")]
+    #[error("{path}:0: tensor '{name}' has shape {got:?}, the model expects {want:?}")]
     Shape { path: String, name: String, got: Vec<usize>, want: Vec<usize> },
-    #[error("{path}: tensor '{name}' holds NaN or infinite values")]
+    #[error("{path}:0: tensor '{name}' holds NaN or infinite values")]
     NonFinite { path: String, name: String },
-    #[error("{path}: invalid model description: {msg}")]
+    #[error("{path}:0: invalid model description: {msg}")]
     Meta { path: String, msg: String },
-    #[error("{path}: cannot build the model: {msg}")]
+    #[error("{path}:0: cannot build the model: {msg}")]
     Build { path: String, msg: String },
 }
 

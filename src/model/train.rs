@@ -727,6 +727,6 @@ pub fn profile_step(data: &Path, batch: usize, frames: usize, preset: &str) -> a
         "batch": batch, "frames": frames,
         "ms": {"batch": times[0], "encode": times[1], "decode": times[2], "loss": times[3], "backward": times[4], "adam": times[5]},
         "windows_per_s": batch as f64 * 1e3 / times.iter().sum::<f64>(),
-        "max_abs_at_init": mags,
+        "diagnostics": mags,
     }))
 }
