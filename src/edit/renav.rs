@@ -289,3 +289,18 @@ pub fn renavigate(
     let motion = d.to_motion(&r30.slice(0, 1), fcfg);
     Ok(Renav { motion, energy: r.loss, iters: r.iters, path_err: err / d.frames as f32 })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::resample_path;
+
+    #[test]
+    fn resampling_spaces_points_by_arc_length() {
+        // An L of legs 3 and 1: 5 points land every unit of length.
+        let p = resample_path(&[[0.0, 0.0], [3.0, 0.0], [3.0, 1.0]], 5);
+        let want = [[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [3.0, 0.0], [3.0, 1.0]];
+        for (a, b) in p.iter().zip(want) {
+            assert!((a[0] - b[0]).abs() < 1e-5 && (a[1] - b[1]).abs() < 1e-5, "{a:?} vs {b:?}");
+        }
+    }
+}
