@@ -8,3 +8,4 @@ pub mod eval;
 pub mod io;
 pub mod model;
 pub mod motion;
+pub mod worker;

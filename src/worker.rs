@@ -1,0 +1,222 @@
+//! The only protocol between the UI and the model: a background thread that
+//! owns the prior and runs jobs sent over a channel.
+//!
+//! * A newer job for the same target cancels the older one (its flag is set;
+//!   the engine checks it every iteration), and queued jobs that have been
+//!   superseded are skipped.
+//! * Long jobs stream [`Event::Progress`] with the motion decoded at the
+//!   current code, so the UI can redraw while the user drags.
+//! * A panic inside a job is caught: the UI gets [`Event::Failed`], the
+//!   worker drops its model state, reloads it and keeps serving.
+//! * The UI never blocks: [`Worker::poll`] only drains what has arrived.
+
+use std::collections::HashMap;
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::mpsc::{Receiver, Sender, TryRecvError, channel};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+
+use crate::edit::inbetween::{InbetweenConfig, Key};
+use crate::edit::renav::RenavConfig;
+use crate::model::prior::Prior;
+use crate::motion::skeleton::Motion;
+
+/// What the UI asks for.
+#[derive(Clone)]
+pub enum Job {
+    Inbetween { clip: Arc<Motion>, keys: Vec<Key>, cfg: InbetweenConfig },
+    Renavigate { reference: Arc<Motion>, path: Vec<[f32; 2]>, cfg: RenavConfig },
+    Blend { a: Arc<Motion>, b: Arc<Motion>, alpha_l: f32, alpha_g: f32, fps: f32 },
+    Swap { a: Arc<Motion>, b: Arc<Motion>, fps: f32 },
+    Sample { frames: usize, fps: f32, seed: u64 },
+    /// Fault injection for tests and diagnostics: panics inside the worker.
+    Crash,
+}
+
+impl Job {
+    fn name(&self) -> &'static str {
+        match self {
+            Job::Inbetween { .. } => "in-between",
+            Job::Renavigate { .. } => "re-navigate",
+            Job::Blend { .. } => "blend",
+            Job::Swap { .. } => "swap",
+            Job::Sample { .. } => "sample",
+            Job::Crash => "crash",
+        }
+    }
+}
+
+/// What the worker reports. `target` is the UI element the job belongs to.
+#[derive(Clone)]
+pub enum Event {
+    Started { id: u64, target: String, what: &'static str },
+    Progress { id: u64, target: String, iter: usize, loss: f32, motion: Option<Arc<Motion>> },
+    /// The result: the motion (for in-betweening, the keyed span spliced into the clip).
+    Done { id: u64, target: String, motion: Arc<Motion>, loss: f32 },
+    Cancelled { id: u64, target: String },
+    Failed { id: u64, target: String, error: String },
+    /// The model could not be (re)loaded; jobs fail until it can.
+    ModelUnavailable { error: String },
+}
+
+struct Request {
+    id: u64,
+    target: String,
+    job: Job,
+    cancel: Arc<AtomicBool>,
+}
+
+type Loader = Box<dyn Fn() -> Result<Prior, String> + Send>;
+
+pub struct Worker {
+    tx: Option<Sender<Request>>,
+    rx: Receiver<Event>,
+    next: AtomicU64,
+    /// Latest job id and cancel flag per target.
+    latest: Arc<Mutex<HashMap<String, (u64, Arc<AtomicBool>)>>>,
+    handle: Option<JoinHandle<()>>,
+}
+
+impl Worker {
+    /// Starts the thread; `load` builds the prior there (and again after a crash).
+    pub fn spawn(load: impl Fn() -> Result<Prior, String> + Send + 'static) -> Worker {
+        let (tx, req_rx) = channel::<Request>();
+        let (ev_tx, rx) = channel::<Event>();
+        let latest: Arc<Mutex<HashMap<String, (u64, Arc<AtomicBool>)>>> = Arc::default();
+        let l2 = latest.clone();
+        let load: Loader = Box::new(load);
+        let handle = std::thread::Builder::new()
+            .name("nemf-worker".into())
+            .spawn(move || run(load, req_rx, ev_tx, l2))
+            .expect("spawn worker thread");
+        Worker { tx: Some(tx), rx, next: AtomicU64::new(1), latest, handle: Some(handle) }
+    }
+
+    /// Queues a job for `target`, cancelling the one that was running or
+    /// waiting for it. Returns the job's id.
+    pub fn submit(&self, target: &str, job: Job) -> u64 {
+        let id = self.next.fetch_add(1, Ordering::Relaxed);
+        let cancel = Arc::new(AtomicBool::new(false));
+        {
+            let mut l = self.latest.lock().unwrap_or_else(|e| e.into_inner());
+            if let Some((_, old)) = l.insert(target.to_string(), (id, cancel.clone())) {
+                old.store(true, Ordering::Relaxed);
+            }
+        }
+        if let Some(tx) = &self.tx {
+            let _ = tx.send(Request { id, target: target.to_string(), job, cancel });
+        }
+        id
+    }
+
+    /// Everything that arrived since the last call; never blocks.
+    pub fn poll(&self) -> Vec<Event> {
+        let mut out = Vec::new();
+        loop {
+            match self.rx.try_recv() {
+                Ok(e) => out.push(e),
+                Err(TryRecvError::Empty) | Err(TryRecvError::Disconnected) => return out,
+            }
+        }
+    }
+
+    /// Blocks until an event arrives or `timeout` passes (for tests and the CLI).
+    pub fn wait(&self, timeout: std::time::Duration) -> Option<Event> {
+        self.rx.recv_timeout(timeout).ok()
+    }
+}
+
+impl Drop for Worker {
+    fn drop(&mut self) {
+        for (_, c) in self.latest.lock().unwrap_or_else(|e| e.into_inner()).values() {
+            c.store(true, Ordering::Relaxed);
+        }
+        self.tx = None;
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+    }
+}
+
+fn run(load: Loader, rx: Receiver<Request>, tx: Sender<Event>, latest: Arc<Mutex<HashMap<String, (u64, Arc<AtomicBool>)>>>) {
+    let mut prior: Option<Prior> = None;
+    while let Ok(req) = rx.recv() {
+        let current = latest.lock().unwrap_or_else(|e| e.into_inner()).get(&req.target).map(|(id, _)| *id);
+        if current != Some(req.id) || req.cancel.load(Ordering::Relaxed) {
+            let _ = tx.send(Event::Cancelled { id: req.id, target: req.target });
+            continue;
+        }
+        if prior.is_none() {
+            match load() {
+                Ok(p) => prior = Some(p),
+                Err(e) => {
+                    let _ = tx.send(Event::ModelUnavailable { error: e.clone() });
+                    let _ = tx.send(Event::Failed { id: req.id, target: req.target, error: e });
+                    continue;
+                }
+            }
+        }
+        let p = prior.as_ref().expect("loaded above");
+        let _ = tx.send(Event::Started { id: req.id, target: req.target.clone(), what: req.job.name() });
+        let outcome = catch_unwind(AssertUnwindSafe(|| execute(p, &req, &tx)));
+        match outcome {
+            Ok(Ok(Some((motion, loss)))) => {
+                let _ = tx.send(Event::Done { id: req.id, target: req.target, motion: Arc::new(motion), loss });
+            }
+            Ok(Ok(None)) => {
+                let _ = tx.send(Event::Cancelled { id: req.id, target: req.target });
+            }
+            Ok(Err(e)) => {
+                let _ = tx.send(Event::Failed { id: req.id, target: req.target, error: e });
+            }
+            Err(panic) => {
+                let msg = panic
+                    .downcast_ref::<&str>()
+                    .map(|s| s.to_string())
+                    .or_else(|| panic.downcast_ref::<String>().cloned())
+                    .unwrap_or_else(|| "unknown panic".into());
+                let _ = tx.send(Event::Failed { id: req.id, target: req.target, error: format!("the worker crashed ({msg}); it restarted") });
+                // The model may hold half-updated state: rebuild it for the next job.
+                prior = None;
+            }
+        }
+    }
+}
+
+/// Runs one job; `Ok(None)` when it was cancelled.
+fn execute(p: &Prior, req: &Request, tx: &Sender<Event>) -> Result<Option<(Motion, f32)>, String> {
+    let cancel = &req.cancel;
+    let (id, target) = (req.id, req.target.clone());
+    match &req.job {
+        Job::Crash => panic!("fault injection"),
+        Job::Sample { frames, fps, seed } => crate::edit::sample::sample(p, *frames, *fps, *seed).map(|m| Some((m, 0.0))).map_err(|e| e.to_string()),
+        Job::Blend { a, b, alpha_l, alpha_g, fps } => crate::edit::blend::blend(p, a, b, *alpha_l, *alpha_g, *fps).map(|m| Some((m, 0.0))).map_err(|e| e.to_string()),
+        Job::Swap { a, b, fps } => crate::edit::blend::swap(p, a, b, *fps).map(|m| Some((m, 0.0))).map_err(|e| e.to_string()),
+        Job::Inbetween { clip, keys, cfg } => {
+            let span_s = keys.iter().map(|k| k.frame).max().unwrap_or(0).saturating_sub(keys.iter().map(|k| k.frame).min().unwrap_or(0)) as f32 / clip.fps;
+            let frames = (span_s * p.meta.fps).floor() as usize + 1;
+            let mut on = |pr: &crate::edit::tto::Progress| {
+                // Stream a preview decoded at the current code (canonical frame).
+                let motion = p.decode(&pr.z_l, &pr.z_g, frames.max(2), p.meta.fps).ok().map(|mut v| Arc::new(v.remove(0).to_motion(&p.rest_template(), &p.meta.features)));
+                let _ = tx.send(Event::Progress { id, target: target.clone(), iter: pr.iter, loss: pr.loss, motion });
+            };
+            let r = crate::edit::inbetween::inbetween(p, clip, keys, cfg, cancel, &mut on).map_err(|e| e.to_string())?;
+            if cancel.load(Ordering::Relaxed) {
+                return Ok(None);
+            }
+            let loss = r.solutions[0].energy;
+            Ok(Some((r.splice(clip, 0), loss)))
+        }
+        Job::Renavigate { reference, path, cfg } => {
+            let mut on = |pr: &crate::edit::tto::Progress| {
+                let _ = tx.send(Event::Progress { id, target: target.clone(), iter: pr.iter, loss: pr.loss, motion: None });
+            };
+            let r = crate::edit::renav::renavigate(p, reference, path, cfg, cancel, &mut on).map_err(|e| e.to_string())?;
+            if cancel.load(Ordering::Relaxed) {
+                return Ok(None);
+            }
+            Ok(Some((r.motion, r.energy)))
+        }
+    }
+}
