@@ -140,6 +140,24 @@ fn bone_box(a: Vec3, b: Vec3, w: f32, pos: &mut Vec<f32>, nrm: &mut Vec<f32>, id
     }
 }
 
+/// One LINEAR sampler and the channel driving `node`'s `path` with it.
+fn add_track(
+    samplers: &mut Vec<gj::animation::Sampler>,
+    channels: &mut Vec<gj::animation::Channel>,
+    input: gj::Index<gj::Accessor>,
+    output: gj::Index<gj::Accessor>,
+    node: usize,
+    path: gj::animation::Property,
+) {
+    samplers.push(gj::animation::Sampler { input, interpolation: Valid(gj::animation::Interpolation::Linear), output, extensions: None, extras: Default::default() });
+    channels.push(gj::animation::Channel {
+        sampler: gj::Index::new(samplers.len() as u32 - 1),
+        target: gj::animation::Target { node: gj::Index::new(node as u32), path: Valid(path), extensions: None, extras: Default::default() },
+        extensions: None,
+        extras: Default::default(),
+    });
+}
+
 /// Encodes a clip as .glb bytes. `cm_per_unit` converts the clip's units
 /// (1 for centimetre BVH) to metres via /100.
 pub fn to_glb(m: &Motion, cm_per_unit: f32) -> Result<Vec<u8>, GltfError> {
@@ -272,24 +290,12 @@ pub fn to_glb(m: &Motion, cm_per_unit: f32) -> Result<Vec<u8>, GltfError> {
             rot.extend_from_slice(&q.to_array());
         }
         let out = bin.floats(&rot, gj::accessor::Type::Vec4, None, false);
-        samplers.push(gj::animation::Sampler { input: t_acc, interpolation: Valid(gj::animation::Interpolation::Linear), output: out, extensions: None, extras: Default::default() });
-        channels.push(gj::animation::Channel {
-            sampler: gj::Index::new(samplers.len() as u32 - 1),
-            target: gj::animation::Target { node: gj::Index::new(j as u32), path: Valid(gj::animation::Property::Rotation), extensions: None, extras: Default::default() },
-            extensions: None,
-            extras: Default::default(),
-        });
+        add_track(&mut samplers, &mut channels, t_acc, out, j, gj::animation::Property::Rotation);
         let moves = (0..n).any(|f| (m.trans(f, j) - skel.joints[j].offset).length() > 1e-5);
         if moves || skel.joints[j].parent.is_none() {
             let tr: Vec<f32> = (0..n).flat_map(|f| (m.trans(f, j) * s).to_array()).collect();
             let out = bin.floats(&tr, gj::accessor::Type::Vec3, None, false);
-            samplers.push(gj::animation::Sampler { input: t_acc, interpolation: Valid(gj::animation::Interpolation::Linear), output: out, extensions: None, extras: Default::default() });
-            channels.push(gj::animation::Channel {
-                sampler: gj::Index::new(samplers.len() as u32 - 1),
-                target: gj::animation::Target { node: gj::Index::new(j as u32), path: Valid(gj::animation::Property::Translation), extensions: None, extras: Default::default() },
-                extensions: None,
-                extras: Default::default(),
-            });
+            add_track(&mut samplers, &mut channels, t_acc, out, j, gj::animation::Property::Translation);
         }
     }
     while bin.data.len() % 4 != 0 {
