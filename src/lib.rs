@@ -7,5 +7,7 @@ pub mod edit;
 pub mod eval;
 pub mod io;
 pub mod model;
+pub mod app;
 pub mod motion;
+pub mod render;
 pub mod worker;

@@ -16,7 +16,7 @@ use nemf::motion::{Motion, bvh, rotation::EulerOrder};
 #[command(name = "nemf", version, about = "NeMF Studio: motion editing with a neural motion prior")]
 struct Cli {
     #[command(subcommand)]
-    cmd: Cmd,
+    cmd: Option<Cmd>,
 }
 
 #[derive(Subcommand)]
@@ -156,6 +156,13 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// Draw frames of a motion to PNG offscreen (same renderer as the studio).
+    Render(RenderCli),
+    /// Open the studio (also what `nemf` with no arguments does).
+    Studio {
+        /// A BVH, glTF or project (.nemf.json) file to open.
+        file: Option<PathBuf>,
+    },
     /// Benchmarks: `load --data DIR` or `fk`.
     Bench {
         #[command(subcommand)]
@@ -174,6 +181,38 @@ enum EvalCmd {
         #[arg(long)]
         json: bool,
     },
+}
+
+#[derive(clap::Args)]
+struct RenderCli {
+    /// BVH or glTF motion.
+    input: PathBuf,
+    #[arg(long)]
+    out: PathBuf,
+    /// Frame to draw (0-based).
+    #[arg(long, default_value_t = 0)]
+    frame: usize,
+    /// A grid of frames (every --every frames) instead of one.
+    #[arg(long)]
+    sheet: bool,
+    /// All sampled frames in one picture, seen from the side (paper-style onion skin).
+    #[arg(long)]
+    onion: bool,
+    #[arg(long, default_value_t = 10)]
+    every: usize,
+    /// Tiles per row of --sheet.
+    #[arg(long, default_value_t = 6)]
+    columns: usize,
+    /// A second motion (e.g. ground truth) drawn in blue beside IN in orange.
+    #[arg(long)]
+    compare: Option<PathBuf>,
+    /// Image size; for --sheet the size of one tile.
+    #[arg(long)]
+    width: Option<u32>,
+    #[arg(long)]
+    height: Option<u32>,
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(clap::Args)]
@@ -298,7 +337,12 @@ fn channel_joints(m: &Motion) -> Vec<usize> {
 }
 
 fn run(cli: Cli) -> Result<(), CliError> {
-    match cli.cmd {
+    let Some(cmd) = cli.cmd else {
+        return nemf::app::run_studio(None).map_err(|e| CliError(e.to_string()));
+    };
+    match cmd {
+        Cmd::Studio { file } => nemf::app::run_studio(file).map_err(|e| CliError(e.to_string()))?,
+        Cmd::Render(r) => render(r)?,
         Cmd::Info { file, json } => {
             let m = load(&file)?;
             let idx = channel_joints(&m);
@@ -522,4 +566,64 @@ fn run(cli: Cli) -> Result<(), CliError> {
 /// JSON number for a finite f32 (shortest round-trip form).
 fn num(v: f32) -> String {
     if v.is_finite() { format!("{v}") } else { "null".into() }
+}
+
+fn render(r: RenderCli) -> Result<(), CliError> {
+    use nemf::render::sheet::{self, Offscreen, Posed};
+    let main = nemf::io::load_motion(&r.input, 30.0).map_err(CliError)?;
+    if main.frames() == 0 {
+        return Err(CliError(format!("{}:0: the motion has no frames", r.input.display())));
+    }
+    let compare = match &r.compare {
+        Some(p) => {
+            let c = nemf::io::load_motion(p, main.fps).map_err(CliError)?;
+            if c.frames() == 0 {
+                return Err(CliError(format!("{}:0: the motion has no frames", p.display())));
+            }
+            Some(c)
+        }
+        None => None,
+    };
+    if r.sheet && r.onion {
+        return Err(CliError("--sheet and --onion: choose one".into()));
+    }
+    if r.every == 0 {
+        return Err(CliError("--every: must be at least 1".into()));
+    }
+    let multi = r.sheet || r.onion;
+    if !multi && r.frame >= main.frames() {
+        return Err(CliError(format!("--frame: {} is outside the clip (0..{})", r.frame, main.frames() - 1)));
+    }
+    let (w, h) = match (r.width, r.height, r.sheet) {
+        (Some(w), Some(h), _) => (w, h),
+        (Some(w), None, _) => (w, (w * 9 / 16).max(1)),
+        (None, Some(h), _) => ((h * 16 / 9).max(1), h),
+        (None, None, true) => (320, 320),
+        (None, None, false) => (1280, 720),
+    };
+    let t0 = std::time::Instant::now();
+    let mut off = Offscreen::new()?;
+    let setup_ms = t0.elapsed().as_secs_f64() * 1e3;
+    let posed = Posed::new(&main);
+    let posed_cmp = compare.as_ref().map(Posed::new);
+    let frames: Vec<usize> = (0..main.frames()).step_by(r.every).collect();
+    let t1 = std::time::Instant::now();
+    let img = if r.sheet {
+        sheet::contact_sheet(&mut off, &posed, posed_cmp.as_ref(), &frames, (w, h), r.columns)?
+    } else if r.onion {
+        let scene = sheet::onion_scene(&posed, posed_cmp.as_ref(), &frames, w as f32 / h as f32);
+        off.render(&scene, w, h)?
+    } else {
+        let scene = sheet::frame_scene(&posed, posed_cmp.as_ref(), r.frame, w as f32 / h as f32);
+        off.render(&scene, w, h)?
+    };
+    let render_ms = t1.elapsed().as_secs_f64() * 1e3;
+    let png = sheet::encode_png(&img)?;
+    nemf::io::atomic_write(&r.out, &png).map_err(|e| CliError(format!("{}:0: {e}", r.out.display())))?;
+    if r.json {
+        println!("{}", serde_json::json!({"out": r.out, "width": img.width(), "height": img.height(), "adapter": off.gpu.adapter, "setup_ms": setup_ms, "render_ms": render_ms}));
+    } else {
+        println!("wrote {} ({}×{}) on {} in {render_ms:.0} ms (+{setup_ms:.0} ms device setup)", r.out.display(), img.width(), img.height(), off.gpu.adapter);
+    }
+    Ok(())
 }

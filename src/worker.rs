@@ -53,7 +53,7 @@ pub enum Event {
     Started { id: u64, target: String, what: &'static str },
     Progress { id: u64, target: String, iter: usize, loss: f32, motion: Option<Arc<Motion>> },
     /// The result: the motion (for in-betweening, the keyed span spliced into the clip).
-    Done { id: u64, target: String, motion: Arc<Motion>, loss: f32 },
+    Done { id: u64, target: String, motion: Arc<Motion>, loss: f32, alternatives: Vec<Arc<Motion>> },
     Cancelled { id: u64, target: String },
     Failed { id: u64, target: String, error: String },
     /// The model could not be (re)loaded; jobs fail until it can.
@@ -110,6 +110,14 @@ impl Worker {
         id
     }
 
+    /// Cancels whatever runs or waits for `target` (e.g. on undo).
+    pub fn cancel(&self, target: &str) {
+        let mut l = self.latest.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some((_, flag)) = l.remove(target) {
+            flag.store(true, Ordering::Relaxed);
+        }
+    }
+
     /// Everything that arrived since the last call; never blocks.
     pub fn poll(&self) -> Vec<Event> {
         let mut out = Vec::new();
@@ -161,8 +169,9 @@ fn run(load: Loader, rx: Receiver<Request>, tx: Sender<Event>, latest: Arc<Mutex
         let _ = tx.send(Event::Started { id: req.id, target: req.target.clone(), what: req.job.name() });
         let outcome = catch_unwind(AssertUnwindSafe(|| execute(p, &req, &tx)));
         match outcome {
-            Ok(Ok(Some((motion, loss)))) => {
-                let _ = tx.send(Event::Done { id: req.id, target: req.target, motion: Arc::new(motion), loss });
+            Ok(Ok(Some(Output { motion, loss, alternatives }))) => {
+                let alternatives = alternatives.into_iter().map(Arc::new).collect();
+                let _ = tx.send(Event::Done { id: req.id, target: req.target, motion: Arc::new(motion), loss, alternatives });
             }
             Ok(Ok(None)) => {
                 let _ = tx.send(Event::Cancelled { id: req.id, target: req.target });
@@ -184,21 +193,79 @@ fn run(load: Loader, rx: Receiver<Request>, tx: Sender<Event>, latest: Arc<Mutex
     }
 }
 
+struct Output {
+    motion: Motion,
+    loss: f32,
+    alternatives: Vec<Motion>,
+}
+
+impl Output {
+    fn plain(motion: Motion) -> Option<Output> {
+        Some(Output { motion, loss: 0.0, alternatives: Vec::new() })
+    }
+}
+
+/// Splices `span` into `clip` (resampled to `fps`) over the frames `first..=last` of the clip.
+fn splice_span(clip: &Motion, first: usize, last: usize, span: &Motion, fps: f32) -> Motion {
+    let r = clip.resample(fps);
+    let scale = fps / clip.fps;
+    let a = ((first as f32 * scale).round() as usize).min(r.frames());
+    let b = ((last as f32 * scale).round() as usize + 1).min(r.frames());
+    let mut out = r.slice(0, a);
+    out.rotations.extend_from_slice(&span.rotations);
+    out.translations.extend_from_slice(&span.translations);
+    let tail = r.slice(b, r.frames());
+    out.rotations.extend_from_slice(&tail.rotations);
+    out.translations.extend_from_slice(&tail.translations);
+    out
+}
+
+/// A preview of the current code during in-betweening: decoded in the
+/// canonical frame, turned and moved so its first frame stands on the first
+/// key's root, and spliced into the clip like the final result.
+fn preview(p: &Prior, clip: &Motion, first: usize, last: usize, pr: &crate::edit::tto::Progress, fps: f32) -> Option<Motion> {
+    let span_s = (last - first) as f32 / clip.fps;
+    let frames = ((span_s * fps).round() as usize + 1).max(2);
+    let decoded = p.decode(&pr.z_l, &pr.z_g, frames, fps).ok()?.remove(0);
+    let mut span = decoded.to_motion(&p.rest_template(), &p.meta.features);
+    let cfg = &p.meta.features;
+    let up = cfg.up;
+    let heading = |m: &Motion, f: usize| {
+        let w = m.fk();
+        crate::motion::rotation::heading(w.frame_rotations(f)[cfg.root], cfg.forward, up).unwrap_or(glam::Quat::IDENTITY)
+    };
+    let turn = heading(clip, first) * heading(&span, 0).inverse();
+    let key_root = clip.fk().frame_positions(first)[cfg.root];
+    let pivot = span.fk().frame_positions(0)[cfg.root];
+    let shift = key_root - pivot;
+    let shift = shift - up * up.dot(shift);
+    let nj = span.joints();
+    for f in 0..span.frames() {
+        for j in 0..nj {
+            if span.skeleton.joints[j].parent.is_none() {
+                let i = f * nj + j;
+                span.rotations[i] = turn * span.rotations[i];
+                span.translations[i] = turn * (span.translations[i] - pivot) + pivot + shift;
+            }
+        }
+    }
+    Some(splice_span(clip, first, last, &span, fps))
+}
+
 /// Runs one job; `Ok(None)` when it was cancelled.
-fn execute(p: &Prior, req: &Request, tx: &Sender<Event>) -> Result<Option<(Motion, f32)>, String> {
+fn execute(p: &Prior, req: &Request, tx: &Sender<Event>) -> Result<Option<Output>, String> {
     let cancel = &req.cancel;
     let (id, target) = (req.id, req.target.clone());
     match &req.job {
         Job::Crash => panic!("fault injection"),
-        Job::Sample { frames, fps, seed } => crate::edit::sample::sample(p, *frames, *fps, *seed).map(|m| Some((m, 0.0))).map_err(|e| e.to_string()),
-        Job::Blend { a, b, alpha_l, alpha_g, fps } => crate::edit::blend::blend(p, a, b, *alpha_l, *alpha_g, *fps).map(|m| Some((m, 0.0))).map_err(|e| e.to_string()),
-        Job::Swap { a, b, fps } => crate::edit::blend::swap(p, a, b, *fps).map(|m| Some((m, 0.0))).map_err(|e| e.to_string()),
+        Job::Sample { frames, fps, seed } => crate::edit::sample::sample(p, *frames, *fps, *seed).map(Output::plain).map_err(|e| e.to_string()),
+        Job::Blend { a, b, alpha_l, alpha_g, fps } => crate::edit::blend::blend(p, a, b, *alpha_l, *alpha_g, *fps).map(Output::plain).map_err(|e| e.to_string()),
+        Job::Swap { a, b, fps } => crate::edit::blend::swap(p, a, b, *fps).map(Output::plain).map_err(|e| e.to_string()),
         Job::Inbetween { clip, keys, cfg } => {
-            let span_s = keys.iter().map(|k| k.frame).max().unwrap_or(0).saturating_sub(keys.iter().map(|k| k.frame).min().unwrap_or(0)) as f32 / clip.fps;
-            let frames = (span_s * p.meta.fps).floor() as usize + 1;
+            let first = keys.iter().map(|k| k.frame).min().unwrap_or(0);
+            let last = keys.iter().map(|k| k.frame).max().unwrap_or(0);
             let mut on = |pr: &crate::edit::tto::Progress| {
-                // Stream a preview decoded at the current code (canonical frame).
-                let motion = p.decode(&pr.z_l, &pr.z_g, frames.max(2), p.meta.fps).ok().map(|mut v| Arc::new(v.remove(0).to_motion(&p.rest_template(), &p.meta.features)));
+                let motion = if last > first { preview(p, clip, first, last, pr, cfg.fps).map(Arc::new) } else { None };
                 let _ = tx.send(Event::Progress { id, target: target.clone(), iter: pr.iter, loss: pr.loss, motion });
             };
             let r = crate::edit::inbetween::inbetween(p, clip, keys, cfg, cancel, &mut on).map_err(|e| e.to_string())?;
@@ -206,7 +273,8 @@ fn execute(p: &Prior, req: &Request, tx: &Sender<Event>) -> Result<Option<(Motio
                 return Ok(None);
             }
             let loss = r.solutions[0].energy;
-            Ok(Some((r.splice(clip, 0), loss)))
+            let alternatives = (1..r.solutions.len()).map(|i| r.splice(clip, i)).collect();
+            Ok(Some(Output { motion: r.splice(clip, 0), loss, alternatives }))
         }
         Job::Renavigate { reference, path, cfg } => {
             let mut on = |pr: &crate::edit::tto::Progress| {
@@ -216,7 +284,7 @@ fn execute(p: &Prior, req: &Request, tx: &Sender<Event>) -> Result<Option<(Motio
             if cancel.load(Ordering::Relaxed) {
                 return Ok(None);
             }
-            Ok(Some((r.motion, r.energy)))
+            Ok(Some(Output { motion: r.motion, loss: r.energy, alternatives: Vec::new() }))
         }
     }
 }

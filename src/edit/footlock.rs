@@ -3,7 +3,7 @@
 //! analytic two-bone IK on hip–knee–ankle, blended in and out over a few
 //! frames so the correction never pops. The foot keeps its world orientation.
 
-use glam::{Quat, Vec3};
+use glam::Vec3;
 
 use crate::eval::metrics::FootConfig;
 use crate::motion::skeleton::Motion;
@@ -63,34 +63,7 @@ fn contacts(m: &Motion, leg: &Leg, up: Vec3, cm: f32, cfg: &FootLockConfig) -> V
 
 /// Rotates the leg so the ankle reaches `target` (clamped to the leg's reach).
 fn two_bone(m: &mut Motion, f: usize, leg: &Leg, target: Vec3) {
-    let w = m.fk();
-    let (p, r) = (w.frame_positions(f), w.frame_rotations(f));
-    let (a, b, c) = (p[leg.hip], p[leg.knee], p[leg.ankle]);
-    let (l1, l2) = ((b - a).length(), (c - b).length());
-    if l1 < 1e-6 || l2 < 1e-6 {
-        return;
-    }
-    let d = (target - a).length().clamp((l1 - l2).abs() + 1e-4, l1 + l2 - 1e-4);
-    let cur = ((a - b).normalize()).dot((c - b).normalize()).clamp(-1.0, 1.0).acos();
-    let want = ((l1 * l1 + l2 * l2 - d * d) / (2.0 * l1 * l2)).clamp(-1.0, 1.0).acos();
-    let mut axis = (c - a).cross(b - a);
-    if axis.length() < 1e-6 {
-        // A straight leg: bend forward, about the hip's own x axis.
-        axis = r[leg.hip] * Vec3::X;
-    }
-    let axis = axis.normalize();
-    // Opening the knee angle rotates the shin about the axis away from the thigh.
-    let dk = Quat::from_axis_angle(axis, cur - want);
-    let c2 = b + dk * (c - b);
-    let dh = Quat::from_rotation_arc((c2 - a).normalize(), (target - a).normalize());
-    let parent_h = m.skeleton.joints[leg.hip].parent.map_or(Quat::IDENTITY, |q| r[q]);
-    let (wh, wk, wa) = (r[leg.hip], r[leg.knee], r[leg.ankle]);
-    let nj = m.joints();
-    let wk_new = dh * dk * wk;
-    let wh_new = dh * wh;
-    m.rotations[f * nj + leg.hip] = (parent_h.inverse() * wh_new).normalize();
-    m.rotations[f * nj + leg.knee] = (wh_new.inverse() * wk_new).normalize();
-    m.rotations[f * nj + leg.ankle] = (wk_new.inverse() * wa).normalize();
+    crate::motion::ik::two_bone(m, f, leg.hip, leg.knee, leg.ankle, target);
 }
 
 /// Pins planted feet; returns the cleaned clip.
@@ -138,6 +111,7 @@ pub fn clean(m: &Motion, feet: &FootConfig, cm: f32, cfg: &FootLockConfig) -> Mo
 mod tests {
     use super::*;
     use crate::motion::skeleton::{Joint, Skeleton};
+    use glam::Quat;
 
     fn leg_clip(frames: usize) -> Motion {
         let j = |name: &str, parent: Option<usize>, off: Vec3| Joint { name: name.into(), parent, offset: off, channels: vec![] };

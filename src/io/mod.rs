@@ -20,3 +20,14 @@ pub fn atomic_write(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
 }
 
 pub mod gltf;
+
+/// Loads a motion from a BVH or glTF file, chosen by extension; glTF is
+/// resampled to `gltf_fps`. Errors name the file (and line for BVH).
+pub fn load_motion(path: &Path, gltf_fps: f32) -> Result<crate::motion::Motion, String> {
+    let ext = path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
+    match ext.as_str() {
+        "glb" | "gltf" => gltf::load(path, gltf_fps).map_err(|e| e.to_string()),
+        "bvh" => crate::motion::bvh::load(path).map_err(|e| e.to_string()),
+        _ => Err(format!("{}:0: unsupported file type '.{ext}' (open .bvh, .glb or .gltf)", path.display())),
+    }
+}

@@ -3,6 +3,7 @@
 pub mod bvh;
 pub mod dataset;
 pub mod features;
+pub mod ik;
 pub mod rotation;
 pub mod skeleton;
 

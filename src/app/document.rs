@@ -1,0 +1,236 @@
+//! The edited session as data: clips, keys, the sketched path, latent
+//! settings, the latest model result and playback settings. Everything an
+//! undo step or a project file holds; no UI state, no GPU, no model.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use serde::{Deserialize, Serialize};
+
+use crate::edit::inbetween::Key;
+use crate::motion::{Motion, bvh};
+
+pub const PROJECT_VERSION: u32 = 1;
+pub const RATES: [f32; 5] = [24.0, 30.0, 60.0, 120.0, 240.0];
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Clip {
+    pub name: String,
+    pub source: Option<PathBuf>,
+    pub motion: Arc<Motion>,
+}
+
+/// A key on the active clip: the clip's pose at `frame` is the constraint.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct KeyMark {
+    pub frame: usize,
+    /// Only these joints are constrained (None: all).
+    #[serde(default)]
+    pub joints: Option<Vec<usize>>,
+    /// The root position is constrained too (lane "root").
+    #[serde(default = "yes")]
+    pub root: bool,
+}
+
+fn yes() -> bool {
+    true
+}
+
+impl KeyMark {
+    pub fn full(frame: usize) -> KeyMark {
+        KeyMark { frame, joints: None, root: true }
+    }
+
+    pub fn to_key(&self) -> Key {
+        Key { frame: self.frame, joints: self.joints.clone(), root: self.root }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LatentSettings {
+    pub a: usize,
+    pub b: usize,
+    pub alpha_l: f32,
+    pub alpha_g: f32,
+    pub seed: u64,
+}
+
+impl Default for LatentSettings {
+    fn default() -> Self {
+        LatentSettings { a: 0, b: 0, alpha_l: 0.5, alpha_g: 0.5, seed: 0 }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Settings {
+    /// Playback and decode rate (fps).
+    pub rate: f32,
+    pub looping: bool,
+    pub iterations: usize,
+    pub alternatives: usize,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Settings { rate: 30.0, looping: true, iterations: 600, alternatives: 3 }
+    }
+}
+
+/// What the model made last, shown instead of the active clip.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Result {
+    /// "in-between", "re-navigate", "blend", "swap" or "sample".
+    pub kind: String,
+    pub motion: Arc<Motion>,
+    /// Other in-betweens, ranked by energy (the first is `motion`).
+    pub alternatives: Vec<Arc<Motion>>,
+}
+
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Document {
+    pub clips: Vec<Clip>,
+    pub active: usize,
+    pub keys: Vec<KeyMark>,
+    /// Floor path for re-navigation, (x, z) in the clip's units.
+    pub path: Vec<[f32; 2]>,
+    pub latent: LatentSettings,
+    pub settings: Settings,
+    pub result: Option<Result>,
+    /// Where the model came from (shown, saved, checked on load).
+    pub model: String,
+}
+
+impl Document {
+    pub fn active_clip(&self) -> Option<&Clip> {
+        self.clips.get(self.active)
+    }
+
+    /// The motion on screen: the latest result, else the active clip.
+    pub fn shown(&self) -> Option<&Arc<Motion>> {
+        self.result.as_ref().map(|r| &r.motion).or_else(|| self.active_clip().map(|c| &c.motion))
+    }
+
+    /// A private copy of the active clip to edit (other undo steps keep theirs).
+    pub fn active_motion_mut(&mut self) -> Option<&mut Motion> {
+        let i = self.active;
+        self.clips.get_mut(i).map(|c| Arc::make_mut(&mut c.motion))
+    }
+
+    pub fn key_at(&self, frame: usize) -> Option<usize> {
+        self.keys.iter().position(|k| k.frame == frame)
+    }
+
+    /// Adds (or keeps) a key; returns its index. Keys stay sorted by frame.
+    pub fn insert_key(&mut self, frame: usize) -> usize {
+        if let Some(i) = self.key_at(frame) {
+            return i;
+        }
+        self.keys.push(KeyMark::full(frame));
+        self.keys.sort_by_key(|k| k.frame);
+        self.key_at(frame).expect("just inserted")
+    }
+
+    pub fn add_clip(&mut self, name: String, source: Option<PathBuf>, motion: Motion) -> usize {
+        self.clips.push(Clip { name, source, motion: Arc::new(motion) });
+        self.clips.len() - 1
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ProjectError {
+    #[error("{0}:0: {1}")]
+    Io(String, std::io::Error),
+    #[error("{0}:{1}: {2}")]
+    Json(String, usize, String),
+    #[error("{0}:0: clip '{1}': {2}")]
+    Clip(String, String, String),
+    #[error("{0}:0: {1}")]
+    Invalid(String, String),
+}
+
+#[derive(Serialize, Deserialize)]
+struct ClipFile {
+    name: String,
+    source: Option<PathBuf>,
+    /// The clip as BVH text, so a project opens even when the source moved.
+    bvh: String,
+}
+
+#[derive(Serialize, Deserialize)]
+struct ResultFile {
+    kind: String,
+    bvh: String,
+}
+
+#[derive(Serialize, Deserialize)]
+struct ProjectFile {
+    version: u32,
+    clips: Vec<ClipFile>,
+    active: usize,
+    keys: Vec<KeyMark>,
+    path: Vec<[f32; 2]>,
+    latent: LatentSettings,
+    settings: Settings,
+    #[serde(default)]
+    result: Option<ResultFile>,
+    #[serde(default)]
+    model: String,
+}
+
+pub fn to_json(doc: &Document) -> String {
+    let file = ProjectFile {
+        version: PROJECT_VERSION,
+        clips: doc.clips.iter().map(|c| ClipFile { name: c.name.clone(), source: c.source.clone(), bvh: bvh::write(&c.motion, None) }).collect(),
+        active: doc.active,
+        keys: doc.keys.clone(),
+        path: doc.path.clone(),
+        latent: doc.latent.clone(),
+        settings: doc.settings.clone(),
+        result: doc.result.as_ref().map(|r| ResultFile { kind: r.kind.clone(), bvh: bvh::write(&r.motion, None) }),
+        model: doc.model.clone(),
+    };
+    serde_json::to_string(&file).expect("project serialises")
+}
+
+/// Parses a project; `name` is used in error messages. Every field is
+/// checked so that a bad file never reaches the editor.
+pub fn from_json(text: &str, name: &str) -> std::result::Result<Document, ProjectError> {
+    let file: ProjectFile = serde_json::from_str(text).map_err(|e| ProjectError::Json(name.into(), e.line(), e.to_string()))?;
+    if file.version != PROJECT_VERSION {
+        return Err(ProjectError::Invalid(name.into(), format!("project version {} (this build reads {PROJECT_VERSION})", file.version)));
+    }
+    let mut doc = Document { active: file.active, keys: file.keys, path: file.path, latent: file.latent, settings: file.settings, model: file.model, ..Document::default() };
+    for c in file.clips {
+        let m = bvh::parse_bytes(c.bvh.as_bytes()).map_err(|e| ProjectError::Clip(name.into(), c.name.clone(), e.to_string()))?;
+        doc.add_clip(c.name, c.source, m);
+    }
+    if let Some(r) = file.result {
+        let m = bvh::parse_bytes(r.bvh.as_bytes()).map_err(|e| ProjectError::Clip(name.into(), "result".into(), e.to_string()))?;
+        doc.result = Some(Result { kind: r.kind, motion: Arc::new(m), alternatives: Vec::new() });
+    }
+    if !doc.clips.is_empty() && doc.active >= doc.clips.len() {
+        return Err(ProjectError::Invalid(name.into(), format!("active clip {} of {}", doc.active, doc.clips.len())));
+    }
+    let frames = doc.active_clip().map_or(0, |c| c.motion.frames());
+    if let Some(k) = doc.keys.iter().find(|k| k.frame >= frames.max(1)) {
+        return Err(ProjectError::Invalid(name.into(), format!("key at frame {} is outside the active clip ({frames} frames)", k.frame)));
+    }
+    if doc.path.iter().flatten().any(|v| !v.is_finite()) {
+        return Err(ProjectError::Invalid(name.into(), "the path has a non-finite point".into()));
+    }
+    if !(doc.settings.rate.is_finite() && doc.settings.rate > 0.0 && doc.settings.rate <= 1000.0) {
+        return Err(ProjectError::Invalid(name.into(), format!("settings.rate {} is not a frame rate", doc.settings.rate)));
+    }
+    doc.keys.sort_by_key(|k| k.frame);
+    doc.keys.dedup_by_key(|k| k.frame);
+    Ok(doc)
+}
+
+pub fn save(doc: &Document, path: &Path) -> std::result::Result<(), ProjectError> {
+    crate::io::atomic_write(path, to_json(doc).as_bytes()).map_err(|e| ProjectError::Io(path.display().to_string(), e))
+}
+
+pub fn load(path: &Path) -> std::result::Result<Document, ProjectError> {
+    let text = std::fs::read_to_string(path).map_err(|e| ProjectError::Io(path.display().to_string(), e))?;
+    from_json(&text, &path.display().to_string())
+}

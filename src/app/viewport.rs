@@ -1,0 +1,296 @@
+//! The 3D viewport panel: draws the shared renderer's image, owns the
+//! camera, picks joints and turns drags into pose edits for the studio.
+
+use std::sync::Arc;
+
+use egui::{Pos2, Rect, Sense, Vec2};
+use glam::{Quat, Vec3};
+
+use crate::motion::{Motion, WorldPose};
+use crate::render::figure::{self, FigureStyle};
+use crate::render::scene::{Scene, palette};
+use crate::render::{Gpu, OrbitCamera, RenderTarget, Renderer};
+
+/// How a left drag on the selected joint edits the pose (Blender: G / R).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Tool {
+    /// Limb ends follow the mouse by two-bone IK; the root moves.
+    Grab,
+    /// Rotate the joint about the view axis.
+    Rotate,
+}
+
+/// What the user did to the pose this frame.
+#[derive(Clone, Debug, PartialEq)]
+pub enum PoseEdit {
+    Select(Option<usize>),
+    /// The joint should reach this world point (IK for limbs, a move for the root).
+    Reach { joint: usize, target: Vec3 },
+    Rotate { joint: usize, delta: Quat },
+    /// The drag ended: one undo step is complete.
+    Finished,
+}
+
+/// Everything the viewport draws this frame.
+pub struct ViewInput<'a> {
+    pub motion: &'a Motion,
+    pub world: &'a WorldPose,
+    pub frame: usize,
+    /// Translucent poses (the keys), as (motion, world, frame).
+    pub ghosts: Vec<(&'a Motion, &'a WorldPose, usize)>,
+    pub selected: Option<usize>,
+    /// The joint that carries the position (see `figure::root_joint`).
+    pub root: usize,
+    pub path: &'a [[f32; 2]],
+    pub editable: bool,
+}
+
+enum Backend {
+    /// eframe's own device: we draw into a texture egui samples directly.
+    Shared { gpu: Gpu, egui: Arc<SharedEguiRenderer> },
+    /// A headless device whose image is copied into an egui texture.
+    Copy { gpu: Gpu, texture: Option<egui::TextureHandle> },
+}
+
+/// egui_wgpu's renderer behind its lock, as eframe shares it.
+type SharedEguiRenderer = egui::mutex::RwLock<eframe::egui_wgpu::Renderer>;
+
+pub struct Viewport {
+    pub camera: OrbitCamera,
+    pub follow: bool,
+    pub tool: Tool,
+    backend: Option<Backend>,
+    renderer: Option<Renderer>,
+    target: Option<RenderTarget>,
+    native: Option<egui::TextureId>,
+    pub error: Option<String>,
+    framed: bool,
+    dragging: Option<usize>,
+    last_frame_ms: f32,
+}
+
+impl Viewport {
+    pub fn new(render_state: Option<&eframe::egui_wgpu::RenderState>) -> Viewport {
+        let backend = match render_state {
+            Some(rs) => Some(Backend::Shared { gpu: Gpu { device: rs.device.clone(), queue: rs.queue.clone(), adapter: format!("{:?}", rs.adapter.get_info().name) }, egui: rs.renderer.clone() }),
+            None => Gpu::headless().ok().map(|gpu| Backend::Copy { gpu, texture: None }),
+        };
+        let error = backend.is_none().then(|| "no graphics adapter: the 3D view is off (install mesa-vulkan-drivers)".to_string());
+        Viewport { camera: OrbitCamera::default(), follow: false, tool: Tool::Grab, backend, renderer: None, target: None, native: None, error, framed: false, dragging: None, last_frame_ms: 0.0 }
+    }
+
+    pub fn frame_time_ms(&self) -> f32 {
+        self.last_frame_ms
+    }
+
+    /// Frames the camera on the whole motion (F with nothing selected, or a new clip).
+    pub fn frame_motion(&mut self, world: &WorldPose) {
+        if world.frames() == 0 {
+            return;
+        }
+        let (lo, hi) = figure::bounds(world, 0..world.frames());
+        self.camera.frame(lo, hi);
+        self.framed = true;
+    }
+
+    pub fn frame_point(&mut self, p: Vec3, radius: f32) {
+        self.camera.frame(p - Vec3::splat(radius), p + Vec3::splat(radius));
+    }
+
+    pub fn needs_framing(&self) -> bool {
+        !self.framed
+    }
+
+    fn scene(&self, input: &ViewInput, aspect: f32) -> Scene {
+        let height = figure::character_height(input.motion);
+        let root = input.world.frame_positions(input.frame)[input.root];
+        let mut scene = Scene::new(self.camera.matrices(aspect)).with_floor(glam::Vec2::new(root.x, root.z), height);
+        if let Some(f) = scene.floor.as_mut() {
+            f.center = glam::Vec2::new(self.camera.target.x, self.camera.target.z);
+        }
+        let lift = height * 2e-3;
+        scene.polyline(&figure::root_path(input.world, input.root, 0..input.world.frames(), lift), 2.0, palette::PATH);
+        let sketch: Vec<Vec3> = input.path.iter().map(|p| Vec3::new(p[0], lift * 2.0, p[1])).collect();
+        scene.polyline(&sketch, 3.0, palette::SKETCH);
+        figure::add_frame(&mut scene, input.motion, input.world, input.frame, height, &FigureStyle { selected: input.selected, ..FigureStyle::default() });
+        for (m, w, f) in &input.ghosts {
+            figure::add_frame(&mut scene, m, w, *f, height, &FigureStyle::ghost(palette::KEY_GHOST));
+        }
+        scene
+    }
+
+    /// Screen position of a world point inside `rect`, if in front of the camera.
+    fn project(&self, rect: Rect, p: Vec3) -> Option<Pos2> {
+        let m = self.camera.matrices(rect.aspect_ratio());
+        let c = m.view_proj * p.extend(1.0);
+        if c.w <= 1e-6 {
+            return None;
+        }
+        let n = c.truncate() / c.w;
+        Some(Pos2::new(rect.left() + (n.x * 0.5 + 0.5) * rect.width(), rect.top() + (0.5 - n.y * 0.5) * rect.height()))
+    }
+
+    /// The point on the plane through `anchor` facing the camera under the cursor.
+    fn unproject_on_plane(&self, rect: Rect, pos: Pos2, anchor: Vec3) -> Option<Vec3> {
+        let m = self.camera.matrices(rect.aspect_ratio());
+        let inv = m.view_proj.inverse();
+        let nx = (pos.x - rect.left()) / rect.width() * 2.0 - 1.0;
+        let ny = 1.0 - (pos.y - rect.top()) / rect.height() * 2.0;
+        let near = inv.project_point3(Vec3::new(nx, ny, 0.0));
+        let far = inv.project_point3(Vec3::new(nx, ny, 1.0));
+        let dir = (far - near).normalize_or_zero();
+        let normal = (self.camera.target - m.eye).normalize_or_zero();
+        let denom = dir.dot(normal);
+        if denom.abs() < 1e-6 {
+            return None;
+        }
+        let t = (anchor - near).dot(normal) / denom;
+        Some(near + dir * t)
+    }
+
+    fn pick(&self, rect: Rect, input: &ViewInput, pos: Pos2) -> Option<usize> {
+        let pts = input.world.frame_positions(input.frame);
+        pts.iter()
+            .enumerate()
+            .filter_map(|(j, p)| self.project(rect, *p).map(|s| (j, s.distance(pos))))
+            .filter(|(_, d)| *d < 14.0)
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(j, _)| j)
+    }
+
+    pub fn ui(&mut self, ui: &mut egui::Ui, input: Option<&ViewInput>) -> Vec<PoseEdit> {
+        let mut edits = Vec::new();
+        let size = ui.available_size().max(Vec2::splat(32.0));
+        let (rect, resp) = ui.allocate_exact_size(size, Sense::click_and_drag());
+        let resp = resp.on_hover_text_at_pointer("MMB / Alt+LMB orbit · Shift+MMB pan · wheel zoom · F frame");
+        let (alt, shift) = ui.input(|i| (i.modifiers.alt, i.modifiers.shift));
+        // Camera.
+        let mmb = resp.dragged_by(egui::PointerButton::Middle);
+        let lmb = resp.dragged_by(egui::PointerButton::Primary);
+        let d = resp.drag_delta();
+        if (mmb && shift) || resp.dragged_by(egui::PointerButton::Secondary) {
+            self.camera.pan(d.x, d.y, rect.height());
+        } else if mmb || (lmb && alt) {
+            self.camera.orbit(d.x, d.y);
+        }
+        if resp.hovered() {
+            let scroll = ui.input(|i| i.smooth_scroll_delta.y);
+            if scroll != 0.0 {
+                self.camera.zoom(scroll / 50.0);
+            }
+        }
+        if let Some(input) = input {
+            if self.follow {
+                let root = input.world.frame_positions(input.frame)[input.root];
+                self.camera.target = Vec3::new(root.x, self.camera.target.y, root.z);
+            }
+            // Selection and pose edits with the left button (no Alt).
+            if resp.clicked() && !alt {
+                if let Some(pos) = resp.interact_pointer_pos() {
+                    edits.push(PoseEdit::Select(self.pick(rect, input, pos)));
+                }
+            }
+            if input.editable && resp.drag_started_by(egui::PointerButton::Primary) && !alt {
+                if let Some(pos) = resp.interact_pointer_pos() {
+                    let j = self.pick(rect, input, pos).or(input.selected);
+                    if let Some(j) = j {
+                        self.dragging = Some(j);
+                        if input.selected != Some(j) {
+                            edits.push(PoseEdit::Select(Some(j)));
+                        }
+                    }
+                }
+            }
+            if let (Some(j), true) = (self.dragging, lmb && !alt) {
+                let anchor = input.world.frame_positions(input.frame)[j];
+                if let Some(pos) = resp.interact_pointer_pos() {
+                    match self.tool {
+                        Tool::Grab => {
+                            if let Some(target) = self.unproject_on_plane(rect, pos, anchor) {
+                                edits.push(PoseEdit::Reach { joint: j, target });
+                            }
+                        }
+                        Tool::Rotate => {
+                            let axis = (self.camera.target - self.camera.eye()).normalize_or_zero();
+                            if d.x != 0.0 {
+                                edits.push(PoseEdit::Rotate { joint: j, delta: Quat::from_axis_angle(axis, d.x * 0.01) });
+                            }
+                        }
+                    }
+                }
+            }
+            if resp.drag_stopped() && self.dragging.take().is_some() {
+                edits.push(PoseEdit::Finished);
+            }
+        }
+        self.paint(ui, rect, input);
+        edits
+    }
+
+    fn paint(&mut self, ui: &mut egui::Ui, rect: Rect, input: Option<&ViewInput>) {
+        let painter = ui.painter_at(rect);
+        painter.rect_filled(rect, 0.0, egui::Color32::from_rgb(20, 22, 26));
+        let ppp = ui.ctx().pixels_per_point();
+        let (w, h) = (((rect.width() * ppp) as u32).clamp(1, 4096), ((rect.height() * ppp) as u32).clamp(1, 4096));
+        let Some(input) = input else {
+            painter.text(rect.center(), egui::Align2::CENTER_CENTER, "Open a BVH or glTF clip (File → Open, or drop it here)", egui::FontId::proportional(16.0), egui::Color32::GRAY);
+            return;
+        };
+        let scene = self.scene(input, w as f32 / h as f32);
+        let t0 = std::time::Instant::now();
+        let Some(backend) = self.backend.as_mut() else {
+            if let Some(e) = &self.error {
+                painter.text(rect.center(), egui::Align2::CENTER_CENTER, e, egui::FontId::proportional(14.0), egui::Color32::LIGHT_RED);
+            }
+            return;
+        };
+        let gpu = match backend {
+            Backend::Shared { gpu, .. } | Backend::Copy { gpu, .. } => gpu.clone(),
+        };
+        let renderer = self.renderer.get_or_insert_with(|| Renderer::new(&gpu.device));
+        let resized = self.target.as_ref().is_none_or(|t| t.width != w || t.height != h);
+        if resized {
+            match RenderTarget::new(&gpu.device, w, h) {
+                Ok(t) => self.target = Some(t),
+                Err(e) => {
+                    self.error = Some(e.to_string());
+                    return;
+                }
+            }
+        }
+        let target = self.target.as_ref().expect("created above");
+        renderer.render(&gpu.device, &gpu.queue, target, &scene);
+        let uv = Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0));
+        match backend {
+            Backend::Shared { egui, .. } => {
+                let mut r = egui.write();
+                let id = match (self.native, resized) {
+                    (Some(id), true) => {
+                        r.update_egui_texture_from_wgpu_texture(&gpu.device, &target.resolved_view, wgpu::FilterMode::Linear, id);
+                        id
+                    }
+                    (Some(id), false) => id,
+                    (None, _) => r.register_native_texture(&gpu.device, &target.resolved_view, wgpu::FilterMode::Linear),
+                };
+                self.native = Some(id);
+                painter.image(id, rect, uv, egui::Color32::WHITE);
+            }
+            Backend::Copy { texture, .. } => match target.read(&gpu.device, &gpu.queue) {
+                Ok(img) => {
+                    let ci = egui::ColorImage::from_rgba_unmultiplied([img.width() as usize, img.height() as usize], img.as_raw());
+                    let tex = texture.get_or_insert_with(|| ui.ctx().load_texture("viewport", ci.clone(), egui::TextureOptions::LINEAR));
+                    tex.set(ci, egui::TextureOptions::LINEAR);
+                    painter.image(tex.id(), rect, uv, egui::Color32::WHITE);
+                }
+                Err(e) => self.error = Some(e.to_string()),
+            },
+        }
+        self.last_frame_ms = t0.elapsed().as_secs_f32() * 1e3;
+        // Joint names on hover help picking.
+        if let Some(pos) = ui.input(|i| i.pointer.hover_pos()).filter(|p| rect.contains(*p)) {
+            if let Some(j) = self.pick(rect, input, pos) {
+                painter.text(pos + Vec2::new(12.0, -12.0), egui::Align2::LEFT_BOTTOM, &input.motion.skeleton.joints[j].name, egui::FontId::proportional(13.0), egui::Color32::from_rgb(255, 200, 90));
+            }
+        }
+    }
+}

@@ -1,0 +1,117 @@
+//! Pose edits on one frame: analytic two-bone IK, world-space joint
+//! rotation and root moves. Shared by foot cleanup and the studio's gizmos.
+
+use glam::{Quat, Vec3};
+
+use super::skeleton::Motion;
+
+/// Rotates `top` and `mid` so that `end` reaches `target` (clamped to the
+/// chain's reach). The end joint keeps its world orientation.
+pub fn two_bone(m: &mut Motion, f: usize, top: usize, mid: usize, end: usize, target: Vec3) {
+    let w = m.fk();
+    let (p, r) = (w.frame_positions(f), w.frame_rotations(f));
+    let (a, b, c) = (p[top], p[mid], p[end]);
+    let (l1, l2) = ((b - a).length(), (c - b).length());
+    if l1 < 1e-6 || l2 < 1e-6 || !target.is_finite() {
+        return;
+    }
+    let d = (target - a).length().clamp((l1 - l2).abs() + 1e-4, l1 + l2 - 1e-4);
+    let cur = ((a - b).normalize()).dot((c - b).normalize()).clamp(-1.0, 1.0).acos();
+    let want = ((l1 * l1 + l2 * l2 - d * d) / (2.0 * l1 * l2)).clamp(-1.0, 1.0).acos();
+    let mut axis = (c - a).cross(b - a);
+    if axis.length() < 1e-6 {
+        // A straight chain: bend about the top joint's own x axis.
+        axis = r[top] * Vec3::X;
+    }
+    let axis = axis.normalize();
+    // Opening the middle angle rotates the lower bone about the axis away from the upper.
+    let dk = Quat::from_axis_angle(axis, cur - want);
+    let c2 = b + dk * (c - b);
+    let dir = target - a;
+    let dh = if dir.length() > 1e-6 { Quat::from_rotation_arc((c2 - a).normalize(), dir.normalize()) } else { Quat::IDENTITY };
+    let parent_top = m.skeleton.joints[top].parent.map_or(Quat::IDENTITY, |q| r[q]);
+    let (wt, wm, we) = (r[top], r[mid], r[end]);
+    let nj = m.joints();
+    let wm_new = dh * dk * wm;
+    let wt_new = dh * wt;
+    m.rotations[f * nj + top] = (parent_top.inverse() * wt_new).normalize();
+    m.rotations[f * nj + mid] = (wt_new.inverse() * wm_new).normalize();
+    m.rotations[f * nj + end] = (wm_new.inverse() * we).normalize();
+}
+
+/// Applies a world-space rotation `delta` to joint `j` at frame `f` (its children follow).
+pub fn rotate_world(m: &mut Motion, f: usize, j: usize, delta: Quat) {
+    let w = m.fk();
+    let r = w.frame_rotations(f);
+    let parent = m.skeleton.joints[j].parent.map_or(Quat::IDENTITY, |q| r[q]);
+    let nj = m.joints();
+    m.rotations[f * nj + j] = (parent.inverse() * delta * r[j]).normalize();
+}
+
+/// Moves joint `j` (normally the root) by a world-space offset at frame `f`.
+pub fn translate_world(m: &mut Motion, f: usize, j: usize, delta: Vec3) {
+    let w = m.fk();
+    let parent = m.skeleton.joints[j].parent.map_or(Quat::IDENTITY, |q| w.frame_rotations(f)[q]);
+    let nj = m.joints();
+    m.translations[f * nj + j] += parent.inverse() * delta;
+}
+
+/// The two ancestors of `j` that an IK drag of `j` bends, when `j` ends a
+/// limb (its parent has no other child, like elbow→wrist).
+pub fn limb_chain(m: &Motion, j: usize) -> Option<(usize, usize)> {
+    let mid = m.skeleton.joints[j].parent?;
+    let top = m.skeleton.joints[mid].parent?;
+    (m.skeleton.children(mid).len() == 1).then_some((top, mid))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::motion::skeleton::{Joint, Skeleton};
+    use crate::motion::rotation::Axis;
+
+    fn arm() -> Motion {
+        let ch = vec![crate::motion::skeleton::Channel::Rotation(Axis::Z), crate::motion::skeleton::Channel::Rotation(Axis::X), crate::motion::skeleton::Channel::Rotation(Axis::Y)];
+        let mut joints = vec![Joint { name: "root".into(), parent: None, offset: Vec3::ZERO, channels: ch.clone() }];
+        for (i, n) in ["shoulder", "elbow", "wrist"].iter().enumerate() {
+            joints.push(Joint { name: n.to_string(), parent: Some(i), offset: if i == 0 { Vec3::ZERO } else { Vec3::new(10.0, 0.0, 0.0) }, channels: ch.clone() });
+        }
+        let skeleton = Skeleton { joints, end_sites: vec![] };
+        Motion { skeleton, fps: 30.0, rotations: vec![Quat::IDENTITY; 4], translations: vec![Vec3::ZERO; 4] }
+    }
+
+    #[test]
+    fn two_bone_reaches_a_reachable_target_and_keeps_the_hand() {
+        let mut m = arm();
+        let target = Vec3::new(8.0, 9.0, 3.0);
+        let hand = m.fk().frame_rotations(0)[3];
+        two_bone(&mut m, 0, 1, 2, 3, target);
+        let w = m.fk();
+        assert!((w.frame_positions(0)[3] - target).length() < 1e-3, "{:?}", w.frame_positions(0)[3]);
+        assert!(w.frame_rotations(0)[3].angle_between(hand) < 1e-4);
+        // Bone lengths are untouched.
+        assert!(((w.frame_positions(0)[2] - w.frame_positions(0)[1]).length() - 10.0).abs() < 1e-4);
+    }
+
+    #[test]
+    fn unreachable_targets_stretch_towards_them_and_nan_is_ignored() {
+        let mut m = arm();
+        two_bone(&mut m, 0, 1, 2, 3, Vec3::new(0.0, 100.0, 0.0));
+        let p = m.fk().frame_positions(0)[3];
+        assert!((p - Vec3::new(0.0, 20.0, 0.0)).length() < 0.1, "{p}");
+        let before = m.rotations.clone();
+        two_bone(&mut m, 0, 1, 2, 3, Vec3::NAN);
+        assert_eq!(before, m.rotations);
+    }
+
+    #[test]
+    fn world_rotation_and_translation_edits() {
+        let mut m = arm();
+        rotate_world(&mut m, 0, 2, Quat::from_rotation_z(std::f32::consts::FRAC_PI_2));
+        let p = m.fk().frame_positions(0)[3];
+        assert!((p - Vec3::new(10.0, 10.0, 0.0)).length() < 1e-4, "{p}");
+        translate_world(&mut m, 0, 0, Vec3::new(1.0, 2.0, 3.0));
+        assert!((m.fk().frame_positions(0)[0] - Vec3::new(1.0, 2.0, 3.0)).length() < 1e-5);
+        assert_eq!(limb_chain(&m, 3), Some((1, 2)));
+    }
+}
