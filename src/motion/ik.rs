@@ -19,9 +19,17 @@ pub fn two_bone(m: &mut Motion, f: usize, top: usize, mid: usize, end: usize, ta
     let cur = ((a - b).normalize()).dot((c - b).normalize()).clamp(-1.0, 1.0).acos();
     let want = ((l1 * l1 + l2 * l2 - d * d) / (2.0 * l1 * l2)).clamp(-1.0, 1.0).acos();
     let mut axis = (c - a).cross(b - a);
+    let chain = c - a;
     if axis.length() < 1e-6 {
-        // A straight chain: bend about the top joint's own x axis.
+        // A straight chain: bend about the top joint's own x axis (a knee's
+        // hinge), unless that lies along the chain.
         axis = r[top] * Vec3::X;
+        if axis.cross(chain).length() < 1e-3 * chain.length() {
+            axis = chain.cross(target - a);
+        }
+        if axis.length() < 1e-6 {
+            axis = chain.any_orthogonal_vector();
+        }
     }
     let axis = axis.normalize();
     // Opening the middle angle rotates the lower bone about the axis away from the upper.
@@ -76,8 +84,9 @@ mod tests {
         for (i, n) in ["shoulder", "elbow", "wrist"].iter().enumerate() {
             joints.push(Joint { name: n.to_string(), parent: Some(i), offset: if i == 0 { Vec3::ZERO } else { Vec3::new(10.0, 0.0, 0.0) }, channels: ch.clone() });
         }
+        let translations = joints.iter().map(|j| j.offset).collect();
         let skeleton = Skeleton { joints, end_sites: vec![] };
-        Motion { skeleton, fps: 30.0, rotations: vec![Quat::IDENTITY; 4], translations: vec![Vec3::ZERO; 4] }
+        Motion { skeleton, fps: 30.0, rotations: vec![Quat::IDENTITY; 4], translations }
     }
 
     #[test]
