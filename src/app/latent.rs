@@ -59,17 +59,13 @@ impl LatentPanel {
         }
         let names: Vec<&str> = doc.clips.iter().map(|c| c.name.as_str()).collect();
         let mut picked = false;
-        egui::Grid::new("latent ab").num_columns(2).show(ui, |ui| {
-            for (label, idx) in [("Clip A", &mut s.a), ("Clip B", &mut s.b)] {
-                ui.label(label);
-                egui::ComboBox::from_id_salt(label).selected_text(names.get(*idx).copied().unwrap_or("—")).show_ui(ui, |ui| {
-                    for (i, n) in names.iter().enumerate() {
-                        picked |= ui.selectable_value(idx, i, *n).changed();
-                    }
-                });
-                ui.end_row();
-            }
-        });
+        for (label, idx) in [("Clip A", &mut s.a), ("Clip B", &mut s.b)] {
+            egui::ComboBox::from_label(label).selected_text(names.get(*idx).copied().unwrap_or("-")).show_ui(ui, |ui| {
+                for (i, n) in names.iter().enumerate() {
+                    picked |= ui.selectable_value(idx, i, *n).changed();
+                }
+            });
+        }
         let mut dragging = false;
         let mut released = false;
         for (label, v, tip) in [("α_l", &mut s.alpha_l, "Blend of the local motion code z_l (0 = A, 1 = B)"), ("α_g", &mut s.alpha_g, "Blend of the root orientation code z_g (0 = A, 1 = B)")] {
@@ -91,9 +87,9 @@ impl LatentPanel {
         });
         ui.horizontal(|ui| {
             let mut seed = doc.latent.seed;
-            ui.label("Seed");
-            ui.add(egui::DragValue::new(&mut seed));
-            if ui.button("🎲 Sample z ~ N(0, I)").clicked() {
+            let l = ui.label("Seed");
+            ui.add(egui::DragValue::new(&mut seed)).labelled_by(l.id);
+            if ui.button("Sample z ~ N(0, I)").clicked() {
                 out.push(LatentAction::Sample(seed));
             }
         });
@@ -143,7 +139,7 @@ pub fn help_ui(ui: &mut egui::Ui) {
     egui::Grid::new("shortcuts").striped(true).show(ui, |ui| {
         for (k, what) in [
             ("Space", "play / pause"),
-            ("← / →", "previous / next frame"),
+            ("Left / Right arrow", "previous / next frame"),
             ("Home / End", "first / last frame"),
             ("I", "insert a key at the playhead"),
             ("X / Delete", "delete selected keys"),

@@ -796,16 +796,16 @@ impl StudioApp {
                     self.solve_inbetween();
                 }
                 ui.horizontal(|ui| {
-                    ui.label("Iterations");
+                    let l = ui.label("Iterations");
                     let mut it = self.doc.settings.iterations;
-                    if ui.add(egui::DragValue::new(&mut it).range(10..=2000)).changed() {
+                    if ui.add(egui::DragValue::new(&mut it).range(10..=2000)).labelled_by(l.id).changed() {
                         self.doc.settings.iterations = it;
                     }
                 });
                 ui.horizontal(|ui| {
-                    ui.label("Alternatives");
+                    let l = ui.label("Alternatives");
                     let mut k = self.doc.settings.alternatives;
-                    if ui.add(egui::DragValue::new(&mut k).range(1..=8)).changed() {
+                    if ui.add(egui::DragValue::new(&mut k).range(1..=8)).labelled_by(l.id).changed() {
                         self.doc.settings.alternatives = k;
                     }
                 });
@@ -903,7 +903,7 @@ impl StudioApp {
         egui::Panel::top("menu").show(root, |ui| self.menu(ui));
         egui::Panel::bottom("status").show(root, |ui| {
             ui.horizontal(|ui| {
-                ui.label(if self.monitor.busy { "⏳" } else { "✔" });
+                ui.label(if self.monitor.busy { "working" } else { "idle" });
                 ui.label(&self.monitor.status);
                 if let Some(n) = &self.notice {
                     ui.separator();
@@ -914,7 +914,7 @@ impl StudioApp {
                     ui.colored_label(egui::Color32::LIGHT_RED, e);
                 }
                 ui.with_layout(egui::Layout::right_to_left(egui::Align::Center), |ui| {
-                    ui.label(format!("viewport {:.1} ms · {} clips · {} keys", self.viewport.frame_time_ms(), self.doc.clips.len(), self.doc.keys.len()));
+                    ui.label(format!("{} clips · {} keys", self.doc.clips.len(), self.doc.keys.len()));
                 });
             });
         });
@@ -942,6 +942,7 @@ impl StudioApp {
                 }
                 SidePanel::Optimisation => {
                     self.monitor.ui(ui);
+                    ui.label(format!("viewport draw: {:.1} ms", self.viewport.frame_time_ms()));
                     (Vec::new(), Vec::new())
                 }
             }

@@ -67,27 +67,27 @@ impl Timeline {
         let mut out = Vec::new();
         let last = frames.saturating_sub(1);
         ui.horizontal(|ui| {
-            if ui.button("⏮").on_hover_text("First frame (Home)").clicked() {
+            if ui.button("|<").on_hover_text("First frame (Home)").clicked() {
                 out.push(TimelineAction::Seek(0));
             }
-            if ui.button("◀").on_hover_text("Previous frame (←)").clicked() {
+            if ui.button("<").on_hover_text("Previous frame (Left arrow)").clicked() {
                 out.push(TimelineAction::Step(-1));
             }
-            let play = if self.playing { "⏸ Pause" } else { "▶ Play" };
+            let play = if self.playing { "Pause" } else { "Play" };
             if ui.button(play).on_hover_text("Play / pause (Space)").clicked() {
                 out.push(TimelineAction::TogglePlay);
             }
-            if ui.button("▶|").on_hover_text("Next frame (→)").clicked() {
+            if ui.button(">").on_hover_text("Next frame (Right arrow)").clicked() {
                 out.push(TimelineAction::Step(1));
             }
-            if ui.button("⏭").on_hover_text("Last frame (End)").clicked() {
+            if ui.button(">|").on_hover_text("Last frame (End)").clicked() {
                 out.push(TimelineAction::Seek(last));
             }
             let mut looping = doc.settings.looping;
             if ui.checkbox(&mut looping, "Loop").changed() {
                 out.push(TimelineAction::SetLooping(looping));
             }
-            egui::ComboBox::from_id_salt("rate")
+            egui::ComboBox::from_label("Rate")
                 .selected_text(format!("{} fps", doc.settings.rate))
                 .show_ui(ui, |ui| {
                     for r in RATES {
@@ -101,7 +101,7 @@ impl Timeline {
             ui.separator();
             ui.label(format!("frame {} / {}", self.frame, last));
             ui.separator();
-            if ui.button("◆ Insert key").on_hover_text("Key the pose at the playhead (I)").clicked() {
+            if ui.button("Insert key").on_hover_text("Key the pose at the playhead (I)").clicked() {
                 out.push(TimelineAction::InsertKey);
             }
             let can_delete = !self.selected.is_empty();

@@ -67,8 +67,8 @@ impl TrajectoryCanvas {
     pub fn ui(&mut self, ui: &mut egui::Ui, reference: &[[f32; 2]], path: &[[f32; 2]], spacing: f32) -> Vec<PathAction> {
         let mut out = Vec::new();
         ui.horizontal(|ui| {
-            ui.selectable_value(&mut self.edit_mode, false, "✏ Draw");
-            ui.selectable_value(&mut self.edit_mode, true, "✋ Edit points");
+            ui.selectable_value(&mut self.edit_mode, false, "Draw");
+            ui.selectable_value(&mut self.edit_mode, true, "Edit points");
             if ui.button("Clear").clicked() {
                 out.push(PathAction::Clear);
             }

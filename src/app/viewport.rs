@@ -233,7 +233,7 @@ impl Viewport {
         let ppp = ui.ctx().pixels_per_point();
         let (w, h) = (((rect.width() * ppp) as u32).clamp(1, 4096), ((rect.height() * ppp) as u32).clamp(1, 4096));
         let Some(input) = input else {
-            painter.text(rect.center(), egui::Align2::CENTER_CENTER, "Open a BVH or glTF clip (File → Open, or drop it here)", egui::FontId::proportional(16.0), egui::Color32::GRAY);
+            painter.text(rect.center(), egui::Align2::CENTER_CENTER, "Open a BVH or glTF clip (File > Open, or drop it here)", egui::FontId::proportional(16.0), egui::Color32::GRAY);
             return;
         };
         let scene = self.scene(input, w as f32 / h as f32);
@@ -266,11 +266,11 @@ impl Viewport {
                 let mut r = egui.write();
                 let id = match (self.native, resized) {
                     (Some(id), true) => {
-                        r.update_egui_texture_from_wgpu_texture(&gpu.device, &target.resolved_view, wgpu::FilterMode::Linear, id);
+                        r.update_egui_texture_from_wgpu_texture(&gpu.device, &target.gamma_view, wgpu::FilterMode::Linear, id);
                         id
                     }
                     (Some(id), false) => id,
-                    (None, _) => r.register_native_texture(&gpu.device, &target.resolved_view, wgpu::FilterMode::Linear),
+                    (None, _) => r.register_native_texture(&gpu.device, &target.gamma_view, wgpu::FilterMode::Linear),
                 };
                 self.native = Some(id);
                 painter.image(id, rect, uv, egui::Color32::WHITE);

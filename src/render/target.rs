@@ -12,6 +12,9 @@ pub struct RenderTarget {
     depth: wgpu::TextureView,
     pub resolved: wgpu::Texture,
     pub resolved_view: wgpu::TextureView,
+    /// The same texels viewed as plain `Rgba8Unorm`: egui samples textures
+    /// as gamma-encoded values, which is what the sRGB target stores.
+    pub gamma_view: wgpu::TextureView,
 }
 
 impl RenderTarget {
@@ -21,14 +24,16 @@ impl RenderTarget {
             return Err(RenderError::Size(width, height, limit));
         }
         let size = wgpu::Extent3d { width, height, depth_or_array_layers: 1 };
-        let tex = |label, format, samples, usage| {
-            device.create_texture(&wgpu::TextureDescriptor { label: Some(label), size, mip_level_count: 1, sample_count: samples, dimension: wgpu::TextureDimension::D2, format, usage, view_formats: &[] })
+        let tex = |label, format, samples, usage, view_formats: &[wgpu::TextureFormat]| {
+            device.create_texture(&wgpu::TextureDescriptor { label: Some(label), size, mip_level_count: 1, sample_count: samples, dimension: wgpu::TextureDimension::D2, format, usage, view_formats })
         };
-        let msaa = tex("viewport msaa", COLOR_FORMAT, SAMPLES, wgpu::TextureUsages::RENDER_ATTACHMENT).create_view(&Default::default());
-        let depth = tex("viewport depth", DEPTH_FORMAT, SAMPLES, wgpu::TextureUsages::RENDER_ATTACHMENT).create_view(&Default::default());
-        let resolved = tex("viewport colour", COLOR_FORMAT, 1, wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_SRC);
+        let msaa = tex("viewport msaa", COLOR_FORMAT, SAMPLES, wgpu::TextureUsages::RENDER_ATTACHMENT, &[]).create_view(&Default::default());
+        let depth = tex("viewport depth", DEPTH_FORMAT, SAMPLES, wgpu::TextureUsages::RENDER_ATTACHMENT, &[]).create_view(&Default::default());
+        let usage = wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_SRC;
+        let resolved = tex("viewport colour", COLOR_FORMAT, 1, usage, &[wgpu::TextureFormat::Rgba8Unorm]);
         let resolved_view = resolved.create_view(&Default::default());
-        Ok(RenderTarget { width, height, msaa, depth, resolved, resolved_view })
+        let gamma_view = resolved.create_view(&wgpu::TextureViewDescriptor { format: Some(wgpu::TextureFormat::Rgba8Unorm), ..Default::default() });
+        Ok(RenderTarget { width, height, msaa, depth, resolved, resolved_view, gamma_view })
     }
 
     pub fn color_attachment(&self, clear: [f32; 4]) -> wgpu::RenderPassColorAttachment<'_> {

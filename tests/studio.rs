@@ -1,0 +1,307 @@
+//! The studio driven through its real UI with egui_kittest (rendered by
+//! kittest's wgpu renderer on lavapipe when a snapshot is taken): files
+//! dropped on the window, keys inserted and dragged on the timeline, the
+//! worker's results arriving, undo, the blend slider, bad files, crash
+//! recovery and a missing model.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use egui_kittest::kittest::Queryable;
+use egui_kittest::{Harness, SnapshotOptions};
+use nemf::app::{StudioApp, StudioOptions};
+use nemf::motion::Motion;
+
+#[derive(Debug)]
+struct PathFile(PathBuf);
+
+impl egui::DroppedFile for PathFile {
+    fn path(&self) -> &Path {
+        &self.0
+    }
+    fn bytes(&self) -> Result<Vec<u8>, String> {
+        std::fs::read(&self.0).map_err(|e| e.to_string())
+    }
+}
+
+fn gpu_required() -> bool {
+    std::env::var_os("NEMF_REQUIRE_GPU").is_some()
+}
+
+/// Two clips on the model's skeleton, made by the shipped prior (tests never read ../shared).
+fn model_clips(dir: &Path) -> (PathBuf, PathBuf) {
+    let prior = nemf::model::prior::Prior::load_default().expect("shipped model");
+    let a = nemf::edit::sample::sample(&prior, 90, 30.0, 11).unwrap();
+    let b = nemf::edit::sample::sample(&prior, 90, 30.0, 23).unwrap();
+    let (pa, pb) = (dir.join("clip_a.bvh"), dir.join("clip_b.bvh"));
+    nemf::motion::bvh::save(&a, &pa, None).unwrap();
+    nemf::motion::bvh::save(&b, &pb, None).unwrap();
+    (pa, pb)
+}
+
+fn harness(home: &Path, file: Option<PathBuf>, model: Option<PathBuf>, wgpu: bool) -> Harness<'static, StudioApp> {
+    let home = home.to_path_buf();
+    let mut b = Harness::builder().with_size(egui::vec2(1280.0, 800.0)).with_max_steps(10_000);
+    if wgpu {
+        b = b.wgpu();
+    }
+    b.build_eframe(move |cc| {
+        let mut opts = StudioOptions { home, file, ..StudioOptions::default() };
+        if let Some(m) = model {
+            opts.model = m;
+        }
+        StudioApp::new(cc, opts)
+    })
+}
+
+fn drop_file(h: &mut Harness<'static, StudioApp>, p: &Path) {
+    h.input_mut().dropped_files.push(Arc::new(PathFile(p.to_path_buf())));
+    h.step();
+}
+
+/// Steps the UI until `done` holds (the worker runs on its own thread).
+fn wait_for(h: &mut Harness<'static, StudioApp>, what: &str, mut done: impl FnMut(&StudioApp) -> bool) {
+    let t0 = Instant::now();
+    while !done(h.state()) {
+        assert!(t0.elapsed() < Duration::from_secs(120), "timed out waiting for {what}; status: {}", h.state().monitor.status);
+        h.step();
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn pose(m: &Motion, f: usize) -> Vec<glam::Vec3> {
+    m.fk().frame_positions(f.min(m.frames() - 1)).to_vec()
+}
+
+fn max_diff(a: &[glam::Vec3], b: &[glam::Vec3]) -> f32 {
+    a.iter().zip(b).map(|(x, y)| (*x - *y).length()).fold(0.0, f32::max)
+}
+
+fn seek(h: &mut Harness<'static, StudioApp>, frame: usize) {
+    // → steps one frame at a time, like a user would.
+    h.key_press(egui::Key::Home);
+    h.step();
+    for _ in 0..frame {
+        h.key_press(egui::Key::ArrowRight);
+        h.step();
+    }
+    assert_eq!(h.state().timeline.frame, frame);
+}
+
+#[test]
+fn keys_drive_the_worker_drag_reshapes_and_undo_restores() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, _) = model_clips(dir.path());
+    let mut h = harness(dir.path(), None, None, false);
+    drop_file(&mut h, &a);
+    assert_eq!(h.state().doc.clips.iter().filter(|c| c.source.as_deref() == Some(a.as_path())).count(), 1);
+    h.state_mut().doc.settings.iterations = 60;
+    h.state_mut().doc.settings.alternatives = 1;
+    h.key_press(egui::Key::Space); // the sample started playing; stop it
+    h.step();
+    h.state_mut().timeline.playing = false;
+    seek(&mut h, 0);
+    h.key_press(egui::Key::I);
+    h.step();
+    seek(&mut h, 40);
+    h.key_press(egui::Key::I);
+    h.step();
+    assert_eq!(h.state().doc.keys.iter().map(|k| k.frame).collect::<Vec<_>>(), vec![0, 40]);
+    wait_for(&mut h, "the first in-between", |s| s.doc.result.as_ref().is_some_and(|r| r.kind == "in-between") && !s.busy());
+    let first = h.state().doc.result.clone().unwrap().motion;
+    assert_eq!(first.frames(), 90, "result spliced into the 90-frame clip at 30 fps");
+
+    // Drag the key at 40 to the right on the timeline.
+    let key = h.get_by_label("key 40").rect().center();
+    h.hover_at(key);
+    h.step();
+    h.drag_at(key);
+    h.step();
+    for dx in [10.0, 40.0, 80.0, 120.0] {
+        h.hover_at(key + egui::vec2(dx, 0.0));
+        h.step();
+    }
+    h.drop_at(key + egui::vec2(120.0, 0.0));
+    h.step();
+    let moved = h.state().doc.keys.iter().map(|k| k.frame).collect::<Vec<_>>();
+    assert_eq!(moved.len(), 2);
+    assert!(moved[1] > 45, "key not dragged: {moved:?}");
+    wait_for(&mut h, "the re-solved in-between", |s| !s.busy() && s.doc.result.as_ref().is_some_and(|r| !Arc::ptr_eq(&r.motion, &first)));
+    let second = h.state().doc.result.clone().unwrap().motion;
+    let f = 30;
+    let change = max_diff(&pose(&first, f), &pose(&second, f));
+    assert!(change > 1.0, "moving a key should reshape the motion at frame {f} (max joint move {change})");
+
+    // Undo: keys and the shown motion are back.
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
+    h.step();
+    assert_eq!(h.state().doc.keys.iter().map(|k| k.frame).collect::<Vec<_>>(), vec![0, 40]);
+    let back = h.state().shown_motion().unwrap();
+    assert!(max_diff(&pose(&back, f), &pose(&first, f)) < 1e-4);
+    // Redo brings the moved key back.
+    h.key_press_modifiers(egui::Modifiers::COMMAND | egui::Modifiers::SHIFT, egui::Key::Z);
+    h.step();
+    assert_eq!(h.state().doc.keys.iter().map(|k| k.frame).collect::<Vec<_>>(), moved);
+}
+
+#[test]
+fn blend_slider_changes_the_pose() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = model_clips(dir.path());
+    let mut h = harness(dir.path(), Some(a.clone()), None, false);
+    drop_file(&mut h, &b);
+    let n = h.state().doc.clips.len();
+    h.state_mut().doc.latent.a = n - 2;
+    h.state_mut().doc.latent.b = n - 1;
+    h.state_mut().doc.latent.alpha_g = 0.0;
+    h.step();
+    // The slider and its text share the label; the slider is the wider one.
+    let slider = h.get_all_by_label("α_l").map(|n| n.rect()).max_by(|a, b| a.width().total_cmp(&b.width())).unwrap();
+    let from = egui::pos2(slider.left() + 2.0, slider.center().y);
+    let to = egui::pos2(slider.right() - 2.0, slider.center().y);
+    h.hover_at(from);
+    h.step();
+    h.drag_at(from);
+    h.step();
+    h.hover_at(from + egui::vec2(10.0, 0.0));
+    h.step();
+    h.hover_at(to);
+    h.step();
+    h.drop_at(to);
+    h.step();
+    assert!(h.state().doc.latent.alpha_l > 0.9, "slider at {}", h.state().doc.latent.alpha_l);
+    wait_for(&mut h, "the blend", |s| !s.busy() && s.doc.result.as_ref().is_some_and(|r| r.kind == "blend"));
+    let at_b = h.state().doc.result.clone().unwrap().motion;
+    // Drag back to A: the pose changes.
+    h.hover_at(to);
+    h.step();
+    h.drag_at(to);
+    h.step();
+    h.hover_at(to - egui::vec2(10.0, 0.0));
+    h.step();
+    h.hover_at(from);
+    h.step();
+    h.drop_at(from);
+    h.step();
+    assert!(h.state().doc.latent.alpha_l < 0.1);
+    wait_for(&mut h, "the second blend", |s| !s.busy() && s.doc.result.as_ref().is_some_and(|r| !Arc::ptr_eq(&r.motion, &at_b)));
+    let at_a = h.state().doc.result.clone().unwrap().motion;
+    let d = max_diff(&pose(&at_a, 45), &pose(&at_b, 45));
+    assert!(d > 1.0, "α_l 0 vs 1 changed the pose by only {d}");
+}
+
+#[test]
+fn a_malformed_file_dropped_on_the_window_shows_an_error_and_changes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, _) = model_clips(dir.path());
+    let mut h = harness(dir.path(), Some(a), None, false);
+    h.step();
+    let before = h.state().doc.clone();
+    let bad = dir.path().join("broken.bvh");
+    std::fs::write(&bad, "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 zero\n").unwrap();
+    drop_file(&mut h, &bad);
+    h.step();
+    let err = h.state().error.clone().expect("an error message");
+    assert!(err.contains("broken.bvh") && err.contains(":4"), "{err}");
+    assert!(h.state().doc == before, "the document changed");
+    // The message is on screen, and OK dismisses it.
+    let _ = h.get_by_label_contains("broken.bvh");
+    h.get_by_label("OK").click();
+    h.step();
+    assert!(h.state().error.is_none());
+    // Unsupported type and a project with a bad field.
+    let txt = dir.path().join("notes.txt");
+    std::fs::write(&txt, "hello").unwrap();
+    drop_file(&mut h, &txt);
+    assert!(h.state().error.clone().unwrap().contains("notes.txt"));
+    let proj = dir.path().join("bad.nemf.json");
+    std::fs::write(&proj, "{\"version\": 1, \"clips\": 3}").unwrap();
+    drop_file(&mut h, &proj);
+    assert!(h.state().error.clone().unwrap().contains("bad.nemf.json:1"));
+    assert!(h.state().doc == before);
+}
+
+#[test]
+fn first_start_shows_a_moving_character_from_the_model() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut h = harness(dir.path(), None, None, false);
+    wait_for(&mut h, "the startup sample", |s| !s.doc.clips.is_empty());
+    let s = h.state();
+    assert!(s.timeline.playing, "it should play");
+    let m = s.shown_motion().unwrap();
+    assert!(m.frames() >= 200);
+    assert!(max_diff(&pose(&m, 0), &pose(&m, 60)) > 5.0, "the sample does not move");
+}
+
+#[test]
+fn a_missing_model_is_reported_and_the_ui_keeps_working() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, _) = model_clips(dir.path());
+    let mut h = harness(dir.path(), None, Some(dir.path().join("no-model-here")), false);
+    wait_for(&mut h, "the model error", |s| s.monitor.last_error.is_some());
+    assert!(h.state().monitor.last_error.clone().unwrap().contains("no-model-here"));
+    h.state_mut().error = None;
+    drop_file(&mut h, &a);
+    assert_eq!(h.state().doc.clips.len(), 1, "opening clips still works");
+}
+
+#[test]
+fn autosave_recovers_work_after_a_crash_and_saves_are_atomic_projects() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = model_clips(dir.path());
+    {
+        let mut h = harness(dir.path(), Some(a.clone()), None, false);
+        drop_file(&mut h, &b);
+        seek(&mut h, 10);
+        h.key_press(egui::Key::I);
+        h.step();
+        // Wait for the autosave interval, then "crash": the harness is dropped without on_exit.
+        std::thread::sleep(nemf::app::autosave::INTERVAL + Duration::from_millis(200));
+        h.step();
+        let project = dir.path().join("p.nemf.json");
+        h.state_mut().save_project(&project);
+        let loaded = nemf::app::document::load(&project).unwrap();
+        assert_eq!(loaded.clips.len(), 2);
+        assert_eq!(loaded.keys.iter().map(|k| k.frame).collect::<Vec<_>>(), vec![10]);
+    }
+    let mut h = harness(dir.path(), None, None, false);
+    h.step();
+    let _ = h.get_by_label("Restore");
+    h.get_by_label("Restore").click();
+    h.step();
+    h.step();
+    assert_eq!(h.state().doc.clips.len(), 2);
+    assert_eq!(h.state().doc.keys.iter().map(|k| k.frame).collect::<Vec<_>>(), vec![10]);
+    // A clean exit leaves nothing to restore.
+    h.state_mut().shutdown();
+    let h2 = harness(dir.path(), None, None, false);
+    assert!(h2.query_by_label("Restore").is_none());
+}
+
+#[test]
+fn main_window_snapshot() {
+    let dir = tempfile::tempdir().unwrap();
+    let prior = nemf::model::prior::Prior::load_default().unwrap();
+    let m = nemf::edit::sample::sample(&prior, 60, 30.0, 5).unwrap();
+    let p = dir.path().join("snapshot_clip.bvh");
+    nemf::motion::bvh::save(&m, &p, None).unwrap();
+    let result = std::panic::catch_unwind(|| harness(dir.path(), Some(p.clone()), None, true));
+    let mut h = match result {
+        Ok(h) => h,
+        Err(_) if !gpu_required() => {
+            eprintln!("skipping: no wgpu adapter for kittest");
+            return;
+        }
+        Err(e) => std::panic::resume_unwind(e),
+    };
+    h.state_mut().timeline.playing = false;
+    seek(&mut h, 20);
+    h.key_press(egui::Key::I);
+    h.step();
+    wait_for(&mut h, "idle", |s| !s.busy());
+    h.state_mut().notice = None;
+    h.step();
+    h.step();
+    h.snapshot_options("studio_main", &SnapshotOptions::new().threshold(2.0).max_failed_pixels(2000));
+}
