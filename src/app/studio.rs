@@ -112,7 +112,7 @@ impl StudioApp {
             timeline: Timeline::default(),
             trajectory: TrajectoryCanvas::default(),
             latent: LatentPanel,
-            monitor: JobMonitor { status: "ready".into(), ..JobMonitor::default() },
+            monitor: JobMonitor::new("ready"),
             side: SidePanel::Latent,
             autosave,
             recent,
@@ -238,8 +238,20 @@ impl StudioApp {
         self.preview = None;
         self.world_cache = None;
         if let Some(m) = self.shown_motion() {
-            self.viewport.frame_motion(&m.fk());
+            self.frame_start(&m);
         }
+    }
+
+    /// Frames the character at the first frame and follows it.
+    fn frame_start(&mut self, m: &Motion) {
+        if m.frames() == 0 {
+            return;
+        }
+        let w = m.fk();
+        let root = w.frame_positions(0)[crate::render::figure::root_joint(m)];
+        let floor = (0..w.frames()).flat_map(|f| w.frame_positions(f).iter().map(|p| p.y)).fold(f32::MAX, f32::min);
+        self.viewport.frame_body(root, floor.min(root.y), crate::render::figure::character_height(m), 1.6);
+        self.viewport.follow = true;
     }
 
     fn push_recent(&mut self, path: &Path) {
@@ -282,6 +294,7 @@ impl StudioApp {
     }
 
     fn submit(&mut self, kind: &'static str, job: Job) {
+        self.notice = None;
         let id = self.worker.submit(RESULT, job);
         self.pending = Some((id, kind));
         self.monitor.busy = true;
@@ -290,6 +303,12 @@ impl StudioApp {
 
     /// Re-solves the in-between for the current keys (needs two).
     pub fn solve_inbetween(&mut self) {
+        self.solve_inbetween_with(false);
+    }
+
+    /// `live`: a quick solve while the mouse still drags (one answer, fewer
+    /// iterations); the full solve with alternatives follows on release.
+    fn solve_inbetween_with(&mut self, live: bool) {
         let Some(clip) = self.doc.active_clip() else { return };
         if self.doc.keys.len() < 2 {
             self.notice = Some("add at least two keys to in-between".into());
@@ -297,7 +316,9 @@ impl StudioApp {
         }
         let keys = self.doc.keys.iter().map(KeyMark::to_key).collect();
         let s = &self.doc.settings;
-        let cfg = InbetweenConfig { fps: s.rate, alternatives: s.alternatives.max(1), tto: TtoConfig { iters: s.iterations, report_every: 10, ..TtoConfig::default() }, ..InbetweenConfig::default() };
+        let (alternatives, iters) = if live { (1, s.iterations.min(200)) } else { (s.alternatives.max(1), s.iterations) };
+        let tto = TtoConfig { iters, report_every: 10, milestones: vec![iters / 3, 2 * iters / 3], ..TtoConfig::default() };
+        let cfg = InbetweenConfig { fps: s.rate, alternatives, tto, ..InbetweenConfig::default() };
         let job = Job::Inbetween { clip: clip.motion.clone(), keys, cfg };
         self.submit("in-between", job);
     }
@@ -334,12 +355,12 @@ impl StudioApp {
                 Event::Started { id, what, .. } => {
                     if self.pending.is_some_and(|p| p.0 == id) {
                         self.monitor.status = format!("{what}: optimising…");
-                        self.monitor.losses.clear();
+                        self.monitor.clear();
                     }
                 }
                 Event::Progress { id, iter, loss, motion, .. } => {
                     if self.pending.is_some_and(|p| p.0 == id) {
-                        self.monitor.losses.push([iter as f64, loss as f64]);
+                        self.monitor.push(iter, loss);
                         self.monitor.status = format!("{}: iteration {iter}, energy {loss:.4}", self.pending.map_or("", |p| p.1));
                         if let Some(m) = motion {
                             self.preview = Some(m);
@@ -446,7 +467,7 @@ impl StudioApp {
                 self.world_cache = None;
                 self.changed();
                 if self.throttled() {
-                    self.solve_inbetween();
+                    self.solve_inbetween_with(true);
                 }
             }
         }
@@ -632,11 +653,10 @@ impl StudioApp {
             if plain && i.key_pressed(Key::Space) {
                 actions.push(TimelineAction::TogglePlay);
             }
-            if plain && i.key_pressed(Key::ArrowLeft) {
-                actions.push(TimelineAction::Step(-1));
-            }
-            if plain && i.key_pressed(Key::ArrowRight) {
-                actions.push(TimelineAction::Step(1));
+            // Held or fast-repeated arrows step once per press, even within one frame.
+            let (back, fwd) = (i.num_presses(Key::ArrowLeft) as i64, i.num_presses(Key::ArrowRight) as i64);
+            if plain && fwd != back {
+                actions.push(TimelineAction::Step(fwd - back));
             }
             if i.key_pressed(Key::Home) {
                 actions.push(TimelineAction::Seek(0));
@@ -969,7 +989,7 @@ impl StudioApp {
                         _ => m,
                     };
                     if self.viewport.needs_framing() {
-                        self.viewport.frame_motion(&m.fk());
+                        self.frame_start(&m);
                     }
                     let (world, root) = self.world_of(&m);
                     let clip = self.doc.active_clip().map(|c| c.motion.clone());

@@ -93,6 +93,15 @@ impl Viewport {
         self.framed = true;
     }
 
+    /// Frames a body-sized box around `root` (a new clip: the character fills the view).
+    pub fn frame_body(&mut self, root: Vec3, floor: f32, height: f32, aspect: f32) {
+        let lo = Vec3::new(root.x - 0.6 * height, floor, root.z - 0.6 * height);
+        let hi = Vec3::new(root.x + 0.6 * height, floor + 1.1 * height, root.z + 0.6 * height);
+        let corners: Vec<Vec3> = (0..8).map(|i| Vec3::new(if i & 1 == 0 { lo.x } else { hi.x }, if i & 2 == 0 { lo.y } else { hi.y }, if i & 4 == 0 { lo.z } else { hi.z })).collect();
+        self.camera.fit_points(&corners, aspect);
+        self.framed = true;
+    }
+
     pub fn frame_point(&mut self, p: Vec3, radius: f32) {
         self.camera.frame(p - Vec3::splat(radius), p + Vec3::splat(radius));
     }
