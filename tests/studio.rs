@@ -146,6 +146,44 @@ fn keys_drive_the_worker_drag_reshapes_and_undo_restores() {
 }
 
 #[test]
+fn dragging_a_hand_in_the_viewport_poses_it_by_ik_and_keys_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, _) = model_clips(dir.path());
+    let mut h = harness(dir.path(), Some(a), None, false);
+    h.state_mut().timeline.playing = false;
+    h.state_mut().viewport.follow = false;
+    seek(&mut h, 30);
+    h.step();
+    let clip = h.state().doc.active_clip().unwrap().motion.clone();
+    let hand = clip.skeleton.joints.iter().position(|j| j.name.to_ascii_lowercase().contains("hand")).expect("a hand joint");
+    let before = clip.fk().frame_positions(30)[hand];
+    let at = h.state().viewport.screen_of(before).expect("hand on screen");
+    h.key_press(egui::Key::G);
+    h.hover_at(at);
+    h.step();
+    h.drag_at(at);
+    h.step();
+    for dy in [-8.0, -20.0, -40.0] {
+        h.hover_at(at + egui::vec2(10.0, dy));
+        h.step();
+    }
+    h.drop_at(at + egui::vec2(10.0, -40.0));
+    h.step();
+    assert_eq!(h.state().selected, Some(hand));
+    assert!(h.state().doc.key_at(30).is_some(), "editing off a key inserts one");
+    let edited = h.state().doc.active_clip().unwrap().motion.clone();
+    let after = edited.fk().frame_positions(30)[hand];
+    assert!((after - before).length() > 3.0, "hand moved only {}", (after - before).length());
+    // Other frames are untouched, and bone lengths are kept by the IK.
+    assert!(max_diff(&pose(&clip, 60), &pose(&edited, 60)) < 1e-4);
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
+    h.step();
+    let undone = h.state().doc.active_clip().unwrap().motion.clone();
+    assert!((undone.fk().frame_positions(30)[hand] - before).length() < 1e-4);
+    assert!(h.state().doc.key_at(30).is_none());
+}
+
+#[test]
 fn blend_slider_changes_the_pose() {
     let dir = tempfile::tempdir().unwrap();
     let (a, b) = model_clips(dir.path());

@@ -66,6 +66,9 @@ pub struct Viewport {
     pub error: Option<String>,
     framed: bool,
     dragging: Option<usize>,
+    /// Rotate gizmo: the axis grabbed and the last pointer angle around the joint.
+    gizmo: Option<(Vec3, f32)>,
+    last_rect: Rect,
     last_frame_ms: f32,
 }
 
@@ -76,7 +79,12 @@ impl Viewport {
             None => Gpu::headless().ok().map(|gpu| Backend::Copy { gpu, texture: None }),
         };
         let error = backend.is_none().then(|| "no graphics adapter: the 3D view is off (install mesa-vulkan-drivers)".to_string());
-        Viewport { camera: OrbitCamera::default(), follow: false, tool: Tool::Grab, backend, renderer: None, target: None, native: None, error, framed: false, dragging: None, last_frame_ms: 0.0 }
+        Viewport { camera: OrbitCamera::default(), follow: false, tool: Tool::Grab, backend, renderer: None, target: None, native: None, error, framed: false, dragging: None, gizmo: None, last_rect: Rect::NOTHING, last_frame_ms: 0.0 }
+    }
+
+    /// Where a world point appeared in the last drawn frame (for tests and overlays).
+    pub fn screen_of(&self, p: Vec3) -> Option<Pos2> {
+        self.project(self.last_rect, p)
     }
 
     pub fn frame_time_ms(&self) -> f32 {
@@ -157,6 +165,43 @@ impl Viewport {
         Some(near + dir * t)
     }
 
+    /// Gizmo ring radius in world units for the selected joint.
+    fn ring_radius(input: &ViewInput) -> f32 {
+        figure::character_height(input.motion) * 0.12
+    }
+
+    /// The three world-axis rings around joint `j`, as screen polylines.
+    fn rings(&self, rect: Rect, input: &ViewInput, j: usize) -> Vec<(Vec3, Vec<Pos2>)> {
+        let c = input.world.frame_positions(input.frame)[j];
+        let r = Self::ring_radius(input);
+        [Vec3::X, Vec3::Y, Vec3::Z]
+            .into_iter()
+            .map(|axis| {
+                let (u, v) = axis.any_orthonormal_pair();
+                let pts = (0..=48).filter_map(|k| {
+                    let t = k as f32 / 48.0 * std::f32::consts::TAU;
+                    self.project(rect, c + (u * t.cos() + v * t.sin()) * r)
+                });
+                (axis, pts.collect())
+            })
+            .collect()
+    }
+
+    /// The axis whose ring passes within 8 px of `pos`, if any.
+    fn grab_ring(&self, rect: Rect, input: &ViewInput, j: usize, pos: Pos2) -> Option<Vec3> {
+        let dist = |a: Pos2, b: Pos2| {
+            let ab = b - a;
+            let t = ((pos - a).dot(ab) / ab.length_sq().max(1e-6)).clamp(0.0, 1.0);
+            (a + ab * t).distance(pos)
+        };
+        self.rings(rect, input, j)
+            .into_iter()
+            .filter_map(|(axis, pts)| pts.windows(2).map(|w| dist(w[0], w[1])).min_by(f32::total_cmp).map(|d| (axis, d)))
+            .filter(|(_, d)| *d < 8.0)
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(a, _)| a)
+    }
+
     fn pick(&self, rect: Rect, input: &ViewInput, pos: Pos2) -> Option<usize> {
         let pts = input.world.frame_positions(input.frame);
         pts.iter()
@@ -171,6 +216,7 @@ impl Viewport {
         let mut edits = Vec::new();
         let size = ui.available_size().max(Vec2::splat(32.0));
         let (rect, resp) = ui.allocate_exact_size(size, Sense::click_and_drag());
+        self.last_rect = rect;
         let resp = resp.on_hover_text_at_pointer("MMB / Alt+LMB orbit · Shift+MMB pan · wheel zoom · F frame");
         let (alt, shift) = ui.input(|i| (i.modifiers.alt, i.modifiers.shift));
         // Camera.
@@ -220,13 +266,33 @@ impl Viewport {
                             }
                         }
                         Tool::Rotate => {
-                            let axis = (self.camera.target - self.camera.eye()).normalize_or_zero();
-                            if d.x != 0.0 {
-                                edits.push(PoseEdit::Rotate { joint: j, delta: Quat::from_axis_angle(axis, d.x * 0.01) });
+                            if let Some(c) = self.project(rect, anchor) {
+                                let angle = (pos.y - c.y).atan2(pos.x - c.x);
+                                let to_viewer = (self.camera.eye() - anchor).normalize_or_zero();
+                                let (axis, last) = match self.gizmo {
+                                    Some(g) => g,
+                                    None => (self.grab_ring(rect, input, j, pos).unwrap_or(to_viewer), angle),
+                                };
+                                let mut delta = angle - last;
+                                if delta > std::f32::consts::PI {
+                                    delta -= std::f32::consts::TAU;
+                                } else if delta < -std::f32::consts::PI {
+                                    delta += std::f32::consts::TAU;
+                                }
+                                // Screen angles grow clockwise (y down); a positive turn about an
+                                // axis facing the viewer looks counter-clockwise.
+                                let sign = if axis.dot(to_viewer) >= 0.0 { -1.0 } else { 1.0 };
+                                if delta != 0.0 {
+                                    edits.push(PoseEdit::Rotate { joint: j, delta: Quat::from_axis_angle(axis, sign * delta) });
+                                }
+                                self.gizmo = Some((axis, angle));
                             }
                         }
                     }
                 }
+            }
+            if resp.drag_stopped() {
+                self.gizmo = None;
             }
             if resp.drag_stopped() && self.dragging.take().is_some() {
                 edits.push(PoseEdit::Finished);
@@ -295,6 +361,14 @@ impl Viewport {
             },
         }
         self.last_frame_ms = t0.elapsed().as_secs_f32() * 1e3;
+        // Rotate gizmo: world X/Y/Z rings (grab one to turn about it; elsewhere turns about the view axis).
+        if let (Tool::Rotate, Some(j)) = (self.tool, input.selected) {
+            for (axis, pts) in self.rings(rect, input, j) {
+                let color = if axis == Vec3::X { egui::Color32::from_rgb(230, 80, 80) } else if axis == Vec3::Y { egui::Color32::from_rgb(90, 210, 90) } else { egui::Color32::from_rgb(90, 130, 240) };
+                let active = self.gizmo.is_some_and(|(a, _)| a == axis);
+                painter.add(egui::Shape::line(pts, egui::Stroke::new(if active { 3.0 } else { 1.5 }, color)));
+            }
+        }
         // Joint names on hover help picking.
         if let Some(pos) = ui.input(|i| i.pointer.hover_pos()).filter(|p| rect.contains(*p)) {
             if let Some(j) = self.pick(rect, input, pos) {
