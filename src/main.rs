@@ -47,6 +47,17 @@ enum Cmd {
     Train(TrainCli),
     /// Train the global motion predictor (resumable; checkpoints in OUT).
     TrainGmp(TrainCli),
+    /// Train the motion feature extractor used by FID and Diversity.
+    TrainFid {
+        #[arg(long)]
+        data: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value_t = 8)]
+        epochs: usize,
+        #[arg(long)]
+        max_windows: Option<usize>,
+    },
     /// Copy a checkpoint's weights (as f16) into the shipped assets folder.
     Export {
         /// Checkpoint folder, e.g. runs/nemf/best.
@@ -172,6 +183,49 @@ enum Cmd {
 
 #[derive(Subcommand)]
 enum EvalCmd {
+    /// In-betweening benchmark (FID, FS) of NeMF against SLERP (and inertialization in clip mode).
+    Inbetween {
+        #[arg(long)]
+        data: PathBuf,
+        /// `keyframe` (a key every GAP frames) or `clip` (GAP frames missing in the middle).
+        #[arg(long, default_value = "keyframe")]
+        mode: String,
+        /// Comma-separated gaps in frames at the model's rate (default 5,10,15,20 or 10,20,30).
+        #[arg(long)]
+        gaps: Option<String>,
+        /// At most this many 128-frame windows, taken round-robin over the clips.
+        #[arg(long, default_value_t = 32)]
+        max_windows: usize,
+        #[arg(long, default_value_t = 600)]
+        iters: usize,
+        #[arg(long, default_value_t = 100)]
+        root_iters: usize,
+        #[arg(long)]
+        model: Option<PathBuf>,
+        /// Feature extractor (default: the shipped assets/fid.*).
+        #[arg(long)]
+        fid: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// FID / Diversity / FS of N random samples from the prior.
+    Sample {
+        #[arg(long, default_value_t = 400)]
+        n: usize,
+        #[arg(long, default_value_t = 128)]
+        frames: usize,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Compare with the windows of these clips instead of the shipped training statistics.
+        #[arg(long)]
+        data: Option<PathBuf>,
+        #[arg(long)]
+        model: Option<PathBuf>,
+        #[arg(long)]
+        fid: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
     /// Encode and decode every 128-frame window of every clip in DIR.
     Recon {
         #[arg(long)]
@@ -284,6 +338,15 @@ enum BenchCmd {
         #[arg(long)]
         data: PathBuf,
     },
+    /// Offscreen render time of a frame (default 1280×720) of a synthetic walk, with readback.
+    Render {
+        #[arg(long, default_value_t = 1280)]
+        width: u32,
+        #[arg(long, default_value_t = 720)]
+        height: u32,
+        #[arg(long, default_value_t = 20)]
+        frames: usize,
+    },
     /// Forward kinematics of a long 22-joint clip.
     Fk {
         #[arg(long, default_value_t = 10_000)]
@@ -331,6 +394,15 @@ fn load_prior(path: Option<&Path>) -> Result<nemf::model::prior::Prior, CliError
     p.map_err(|e| CliError(e.to_string()))
 }
 
+/// The shipped feature extractor unless `--fid` names another.
+fn load_fid(path: Option<&Path>) -> Result<nemf::eval::fid::Extractor, CliError> {
+    let e = match path {
+        Some(p) => nemf::eval::fid::Extractor::load(p),
+        None => nemf::eval::fid::Extractor::load_default(),
+    };
+    e.map_err(|e| CliError(e.to_string()))
+}
+
 /// Indices of joints that have channels (End Sites are never joints here).
 fn channel_joints(m: &Motion) -> Vec<usize> {
     (0..m.joints()).filter(|&j| !m.skeleton.joints[j].channels.is_empty()).collect()
@@ -343,6 +415,10 @@ fn run(cli: Cli) -> Result<(), CliError> {
     match cmd {
         Cmd::Studio { file } => nemf::app::run_studio(file).map_err(|e| CliError(e.to_string()))?,
         Cmd::Render(r) => render(r)?,
+        Cmd::TrainFid { data, out, epochs, max_windows } => {
+            let m = nemf::eval::fid::train(&nemf::eval::fid::FidTrainArgs { data, out: out.clone(), epochs, seed: 0, max_windows })?;
+            println!("feature extractor: best epoch {} (val loss {:.4}), {} reference windows → {}", m.epoch, m.val_loss, m.reference_windows, out.display());
+        }
         Cmd::Info { file, json } => {
             let m = load(&file)?;
             let idx = channel_joints(&m);
@@ -428,6 +504,51 @@ fn run(cli: Cli) -> Result<(), CliError> {
                     "{} clips, {} windows: MRE {:.2}°, MPE {:.2} cm, MOE {:.2}°, MTE {:.2} cm, FDE {:.2} cm",
                     r.clips, r.windows, r.mre_deg, r.mpe_cm, r.moe_deg, r.mte_cm, r.fde_cm
                 );
+            }
+        }
+        Cmd::Eval { what: EvalCmd::Inbetween { data, mode, gaps, max_windows, iters, root_iters, model, fid, json } } => {
+            use nemf::eval::tasks::{self, Mode};
+            let mode = match mode.as_str() {
+                "keyframe" => Mode::Keyframe,
+                "clip" => Mode::Clip,
+                other => return Err(CliError(format!("--mode: '{other}' is not keyframe or clip"))),
+            };
+            let gaps = match gaps {
+                Some(g) => g.split(',').map(|v| v.trim().parse::<usize>().map_err(|_| CliError(format!("--gaps: '{v}' is not a frame count")))).collect::<Result<Vec<_>, _>>()?,
+                None if mode == Mode::Keyframe => vec![5, 10, 15, 20],
+                None => vec![10, 20, 30],
+            };
+            if gaps.is_empty() || max_windows == 0 {
+                return Err(CliError("--gaps and --max-windows must not be empty or zero".into()));
+            }
+            let prior = load_prior(model.as_deref())?;
+            let ex = load_fid(fid.as_deref())?;
+            let r = tasks::inbetween(&prior, &ex, &data, &tasks::InbetweenArgs { mode, gaps, max_windows, iters, root_iters }, !json)?;
+            if json {
+                println!("{}", serde_json::to_string(&r)?);
+            } else {
+                println!("{} in-betweening, {} windows", r.mode, r.rows.first().map_or(0, |r| r.windows));
+                println!("{:<16} {:>4} {:>9} {:>9} {:>10}", "method", "gap", "FID", "FS cm/f", "key err °");
+                for row in &r.rows {
+                    let k = row.key_err_deg.map_or(String::new(), |k| format!("{k:.2e}"));
+                    println!("{:<16} {:>4} {:>9.4} {:>9.4} {:>10}", row.method, row.gap, row.fid, row.fs, k);
+                }
+                for (g, fs) in &r.fs_ground_truth {
+                    println!("{:<16} {:>4} {:>9} {:>9.4}", "ground truth", g, "-", fs);
+                }
+            }
+        }
+        Cmd::Eval { what: EvalCmd::Sample { n, frames, seed, data, model, fid, json } } => {
+            if n < 2 || frames < nemf::eval::fid::WINDOW {
+                return Err(CliError(format!("--n must be ≥ 2 and --frames ≥ {}", nemf::eval::fid::WINDOW)));
+            }
+            let prior = load_prior(model.as_deref())?;
+            let ex = load_fid(fid.as_deref())?;
+            let r = nemf::eval::tasks::sample(&prior, &ex, n, frames, seed, data.as_deref(), !json)?;
+            if json {
+                println!("{}", serde_json::to_string(&r)?);
+            } else {
+                println!("{} samples of {} frames: FID {:.4}, Diversity {:.4}, FS {:.4} cm/frame (reference: {})", r.n, r.frames, r.fid, r.diversity, r.fs, r.reference);
             }
         }
         Cmd::Inbetween { input, keys, out, fps, alternatives, iters, root_iters, foot_cleanup, model, json } => {
@@ -552,6 +673,10 @@ fn run(cli: Cli) -> Result<(), CliError> {
             }
             BenchCmd::Roundtrip { data } => {
                 let r = nemf::eval::bench::roundtrip(&data)?;
+                println!("{}", serde_json::to_string(&r)?);
+            }
+            BenchCmd::Render { width, height, frames } => {
+                let r = nemf::eval::bench::render(width, height, frames.max(1))?;
                 println!("{}", serde_json::to_string(&r)?);
             }
             BenchCmd::Fk { frames, joints } => {

@@ -161,3 +161,56 @@ pub fn tto(prior: &crate::model::prior::Prior) -> Result<TtoBench, crate::edit::
     }
     Ok(TtoBench { first_result_ms: first.unwrap_or(total), iters_600_ms: total, ms_per_iter: total / iters as f64, decode_2400_frames_ms: best })
 }
+
+#[derive(Debug, serde::Serialize)]
+pub struct RenderBench {
+    pub adapter: String,
+    pub width: u32,
+    pub height: u32,
+    pub device_setup_ms: f64,
+    /// Includes pipeline creation and shader compilation.
+    pub first_frame_ms: f64,
+    /// Median over the following frames: scene upload, draw, MSAA resolve, readback to the CPU.
+    pub frame_ms_median: f64,
+    /// The same without the readback (what the studio's viewport pays per frame).
+    pub frame_ms_no_readback_median: f64,
+}
+
+/// Renders frames of the bundled rest pose walking in place (the model's rest
+/// template swung about the root), offscreen, like `nemf render`.
+pub fn render(width: u32, height: u32, frames: usize) -> Result<RenderBench, crate::render::RenderError> {
+    use crate::render::sheet::{self, Posed};
+    let t = Instant::now();
+    let gpu = crate::render::Gpu::headless()?;
+    let setup = t.elapsed().as_secs_f64() * 1e3;
+    let mut renderer = crate::render::Renderer::new(&gpu.device);
+    let target = crate::render::RenderTarget::new(&gpu.device, width, height)?;
+    let m = crate::model::prior::Prior::load_default().map(|p| p.rest_template()).unwrap_or_else(|_| synthetic_clip(2, 22));
+    let mut m = m.resample(30.0);
+    if m.frames() < 2 {
+        m = synthetic_clip(60, m.joints().max(2));
+    }
+    let posed = Posed::new(&m);
+    let scene = sheet::frame_scene(&posed, None, 0, width as f32 / height as f32);
+    let t = Instant::now();
+    renderer.render(&gpu.device, &gpu.queue, &target, &scene);
+    target.read(&gpu.device, &gpu.queue)?;
+    let first = t.elapsed().as_secs_f64() * 1e3;
+    let (mut with, mut without) = (Vec::new(), Vec::new());
+    for i in 0..frames {
+        let scene = sheet::frame_scene(&posed, None, i % m.frames(), width as f32 / height as f32);
+        let t = Instant::now();
+        renderer.render(&gpu.device, &gpu.queue, &target, &scene);
+        let _ = gpu.device.poll(wgpu::PollType::Wait { submission_index: None, timeout: Some(std::time::Duration::from_secs(30)) });
+        without.push(t.elapsed().as_secs_f64() * 1e3);
+        let t = Instant::now();
+        renderer.render(&gpu.device, &gpu.queue, &target, &scene);
+        target.read(&gpu.device, &gpu.queue)?;
+        with.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    Ok(RenderBench { adapter: gpu.adapter.clone(), width, height, device_setup_ms: setup, first_frame_ms: first, frame_ms_median: median(&mut with), frame_ms_no_readback_median: median(&mut without) })
+}

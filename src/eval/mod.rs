@@ -1,5 +1,7 @@
 //! Evaluation: metrics and benchmarks.
 
 pub mod bench;
+pub mod fid;
 pub mod metrics;
 pub mod recon;
+pub mod tasks;

@@ -1,0 +1,264 @@
+//! `nemf eval inbetween` and `nemf eval sample`: the paper's task
+//! benchmarks (§4.3, supplement §2.4) on a folder of clips.
+//!
+//! In-betweening: each clip is resampled to the model's rate and cut into
+//! non-overlapping 128-frame windows; up to `max_windows` windows are taken
+//! round-robin over the clips (sorted by name). *Keyframe* mode keys every
+//! `gap`-th frame from 0; *clip* mode removes `gap` frames from the middle of
+//! the window and keys everything else. FID compares the feature statistics
+//! of the results with those of the ground-truth windows; FS (cm/frame) is
+//! measured over the in-between frames only (first to last key in keyframe
+//! mode, the gap and its two bounding frames in clip mode).
+
+use std::path::Path;
+use std::sync::atomic::AtomicBool;
+
+use serde::Serialize;
+
+use super::fid::{self, Extractor};
+use super::metrics::{self, FootConfig};
+use crate::edit::baselines;
+use crate::edit::inbetween::{self, InbetweenConfig, Key};
+use crate::edit::tto::TtoConfig;
+use crate::model::prior::Prior;
+use crate::motion::{Motion, bvh, dataset};
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mode {
+    Keyframe,
+    Clip,
+}
+
+#[derive(Debug, Serialize, Clone)]
+pub struct Row {
+    pub method: &'static str,
+    pub gap: usize,
+    pub fid: f64,
+    pub fs: f64,
+    pub windows: usize,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub key_err_deg_raw: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub key_err_deg: Option<f64>,
+}
+
+#[derive(Debug, Serialize)]
+pub struct InbetweenReport {
+    pub mode: &'static str,
+    pub rows: Vec<Row>,
+    /// FS of the ground truth over the same frames, for reference.
+    pub fs_ground_truth: Vec<(usize, f64)>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum TaskEvalError {
+    #[error(transparent)]
+    Dataset(#[from] dataset::DatasetError),
+    #[error("{0}")]
+    Fid(#[from] fid::FidError),
+    #[error("{0}:0: {1}")]
+    Clip(String, String),
+    #[error("{0}:0: no clip of at least {1} frames (at the model's rate) to evaluate")]
+    Nothing(String, usize),
+    #[error("--gaps: {0}")]
+    Gap(String),
+}
+
+pub struct InbetweenArgs {
+    pub mode: Mode,
+    pub gaps: Vec<usize>,
+    pub max_windows: usize,
+    pub iters: usize,
+    pub root_iters: usize,
+}
+
+/// Loads the clips of `dir` at the model's rate and picks the windows.
+fn windows(prior: &Prior, dir: &Path, len: usize, max: usize) -> Result<Vec<(String, Motion)>, TaskEvalError> {
+    let mut files = dataset::list_bvh(dir)?;
+    files.sort();
+    let mut per_clip: Vec<Vec<(String, Motion)>> = Vec::new();
+    for f in &files {
+        let m = match bvh::load(f) {
+            Ok(m) => m,
+            Err(e) => {
+                eprintln!("warning: skipped {e}");
+                continue;
+            }
+        };
+        prior.check(&m).map_err(|e| TaskEvalError::Clip(f.display().to_string(), e.to_string()))?;
+        let m = if (m.fps - prior.meta.fps).abs() > 1e-3 { m.resample(prior.meta.fps) } else { m };
+        let name = f.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        per_clip.push((0..m.frames() / len).map(|k| (format!("{name}@{}", k * len), m.slice(k * len, (k + 1) * len))).collect());
+    }
+    let mut out = Vec::new();
+    let mut round = 0;
+    while out.len() < max && per_clip.iter().any(|c| c.len() > round) {
+        for c in &per_clip {
+            if let Some(w) = c.get(round) {
+                if out.len() < max {
+                    out.push(w.clone());
+                }
+            }
+        }
+        round += 1;
+    }
+    if out.is_empty() {
+        return Err(TaskEvalError::Nothing(dir.display().to_string(), len));
+    }
+    Ok(out)
+}
+
+fn fid_between(ex: &Extractor, results: &[Motion], truth: &[Motion]) -> Result<f64, TaskEvalError> {
+    let a = ex.features(&results.iter().collect::<Vec<_>>())?;
+    let b = ex.features(&truth.iter().collect::<Vec<_>>())?;
+    let (ma, ca) = fid::stats(&a);
+    let (mb, cb) = fid::stats(&b);
+    Ok(fid::frechet(&ma, &ca, &mb, &cb))
+}
+
+pub fn inbetween(prior: &Prior, ex: &Extractor, dir: &Path, args: &InbetweenArgs, progress: bool) -> Result<InbetweenReport, TaskEvalError> {
+    let len = prior.window();
+    for &g in &args.gaps {
+        let ok = match args.mode {
+            Mode::Keyframe => g >= 1 && g < len,
+            Mode::Clip => g >= 1 && g + 4 <= len,
+        };
+        if !ok {
+            return Err(TaskEvalError::Gap(format!("{g} frames does not fit a {len}-frame window")));
+        }
+    }
+    let wins = windows(prior, dir, len, args.max_windows)?;
+    let refs: Vec<&Motion> = wins.iter().map(|w| &w.1).collect();
+    let feet = FootConfig::detect(&refs, prior.meta.features.up);
+    let cm = metrics::units_to_cm(&wins[0].1);
+    let cancel = AtomicBool::new(false);
+    let bar = if progress { indicatif::ProgressBar::new((wins.len() * args.gaps.len()) as u64) } else { indicatif::ProgressBar::hidden() };
+    let mut rows = Vec::new();
+    let mut fs_gt = Vec::new();
+    let methods: &[&'static str] = match args.mode {
+        Mode::Keyframe => &["nemf", "slerp"],
+        Mode::Clip => &["nemf", "slerp", "inertialization"],
+    };
+    for &gap in &args.gaps {
+        let mut results: Vec<Vec<Motion>> = vec![Vec::new(); methods.len()];
+        let mut fs: Vec<f64> = vec![0.0; methods.len()];
+        let mut truth = Vec::new();
+        let (mut kraw, mut kfix, mut gt_fs) = (0.0, 0.0, 0.0);
+        for (name, w) in &wins {
+            bar.inc(1);
+            let (keys, span): (Vec<usize>, (usize, usize)) = match args.mode {
+                Mode::Keyframe => {
+                    let keys: Vec<usize> = (0..len).step_by(gap).collect();
+                    let last = *keys.last().expect("frame 0 is a key");
+                    (keys, (0, last))
+                }
+                Mode::Clip => {
+                    let s = (len - gap) / 2;
+                    ((0..s).chain(s + gap..len).collect(), (s - 1, s + gap))
+                }
+            };
+            let end = keys[keys.len() - 1] + 1;
+            let gt = w.slice(0, end);
+            let cfg = InbetweenConfig { fps: prior.meta.fps, alternatives: 1, tto: TtoConfig { iters: args.iters, ..TtoConfig::default() }, root_iters: args.root_iters, ..InbetweenConfig::default() };
+            let kk: Vec<Key> = keys.iter().map(|&f| Key::full(f)).collect();
+            let r = inbetween::inbetween(prior, &gt, &kk, &cfg, &cancel, &mut |_| {}).map_err(|e| TaskEvalError::Clip(name.clone(), e.to_string()))?;
+            kraw += r.solutions[0].key_err_deg_raw as f64;
+            kfix += r.solutions[0].key_err_deg as f64;
+            let nemf = r.splice(&gt, 0);
+            let slerp = match args.mode {
+                Mode::Keyframe => baselines::slerp_inbetween(&gt, &keys),
+                Mode::Clip => baselines::slerp_gap(&gt, span.0, gap),
+            }
+            .map_err(|e| TaskEvalError::Clip(name.clone(), e.to_string()))?;
+            let mut outs = vec![nemf, slerp];
+            if args.mode == Mode::Clip {
+                outs.push(baselines::inertialize_gap(&gt, span.0, gap).map_err(|e| TaskEvalError::Clip(name.clone(), e.to_string()))?);
+            }
+            for (i, m) in outs.into_iter().enumerate() {
+                fs[i] += metrics::foot_skating(&m.slice(span.0, span.1 + 1), &feet, cm) as f64;
+                results[i].push(m);
+            }
+            gt_fs += metrics::foot_skating(&gt.slice(span.0, span.1 + 1), &feet, cm) as f64;
+            truth.push(gt);
+        }
+        let n = wins.len() as f64;
+        for (i, &method) in methods.iter().enumerate() {
+            let fid = fid_between(ex, &results[i], &truth)?;
+            let (raw, fixed) = if method == "nemf" { (Some(kraw / n), Some(kfix / n)) } else { (None, None) };
+            rows.push(Row { method, gap, fid, fs: fs[i] / n, windows: wins.len(), key_err_deg_raw: raw, key_err_deg: fixed });
+        }
+        fs_gt.push((gap, gt_fs / n));
+    }
+    bar.finish_and_clear();
+    Ok(InbetweenReport { mode: if args.mode == Mode::Keyframe { "keyframe" } else { "clip" }, rows, fs_ground_truth: fs_gt })
+}
+
+#[derive(Debug, Serialize)]
+pub struct SampleReport {
+    pub n: usize,
+    pub frames: usize,
+    pub fid: f64,
+    pub diversity: f64,
+    pub fs: f64,
+    /// The same measures for the real windows the FID is taken against
+    /// (the shipped training-set statistics, or `--data`).
+    pub reference: &'static str,
+}
+
+/// FID and Diversity as in the paper: 20 rounds of 100 random samples
+/// (fewer when `n` < 100), FID against the reference statistics; FS over all samples.
+pub fn sample(prior: &Prior, ex: &Extractor, n: usize, frames: usize, seed: u64, data: Option<&Path>, progress: bool) -> Result<SampleReport, TaskEvalError> {
+    use rand::SeedableRng;
+    use rand::seq::SliceRandom;
+    let bar = if progress { indicatif::ProgressBar::new(n as u64) } else { indicatif::ProgressBar::hidden() };
+    let mut motions = Vec::with_capacity(n);
+    for i in 0..n {
+        bar.inc(1);
+        motions.push(crate::edit::sample::sample(prior, frames, prior.meta.fps, seed.wrapping_mul(1_000_003).wrapping_add(i as u64)).map_err(|e| TaskEvalError::Clip("sample".into(), e.to_string()))?);
+    }
+    bar.finish_and_clear();
+    let refs: Vec<&Motion> = motions.iter().collect();
+    let feet = FootConfig::detect(&[&prior.rest_template()], prior.meta.features.up);
+    let cm = prior.meta.cm_per_unit;
+    let fs = motions.iter().map(|m| metrics::foot_skating(m, &feet, cm) as f64).sum::<f64>() / n.max(1) as f64;
+    // One feature per motion: its windows' features averaged.
+    let per_motion: Vec<Vec<f64>> = refs
+        .iter()
+        .map(|m| {
+            let f = ex.features(&[*m])?;
+            let d = f.first().map_or(0, |v| v.len());
+            Ok((0..d).map(|k| f.iter().map(|v| v[k]).sum::<f64>() / f.len() as f64).collect())
+        })
+        .collect::<Result<_, TaskEvalError>>()?;
+    let (ref_mu, ref_cov, reference) = match data {
+        Some(dir) => {
+            let wins = windows(prior, dir, frames, usize::MAX)?;
+            let feats: Vec<Vec<f64>> = wins
+                .iter()
+                .map(|(_, m)| {
+                    let f = ex.features(&[m])?;
+                    let d = f.first().map_or(0, |v| v.len());
+                    Ok((0..d).map(|k| f.iter().map(|v| v[k]).sum::<f64>() / f.len() as f64).collect())
+                })
+                .collect::<Result<_, TaskEvalError>>()?;
+            let (mu, cov) = fid::stats(&feats);
+            (mu, cov, "data")
+        }
+        None => (ex.meta.reference_mean.clone(), ex.meta.reference_cov.clone(), "shipped training-set statistics (64-frame windows)"),
+    };
+    let per_round = n.min(100);
+    let rounds = 20;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let (mut fid_sum, mut div_sum) = (0.0, 0.0);
+    for r in 0..rounds {
+        let mut idx: Vec<usize> = (0..n).collect();
+        idx.shuffle(&mut rng);
+        let pick: Vec<Vec<f64>> = idx[..per_round].iter().map(|&i| per_motion[i].clone()).collect();
+        // Against the shipped statistics, compare like with like: 64-frame window features.
+        let feats = if data.is_some() { pick.clone() } else { ex.features(&idx[..per_round].iter().map(|&i| refs[i]).collect::<Vec<_>>())? };
+        let (mu, cov) = fid::stats(&feats);
+        fid_sum += fid::frechet(&mu, &cov, &ref_mu, &ref_cov);
+        div_sum += fid::diversity(&pick, 1, seed.wrapping_add(r as u64));
+    }
+    Ok(SampleReport { n, frames, fid: fid_sum / rounds as f64, diversity: div_sum / rounds as f64, fs, reference })
+}
