@@ -227,6 +227,39 @@ fn blend_slider_changes_the_pose() {
     let at_a = h.state().doc.result.clone().unwrap().motion;
     let d = max_diff(&pose(&at_a, 45), &pose(&at_b, 45));
     assert!(d > 1.0, "α_l 0 vs 1 changed the pose by only {d}");
+    // Each slider gesture is one undo step back to the value before it.
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
+    h.step();
+    assert!(h.state().doc.latent.alpha_l > 0.9, "undo returns to the end of the first drag: {}", h.state().doc.latent.alpha_l);
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
+    h.step();
+    assert!((h.state().doc.latent.alpha_l - 0.5).abs() < 1e-6, "and then to the start: {}", h.state().doc.latent.alpha_l);
+}
+
+#[test]
+fn joining_two_clips_fills_the_gap_with_the_prior() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = model_clips(dir.path());
+    let mut h = harness(dir.path(), Some(a), None, false);
+    drop_file(&mut h, &b);
+    h.state_mut().doc.latent.a = 0;
+    h.state_mut().doc.latent.b = 1;
+    h.state_mut().doc.settings.iterations = 60;
+    h.state_mut().doc.settings.alternatives = 1;
+    h.step();
+    h.get_by_label("Join A then B").click();
+    h.step();
+    let s = h.state();
+    assert_eq!(s.doc.clips.len(), 3);
+    let joined = s.doc.active_clip().unwrap().motion.clone();
+    assert_eq!(joined.frames(), 90 + 20 + 90);
+    let keys: Vec<usize> = s.doc.keys.iter().map(|k| k.frame).collect();
+    assert!(keys.contains(&89) && keys.contains(&110) && !keys.contains(&100), "{keys:?}");
+    wait_for(&mut h, "the clip in-between", |s| !s.busy() && s.doc.result.is_some());
+    let r = h.state().doc.result.clone().unwrap().motion;
+    assert_eq!(r.frames(), joined.frames());
+    // The gap no longer holds A's last pose.
+    assert!(max_diff(&pose(&r, 100), &pose(&joined, 100)) > 1.0);
 }
 
 #[test]

@@ -17,11 +17,20 @@ pub enum LatentAction {
     Swap,
     Sample(u64),
     PickAlternative(usize),
+    /// Clip in-betweening: A, then `gap` frames for the prior to fill, then B.
+    JoinClips(usize),
     KeepResultAsClip,
 }
 
-#[derive(Default)]
-pub struct LatentPanel;
+pub struct LatentPanel {
+    pub join_gap: usize,
+}
+
+impl Default for LatentPanel {
+    fn default() -> Self {
+        LatentPanel { join_gap: 20 }
+    }
+}
 
 /// A side-view stick figure of the middle frame, for alternative previews.
 fn thumbnail(ui: &mut egui::Ui, m: &Motion, selected: bool) -> egui::Response {
@@ -91,6 +100,14 @@ impl LatentPanel {
             ui.add(egui::DragValue::new(&mut seed)).labelled_by(l.id);
             if ui.button("Sample z ~ N(0, I)").clicked() {
                 out.push(LatentAction::Sample(seed));
+            }
+        });
+        ui.separator();
+        ui.horizontal(|ui| {
+            let l = ui.label("Clip in-between: gap");
+            ui.add(egui::DragValue::new(&mut self.join_gap).range(5..=60).suffix(" frames")).labelled_by(l.id);
+            if ui.add_enabled(!doc.clips.is_empty(), egui::Button::new("Join A then B")).on_hover_text("A new clip: A, the gap filled by the prior, then B placed where A leaves off").clicked() {
+                out.push(LatentAction::JoinClips(self.join_gap));
             }
         });
         if let Some(r) = &doc.result {

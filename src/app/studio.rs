@@ -111,7 +111,7 @@ impl StudioApp {
             viewport: Viewport::new(cc.wgpu_render_state.as_ref()),
             timeline: Timeline::default(),
             trajectory: TrajectoryCanvas::default(),
-            latent: LatentPanel,
+            latent: LatentPanel::default(),
             monitor: JobMonitor::new("ready"),
             side: SidePanel::Latent,
             autosave,
@@ -154,6 +154,15 @@ impl StudioApp {
         self.history.record(&self.doc);
         f(&mut self.doc);
         self.changed();
+    }
+
+    /// One undo step for a continuous gesture: recorded at its first change,
+    /// closed when the gesture ends (`edit_recorded = false`).
+    fn record_once(&mut self) {
+        if !self.edit_recorded {
+            self.history.record(&self.doc);
+            self.edit_recorded = true;
+        }
     }
 
     pub fn undo(&mut self) {
@@ -565,13 +574,18 @@ impl StudioApp {
     fn apply_latent(&mut self, a: LatentAction) {
         match a {
             LatentAction::Blend(s) => {
+                self.record_once();
                 self.doc.latent = s;
+                self.changed();
                 if self.throttled() {
                     self.solve_blend();
                 }
             }
             LatentAction::BlendCommitted(s) => {
-                self.edit(|d| d.latent = s);
+                self.record_once();
+                self.edit_recorded = false;
+                self.doc.latent = s;
+                self.changed();
                 self.solve_blend();
             }
             LatentAction::Swap => {
@@ -594,6 +608,29 @@ impl StudioApp {
                     }
                 });
             }
+            LatentAction::JoinClips(gap) => {
+                let l = self.doc.latent.clone();
+                let (Some(a), Some(b)) = (self.doc.clips.get(l.a).cloned(), self.doc.clips.get(l.b).cloned()) else { return };
+                let cfg = crate::motion::features::FeatureConfig::detect(&a.motion, Vec3::Y);
+                let Some((joined, span)) = crate::edit::compose::join(&a.motion, &b.motion, gap, &cfg) else {
+                    self.error = Some(format!("cannot join '{}' and '{}': they need the same skeleton and at least 2 frames", a.name, b.name));
+                    return;
+                };
+                // Context keys on both sides, within the model's window.
+                let window = ((127.0 / 30.0) * joined.fps).floor() as usize;
+                let ctx = ((window.saturating_sub(gap)) / 2).min((0.5 * joined.fps) as usize).max(1);
+                let first = span.start.saturating_sub(ctx);
+                let last = (span.end + ctx - 1).min(joined.frames() - 1);
+                self.edit(|d| {
+                    let i = d.add_clip(format!("{} + {}", a.name, b.name), None, joined);
+                    d.active = i;
+                    d.keys = (first..span.start).chain(span.end..=last).map(KeyMark::full).collect();
+                    d.result = None;
+                });
+                self.after_load();
+                self.seek(span.start);
+                self.solve_inbetween();
+            }
             LatentAction::KeepResultAsClip => {
                 if let Some(r) = self.doc.result.clone() {
                     self.edit(|d| {
@@ -612,13 +649,18 @@ impl StudioApp {
     fn apply_path(&mut self, a: PathAction) {
         match a {
             PathAction::Changed(p) => {
+                self.record_once();
                 self.doc.path = p;
+                self.changed();
                 if self.throttled() {
                     self.solve_renav();
                 }
             }
             PathAction::Committed(p) => {
-                self.edit(|d| d.path = p);
+                self.record_once();
+                self.edit_recorded = false;
+                self.doc.path = p;
+                self.changed();
                 self.solve_renav();
             }
             PathAction::Clear => self.edit(|d| d.path.clear()),

@@ -2,6 +2,7 @@
 
 pub mod baselines;
 pub mod blend;
+pub mod compose;
 pub mod footlock;
 pub mod inbetween;
 pub mod tto;
