@@ -205,21 +205,6 @@ impl Output {
     }
 }
 
-/// Splices `span` into `clip` (resampled to `fps`) over the frames `first..=last` of the clip.
-fn splice_span(clip: &Motion, first: usize, last: usize, span: &Motion, fps: f32) -> Motion {
-    let r = clip.resample(fps);
-    let scale = fps / clip.fps;
-    let a = ((first as f32 * scale).round() as usize).min(r.frames());
-    let b = ((last as f32 * scale).round() as usize + 1).min(r.frames());
-    let mut out = r.slice(0, a);
-    out.rotations.extend_from_slice(&span.rotations);
-    out.translations.extend_from_slice(&span.translations);
-    let tail = r.slice(b, r.frames());
-    out.rotations.extend_from_slice(&tail.rotations);
-    out.translations.extend_from_slice(&tail.translations);
-    out
-}
-
 /// A preview of the current code during in-betweening: decoded in the
 /// canonical frame, turned and moved so its first frame stands on the first
 /// key's root, and spliced into the clip like the final result.
@@ -229,27 +214,9 @@ fn preview(p: &Prior, clip: &Motion, first: usize, last: usize, pr: &crate::edit
     let decoded = p.decode(&pr.z_l, &pr.z_g, frames, fps).ok()?.remove(0);
     let mut span = decoded.to_motion(&p.rest_template(), &p.meta.features);
     let cfg = &p.meta.features;
-    let up = cfg.up;
-    let heading = |m: &Motion, f: usize| {
-        let w = m.fk();
-        crate::motion::rotation::heading(w.frame_rotations(f)[cfg.root], cfg.forward, up).unwrap_or(glam::Quat::IDENTITY)
-    };
-    let turn = heading(clip, first) * heading(&span, 0).inverse();
-    let key_root = clip.fk().frame_positions(first)[cfg.root];
-    let pivot = span.fk().frame_positions(0)[cfg.root];
-    let shift = key_root - pivot;
-    let shift = shift - up * up.dot(shift);
-    let nj = span.joints();
-    for f in 0..span.frames() {
-        for j in 0..nj {
-            if span.skeleton.joints[j].parent.is_none() {
-                let i = f * nj + j;
-                span.rotations[i] = turn * span.rotations[i];
-                span.translations[i] = turn * (span.translations[i] - pivot) + pivot + shift;
-            }
-        }
-    }
-    Some(splice_span(clip, first, last, &span, fps))
+    let root = clip.fk().frame_positions(first)[cfg.root];
+    crate::edit::compose::place(&mut span, cfg, 0, root, crate::edit::compose::root_heading(clip, cfg, first));
+    Some(crate::edit::inbetween::splice_span(clip, first, last, &span, fps))
 }
 
 /// Runs one job; `Ok(None)` when it was cancelled.

@@ -8,7 +8,8 @@ use crate::motion::Motion;
 use crate::motion::features::FeatureConfig;
 use crate::motion::rotation::heading;
 
-fn root_heading(m: &Motion, cfg: &FeatureConfig, f: usize) -> Quat {
+/// The root's heading (rotation about up) at frame `f`.
+pub fn root_heading(m: &Motion, cfg: &FeatureConfig, f: usize) -> Quat {
     heading(m.fk().frame_rotations(f)[cfg.root], cfg.forward, cfg.up).unwrap_or(Quat::IDENTITY)
 }
 

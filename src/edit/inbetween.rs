@@ -106,20 +106,25 @@ pub struct Inbetween {
 impl Inbetween {
     /// The clip at `fps` with the keyed span replaced by solution `i`.
     pub fn splice(&self, clip: &Motion, i: usize) -> Motion {
-        let fps = self.solutions[i].span.fps;
-        let r = clip.resample(fps);
-        let scale = fps / clip.fps;
-        let a = ((self.first as f32 * scale).round() as usize).min(r.frames());
-        let b = ((self.last as f32 * scale).round() as usize + 1).min(r.frames());
-        let mid = &self.solutions[i].span;
-        let mut out = r.slice(0, a);
-        out.rotations.extend_from_slice(&mid.rotations);
-        out.translations.extend_from_slice(&mid.translations);
-        let tail = r.slice(b, r.frames());
-        out.rotations.extend_from_slice(&tail.rotations);
-        out.translations.extend_from_slice(&tail.translations);
-        out
+        let span = &self.solutions[i].span;
+        splice_span(clip, self.first, self.last, span, span.fps)
     }
+}
+
+/// `clip` resampled to `fps` with its frames `first..=last` (clip frames)
+/// replaced by `span` (already at `fps`).
+pub fn splice_span(clip: &Motion, first: usize, last: usize, span: &Motion, fps: f32) -> Motion {
+    let r = clip.resample(fps);
+    let scale = fps / clip.fps;
+    let a = ((first as f32 * scale).round() as usize).min(r.frames());
+    let b = ((last as f32 * scale).round() as usize + 1).min(r.frames());
+    let mut out = r.slice(0, a);
+    out.rotations.extend_from_slice(&span.rotations);
+    out.translations.extend_from_slice(&span.translations);
+    let tail = r.slice(b, r.frames());
+    out.rotations.extend_from_slice(&tail.rotations);
+    out.translations.extend_from_slice(&tail.translations);
+    out
 }
 
 fn smoothstep(x: f32) -> f32 {

@@ -39,7 +39,28 @@ fn matmul(lhs: &[f32], m: usize, k: usize, rhs: &[f32], n: usize, rs: isize, cs:
     dst
 }
 
+/// dst += lhs · rhs (same layout as [`matmul`]), without a temporary.
+fn matmul_acc(dst: &mut [f32], lhs: &[f32], m: usize, k: usize, rhs: &[f32], n: usize, rs: isize, cs: isize) {
+    assert!(dst.len() >= m * n && lhs.len() >= m * k);
+    // SAFETY: as in `matmul`; dst is read (alpha = 1) and accumulated into.
+    unsafe {
+        gemm::gemm(
+            m, n, k,
+            dst.as_mut_ptr(), 1, n as isize, true,
+            lhs.as_ptr(), 1, k as isize,
+            rhs.as_ptr(), cs, rs,
+            1.0, 1.0, false, false, false,
+            if m * n * k > (1 << 22) { gemm::Parallelism::Rayon(0) } else { gemm::Parallelism::None },
+        );
+    }
+}
+
 impl Lin {
+    /// y += x·Wᵀ (no bias).
+    fn apply_acc(&self, y: &mut [f32], x: &[f32], k: usize) {
+        matmul_acc(y, x, k, self.n_in, &self.w, self.n_out, 1, self.n_in as isize);
+    }
+
     fn new(w: &Tensor, b: Option<&Tensor>) -> Result<Self> {
         let (n_out, n_in) = w.dims2()?;
         Ok(Lin { w: w.flatten_all()?.to_vec1()?, n_out, n_in, b: b.map(|b| b.to_vec1()).transpose()? })
@@ -179,6 +200,62 @@ impl FastDecoder {
         Ok(Saved { xhat, inv, out })
     }
 
+    /// Inference-only layer: the same maths as `layer_fwd`, normalised in
+    /// place with nothing kept for a backward pass (long display decodes).
+    fn layer_infer(&self, l: &Layer, h: Option<&[f32]>, pe: &[f32], z: &[f32], k: usize) -> Result<Vec<f32>> {
+        let w = self.cfg.width;
+        let mut a = l.wpe.apply(pe, k)?;
+        if let (Some(wh), Some(h)) = (&l.wh, h) {
+            wh.apply_acc(&mut a, h, k);
+        }
+        let zt = l.wz.apply(z, 1)?;
+        let norm_rows = |a: &mut [f32]| {
+            for row in a.chunks_exact_mut(w) {
+                for (x, zz) in row.iter_mut().zip(&zt) {
+                    *x += zz;
+                }
+                let mean = row.iter().sum::<f32>() / w as f32;
+                let var = row.iter().map(|x| (x - mean) * (x - mean)).sum::<f32>() / w as f32;
+                let iv = 1.0 / (var + 1e-5).sqrt();
+                for (c, x) in row.iter_mut().enumerate() {
+                    *x = ((*x - mean) * iv * l.gamma[c] + l.beta[c]).max(0.0);
+                }
+            }
+        };
+        let threads = if k >= 256 { std::thread::available_parallelism().map_or(1, |n| n.get()).min(8) } else { 1 };
+        if threads == 1 {
+            norm_rows(&mut a);
+        } else {
+            let rows = k.div_ceil(threads);
+            std::thread::scope(|s| {
+                for chunk in a.chunks_mut(rows * w) {
+                    let f = &norm_rows;
+                    s.spawn(move || f(chunk));
+                }
+            });
+        }
+        Ok(a)
+    }
+
+    /// Forward without saved activations: what `decode` uses for display.
+    fn infer(&self, t: &[f32], zl: &[f32], zg: &[f32]) -> Result<(Vec<f32>, Vec<f32>)> {
+        let k = t.len();
+        let p = pe(t, self.cfg.pe_freqs);
+        let zlg: Vec<f32> = zl.iter().chain(zg).copied().collect();
+        let mut h: Option<Vec<f32>> = None;
+        for l in &self.local {
+            h = Some(self.layer_infer(l, h.as_deref(), &p, zl, k)?);
+        }
+        let h = h.expect("local layers");
+        let local = self.local_out.apply(&h, k)?;
+        let mut g = h;
+        for l in &self.global {
+            g = self.layer_infer(l, Some(&g), &p, &zlg, k)?;
+        }
+        let orient = self.global_out.apply(&g, k)?;
+        Ok((local, orient))
+    }
+
     /// dy of a layer's output → dA (pre-LayerNorm), in place of `dy`.
     fn layer_bwd(&self, l: &Layer, s: &Saved, dy: &mut [f32], k: usize) {
         let w = self.cfg.width;
@@ -311,15 +388,7 @@ impl FastDecoder {
     /// Plain decoding (no gradient) of one code at normalised times:
     /// (K·J·6 local 6D, K·6 orientation 6D).
     pub fn decode(&self, t: &[f32], z_l: &[f32], z_g: &[f32]) -> Result<(Vec<f32>, Vec<f32>)> {
-        let (out, _) = self.forward(t, z_l, z_g, false)?;
-        let j6 = self.cfg.joints * 6;
-        let mut local = Vec::with_capacity(t.len() * j6);
-        let mut orient = Vec::with_capacity(t.len() * 6);
-        for r in out.chunks_exact(j6 + 6) {
-            local.extend_from_slice(&r[..j6]);
-            orient.extend_from_slice(&r[j6..]);
-        }
-        Ok((local, orient))
+        self.infer(t, z_l, z_g)
     }
 }
 
@@ -359,9 +428,15 @@ mod tests {
         let g1 = (cat.clone() * &weights).unwrap().sum_all().unwrap().backward().unwrap();
         // Fast path.
         let (l, o) = decode(&fast, &t, zl.as_tensor(), zg.as_tensor()).unwrap();
-        let cat2 = Tensor::cat(&[l.reshape((4, 24)).unwrap(), o], 1).unwrap();
+        let cat2 = Tensor::cat(&[l.reshape((4, 24)).unwrap(), o.clone()], 1).unwrap();
         let d = (&cat - &cat2).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
         assert!(d < 1e-4, "values differ by {d}");
+        // The inference-only path (display decodes) gives the same values.
+        let (zlv, zgv): (Vec<f32>, Vec<f32>) = (zl.as_tensor().flatten_all().unwrap().to_vec1().unwrap(), zg.as_tensor().flatten_all().unwrap().to_vec1().unwrap());
+        let (li, oi) = fast.decode(&t, &zlv, &zgv).unwrap();
+        let (lv, ov): (Vec<f32>, Vec<f32>) = (l.flatten_all().unwrap().to_vec1().unwrap(), o.flatten_all().unwrap().to_vec1().unwrap());
+        let di = li.iter().zip(&lv).chain(oi.iter().zip(&ov)).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+        assert!(di < 1e-5 && li.len() == lv.len() && oi.len() == ov.len(), "inference path differs by {di}");
         let g2 = (cat2 * &weights).unwrap().sum_all().unwrap().backward().unwrap();
         for v in [&zl, &zg] {
             let a = g1.get(v.as_tensor()).unwrap();
