@@ -203,6 +203,13 @@ pub struct SampleReport {
     /// The same measures for the real windows the FID is taken against
     /// (the shipped training-set statistics, or `--data`).
     pub reference: &'static str,
+    /// With `--data`: the same protocol applied to real windows of DIR
+    /// (rounds of 100 against DIR's own statistics), as a floor for FID and
+    /// the data's own diversity.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub data_fid: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub data_diversity: Option<f64>,
 }
 
 /// FID and Diversity as in the paper: 20 rounds of 100 random samples
@@ -230,6 +237,7 @@ pub fn sample(prior: &Prior, ex: &Extractor, n: usize, frames: usize, seed: u64,
             Ok((0..d).map(|k| f.iter().map(|v| v[k]).sum::<f64>() / f.len() as f64).collect())
         })
         .collect::<Result<_, TaskEvalError>>()?;
+    let mut real: Vec<Vec<f64>> = Vec::new();
     let (ref_mu, ref_cov, reference) = match data {
         Some(dir) => {
             let wins = windows(prior, dir, frames, usize::MAX)?;
@@ -242,6 +250,7 @@ pub fn sample(prior: &Prior, ex: &Extractor, n: usize, frames: usize, seed: u64,
                 })
                 .collect::<Result<_, TaskEvalError>>()?;
             let (mu, cov) = fid::stats(&feats);
+            real = feats;
             (mu, cov, "data")
         }
         None => (ex.meta.reference_mean.clone(), ex.meta.reference_cov.clone(), "shipped training-set statistics (64-frame windows)"),
@@ -260,5 +269,20 @@ pub fn sample(prior: &Prior, ex: &Extractor, n: usize, frames: usize, seed: u64,
         fid_sum += fid::frechet(&mu, &cov, &ref_mu, &ref_cov);
         div_sum += fid::diversity(&pick, 1, seed.wrapping_add(r as u64));
     }
-    Ok(SampleReport { n, frames, fid: fid_sum / rounds as f64, diversity: div_sum / rounds as f64, fs, reference })
+    let (mut data_fid, mut data_diversity) = (None, None);
+    if real.len() >= 4 {
+        let per = real.len().min(100);
+        let (mut f, mut d) = (0.0, 0.0);
+        for r in 0..rounds {
+            let mut idx: Vec<usize> = (0..real.len()).collect();
+            idx.shuffle(&mut rng);
+            let pick: Vec<Vec<f64>> = idx[..per].iter().map(|&i| real[i].clone()).collect();
+            let (mu, cov) = fid::stats(&pick);
+            f += fid::frechet(&mu, &cov, &ref_mu, &ref_cov);
+            d += fid::diversity(&pick, 1, seed.wrapping_add(100 + r as u64));
+        }
+        data_fid = Some(f / rounds as f64);
+        data_diversity = Some(d / rounds as f64);
+    }
+    Ok(SampleReport { n, frames, fid: fid_sum / rounds as f64, diversity: div_sum / rounds as f64, fs, reference, data_fid, data_diversity })
 }
