@@ -21,44 +21,33 @@ struct Lin {
     b: Option<Vec<f32>>,
 }
 
-/// dst (m × n, row-major) = lhs (m × k) · rhs, with rhs element (i, j) at
-/// rhs[i·rs + j·cs].
-fn matmul(lhs: &[f32], m: usize, k: usize, rhs: &[f32], n: usize, rs: isize, cs: isize) -> Vec<f32> {
-    let mut dst = vec![0f32; m * n];
+/// dst (m × n, row-major) = lhs (m × k) · rhs, or dst += lhs · rhs when
+/// `accumulate`; rhs element (i, j) at rhs[i·rs + j·cs].
+fn gemm_into(dst: &mut [f32], accumulate: bool, lhs: &[f32], m: usize, k: usize, rhs: &[f32], n: usize, rs: isize, cs: isize) {
+    assert!(dst.len() >= m * n && lhs.len() >= m * k);
     // SAFETY: the slices hold m·k, k·n and m·n elements at the given strides.
     unsafe {
         gemm::gemm(
             m, n, k,
-            dst.as_mut_ptr(), 1, n as isize, false,
+            dst.as_mut_ptr(), 1, n as isize, accumulate,
             lhs.as_ptr(), 1, k as isize,
             rhs.as_ptr(), cs, rs,
-            0.0, 1.0, false, false, false,
+            if accumulate { 1.0 } else { 0.0 }, 1.0, false, false, false,
             if m * n * k > (1 << 22) { gemm::Parallelism::Rayon(0) } else { gemm::Parallelism::None },
         );
     }
-    dst
 }
 
-/// dst += lhs · rhs (same layout as [`matmul`]), without a temporary.
-fn matmul_acc(dst: &mut [f32], lhs: &[f32], m: usize, k: usize, rhs: &[f32], n: usize, rs: isize, cs: isize) {
-    assert!(dst.len() >= m * n && lhs.len() >= m * k);
-    // SAFETY: as in `matmul`; dst is read (alpha = 1) and accumulated into.
-    unsafe {
-        gemm::gemm(
-            m, n, k,
-            dst.as_mut_ptr(), 1, n as isize, true,
-            lhs.as_ptr(), 1, k as isize,
-            rhs.as_ptr(), cs, rs,
-            1.0, 1.0, false, false, false,
-            if m * n * k > (1 << 22) { gemm::Parallelism::Rayon(0) } else { gemm::Parallelism::None },
-        );
-    }
+fn matmul(lhs: &[f32], m: usize, k: usize, rhs: &[f32], n: usize, rs: isize, cs: isize) -> Vec<f32> {
+    let mut dst = vec![0f32; m * n];
+    gemm_into(&mut dst, false, lhs, m, k, rhs, n, rs, cs);
+    dst
 }
 
 impl Lin {
     /// y += x·Wᵀ (no bias).
     fn apply_acc(&self, y: &mut [f32], x: &[f32], k: usize) {
-        matmul_acc(y, x, k, self.n_in, &self.w, self.n_out, 1, self.n_in as isize);
+        gemm_into(y, true, x, k, self.n_in, &self.w, self.n_out, 1, self.n_in as isize);
     }
 
     fn new(w: &Tensor, b: Option<&Tensor>) -> Result<Self> {

@@ -81,23 +81,21 @@ impl MeshPipeline {
     }
 
     pub fn draw_opaque(&self, pass: &mut wgpu::RenderPass<'_>) {
-        pass.set_pipeline(&self.opaque);
-        for s in [&self.bone, &self.sphere] {
-            if let Some(inst) = s.opaque.slice() {
-                pass.set_vertex_buffer(0, s.vertices.slice(..));
-                pass.set_vertex_buffer(1, inst);
-                pass.draw(0..s.count, 0..s.opaque.len);
-            }
-        }
+        self.draw(pass, false);
     }
 
     pub fn draw_translucent(&self, pass: &mut wgpu::RenderPass<'_>) {
-        pass.set_pipeline(&self.translucent);
+        self.draw(pass, true);
+    }
+
+    fn draw(&self, pass: &mut wgpu::RenderPass<'_>, translucent: bool) {
+        pass.set_pipeline(if translucent { &self.translucent } else { &self.opaque });
         for s in [&self.bone, &self.sphere] {
-            if let Some(inst) = s.translucent.slice() {
+            let instances = if translucent { &s.translucent } else { &s.opaque };
+            if let Some(inst) = instances.slice() {
                 pass.set_vertex_buffer(0, s.vertices.slice(..));
                 pass.set_vertex_buffer(1, inst);
-                pass.draw(0..s.count, 0..s.translucent.len);
+                pass.draw(0..s.count, 0..instances.len);
             }
         }
     }
