@@ -212,6 +212,12 @@ pub struct SampleReport {
     pub data_diversity: Option<f64>,
 }
 
+/// Component-wise mean of feature vectors.
+fn mean(v: &[Vec<f64>]) -> Vec<f64> {
+    let d = v.first().map_or(0, |f| f.len());
+    (0..d).map(|k| v.iter().map(|f| f[k]).sum::<f64>() / v.len() as f64).collect()
+}
+
 /// FID and Diversity as in the paper: 20 rounds of 100 random samples
 /// (fewer when `n` < 100), FID against the reference statistics; FS over all samples.
 pub fn sample(prior: &Prior, ex: &Extractor, n: usize, frames: usize, seed: u64, data: Option<&Path>, progress: bool) -> Result<SampleReport, TaskEvalError> {
@@ -228,27 +234,14 @@ pub fn sample(prior: &Prior, ex: &Extractor, n: usize, frames: usize, seed: u64,
     let feet = FootConfig::detect(&[&prior.rest_template()], prior.meta.features.up);
     let cm = prior.meta.cm_per_unit;
     let fs = motions.iter().map(|m| metrics::foot_skating(m, &feet, cm) as f64).sum::<f64>() / n.max(1) as f64;
-    // One feature per motion: its windows' features averaged.
-    let per_motion: Vec<Vec<f64>> = refs
-        .iter()
-        .map(|m| {
-            let f = ex.features(&[*m])?;
-            let d = f.first().map_or(0, |v| v.len());
-            Ok((0..d).map(|k| f.iter().map(|v| v[k]).sum::<f64>() / f.len() as f64).collect())
-        })
-        .collect::<Result<_, TaskEvalError>>()?;
+    // Window features once per motion; a motion's feature is their mean.
+    let windows_of: Vec<Vec<Vec<f64>>> = refs.iter().map(|m| ex.features(&[*m])).collect::<Result<_, _>>()?;
+    let per_motion: Vec<Vec<f64>> = windows_of.iter().map(|w| mean(w)).collect();
     let mut real: Vec<Vec<f64>> = Vec::new();
     let (ref_mu, ref_cov, reference) = match data {
         Some(dir) => {
             let wins = windows(prior, dir, frames, usize::MAX)?;
-            let feats: Vec<Vec<f64>> = wins
-                .iter()
-                .map(|(_, m)| {
-                    let f = ex.features(&[m])?;
-                    let d = f.first().map_or(0, |v| v.len());
-                    Ok((0..d).map(|k| f.iter().map(|v| v[k]).sum::<f64>() / f.len() as f64).collect())
-                })
-                .collect::<Result<_, TaskEvalError>>()?;
+            let feats: Vec<Vec<f64>> = wins.iter().map(|(_, m)| ex.features(&[m]).map(|w| mean(&w))).collect::<Result<_, _>>()?;
             let (mu, cov) = fid::stats(&feats);
             real = feats;
             (mu, cov, "data")
@@ -264,7 +257,7 @@ pub fn sample(prior: &Prior, ex: &Extractor, n: usize, frames: usize, seed: u64,
         idx.shuffle(&mut rng);
         let pick: Vec<Vec<f64>> = idx[..per_round].iter().map(|&i| per_motion[i].clone()).collect();
         // Against the shipped statistics, compare like with like: 64-frame window features.
-        let feats = if data.is_some() { pick.clone() } else { ex.features(&idx[..per_round].iter().map(|&i| refs[i]).collect::<Vec<_>>())? };
+        let feats = if data.is_some() { pick.clone() } else { idx[..per_round].iter().flat_map(|&i| windows_of[i].iter().cloned()).collect() };
         let (mu, cov) = fid::stats(&feats);
         fid_sum += fid::frechet(&mu, &cov, &ref_mu, &ref_cov);
         div_sum += fid::diversity(&pick, 1, seed.wrapping_add(r as u64));

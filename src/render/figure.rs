@@ -35,7 +35,8 @@ pub fn character_height(m: &Motion) -> f32 {
     if m.frames() == 0 {
         return 170.0;
     }
-    let w = m.fk();
+    // Forward kinematics of the first frame only: this runs every viewport frame.
+    let w = m.slice(0, 1).fk();
     let ys = w.frame_positions(0).iter().map(|p| p.y);
     let (lo, hi) = ys.fold((f32::MAX, f32::MIN), |(lo, hi), y| (lo.min(y), hi.max(y)));
     let h = hi - lo;
