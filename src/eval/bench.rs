@@ -153,7 +153,7 @@ pub fn tto(prior: &crate::model::prior::Prior) -> Result<TtoBench, crate::edit::
     let iters = r.solutions[0].iters.max(1);
     let (zl, zg) = crate::edit::sample::random_codes(prior, 1, 5)?;
     let mut best = f64::INFINITY;
-    for _ in 0..3 {
+    for _ in 0..5 {
         let t = Instant::now();
         let d = prior.decode(&zl, &zg, 2400, 240.0)?;
         std::hint::black_box(&d);

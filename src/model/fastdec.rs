@@ -10,6 +10,7 @@ use std::sync::Arc;
 use candle_core::{CpuStorage, CustomOp2, Layout, Result, Shape, Tensor};
 
 use super::nemf::{Config, Decoder};
+use super::sgemm::{self, Packed};
 
 /// A linear map on host memory, W (out, in) row-major. Small products run
 /// on one core (at K ≈ 10 rows thread hand-off costs more than the
@@ -19,11 +20,19 @@ struct Lin {
     n_out: usize,
     n_in: usize,
     b: Option<Vec<f32>>,
+    /// W and Wᵀ packed for the AVX-512 kernel, where the CPU has it.
+    packed: Option<(Packed, Packed)>,
+}
+
+/// Threads for a product of this size: one below ~4 MFLOP.
+fn threads_for(m: usize, n: usize, k: usize) -> usize {
+    if m * n * k > (1 << 22) { std::thread::available_parallelism().map_or(1, |n| n.get()).min(8) } else { 1 }
 }
 
 /// dst (m × n, row-major) = lhs (m × k) · rhs, or dst += lhs · rhs when
 /// `accumulate`; rhs element (i, j) at rhs[i·rs + j·cs].
-fn gemm_into(dst: &mut [f32], accumulate: bool, lhs: &[f32], m: usize, k: usize, rhs: &[f32], n: usize, rs: isize, cs: isize) {
+#[allow(clippy::too_many_arguments)]
+fn gemm_into(dst: &mut [f32], accumulate: bool, lhs: &[f32], m: usize, k: usize, rhs: &[f32], n: usize, rs: isize, cs: isize, parallel: bool) {
     assert!(dst.len() >= m * n && lhs.len() >= m * k);
     // SAFETY: the slices hold m·k, k·n and m·n elements at the given strides.
     unsafe {
@@ -33,30 +42,82 @@ fn gemm_into(dst: &mut [f32], accumulate: bool, lhs: &[f32], m: usize, k: usize,
             lhs.as_ptr(), 1, k as isize,
             rhs.as_ptr(), cs, rs,
             if accumulate { 1.0 } else { 0.0 }, 1.0, false, false, false,
-            if m * n * k > (1 << 22) { gemm::Parallelism::Rayon(0) } else { gemm::Parallelism::None },
+            if parallel && threads_for(m, n, k) > 1 { gemm::Parallelism::Rayon(0) } else { gemm::Parallelism::None },
         );
     }
 }
 
+/// row += z, then LayerNorm (no saved statistics) and ReLU, in place.
+/// Sums run in 16 lanes so they vectorise (a single running f32 sum
+/// cannot be reordered by the compiler).
+fn norm_relu(row: &mut [f32], z: &[f32], gamma: &[f32], beta: &[f32]) {
+    let (mean, iv) = add_and_stats(row, z);
+    for ((x, g), b) in row.iter_mut().zip(gamma).zip(beta) {
+        *x = ((*x - mean) * iv * g + b).max(0.0);
+    }
+}
+
+/// row += z; returns (mean, 1/σ) of the result, ε = 1e-5.
+fn add_and_stats(row: &mut [f32], z: &[f32]) -> (f32, f32) {
+    const L: usize = 16;
+    let w = row.len();
+    let mut s = [0f32; L];
+    let split = w - w % L;
+    for (c, zc) in row[..split].chunks_exact_mut(L).zip(z[..split].chunks_exact(L)) {
+        for i in 0..L {
+            c[i] += zc[i];
+            s[i] += c[i];
+        }
+    }
+    let mut tail = 0f32;
+    for (x, zz) in row[split..].iter_mut().zip(&z[split..]) {
+        *x += zz;
+        tail += *x;
+    }
+    let mean = (s.iter().sum::<f32>() + tail) / w as f32;
+    let mut v = [0f32; L];
+    for c in row[..split].chunks_exact(L) {
+        for i in 0..L {
+            let d = c[i] - mean;
+            v[i] += d * d;
+        }
+    }
+    let tail: f32 = row[split..].iter().map(|x| (x - mean) * (x - mean)).sum();
+    let var = (v.iter().sum::<f32>() + tail) / w as f32;
+    (mean, 1.0 / (var + 1e-5).sqrt())
+}
+
 fn matmul(lhs: &[f32], m: usize, k: usize, rhs: &[f32], n: usize, rs: isize, cs: isize) -> Vec<f32> {
     let mut dst = vec![0f32; m * n];
-    gemm_into(&mut dst, false, lhs, m, k, rhs, n, rs, cs);
+    gemm_into(&mut dst, false, lhs, m, k, rhs, n, rs, cs, true);
     dst
 }
 
 impl Lin {
-    /// y += x·Wᵀ (no bias).
-    fn apply_acc(&self, y: &mut [f32], x: &[f32], k: usize) {
-        gemm_into(y, true, x, k, self.n_in, &self.w, self.n_out, 1, self.n_in as isize);
+    /// y (+)= x·Wᵀ (no bias) on the calling thread.
+    fn apply_into(&self, y: &mut [f32], accumulate: bool, x: &[f32], k: usize) {
+        match &self.packed {
+            Some((p, _)) => p.apply(y, accumulate, x, k, 1),
+            None => gemm_into(y, accumulate, x, k, self.n_in, &self.w, self.n_out, 1, self.n_in as isize, false),
+        }
     }
 
     fn new(w: &Tensor, b: Option<&Tensor>) -> Result<Self> {
         let (n_out, n_in) = w.dims2()?;
-        Ok(Lin { w: w.flatten_all()?.to_vec1()?, n_out, n_in, b: b.map(|b| b.to_vec1()).transpose()? })
+        let w: Vec<f32> = w.flatten_all()?.to_vec1()?;
+        let packed = sgemm::available().then(|| (Packed::new(&w, n_out, n_in), Packed::transposed(&w, n_out, n_in)));
+        Ok(Lin { w, n_out, n_in, b: b.map(|b| b.to_vec1()).transpose()?, packed })
     }
     /// x (k, in) → x·Wᵀ + b (k, out).
     fn apply(&self, x: &[f32], k: usize) -> Result<Vec<f32>> {
-        let mut y = matmul(x, k, self.n_in, &self.w, self.n_out, 1, self.n_in as isize);
+        let mut y = match &self.packed {
+            Some((p, _)) => {
+                let mut y = vec![0f32; k * self.n_out];
+                p.apply(&mut y, false, x, k, threads_for(k, self.n_out, self.n_in));
+                y
+            }
+            None => matmul(x, k, self.n_in, &self.w, self.n_out, 1, self.n_in as isize),
+        };
         if let Some(b) = &self.b {
             for r in y.chunks_mut(self.n_out) {
                 for (v, bb) in r.iter_mut().zip(b) {
@@ -68,6 +129,11 @@ impl Lin {
     }
     /// dy (k, out) → dy·W (k, in).
     fn back(&self, dy: &[f32], k: usize) -> Result<Vec<f32>> {
+        if let Some((_, pt)) = &self.packed {
+            let mut y = vec![0f32; k * self.n_in];
+            pt.apply(&mut y, false, dy, k, threads_for(k, self.n_out, self.n_in));
+            return Ok(y);
+        }
         Ok(matmul(dy, k, self.n_out, &self.w, self.n_in, self.n_in as isize, 1))
     }
 }
@@ -159,12 +225,7 @@ impl FastDecoder {
         let norm_rows = |a: &mut [f32], xhat: &mut [f32], inv: &mut [f32], out: &mut [f32]| {
             for r in 0..inv.len() {
                 let row = &mut a[r * w..(r + 1) * w];
-                for (x, zz) in row.iter_mut().zip(&zt) {
-                    *x += zz;
-                }
-                let mean = row.iter().sum::<f32>() / w as f32;
-                let var = row.iter().map(|x| (x - mean) * (x - mean)).sum::<f32>() / w as f32;
-                let iv = 1.0 / (var + 1e-5).sqrt();
+                let (mean, iv) = add_and_stats(row, &zt);
                 inv[r] = iv;
                 for c in 0..w {
                     let xh = (row[c] - mean) * iv;
@@ -189,41 +250,42 @@ impl FastDecoder {
         Ok(Saved { xhat, inv, out })
     }
 
-    /// Inference-only layer: the same maths as `layer_fwd`, normalised in
-    /// place with nothing kept for a backward pass (long display decodes).
-    fn layer_infer(&self, l: &Layer, h: Option<&[f32]>, pe: &[f32], z: &[f32], k: usize) -> Result<Vec<f32>> {
+    /// Inference-only layer: the same maths as `layer_fwd` with nothing kept
+    /// for a backward pass (long display decodes). Long decodes give each
+    /// core a block of rows and run the whole layer there — products,
+    /// LayerNorm, ReLU — so a layer costs one thread hand-off, not three.
+    fn layer_infer(&self, l: &Layer, h: Option<&[f32]>, pe: &[f32], z: &[f32], k: usize, a: &mut [f32]) -> Result<()> {
         let w = self.cfg.width;
-        let mut a = l.wpe.apply(pe, k)?;
-        if let (Some(wh), Some(h)) = (&l.wh, h) {
-            wh.apply_acc(&mut a, h, k);
-        }
         let zt = l.wz.apply(z, 1)?;
-        let norm_rows = |a: &mut [f32]| {
+        let np = pe.len() / k.max(1);
+        let nh = h.map_or(0, |h| h.len() / k.max(1));
+        let a = &mut a[..k * w];
+        let rows = |a: &mut [f32], pe: &[f32], h: Option<&[f32]>| {
+            let n = a.len() / w;
+            l.wpe.apply_into(a, false, pe, n);
+            if let (Some(wh), Some(h)) = (&l.wh, h) {
+                wh.apply_into(a, true, h, n);
+            }
             for row in a.chunks_exact_mut(w) {
-                for (x, zz) in row.iter_mut().zip(&zt) {
-                    *x += zz;
-                }
-                let mean = row.iter().sum::<f32>() / w as f32;
-                let var = row.iter().map(|x| (x - mean) * (x - mean)).sum::<f32>() / w as f32;
-                let iv = 1.0 / (var + 1e-5).sqrt();
-                for (c, x) in row.iter_mut().enumerate() {
-                    *x = ((*x - mean) * iv * l.gamma[c] + l.beta[c]).max(0.0);
-                }
+                norm_relu(row, &zt, &l.gamma, &l.beta);
             }
         };
-        let threads = if k >= 256 { std::thread::available_parallelism().map_or(1, |n| n.get()).min(8) } else { 1 };
+        let threads = threads_for(k, w, nh.max(np));
         if threads == 1 {
-            norm_rows(&mut a);
-        } else {
-            let rows = k.div_ceil(threads);
-            std::thread::scope(|s| {
-                for chunk in a.chunks_mut(rows * w) {
-                    let f = &norm_rows;
-                    s.spawn(move || f(chunk));
-                }
-            });
+            rows(a, pe, h);
+            return Ok(());
         }
-        Ok(a)
+        let per = k.div_ceil(threads);
+        std::thread::scope(|s| {
+            for (i, chunk) in a.chunks_mut(per * w).enumerate() {
+                let n = chunk.len() / w;
+                let pc = &pe[i * per * np..(i * per + n) * np];
+                let hc = h.map(|h| &h[i * per * nh..(i * per + n) * nh]);
+                let f = &rows;
+                s.spawn(move || f(chunk, pc, hc));
+            }
+        });
+        Ok(())
     }
 
     /// Forward without saved activations: what `decode` uses for display.
@@ -231,17 +293,20 @@ impl FastDecoder {
         let k = t.len();
         let p = pe(t, self.cfg.pe_freqs);
         let zlg: Vec<f32> = zl.iter().chain(zg).copied().collect();
-        let mut h: Option<Vec<f32>> = None;
-        for l in &self.local {
-            h = Some(self.layer_infer(l, h.as_deref(), &p, zl, k)?);
+        // Two buffers in turn: fresh multi-megabyte allocations per layer
+        // cost page faults on every call.
+        let w = self.cfg.width;
+        let (mut h, mut next) = (vec![0f32; k * w], vec![0f32; k * w]);
+        for (i, l) in self.local.iter().enumerate() {
+            self.layer_infer(l, (i > 0).then_some(&h[..]), &p, zl, k, &mut next)?;
+            std::mem::swap(&mut h, &mut next);
         }
-        let h = h.expect("local layers");
         let local = self.local_out.apply(&h, k)?;
-        let mut g = h;
         for l in &self.global {
-            g = self.layer_infer(l, Some(&g), &p, &zlg, k)?;
+            self.layer_infer(l, Some(&h), &p, &zlg, k, &mut next)?;
+            std::mem::swap(&mut h, &mut next);
         }
-        let orient = self.global_out.apply(&g, k)?;
+        let orient = self.global_out.apply(&h, k)?;
         Ok((local, orient))
     }
 

@@ -51,6 +51,10 @@ impl Gmp {
         Ok(Gmp { skel, conv, out })
     }
 
+    pub fn parts(&self) -> (&[SkelResBlock], &[ConvResBlock], &candle_nn::Linear) {
+        (&self.skel, &self.conv, &self.out)
+    }
+
     /// `x`: (B, T, J·15), normalised → (B, T, 4), normalised.
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
         let mut h = x.clone();

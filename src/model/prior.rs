@@ -41,6 +41,15 @@ fn subsample(d: &Decomposed, r: usize, n: usize, fps: f32) -> Decomposed {
     }
 }
 
+/// Frames of `e` after those of `d` (same joints and rate).
+fn append(d: &mut Decomposed, e: Decomposed) {
+    d.frames += e.frames;
+    d.local.extend(e.local);
+    d.root_orient.extend(e.root_orient);
+    d.root_pos.extend(e.root_pos);
+    d.heading.extend(e.heading);
+}
+
 /// Catmull–Rom through `p` at fractional index `s` (clamped at the ends).
 pub fn catmull_rom(p: &[Vec3], s: f32) -> Vec3 {
     let n = p.len();
@@ -62,6 +71,8 @@ pub struct Prior {
     pub fast: std::sync::Arc<super::fastdec::FastDecoder>,
     pub meta: ModelMeta,
     pub gmp: Option<(Gmp, GmpMeta)>,
+    /// The predictor's host-memory inference path, where the CPU allows it.
+    fast_gmp: Option<super::fastgmp::FastGmp>,
     pub path: PathBuf,
 }
 
@@ -100,7 +111,11 @@ impl Prior {
             None
         };
         let fast = std::sync::Arc::new(build(&json, super::fastdec::FastDecoder::new(&model.decoder))?);
-        Ok(Prior { model, fast, meta, gmp, path: weights })
+        let fast_gmp = match &gmp {
+            Some((g, _)) => build(&gj, super::fastgmp::FastGmp::new(g))?,
+            None => None,
+        };
+        Ok(Prior { model, fast, meta, gmp, fast_gmp, path: weights })
     }
 
     /// A one-frame rest pose on the model's skeleton, the template for
@@ -197,8 +212,17 @@ impl Prior {
         // already decoded: every r-th frame. Otherwise decode them.
         let ratio = fps / rate;
         let r = ratio.round() as usize;
-        let coarse = if r >= 1 && (ratio - r as f32).abs() < 1e-4 && (n - 1) * r < frames {
-            out.iter().map(|d| subsample(d, r, n, rate)).collect()
+        let coarse = if r >= 1 && (ratio - r as f32).abs() < 1e-4 {
+            // Model-rate frames past the last decoded one (a span that is
+            // not a whole number of model frames) are decoded on their own.
+            let covered = ((frames - 1) / r + 1).min(n);
+            let tail: Vec<f32> = (covered..n).map(|i| i as f32 / rate).collect();
+            let extra = if tail.is_empty() { Vec::new() } else { self.decode_at(z_l, z_g, &tail, rate)? };
+            let mut c: Vec<Decomposed> = out.iter().map(|d| subsample(d, r, covered, rate)).collect();
+            for (c, e) in c.iter_mut().zip(extra) {
+                append(c, e);
+            }
+            c
         } else {
             self.decode_field(z_l, z_g, n, rate)?
         };
@@ -213,9 +237,16 @@ impl Prior {
 
     /// The decoder alone: rotations at the requested times, root at the origin.
     fn decode_field(&self, z_l: &Tensor, z_g: &Tensor, frames: usize, fps: f32) -> Result<Vec<Decomposed>, PriorError> {
+        let seconds: Vec<f32> = (0..frames).map(|i| i as f32 / fps).collect();
+        self.decode_at(z_l, z_g, &seconds, fps)
+    }
+
+    /// The decoder at the given times (seconds); `fps` labels the result.
+    fn decode_at(&self, z_l: &Tensor, z_g: &Tensor, seconds: &[f32], fps: f32) -> Result<Vec<Decomposed>, PriorError> {
         let b = z_l.dim(0)?;
         let j = self.meta.config.joints;
-        let times: Vec<f32> = (0..frames).map(|i| self.t_of(i as f32 / fps)).collect();
+        let frames = seconds.len();
+        let times: Vec<f32> = seconds.iter().map(|&s| self.t_of(s)).collect();
         let (zl, zg): (Vec<f32>, Vec<f32>) = (z_l.flatten_all()?.to_vec1()?, z_g.flatten_all()?.to_vec1()?);
         let (nl, ng) = (self.meta.config.z_local, self.meta.config.z_global);
         let (mut local, mut orient) = (Vec::new(), Vec::new());
@@ -295,8 +326,10 @@ impl Prior {
         let mut x = local_features(&d.local, d.frames, d.fps, &self.meta.skeleton, &gm.features);
         gm.x_norm.apply(&mut x);
         let dx = self.meta.config.joints * 15;
-        let xt = Tensor::from_vec(x, (1, d.frames, dx), &Device::Cpu)?;
-        let mut g: Vec<f32> = gmp.forward(&xt)?.flatten_all()?.to_vec1()?;
+        let mut g: Vec<f32> = match &self.fast_gmp {
+            Some(f) => f.forward(&x, d.frames),
+            None => gmp.forward(&Tensor::from_vec(x, (1, d.frames, dx), &Device::Cpu)?)?.flatten_all()?.to_vec1()?,
+        };
         gm.g_norm.invert(&mut g);
         if g.iter().any(|v| !v.is_finite()) {
             return Err(PriorError::NonFinite);

@@ -125,6 +125,15 @@ impl Conv {
         };
         Ok(Conv { w, b, mask, k, stride })
     }
+
+    /// The effective (masked) weight (K·Cin, Cout), bias, taps and stride.
+    pub fn effective(&self) -> Result<(Tensor, &Tensor, usize, usize)> {
+        let w = match &self.mask {
+            Some(m) => self.w.mul(m)?,
+            None => self.w.clone(),
+        };
+        Ok((w, &self.b, self.k, self.stride))
+    }
 }
 
 impl Module for Conv {
@@ -181,6 +190,12 @@ impl GroupNormT {
     }
 }
 
+impl GroupNormT {
+    pub fn params(&self) -> (usize, &Tensor, &Tensor) {
+        (self.groups, &self.w, &self.b)
+    }
+}
+
 impl Module for GroupNormT {
     fn forward(&self, x: &Tensor) -> Result<Tensor> {
         let (b, t, c) = x.dims3()?;
@@ -202,6 +217,12 @@ pub struct PReluT {
 impl PReluT {
     pub fn load(vb: VarBuilder, channels: usize) -> Result<Self> {
         Ok(PReluT { a: vb.get_with_hints(channels, "weight", Init::Const(0.25))? })
+    }
+}
+
+impl PReluT {
+    pub fn slopes(&self) -> &Tensor {
+        &self.a
     }
 }
 
@@ -243,6 +264,13 @@ impl SkelResBlock {
     }
 }
 
+impl SkelResBlock {
+    /// (conv, norm, act, skip, whether it pools).
+    pub fn parts(&self) -> (&Conv, &GroupNormT, &PReluT, &Conv, bool) {
+        (&self.conv, &self.norm, &self.act, &self.skip, self.pool.is_some())
+    }
+}
+
 impl Module for SkelResBlock {
     fn forward(&self, x: &Tensor) -> Result<Tensor> {
         let h = self.act.forward(&self.norm.forward(&self.conv.forward(x)?)?)?;
@@ -273,6 +301,12 @@ impl ConvResBlock {
             act: PReluT::load(vb.pp("act"), cout)?,
             skip: Conv::load(vb.pp("skip"), cin, cout, 1, stride, None)?,
         })
+    }
+}
+
+impl ConvResBlock {
+    pub fn parts(&self) -> (&Conv, &GroupNormT, &PReluT, &Conv) {
+        (&self.conv, &self.norm, &self.act, &self.skip)
     }
 }
 

@@ -1,0 +1,236 @@
+//! y = x·Wᵀ for the decoder's fixed weights, with W packed once into
+//! 32-column panels so an AVX-512 micro-kernel streams it contiguously.
+//! The `gemm` crate only uses AVX-512 behind a nightly feature; on these
+//! cores that halves the arithmetic width of the display decode (the 2400
+//! frame decode is ~10 GFLOP). Elsewhere the caller keeps the plain path.
+
+/// Columns per panel: two 16-lane registers.
+const NR: usize = 32;
+/// Rows per micro-tile: 2·MR accumulators plus the panel and broadcast
+/// registers stay within the 32 vector registers.
+const MR: usize = 12;
+
+/// Whether this CPU runs the packed kernel.
+pub fn available() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx512f")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// W (n_out × n_in, row-major) as ⌈n_out/32⌉ panels of n_in × 32, the
+/// missing columns of the last panel zero.
+pub struct Packed {
+    pub n_out: usize,
+    pub n_in: usize,
+    panels: Vec<f32>,
+}
+
+impl Packed {
+    pub fn new(w: &[f32], n_out: usize, n_in: usize) -> Self {
+        assert_eq!(w.len(), n_out * n_in);
+        let np = n_out.div_ceil(NR);
+        let mut panels = vec![0f32; np * n_in * NR];
+        for o in 0..n_out {
+            let (p, c) = (o / NR, o % NR);
+            for i in 0..n_in {
+                panels[(p * n_in + i) * NR + c] = w[o * n_in + i];
+            }
+        }
+        Packed { n_out, n_in, panels }
+    }
+
+    /// Packs Wᵀ, for products with W itself (dy·W in a backward pass).
+    pub fn transposed(w: &[f32], n_out: usize, n_in: usize) -> Self {
+        let mut t = vec![0f32; w.len()];
+        for o in 0..n_out {
+            for i in 0..n_in {
+                t[i * n_out + o] = w[o * n_in + i];
+            }
+        }
+        Packed::new(&t, n_in, n_out)
+    }
+
+    /// y (m × n_out) = x (m × n_in) · Wᵀ, or y += … when `accumulate`.
+    /// Rows are split across `threads` scoped threads.
+    pub fn apply(&self, y: &mut [f32], accumulate: bool, x: &[f32], m: usize, threads: usize) {
+        assert!(x.len() >= m * self.n_in && y.len() >= m * self.n_out);
+        assert!(available(), "packed kernel needs AVX-512");
+        let threads = threads.clamp(1, m.div_ceil(MR).max(1));
+        if threads == 1 {
+            self.rows(&mut y[..m * self.n_out], accumulate, &x[..m * self.n_in], m);
+            return;
+        }
+        // Whole micro-tiles per thread.
+        let per = m.div_ceil(threads).div_ceil(MR) * MR;
+        std::thread::scope(|s| {
+            for (yc, xc) in y[..m * self.n_out].chunks_mut(per * self.n_out).zip(x[..m * self.n_in].chunks(per * self.n_in)) {
+                let rows = xc.len() / self.n_in;
+                s.spawn(move || self.rows(yc, accumulate, xc, rows));
+            }
+        });
+    }
+
+    fn rows(&self, y: &mut [f32], accumulate: bool, x: &[f32], m: usize) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            let np = self.n_out.div_ceil(NR);
+            let mut r0 = 0;
+            while r0 < m {
+                let r = (m - r0).min(MR);
+                for p in 0..np {
+                    let cols = (self.n_out - p * NR).min(NR);
+                    let panel = &self.panels[p * self.n_in * NR..(p + 1) * self.n_in * NR];
+                    // SAFETY: available() was checked by `apply`; the tile
+                    // reads r rows of x and writes r × cols of y in bounds.
+                    unsafe {
+                        let xp = x.as_ptr().add(r0 * self.n_in);
+                        let yp = y.as_mut_ptr().add(r0 * self.n_out + p * NR);
+                        let (k, ldx, ldy) = (self.n_in, self.n_in, self.n_out);
+                        match r {
+                            12 => avx512::tile::<12>(xp, ldx, panel.as_ptr(), k, yp, ldy, cols, accumulate),
+                            11 => avx512::tile::<11>(xp, ldx, panel.as_ptr(), k, yp, ldy, cols, accumulate),
+                            10 => avx512::tile::<10>(xp, ldx, panel.as_ptr(), k, yp, ldy, cols, accumulate),
+                            9 => avx512::tile::<9>(xp, ldx, panel.as_ptr(), k, yp, ldy, cols, accumulate),
+                            8 => avx512::tile::<8>(xp, ldx, panel.as_ptr(), k, yp, ldy, cols, accumulate),
+                            7 => avx512::tile::<7>(xp, ldx, panel.as_ptr(), k, yp, ldy, cols, accumulate),
+                            6 => avx512::tile::<6>(xp, ldx, panel.as_ptr(), k, yp, ldy, cols, accumulate),
+                            5 => avx512::tile::<5>(xp, ldx, panel.as_ptr(), k, yp, ldy, cols, accumulate),
+                            4 => avx512::tile::<4>(xp, ldx, panel.as_ptr(), k, yp, ldy, cols, accumulate),
+                            3 => avx512::tile::<3>(xp, ldx, panel.as_ptr(), k, yp, ldy, cols, accumulate),
+                            2 => avx512::tile::<2>(xp, ldx, panel.as_ptr(), k, yp, ldy, cols, accumulate),
+                            _ => avx512::tile::<1>(xp, ldx, panel.as_ptr(), k, yp, ldy, cols, accumulate),
+                        }
+                    }
+                }
+                r0 += r;
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            let _ = (y, accumulate, x, m);
+            unreachable!("packed kernel needs AVX-512");
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx512 {
+    use std::arch::x86_64::*;
+
+    /// R rows × up to 32 columns over the full depth k.
+    #[target_feature(enable = "avx512f")]
+    #[allow(clippy::too_many_arguments)]
+    pub unsafe fn tile<const R: usize>(x: *const f32, ldx: usize, panel: *const f32, k: usize, y: *mut f32, ldy: usize, cols: usize, accumulate: bool) {
+        let mut c0 = [_mm512_setzero_ps(); R];
+        let mut c1 = [_mm512_setzero_ps(); R];
+        unsafe {
+            for kk in 0..k {
+                let w0 = _mm512_loadu_ps(panel.add(kk * 32));
+                let w1 = _mm512_loadu_ps(panel.add(kk * 32 + 16));
+                for r in 0..R {
+                    let a = _mm512_set1_ps(*x.add(r * ldx + kk));
+                    c0[r] = _mm512_fmadd_ps(a, w0, c0[r]);
+                    c1[r] = _mm512_fmadd_ps(a, w1, c1[r]);
+                }
+            }
+            let m0: __mmask16 = if cols >= 16 { 0xffff } else { ((1u32 << cols) - 1) as u16 };
+            let m1: __mmask16 = if cols >= 32 { 0xffff } else if cols <= 16 { 0 } else { ((1u32 << (cols - 16)) - 1) as u16 };
+            for r in 0..R {
+                let row = y.add(r * ldy);
+                let (mut v0, mut v1) = (c0[r], c1[r]);
+                if accumulate {
+                    v0 = _mm512_add_ps(v0, _mm512_maskz_loadu_ps(m0, row));
+                    v1 = _mm512_add_ps(v1, _mm512_maskz_loadu_ps(m1, row.add(16)));
+                }
+                _mm512_mask_storeu_ps(row, m0, v0);
+                _mm512_mask_storeu_ps(row.add(16), m1, v1);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn reference(w: &[f32], n_out: usize, n_in: usize, x: &[f32], m: usize) -> Vec<f32> {
+        let mut y = vec![0f32; m * n_out];
+        for r in 0..m {
+            for o in 0..n_out {
+                y[r * n_out + o] = (0..n_in).map(|i| x[r * n_in + i] as f64 * w[o * n_in + i] as f64).sum::<f64>() as f32;
+            }
+        }
+        y
+    }
+
+    #[test]
+    fn matches_a_plain_product_at_ragged_sizes() {
+        if !available() {
+            eprintln!("no AVX-512 here: the packed kernel is not used");
+            return;
+        }
+        let mut s = 1u32;
+        let mut rnd = || {
+            s = s.wrapping_mul(1664525).wrapping_add(1013904223);
+            (s >> 8) as f32 / (1 << 24) as f32 - 0.5
+        };
+        for (m, n_out, n_in, threads) in [(1, 6, 15, 1), (7, 132, 512, 1), (13, 33, 9, 1), (50, 512, 100, 2), (25, 31, 17, 3)] {
+            let w: Vec<f32> = (0..n_out * n_in).map(|_| rnd()).collect();
+            let x: Vec<f32> = (0..m * n_in).map(|_| rnd()).collect();
+            let want = reference(&w, n_out, n_in, &x, m);
+            let p = Packed::new(&w, n_out, n_in);
+            let mut y = vec![f32::NAN; m * n_out];
+            p.apply(&mut y, false, &x, m, threads);
+            let d = y.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+            assert!(d < 1e-4, "{m}×{n_in}·{n_in}×{n_out}: max error {d}");
+            // Accumulating adds onto what is there.
+            let mut y2 = vec![1f32; m * n_out];
+            p.apply(&mut y2, true, &x, m, threads);
+            let d = y2.iter().zip(&want).map(|(a, b)| (a - 1.0 - b).abs()).fold(0.0, f32::max);
+            assert!(d < 1e-4, "accumulate: max error {d}");
+            // The transposed packing multiplies by W itself.
+            let dy: Vec<f32> = (0..m * n_out).map(|_| rnd()).collect();
+            let mut wt = vec![0f32; w.len()];
+            for o in 0..n_out {
+                for i in 0..n_in {
+                    wt[i * n_out + o] = w[o * n_in + i];
+                }
+            }
+            let want = reference(&wt, n_in, n_out, &dy, m);
+            let mut y3 = vec![0f32; m * n_in];
+            Packed::transposed(&w, n_out, n_in).apply(&mut y3, false, &dy, m, threads);
+            let d = y3.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+            assert!(d < 1e-4, "transposed: max error {d}");
+        }
+    }
+}
+
+#[cfg(test)]
+mod timing {
+    #[test]
+    #[ignore]
+    fn throughput() {
+        if !super::available() {
+            return;
+        }
+        let (m, n, k) = (2400, 512, 512);
+        let w = vec![0.01f32; n * k];
+        let x = vec![0.5f32; m * k];
+        let p = super::Packed::new(&w, n, k);
+        let mut y = vec![0f32; m * n];
+        for threads in [1, 2] {
+            let mut best = f64::INFINITY;
+            for _ in 0..10 {
+                let t = std::time::Instant::now();
+                p.apply(&mut y, false, &x, m, threads);
+                best = best.min(t.elapsed().as_secs_f64());
+            }
+            eprintln!("{threads} threads: {:.2} ms, {:.1} GFLOP/s", best * 1e3, 2.0 * (m * n * k) as f64 / best / 1e9);
+        }
+    }
+}
