@@ -196,32 +196,48 @@ pub fn inbetween(
     let (w, _) = crate::motion::dataset::window(&slerp30, 0, slerp30.frames(), prior.window(), fcfg);
     let (zl0, zg0) = prior.encode(std::slice::from_ref(&w))?;
 
-    // Targets at the keys, as tensors.
-    let kk = keys.len();
+    // A key deep inside a run of keys (the given context of a clip
+    // in-between) says little about the frames being filled: weight each
+    // key by its distance to the nearest unkeyed frame of the span, so the
+    // code spends its capacity on the context next to the gap. Sparse keys
+    // all sit next to unkeyed frames and keep weight 1. Keys whose weight
+    // is negligible leave the energy (the correction still hits them).
+    let weights = key_weights(&key_idx, k1 - k0 + 1);
+    let active: Vec<usize> = (0..keys.len()).filter(|&i| weights[i] >= 1e-3).collect();
+
+    // Targets at the active keys, as tensors.
+    let kk = active.len();
     let dev = Device::Cpu;
     let gl = &gt.local;
-    let kl: Vec<f32> = key_idx.iter().flat_map(|&i| (0..nj).flat_map(move |j| quat_to_6d(gl[i * nj + j]))).collect();
-    let ko: Vec<f32> = key_idx.iter().flat_map(|&i| quat_to_6d(gt.root_orient[i])).collect();
+    let kl: Vec<f32> = active
+        .iter()
+        .flat_map(|&a| {
+            let i = key_idx[a];
+            (0..nj).flat_map(move |j| quat_to_6d(gl[i * nj + j]))
+        })
+        .collect();
+    let ko: Vec<f32> = active.iter().flat_map(|&a| quat_to_6d(gt.root_orient[key_idx[a]])).collect();
     let key_local = sixd_to_mat(&Tensor::from_vec(kl, (kk, nj, 6), &dev)?)?;
     let key_orient = sixd_to_mat(&Tensor::from_vec(ko, (kk, 6), &dev)?)?;
     let kin = Kinematics::new(&clip.skeleton, fcfg, prior.meta.cm_per_unit)?;
     let key_pos = kin.positions(&key_local)?;
-    // Masks over (key, joint): which rotations/positions each key constrains.
+    // Weighted masks over (key, joint): which rotations/positions each key constrains.
     let mut mask = vec![0f32; kk * nj];
     let mut ori_mask = vec![0f32; kk];
-    for (i, k) in keys.iter().enumerate() {
-        match &k.joints {
+    for (i, &a) in active.iter().enumerate() {
+        let w = weights[a];
+        match &keys[a].joints {
             None => {
                 for &j in &body {
-                    mask[i * nj + j] = 1.0;
+                    mask[i * nj + j] = w;
                 }
-                ori_mask[i] = 1.0;
+                ori_mask[i] = w;
             }
             Some(js) => {
                 for &j in js {
-                    mask[i * nj + j] = 1.0;
+                    mask[i * nj + j] = w;
                     if j == fcfg.root {
-                        ori_mask[i] = 1.0;
+                        ori_mask[i] = w;
                     }
                 }
             }
@@ -231,7 +247,7 @@ pub fn inbetween(
     let msum = mask.iter().sum::<f32>().max(1.0) as f64;
     let ori_t = Tensor::from_vec(ori_mask.clone(), kk, &dev)?;
     let osum = ori_mask.iter().sum::<f32>() as f64;
-    let times: Vec<f32> = key_t.iter().map(|&s| prior.t_of(s)).collect();
+    let times: Vec<f32> = active.iter().map(|&a| prior.t_of(key_t[a])).collect();
     let energy = |zl: &Tensor, zg: &Tensor| -> candle_core::Result<Vec<Term>> {
         let (local, orient) = prior.decode_for_optimisation(&times, zl, zg)?;
         let pr = sixd_to_mat(&local)?;
@@ -359,6 +375,22 @@ impl<'a> RootStage<'a> {
     }
 }
 
+/// Frames over which a key's weight falls by e, counted from the gap.
+const KEY_FALLOFF: f32 = 2.0;
+
+/// exp(−(d − 1)/falloff) for a key d frames from the nearest unkeyed frame
+/// of the span (1 when every frame is keyed).
+fn key_weights(idx: &[usize], frames: usize) -> Vec<f32> {
+    let keyed: std::collections::HashSet<usize> = idx.iter().copied().collect();
+    let free: Vec<usize> = (0..frames).filter(|f| !keyed.contains(f)).collect();
+    idx.iter()
+        .map(|&k| match free.iter().map(|&f| f.abs_diff(k)).min() {
+            Some(d) => (-((d as f32 - 1.0) / KEY_FALLOFF)).exp(),
+            None => 1.0,
+        })
+        .collect()
+}
+
 /// Output frame nearest to a key time.
 fn frame_at(t: f32, fps: f32, frames: usize) -> usize {
     ((t * fps).round() as usize).min(frames - 1)
@@ -482,5 +514,21 @@ mod tests {
         let slope = (blend(&times, &offs, 1.0 + h) - blend(&times, &offs, 1.0)).length() / h;
         assert!(slope < 1e-2, "{slope}");
         assert!((blend(&times, &offs, 2.0) - Vec3::Y).length() < 1e-6);
+    }
+
+    #[test]
+    fn keys_next_to_the_gap_weigh_most() {
+        // Sparse keys: every key borders unkeyed frames.
+        assert!(key_weights(&[0, 10, 20], 21).iter().all(|&w| w == 1.0));
+        // A clip in-between: context 0..=9 and 20..=29 around a 10-frame gap.
+        let idx: Vec<usize> = (0..10).chain(20..30).collect();
+        let w = key_weights(&idx, 30);
+        assert_eq!(w[9], 1.0);
+        assert_eq!(w[10], 1.0);
+        assert!(w[0] < w[5] && w[5] < w[9], "{w:?}");
+        assert!(w[19] < w[15] && w[15] < w[10], "{w:?}");
+        assert!((w[8] - (-1.0 / KEY_FALLOFF).exp()).abs() < 1e-6);
+        // Every frame keyed: nothing to favour.
+        assert!(key_weights(&[0, 1, 2], 3).iter().all(|&w| w == 1.0));
     }
 }

@@ -409,6 +409,9 @@ impl FastDecoder {
 struct DecodeOp {
     dec: Arc<FastDecoder>,
     t: Vec<f32>,
+    /// The forward's activations, for the backward that follows it in every
+    /// optimisation step (candle calls them separately): (z_l, z_g, saved).
+    saved: std::sync::Mutex<Option<(Vec<f32>, Vec<f32>, Vec<Saved>)>>,
 }
 
 fn f32s(s: &CpuStorage, l: &Layout) -> Result<Vec<f32>> {
@@ -424,14 +427,20 @@ impl CustomOp2 for DecodeOp {
         "nemf-fast-decode"
     }
     fn cpu_fwd(&self, s1: &CpuStorage, l1: &Layout, s2: &CpuStorage, l2: &Layout) -> Result<(CpuStorage, Shape)> {
-        let (out, _) = self.dec.forward(&self.t, &f32s(s1, l1)?, &f32s(s2, l2)?, false)?;
+        let (zl, zg) = (f32s(s1, l1)?, f32s(s2, l2)?);
+        let (out, saved) = self.dec.forward(&self.t, &zl, &zg, true)?;
+        *self.saved.lock().unwrap_or_else(|e| e.into_inner()) = Some((zl, zg, saved));
         let k = self.t.len();
         Ok((CpuStorage::F32(out), Shape::from((k, self.dec.cfg.joints * 6 + 6))))
     }
     fn bwd(&self, zl: &Tensor, zg: &Tensor, _res: &Tensor, grad: &Tensor) -> Result<(Option<Tensor>, Option<Tensor>)> {
         let zlv: Vec<f32> = zl.flatten_all()?.to_vec1()?;
         let zgv: Vec<f32> = zg.flatten_all()?.to_vec1()?;
-        let (_, saved) = self.dec.forward(&self.t, &zlv, &zgv, true)?;
+        let cached = self.saved.lock().unwrap_or_else(|e| e.into_inner()).take();
+        let saved = match cached {
+            Some((a, b, saved)) if a == zlv && b == zgv => saved,
+            _ => self.dec.forward(&self.t, &zlv, &zgv, true)?.1,
+        };
         let g: Vec<f32> = grad.flatten_all()?.to_vec1()?;
         let (dl, dg) = self.dec.backward(&saved, &g, self.t.len())?;
         Ok((Some(Tensor::from_vec(dl, zl.shape(), zl.device())?), Some(Tensor::from_vec(dg, zg.shape(), zg.device())?)))
@@ -449,7 +458,7 @@ impl FastDecoder {
 /// Decodes one clip's code at normalised times `t`: (local (K, J, 6), orient (K, 6)),
 /// differentiable with respect to z_l (1, Z_l) and z_g (1, Z_g).
 pub fn decode(dec: &Arc<FastDecoder>, t: &[f32], z_l: &Tensor, z_g: &Tensor) -> Result<(Tensor, Tensor)> {
-    let out = z_l.contiguous()?.apply_op2(&z_g.contiguous()?, DecodeOp { dec: dec.clone(), t: t.to_vec() })?;
+    let out = z_l.contiguous()?.apply_op2(&z_g.contiguous()?, DecodeOp { dec: dec.clone(), t: t.to_vec(), saved: Default::default() })?;
     let (k, j6) = (t.len(), dec.cfg.joints * 6);
     let local = out.narrow(1, 0, j6)?.reshape((k, dec.cfg.joints, 6))?;
     let orient = out.narrow(1, j6, 6)?;
