@@ -75,7 +75,9 @@ pub struct StudioApp {
     edit_recorded: bool,
     pose_dragging: bool,
     last_live: Option<Instant>,
-    world_cache: Option<(u64, Arc<Motion>, WorldPose, usize)>,
+    /// FK of the motions drawn this frame (the shown one and the clip under
+    /// it), so a playing frame does no full-clip FK.
+    world_cache: Vec<(u64, Arc<Motion>, Arc<WorldPose>, usize)>,
     last_paint: Option<Instant>,
     project_path: Option<PathBuf>,
 }
@@ -127,7 +129,7 @@ impl StudioApp {
             edit_recorded: false,
             pose_dragging: false,
             last_live: None,
-            world_cache: None,
+            world_cache: Vec::new(),
             last_paint: None,
             project_path: None,
         };
@@ -245,7 +247,7 @@ impl StudioApp {
         self.timeline.selected.clear();
         self.selected = None;
         self.preview = None;
-        self.world_cache = None;
+        self.world_cache.clear();
         if let Some(m) = self.shown_motion() {
             self.frame_start(&m);
         }
@@ -473,7 +475,7 @@ impl StudioApp {
                     PoseEdit::Rotate { joint, delta } => ik::rotate_world(m, frame, joint, delta),
                     _ => {}
                 }
-                self.world_cache = None;
+                self.world_cache.clear();
                 self.changed();
                 if self.throttled() {
                     self.solve_inbetween_with(true);
@@ -786,7 +788,7 @@ impl StudioApp {
             }
             d.insert_key(f);
         });
-        self.world_cache = None;
+        self.world_cache.clear();
         self.solve_inbetween();
     }
 
@@ -924,15 +926,18 @@ impl StudioApp {
     }
 
     /// Forward kinematics and root joint of the shown motion, cached per edit.
-    fn world_of(&mut self, m: &Arc<Motion>) -> (WorldPose, usize) {
-        if let Some((g, cached, w, root)) = &self.world_cache {
-            if *g == self.generation && Arc::ptr_eq(cached, m) {
-                return (w.clone(), *root);
-            }
+    fn world_of(&mut self, m: &Arc<Motion>) -> (Arc<WorldPose>, usize) {
+        let g = self.generation;
+        if let Some((_, _, w, root)) = self.world_cache.iter().find(|(cg, c, _, _)| *cg == g && Arc::ptr_eq(c, m)) {
+            return (w.clone(), *root);
         }
-        let w = m.fk();
+        let w = Arc::new(m.fk());
         let root = crate::render::figure::root_joint(m);
-        self.world_cache = Some((self.generation, m.clone(), w.clone(), root));
+        self.world_cache.retain(|(cg, ..)| *cg == g);
+        if self.world_cache.len() >= 3 {
+            self.world_cache.remove(0);
+        }
+        self.world_cache.push((g, m.clone(), w.clone(), root));
         (w, root)
     }
 
@@ -995,10 +1000,13 @@ impl StudioApp {
             match self.side {
                 SidePanel::Latent => (self.latent.ui(ui, &self.doc), Vec::new()),
                 SidePanel::Trajectory => {
-                    let reference: Vec<[f32; 2]> = self.doc.active_clip().map(|c| c.motion.fk()).map(|w| {
-                        let r = self.doc.active_clip().map_or(0, |c| crate::render::figure::root_joint(&c.motion));
-                        (0..w.frames()).map(|f| [w.frame_positions(f)[r].x, w.frame_positions(f)[r].z]).collect()
-                    }).unwrap_or_default();
+                    let clip = self.doc.active_clip().map(|c| c.motion.clone());
+                    let reference: Vec<[f32; 2]> = clip
+                        .map(|c| {
+                            let (w, r) = self.world_of(&c);
+                            (0..w.frames()).map(|f| [w.frame_positions(f)[r].x, w.frame_positions(f)[r].z]).collect()
+                        })
+                        .unwrap_or_default();
                     let spacing = self.doc.active_clip().map_or(5.0, |c| crate::render::figure::character_height(&c.motion) / 34.0);
                     (Vec::new(), self.trajectory.ui(ui, &reference, &self.doc.path, spacing))
                 }
@@ -1035,10 +1043,10 @@ impl StudioApp {
                     }
                     let (world, root) = self.world_of(&m);
                     let clip = self.doc.active_clip().map(|c| c.motion.clone());
-                    let clip_world = clip.as_ref().map(|c| c.fk());
+                    let clip_world = clip.as_ref().map(|c| self.world_of(c).0);
                     let frame = self.display_frame(&m);
                     let mut ghosts = Vec::new();
-                    if let (Some(c), Some(w)) = (clip.as_deref(), clip_world.as_ref()) {
+                    if let (Some(c), Some(w)) = (clip.as_deref(), clip_world.as_deref()) {
                         for k in &self.doc.keys {
                             if k.frame != self.timeline.frame && k.frame < c.frames() {
                                 ghosts.push((c, w, k.frame));

@@ -102,10 +102,10 @@ impl Lin {
         }
     }
 
-    fn new(w: &Tensor, b: Option<&Tensor>) -> Result<Self> {
+    fn new(w: &Tensor, b: Option<&Tensor>, packed: bool) -> Result<Self> {
         let (n_out, n_in) = w.dims2()?;
         let w: Vec<f32> = w.flatten_all()?.to_vec1()?;
-        let packed = sgemm::available().then(|| (Packed::new(&w, n_out, n_in), Packed::transposed(&w, n_out, n_in)));
+        let packed = (packed && sgemm::available()).then(|| (Packed::new(&w, n_out, n_in), Packed::transposed(&w, n_out, n_in)));
         Ok(Lin { w, n_out, n_in, b: b.map(|b| b.to_vec1()).transpose()?, packed })
     }
     /// x (k, in) → x·Wᵀ + b (k, out).
@@ -176,26 +176,32 @@ fn pe(t: &[f32], freqs: usize) -> Vec<f32> {
 
 impl FastDecoder {
     pub fn new(dec: &Decoder) -> Result<Self> {
+        Self::build(dec, true)
+    }
+
+    /// `packed`: use the AVX-512 kernel where the CPU has it (false: the
+    /// portable `gemm` path, which tests check against it).
+    fn build(dec: &Decoder, packed: bool) -> Result<Self> {
         let conv = |l: &super::nemf::SkipLayer| -> Result<Layer> {
             let (wh, wpe, wz, ln) = l.parts();
             let (g, b) = ln.params();
             Ok(Layer {
-                wh: wh.map(|w| Lin::new(w.weight(), None)).transpose()?,
-                wpe: Lin::new(wpe.weight(), None)?,
-                wz: Lin::new(wz.weight(), wz.bias())?,
+                wh: wh.map(|w| Lin::new(w.weight(), None, packed)).transpose()?,
+                wpe: Lin::new(wpe.weight(), None, packed)?,
+                wz: Lin::new(wz.weight(), wz.bias(), packed)?,
                 gamma: g.to_vec1()?,
                 beta: b.to_vec1()?,
             })
         };
         let (local, lo, global, go, cfg) = dec.parts();
         let lid: Vec<f32> = [1f32, 0.0, 0.0, 0.0, 1.0, 0.0].repeat(cfg.joints);
-        let mut local_out = Lin::new(lo.weight(), lo.bias())?;
+        let mut local_out = Lin::new(lo.weight(), lo.bias(), packed)?;
         if let Some(b) = &mut local_out.b {
             for (v, i) in b.iter_mut().zip(&lid) {
                 *v += i;
             }
         }
-        let mut global_out = Lin::new(go.weight(), go.bias())?;
+        let mut global_out = Lin::new(go.weight(), go.bias(), packed)?;
         if let Some(b) = &mut global_out.b {
             for (v, i) in b.iter_mut().zip([1f32, 0.0, 0.0, 0.0, 1.0, 0.0]) {
                 *v += i;
@@ -500,6 +506,14 @@ mod tests {
         let (lv, ov): (Vec<f32>, Vec<f32>) = (l.flatten_all().unwrap().to_vec1().unwrap(), o.flatten_all().unwrap().to_vec1().unwrap());
         let di = li.iter().zip(&lv).chain(oi.iter().zip(&ov)).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
         assert!(di < 1e-5 && li.len() == lv.len() && oi.len() == ov.len(), "inference path differs by {di}");
+        // A long decode (past the size where rows split over cores): the
+        // packed kernel and the portable path agree.
+        let portable = FastDecoder::build(&dec, false).unwrap();
+        let long: Vec<f32> = (0..4500).map(|i| i as f32 / 4499.0).collect();
+        let (la, oa) = fast.decode(&long, &zlv, &zgv).unwrap();
+        let (lb, ob) = portable.decode(&long, &zlv, &zgv).unwrap();
+        let dl = la.iter().zip(&lb).chain(oa.iter().zip(&ob)).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+        assert!(dl < 1e-4 && la.len() == 4500 * 24 && oa.len() == 4500 * 6, "packed and portable decodes differ by {dl}");
         let g2 = (cat2 * &weights).unwrap().sum_all().unwrap().backward().unwrap();
         for v in [&zl, &zg] {
             let a = g1.get(v.as_tensor()).unwrap();
