@@ -4,7 +4,7 @@
 //! Display decodes run it on every edit; through candle it was a third of
 //! the 2400-frame decode.
 
-use candle_core::{Result, Tensor};
+use candle_core::Result;
 
 use super::gmp::Gmp;
 use super::sgemm::{self, Packed};
@@ -155,20 +155,20 @@ impl FastGmp {
     }
 }
 
-/// Both paths on the same input, for tests.
-pub fn compare(g: &Gmp, x: &Tensor) -> Result<Option<f32>> {
-    let Some(f) = FastGmp::new(g)? else { return Ok(None) };
-    let (_, t, _) = x.dims3()?;
-    let want: Vec<f32> = g.forward(x)?.flatten_all()?.to_vec1()?;
-    let got = f.forward(&x.flatten_all()?.to_vec1()?, t);
-    Ok(Some(want.iter().zip(&got).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max)))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::model::gmp::GmpConfig;
-    use candle_core::Device;
+    use candle_core::{Device, Tensor};
+
+    /// Both paths on the same input, for tests.
+    fn compare(g: &Gmp, x: &Tensor) -> Result<Option<f32>> {
+        let Some(f) = FastGmp::new(g)? else { return Ok(None) };
+        let (_, t, _) = x.dims3()?;
+        let want: Vec<f32> = g.forward(x)?.flatten_all()?.to_vec1()?;
+        let got = f.forward(&x.flatten_all()?.to_vec1()?, t);
+        Ok(Some(want.iter().zip(&got).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max)))
+    }
 
     #[test]
     fn matches_the_candle_predictor() {
