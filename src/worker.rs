@@ -17,9 +17,12 @@ use std::sync::mpsc::{Receiver, Sender, TryRecvError, channel};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 
-use crate::edit::inbetween::{InbetweenConfig, Key};
-use crate::edit::renav::RenavConfig;
-use crate::model::prior::Prior;
+use serde::{Deserialize, Serialize};
+
+use crate::edit::inbetween::{InbetweenConfig, InbetweenError, Key};
+use crate::edit::renav::{RenavConfig, RenavError};
+use crate::model::checkpoint::WeightsError;
+use crate::model::prior::{Prior, PriorError};
 use crate::motion::skeleton::Motion;
 
 /// What the UI asks for.
@@ -34,23 +37,73 @@ pub enum Job {
     Crash,
 }
 
-impl Job {
-    fn name(&self) -> &'static str {
+/// What kind of job made a result. The serde names are stable: project
+/// files store them, and files written before this type existed hold the
+/// same strings.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum JobKind {
+    #[serde(rename = "in-between")]
+    Inbetween,
+    #[serde(rename = "re-navigate")]
+    Renavigate,
+    #[serde(rename = "blend")]
+    Blend,
+    #[serde(rename = "swap")]
+    Swap,
+    #[serde(rename = "sample")]
+    Sample,
+    #[serde(rename = "crash")]
+    Crash,
+}
+
+impl JobKind {
+    /// The name shown to the user (and stored in project files).
+    pub fn name(self) -> &'static str {
         match self {
-            Job::Inbetween { .. } => "in-between",
-            Job::Renavigate { .. } => "re-navigate",
-            Job::Blend { .. } => "blend",
-            Job::Swap { .. } => "swap",
-            Job::Sample { .. } => "sample",
-            Job::Crash => "crash",
+            JobKind::Inbetween => "in-between",
+            JobKind::Renavigate => "re-navigate",
+            JobKind::Blend => "blend",
+            JobKind::Swap => "swap",
+            JobKind::Sample => "sample",
+            JobKind::Crash => "crash",
         }
     }
+}
+
+impl std::fmt::Display for JobKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl Job {
+    pub fn kind(&self) -> JobKind {
+        match self {
+            Job::Inbetween { .. } => JobKind::Inbetween,
+            Job::Renavigate { .. } => JobKind::Renavigate,
+            Job::Blend { .. } => JobKind::Blend,
+            Job::Swap { .. } => JobKind::Swap,
+            Job::Sample { .. } => JobKind::Sample,
+            Job::Crash => JobKind::Crash,
+        }
+    }
+}
+
+/// Why a job failed (sent to the UI as its message).
+#[derive(Debug, thiserror::Error)]
+pub enum JobError {
+    #[error(transparent)]
+    Prior(#[from] PriorError),
+    #[error(transparent)]
+    Inbetween(#[from] InbetweenError),
+    #[error(transparent)]
+    Renavigate(#[from] RenavError),
 }
 
 /// What the worker reports. `target` is the UI element the job belongs to.
 #[derive(Clone)]
 pub enum Event {
-    Started { id: u64, target: String, what: &'static str },
+    Started { id: u64, target: String, what: JobKind },
     Progress { id: u64, target: String, iter: usize, loss: f32, motion: Option<Arc<Motion>> },
     /// The result: the motion (for in-betweening, the keyed span spliced into the clip).
     Done { id: u64, target: String, motion: Arc<Motion>, loss: f32, alternatives: Vec<Arc<Motion>> },
@@ -67,7 +120,7 @@ struct Request {
     cancel: Arc<AtomicBool>,
 }
 
-type Loader = Box<dyn Fn() -> Result<Prior, String> + Send>;
+type Loader = Box<dyn Fn() -> Result<Prior, WeightsError> + Send>;
 
 pub struct Worker {
     tx: Option<Sender<Request>>,
@@ -80,7 +133,7 @@ pub struct Worker {
 
 impl Worker {
     /// Starts the thread; `load` builds the prior there (and again after a crash).
-    pub fn spawn(load: impl Fn() -> Result<Prior, String> + Send + 'static) -> Worker {
+    pub fn spawn(load: impl Fn() -> Result<Prior, WeightsError> + Send + 'static) -> Worker {
         let (tx, req_rx) = channel::<Request>();
         let (ev_tx, rx) = channel::<Event>();
         let latest: Arc<Mutex<HashMap<String, (u64, Arc<AtomicBool>)>>> = Arc::default();
@@ -159,14 +212,14 @@ fn run(load: Loader, rx: Receiver<Request>, tx: Sender<Event>, latest: Arc<Mutex
             match load() {
                 Ok(p) => prior = Some(p),
                 Err(e) => {
-                    let _ = tx.send(Event::ModelUnavailable { error: e.clone() });
-                    let _ = tx.send(Event::Failed { id: req.id, target: req.target, error: e });
+                    let _ = tx.send(Event::ModelUnavailable { error: e.to_string() });
+                    let _ = tx.send(Event::Failed { id: req.id, target: req.target, error: e.to_string() });
                     continue;
                 }
             }
         }
         let p = prior.as_ref().expect("loaded above");
-        let _ = tx.send(Event::Started { id: req.id, target: req.target.clone(), what: req.job.name() });
+        let _ = tx.send(Event::Started { id: req.id, target: req.target.clone(), what: req.job.kind() });
         let outcome = catch_unwind(AssertUnwindSafe(|| execute(p, &req, &tx)));
         match outcome {
             Ok(Ok(Some(Output { motion, loss, alternatives }))) => {
@@ -177,14 +230,10 @@ fn run(load: Loader, rx: Receiver<Request>, tx: Sender<Event>, latest: Arc<Mutex
                 let _ = tx.send(Event::Cancelled { id: req.id, target: req.target });
             }
             Ok(Err(e)) => {
-                let _ = tx.send(Event::Failed { id: req.id, target: req.target, error: e });
+                let _ = tx.send(Event::Failed { id: req.id, target: req.target, error: e.to_string() });
             }
             Err(panic) => {
-                let msg = panic
-                    .downcast_ref::<&str>()
-                    .map(|s| s.to_string())
-                    .or_else(|| panic.downcast_ref::<String>().cloned())
-                    .unwrap_or_else(|| "unknown panic".into());
+                let msg = crate::panic_message(panic.as_ref());
                 let _ = tx.send(Event::Failed { id: req.id, target: req.target, error: format!("the worker crashed ({msg}); it restarted") });
                 // The model may hold half-updated state: rebuild it for the next job.
                 prior = None;
@@ -220,14 +269,14 @@ fn preview(p: &Prior, clip: &Motion, first: usize, last: usize, pr: &crate::edit
 }
 
 /// Runs one job; `Ok(None)` when it was cancelled.
-fn execute(p: &Prior, req: &Request, tx: &Sender<Event>) -> Result<Option<Output>, String> {
+fn execute(p: &Prior, req: &Request, tx: &Sender<Event>) -> Result<Option<Output>, JobError> {
     let cancel = &req.cancel;
     let (id, target) = (req.id, req.target.clone());
     match &req.job {
         Job::Crash => panic!("fault injection"),
-        Job::Sample { frames, fps, seed } => crate::edit::sample::sample(p, *frames, *fps, *seed).map(Output::plain).map_err(|e| e.to_string()),
-        Job::Blend { a, b, alpha_l, alpha_g, fps } => crate::edit::blend::blend(p, a, b, *alpha_l, *alpha_g, *fps).map(Output::plain).map_err(|e| e.to_string()),
-        Job::Swap { a, b, fps } => crate::edit::blend::swap(p, a, b, *fps).map(Output::plain).map_err(|e| e.to_string()),
+        Job::Sample { frames, fps, seed } => Ok(Output::plain(crate::edit::sample::sample(p, *frames, *fps, *seed)?)),
+        Job::Blend { a, b, alpha_l, alpha_g, fps } => Ok(Output::plain(crate::edit::blend::blend(p, a, b, *alpha_l, *alpha_g, *fps)?)),
+        Job::Swap { a, b, fps } => Ok(Output::plain(crate::edit::blend::swap(p, a, b, *fps)?)),
         Job::Inbetween { clip, keys, cfg } => {
             let first = keys.iter().map(|k| k.frame).min().unwrap_or(0);
             let last = keys.iter().map(|k| k.frame).max().unwrap_or(0);
@@ -235,7 +284,7 @@ fn execute(p: &Prior, req: &Request, tx: &Sender<Event>) -> Result<Option<Output
                 let motion = if last > first { preview(p, clip, first, last, pr, cfg.fps).map(Arc::new) } else { None };
                 let _ = tx.send(Event::Progress { id, target: target.clone(), iter: pr.iter, loss: pr.loss, motion });
             };
-            let r = crate::edit::inbetween::inbetween(p, clip, keys, cfg, cancel, &mut on).map_err(|e| e.to_string())?;
+            let r = crate::edit::inbetween::inbetween(p, clip, keys, cfg, cancel, &mut on)?;
             if cancel.load(Ordering::Relaxed) {
                 return Ok(None);
             }
@@ -247,7 +296,7 @@ fn execute(p: &Prior, req: &Request, tx: &Sender<Event>) -> Result<Option<Output
             let mut on = |pr: &crate::edit::tto::Progress| {
                 let _ = tx.send(Event::Progress { id, target: target.clone(), iter: pr.iter, loss: pr.loss, motion: None });
             };
-            let r = crate::edit::renav::renavigate(p, reference, path, cfg, cancel, &mut on).map_err(|e| e.to_string())?;
+            let r = crate::edit::renav::renavigate(p, reference, path, cfg, cancel, &mut on)?;
             if cancel.load(Ordering::Relaxed) {
                 return Ok(None);
             }

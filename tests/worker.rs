@@ -9,7 +9,7 @@ use nemf::model::prior::Prior;
 use nemf::worker::{Event, Job, Worker};
 
 fn worker() -> Worker {
-    Worker::spawn(|| Prior::load_default().map_err(|e| e.to_string()))
+    Worker::spawn(Prior::load_default)
 }
 
 /// Collects events until `done` says stop (or 120 s pass).
@@ -73,7 +73,7 @@ fn a_crash_is_reported_and_the_worker_keeps_serving() {
 
 #[test]
 fn a_missing_model_is_reported_to_the_ui() {
-    let w = Worker::spawn(|| Err("assets/nemf.json:0: cannot read: no such file".to_string()));
+    let w = Worker::spawn(|| Prior::load(std::path::Path::new("/nonexistent/assets")));
     let id = w.submit("x", Job::Sample { frames: 10, fps: 30.0, seed: 0 });
     let ev = until(&w, |e| matches!(e, Event::Failed { .. }));
     assert!(ev.iter().any(|e| matches!(e, Event::ModelUnavailable { .. })));

@@ -61,7 +61,7 @@ impl Autosave {
 
     fn write(&mut self, doc: &Document, clean: bool) {
         let body = format!("{}\n{}", if clean { "clean" } else { "dirty" }, document::to_json(doc));
-        let r = std::fs::create_dir_all(self.path.parent().unwrap_or(Path::new("."))).and_then(|_| crate::io::atomic_write(&self.path, body.as_bytes()));
+        let r = std::fs::create_dir_all(self.path.parent().unwrap_or(Path::new("."))).and_then(|_| crate::atomic_file::write(&self.path, body.as_bytes()));
         self.last_error = r.err().map(|e| format!("autosave to {} failed: {e}", self.path.display()));
     }
 }

@@ -227,7 +227,7 @@ pub fn from_json(text: &str, name: &str) -> std::result::Result<Document, Projec
 }
 
 pub fn save(doc: &Document, path: &Path) -> std::result::Result<(), ProjectError> {
-    crate::io::atomic_write(path, to_json(doc).as_bytes()).map_err(|e| ProjectError::Io(path.display().to_string(), e))
+    crate::atomic_file::write(path, to_json(doc).as_bytes()).map_err(|e| ProjectError::Io(path.display().to_string(), e))
 }
 
 pub fn load(path: &Path) -> std::result::Result<Document, ProjectError> {

@@ -15,8 +15,14 @@ use std::path::PathBuf;
 
 pub use studio::{StudioApp, StudioOptions};
 
+#[derive(Debug, thiserror::Error)]
+pub enum StudioError {
+    #[error("could not open the studio window: {0} (no display? `nemf render` draws without one)")]
+    Window(String),
+}
+
 /// Opens the studio window (blocks until it closes).
-pub fn run_studio(file: Option<PathBuf>) -> anyhow::Result<()> {
+pub fn run_studio(file: Option<PathBuf>) -> Result<(), StudioError> {
     let options = eframe::NativeOptions {
         viewport: egui::ViewportBuilder::default().with_title("NeMF Studio").with_inner_size([1440.0, 900.0]).with_drag_and_drop(true),
         renderer: eframe::Renderer::Wgpu,
@@ -24,5 +30,5 @@ pub fn run_studio(file: Option<PathBuf>) -> anyhow::Result<()> {
     };
     let opts = StudioOptions { file, ..StudioOptions::default() };
     eframe::run_native("NeMF Studio", options, Box::new(move |cc| Ok(Box::new(StudioApp::new(cc, opts)))))
-        .map_err(|e| anyhow::anyhow!("could not open the studio window: {e} (no display? `nemf render` draws without one)"))
+        .map_err(|e| StudioError::Window(e.to_string()))
 }

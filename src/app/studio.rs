@@ -98,7 +98,7 @@ impl StudioApp {
     pub fn new(cc: &eframe::CreationContext<'_>, opts: StudioOptions) -> StudioApp {
         cc.egui_ctx.set_visuals(egui::Visuals::dark());
         let model = opts.model.clone();
-        let worker = Worker::spawn(move || crate::model::prior::Prior::load(&model).map_err(|e| e.to_string()));
+        let worker = Worker::spawn(move || crate::model::prior::Prior::load(&model));
         let autosave = Autosave::new(&opts.home);
         let recent_path = opts.home.join("recent.json");
         let recent = std::fs::read_to_string(&recent_path).ok().and_then(|t| serde_json::from_str(&t).ok()).unwrap_or_default();
@@ -237,7 +237,7 @@ impl StudioApp {
                 self.push_recent(path);
                 self.notice = Some(format!("opened {}", path.display()));
             }
-            Err(e) => self.error = Some(e),
+            Err(e) => self.error = Some(e.to_string()),
         }
     }
 
@@ -272,7 +272,7 @@ impl StudioApp {
         self.recent.truncate(10);
         if let Ok(text) = serde_json::to_string(&self.recent) {
             let _ = std::fs::create_dir_all(self.recent_path.parent().unwrap_or(Path::new(".")));
-            let _ = crate::io::atomic_write(&self.recent_path, text.as_bytes());
+            let _ = crate::atomic_file::write(&self.recent_path, text.as_bytes());
         }
     }
 

@@ -36,6 +36,12 @@ pub enum InbetweenError {
     BadJoint(usize, usize, usize),
     #[error(transparent)]
     Prior(#[from] PriorError),
+    /// The SLERP in-between the solve starts from could not be built.
+    #[error("SLERP start: {0}")]
+    Start(#[from] crate::edit::baselines::BaselineError),
+    /// The root stage (global motion predictor in the loop) failed.
+    #[error("root stage: {0}")]
+    RootStage(#[source] Box<crate::edit::renav::RenavError>),
 }
 
 impl From<candle_core::Error> for InbetweenError {
@@ -108,6 +114,13 @@ impl Inbetween {
     pub fn splice(&self, clip: &Motion, i: usize) -> Motion {
         let span = &self.solutions[i].span;
         splice_span(clip, self.first, self.last, span, span.fps)
+    }
+
+    /// The frames of a spliced result (`spliced_frames` long, at any rate)
+    /// that cover the keyed span of a clip of `clip_frames` frames.
+    pub fn spliced_range(&self, clip_frames: usize, spliced_frames: usize) -> std::ops::Range<usize> {
+        let per = |f: usize| f * spliced_frames / clip_frames.max(1);
+        per(self.first)..spliced_frames.min(per(self.last + 1))
     }
 }
 
@@ -191,7 +204,7 @@ pub fn inbetween(
     let body: Vec<usize> = (0..nj).filter(|j| !anc.contains(j)).collect();
 
     // Initialisation: encode the SLERP in-between of the keys.
-    let slerp = slerp_inbetween(&seg, &key_idx).map_err(|_| InbetweenError::TooFewKeys(keys.len()))?;
+    let slerp = slerp_inbetween(&seg, &key_idx)?;
     let slerp30 = slerp.resample(prior.meta.fps);
     let (w, _) = crate::motion::dataset::window(&slerp30, 0, slerp30.frames(), prior.window(), fcfg);
     let (zl0, zg0) = prior.encode(std::slice::from_ref(&w))?;
@@ -339,7 +352,7 @@ struct RootStage<'a> {
 
 impl<'a> RootStage<'a> {
     fn new(prior: &'a Prior, gt: &Decomposed, keys: &[Key], idx: &[usize], key_t: &[f32]) -> Result<Self, InbetweenError> {
-        let path = crate::edit::renav::RootPath::new(prior).map_err(|e| InbetweenError::Prior(PriorError::Skeleton(e.to_string())))?;
+        let path = crate::edit::renav::RootPath::new(prior).map_err(|e| InbetweenError::RootStage(Box::new(e)))?;
         let rate = prior.meta.fps;
         let last = key_t.last().copied().unwrap_or(0.0);
         let n = (last * rate).round() as usize + 1;

@@ -278,6 +278,14 @@ pub enum FidError {
     Candle(#[from] candle_core::Error),
     #[error("{0}: the motion's skeleton ({1} joints) is not the feature extractor's ({2} joints)")]
     Skeleton(String, usize, usize),
+    #[error(transparent)]
+    Dataset(#[from] dataset::DatasetError),
+    #[error("{0}:0: cannot write: {1}")]
+    Write(String, std::io::Error),
+    #[error("{0}:0: no clip could be read")]
+    NoClips(String),
+    #[error("--epochs: no epoch was trained")]
+    NoEpoch,
 }
 
 /// A loaded extractor: features of any motion on its skeleton.
@@ -335,10 +343,10 @@ pub struct FidTrainArgs {
 
 /// Trains the extractor on the training split of `data` and writes
 /// `OUT/fid.safetensors` + `OUT/fid.json` (best validation loss).
-pub fn train(args: &FidTrainArgs) -> anyhow::Result<FidMeta> {
+pub fn train(args: &FidTrainArgs) -> Result<FidMeta, FidError> {
     let set = dataset::load_dir(&args.data, true)?;
     dataset::check_skeletons(&set)?;
-    let first = set.motions.first().ok_or_else(|| anyhow::anyhow!("{}: no clip could be read", args.data.display()))?;
+    let first = set.motions.first().ok_or_else(|| FidError::NoClips(args.data.display().to_string()))?;
     let features = FeatureConfig::detect(first, glam::Vec3::Y);
     let (mut tr, mut va) = (vec![], vec![]);
     for (i, n) in set.names.iter().enumerate() {
@@ -366,7 +374,11 @@ pub fn train(args: &FidTrainArgs) -> anyhow::Result<FidMeta> {
     let xt = Tensor::from_slice(&train_rows[..n_train * WINDOW * d], (n_train, WINDOW, d), &dev)?;
     let xv = Tensor::from_slice(&val_rows[..n_val * WINDOW * d], (n_val, WINDOW, d), &dev)?;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(args.seed);
-    std::fs::create_dir_all(&args.out)?;
+    let write_err = |p: &std::path::Path| {
+        let p = p.display().to_string();
+        move |e| FidError::Write(p, e)
+    };
+    std::fs::create_dir_all(&args.out).map_err(write_err(&args.out))?;
     eprintln!("feature extractor: {n_train} training windows, {n_val} validation windows, {d} features per frame");
     let mut best = f32::INFINITY;
     let mut meta = None;
@@ -393,12 +405,13 @@ pub fn train(args: &FidTrainArgs) -> anyhow::Result<FidMeta> {
             let feats = encode_windows(&ae, &norm, &all)?;
             let (mu, cov) = stats(&feats);
             let m = FidMeta { config: config.clone(), features: features.clone(), norm: norm.clone(), skeleton: first.skeleton.clone(), fps, epoch, val_loss: val, reference_mean: mu, reference_cov: cov, reference_windows: feats.len() };
-            checkpoint::save_tensors(&checkpoint::varmap_tensors(&varmap), &args.out.join("fid.safetensors"), true)?;
-            checkpoint::write_json(&args.out.join("fid.json"), &m)?;
+            let (weights, json) = (args.out.join("fid.safetensors"), args.out.join("fid.json"));
+            checkpoint::save_tensors(&checkpoint::varmap_tensors(&varmap), &weights, true).map_err(write_err(&weights))?;
+            checkpoint::write_json(&json, &m).map_err(write_err(&json))?;
             meta = Some(m);
         }
     }
-    meta.ok_or_else(|| anyhow::anyhow!("no epoch was trained"))
+    meta.ok_or(FidError::NoEpoch)
 }
 
 #[cfg(test)]

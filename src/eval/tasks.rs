@@ -23,7 +23,7 @@ use crate::edit::tto::TtoConfig;
 use crate::model::prior::Prior;
 use crate::motion::{Motion, bvh, dataset};
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum Mode {
     Keyframe,
     Clip,

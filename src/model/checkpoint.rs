@@ -94,7 +94,7 @@ pub fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T, Weights
 
 pub fn write_json<T: Serialize>(path: &Path, v: &T) -> std::io::Result<()> {
     let s = serde_json::to_string_pretty(v).map_err(std::io::Error::other)?;
-    crate::io::atomic_write(path, s.as_bytes())
+    crate::atomic_file::write(path, s.as_bytes())
 }
 
 /// Reads a safetensors file into tensors on the CPU.

@@ -6,6 +6,7 @@ use std::path::Path;
 use candle_core::{Device, Tensor};
 use glam::Vec3;
 
+use super::train::TrainError;
 use crate::eval::metrics::units_to_cm;
 use crate::motion::dataset::{self, WindowConfig, Windows};
 use crate::motion::features::{FeatureConfig, JOINT_FEATURES, Normalizer};
@@ -21,14 +22,14 @@ pub struct Prepared {
     pub val_clips: usize,
 }
 
-pub fn prepare(dir: &Path, wcfg: &WindowConfig, features: Option<FeatureConfig>) -> anyhow::Result<Prepared> {
+pub fn prepare(dir: &Path, wcfg: &WindowConfig, features: Option<FeatureConfig>) -> Result<Prepared, TrainError> {
     let set = dataset::load_dir(dir, true)?;
     for f in &set.failed {
         eprintln!("warning: skipped {f}");
     }
     dataset::check_skeletons(&set)?;
     let Some(first) = set.motions.first() else {
-        anyhow::bail!("{}: no clip could be read", dir.display());
+        return Err(TrainError::NoClips(dir.display().to_string()));
     };
     let features = features.unwrap_or_else(|| FeatureConfig::detect(first, Vec3::Y));
     let cm_per_unit = units_to_cm(first);

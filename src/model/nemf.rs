@@ -35,6 +35,27 @@ pub struct Config {
     pub pe_freqs: usize,
 }
 
+/// The named network sizes (`preset` in a training config,
+/// `nemf bench train-step --preset`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Preset {
+    /// [`Config::cpu`].
+    #[default]
+    Cpu,
+    /// [`Config::paper`].
+    Paper,
+}
+
+impl Preset {
+    pub fn config(self, joints: usize, parents: Vec<Option<usize>>) -> Config {
+        match self {
+            Preset::Cpu => Config::cpu(joints, parents),
+            Preset::Paper => Config::paper(joints, parents),
+        }
+    }
+}
+
 impl Config {
     /// The paper's network: 1024 wide, 11 layers, z_l 1024, z_g 256.
     pub fn paper(joints: usize, parents: Vec<Option<usize>>) -> Self {

@@ -549,5 +549,5 @@ fn channel_name(c: &Channel) -> String {
 
 /// Writes atomically: a temporary file beside the target, then a rename.
 pub fn save(m: &Motion, path: &Path, order: Option<EulerOrder>) -> std::io::Result<()> {
-    crate::io::atomic_write(path, write(m, order).as_bytes())
+    crate::atomic_file::write(path, write(m, order).as_bytes())
 }

@@ -189,7 +189,7 @@ fn write_cache(path: &Path, key: u64, set: &ClipSet) -> std::io::Result<()> {
             }
         }
     }
-    crate::io::atomic_write(path, &buf)
+    crate::atomic_file::write(path, &buf)
 }
 
 struct Reader {

@@ -1,0 +1,405 @@
+//! The command line as clap types: one struct per subcommand, fixed choices
+//! as `ValueEnum`s, so parsing (and its errors) is clap's job, not ours.
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand, ValueEnum};
+
+pub use nemf::eval::tasks::Mode;
+pub use nemf::model::nemf::Preset;
+pub use nemf::model::train::Stem;
+
+#[derive(Parser)]
+#[command(name = "nemf", version, about = "NeMF Studio: motion editing with a neural motion prior")]
+pub struct Cli {
+    #[command(subcommand)]
+    pub cmd: Option<Cmd>,
+}
+
+#[derive(Subcommand)]
+pub enum Cmd {
+    /// Joint count, frame count, frame rate and joint names of a BVH file.
+    Info(FileArgs),
+    /// World joint positions of every frame, in the file's units.
+    Fk(FileArgs),
+    /// Rewrite a BVH file, optionally resampled or with another Euler order.
+    Convert(ConvertArgs),
+    /// Train the generative NeMF (resumable; checkpoints in OUT).
+    Train(TrainArgs),
+    /// Train the global motion predictor (resumable; checkpoints in OUT).
+    TrainGmp(TrainArgs),
+    /// Train the motion feature extractor used by FID and Diversity.
+    TrainFid(TrainFidArgs),
+    /// Copy a checkpoint's weights (as f16) into the shipped assets folder.
+    Export(ExportArgs),
+    /// Evaluate the prior: `recon --data DIR`.
+    Eval {
+        #[command(subcommand)]
+        what: EvalCmd,
+    },
+    /// Fill the frames between keys with the prior (keys are frames of IN).
+    Inbetween(InbetweenArgs),
+    /// Walk IN's motion along a new floor path (PATH.json: [[x, z], ...] in IN's units).
+    Renavigate(RenavigateArgs),
+    /// Blend two clips in latent space (α for z_l, --alpha-g for z_g).
+    Blend(BlendArgs),
+    /// A's local motion (z_l) with B's root orientation (z_g).
+    Swap(SwapArgs),
+    /// Decode a random latent code into a new motion.
+    Sample(SampleArgs),
+    /// Single-motion NeMF: overfit one clip, report errors at 30/60/120/240 fps.
+    Fit(FitArgs),
+    /// Draw frames of a motion to PNG offscreen (same renderer as the studio).
+    Render(RenderArgs),
+    /// Open the studio (also what `nemf` with no arguments does).
+    Studio {
+        /// A BVH, glTF or project (.nemf.json) file to open.
+        file: Option<PathBuf>,
+    },
+    /// Benchmarks: `load --data DIR` or `fk`.
+    Bench {
+        #[command(subcommand)]
+        what: BenchCmd,
+    },
+}
+
+#[derive(Args)]
+pub struct FileArgs {
+    pub file: PathBuf,
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// The six Euler orders a BVH rotation channel triple can have.
+#[derive(Clone, Copy, ValueEnum)]
+#[allow(clippy::upper_case_acronyms)]
+pub enum Order {
+    #[value(name = "XYZ")]
+    XYZ,
+    #[value(name = "XZY")]
+    XZY,
+    #[value(name = "YXZ")]
+    YXZ,
+    #[value(name = "YZX")]
+    YZX,
+    #[value(name = "ZXY")]
+    ZXY,
+    #[value(name = "ZYX")]
+    ZYX,
+}
+
+impl Order {
+    pub fn euler(self) -> nemf::motion::rotation::EulerOrder {
+        let name = match self {
+            Order::XYZ => "XYZ",
+            Order::XZY => "XZY",
+            Order::YXZ => "YXZ",
+            Order::YZX => "YZX",
+            Order::ZXY => "ZXY",
+            Order::ZYX => "ZYX",
+        };
+        nemf::motion::rotation::EulerOrder::parse(name).expect("a permutation of XYZ")
+    }
+}
+
+#[derive(Args)]
+pub struct ConvertArgs {
+    pub input: PathBuf,
+    pub output: PathBuf,
+    #[arg(long)]
+    pub fps: Option<f32>,
+    /// Rotation channel order for every joint, e.g. ZXY.
+    #[arg(long, ignore_case = true)]
+    pub order: Option<Order>,
+}
+
+#[derive(Args)]
+pub struct TrainArgs {
+    #[arg(long)]
+    pub data: PathBuf,
+    #[arg(long)]
+    pub out: PathBuf,
+    /// JSON training config (see `TrainConfig`); defaults otherwise.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Continue from OUT/latest.
+    #[arg(long)]
+    pub resume: bool,
+    /// Start from these weights when not resuming (e.g. assets/nemf.safetensors).
+    #[arg(long)]
+    pub init: Option<PathBuf>,
+    /// Stop after this many epochs in this run.
+    #[arg(long)]
+    pub epochs: Option<usize>,
+    /// Train on at most this many windows (quick runs).
+    #[arg(long)]
+    pub max_windows: Option<usize>,
+    /// train-gmp: also train on this prior's reconstructions (e.g. assets).
+    #[arg(long)]
+    pub decoded_from: Option<PathBuf>,
+}
+
+#[derive(Args)]
+pub struct TrainFidArgs {
+    #[arg(long)]
+    pub data: PathBuf,
+    #[arg(long)]
+    pub out: PathBuf,
+    #[arg(long, default_value_t = 8)]
+    pub epochs: usize,
+    #[arg(long)]
+    pub max_windows: Option<usize>,
+}
+
+#[derive(Args)]
+pub struct ExportArgs {
+    /// Checkpoint folder, e.g. runs/nemf/best.
+    pub ckpt: PathBuf,
+    /// Which weights the checkpoint holds.
+    #[arg(long, value_enum, default_value_t = Stem::Nemf)]
+    pub which: Stem,
+    #[arg(long, default_value = "assets")]
+    pub assets: PathBuf,
+}
+
+#[derive(Subcommand)]
+pub enum EvalCmd {
+    /// In-betweening benchmark (FID, FS) of NeMF against SLERP (and inertialization in clip mode).
+    Inbetween(EvalInbetweenArgs),
+    /// FID / Diversity / FS of N random samples from the prior.
+    Sample(EvalSampleArgs),
+    /// Encode and decode every 128-frame window of every clip in DIR.
+    Recon {
+        #[arg(long)]
+        data: PathBuf,
+        #[arg(long)]
+        model: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(Args)]
+pub struct EvalInbetweenArgs {
+    #[arg(long)]
+    pub data: PathBuf,
+    /// `keyframe` (a key every GAP frames) or `clip` (GAP frames missing in the middle).
+    #[arg(long, value_enum, default_value_t = Mode::Keyframe)]
+    pub mode: Mode,
+    /// Comma-separated gaps in frames at the model's rate (default 5,10,15,20 or 10,20,30).
+    #[arg(long)]
+    pub gaps: Option<String>,
+    /// At most this many 128-frame windows, taken round-robin over the clips.
+    #[arg(long, default_value_t = 32)]
+    pub max_windows: usize,
+    #[arg(long, default_value_t = 600)]
+    pub iters: usize,
+    #[arg(long, default_value_t = 100)]
+    pub root_iters: usize,
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// Feature extractor (default: the shipped assets/fid.*).
+    #[arg(long)]
+    pub fid: Option<PathBuf>,
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Args)]
+pub struct EvalSampleArgs {
+    #[arg(long, default_value_t = 400)]
+    pub n: usize,
+    #[arg(long, default_value_t = 128)]
+    pub frames: usize,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Compare with the windows of these clips instead of the shipped training statistics.
+    #[arg(long)]
+    pub data: Option<PathBuf>,
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    #[arg(long)]
+    pub fid: Option<PathBuf>,
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Args)]
+pub struct InbetweenArgs {
+    pub input: PathBuf,
+    /// Comma-separated key frames, e.g. 0,20,40.
+    #[arg(long)]
+    pub keys: String,
+    #[arg(long)]
+    pub out: PathBuf,
+    #[arg(long, default_value_t = 30.0)]
+    pub fps: f32,
+    /// Also write K−1 alternatives (OUT.alt1.bvh, ...), ranked by energy.
+    #[arg(long, default_value_t = 1)]
+    pub alternatives: usize,
+    #[arg(long, default_value_t = 600)]
+    pub iters: usize,
+    /// Iterations of the second stage that fits the keyed root positions
+    /// through the global motion predictor (0: off).
+    #[arg(long, default_value_t = 100)]
+    pub root_iters: usize,
+    /// Pin planted feet with two-bone IK after solving.
+    #[arg(long)]
+    pub foot_cleanup: bool,
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Args)]
+pub struct RenavigateArgs {
+    pub input: PathBuf,
+    #[arg(long)]
+    pub path: PathBuf,
+    #[arg(long)]
+    pub out: PathBuf,
+    #[arg(long, default_value_t = 30.0)]
+    pub fps: f32,
+    #[arg(long, default_value_t = 600)]
+    pub iters: usize,
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+}
+
+#[derive(Args)]
+pub struct BlendArgs {
+    pub a: PathBuf,
+    pub b: PathBuf,
+    #[arg(long, default_value_t = 0.5)]
+    pub alpha: f32,
+    #[arg(long)]
+    pub alpha_g: Option<f32>,
+    #[arg(long)]
+    pub out: PathBuf,
+    #[arg(long, default_value_t = 30.0)]
+    pub fps: f32,
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+}
+
+#[derive(Args)]
+pub struct SwapArgs {
+    pub a: PathBuf,
+    pub b: PathBuf,
+    #[arg(long)]
+    pub out: PathBuf,
+    #[arg(long, default_value_t = 30.0)]
+    pub fps: f32,
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+}
+
+#[derive(Args)]
+pub struct SampleArgs {
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Duration in frames at --fps.
+    #[arg(long, default_value_t = 120)]
+    pub frames: usize,
+    #[arg(long, default_value_t = 30.0)]
+    pub fps: f32,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+}
+
+#[derive(Args)]
+pub struct FitArgs {
+    pub clip: PathBuf,
+    #[arg(long)]
+    pub iters: Option<usize>,
+    #[arg(long, default_value_t = 5e-4)]
+    pub lr: f64,
+    /// Use only the first N frames.
+    #[arg(long)]
+    pub frames: Option<usize>,
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Args)]
+pub struct RenderArgs {
+    /// BVH or glTF motion.
+    pub input: PathBuf,
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Frame to draw (0-based).
+    #[arg(long, default_value_t = 0)]
+    pub frame: usize,
+    /// A grid of frames (every --every frames) instead of one.
+    #[arg(long)]
+    pub sheet: bool,
+    /// All sampled frames in one picture, seen from the side (paper-style onion skin).
+    #[arg(long)]
+    pub onion: bool,
+    #[arg(long, default_value_t = 10)]
+    pub every: usize,
+    /// Tiles per row of --sheet.
+    #[arg(long, default_value_t = 6)]
+    pub columns: usize,
+    /// A second motion (e.g. ground truth) drawn in blue beside IN in orange.
+    #[arg(long)]
+    pub compare: Option<PathBuf>,
+    /// Image size; for --sheet the size of one tile.
+    #[arg(long)]
+    pub width: Option<u32>,
+    #[arg(long)]
+    pub height: Option<u32>,
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Subcommand)]
+pub enum BenchCmd {
+    /// Load time of a BVH folder, cold (parsing) and through the cache.
+    Load {
+        #[arg(long)]
+        data: PathBuf,
+    },
+    /// Time the parts of one training step.
+    TrainStep {
+        #[arg(long)]
+        data: PathBuf,
+        #[arg(long, default_value_t = 16)]
+        batch: usize,
+        #[arg(long, default_value_t = 32)]
+        frames: usize,
+        #[arg(long, value_enum, default_value_t = Preset::Cpu)]
+        preset: Preset,
+    },
+    /// Test-time optimisation speed with the shipped model.
+    Tto {
+        #[arg(long)]
+        model: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// BVH import → export → import over a folder: worst world-position error.
+    Roundtrip {
+        #[arg(long)]
+        data: PathBuf,
+    },
+    /// Offscreen render time of a frame (default 1280×720) of a synthetic walk, with readback.
+    Render {
+        #[arg(long, default_value_t = 1280)]
+        width: u32,
+        #[arg(long, default_value_t = 720)]
+        height: u32,
+        #[arg(long, default_value_t = 20)]
+        frames: usize,
+    },
+    /// Forward kinematics of a long 22-joint clip.
+    Fk {
+        #[arg(long, default_value_t = 10_000)]
+        frames: usize,
+        #[arg(long, default_value_t = 22)]
+        joints: usize,
+    },
+}

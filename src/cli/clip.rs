@@ -1,0 +1,81 @@
+//! Clip inspection and conversion: `info`, `fk`, `convert`.
+
+use anyhow::Result;
+use serde::Serialize;
+
+use super::args::{ConvertArgs, FileArgs};
+use super::{check_fps, load, save, say, say_json};
+use nemf::motion::Motion;
+
+/// Indices of joints that have channels (End Sites are never joints here).
+fn channel_joints(m: &Motion) -> Vec<usize> {
+    (0..m.joints()).filter(|&j| !m.skeleton.joints[j].channels.is_empty()).collect()
+}
+
+fn names<'a>(m: &'a Motion, idx: &[usize]) -> Vec<&'a str> {
+    idx.iter().map(|&j| m.skeleton.joints[j].name.as_str()).collect()
+}
+
+#[derive(Serialize)]
+struct InfoJson<'a> {
+    joints: usize,
+    frames: usize,
+    fps: f32,
+    names: Vec<&'a str>,
+}
+
+pub fn info(a: FileArgs) -> Result<()> {
+    let m = load(&a.file)?;
+    let idx = channel_joints(&m);
+    let names = names(&m, &idx);
+    if a.json {
+        return say_json(&InfoJson { joints: idx.len(), frames: m.frames(), fps: m.fps, names });
+    }
+    say(format_args!("{}: {} joints, {} frames at {} fps ({:.2} s)", a.file.display(), idx.len(), m.frames(), m.fps, m.frames() as f32 / m.fps))?;
+    say(format_args!("joints: {}", names.join(", ")))
+}
+
+#[derive(Serialize)]
+struct FkJson<'a> {
+    names: Vec<&'a str>,
+    fps: f32,
+    /// Per frame, per joint with channels: world position (non-finite → null).
+    positions: Vec<Vec<[f32; 3]>>,
+}
+
+pub fn fk(a: FileArgs) -> Result<()> {
+    let m = load(&a.file)?;
+    let idx = channel_joints(&m);
+    let w = m.fk();
+    let rows = (0..m.frames()).map(|f| {
+        let p = w.frame_positions(f);
+        idx.iter().map(|&j| p[j].to_array()).collect::<Vec<_>>()
+    });
+    if a.json {
+        return say_json(&FkJson { names: names(&m, &idx), fps: m.fps, positions: rows.collect() });
+    }
+    let mut text = String::new();
+    for row in rows {
+        let cells: Vec<String> = row.iter().map(|p| format!("{:.4} {:.4} {:.4}", p[0], p[1], p[2])).collect();
+        text.push_str(&cells.join("  "));
+        text.push('\n');
+    }
+    if text.is_empty() {
+        return Ok(());
+    }
+    say(text.trim_end())
+}
+
+pub fn convert(a: ConvertArgs) -> Result<()> {
+    if let Some(f) = a.fps {
+        check_fps("--fps", f)?;
+    }
+    let ext = a.input.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
+    // glTF keys are sampled at the requested rate directly.
+    let m = if ext == "glb" || ext == "gltf" { nemf::io::load_motion(&a.input, a.fps.unwrap_or(30.0))? } else { load(&a.input)? };
+    let m = match a.fps {
+        Some(f) => m.resample(f),
+        None => m,
+    };
+    save(&m, &a.output, a.order.map(|o| o.euler()))
+}

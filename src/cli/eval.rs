@@ -1,0 +1,74 @@
+//! Benchmarks of the prior: `eval recon`, `eval inbetween`, `eval sample`.
+
+use std::path::Path;
+
+use anyhow::{Result, bail};
+
+use super::args::{EvalInbetweenArgs, EvalSampleArgs, Mode};
+use super::{load_fid, load_prior, say, say_json};
+use nemf::eval::tasks;
+
+pub fn recon(data: &Path, model: Option<&Path>, json: bool) -> Result<()> {
+    let prior = load_prior(model)?;
+    let r = nemf::eval::recon::run(&prior, data, !json)?;
+    if json {
+        return say_json(&r);
+    }
+    say(format_args!(
+        "{} clips, {} windows: MRE {:.2}°, MPE {:.2} cm, MOE {:.2}°, MTE {:.2} cm, FDE {:.2} cm",
+        r.clips, r.windows, r.mre_deg, r.mpe_cm, r.moe_deg, r.mte_cm, r.fde_cm
+    ))
+}
+
+/// `--gaps 5,10` (frames), or the mode's defaults.
+fn parse_gaps(gaps: Option<&str>, mode: Mode) -> Result<Vec<usize>> {
+    let Some(g) = gaps else {
+        return Ok(match mode {
+            Mode::Keyframe => vec![5, 10, 15, 20],
+            Mode::Clip => vec![10, 20, 30],
+        });
+    };
+    g.split(',')
+        .map(|v| match v.trim().parse::<usize>() {
+            Ok(n) => Ok(n),
+            Err(_) => bail!("--gaps: '{v}' is not a frame count"),
+        })
+        .collect()
+}
+
+pub fn inbetween(a: EvalInbetweenArgs) -> Result<()> {
+    let gaps = parse_gaps(a.gaps.as_deref(), a.mode)?;
+    if gaps.is_empty() || a.max_windows == 0 {
+        bail!("--gaps and --max-windows must not be empty or zero");
+    }
+    let prior = load_prior(a.model.as_deref())?;
+    let ex = load_fid(a.fid.as_deref())?;
+    let args = tasks::InbetweenArgs { mode: a.mode, gaps, max_windows: a.max_windows, iters: a.iters, root_iters: a.root_iters };
+    let r = tasks::inbetween(&prior, &ex, &a.data, &args, !a.json)?;
+    if a.json {
+        return say_json(&r);
+    }
+    say(format_args!("{} in-betweening, {} windows", r.mode, r.rows.first().map_or(0, |r| r.windows)))?;
+    say(format_args!("{:<16} {:>4} {:>9} {:>9} {:>10}", "method", "gap", "FID", "FS cm/f", "key err °"))?;
+    for row in &r.rows {
+        let k = row.key_err_deg.map_or(String::new(), |k| format!("{k:.2e}"));
+        say(format_args!("{:<16} {:>4} {:>9.4} {:>9.4} {:>10}", row.method, row.gap, row.fid, row.fs, k))?;
+    }
+    for (g, fs) in &r.fs_ground_truth {
+        say(format_args!("{:<16} {:>4} {:>9} {:>9.4}", "ground truth", g, "-", fs))?;
+    }
+    Ok(())
+}
+
+pub fn sample(a: EvalSampleArgs) -> Result<()> {
+    if a.n < 2 || a.frames < nemf::eval::fid::WINDOW {
+        bail!("--n must be ≥ 2 and --frames ≥ {}", nemf::eval::fid::WINDOW);
+    }
+    let prior = load_prior(a.model.as_deref())?;
+    let ex = load_fid(a.fid.as_deref())?;
+    let r = tasks::sample(&prior, &ex, a.n, a.frames, a.seed, a.data.as_deref(), !a.json)?;
+    if a.json {
+        return say_json(&r);
+    }
+    say(format_args!("{} samples of {} frames: FID {:.4}, Diversity {:.4}, FS {:.4} cm/frame (reference: {})", r.n, r.frames, r.fid, r.diversity, r.fs, r.reference))
+}

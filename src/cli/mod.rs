@@ -1,0 +1,114 @@
+//! The `nemf` subcommands: one function per subcommand, in files by topic,
+//! and the few helpers they share (loading, the one frame-rate check, the
+//! one save, printing that survives a closed pipe).
+
+pub mod args;
+mod bench;
+mod clip;
+mod eval;
+mod render;
+mod tasks;
+mod train;
+
+use std::io::Write as _;
+use std::path::Path;
+
+use anyhow::{Context as _, Result, bail};
+use serde::Serialize;
+
+use args::{BenchCmd, Cmd, EvalCmd};
+use nemf::motion::Motion;
+use nemf::motion::rotation::EulerOrder;
+
+/// Runs one subcommand (`None`: the studio).
+pub fn run(cmd: Option<Cmd>) -> Result<()> {
+    let Some(cmd) = cmd else {
+        return Ok(nemf::app::run_studio(None)?);
+    };
+    match cmd {
+        Cmd::Studio { file } => Ok(nemf::app::run_studio(file)?),
+        Cmd::Info(a) => clip::info(a),
+        Cmd::Fk(a) => clip::fk(a),
+        Cmd::Convert(a) => clip::convert(a),
+        Cmd::Train(a) => train::train(a),
+        Cmd::TrainGmp(a) => train::train_gmp(a),
+        Cmd::TrainFid(a) => train::train_fid(a),
+        Cmd::Export(a) => train::export(a),
+        Cmd::Eval { what: EvalCmd::Recon { data, model, json } } => eval::recon(&data, model.as_deref(), json),
+        Cmd::Eval { what: EvalCmd::Inbetween(a) } => eval::inbetween(a),
+        Cmd::Eval { what: EvalCmd::Sample(a) } => eval::sample(a),
+        Cmd::Inbetween(a) => tasks::inbetween(a),
+        Cmd::Renavigate(a) => tasks::renavigate(a),
+        Cmd::Blend(a) => tasks::blend(a),
+        Cmd::Swap(a) => tasks::swap(a),
+        Cmd::Sample(a) => tasks::sample(a),
+        Cmd::Fit(a) => tasks::fit(a),
+        Cmd::Render(a) => render::render(a),
+        Cmd::Bench { what } => match what {
+            BenchCmd::Load { data } => bench::load(&data),
+            BenchCmd::TrainStep { data, batch, frames, preset } => bench::train_step(&data, batch, frames, preset),
+            BenchCmd::Tto { model, json } => bench::tto(model.as_deref(), json),
+            BenchCmd::Roundtrip { data } => bench::roundtrip(&data),
+            BenchCmd::Render { width, height, frames } => bench::render(width, height, frames),
+            BenchCmd::Fk { frames, joints } => bench::fk(frames, joints),
+        },
+    }
+}
+
+/// A motion file (BVH or glTF, by extension; glTF sampled at 30 fps).
+fn load(path: &Path) -> Result<Motion> {
+    Ok(nemf::io::load_motion(path, 30.0)?)
+}
+
+/// The one frame-rate check of every `--fps`-like option.
+fn check_fps(flag: &str, fps: f32) -> Result<()> {
+    if fps.is_finite() && fps > 0.0 && fps <= 10_000.0 {
+        Ok(())
+    } else {
+        bail!("{flag}: {fps} is not a frame rate in (0, 10000]")
+    }
+}
+
+/// The shipped model unless `--model` names another.
+fn load_prior(path: Option<&Path>) -> Result<nemf::model::prior::Prior> {
+    Ok(match path {
+        Some(p) => nemf::model::prior::Prior::load(p)?,
+        None => nemf::model::prior::Prior::load_default()?,
+    })
+}
+
+/// The shipped feature extractor unless `--fid` names another.
+fn load_fid(path: Option<&Path>) -> Result<nemf::eval::fid::Extractor> {
+    Ok(match path {
+        Some(p) => nemf::eval::fid::Extractor::load(p)?,
+        None => nemf::eval::fid::Extractor::load_default()?,
+    })
+}
+
+/// The one save of every command that writes a motion: BVH (optionally in
+/// one Euler order) or glTF binary, by the extension of `path`.
+fn save(m: &Motion, path: &Path, order: Option<EulerOrder>) -> Result<()> {
+    let ext = path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
+    match ext.as_str() {
+        "bvh" => nemf::motion::bvh::save(m, path, order).with_context(|| format!("{}:0: cannot write", path.display())),
+        "glb" => match nemf::io::gltf::save_glb(m, nemf::eval::metrics::units_to_cm(m), path) {
+            Ok(()) => Ok(()),
+            // Write failures name the file already.
+            Err(e @ nemf::io::gltf::GltfError::Io(..)) => Err(e.into()),
+            Err(e) => Err(anyhow::Error::new(e).context(format!("{}:0: cannot export", path.display()))),
+        },
+        _ => bail!("{}:0: unsupported output format '.{ext}' (use .bvh or .glb)", path.display()),
+    }
+}
+
+/// One line on standard output (an error, not a panic, when the pipe closed).
+fn say(line: impl std::fmt::Display) -> Result<()> {
+    let mut out = std::io::stdout().lock();
+    writeln!(out, "{line}")?;
+    Ok(out.flush()?)
+}
+
+/// A `--json` result: one line of JSON on standard output.
+fn say_json<T: Serialize>(v: &T) -> Result<()> {
+    say(serde_json::to_string(v)?)
+}

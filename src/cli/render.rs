@@ -1,0 +1,79 @@
+//! `nemf render`: frames of a motion to PNG, offscreen, with the studio's renderer.
+
+use anyhow::{Context as _, Result, bail};
+use serde::Serialize;
+
+use super::args::RenderArgs;
+use super::{say, say_json};
+use nemf::motion::Motion;
+use nemf::render::sheet::{self, Offscreen, Posed};
+
+/// The `--json` line of `nemf render`.
+#[derive(Serialize)]
+struct RenderJson<'a> {
+    out: &'a std::path::Path,
+    width: u32,
+    height: u32,
+    adapter: &'a str,
+    setup_ms: f64,
+    render_ms: f64,
+}
+
+fn load_frames(path: &std::path::Path, gltf_fps: f32) -> Result<Motion> {
+    let m = nemf::io::load_motion(path, gltf_fps)?;
+    if m.frames() == 0 {
+        bail!("{}:0: the motion has no frames", path.display());
+    }
+    Ok(m)
+}
+
+/// Image size from `--width` / `--height` (16:9 when one is given; tiles
+/// of a sheet are square by default).
+fn image_size(r: &RenderArgs) -> (u32, u32) {
+    match (r.width, r.height, r.sheet) {
+        (Some(w), Some(h), _) => (w, h),
+        (Some(w), None, _) => (w, (w * 9 / 16).max(1)),
+        (None, Some(h), _) => ((h * 16 / 9).max(1), h),
+        (None, None, true) => (320, 320),
+        (None, None, false) => (1280, 720),
+    }
+}
+
+pub fn render(r: RenderArgs) -> Result<()> {
+    let main = load_frames(&r.input, 30.0)?;
+    let compare = match &r.compare {
+        Some(p) => Some(load_frames(p, main.fps)?),
+        None => None,
+    };
+    if r.sheet && r.onion {
+        bail!("--sheet and --onion: choose one");
+    }
+    if r.every == 0 {
+        bail!("--every: must be at least 1");
+    }
+    if !(r.sheet || r.onion) && r.frame >= main.frames() {
+        bail!("--frame: {} is outside the clip (0..{})", r.frame, main.frames() - 1);
+    }
+    let (w, h) = image_size(&r);
+    let t0 = std::time::Instant::now();
+    let mut off = Offscreen::new()?;
+    let setup_ms = t0.elapsed().as_secs_f64() * 1e3;
+    let posed = Posed::new(&main);
+    let posed_cmp = compare.as_ref().map(Posed::new);
+    let frames: Vec<usize> = (0..main.frames()).step_by(r.every).collect();
+    let t1 = std::time::Instant::now();
+    let img = if r.sheet {
+        sheet::contact_sheet(&mut off, &posed, posed_cmp.as_ref(), &frames, (w, h), r.columns)?
+    } else if r.onion {
+        off.render(&sheet::onion_scene(&posed, posed_cmp.as_ref(), &frames, w as f32 / h as f32), w, h)?
+    } else {
+        off.render(&sheet::frame_scene(&posed, posed_cmp.as_ref(), r.frame, w as f32 / h as f32), w, h)?
+    };
+    let render_ms = t1.elapsed().as_secs_f64() * 1e3;
+    let png = sheet::encode_png(&img)?;
+    nemf::atomic_file::write(&r.out, &png).with_context(|| format!("{}:0: cannot write", r.out.display()))?;
+    if r.json {
+        return say_json(&RenderJson { out: &r.out, width: img.width(), height: img.height(), adapter: &off.gpu.adapter, setup_ms, render_ms });
+    }
+    say(format_args!("wrote {} ({}×{}) on {} in {render_ms:.0} ms (+{setup_ms:.0} ms device setup)", r.out.display(), img.width(), img.height(), off.gpu.adapter))
+}

@@ -1,0 +1,155 @@
+//! The editing tasks from the command line: `inbetween`, `renavigate`,
+//! `blend`, `swap`, `sample`, and the single-motion `fit`.
+
+use std::sync::atomic::AtomicBool;
+
+use anyhow::{Context as _, Result, bail};
+use serde::Serialize;
+
+use super::args::{BlendArgs, FitArgs, InbetweenArgs, RenavigateArgs, SampleArgs, SwapArgs};
+use super::{check_fps, load, load_prior, save, say, say_json};
+use nemf::edit::inbetween::{self, InbetweenConfig, Key};
+use nemf::edit::tto::TtoConfig;
+use nemf::eval::metrics;
+
+/// One written in-between (the `--json` contract of `nemf inbetween`).
+#[derive(Serialize)]
+struct SolutionJson {
+    file: String,
+    energy: f32,
+    key_err_deg_raw: f32,
+    key_err_deg: f32,
+    key_err_root_raw: f32,
+    key_err_root: f32,
+    fs_cm: f32,
+    fs_cm_cleaned: Option<f32>,
+}
+
+#[derive(Serialize)]
+struct InbetweenJson {
+    solutions: Vec<SolutionJson>,
+}
+
+fn parse_keys(keys: &str) -> Result<Vec<Key>> {
+    keys.split(',')
+        .map(|k| match k.trim().parse::<usize>() {
+            Ok(f) => Ok(Key::full(f)),
+            Err(_) => bail!("--keys: '{k}' is not a frame number"),
+        })
+        .collect()
+}
+
+pub fn inbetween(a: InbetweenArgs) -> Result<()> {
+    check_fps("--fps", a.fps)?;
+    let keys = parse_keys(&a.keys)?;
+    let m = load(&a.input)?;
+    let prior = load_prior(a.model.as_deref())?;
+    let tto = TtoConfig { iters: a.iters, ..Default::default() };
+    let cfg = InbetweenConfig { fps: a.fps, alternatives: a.alternatives.max(1), tto, root_iters: a.root_iters, ..Default::default() };
+    let r = inbetween::inbetween(&prior, &m, &keys, &cfg, &AtomicBool::new(false), &mut |_| {}).with_context(|| format!("{}:0", a.input.display()))?;
+    let cm = metrics::units_to_cm(&m);
+    let feet = metrics::FootConfig::detect(&[&m], glam::Vec3::Y);
+    let mut rows = vec![];
+    for (i, s) in r.solutions.iter().enumerate() {
+        let path = if i == 0 { a.out.clone() } else { a.out.with_extension(format!("alt{i}.bvh")) };
+        let spliced = r.splice(&m, i);
+        let fs_raw = metrics::foot_skating(&s.span, &feet, cm);
+        let (result, fs_cleaned) = if a.foot_cleanup {
+            let cleaned = nemf::edit::footlock::clean(&spliced, &feet, cm, &Default::default());
+            let span = r.spliced_range(m.frames(), cleaned.frames());
+            let fs = metrics::foot_skating(&cleaned.slice(span.start, span.end), &feet, cm);
+            (cleaned, Some(fs))
+        } else {
+            (spliced, None)
+        };
+        save(&result, &path, None)?;
+        rows.push(SolutionJson {
+            file: path.display().to_string(),
+            energy: s.energy,
+            key_err_deg_raw: s.key_err_deg_raw,
+            key_err_deg: s.key_err_deg,
+            key_err_root_raw: s.key_err_root_raw,
+            key_err_root: s.key_err_root,
+            fs_cm: fs_raw,
+            fs_cm_cleaned: fs_cleaned,
+        });
+    }
+    if a.json {
+        return say_json(&InbetweenJson { solutions: rows });
+    }
+    for row in &rows {
+        say(serde_json::to_string(row)?)?;
+    }
+    Ok(())
+}
+
+/// The `--json` line of `nemf renavigate`.
+#[derive(Serialize)]
+struct RenavJson {
+    file: String,
+    energy: f32,
+    iters: usize,
+    path_err: f32,
+}
+
+pub fn renavigate(a: RenavigateArgs) -> Result<()> {
+    check_fps("--fps", a.fps)?;
+    let text = std::fs::read_to_string(&a.path).with_context(|| format!("{}:0: cannot read", a.path.display()))?;
+    let pts: Vec<[f32; 2]> = match serde_json::from_str(&text) {
+        Ok(p) => p,
+        Err(e) => bail!("{}:{}: expected [[x, z], ...]: {e}", a.path.display(), e.line()),
+    };
+    let m = load(&a.input)?;
+    let prior = load_prior(a.model.as_deref())?;
+    let cfg = nemf::edit::renav::RenavConfig { fps: a.fps, tto: TtoConfig { iters: a.iters, ..Default::default() }, ..Default::default() };
+    let r = nemf::edit::renav::renavigate(&prior, &m, &pts, &cfg, &AtomicBool::new(false), &mut |_| {}).with_context(|| format!("{}:0", a.path.display()))?;
+    save(&r.motion, &a.out, None)?;
+    say_json(&RenavJson { file: a.out.display().to_string(), energy: r.energy, iters: r.iters, path_err: r.path_err })
+}
+
+pub fn blend(a: BlendArgs) -> Result<()> {
+    check_fps("--fps", a.fps)?;
+    let (ma, mb) = (load(&a.a)?, load(&a.b)?);
+    let prior = load_prior(a.model.as_deref())?;
+    let m = nemf::edit::blend::blend(&prior, &ma, &mb, a.alpha, a.alpha_g.unwrap_or(a.alpha), a.fps).with_context(|| format!("{}:0", a.b.display()))?;
+    save(&m, &a.out, None)
+}
+
+pub fn swap(a: SwapArgs) -> Result<()> {
+    check_fps("--fps", a.fps)?;
+    let (ma, mb) = (load(&a.a)?, load(&a.b)?);
+    let prior = load_prior(a.model.as_deref())?;
+    let m = nemf::edit::blend::swap(&prior, &ma, &mb, a.fps).with_context(|| format!("{}:0", a.b.display()))?;
+    save(&m, &a.out, None)
+}
+
+pub fn sample(a: SampleArgs) -> Result<()> {
+    if a.frames == 0 {
+        bail!("--frames: must be positive");
+    }
+    check_fps("--fps", a.fps)?;
+    let prior = load_prior(a.model.as_deref())?;
+    let m = nemf::edit::sample::sample(&prior, a.frames, a.fps, a.seed).with_context(|| format!("{}:0", prior.path.display()))?;
+    save(&m, &a.out, None)?;
+    eprintln!("wrote {} ({} frames at {} fps)", a.out.display(), m.frames(), m.fps);
+    Ok(())
+}
+
+pub fn fit(a: FitArgs) -> Result<()> {
+    let m = load(&a.clip)?;
+    let m = match a.frames {
+        Some(n) if n < m.frames() => m.slice(0, n),
+        _ => m,
+    };
+    let cfg = nemf::model::fit::FitConfig { iters: a.iters, lr: a.lr, ..Default::default() };
+    let r = nemf::model::fit::fit(&m, &cfg).with_context(|| format!("{}:0", a.clip.display()))?;
+    if a.json {
+        return say_json(&r);
+    }
+    say(format_args!("fitted {} frames in {} iterations ({:.1} s), final loss {:.5}", r.frames, r.iters, r.seconds, r.final_loss))?;
+    say(format_args!("{:>6} {:>7} {:>9} {:>9} {:>9}", "fps", "frames", "MRE °", "MPE cm", "MOE °"))?;
+    for row in &r.rows {
+        say(format_args!("{:>6} {:>7} {:>9.3} {:>9.3} {:>9.3}", row.fps, row.frames, row.mre_deg, row.mpe_cm, row.moe_deg))?;
+    }
+    Ok(())
+}

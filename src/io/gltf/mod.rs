@@ -1,0 +1,8 @@
+//! glTF 2.0: binary export of a clip (skeleton, skin, a box per bone, one
+//! animation) and import of a skinned file back into a clip.
+
+mod export;
+mod import;
+
+pub use export::{GltfError, save_glb, to_glb};
+pub use import::{GltfImportError, load};
