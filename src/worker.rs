@@ -70,6 +70,13 @@ impl JobKind {
     }
 }
 
+/// Compares with the stored name, e.g. `kind == "in-between"`.
+impl PartialEq<&str> for JobKind {
+    fn eq(&self, other: &&str) -> bool {
+        self.name() == *other
+    }
+}
+
 impl std::fmt::Display for JobKind {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(self.name())

@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::edit::inbetween::Key;
 use crate::motion::{Motion, bvh};
+use crate::worker::JobKind;
 
 pub const PROJECT_VERSION: u32 = 1;
 pub const RATES: [f32; 5] = [24.0, 30.0, 60.0, 120.0, 240.0];
@@ -78,9 +79,9 @@ impl Default for Settings {
 
 /// What the model made last, shown instead of the active clip.
 #[derive(Clone, Debug, PartialEq)]
-pub struct Result {
-    /// "in-between", "re-navigate", "blend", "swap" or "sample".
-    pub kind: String,
+pub struct ModelResult {
+    /// The job that made it (re-run at a new playback rate).
+    pub kind: JobKind,
     pub motion: Arc<Motion>,
     /// Other in-betweens, ranked by energy (the first is `motion`).
     pub alternatives: Vec<Arc<Motion>>,
@@ -95,7 +96,7 @@ pub struct Document {
     pub path: Vec<[f32; 2]>,
     pub latent: LatentSettings,
     pub settings: Settings,
-    pub result: Option<Result>,
+    pub result: Option<ModelResult>,
     /// Where the model came from (shown, saved, checked on load).
     pub model: String,
 }
@@ -158,7 +159,7 @@ struct ClipFile {
 
 #[derive(Serialize, Deserialize)]
 struct ResultFile {
-    kind: String,
+    kind: JobKind,
     bvh: String,
 }
 
@@ -186,7 +187,7 @@ pub fn to_json(doc: &Document) -> String {
         path: doc.path.clone(),
         latent: doc.latent.clone(),
         settings: doc.settings.clone(),
-        result: doc.result.as_ref().map(|r| ResultFile { kind: r.kind.clone(), bvh: bvh::write(&r.motion, None) }),
+        result: doc.result.as_ref().map(|r| ResultFile { kind: r.kind, bvh: bvh::write(&r.motion, None) }),
         model: doc.model.clone(),
     };
     serde_json::to_string(&file).expect("project serialises")
@@ -194,7 +195,7 @@ pub fn to_json(doc: &Document) -> String {
 
 /// Parses a project; `name` is used in error messages. Every field is
 /// checked so that a bad file never reaches the editor.
-pub fn from_json(text: &str, name: &str) -> std::result::Result<Document, ProjectError> {
+pub fn from_json(text: &str, name: &str) -> Result<Document, ProjectError> {
     let file: ProjectFile = serde_json::from_str(text).map_err(|e| ProjectError::Json(name.into(), e.line(), e.to_string()))?;
     if file.version != PROJECT_VERSION {
         return Err(ProjectError::Invalid(name.into(), format!("project version {} (this build reads {PROJECT_VERSION})", file.version)));
@@ -206,7 +207,7 @@ pub fn from_json(text: &str, name: &str) -> std::result::Result<Document, Projec
     }
     if let Some(r) = file.result {
         let m = bvh::parse_bytes(r.bvh.as_bytes()).map_err(|e| ProjectError::Clip(name.into(), "result".into(), e.to_string()))?;
-        doc.result = Some(Result { kind: r.kind, motion: Arc::new(m), alternatives: Vec::new() });
+        doc.result = Some(ModelResult { kind: r.kind, motion: Arc::new(m), alternatives: Vec::new() });
     }
     if !doc.clips.is_empty() && doc.active >= doc.clips.len() {
         return Err(ProjectError::Invalid(name.into(), format!("active clip {} of {}", doc.active, doc.clips.len())));
@@ -226,11 +227,46 @@ pub fn from_json(text: &str, name: &str) -> std::result::Result<Document, Projec
     Ok(doc)
 }
 
-pub fn save(doc: &Document, path: &Path) -> std::result::Result<(), ProjectError> {
+pub fn save(doc: &Document, path: &Path) -> Result<(), ProjectError> {
     crate::atomic_file::write(path, to_json(doc).as_bytes()).map_err(|e| ProjectError::Io(path.display().to_string(), e))
 }
 
-pub fn load(path: &Path) -> std::result::Result<Document, ProjectError> {
+pub fn load(path: &Path) -> Result<Document, ProjectError> {
     let text = std::fs::read_to_string(path).map_err(|e| ProjectError::Io(path.display().to_string(), e))?;
     from_json(&text, &path.display().to_string())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn clip() -> Motion {
+        let text = "HIERARCHY\nROOT hips\n{\n  OFFSET 0 0 0\n  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n  End Site\n  {\n    OFFSET 0 10 0\n  }\n}\nMOTION\nFrames: 2\nFrame Time: 0.0333333\n0 90 0 0 0 0\n1 90 0 0 10 0\n";
+        bvh::parse_bytes(text.as_bytes()).unwrap()
+    }
+
+    #[test]
+    fn result_kinds_keep_their_stored_names() {
+        let mut doc = Document::default();
+        doc.add_clip("walk".into(), None, clip());
+        doc.result = Some(ModelResult { kind: JobKind::Renavigate, motion: doc.clips[0].motion.clone(), alternatives: vec![] });
+        let text = to_json(&doc);
+        assert!(text.contains(r#""kind":"re-navigate""#), "{text}");
+        assert_eq!(from_json(&text, "p.json").unwrap().result.unwrap().kind, JobKind::Renavigate);
+    }
+
+    #[test]
+    fn project_files_written_with_string_kinds_still_load() {
+        let mut doc = Document::default();
+        doc.add_clip("walk".into(), None, clip());
+        doc.result = Some(ModelResult { kind: JobKind::Inbetween, motion: doc.clips[0].motion.clone(), alternatives: vec![] });
+        // The layout files had before the kind was a type: the same string.
+        let old = to_json(&doc);
+        for (name, kind) in [("in-between", JobKind::Inbetween), ("blend", JobKind::Blend), ("swap", JobKind::Swap), ("sample", JobKind::Sample)] {
+            let text = old.replace(r#""kind":"in-between""#, &format!(r#""kind":"{name}""#));
+            assert_eq!(from_json(&text, "old.json").unwrap().result.unwrap().kind, kind);
+        }
+        let bad = old.replace(r#""kind":"in-between""#, r#""kind":"teleport""#);
+        assert!(matches!(from_json(&bad, "bad.json"), Err(ProjectError::Json(..))));
+    }
 }

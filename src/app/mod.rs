@@ -5,7 +5,9 @@
 pub mod autosave;
 pub mod document;
 pub mod history;
+pub mod help;
 pub mod latent;
+pub mod monitor;
 pub mod studio;
 pub mod timeline;
 pub mod trajectory;

@@ -28,8 +28,6 @@ pub enum TimelineAction {
 pub struct Timeline {
     pub frame: usize,
     pub playing: bool,
-    /// Seconds played since the last whole frame (playback accumulator).
-    pub carry: f32,
     pub selected: BTreeSet<usize>,
     drag_from: Option<f32>,
     drag_delta: i64,
@@ -41,28 +39,6 @@ const RULER_H: f32 = 18.0;
 const LABEL_W: f32 = 96.0;
 
 impl Timeline {
-    /// Advances playback by `dt` seconds at `fps`; wraps or stops at the end.
-    pub fn advance(&mut self, dt: f32, fps: f32, frames: usize, looping: bool) {
-        if !self.playing || frames == 0 {
-            return;
-        }
-        self.carry += dt * fps;
-        while self.carry >= 1.0 {
-            self.carry -= 1.0;
-            if self.frame + 1 >= frames {
-                if looping {
-                    self.frame = 0;
-                } else {
-                    self.playing = false;
-                    self.carry = 0.0;
-                    return;
-                }
-            } else {
-                self.frame += 1;
-            }
-        }
-    }
-
     pub fn ui(&mut self, ui: &mut egui::Ui, doc: &Document, frames: usize) -> Vec<TimelineAction> {
         let mut out = Vec::new();
         let last = frames.saturating_sub(1);
@@ -239,21 +215,5 @@ impl Timeline {
         let x = to_x(self.frame as f32);
         painter.line_segment([Pos2::new(x, rect.top()), Pos2::new(x, rect.bottom())], Stroke::new(2.0, Color32::from_rgb(230, 70, 60)));
         out
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn playback_wraps_when_looping_and_stops_otherwise() {
-        let mut t = Timeline { playing: true, frame: 8, ..Timeline::default() };
-        t.advance(0.1, 30.0, 10, true);
-        assert_eq!(t.frame, 1);
-        let mut t = Timeline { playing: true, frame: 8, ..Timeline::default() };
-        t.advance(0.1, 30.0, 10, false);
-        assert_eq!(t.frame, 9);
-        assert!(!t.playing);
     }
 }

@@ -72,6 +72,25 @@ pub fn limb_chain(m: &Motion, j: usize) -> Option<(usize, usize)> {
     (m.skeleton.children(mid).len() == 1).then_some((top, mid))
 }
 
+/// Moves joint `j` of frame `f` toward the world point `target` the way a
+/// drag in the viewport should: the root translates, the end of a limb
+/// bends its two ancestors (two-bone IK), any other joint swings its parent.
+pub fn reach(m: &mut Motion, f: usize, j: usize, target: Vec3) {
+    let w = m.fk();
+    let cur = w.frame_positions(f)[j];
+    match (m.skeleton.joints[j].parent, limb_chain(m, j)) {
+        (None, _) => translate_world(m, f, j, target - cur),
+        (Some(_), Some((top, mid))) => two_bone(m, f, top, mid, j, target),
+        (Some(p), None) => {
+            let pp = w.frame_positions(f)[p];
+            let (a, b) = ((cur - pp).normalize_or_zero(), (target - pp).normalize_or_zero());
+            if a != Vec3::ZERO && b != Vec3::ZERO {
+                rotate_world(m, f, p, Quat::from_rotation_arc(a, b));
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

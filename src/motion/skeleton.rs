@@ -143,6 +143,23 @@ impl Motion {
         &self.translations[f * j..(f + 1) * j]
     }
 
+    /// Replaces the pose of frame `f`; ignored unless `f` is a frame and the
+    /// pose has one entry per joint.
+    pub fn set_frame(&mut self, f: usize, rotations: &[Quat], translations: &[Vec3]) {
+        let j = self.joints();
+        if f < self.frames() && rotations.len() == j && translations.len() == j {
+            self.rotations[f * j..(f + 1) * j].copy_from_slice(rotations);
+            self.translations[f * j..(f + 1) * j].copy_from_slice(translations);
+        }
+    }
+
+    /// Copies frame `from` of `src` onto frame `f` (same skeleton; otherwise nothing).
+    pub fn copy_frame_from(&mut self, f: usize, src: &Motion, from: usize) {
+        if from < src.frames() {
+            self.set_frame(f, src.frame_rotations(from), src.frame_translations(from));
+        }
+    }
+
     /// Forward kinematics for every frame. Parents precede children, so one
     /// pass per frame suffices.
     pub fn fk(&self) -> WorldPose {

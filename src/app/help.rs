@@ -1,0 +1,28 @@
+//! The shortcut overlay (? or F1): every key the studio answers to.
+
+/// Draws the shortcut table.
+pub fn help_ui(ui: &mut egui::Ui) {
+    egui::Grid::new("shortcuts").striped(true).show(ui, |ui| {
+        for (k, what) in [
+            ("Space", "play / pause"),
+            ("Left / Right arrow", "previous / next frame"),
+            ("Home / End", "first / last frame"),
+            ("I", "insert a key at the playhead"),
+            ("X / Delete", "delete selected keys"),
+            ("Shift+click, drag box", "select several keys"),
+            ("Ctrl+C / Ctrl+V", "copy / paste the pose"),
+            ("G / R", "grab (IK) / rotate tool for the selected joint"),
+            ("MMB or Alt+LMB", "orbit"),
+            ("Shift+MMB, RMB", "pan"),
+            ("Wheel", "zoom"),
+            ("F", "frame selected joint (or the whole motion)"),
+            ("Ctrl+Z / Ctrl+Shift+Z, Ctrl+Y", "undo / redo"),
+            ("Ctrl+O / Ctrl+S", "open / save project"),
+            ("? / F1", "this help"),
+        ] {
+            ui.monospace(k);
+            ui.label(what);
+            ui.end_row();
+        }
+    });
+}

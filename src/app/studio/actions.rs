@@ -1,0 +1,265 @@
+//! The one place actions change the studio: menu, shortcut and dialog
+//! actions ([`AppAction`]) and the panels' own (timeline, latent, path),
+//! each turned into document edits (with undo steps) and worker jobs.
+
+use std::path::PathBuf;
+
+use glam::Vec3;
+
+use super::{StudioApp, frame_at_rate};
+use crate::app::document::KeyMark;
+use crate::app::latent::LatentAction;
+use crate::app::timeline::TimelineAction;
+use crate::app::trajectory::PathAction;
+use crate::app::viewport::Tool;
+
+/// What the menu bar, the keyboard and the dialogs ask for.
+#[derive(Clone, Debug, PartialEq)]
+pub enum AppAction {
+    Open,
+    OpenRecent(PathBuf),
+    Save,
+    SaveAs,
+    /// Export what is shown, as `glb` or `bvh`.
+    Export(&'static str),
+    Undo,
+    Redo,
+    SolveNow,
+    SetIterations(usize),
+    SetAlternatives(usize),
+    SetFollow(bool),
+    SetTool(Tool),
+    FrameSelected,
+    ToggleHelp,
+    CopyPose,
+    PastePose,
+    DismissError,
+    RestoreRecovery,
+    DiscardRecovery,
+    Timeline(TimelineAction),
+}
+
+impl StudioApp {
+    pub(super) fn apply_all(&mut self, actions: Vec<AppAction>) {
+        for a in actions {
+            self.apply(a);
+        }
+    }
+
+    pub fn apply(&mut self, a: AppAction) {
+        match a {
+            AppAction::Open => self.open_dialog(),
+            AppAction::OpenRecent(p) => self.open_path(&p),
+            AppAction::Save => self.save(),
+            AppAction::SaveAs => self.save_as(),
+            AppAction::Export(ext) => self.export_dialog(ext),
+            AppAction::Undo => self.undo(),
+            AppAction::Redo => self.redo(),
+            AppAction::SolveNow => self.solve_inbetween(),
+            AppAction::SetIterations(n) => self.doc.settings.iterations = n,
+            AppAction::SetAlternatives(k) => self.doc.settings.alternatives = k,
+            AppAction::SetFollow(f) => self.viewport.follow = f,
+            AppAction::SetTool(t) => self.viewport.tool = t,
+            AppAction::FrameSelected => self.frame_selected(),
+            AppAction::ToggleHelp => self.show_help = !self.show_help,
+            AppAction::CopyPose => self.copy_pose(),
+            AppAction::PastePose => self.paste_pose(),
+            AppAction::DismissError => self.error = None,
+            AppAction::RestoreRecovery => {
+                if let Some(doc) = self.restore_offer.take() {
+                    self.history.record(&self.doc);
+                    self.doc = doc;
+                    self.after_load();
+                    self.changed();
+                }
+            }
+            AppAction::DiscardRecovery => {
+                self.restore_offer = None;
+                self.start_sample();
+            }
+            AppAction::Timeline(t) => self.apply_timeline(t),
+        }
+    }
+
+    fn frame_selected(&mut self) {
+        let Some(m) = self.shown_motion() else { return };
+        let w = m.fk();
+        match self.selected {
+            Some(j) if j < m.joints() => {
+                let f = self.display_frame(&m);
+                let h = crate::render::figure::character_height(&m);
+                self.viewport.frame_point(w.frame_positions(f)[j], h * 0.3);
+            }
+            _ => self.viewport.frame_motion(&w),
+        }
+    }
+
+    pub(super) fn apply_timeline(&mut self, a: TimelineAction) {
+        let frames = self.clip_frames();
+        let fps = self.clip_fps();
+        match a {
+            TimelineAction::Seek(f) => self.seek(f.min(frames.saturating_sub(1))),
+            TimelineAction::Step(d) => {
+                self.timeline.playing = false;
+                self.seek((self.timeline.frame as i64 + d).clamp(0, frames.saturating_sub(1) as i64) as usize);
+            }
+            TimelineAction::TogglePlay => self.timeline.playing = !self.timeline.playing,
+            TimelineAction::SetRate(r) => {
+                self.edit(|d| d.settings.rate = r);
+                self.resolve_at_rate();
+            }
+            TimelineAction::SetLooping(l) => self.edit(|d| d.settings.looping = l),
+            TimelineAction::InsertKey => {
+                let f = self.timeline.frame;
+                if f < frames && self.doc.key_at(f).is_none() {
+                    let shown = self.doc.result.as_ref().map(|r| r.motion.clone());
+                    self.edit(|d| {
+                        // Key what is on screen: a result's pose becomes the clip's pose here.
+                        if let (Some(s), Some(m)) = (shown, d.active_motion_mut()) {
+                            m.copy_frame_from(f, &s, frame_at_rate(f, fps, s.fps));
+                        }
+                        d.insert_key(f);
+                    });
+                    self.timeline.selected = [f].into();
+                    self.solve_inbetween();
+                }
+            }
+            TimelineAction::DeleteKeys(fs) => {
+                if !fs.is_empty() {
+                    self.edit(|d| d.keys.retain(|k| !fs.contains(&k.frame)));
+                    self.timeline.selected.clear();
+                    if self.doc.keys.len() >= 2 {
+                        self.solve_inbetween();
+                    }
+                }
+            }
+            TimelineAction::MoveKeys { frames: fs, delta } => {
+                let last = frames.saturating_sub(1) as i64;
+                self.edit(|d| {
+                    // The pose moves with its key: copy it to the new frame.
+                    let mut keys = std::mem::take(&mut d.keys);
+                    if let Some(m) = d.active_motion_mut() {
+                        let src = m.clone();
+                        for k in keys.iter_mut().filter(|k| fs.contains(&k.frame)) {
+                            let to = (k.frame as i64 + delta).clamp(0, last) as usize;
+                            m.copy_frame_from(to, &src, k.frame);
+                            k.frame = to;
+                        }
+                    }
+                    d.keys = keys;
+                    d.keys.sort_by_key(|k| k.frame);
+                    d.keys.dedup_by_key(|k| k.frame);
+                });
+                self.solve_inbetween();
+            }
+            TimelineAction::ActivateClip(i) => {
+                self.edit(|d| {
+                    d.active = i;
+                    d.keys.clear();
+                    d.result = None;
+                });
+                self.notice = Some("switched clip (its keys start empty; Ctrl+Z goes back)".into());
+                self.after_load();
+            }
+            TimelineAction::ToggleRoot(f) => {
+                self.edit(|d| {
+                    if let Some(i) = d.key_at(f) {
+                        d.keys[i].root = !d.keys[i].root;
+                    }
+                });
+                self.solve_inbetween();
+            }
+        }
+    }
+
+    pub(super) fn apply_latent(&mut self, a: LatentAction) {
+        match a {
+            LatentAction::Blend(s) => {
+                self.record_once();
+                self.doc.latent = s;
+                self.changed();
+                self.solve_blend_live();
+            }
+            LatentAction::BlendCommitted(s) => {
+                self.record_once();
+                self.edit_recorded = false;
+                self.doc.latent = s;
+                self.changed();
+                self.solve_blend();
+            }
+            LatentAction::Swap => self.solve_swap(),
+            LatentAction::Sample(seed) => {
+                self.edit(|d| d.latent.seed = seed.wrapping_add(1));
+                let fps = self.doc.settings.rate;
+                self.submit(crate::worker::Job::Sample { frames: (8.0 * fps) as usize, fps, seed });
+            }
+            LatentAction::PickAlternative(i) => {
+                self.edit(|d| {
+                    if let Some(r) = d.result.as_mut() {
+                        if let Some(m) = r.alternatives.get(i) {
+                            r.motion = m.clone();
+                        }
+                    }
+                });
+            }
+            LatentAction::JoinClips(gap) => self.join_clips(gap),
+            LatentAction::KeepResultAsClip => {
+                if let Some(r) = self.doc.result.clone() {
+                    self.edit(|d| {
+                        let n = d.clips.len();
+                        let i = d.add_clip(format!("{} {n}", r.kind), None, (*r.motion).clone());
+                        d.active = i;
+                        d.keys.clear();
+                        d.result = None;
+                    });
+                    self.after_load();
+                }
+            }
+        }
+    }
+
+    /// Clip in-betweening: A, `gap` frames the prior fills, then B, as a new
+    /// clip keyed on both sides of the gap.
+    fn join_clips(&mut self, gap: usize) {
+        let l = self.doc.latent.clone();
+        let (Some(a), Some(b)) = (self.doc.clips.get(l.a).cloned(), self.doc.clips.get(l.b).cloned()) else { return };
+        let cfg = crate::motion::features::FeatureConfig::detect(&a.motion, Vec3::Y);
+        let Some((joined, span)) = crate::edit::compose::join(&a.motion, &b.motion, gap, &cfg) else {
+            self.error = Some(format!("cannot join '{}' and '{}': they need the same skeleton and at least 2 frames", a.name, b.name));
+            return;
+        };
+        // Context keys on both sides, within the model's window.
+        let window = ((127.0 / 30.0) * joined.fps).floor() as usize;
+        let ctx = ((window.saturating_sub(gap)) / 2).min((0.5 * joined.fps) as usize).max(1);
+        let first = span.start.saturating_sub(ctx);
+        let last = (span.end + ctx - 1).min(joined.frames() - 1);
+        self.edit(|d| {
+            let i = d.add_clip(format!("{} + {}", a.name, b.name), None, joined);
+            d.active = i;
+            d.keys = (first..span.start).chain(span.end..=last).map(KeyMark::full).collect();
+            d.result = None;
+        });
+        self.after_load();
+        self.seek(span.start);
+        self.solve_inbetween();
+    }
+
+    pub(super) fn apply_path(&mut self, a: PathAction) {
+        match a {
+            PathAction::Changed(p) => {
+                self.record_once();
+                self.doc.path = p;
+                self.changed();
+                self.solve_renav_live();
+            }
+            PathAction::Committed(p) => {
+                self.record_once();
+                self.edit_recorded = false;
+                self.doc.path = p;
+                self.changed();
+                self.solve_renav();
+            }
+            PathAction::Clear => self.edit(|d| d.path.clear()),
+        }
+    }
+}

@@ -1,0 +1,230 @@
+//! Model jobs of the studio: what is submitted for the shown result (every
+//! kind shares one worker target, so a newer job cancels the older), the
+//! start-up sample, live re-solves while dragging, and the worker's events
+//! turned into previews, results and status.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use super::StudioApp;
+use crate::app::document::{KeyMark, ModelResult};
+use crate::edit::inbetween::InbetweenConfig;
+use crate::edit::renav::RenavConfig;
+use crate::edit::tto::TtoConfig;
+use crate::motion::Motion;
+use crate::worker::{Event, Job, JobKind, Worker};
+
+/// Every model job writes the one shown result, so they share a target:
+/// a newer job of any kind cancels the older.
+const RESULT: &str = "result";
+/// The start-up sample has a target of its own (it never replaces a result).
+const STARTUP: &str = "startup";
+/// Minimum time between live re-submissions while the mouse drags.
+const LIVE_INTERVAL: Duration = Duration::from_millis(120);
+
+/// The worker and the jobs the studio waits for.
+pub(super) struct Jobs {
+    worker: Worker,
+    /// The job whose answer becomes the shown result.
+    pending: Option<(u64, JobKind)>,
+    startup_sample: Option<u64>,
+    /// The motion streamed by the running job, drawn until its result lands.
+    pub preview: Option<Arc<Motion>>,
+    last_live: Option<Instant>,
+}
+
+impl Jobs {
+    /// Starts the worker; it loads the model in `model` on its own thread.
+    pub fn spawn(model: PathBuf) -> Jobs {
+        let worker = Worker::spawn(move || crate::model::prior::Prior::load(&model));
+        Jobs { worker, pending: None, startup_sample: None, preview: None, last_live: None }
+    }
+
+    pub fn busy(&self) -> bool {
+        self.pending.is_some() || self.startup_sample.is_some()
+    }
+
+    /// Cancels the job for the shown result (undo, redo) and drops its preview.
+    pub fn cancel_result(&mut self) {
+        self.worker.cancel(RESULT);
+        self.pending = None;
+        self.preview = None;
+    }
+
+    /// True at most every [`LIVE_INTERVAL`]: live solves while dragging.
+    fn throttled(&mut self) -> bool {
+        let now = Instant::now();
+        if self.last_live.is_some_and(|t| now - t < LIVE_INTERVAL) {
+            return false;
+        }
+        self.last_live = Some(now);
+        true
+    }
+}
+
+impl StudioApp {
+    /// Samples a motion from the prior to show when there is nothing else.
+    pub(super) fn start_sample(&mut self) {
+        let id = self.jobs.worker.submit(STARTUP, Job::Sample { frames: 240, fps: 30.0, seed: 7 });
+        self.jobs.startup_sample = Some(id);
+        self.monitor.status = "sampling a motion from the prior…".into();
+    }
+
+    pub(super) fn submit(&mut self, job: Job) {
+        let kind = job.kind();
+        self.notice = None;
+        let id = self.jobs.worker.submit(RESULT, job);
+        self.jobs.pending = Some((id, kind));
+        self.monitor.busy = true;
+        self.monitor.status = format!("{kind}: queued");
+    }
+
+    /// Re-solves the in-between for the current keys (needs two).
+    pub fn solve_inbetween(&mut self) {
+        self.solve_inbetween_with(false);
+    }
+
+    /// `live`: a quick solve while the mouse still drags (one answer, fewer
+    /// iterations); the full solve with alternatives follows on release.
+    pub(super) fn solve_inbetween_with(&mut self, live: bool) {
+        let Some(clip) = self.doc.active_clip() else { return };
+        if self.doc.keys.len() < 2 {
+            self.notice = Some("add at least two keys to in-between".into());
+            return;
+        }
+        let keys = self.doc.keys.iter().map(KeyMark::to_key).collect();
+        let s = &self.doc.settings;
+        let (alternatives, iters) = if live { (1, s.iterations.min(200)) } else { (s.alternatives.max(1), s.iterations) };
+        let tto = TtoConfig { iters, report_every: 10, milestones: vec![iters / 3, 2 * iters / 3], ..TtoConfig::default() };
+        let cfg = InbetweenConfig { fps: s.rate, alternatives, tto, ..InbetweenConfig::default() };
+        let job = Job::Inbetween { clip: clip.motion.clone(), keys, cfg };
+        self.submit(job);
+    }
+
+    /// A live in-between while a drag runs (throttled).
+    pub(super) fn solve_inbetween_live(&mut self) {
+        if self.jobs.throttled() {
+            self.solve_inbetween_with(true);
+        }
+    }
+
+    pub(super) fn solve_renav(&mut self) {
+        let Some(clip) = self.doc.active_clip() else { return };
+        if self.doc.path.len() < 2 {
+            return;
+        }
+        let tto = TtoConfig { iters: self.doc.settings.iterations.min(300), report_every: 10, ..TtoConfig::default() };
+        let cfg = RenavConfig { fps: self.doc.settings.rate, tto, ..RenavConfig::default() };
+        let job = Job::Renavigate { reference: clip.motion.clone(), path: self.doc.path.clone(), cfg };
+        self.submit(job);
+    }
+
+    /// Re-navigation while the path is still being drawn (throttled).
+    pub(super) fn solve_renav_live(&mut self) {
+        if self.jobs.throttled() {
+            self.solve_renav();
+        }
+    }
+
+    pub(super) fn solve_blend(&mut self) {
+        let l = &self.doc.latent;
+        let (Some(a), Some(b)) = (self.doc.clips.get(l.a), self.doc.clips.get(l.b)) else { return };
+        let job = Job::Blend { a: a.motion.clone(), b: b.motion.clone(), alpha_l: l.alpha_l, alpha_g: l.alpha_g, fps: self.doc.settings.rate };
+        self.submit(job);
+    }
+
+    /// A blend while a slider is dragged (throttled).
+    pub(super) fn solve_blend_live(&mut self) {
+        if self.jobs.throttled() {
+            self.solve_blend();
+        }
+    }
+
+    pub(super) fn solve_swap(&mut self) {
+        let l = &self.doc.latent;
+        if let (Some(a), Some(b)) = (self.doc.clips.get(l.a), self.doc.clips.get(l.b)) {
+            let job = Job::Swap { a: a.motion.clone(), b: b.motion.clone(), fps: self.doc.settings.rate };
+            self.submit(job);
+        }
+    }
+
+    /// Model results are decoded again at a new playback rate, not resampled.
+    pub(super) fn resolve_at_rate(&mut self) {
+        match self.doc.result.as_ref().map(|r| r.kind) {
+            Some(JobKind::Inbetween) => self.solve_inbetween(),
+            Some(JobKind::Renavigate) => self.solve_renav(),
+            Some(JobKind::Blend) => self.solve_blend(),
+            _ => {}
+        }
+    }
+
+    fn is_pending(&self, id: u64) -> bool {
+        self.jobs.pending.is_some_and(|p| p.0 == id)
+    }
+
+    pub(super) fn handle_events(&mut self) {
+        for e in self.jobs.worker.poll() {
+            match e {
+                Event::Started { id, what, .. } => {
+                    if self.is_pending(id) {
+                        self.monitor.status = format!("{what}: optimising…");
+                        self.monitor.clear();
+                    }
+                }
+                Event::Progress { id, iter, loss, motion, .. } => {
+                    if let Some((_, kind)) = self.jobs.pending.filter(|p| p.0 == id) {
+                        self.monitor.push(iter, loss);
+                        self.monitor.status = format!("{kind}: iteration {iter}, energy {loss:.4}");
+                        if let Some(m) = motion {
+                            self.jobs.preview = Some(m);
+                        }
+                    }
+                }
+                Event::Done { id, motion, loss, alternatives, .. } => {
+                    if self.jobs.startup_sample == Some(id) {
+                        self.jobs.startup_sample = None;
+                        if self.doc.clips.is_empty() {
+                            self.doc.add_clip("sample (from the prior)".into(), None, (*motion).clone());
+                            self.after_load();
+                            self.changed();
+                            self.timeline.playing = true;
+                        }
+                        self.monitor.status = "ready".into();
+                    } else if let Some((_, kind)) = self.jobs.pending.filter(|p| p.0 == id) {
+                        let mut alts = vec![motion.clone()];
+                        alts.extend(alternatives);
+                        self.doc.result = Some(ModelResult { kind, motion, alternatives: alts });
+                        self.jobs.pending = None;
+                        self.jobs.preview = None;
+                        self.monitor.busy = false;
+                        self.monitor.status = format!("{kind}: done (energy {loss:.4})");
+                        self.monitor.last_error = None;
+                        self.changed();
+                    }
+                }
+                Event::Cancelled { id, .. } => {
+                    if self.jobs.startup_sample == Some(id) {
+                        self.jobs.startup_sample = None;
+                    }
+                }
+                Event::Failed { id, error, .. } => {
+                    if self.jobs.startup_sample == Some(id) {
+                        self.jobs.startup_sample = None;
+                    }
+                    if self.is_pending(id) || self.jobs.startup_sample.is_none() {
+                        self.jobs.pending = None;
+                        self.jobs.preview = None;
+                        self.monitor.busy = false;
+                        self.monitor.status = "the last job failed; the previous result is kept".into();
+                        self.monitor.last_error = Some(error.clone());
+                        self.error = Some(format!("model job failed: {error}"));
+                    }
+                }
+                Event::ModelUnavailable { error } => {
+                    self.monitor.last_error = Some(format!("model unavailable: {error}"));
+                }
+            }
+        }
+    }
+}

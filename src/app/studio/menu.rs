@@ -1,0 +1,131 @@
+//! The window's chrome: the menu bar (returns actions) and the status bar.
+
+use std::path::PathBuf;
+
+use super::{AppAction, StudioApp};
+use crate::app::document::Document;
+use crate::app::monitor::JobMonitor;
+use crate::app::viewport::Tool;
+
+/// What the menu shows.
+pub(super) struct MenuState<'a> {
+    pub recent: &'a [PathBuf],
+    pub can_undo: bool,
+    pub can_redo: bool,
+    pub iterations: usize,
+    pub alternatives: usize,
+    pub follow: bool,
+    pub tool: Tool,
+}
+
+impl StudioApp {
+    pub(super) fn menu_state(&self) -> MenuState<'_> {
+        MenuState {
+            recent: &self.files.recent,
+            can_undo: self.history.can_undo(),
+            can_redo: self.history.can_redo(),
+            iterations: self.doc.settings.iterations,
+            alternatives: self.doc.settings.alternatives,
+            follow: self.viewport.follow,
+            tool: self.viewport.tool,
+        }
+    }
+}
+
+pub(super) fn menu_bar(ui: &mut egui::Ui, s: &MenuState<'_>) -> Vec<AppAction> {
+    let mut out = Vec::new();
+    egui::MenuBar::new().ui(ui, |ui| {
+        ui.menu_button("File", |ui| file_menu(ui, s, &mut out));
+        ui.menu_button("Edit", |ui| edit_menu(ui, s, &mut out));
+        ui.menu_button("View", |ui| {
+            let mut follow = s.follow;
+            if ui.checkbox(&mut follow, "Follow character").changed() {
+                out.push(AppAction::SetFollow(follow));
+            }
+            if ui.button("Frame (F)").clicked() {
+                out.push(AppAction::FrameSelected);
+            }
+            let mut tool = s.tool;
+            let grab = ui.radio_value(&mut tool, Tool::Grab, "Grab / IK tool (G)").changed();
+            let rotate = ui.radio_value(&mut tool, Tool::Rotate, "Rotate tool (R)").changed();
+            if grab || rotate {
+                out.push(AppAction::SetTool(tool));
+            }
+        });
+        if ui.button("Help (?)").clicked() {
+            out.push(AppAction::ToggleHelp);
+        }
+    });
+    out
+}
+
+fn file_menu(ui: &mut egui::Ui, s: &MenuState<'_>, out: &mut Vec<AppAction>) {
+    // Each entry closes the menu before its dialog opens.
+    let mut item = |ui: &mut egui::Ui, label: &str, a: AppAction| {
+        if ui.button(label).clicked() {
+            ui.close();
+            out.push(a);
+        }
+    };
+    item(ui, "Open BVH / glTF / project…  (Ctrl+O)", AppAction::Open);
+    ui.menu_button("Open recent", |ui| {
+        if s.recent.is_empty() {
+            ui.label("(none)");
+        }
+        for p in s.recent {
+            item(ui, &p.display().to_string(), AppAction::OpenRecent(p.clone()));
+        }
+    });
+    ui.separator();
+    item(ui, "Save project  (Ctrl+S)", AppAction::Save);
+    item(ui, "Save project as…", AppAction::SaveAs);
+    ui.separator();
+    item(ui, "Export glTF (.glb)…", AppAction::Export("glb"));
+    item(ui, "Export BVH…", AppAction::Export("bvh"));
+}
+
+fn edit_menu(ui: &mut egui::Ui, s: &MenuState<'_>, out: &mut Vec<AppAction>) {
+    if ui.add_enabled(s.can_undo, egui::Button::new("Undo  (Ctrl+Z)")).clicked() {
+        out.push(AppAction::Undo);
+    }
+    if ui.add_enabled(s.can_redo, egui::Button::new("Redo  (Ctrl+Shift+Z)")).clicked() {
+        out.push(AppAction::Redo);
+    }
+    ui.separator();
+    if ui.button("Solve in-between now").clicked() {
+        out.push(AppAction::SolveNow);
+    }
+    ui.horizontal(|ui| {
+        let l = ui.label("Iterations");
+        let mut it = s.iterations;
+        if ui.add(egui::DragValue::new(&mut it).range(10..=2000)).labelled_by(l.id).changed() {
+            out.push(AppAction::SetIterations(it));
+        }
+    });
+    ui.horizontal(|ui| {
+        let l = ui.label("Alternatives");
+        let mut k = s.alternatives;
+        if ui.add(egui::DragValue::new(&mut k).range(1..=8)).labelled_by(l.id).changed() {
+            out.push(AppAction::SetAlternatives(k));
+        }
+    });
+}
+
+/// What the worker does, the latest notice and error, and the document's size.
+pub(super) fn status_bar(ui: &mut egui::Ui, monitor: &JobMonitor, notice: Option<&str>, doc: &Document) {
+    ui.horizontal(|ui| {
+        ui.label(if monitor.busy { "working" } else { "idle" });
+        ui.label(&monitor.status);
+        if let Some(n) = notice {
+            ui.separator();
+            ui.label(n);
+        }
+        if let Some(e) = &monitor.last_error {
+            ui.separator();
+            ui.colored_label(egui::Color32::LIGHT_RED, e);
+        }
+        ui.with_layout(egui::Layout::right_to_left(egui::Align::Center), |ui| {
+            ui.label(format!("{} clips · {} keys", doc.clips.len(), doc.keys.len()));
+        });
+    });
+}

@@ -1,0 +1,309 @@
+//! The studio window: owns the document, history, worker and panels. Each
+//! job lives in its own file: `jobs` (model jobs and their events), `files`
+//! (open, save, export, recent files), `pose_edit` (viewport edits, pose
+//! copy/paste), `actions` (applying panel and menu actions to the
+//! document), `menu` (menu bar and status bar), `dialogs` (messages,
+//! crash recovery, help), `shortcuts` (keys to actions), `panels` (side
+//! panel and viewport). [`StudioApp::frame_ui`] only calls them in order.
+
+mod actions;
+mod dialogs;
+mod files;
+mod jobs;
+mod menu;
+mod panels;
+mod pose_edit;
+mod shortcuts;
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+pub use actions::AppAction;
+
+use super::autosave::{self, Autosave};
+use super::document::Document;
+use super::history::History;
+use super::latent::LatentPanel;
+use super::monitor::JobMonitor;
+use super::timeline::Timeline;
+use super::trajectory::TrajectoryCanvas;
+use super::viewport::Viewport;
+use crate::motion::{Motion, WorldPose};
+
+pub struct StudioOptions {
+    /// Folder of the recovery file and recent-files list.
+    pub home: PathBuf,
+    pub file: Option<PathBuf>,
+    /// Model folder (assets) the worker loads.
+    pub model: PathBuf,
+}
+
+impl Default for StudioOptions {
+    fn default() -> Self {
+        StudioOptions { home: autosave::home(), file: None, model: crate::model::checkpoint::default_assets() }
+    }
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+pub enum SidePanel {
+    Latent,
+    Trajectory,
+    Optimisation,
+}
+
+pub struct StudioApp {
+    pub doc: Document,
+    history: History,
+    /// Bumped on every document change (autosave and caches key on it).
+    generation: u64,
+    jobs: jobs::Jobs,
+    pub viewport: Viewport,
+    pub timeline: Timeline,
+    trajectory: TrajectoryCanvas,
+    latent: LatentPanel,
+    pub monitor: JobMonitor,
+    pub side: SidePanel,
+    autosave: Autosave,
+    files: files::Files,
+    pub error: Option<String>,
+    pub notice: Option<String>,
+    restore_offer: Option<Document>,
+    show_help: bool,
+    pub selected: Option<usize>,
+    /// Playback time in seconds and when the last frame was drawn.
+    time: f32,
+    last_paint: Option<Instant>,
+    pose: pose_edit::PoseState,
+    /// An undo step was recorded for the gesture that is still running.
+    edit_recorded: bool,
+    world_cache: WorldCache,
+}
+
+/// Advances playback time, wrapping or stopping at `duration`.
+pub fn advance_time(time: f32, dt: f32, duration: f32, looping: bool) -> (f32, bool) {
+    let t = time + dt;
+    if t < duration {
+        (t, true)
+    } else if looping && duration > 0.0 {
+        (t % duration, true)
+    } else {
+        (duration, false)
+    }
+}
+
+/// The frame of a `to_fps` motion at the time of frame `frame` of a `from_fps` one.
+fn frame_at_rate(frame: usize, from_fps: f32, to_fps: f32) -> usize {
+    ((frame as f32 / from_fps) * to_fps).round() as usize
+}
+
+impl StudioApp {
+    pub fn new(cc: &eframe::CreationContext<'_>, opts: StudioOptions) -> StudioApp {
+        cc.egui_ctx.set_visuals(egui::Visuals::dark());
+        let mut app = StudioApp {
+            doc: Document { model: opts.model.display().to_string(), ..Document::default() },
+            history: History::default(),
+            generation: 0,
+            jobs: jobs::Jobs::spawn(opts.model.clone()),
+            viewport: Viewport::new(cc.wgpu_render_state.as_ref()),
+            timeline: Timeline::default(),
+            trajectory: TrajectoryCanvas::default(),
+            latent: LatentPanel::default(),
+            monitor: JobMonitor::new("ready"),
+            side: SidePanel::Latent,
+            autosave: Autosave::new(&opts.home),
+            files: files::Files::load(&opts.home),
+            error: None,
+            notice: None,
+            restore_offer: None,
+            show_help: false,
+            selected: None,
+            time: 0.0,
+            last_paint: None,
+            pose: pose_edit::PoseState::default(),
+            edit_recorded: false,
+            world_cache: WorldCache::default(),
+        };
+        app.restore_offer = app.autosave.pending_recovery();
+        match opts.file {
+            Some(f) => app.open_path(&f),
+            // Never an empty window: start with a motion from the prior.
+            None if app.restore_offer.is_none() => app.start_sample(),
+            None => {}
+        }
+        app
+    }
+
+    /// One UI frame; `pub` so tests drive it without a window.
+    pub fn frame_ui(&mut self, root: &mut egui::Ui) {
+        let ctx = &root.ctx().clone();
+        self.handle_events();
+        self.open_dropped(ctx);
+        let keys = shortcuts::read(ctx, &self.timeline);
+        self.apply_all(keys);
+        self.advance_playback(ctx);
+        let menu = egui::Panel::top("menu").show(root, |ui| menu::menu_bar(ui, &self.menu_state())).inner;
+        self.apply_all(menu);
+        egui::Panel::bottom("status").show(root, |ui| menu::status_bar(ui, &self.monitor, self.notice.as_deref(), &self.doc));
+        self.timeline_panel(root);
+        self.side_panel(root);
+        self.viewport_panel(root);
+        let dialog = dialogs::show(ctx, self.error.as_deref(), self.restore_offer.is_some(), &mut self.show_help);
+        self.apply_all(dialog);
+        self.autosave.tick(&self.doc, self.generation, false);
+        if let Some(e) = self.autosave.last_error.take() {
+            self.monitor.last_error = Some(e);
+        }
+    }
+
+    fn changed(&mut self) {
+        self.generation += 1;
+    }
+
+    /// Records an undo step, then lets `f` edit the document.
+    fn edit(&mut self, f: impl FnOnce(&mut Document)) {
+        self.history.record(&self.doc);
+        f(&mut self.doc);
+        self.changed();
+    }
+
+    /// One undo step for a continuous gesture: recorded at its first change,
+    /// closed when the gesture ends (`edit_recorded = false`).
+    fn record_once(&mut self) {
+        if !self.edit_recorded {
+            self.history.record(&self.doc);
+            self.edit_recorded = true;
+        }
+    }
+
+    pub fn undo(&mut self) {
+        self.jobs.cancel_result();
+        if self.history.undo(&mut self.doc) {
+            self.changed();
+            self.notice = Some("undone".into());
+        }
+    }
+
+    pub fn redo(&mut self) {
+        self.jobs.cancel_result();
+        if self.history.redo(&mut self.doc) {
+            self.changed();
+        }
+    }
+
+    pub fn busy(&self) -> bool {
+        self.jobs.busy()
+    }
+
+    fn clip_fps(&self) -> f32 {
+        self.doc.active_clip().map_or(30.0, |c| c.motion.fps)
+    }
+
+    fn clip_frames(&self) -> usize {
+        self.doc.active_clip().map_or(0, |c| c.motion.frames())
+    }
+
+    /// The motion drawn now: a streaming preview, else the document's.
+    pub fn shown_motion(&self) -> Option<Arc<Motion>> {
+        self.jobs.preview.clone().or_else(|| self.doc.shown().cloned())
+    }
+
+    fn seek(&mut self, f: usize) {
+        self.timeline.frame = f;
+        self.time = f as f32 / self.clip_fps();
+    }
+
+    /// The frame of `m` at the playback time.
+    fn display_frame(&self, m: &Motion) -> usize {
+        ((self.time * m.fps).round() as usize).min(m.frames().saturating_sub(1))
+    }
+
+    fn advance_playback(&mut self, ctx: &egui::Context) {
+        let now = Instant::now();
+        let dt = self.last_paint.map_or(0.0, |t| (now - t).as_secs_f32()).min(0.1);
+        self.last_paint = Some(now);
+        if self.timeline.playing {
+            if let Some(m) = self.shown_motion() {
+                let duration = (m.frames().saturating_sub(1)) as f32 / m.fps;
+                let (t, playing) = advance_time(self.time, dt, duration, self.doc.settings.looping);
+                self.time = t;
+                self.timeline.playing = playing;
+                self.timeline.frame = ((t * self.clip_fps()).round() as usize).min(self.clip_frames().saturating_sub(1));
+            }
+            ctx.request_repaint();
+        }
+        if self.busy() {
+            ctx.request_repaint_after(std::time::Duration::from_millis(16));
+        }
+    }
+
+    /// Forward kinematics and root joint of a drawn motion, cached per edit.
+    fn world_of(&mut self, m: &Arc<Motion>) -> (Arc<WorldPose>, usize) {
+        self.world_cache.get(self.generation, m)
+    }
+
+    pub fn autosave_path(&self) -> &Path {
+        self.autosave.path()
+    }
+
+    pub fn shutdown(&mut self) {
+        self.autosave.finish(&self.doc);
+    }
+}
+
+/// FK of the motions drawn this frame (the shown one and the clip under
+/// it), so a playing frame does no full-clip FK.
+#[derive(Default)]
+struct WorldCache {
+    entries: Vec<(u64, Arc<Motion>, Arc<WorldPose>, usize)>,
+}
+
+impl WorldCache {
+    fn get(&mut self, generation: u64, m: &Arc<Motion>) -> (Arc<WorldPose>, usize) {
+        if let Some((_, _, w, root)) = self.entries.iter().find(|(g, c, _, _)| *g == generation && Arc::ptr_eq(c, m)) {
+            return (w.clone(), *root);
+        }
+        let w = Arc::new(m.fk());
+        let root = crate::render::figure::root_joint(m);
+        self.entries.retain(|(g, ..)| *g == generation);
+        if self.entries.len() >= 3 {
+            self.entries.remove(0);
+        }
+        self.entries.push((generation, m.clone(), w.clone(), root));
+        (w, root)
+    }
+
+    fn clear(&mut self) {
+        self.entries.clear();
+    }
+}
+
+impl eframe::App for StudioApp {
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        self.frame_ui(ui);
+    }
+
+    fn on_exit(&mut self) {
+        self.shutdown();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{advance_time, frame_at_rate};
+
+    #[test]
+    fn playback_wraps_when_looping_and_stops_otherwise() {
+        let (t, playing) = advance_time(0.95, 0.1, 1.0, true);
+        assert!((t - 0.05).abs() < 1e-5 && playing);
+        let (t, playing) = advance_time(0.95, 0.1, 1.0, false);
+        assert_eq!((t, playing), (1.0, false));
+    }
+
+    #[test]
+    fn frames_convert_between_rates_by_time() {
+        assert_eq!(frame_at_rate(30, 30.0, 60.0), 60);
+        assert_eq!(frame_at_rate(45, 60.0, 30.0), 23);
+        assert_eq!(frame_at_rate(7, 30.0, 30.0), 7);
+    }
+}

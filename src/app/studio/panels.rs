@@ -1,0 +1,85 @@
+//! The studio's working area: the timeline below, the side panel (latent,
+//! trajectory, optimisation tabs) and the viewport, each panel's actions
+//! applied right after it is drawn.
+
+use super::{SidePanel, StudioApp};
+use crate::app::viewport::ViewInput;
+
+impl StudioApp {
+    pub(super) fn timeline_panel(&mut self, root: &mut egui::Ui) {
+        let frames = self.clip_frames();
+        let actions = egui::Panel::bottom("timeline").resizable(true).min_size(90.0).show(root, |ui| self.timeline.ui(ui, &self.doc, frames)).inner;
+        for a in actions {
+            self.apply_timeline(a);
+        }
+    }
+
+    pub(super) fn side_panel(&mut self, root: &mut egui::Ui) {
+        let side = egui::Panel::right("side").default_size(330.0).show(root, |ui| {
+            ui.horizontal(|ui| {
+                ui.selectable_value(&mut self.side, SidePanel::Latent, "Latent");
+                ui.selectable_value(&mut self.side, SidePanel::Trajectory, "Trajectory");
+                ui.selectable_value(&mut self.side, SidePanel::Optimisation, "Optimisation");
+            });
+            ui.separator();
+            match self.side {
+                SidePanel::Latent => (self.latent.ui(ui, &self.doc), Vec::new()),
+                SidePanel::Trajectory => {
+                    let reference = self.reference_path();
+                    let spacing = self.doc.active_clip().map_or(5.0, |c| crate::render::figure::character_height(&c.motion) / 34.0);
+                    (Vec::new(), self.trajectory.ui(ui, &reference, &self.doc.path, spacing))
+                }
+                SidePanel::Optimisation => {
+                    self.monitor.ui(ui);
+                    ui.label(format!("viewport draw: {:.1} ms", self.viewport.frame_time_ms()));
+                    (Vec::new(), Vec::new())
+                }
+            }
+        });
+        let (latent_actions, path_actions) = side.inner;
+        for a in latent_actions {
+            self.apply_latent(a);
+        }
+        for a in path_actions {
+            self.apply_path(a);
+        }
+    }
+
+    /// The active clip's root path on the floor, (x, z) per frame.
+    fn reference_path(&mut self) -> Vec<[f32; 2]> {
+        let Some(clip) = self.doc.active_clip().map(|c| c.motion.clone()) else { return Vec::new() };
+        let (w, r) = self.world_of(&clip);
+        (0..w.frames()).map(|f| [w.frame_positions(f)[r].x, w.frame_positions(f)[r].z]).collect()
+    }
+
+    pub(super) fn viewport_panel(&mut self, root: &mut egui::Ui) {
+        egui::CentralPanel::no_frame().show(root, |ui| {
+            let edits = match self.shown_motion() {
+                Some(m) => {
+                    let m = self.with_dragged_pose(m);
+                    if self.viewport.needs_framing() {
+                        self.frame_start(&m);
+                    }
+                    let (world, root) = self.world_of(&m);
+                    let clip = self.doc.active_clip().map(|c| c.motion.clone());
+                    let clip_world = clip.as_ref().map(|c| self.world_of(c).0);
+                    let frame = self.display_frame(&m);
+                    let mut ghosts = Vec::new();
+                    if let (Some(c), Some(w)) = (clip.as_deref(), clip_world.as_deref()) {
+                        for k in &self.doc.keys {
+                            if k.frame != self.timeline.frame && k.frame < c.frames() {
+                                ghosts.push((c, w, k.frame));
+                            }
+                        }
+                    }
+                    let input = ViewInput { motion: &m, world: &world, frame, ghosts, selected: self.selected, root, path: &self.doc.path, editable: clip.is_some() };
+                    self.viewport.ui(ui, Some(&input))
+                }
+                None => self.viewport.ui(ui, None),
+            };
+            for e in edits {
+                self.apply_pose_edit(e);
+            }
+        });
+    }
+}
