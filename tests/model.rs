@@ -121,7 +121,7 @@ fn training_is_deterministic_and_resumable() {
     assert!(matches!(e, WeightsError::Meta { .. }) && e.to_string().contains("nemf.json"), "{e}");
     // f16 export loads back to the same numbers, to f16 precision.
     let assets = tmp.path().join("assets");
-    train::export(&ck, &assets, "nemf").unwrap();
+    train::export(&ck, &assets, train::Stem::Nemf).unwrap();
     let p16 = Prior::load(&assets).unwrap();
     let r16 = p16.reconstruct_window(&clip, 0, 32).unwrap();
     let err = common::max_position_error(&rec, &r16);
