@@ -9,6 +9,7 @@
 //! renderer (no UI code); `worker`, the thread that runs model jobs for the
 //! UI; `app`, the egui studio.
 
+pub mod app;
 pub mod atomic_file;
 pub mod edit;
 pub mod eval;
@@ -17,7 +18,6 @@ pub mod model;
 pub mod motion;
 pub mod render;
 pub mod worker;
-pub mod app;
 
 /// The text of a caught panic's payload (for the places that isolate one:
 /// file loads and worker jobs).

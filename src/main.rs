@@ -58,7 +58,8 @@ fn closed_pipe(e: &anyhow::Error) -> bool {
 /// clap's report without its "error: " prefix, usage hints and line breaks.
 fn clap_one_line(e: &clap::Error) -> String {
     let text = e.render().to_string();
-    let lines: Vec<&str> = text.lines().map(str::trim).filter(|l| !l.is_empty() && !l.starts_with("For more information") && !l.starts_with("Usage:")).collect();
+    let lines: Vec<&str> =
+        text.lines().map(str::trim).filter(|l| !l.is_empty() && !l.starts_with("For more information") && !l.starts_with("Usage:")).collect();
     lines.join(" ").trim_start_matches("error: ").to_string()
 }
 

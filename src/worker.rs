@@ -28,11 +28,33 @@ use crate::motion::skeleton::Motion;
 /// What the UI asks for.
 #[derive(Clone)]
 pub enum Job {
-    Inbetween { clip: Arc<Motion>, keys: Vec<Key>, cfg: InbetweenConfig },
-    Renavigate { reference: Arc<Motion>, path: Vec<[f32; 2]>, cfg: RenavConfig },
-    Blend { a: Arc<Motion>, b: Arc<Motion>, alpha_l: f32, alpha_g: f32, fps: f32 },
-    Swap { a: Arc<Motion>, b: Arc<Motion>, fps: f32 },
-    Sample { frames: usize, fps: f32, seed: u64 },
+    Inbetween {
+        clip: Arc<Motion>,
+        keys: Vec<Key>,
+        cfg: InbetweenConfig,
+    },
+    Renavigate {
+        reference: Arc<Motion>,
+        path: Vec<[f32; 2]>,
+        cfg: RenavConfig,
+    },
+    Blend {
+        a: Arc<Motion>,
+        b: Arc<Motion>,
+        alpha_l: f32,
+        alpha_g: f32,
+        fps: f32,
+    },
+    Swap {
+        a: Arc<Motion>,
+        b: Arc<Motion>,
+        fps: f32,
+    },
+    Sample {
+        frames: usize,
+        fps: f32,
+        seed: u64,
+    },
     /// Fault injection for tests and diagnostics: panics inside the worker.
     Crash,
 }
@@ -110,14 +132,39 @@ pub enum JobError {
 /// What the worker reports. `target` is the UI element the job belongs to.
 #[derive(Clone)]
 pub enum Event {
-    Started { id: u64, target: String, what: JobKind },
-    Progress { id: u64, target: String, iter: usize, loss: f32, motion: Option<Arc<Motion>> },
+    Started {
+        id: u64,
+        target: String,
+        what: JobKind,
+    },
+    Progress {
+        id: u64,
+        target: String,
+        iter: usize,
+        loss: f32,
+        motion: Option<Arc<Motion>>,
+    },
     /// The result: the motion (for in-betweening, the keyed span spliced into the clip).
-    Done { id: u64, target: String, motion: Arc<Motion>, loss: f32, alternatives: Vec<Arc<Motion>> },
-    Cancelled { id: u64, target: String },
-    Failed { id: u64, target: String, error: String },
+    Done {
+        id: u64,
+        target: String,
+        motion: Arc<Motion>,
+        loss: f32,
+        alternatives: Vec<Arc<Motion>>,
+    },
+    Cancelled {
+        id: u64,
+        target: String,
+    },
+    Failed {
+        id: u64,
+        target: String,
+        error: String,
+    },
     /// The model could not be (re)loaded; jobs fail until it can.
-    ModelUnavailable { error: String },
+    ModelUnavailable {
+        error: String,
+    },
 }
 
 struct Request {
@@ -146,10 +193,7 @@ impl Worker {
         let latest: Arc<Mutex<HashMap<String, (u64, Arc<AtomicBool>)>>> = Arc::default();
         let l2 = latest.clone();
         let load: Loader = Box::new(load);
-        let handle = std::thread::Builder::new()
-            .name("nemf-worker".into())
-            .spawn(move || run(load, req_rx, ev_tx, l2))
-            .expect("spawn worker thread");
+        let handle = std::thread::Builder::new().name("nemf-worker".into()).spawn(move || run(load, req_rx, ev_tx, l2)).expect("spawn worker thread");
         Worker { tx: Some(tx), rx, next: AtomicU64::new(1), latest, handle: Some(handle) }
     }
 

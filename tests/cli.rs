@@ -80,7 +80,11 @@ fn convert_resamples_and_reorders() {
 #[test]
 fn bad_input_exits_2_with_one_line() {
     let dir = tempfile::tempdir().unwrap();
-    let p = write(dir.path(), "bad.bvh", "HIERARCHY\nROOT a\n{\n  OFFSET 0 0 0\n  CHANNELS 3 Xrotation Yrotation Qrotation\n}\nMOTION\nFrames: 0\nFrame Time: 0.1\n");
+    let p = write(
+        dir.path(),
+        "bad.bvh",
+        "HIERARCHY\nROOT a\n{\n  OFFSET 0 0 0\n  CHANNELS 3 Xrotation Yrotation Qrotation\n}\nMOTION\nFrames: 0\nFrame Time: 0.1\n",
+    );
     for args in [vec!["info", &p, "--json"], vec!["fk", &p, "--json"], vec!["convert", &p, "/tmp/never.bvh"]] {
         let out = nemf(&args);
         assert_eq!(out.status.code(), Some(2), "{args:?}");

@@ -55,7 +55,23 @@ fn eval_inbetween_reports_rows_for_every_method_and_gap() {
     let dir = tempfile::tempdir().unwrap();
     clips(dir.path(), 2, 140);
     let d = dir.path().to_str().unwrap();
-    let o = nemf(&["eval", "inbetween", "--data", d, "--mode", "keyframe", "--gaps", "10,20", "--max-windows", "2", "--iters", "30", "--root-iters", "0", "--json"]);
+    let o = nemf(&[
+        "eval",
+        "inbetween",
+        "--data",
+        d,
+        "--mode",
+        "keyframe",
+        "--gaps",
+        "10,20",
+        "--max-windows",
+        "2",
+        "--iters",
+        "30",
+        "--root-iters",
+        "0",
+        "--json",
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     let rows = v["rows"].as_array().unwrap();

@@ -48,7 +48,12 @@ fn check_snapshot(name: &str, img: &image::RgbaImage) {
     if frac > 0.005 {
         let out = std::env::temp_dir().join(format!("{name}.actual.png"));
         img.save(&out).ok();
-        panic!("{name}: {:.2}% of pixels differ from {} (actual image: {}); if the change is intended, run NEMF_UPDATE_SNAPSHOTS=1 cargo test --release --test render", frac * 100.0, path.display(), out.display());
+        panic!(
+            "{name}: {:.2}% of pixels differ from {} (actual image: {}); if the change is intended, run NEMF_UPDATE_SNAPSHOTS=1 cargo test --release --test render",
+            frac * 100.0,
+            path.display(),
+            out.display()
+        );
     }
 }
 
@@ -135,7 +140,23 @@ fn render_cli_writes_pngs_and_rejects_bad_requests() {
     assert_eq!((v["width"].as_u64(), v["height"].as_u64()), (Some(160), Some(90)));
     assert_eq!(image::open(&out).unwrap().to_rgba8().dimensions(), (160, 90));
     let sheet_out = dir.path().join("s.png");
-    let o = nemf(&["render", bvh.to_str().unwrap(), "--sheet", "--every", "10", "--columns", "2", "--width", "50", "--height", "40", "--compare", bvh.to_str().unwrap(), "--out", sheet_out.to_str().unwrap()]);
+    let o = nemf(&[
+        "render",
+        bvh.to_str().unwrap(),
+        "--sheet",
+        "--every",
+        "10",
+        "--columns",
+        "2",
+        "--width",
+        "50",
+        "--height",
+        "40",
+        "--compare",
+        bvh.to_str().unwrap(),
+        "--out",
+        sheet_out.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(image::open(&sheet_out).unwrap().to_rgba8().dimensions(), (100, 80));
     // Bad requests: exit 2 with a message naming the problem, no file written.

@@ -200,7 +200,15 @@ pub fn from_json(text: &str, name: &str) -> Result<Document, ProjectError> {
     if file.version != PROJECT_VERSION {
         return Err(ProjectError::Invalid(name.into(), format!("project version {} (this build reads {PROJECT_VERSION})", file.version)));
     }
-    let mut doc = Document { active: file.active, keys: file.keys, path: file.path, latent: file.latent, settings: file.settings, model: file.model, ..Document::default() };
+    let mut doc = Document {
+        active: file.active,
+        keys: file.keys,
+        path: file.path,
+        latent: file.latent,
+        settings: file.settings,
+        model: file.model,
+        ..Document::default()
+    };
     for c in file.clips {
         let m = bvh::parse_bytes(c.bvh.as_bytes()).map_err(|e| ProjectError::Clip(name.into(), c.name.clone(), e.to_string()))?;
         doc.add_clip(c.name, c.source, m);

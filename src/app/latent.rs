@@ -44,7 +44,9 @@ fn thumbnail(ui: &mut egui::Ui, m: &Motion, selected: bool) -> egui::Response {
         let span = (hi - lo).max_element().max(1e-3);
         for (k, f) in [n / 4, n / 2, 3 * n / 4].into_iter().enumerate() {
             let p = w.frame_positions(f);
-            let to = |v: glam::Vec3| Pos2::new(rect.left() + 6.0 + (v.x - lo.x) / span * (rect.width() - 12.0), rect.bottom() - 6.0 - (v.y - lo.y) / span * (rect.height() - 12.0));
+            let to = |v: glam::Vec3| {
+                Pos2::new(rect.left() + 6.0 + (v.x - lo.x) / span * (rect.width() - 12.0), rect.bottom() - 6.0 - (v.y - lo.y) / span * (rect.height() - 12.0))
+            };
             let alpha = [90, 160, 255][k];
             for (j, joint) in m.skeleton.joints.iter().enumerate() {
                 if let Some(q) = joint.parent {
@@ -77,7 +79,10 @@ impl LatentPanel {
         }
         let mut dragging = false;
         let mut released = false;
-        for (label, v, tip) in [("α_l", &mut s.alpha_l, "Blend of the local motion code z_l (0 = A, 1 = B)"), ("α_g", &mut s.alpha_g, "Blend of the root orientation code z_g (0 = A, 1 = B)")] {
+        for (label, v, tip) in [
+            ("α_l", &mut s.alpha_l, "Blend of the local motion code z_l (0 = A, 1 = B)"),
+            ("α_g", &mut s.alpha_g, "Blend of the root orientation code z_g (0 = A, 1 = B)"),
+        ] {
             let r = ui.add(egui::Slider::new(v, 0.0..=1.0).text(label)).on_hover_text(tip);
             dragging |= r.changed();
             released |= r.drag_stopped() || (r.changed() && !r.dragged());
@@ -106,7 +111,11 @@ impl LatentPanel {
         ui.horizontal(|ui| {
             let l = ui.label("Clip in-between: gap");
             ui.add(egui::DragValue::new(&mut self.join_gap).range(5..=60).suffix(" frames")).labelled_by(l.id);
-            if ui.add_enabled(!doc.clips.is_empty(), egui::Button::new("Join A then B")).on_hover_text("A new clip: A, the gap filled by the prior, then B placed where A leaves off").clicked() {
+            if ui
+                .add_enabled(!doc.clips.is_empty(), egui::Button::new("Join A then B"))
+                .on_hover_text("A new clip: A, the gap filled by the prior, then B placed where A leaves off")
+                .clicked()
+            {
                 out.push(LatentAction::JoinClips(self.join_gap));
             }
         });

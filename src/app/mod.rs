@@ -4,8 +4,8 @@
 
 pub mod autosave;
 pub mod document;
-pub mod history;
 pub mod help;
+pub mod history;
 pub mod latent;
 pub mod monitor;
 pub mod studio;
@@ -31,6 +31,5 @@ pub fn run_studio(file: Option<PathBuf>) -> Result<(), StudioError> {
         ..Default::default()
     };
     let opts = StudioOptions { file, ..StudioOptions::default() };
-    eframe::run_native("NeMF Studio", options, Box::new(move |cc| Ok(Box::new(StudioApp::new(cc, opts)))))
-        .map_err(|e| StudioError::Window(e.to_string()))
+    eframe::run_native("NeMF Studio", options, Box::new(move |cc| Ok(Box::new(StudioApp::new(cc, opts))))).map_err(|e| StudioError::Window(e.to_string()))
 }

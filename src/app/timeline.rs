@@ -18,7 +18,10 @@ pub enum TimelineAction {
     InsertKey,
     DeleteKeys(Vec<usize>),
     /// Keys at these frames move by `delta` frames (on release).
-    MoveKeys { frames: Vec<usize>, delta: i64 },
+    MoveKeys {
+        frames: Vec<usize>,
+        delta: i64,
+    },
     ActivateClip(usize),
     /// Toggle the root constraint of the key at this frame.
     ToggleRoot(usize),
@@ -102,7 +105,8 @@ impl Timeline {
             painter.text(Pos2::new(x + 2.0, rect.top() + 2.0), egui::Align2::LEFT_TOP, f.to_string(), egui::FontId::monospace(10.0), Color32::GRAY);
         }
         let lane_rect = |i: usize| Rect::from_min_size(Pos2::new(rect.left(), rect.top() + RULER_H + LANE_H * i as f32), Vec2::new(rect.width(), LANE_H));
-        let names: Vec<String> = ["Pose keys".to_string(), "Root".to_string()].into_iter().chain(doc.clips.iter().map(|c| format!("Clip: {}", c.name))).collect();
+        let names: Vec<String> =
+            ["Pose keys".to_string(), "Root".to_string()].into_iter().chain(doc.clips.iter().map(|c| format!("Clip: {}", c.name))).collect();
         for (i, name) in names.iter().enumerate() {
             let r = lane_rect(i);
             if i % 2 == 0 {
@@ -131,7 +135,13 @@ impl Timeline {
             let shown = if selected && self.drag_from.is_some() { (k.frame as i64 + self.drag_delta).clamp(0, last as i64) as f32 } else { k.frame as f32 };
             let x = to_x(shown);
             let c = lane_rect(0).center().y;
-            let fill = if selected { Color32::from_rgb(255, 200, 60) } else if k.joints.is_some() { Color32::from_rgb(160, 200, 255) } else { Color32::from_rgb(230, 230, 230) };
+            let fill = if selected {
+                Color32::from_rgb(255, 200, 60)
+            } else if k.joints.is_some() {
+                Color32::from_rgb(160, 200, 255)
+            } else {
+                Color32::from_rgb(230, 230, 230)
+            };
             let pts = vec![Pos2::new(x, c - 7.0), Pos2::new(x + 7.0, c), Pos2::new(x, c + 7.0), Pos2::new(x - 7.0, c)];
             painter.add(egui::Shape::convex_polygon(pts, fill, Stroke::new(1.0, Color32::BLACK)));
             if k.root {
@@ -142,7 +152,11 @@ impl Timeline {
             let resp = ui.interact(hit, ui.scope_id().with(("key", k.frame)), Sense::click_and_drag());
             let frame = k.frame;
             resp.widget_info(|| egui::WidgetInfo::labeled(egui::Role::Button, true, format!("key {frame}")));
-            let root_hit = ui.interact(Rect::from_center_size(Pos2::new(x, lane_rect(1).center().y), Vec2::splat(14.0)), ui.scope_id().with(("root", k.frame)), Sense::click());
+            let root_hit = ui.interact(
+                Rect::from_center_size(Pos2::new(x, lane_rect(1).center().y), Vec2::splat(14.0)),
+                ui.scope_id().with(("root", k.frame)),
+                Sense::click(),
+            );
             if root_hit.clicked() {
                 out.push(TimelineAction::ToggleRoot(k.frame));
             }

@@ -79,7 +79,13 @@ impl TrajectoryCanvas {
         let painter = ui.painter_at(rect);
         painter.rect_filled(rect, 4.0, Color32::from_rgb(24, 26, 30));
         // View: fit the reference and the sketch, square, with a margin.
-        let shown: &[[f32; 2]] = if self.drawing { &self.stroke } else if self.editing.is_some() { &self.edited } else { path };
+        let shown: &[[f32; 2]] = if self.drawing {
+            &self.stroke
+        } else if self.editing.is_some() {
+            &self.edited
+        } else {
+            path
+        };
         let (mut lo, mut hi) = (Vec2::splat(f32::MAX), Vec2::splat(f32::MIN));
         for p in reference.iter().chain(shown).chain(path) {
             lo = lo.min(Vec2::new(p[0], p[1]));
@@ -151,7 +157,13 @@ impl TrajectoryCanvas {
         } else {
             if resp.drag_started() {
                 if let Some(p) = pos {
-                    self.editing = path.iter().enumerate().map(|(i, q)| (i, to_screen(*q).distance(p))).filter(|(_, d)| *d < 10.0).min_by(|a, b| a.1.total_cmp(&b.1)).map(|(i, _)| i);
+                    self.editing = path
+                        .iter()
+                        .enumerate()
+                        .map(|(i, q)| (i, to_screen(*q).distance(p)))
+                        .filter(|(_, d)| *d < 10.0)
+                        .min_by(|a, b| a.1.total_cmp(&b.1))
+                        .map(|(i, _)| i);
                     self.edited = path.to_vec();
                 }
             }

@@ -25,8 +25,14 @@ pub enum Tool {
 pub enum PoseEdit {
     Select(Option<usize>),
     /// The joint should reach this world point (IK for limbs, a move for the root).
-    Reach { joint: usize, target: Vec3 },
-    Rotate { joint: usize, delta: Quat },
+    Reach {
+        joint: usize,
+        target: Vec3,
+    },
+    Rotate {
+        joint: usize,
+        delta: Quat,
+    },
     /// The drag ended: one undo step is complete.
     Finished,
 }
@@ -75,11 +81,28 @@ pub struct Viewport {
 impl Viewport {
     pub fn new(render_state: Option<&eframe::egui_wgpu::RenderState>) -> Viewport {
         let backend = match render_state {
-            Some(rs) => Some(Backend::Shared { gpu: Gpu { device: rs.device.clone(), queue: rs.queue.clone(), adapter: format!("{:?}", rs.adapter.get_info().name) }, egui: rs.renderer.clone() }),
+            Some(rs) => Some(Backend::Shared {
+                gpu: Gpu { device: rs.device.clone(), queue: rs.queue.clone(), adapter: format!("{:?}", rs.adapter.get_info().name) },
+                egui: rs.renderer.clone(),
+            }),
             None => Gpu::headless().ok().map(|gpu| Backend::Copy { gpu, texture: None }),
         };
         let error = backend.is_none().then(|| "no graphics adapter: the 3D view is off (install mesa-vulkan-drivers)".to_string());
-        Viewport { camera: OrbitCamera::default(), follow: false, tool: Tool::Grab, backend, renderer: None, target: None, native: None, error, framed: false, dragging: None, gizmo: None, last_rect: Rect::NOTHING, last_frame_ms: 0.0 }
+        Viewport {
+            camera: OrbitCamera::default(),
+            follow: false,
+            tool: Tool::Grab,
+            backend,
+            renderer: None,
+            target: None,
+            native: None,
+            error,
+            framed: false,
+            dragging: None,
+            gizmo: None,
+            last_rect: Rect::NOTHING,
+            last_frame_ms: 0.0,
+        }
     }
 
     /// Where a world point appeared in the last drawn frame (for tests and overlays).
@@ -105,7 +128,9 @@ impl Viewport {
     pub fn frame_body(&mut self, root: Vec3, floor: f32, height: f32, aspect: f32) {
         let lo = Vec3::new(root.x - 0.6 * height, floor, root.z - 0.6 * height);
         let hi = Vec3::new(root.x + 0.6 * height, floor + 1.1 * height, root.z + 0.6 * height);
-        let corners: Vec<Vec3> = (0..8).map(|i| Vec3::new(if i & 1 == 0 { lo.x } else { hi.x }, if i & 2 == 0 { lo.y } else { hi.y }, if i & 4 == 0 { lo.z } else { hi.z })).collect();
+        let corners: Vec<Vec3> = (0..8)
+            .map(|i| Vec3::new(if i & 1 == 0 { lo.x } else { hi.x }, if i & 2 == 0 { lo.y } else { hi.y }, if i & 4 == 0 { lo.z } else { hi.z }))
+            .collect();
         self.camera.fit_points(&corners, aspect);
         self.framed = true;
     }
@@ -308,7 +333,13 @@ impl Viewport {
         let ppp = ui.ctx().pixels_per_point();
         let (w, h) = (((rect.width() * ppp) as u32).clamp(1, 4096), ((rect.height() * ppp) as u32).clamp(1, 4096));
         let Some(input) = input else {
-            painter.text(rect.center(), egui::Align2::CENTER_CENTER, "Open a BVH or glTF clip (File > Open, or drop it here)", egui::FontId::proportional(16.0), egui::Color32::GRAY);
+            painter.text(
+                rect.center(),
+                egui::Align2::CENTER_CENTER,
+                "Open a BVH or glTF clip (File > Open, or drop it here)",
+                egui::FontId::proportional(16.0),
+                egui::Color32::GRAY,
+            );
             return;
         };
         let scene = self.scene(input, w as f32 / h as f32);
@@ -364,7 +395,13 @@ impl Viewport {
         // Rotate gizmo: world X/Y/Z rings (grab one to turn about it; elsewhere turns about the view axis).
         if let (Tool::Rotate, Some(j)) = (self.tool, input.selected) {
             for (axis, pts) in self.rings(rect, input, j) {
-                let color = if axis == Vec3::X { egui::Color32::from_rgb(230, 80, 80) } else if axis == Vec3::Y { egui::Color32::from_rgb(90, 210, 90) } else { egui::Color32::from_rgb(90, 130, 240) };
+                let color = if axis == Vec3::X {
+                    egui::Color32::from_rgb(230, 80, 80)
+                } else if axis == Vec3::Y {
+                    egui::Color32::from_rgb(90, 210, 90)
+                } else {
+                    egui::Color32::from_rgb(90, 130, 240)
+                };
                 let active = self.gizmo.is_some_and(|(a, _)| a == axis);
                 painter.add(egui::Shape::line(pts, egui::Stroke::new(if active { 3.0 } else { 1.5 }, color)));
             }
@@ -372,7 +409,13 @@ impl Viewport {
         // Joint names on hover help picking.
         if let Some(pos) = ui.input(|i| i.pointer.hover_pos()).filter(|p| rect.contains(*p)) {
             if let Some(j) = self.pick(rect, input, pos) {
-                painter.text(pos + Vec2::new(12.0, -12.0), egui::Align2::LEFT_BOTTOM, &input.motion.skeleton.joints[j].name, egui::FontId::proportional(13.0), egui::Color32::from_rgb(255, 200, 90));
+                painter.text(
+                    pos + Vec2::new(12.0, -12.0),
+                    egui::Align2::LEFT_BOTTOM,
+                    &input.motion.skeleton.joints[j].name,
+                    egui::FontId::proportional(13.0),
+                    egui::Color32::from_rgb(255, 200, 90),
+                );
             }
         }
     }

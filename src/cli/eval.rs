@@ -70,5 +70,8 @@ pub fn sample(a: EvalSampleArgs) -> Result<()> {
     if a.json {
         return say_json(&r);
     }
-    say(format_args!("{} samples of {} frames: FID {:.4}, Diversity {:.4}, FS {:.4} cm/frame (reference: {})", r.n, r.frames, r.fid, r.diversity, r.fs, r.reference))
+    say(format_args!(
+        "{} samples of {} frames: FID {:.4}, Diversity {:.4}, FS {:.4} cm/frame (reference: {})",
+        r.n, r.frames, r.fid, r.diversity, r.fs, r.reference
+    ))
 }

@@ -62,11 +62,7 @@ fn load(path: &Path) -> Result<Motion> {
 
 /// The one frame-rate check of every `--fps`-like option.
 fn check_fps(flag: &str, fps: f32) -> Result<()> {
-    if fps.is_finite() && fps > 0.0 && fps <= 10_000.0 {
-        Ok(())
-    } else {
-        bail!("{flag}: {fps} is not a frame rate in (0, 10000]")
-    }
+    if fps.is_finite() && fps > 0.0 && fps <= 10_000.0 { Ok(()) } else { bail!("{flag}: {fps} is not a frame rate in (0, 10000]") }
 }
 
 /// The shipped model unless `--model` names another.

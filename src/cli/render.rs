@@ -75,5 +75,11 @@ pub fn render(r: RenderArgs) -> Result<()> {
     if r.json {
         return say_json(&RenderJson { out: &r.out, width: img.width(), height: img.height(), adapter: &off.gpu.adapter, setup_ms, render_ms });
     }
-    say(format_args!("wrote {} ({}×{}) on {} in {render_ms:.0} ms (+{setup_ms:.0} ms device setup)", r.out.display(), img.width(), img.height(), off.gpu.adapter))
+    say(format_args!(
+        "wrote {} ({}×{}) on {} in {render_ms:.0} ms (+{setup_ms:.0} ms device setup)",
+        r.out.display(),
+        img.width(),
+        img.height(),
+        off.gpu.adapter
+    ))
 }

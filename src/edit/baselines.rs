@@ -70,11 +70,7 @@ pub fn inertialize_scalar(x0: f32, v0: f32, t1: f32, t: f32) -> f32 {
 }
 
 fn decay3(x0: Vec3, v0: Vec3, t1: f32, t: f32) -> Vec3 {
-    Vec3::new(
-        inertialize_scalar(x0.x, v0.x, t1, t),
-        inertialize_scalar(x0.y, v0.y, t1, t),
-        inertialize_scalar(x0.z, v0.z, t1, t),
-    )
+    Vec3::new(inertialize_scalar(x0.x, v0.x, t1, t), inertialize_scalar(x0.y, v0.y, t1, t), inertialize_scalar(x0.z, v0.z, t1, t))
 }
 
 /// Clip-to-clip transition by inertialization: the frames `start+1 ..=
@@ -127,15 +123,12 @@ pub fn slerp_gap(m: &Motion, start: usize, gap: usize) -> Result<Motion, Baselin
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::motion::skeleton::{Joint, Skeleton};
     use crate::motion::rotation::geodesic;
+    use crate::motion::skeleton::{Joint, Skeleton};
     use glam::Quat;
 
     fn clip(frames: usize, f: impl Fn(usize) -> (Quat, Vec3)) -> Motion {
-        let skeleton = Skeleton {
-            joints: vec![Joint { name: "Hips".into(), parent: None, offset: Vec3::ZERO, channels: vec![] }],
-            end_sites: vec![],
-        };
+        let skeleton = Skeleton { joints: vec![Joint { name: "Hips".into(), parent: None, offset: Vec3::ZERO, channels: vec![] }], end_sites: vec![] };
         let (rotations, translations) = (0..frames).map(f).unzip();
         Motion { skeleton, fps: 30.0, rotations, translations }
     }
@@ -173,7 +166,8 @@ mod tests {
     #[test]
     fn inertialization_starts_at_source_and_lands_on_target() {
         // The source turns at 0.1 rad/frame, the target is a fixed pose.
-        let m = clip(20, |f| if f <= 5 { (Quat::from_rotation_y(f as f32 * 0.1), Vec3::ZERO) } else { (Quat::from_rotation_y(1.0), Vec3::new(0.0, 0.0, 10.0)) });
+        let m =
+            clip(20, |f| if f <= 5 { (Quat::from_rotation_y(f as f32 * 0.1), Vec3::ZERO) } else { (Quat::from_rotation_y(1.0), Vec3::new(0.0, 0.0, 10.0)) });
         let out = inertialize_gap(&m, 5, 8).unwrap();
         // The first gap frame continues near the source's velocity.
         let a = geodesic(out.rot(6, 0), Quat::from_rotation_y(0.6));

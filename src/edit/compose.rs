@@ -68,8 +68,8 @@ pub fn join(a: &Motion, b: &Motion, gap: usize, cfg: &FeatureConfig) -> Option<(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::motion::skeleton::{Channel, Joint, Skeleton};
     use crate::motion::rotation::Axis;
+    use crate::motion::skeleton::{Channel, Joint, Skeleton};
 
     fn walker(frames: usize, speed: f32, yaw: f32) -> Motion {
         let rot = vec![Channel::Rotation(Axis::Z), Channel::Rotation(Axis::X), Channel::Rotation(Axis::Y)];

@@ -496,11 +496,7 @@ fn correct(d: &mut Decomposed, gt: &Decomposed, keys: &[Key], idx: &[usize], tim
         .collect();
     fit_root_path(d, gt, keys, idx, times, fcfg.up);
     let at = |t: f32| frame_at(t, fps, d.frames);
-    let poffs: Vec<Vec3> = keys
-        .iter()
-        .enumerate()
-        .map(|(k, key)| if key.root { gt.root_pos[idx[k]] - d.root_pos[at(times[k])] } else { Vec3::ZERO })
-        .collect();
+    let poffs: Vec<Vec3> = keys.iter().enumerate().map(|(k, key)| if key.root { gt.root_pos[idx[k]] - d.root_pos[at(times[k])] } else { Vec3::ZERO }).collect();
     let mut prev = Quat::IDENTITY;
     for f in 0..d.frames {
         let t = f as f32 / fps;

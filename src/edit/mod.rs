@@ -5,7 +5,7 @@ pub mod blend;
 pub mod compose;
 pub mod footlock;
 pub mod inbetween;
-pub mod tto;
 pub mod renav;
 pub mod sample;
 pub mod softdtw;
+pub mod tto;

@@ -142,7 +142,11 @@ impl<'a> RootPath<'a> {
             g_mean: v(&gm.g_norm.mean, 4)?,
             g_std: v(&gm.g_norm.std, 4)?,
             skip_mask: Tensor::from_vec((0..nj).flat_map(|j| if kin.skip[j] { [0f32; 6] } else { [1f32; 6] }).collect::<Vec<_>>(), (1, nj, 6), &dev)?,
-            identity: Tensor::from_vec((0..nj).flat_map(|j| if kin.skip[j] { [1f32, 0., 0., 0., 1., 0.] } else { [0f32; 6] }).collect::<Vec<_>>(), (1, nj, 6), &dev)?,
+            identity: Tensor::from_vec(
+                (0..nj).flat_map(|j| if kin.skip[j] { [1f32, 0., 0., 0., 1., 0.] } else { [0f32; 6] }).collect::<Vec<_>>(),
+                (1, nj, 6),
+                &dev,
+            )?,
             base: glam::Vec2::new(fwd.x, fwd.z).normalize_or_zero(),
             fwd: Tensor::from_vec(vec![fwd.x, fwd.y, fwd.z], (1, 3, 1), &dev)?,
             m: (prior.meta.cm_per_unit / 100.0) as f64,

@@ -129,10 +129,7 @@ mod tests {
 
     fn quad(zl: &Tensor, zg: &Tensor) -> Result<Vec<Term>> {
         let t = Tensor::new(&[[1.0f32, -2.0]], &Device::Cpu)?;
-        Ok(vec![
-            Term { name: "l", weight: 1.0, value: (zl - &t)?.sqr()?.sum_all()? },
-            Term { name: "g", weight: 0.5, value: zg.sqr()?.sum_all()? },
-        ])
+        Ok(vec![Term { name: "l", weight: 1.0, value: (zl - &t)?.sqr()?.sum_all()? }, Term { name: "g", weight: 0.5, value: zg.sqr()?.sum_all()? }])
     }
 
     #[test]

@@ -29,24 +29,13 @@ pub fn load(dir: &Path) -> Result<LoadBench, dataset::DatasetError> {
     if !again.from_cache {
         eprintln!("warning: second load did not come from the cache");
     }
-    Ok(LoadBench {
-        clips: set.motions.len(),
-        frames: set.motions.iter().map(|m| m.frames()).sum(),
-        failed: set.failed.len(),
-        cold_s,
-        cached_s,
-    })
+    Ok(LoadBench { clips: set.motions.len(), frames: set.motions.iter().map(|m| m.frames()).sum(), failed: set.failed.len(), cold_s, cached_s })
 }
 
 /// A humanoid-sized chain (22 joints) with `frames` frames of varied rotations.
 pub fn synthetic_clip(frames: usize, joints: usize) -> Motion {
     let joints_v: Vec<Joint> = (0..joints)
-        .map(|j| Joint {
-            name: format!("j{j}"),
-            parent: if j == 0 { None } else { Some((j - 1) / 2) },
-            offset: Vec3::new(0.0, 10.0, 1.0),
-            channels: vec![],
-        })
+        .map(|j| Joint { name: format!("j{j}"), parent: if j == 0 { None } else { Some((j - 1) / 2) }, offset: Vec3::new(0.0, 10.0, 1.0), channels: vec![] })
         .collect();
     let mut rotations = Vec::with_capacity(frames * joints);
     let mut translations = Vec::with_capacity(frames * joints);
@@ -212,5 +201,13 @@ pub fn render(width: u32, height: u32, frames: usize) -> Result<RenderBench, cra
         v.sort_by(f64::total_cmp);
         v[v.len() / 2]
     };
-    Ok(RenderBench { adapter: gpu.adapter.clone(), width, height, device_setup_ms: setup, first_frame_ms: first, frame_ms_median: median(&mut with), frame_ms_no_readback_median: median(&mut without) })
+    Ok(RenderBench {
+        adapter: gpu.adapter.clone(),
+        width,
+        height,
+        device_setup_ms: setup,
+        first_frame_ms: first,
+        frame_ms_median: median(&mut with),
+        frame_ms_no_readback_median: median(&mut without),
+    })
 }

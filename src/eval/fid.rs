@@ -9,8 +9,8 @@ use std::path::{Path, PathBuf};
 
 use candle_core::{DType, Device, Module, Tensor};
 use candle_nn::{Linear, VarBuilder, VarMap};
-use rand::seq::SliceRandom;
 use rand::SeedableRng;
+use rand::seq::SliceRandom;
 use serde::{Deserialize, Serialize};
 
 use crate::model::adam::Adam;
@@ -404,7 +404,18 @@ pub fn train(args: &FidTrainArgs) -> Result<FidMeta, FidError> {
             let all = dataset::build_windows(&set.motions, &tr, &features, &window_cfg(WINDOW, fps));
             let feats = encode_windows(&ae, &norm, &all)?;
             let (mu, cov) = stats(&feats);
-            let m = FidMeta { config: config.clone(), features: features.clone(), norm: norm.clone(), skeleton: first.skeleton.clone(), fps, epoch, val_loss: val, reference_mean: mu, reference_cov: cov, reference_windows: feats.len() };
+            let m = FidMeta {
+                config: config.clone(),
+                features: features.clone(),
+                norm: norm.clone(),
+                skeleton: first.skeleton.clone(),
+                fps,
+                epoch,
+                val_loss: val,
+                reference_mean: mu,
+                reference_cov: cov,
+                reference_windows: feats.len(),
+            };
             let (weights, json) = (args.out.join("fid.safetensors"), args.out.join("fid.json"));
             checkpoint::save_tensors(&checkpoint::varmap_tensors(&varmap), &weights, true).map_err(write_err(&weights))?;
             checkpoint::write_json(&json, &m).map_err(write_err(&json))?;

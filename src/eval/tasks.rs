@@ -159,7 +159,13 @@ pub fn inbetween(prior: &Prior, ex: &Extractor, dir: &Path, args: &InbetweenArgs
             };
             let end = keys[keys.len() - 1] + 1;
             let gt = w.slice(0, end);
-            let cfg = InbetweenConfig { fps: prior.meta.fps, alternatives: 1, tto: TtoConfig { iters: args.iters, ..TtoConfig::default() }, root_iters: args.root_iters, ..InbetweenConfig::default() };
+            let cfg = InbetweenConfig {
+                fps: prior.meta.fps,
+                alternatives: 1,
+                tto: TtoConfig { iters: args.iters, ..TtoConfig::default() },
+                root_iters: args.root_iters,
+                ..InbetweenConfig::default()
+            };
             let kk: Vec<Key> = keys.iter().map(|&f| Key::full(f)).collect();
             let r = inbetween::inbetween(prior, &gt, &kk, &cfg, &cancel, &mut |_| {}).map_err(|e| TaskEvalError::Clip(name.clone(), e.to_string()))?;
             kraw += r.solutions[0].key_err_deg_raw as f64;
@@ -227,7 +233,10 @@ pub fn sample(prior: &Prior, ex: &Extractor, n: usize, frames: usize, seed: u64,
     let mut motions = Vec::with_capacity(n);
     for i in 0..n {
         bar.inc(1);
-        motions.push(crate::edit::sample::sample(prior, frames, prior.meta.fps, seed.wrapping_mul(1_000_003).wrapping_add(i as u64)).map_err(|e| TaskEvalError::Clip("sample".into(), e.to_string()))?);
+        motions.push(
+            crate::edit::sample::sample(prior, frames, prior.meta.fps, seed.wrapping_mul(1_000_003).wrapping_add(i as u64))
+                .map_err(|e| TaskEvalError::Clip("sample".into(), e.to_string()))?,
+        );
     }
     bar.finish_and_clear();
     let refs: Vec<&Motion> = motions.iter().collect();

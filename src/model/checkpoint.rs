@@ -124,11 +124,7 @@ pub fn load_into(varmap: &VarMap, path: &Path) -> Result<(), WeightsError> {
             return Err(WeightsError::Shape { path: p, name: name.clone(), got: t.dims().to_vec(), want: var.dims().to_vec() });
         }
         let t = t.to_dtype(DType::F32).map_err(|e| WeightsError::Format { path: p.clone(), msg: e.to_string() })?;
-        let finite = t
-            .flatten_all()
-            .and_then(|f| f.to_vec1::<f32>())
-            .map(|v| v.iter().all(|x| x.is_finite()))
-            .unwrap_or(false);
+        let finite = t.flatten_all().and_then(|f| f.to_vec1::<f32>()).map(|v| v.iter().all(|x| x.is_finite())).unwrap_or(false);
         if !finite {
             return Err(WeightsError::NonFinite { path: p, name: name.clone() });
         }

@@ -37,11 +37,24 @@ fn gemm_into(dst: &mut [f32], accumulate: bool, lhs: &[f32], m: usize, k: usize,
     // SAFETY: the slices hold m·k, k·n and m·n elements at the given strides.
     unsafe {
         gemm::gemm(
-            m, n, k,
-            dst.as_mut_ptr(), 1, n as isize, accumulate,
-            lhs.as_ptr(), 1, k as isize,
-            rhs.as_ptr(), cs, rs,
-            if accumulate { 1.0 } else { 0.0 }, 1.0, false, false, false,
+            m,
+            n,
+            k,
+            dst.as_mut_ptr(),
+            1,
+            n as isize,
+            accumulate,
+            lhs.as_ptr(),
+            1,
+            k as isize,
+            rhs.as_ptr(),
+            cs,
+            rs,
+            if accumulate { 1.0 } else { 0.0 },
+            1.0,
+            false,
+            false,
+            false,
             if parallel && threads_for(m, n, k) > 1 { gemm::Parallelism::Rayon(0) } else { gemm::Parallelism::None },
         );
     }
@@ -501,7 +514,8 @@ mod tests {
         let d = (&cat - &cat2).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
         assert!(d < 1e-4, "values differ by {d}");
         // The inference-only path (display decodes) gives the same values.
-        let (zlv, zgv): (Vec<f32>, Vec<f32>) = (zl.as_tensor().flatten_all().unwrap().to_vec1().unwrap(), zg.as_tensor().flatten_all().unwrap().to_vec1().unwrap());
+        let (zlv, zgv): (Vec<f32>, Vec<f32>) =
+            (zl.as_tensor().flatten_all().unwrap().to_vec1().unwrap(), zg.as_tensor().flatten_all().unwrap().to_vec1().unwrap());
         let (li, oi) = fast.decode(&t, &zlv, &zgv).unwrap();
         let (lv, ov): (Vec<f32>, Vec<f32>) = (l.flatten_all().unwrap().to_vec1().unwrap(), o.flatten_all().unwrap().to_vec1().unwrap());
         let di = li.iter().zip(&lv).chain(oi.iter().zip(&ov)).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);

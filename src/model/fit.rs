@@ -100,7 +100,14 @@ pub fn fit(m: &Motion, cfg: &FitConfig) -> Result<FitReport, FitError> {
     let mut last = f32::NAN;
     for it in 0..iters {
         // Step decay: ×0.5 at 60 % and 85 % of the run.
-        opt.lr = cfg.lr * if it * 100 >= iters * 85 { 0.25 } else if it * 100 >= iters * 60 { 0.5 } else { 1.0 };
+        opt.lr = cfg.lr
+            * if it * 100 >= iters * 85 {
+                0.25
+            } else if it * 100 >= iters * 60 {
+                0.5
+            } else {
+                1.0
+            };
         let zt = dec.z_terms(&z, &z)?;
         let out = dec.forward(&t, &zt)?;
         let terms = loss::terms(&kin, &out.local.reshape((n, j, 6))?, &gt_local, &out.orient.reshape((n, 6))?, &gt_orient, None)?;
@@ -125,9 +132,8 @@ pub fn fit(m: &Motion, cfg: &FitConfig) -> Result<FitReport, FitError> {
         let pl: Vec<f32> = out.local.flatten_all()?.to_vec1()?;
         let po: Vec<f32> = out.orient.flatten_all()?.to_vec1()?;
         let anc = ancestors(&m.skeleton, fcfg.root);
-        let pred_local: Vec<glam::Quat> = (0..k * j)
-            .map(|i| if anc.contains(&(i % j)) { glam::Quat::IDENTITY } else { sixd_to_quat(&pl[i * 6..i * 6 + 6]) })
-            .collect();
+        let pred_local: Vec<glam::Quat> =
+            (0..k * j).map(|i| if anc.contains(&(i % j)) { glam::Quat::IDENTITY } else { sixd_to_quat(&pl[i * 6..i * 6 + 6]) }).collect();
         let pp = local_positions(&pred_local, k, &m.skeleton, &fcfg);
         let gp = local_positions(&gd.local, k, &m.skeleton, &fcfg);
         let body: Vec<usize> = (0..j).filter(|&x| x != fcfg.root && !anc.contains(&x)).collect();

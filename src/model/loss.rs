@@ -62,14 +62,7 @@ impl Terms {
 
 /// `pred_local`, `gt_local`: (N, J, 6); `pred_orient`, `gt_orient`: (N, 6).
 /// `gt_pos`: precomputed FK of the target, if the caller has it.
-pub fn terms(
-    kin: &Kinematics,
-    pred_local: &Tensor,
-    gt_local: &Tensor,
-    pred_orient: &Tensor,
-    gt_orient: &Tensor,
-    gt_pos: Option<&Tensor>,
-) -> Result<Terms> {
+pub fn terms(kin: &Kinematics, pred_local: &Tensor, gt_local: &Tensor, pred_orient: &Tensor, gt_orient: &Tensor, gt_pos: Option<&Tensor>) -> Result<Terms> {
     let pr = sixd_to_mat(pred_local)?;
     let gr = sixd_to_mat(gt_local)?;
     let rot = geodesic(&pr.index_select(&kin.body, 1)?, &gr.index_select(&kin.body, 1)?)?.mean_all()?;

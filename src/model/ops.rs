@@ -1,7 +1,7 @@
 //! Differentiable rotation and kinematics ops in candle, mirroring the glam
 //! versions in `motion::rotation` and `motion::features`.
 
-use candle_core::{CpuStorage, CustomOp1, DType, Layout, Module, Result, Shape, Tensor, D};
+use candle_core::{CpuStorage, CustomOp1, D, DType, Layout, Module, Result, Shape, Tensor};
 use candle_nn::VarBuilder;
 
 /// arccos with a gradient; the input is clamped to (−1, 1) first so the
@@ -13,9 +13,7 @@ impl CustomOp1 for Acos {
         "acos"
     }
     fn cpu_fwd(&self, s: &CpuStorage, l: &Layout) -> Result<(CpuStorage, Shape)> {
-        let Some((a, b)) = l.contiguous_offsets() else {
-            candle_core::bail!("acos: input must be contiguous")
-        };
+        let Some((a, b)) = l.contiguous_offsets() else { candle_core::bail!("acos: input must be contiguous") };
         match s {
             CpuStorage::F32(v) => Ok((CpuStorage::F32(v[a..b].iter().map(|x| x.acos()).collect()), l.shape().clone())),
             CpuStorage::F64(v) => Ok((CpuStorage::F64(v[a..b].iter().map(|x| x.acos()).collect()), l.shape().clone())),
@@ -53,10 +51,7 @@ pub fn cross(a: &Tensor, b: &Tensor) -> Result<Tensor> {
     let c = |t: &Tensor, i: usize| t.narrow(D::Minus1, i, 1);
     let (a0, a1, a2) = (c(a, 0)?, c(a, 1)?, c(a, 2)?);
     let (b0, b1, b2) = (c(b, 0)?, c(b, 1)?, c(b, 2)?);
-    Tensor::cat(
-        &[((&a1 * &b2)? - (&a2 * &b1)?)?, ((&a2 * &b0)? - (&a0 * &b2)?)?, ((&a0 * &b1)? - (&a1 * &b0)?)?],
-        D::Minus1,
-    )
+    Tensor::cat(&[((&a1 * &b2)? - (&a2 * &b1)?)?, ((&a2 * &b0)? - (&a0 * &b2)?)?, ((&a0 * &b1)? - (&a1 * &b0)?)?], D::Minus1)
 }
 
 /// Geodesic angle (radians) between rotation matrices (…, 3, 3): arccos((tr(A Bᵀ) − 1)/2).
@@ -134,10 +129,7 @@ pub struct LayerNorm {
 
 impl LayerNorm {
     pub fn load(vb: VarBuilder, dim: usize) -> Result<Self> {
-        Ok(LayerNorm {
-            w: vb.get_with_hints(dim, "weight", candle_nn::Init::Const(1.0))?,
-            b: vb.get_with_hints(dim, "bias", candle_nn::Init::Const(0.0))?,
-        })
+        Ok(LayerNorm { w: vb.get_with_hints(dim, "weight", candle_nn::Init::Const(1.0))?, b: vb.get_with_hints(dim, "bias", candle_nn::Init::Const(0.0))? })
     }
 }
 

@@ -122,12 +122,7 @@ impl Prior {
     /// motions the model makes up (sampling).
     pub fn rest_template(&self) -> Motion {
         let skel = self.meta.skeleton.clone();
-        Motion {
-            fps: self.meta.fps,
-            rotations: vec![Quat::IDENTITY; skel.len()],
-            translations: skel.joints.iter().map(|j| j.offset).collect(),
-            skeleton: skel,
-        }
+        Motion { fps: self.meta.fps, rotations: vec![Quat::IDENTITY; skel.len()], translations: skel.joints.iter().map(|j| j.offset).collect(), skeleton: skel }
     }
 
     /// The model shipped in `assets/`.
@@ -144,7 +139,9 @@ impl Prior {
         let diff = if m.joints() != want.len() {
             format!("{} joints, the model has {}", m.joints(), want.len())
         } else {
-            let k = (0..want.len()).find(|&k| m.skeleton.joints[k].name != want.joints[k].name || m.skeleton.joints[k].parent != want.joints[k].parent).unwrap_or(0);
+            let k = (0..want.len())
+                .find(|&k| m.skeleton.joints[k].name != want.joints[k].name || m.skeleton.joints[k].parent != want.joints[k].parent)
+                .unwrap_or(0);
             format!("joint {k} is '{}', the model expects '{}'", m.skeleton.joints[k].name, want.joints[k].name)
         };
         Err(PriorError::Skeleton(diff))
@@ -308,9 +305,8 @@ impl Prior {
             let local: Vec<f32> = self.model.decode(&tt, &ml, &mg)?.local.flatten_all()?.to_vec1()?;
             let anc = crate::motion::features::ancestors(&self.meta.skeleton, self.meta.features.root);
             for bi in 0..b {
-                let q: Vec<Quat> = (0..t * j)
-                    .map(|i| if anc.contains(&(i % j)) { Quat::IDENTITY } else { sixd_to_quat(&local[(bi * t * j + i) * 6..][..6]) })
-                    .collect();
+                let q: Vec<Quat> =
+                    (0..t * j).map(|i| if anc.contains(&(i % j)) { Quat::IDENTITY } else { sixd_to_quat(&local[(bi * t * j + i) * 6..][..6]) }).collect();
                 out.extend(local_features(&q, t, self.meta.fps, &self.meta.skeleton, &self.meta.features));
             }
         }

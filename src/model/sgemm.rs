@@ -139,7 +139,13 @@ mod avx512 {
                 }
             }
             let m0: __mmask16 = if cols >= 16 { 0xffff } else { ((1u32 << cols) - 1) as u16 };
-            let m1: __mmask16 = if cols >= 32 { 0xffff } else if cols <= 16 { 0 } else { ((1u32 << (cols - 16)) - 1) as u16 };
+            let m1: __mmask16 = if cols >= 32 {
+                0xffff
+            } else if cols <= 16 {
+                0
+            } else {
+                ((1u32 << (cols - 16)) - 1) as u16
+            };
             for r in 0..R {
                 let row = y.add(r * ldy);
                 let (mut v0, mut v1) = (c0[r], c1[r]);

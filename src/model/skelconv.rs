@@ -6,7 +6,6 @@
 use candle_core::{Device, Module, Result, Tensor};
 use candle_nn::{Init, VarBuilder};
 
-
 /// A skeleton graph at one level of pooling.
 #[derive(Clone, Debug)]
 pub struct Topology {
@@ -54,10 +53,7 @@ impl Topology {
             }
             groups.push(members);
         }
-        let parents = groups
-            .iter()
-            .map(|m| self.parents[m[0]].map(|p| group_of[p]))
-            .collect();
+        let parents = groups.iter().map(|m| self.parents[m[0]].map(|p| group_of[p])).collect();
         (groups, Topology { parents })
     }
 }
@@ -182,11 +178,7 @@ pub struct GroupNormT {
 
 impl GroupNormT {
     pub fn load(vb: VarBuilder, groups: usize, channels: usize) -> Result<Self> {
-        Ok(GroupNormT {
-            groups,
-            w: vb.get_with_hints(channels, "weight", Init::Const(1.0))?,
-            b: vb.get_with_hints(channels, "bias", Init::Const(0.0))?,
-        })
+        Ok(GroupNormT { groups, w: vb.get_with_hints(channels, "weight", Init::Const(1.0))?, b: vb.get_with_hints(channels, "bias", Init::Const(0.0))? })
     }
 }
 

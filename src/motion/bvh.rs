@@ -132,10 +132,7 @@ fn clip(s: &str) -> String {
 }
 
 fn is_keyword(s: &str) -> bool {
-    matches!(
-        s.to_ascii_uppercase().as_str(),
-        "ROOT" | "JOINT" | "END" | "OFFSET" | "CHANNELS" | "{" | "}" | "MOTION" | "HIERARCHY"
-    )
+    matches!(s.to_ascii_uppercase().as_str(), "ROOT" | "JOINT" | "END" | "OFFSET" | "CHANNELS" | "{" | "}" | "MOTION" | "HIERARCHY")
 }
 
 /// What the hierarchy parser has open on its stack.
@@ -147,9 +144,7 @@ enum Open {
 pub fn parse(text: &str) -> Result<Motion, BvhError> {
     let lines: Vec<&str> = text.lines().collect();
     // Split at the MOTION line so the frame data is read row by row.
-    let motion_line = lines
-        .iter()
-        .position(|l| l.trim().eq_ignore_ascii_case("MOTION") || l.trim_start().to_ascii_uppercase().starts_with("MOTION"));
+    let motion_line = lines.iter().position(|l| l.trim().eq_ignore_ascii_case("MOTION") || l.trim_start().to_ascii_uppercase().starts_with("MOTION"));
     let hier_end = motion_line.unwrap_or(lines.len());
     let toks = tokenize(&lines[..hier_end]);
     if toks.is_empty() || !toks[0].text.eq_ignore_ascii_case("HIERARCHY") {

@@ -84,10 +84,7 @@ fn cache_key(dir: &Path, files: &[PathBuf]) -> u64 {
     for f in files {
         let meta = std::fs::metadata(f).ok();
         let len = meta.as_ref().map_or(0, |m| m.len());
-        let mt = meta
-            .and_then(|m| m.modified().ok())
-            .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
-            .map_or(0, |d| d.as_nanos());
+        let mt = meta.and_then(|m| m.modified().ok()).and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok()).map_or(0, |d| d.as_nanos());
         s.push_str(&format!("{}|{len}|{mt}\n", rel(dir, f)));
     }
     fnv1a(s.as_bytes())
@@ -116,11 +113,7 @@ pub fn load_dir(dir: &Path, progress: bool) -> Result<ClipSet, DatasetError> {
 }
 
 fn parse_all(dir: &Path, files: &[PathBuf], progress: bool) -> ClipSet {
-    let bar = if progress {
-        indicatif::ProgressBar::new(files.len() as u64)
-    } else {
-        indicatif::ProgressBar::hidden()
-    };
+    let bar = if progress { indicatif::ProgressBar::new(files.len() as u64) } else { indicatif::ProgressBar::hidden() };
     bar.set_style(
         indicatif::ProgressStyle::with_template("parsing BVH {bar:40} {pos}/{len} [{elapsed}<{eta}]")
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
@@ -307,12 +300,7 @@ pub fn window_starts(frames: usize, cfg: &WindowConfig) -> Vec<usize> {
 }
 
 /// Builds windows from the clips selected by `pick`, resampled to `cfg.fps`.
-pub fn build_windows(
-    motions: &[Motion],
-    pick: &[usize],
-    fcfg: &FeatureConfig,
-    cfg: &WindowConfig,
-) -> Windows {
+pub fn build_windows(motions: &[Motion], pick: &[usize], fcfg: &FeatureConfig, cfg: &WindowConfig) -> Windows {
     let mut w = Windows { len: cfg.len, ..Default::default() };
     for &ci in pick {
         let m = &motions[ci];

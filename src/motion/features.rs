@@ -67,9 +67,7 @@ impl FeatureConfig {
 }
 
 fn is_static(m: &Motion, j: usize) -> bool {
-    (0..m.frames()).all(|f| {
-        super::rotation::geodesic(m.rot(f, j), Quat::IDENTITY) < 1e-4 && (m.trans(f, j) - m.trans(0, j)).length() < 1e-4
-    })
+    (0..m.frames()).all(|f| super::rotation::geodesic(m.rot(f, j), Quat::IDENTITY) < 1e-4 && (m.trans(f, j) - m.trans(0, j)).length() < 1e-4)
 }
 
 /// Pairs of joints whose names differ only by a left/right marker.
@@ -94,10 +92,8 @@ fn is_left(name: &str) -> bool {
 
 /// The name with its left/right marker swapped, if it has one.
 pub fn mirror_name(name: &str) -> Option<String> {
-    let swaps: [(&str, &str); 8] = [
-        ("_L", "_R"), ("_R", "_L"), ("_l", "_r"), ("_r", "_l"),
-        ("Left", "Right"), ("Right", "Left"), ("left", "right"), ("right", "left"),
-    ];
+    let swaps: [(&str, &str); 8] =
+        [("_L", "_R"), ("_R", "_L"), ("_l", "_r"), ("_r", "_l"), ("Left", "Right"), ("Right", "Left"), ("left", "right"), ("right", "left")];
     for (a, b) in swaps {
         if name.ends_with(a) && a.starts_with('_') {
             return Some(format!("{}{}", &name[..name.len() - a.len()], b));
@@ -203,11 +199,7 @@ impl Decomposed {
         let mut rotations = Vec::with_capacity(self.frames * nj);
         let mut translations = Vec::with_capacity(self.frames * nj);
         let t0r: Vec<Quat> = if template.frames() > 0 { template.frame_rotations(0).to_vec() } else { vec![Quat::IDENTITY; nj] };
-        let t0t: Vec<Vec3> = if template.frames() > 0 {
-            template.frame_translations(0).to_vec()
-        } else {
-            skel.joints.iter().map(|j| j.offset).collect()
-        };
+        let t0t: Vec<Vec3> = if template.frames() > 0 { template.frame_translations(0).to_vec() } else { skel.joints.iter().map(|j| j.offset).collect() };
         // World transform of the root's parent, fixed by the template.
         let (mut pr, mut pp) = (Quat::IDENTITY, Vec3::ZERO);
         for &a in anc.iter().rev() {
@@ -273,7 +265,13 @@ pub fn local_features(local: &[Quat], frames: usize, fps: f32, skel: &Skeleton, 
     let pos = local_positions(local, frames, skel, cfg);
     let mut out = Vec::with_capacity(frames * nj * JOINT_FEATURES);
     for f in 0..frames {
-        let (a, b) = if frames < 2 { (f, f) } else if f + 1 < frames { (f, f + 1) } else { (f - 1, f) };
+        let (a, b) = if frames < 2 {
+            (f, f)
+        } else if f + 1 < frames {
+            (f, f + 1)
+        } else {
+            (f - 1, f)
+        };
         for k in 0..nj {
             let p = pos[f * nj + k];
             let v = (pos[b * nj + k] - pos[a * nj + k]) * fps;
@@ -308,11 +306,7 @@ impl Normalizer {
         }
         let nf = n.max(1) as f64;
         let mean: Vec<f32> = mean.iter().map(|m| (m / nf) as f32).collect();
-        let std = sq
-            .iter()
-            .zip(&mean)
-            .map(|(s, &m)| ((s / nf - (m as f64) * (m as f64)).max(0.0).sqrt() as f32).max(1e-3))
-            .collect();
+        let std = sq.iter().zip(&mean).map(|(s, &m)| ((s / nf - (m as f64) * (m as f64)).max(0.0).sqrt() as f32).max(1e-3)).collect();
         Normalizer { mean, std }
     }
     pub fn apply(&self, rows: &mut [f32]) {

@@ -94,14 +94,23 @@ pub fn reach(m: &mut Motion, f: usize, j: usize, target: Vec3) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::motion::skeleton::{Joint, Skeleton};
     use crate::motion::rotation::Axis;
+    use crate::motion::skeleton::{Joint, Skeleton};
 
     fn arm() -> Motion {
-        let ch = vec![crate::motion::skeleton::Channel::Rotation(Axis::Z), crate::motion::skeleton::Channel::Rotation(Axis::X), crate::motion::skeleton::Channel::Rotation(Axis::Y)];
+        let ch = vec![
+            crate::motion::skeleton::Channel::Rotation(Axis::Z),
+            crate::motion::skeleton::Channel::Rotation(Axis::X),
+            crate::motion::skeleton::Channel::Rotation(Axis::Y),
+        ];
         let mut joints = vec![Joint { name: "root".into(), parent: None, offset: Vec3::ZERO, channels: ch.clone() }];
         for (i, n) in ["shoulder", "elbow", "wrist"].iter().enumerate() {
-            joints.push(Joint { name: n.to_string(), parent: Some(i), offset: if i == 0 { Vec3::ZERO } else { Vec3::new(10.0, 0.0, 0.0) }, channels: ch.clone() });
+            joints.push(Joint {
+                name: n.to_string(),
+                parent: Some(i),
+                offset: if i == 0 { Vec3::ZERO } else { Vec3::new(10.0, 0.0, 0.0) },
+                channels: ch.clone(),
+            });
         }
         let translations = joints.iter().map(|j| j.offset).collect();
         let skeleton = Skeleton { joints, end_sites: vec![] };

@@ -83,9 +83,7 @@ impl EulerOrder {
     /// Inverse of [`EulerOrder::to_quat`], degrees. Works in f64 so that
     /// round trips stay well under 1e-3 of a unit even for long chains.
     pub fn from_quat(&self, q: Quat) -> [f32; 3] {
-        let m = glam::DMat3::from_quat(glam::DQuat::from_xyzw(
-            q.x as f64, q.y as f64, q.z as f64, q.w as f64,
-        ));
+        let m = glam::DMat3::from_quat(glam::DQuat::from_xyzw(q.x as f64, q.y as f64, q.z as f64, q.w as f64));
         let [a0, a1, a2] = self.0;
         let (i, j, k) = (a0.index(), a1.index(), a2.index());
         // Sign of the permutation (i, j, k): +1 for cyclic orders.
@@ -189,9 +187,7 @@ mod tests {
     fn bvh_order_composes_left_to_right() {
         let o = EulerOrder::parse("ZXY").unwrap();
         let q = o.to_quat([30.0, 40.0, 50.0]);
-        let expect = Quat::from_rotation_z(30f32.to_radians())
-            * Quat::from_rotation_x(40f32.to_radians())
-            * Quat::from_rotation_y(50f32.to_radians());
+        let expect = Quat::from_rotation_z(30f32.to_radians()) * Quat::from_rotation_x(40f32.to_radians()) * Quat::from_rotation_y(50f32.to_radians());
         assert!(geodesic(q, expect) < 1e-5);
         // A rotation of 90° about Z alone maps X to Y.
         let q = EulerOrder::parse("ZYX").unwrap().to_quat([90.0, 0.0, 0.0]);

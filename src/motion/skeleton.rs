@@ -37,11 +37,7 @@ impl Joint {
                 _ => None,
             })
             .collect();
-        if axes.len() == 3 {
-            EulerOrder([axes[0], axes[1], axes[2]])
-        } else {
-            EulerOrder([Axis::Z, Axis::X, Axis::Y])
-        }
+        if axes.len() == 3 { EulerOrder([axes[0], axes[1], axes[2]]) } else { EulerOrder([Axis::Z, Axis::X, Axis::Y]) }
     }
 }
 
@@ -79,12 +75,7 @@ impl Skeleton {
     }
     /// True when both skeletons have the same joints in the same order.
     pub fn same_topology(&self, other: &Skeleton) -> bool {
-        self.len() == other.len()
-            && self
-                .joints
-                .iter()
-                .zip(&other.joints)
-                .all(|(a, b)| a.name == b.name && a.parent == b.parent)
+        self.len() == other.len() && self.joints.iter().zip(&other.joints).all(|(a, b)| a.name == b.name && a.parent == b.parent)
     }
 }
 
@@ -193,11 +184,7 @@ impl Motion {
     pub fn end_site_positions(&self, world: &WorldPose, f: usize) -> Vec<Vec3> {
         let p = world.frame_positions(f);
         let r = world.frame_rotations(f);
-        self.skeleton
-            .end_sites
-            .iter()
-            .map(|e| p[e.parent] + r[e.parent] * e.offset)
-            .collect()
+        self.skeleton.end_sites.iter().map(|e| p[e.parent] + r[e.parent] * e.offset).collect()
     }
 
     /// A sub-range of frames `[start, end)`.
@@ -254,11 +241,7 @@ mod tests {
         };
         Motion {
             fps: 30.0,
-            rotations: vec![
-                Quat::IDENTITY,
-                Quat::from_rotation_z(std::f32::consts::FRAC_PI_2),
-                Quat::IDENTITY,
-            ],
+            rotations: vec![Quat::IDENTITY, Quat::from_rotation_z(std::f32::consts::FRAC_PI_2), Quat::IDENTITY],
             translations: vec![Vec3::new(1.0, 2.0, 3.0), skel.joints[1].offset, skel.joints[2].offset],
             skeleton: skel,
         }

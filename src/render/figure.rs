@@ -113,9 +113,10 @@ pub fn add_frame(scene: &mut Scene, m: &Motion, world: &WorldPose, f: usize, hei
 
 /// The root's path projected on the floor, lifted a hair to avoid z-fighting.
 pub fn root_path(world: &WorldPose, root: usize, frames: std::ops::Range<usize>, lift: f32) -> Vec<Vec3> {
-    frames.map(|f| {
-        let p = world.frame_positions(f)[root];
-        Vec3::new(p.x, lift, p.z)
-    })
-    .collect()
+    frames
+        .map(|f| {
+            let p = world.frame_positions(f)[root];
+            Vec3::new(p.x, lift, p.z)
+        })
+        .collect()
 }

@@ -43,7 +43,14 @@ impl Renderer {
             entries: &[wgpu::BindGroupEntry { binding: 0, resource: globals.as_entire_binding() }],
         });
         let cx = PipelineContext { device, globals_layout: &globals_layout, color_format: COLOR_FORMAT, samples: SAMPLES };
-        Renderer { globals, globals_group, mesh: MeshPipeline::new(&cx), grid: GridPipeline::new(&cx), shadow: ShadowPipeline::new(&cx), line: LinePipeline::new(&cx) }
+        Renderer {
+            globals,
+            globals_group,
+            mesh: MeshPipeline::new(&cx),
+            grid: GridPipeline::new(&cx),
+            shadow: ShadowPipeline::new(&cx),
+            line: LinePipeline::new(&cx),
+        }
     }
 
     /// Records and submits one frame. Order: floor, shadows, solid figures, lines, ghosts.

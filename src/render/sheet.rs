@@ -137,7 +137,14 @@ pub fn onion_scene(main: &Posed, compare: Option<&Posed>, frames: &[usize], aspe
         let fade = |c: [f32; 4]| [c[0] * (0.45 + 0.55 * t), c[1] * (0.45 + 0.55 * t), c[2] * (0.45 + 0.55 * t), 1.0];
         if let Some(c) = compare {
             let s = style(true, true);
-            figure::add_frame(&mut scene, c.motion, &c.world, f.min(c.world.frames() - 1), c.height, &FigureStyle { body: fade(s.body), joint: fade(s.joint), ..s });
+            figure::add_frame(
+                &mut scene,
+                c.motion,
+                &c.world,
+                f.min(c.world.frames() - 1),
+                c.height,
+                &FigureStyle { body: fade(s.body), joint: fade(s.joint), ..s },
+            );
         }
         let s = style(compare.is_some(), false);
         figure::add_frame(&mut scene, main.motion, &main.world, f, main.height, &FigureStyle { body: fade(s.body), joint: fade(s.joint), ..s });
@@ -146,7 +153,14 @@ pub fn onion_scene(main: &Posed, compare: Option<&Posed>, frames: &[usize], aspe
 }
 
 /// Tiles of `frames`, `columns` wide, each tile following the character.
-pub fn contact_sheet(off: &mut Offscreen, main: &Posed, compare: Option<&Posed>, frames: &[usize], tile: (u32, u32), columns: usize) -> Result<image::RgbaImage, RenderError> {
+pub fn contact_sheet(
+    off: &mut Offscreen,
+    main: &Posed,
+    compare: Option<&Posed>,
+    frames: &[usize],
+    tile: (u32, u32),
+    columns: usize,
+) -> Result<image::RgbaImage, RenderError> {
     let columns = columns.max(1).min(frames.len().max(1));
     let rows = frames.len().div_ceil(columns).max(1);
     let mut sheet = image::RgbaImage::from_pixel(tile.0 * columns as u32, tile.1 * rows as u32, image::Rgba([14, 15, 18, 255]));

@@ -8,18 +8,11 @@ use nemf::motion::{Channel, EndSite, Joint, Motion, Skeleton};
 /// A small humanoid (hips, spine, head, two arms, two legs with feet and
 /// toes) whose joints use assorted channel orders.
 pub fn humanoid() -> Skeleton {
-    let rot = |o: &str| -> Vec<Channel> {
-        EulerOrder::parse(o).unwrap().0.iter().map(|&a| Channel::Rotation(a)).collect()
-    };
+    let rot = |o: &str| -> Vec<Channel> { EulerOrder::parse(o).unwrap().0.iter().map(|&a| Channel::Rotation(a)).collect() };
     let pos = vec![Channel::Position(Axis::X), Channel::Position(Axis::Y), Channel::Position(Axis::Z)];
     let mut root_ch = pos.clone();
     root_ch.extend(rot("ZXY"));
-    let j = |name: &str, parent: Option<usize>, off: [f32; 3], ch: Vec<Channel>| Joint {
-        name: name.into(),
-        parent,
-        offset: Vec3::from(off),
-        channels: ch,
-    };
+    let j = |name: &str, parent: Option<usize>, off: [f32; 3], ch: Vec<Channel>| Joint { name: name.into(), parent, offset: Vec3::from(off), channels: ch };
     Skeleton {
         joints: vec![
             j("Hips", None, [0.0, 90.0, 0.0], root_ch),

@@ -72,7 +72,8 @@ impl StudioApp {
                             }
                         }
                     }
-                    let input = ViewInput { motion: &m, world: &world, frame, ghosts, selected: self.selected, root, path: &self.doc.path, editable: clip.is_some() };
+                    let input =
+                        ViewInput { motion: &m, world: &world, frame, ghosts, selected: self.selected, root, path: &self.doc.path, editable: clip.is_some() };
                     self.viewport.ui(ui, Some(&input))
                 }
                 None => self.viewport.ui(ui, None),

@@ -15,7 +15,8 @@ pub(super) fn read(ctx: &egui::Context, timeline: &Timeline) -> Vec<AppAction> {
     }
     let mut out = Vec::new();
     let (undo, redo, save, open) = ctx.input_mut(|i| {
-        let redo = i.consume_shortcut(&KeyboardShortcut::new(Modifiers::COMMAND | Modifiers::SHIFT, Key::Z)) || i.consume_shortcut(&KeyboardShortcut::new(Modifiers::COMMAND, Key::Y));
+        let redo = i.consume_shortcut(&KeyboardShortcut::new(Modifiers::COMMAND | Modifiers::SHIFT, Key::Z))
+            || i.consume_shortcut(&KeyboardShortcut::new(Modifiers::COMMAND, Key::Y));
         let undo = i.consume_shortcut(&KeyboardShortcut::new(Modifiers::COMMAND, Key::Z));
         let save = i.consume_shortcut(&KeyboardShortcut::new(Modifiers::COMMAND, Key::S));
         let open = i.consume_shortcut(&KeyboardShortcut::new(Modifiers::COMMAND, Key::O));

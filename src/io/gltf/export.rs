@@ -149,7 +149,13 @@ fn add_track(
     node: usize,
     path: gj::animation::Property,
 ) {
-    samplers.push(gj::animation::Sampler { input, interpolation: Valid(gj::animation::Interpolation::Linear), output, extensions: None, extras: Default::default() });
+    samplers.push(gj::animation::Sampler {
+        input,
+        interpolation: Valid(gj::animation::Interpolation::Linear),
+        output,
+        extensions: None,
+        extras: Default::default(),
+    });
     channels.push(gj::animation::Channel {
         sampler: gj::Index::new(samplers.len() as u32 - 1),
         target: gj::animation::Target { node: gj::Index::new(node as u32), path: Valid(path), extensions: None, extras: Default::default() },
@@ -176,11 +182,8 @@ pub fn to_glb(m: &Motion, cm_per_unit: f32) -> Result<Vec<u8>, GltfError> {
         bind[j] = joint.parent.map_or(Vec3::ZERO, |p| bind[p]) + joint.offset * s;
     }
     // Nodes: joints, then end sites, then the mesh node.
-    let mut nodes: Vec<gj::Node> = skel
-        .joints
-        .iter()
-        .map(|j| gj::Node { name: Some(j.name.clone()), translation: Some((j.offset * s).to_array()), ..Default::default() })
-        .collect();
+    let mut nodes: Vec<gj::Node> =
+        skel.joints.iter().map(|j| gj::Node { name: Some(j.name.clone()), translation: Some((j.offset * s).to_array()), ..Default::default() }).collect();
     let mut children: Vec<Vec<u32>> = vec![vec![]; nj + skel.end_sites.len()];
     for (j, joint) in skel.joints.iter().enumerate() {
         if let Some(p) = joint.parent {
@@ -238,7 +241,15 @@ pub fn to_glb(m: &Motion, cm_per_unit: f32) -> Result<Vec<u8>, GltfError> {
     let j_acc = bin.accessor(&j_bytes, jnt.len() / 4, gj::accessor::ComponentType::U16, gj::accessor::Type::Vec4, array, None, None);
     let w_acc = bin.floats(&wgt, gj::accessor::Type::Vec4, array, false);
     let i_bytes: Vec<u8> = idx.iter().flat_map(|v| v.to_le_bytes()).collect();
-    let i_acc = bin.accessor(&i_bytes, idx.len(), gj::accessor::ComponentType::U16, gj::accessor::Type::Scalar, Some(gj::buffer::Target::ElementArrayBuffer), None, None);
+    let i_acc = bin.accessor(
+        &i_bytes,
+        idx.len(),
+        gj::accessor::ComponentType::U16,
+        gj::accessor::Type::Scalar,
+        Some(gj::buffer::Target::ElementArrayBuffer),
+        None,
+        None,
+    );
     let mut attributes = BTreeMap::new();
     attributes.insert(Valid(gj::mesh::Semantic::Positions), p_acc);
     attributes.insert(Valid(gj::mesh::Semantic::Normals), n_acc);
@@ -301,7 +312,8 @@ pub fn to_glb(m: &Motion, cm_per_unit: f32) -> Result<Vec<u8>, GltfError> {
     while bin.data.len() % 4 != 0 {
         bin.data.push(0);
     }
-    let roots: Vec<gj::Index<gj::Node>> = (0..nj).filter(|&j| skel.joints[j].parent.is_none()).map(|j| gj::Index::new(j as u32)).chain(std::iter::once(gj::Index::new(mesh_node))).collect();
+    let roots: Vec<gj::Index<gj::Node>> =
+        (0..nj).filter(|&j| skel.joints[j].parent.is_none()).map(|j| gj::Index::new(j as u32)).chain(std::iter::once(gj::Index::new(mesh_node))).collect();
     let root = gj::Root {
         asset: gj::Asset { generator: Some("NeMF Studio".into()), version: "2.0".into(), ..Default::default() },
         accessors: bin.accessors,

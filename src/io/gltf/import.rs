@@ -84,10 +84,20 @@ pub fn load(path: &Path, fps: f32) -> Result<Motion, GltfImportError> {
         let n = &nodes[ni];
         let (t, r, _) = n.transform().decomposed();
         let parent = parent_of[ni].and_then(index_of);
-        let pos = vec![crate::motion::Channel::Position(crate::motion::rotation::Axis::X), crate::motion::Channel::Position(crate::motion::rotation::Axis::Y), crate::motion::Channel::Position(crate::motion::rotation::Axis::Z)];
-        let rot: Vec<crate::motion::Channel> = crate::motion::rotation::EulerOrder::parse("ZXY").map(|o| o.0.iter().map(|&a| crate::motion::Channel::Rotation(a)).collect()).unwrap_or_default();
+        let pos = vec![
+            crate::motion::Channel::Position(crate::motion::rotation::Axis::X),
+            crate::motion::Channel::Position(crate::motion::rotation::Axis::Y),
+            crate::motion::Channel::Position(crate::motion::rotation::Axis::Z),
+        ];
+        let rot: Vec<crate::motion::Channel> =
+            crate::motion::rotation::EulerOrder::parse("ZXY").map(|o| o.0.iter().map(|&a| crate::motion::Channel::Rotation(a)).collect()).unwrap_or_default();
         let channels = if parent.is_none() { pos.into_iter().chain(rot).collect() } else { rot };
-        joints.push(crate::motion::Joint { name: n.name().map(String::from).unwrap_or_else(|| format!("joint{ni}")), parent, offset: Vec3::from(t) * to_cm, channels });
+        joints.push(crate::motion::Joint {
+            name: n.name().map(String::from).unwrap_or_else(|| format!("joint{ni}")),
+            parent,
+            offset: Vec3::from(t) * to_cm,
+            channels,
+        });
         rest_rot.push(Quat::from_array(r));
     }
     let mut end_sites = Vec::new();
@@ -176,7 +186,11 @@ pub fn load(path: &Path, fps: f32) -> Result<Motion, GltfImportError> {
     }
     for (j, joint) in joints.iter_mut().enumerate() {
         if joint.parent.is_some() && pos_tracks[j].is_some() {
-            let mut ch = vec![crate::motion::Channel::Position(crate::motion::rotation::Axis::X), crate::motion::Channel::Position(crate::motion::rotation::Axis::Y), crate::motion::Channel::Position(crate::motion::rotation::Axis::Z)];
+            let mut ch = vec![
+                crate::motion::Channel::Position(crate::motion::rotation::Axis::X),
+                crate::motion::Channel::Position(crate::motion::rotation::Axis::Y),
+                crate::motion::Channel::Position(crate::motion::rotation::Axis::Z),
+            ];
             ch.extend(joint.channels.iter().copied());
             joint.channels = ch;
         }

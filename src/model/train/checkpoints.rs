@@ -62,7 +62,14 @@ pub(super) fn starting_point<M: for<'de> Deserialize<'de>>(args: &TrainArgs, ste
 
 /// Loads weights, optimiser moments and counters from a checkpoint, or only
 /// weights from `--init`.
-pub(super) fn restore(args: &TrainArgs, resume_dir: &Option<PathBuf>, stem: &str, varmap: &VarMap, opt: &mut Adam, state: &mut State) -> Result<(), TrainError> {
+pub(super) fn restore(
+    args: &TrainArgs,
+    resume_dir: &Option<PathBuf>,
+    stem: &str,
+    varmap: &VarMap,
+    opt: &mut Adam,
+    state: &mut State,
+) -> Result<(), TrainError> {
     if let Some(d) = resume_dir {
         checkpoint::load_into(varmap, &d.join(format!("{stem}.safetensors")))?;
         let sp = d.join("state.json");
@@ -77,7 +84,15 @@ pub(super) fn restore(args: &TrainArgs, resume_dir: &Option<PathBuf>, stem: &str
 }
 
 /// Writes the epoch's checkpoint (and `OUT/best` when it improved).
-pub(super) fn save_epoch<M: Serialize>(out: &Path, stem: &str, varmap: &VarMap, opt: &Adam, meta: &M, state: &State, improved: bool) -> Result<PathBuf, TrainError> {
+pub(super) fn save_epoch<M: Serialize>(
+    out: &Path,
+    stem: &str,
+    varmap: &VarMap,
+    opt: &Adam,
+    meta: &M,
+    state: &State,
+    improved: bool,
+) -> Result<PathBuf, TrainError> {
     let weights = format!("{stem}.safetensors");
     let json = format!("{stem}.json");
     let write_model = |d: &Path| -> Result<(), TrainError> {

@@ -101,7 +101,8 @@ pub(super) trait Trainee {
 pub(super) fn run<T: Trainee>(t: &T, args: &TrainArgs, varmap: &VarMap, opt: &mut Adam, state: &mut State) -> Result<(), TrainError> {
     let cfg = &args.config;
     let csv = args.out.join("log.csv");
-    let header = ["epoch", "step"].iter().chain(T::TERMS).chain(T::VAL_COLUMNS).chain(&["windows_per_s", "epoch_s", "skipped"]).copied().collect::<Vec<_>>().join(",");
+    let header =
+        ["epoch", "step"].iter().chain(T::TERMS).chain(T::VAL_COLUMNS).chain(&["windows_per_s", "epoch_s", "skipped"]).copied().collect::<Vec<_>>().join(",");
     let n = t.windows();
     let per_epoch = n.div_ceil(cfg.batch);
     let mut ran = 0;

@@ -29,7 +29,12 @@ struct GmpData {
     raw: Tensor,
 }
 
-fn gmp_data(w: &crate::motion::dataset::Windows, x_norm: &crate::motion::features::Normalizer, cm: f32, fcfg: &crate::motion::features::FeatureConfig) -> candle_core::Result<GmpData> {
+fn gmp_data(
+    w: &crate::motion::dataset::Windows,
+    x_norm: &crate::motion::features::Normalizer,
+    cm: f32,
+    fcfg: &crate::motion::features::FeatureConfig,
+) -> candle_core::Result<GmpData> {
     let n = w.count();
     let t = w.len;
     let dx = w.x_dim();
@@ -75,7 +80,16 @@ pub fn integrate(vel: &Tensor, yaw: &Tensor, dt: f64) -> candle_core::Result<Ten
 }
 
 /// Loss of the predictor: L_vel + L_trans (+ height), on real frames only.
-fn gmp_loss(pred_norm: &Tensor, d: &GmpData, ids: &Tensor, mask: &Tensor, g_norm: &Tensor, g_mean: &Tensor, m_per_unit: f64, dt: f64) -> candle_core::Result<(Tensor, Tensor, Tensor)> {
+fn gmp_loss(
+    pred_norm: &Tensor,
+    d: &GmpData,
+    ids: &Tensor,
+    mask: &Tensor,
+    g_norm: &Tensor,
+    g_mean: &Tensor,
+    m_per_unit: f64,
+    dt: f64,
+) -> candle_core::Result<(Tensor, Tensor, Tensor)> {
     let pred = pred_norm.broadcast_mul(g_norm)?.broadcast_add(g_mean)?;
     let pred = (pred * m_per_unit)?;
     let gt = d.raw.index_select(ids, 0)?;

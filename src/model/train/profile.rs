@@ -41,7 +41,14 @@ pub fn profile_step(data: &Path, batch: usize, frames: usize, preset: Preset) ->
         let t2 = t.elapsed().as_secs_f64();
         let out = model.decode(&bt.t, &ml, &mg)?;
         let t3 = t.elapsed().as_secs_f64();
-        let terms = loss::terms(&kin, &out.local.reshape((batch * frames, mcfg.joints, 6))?, &bt.gt_local, &out.orient.reshape((batch * frames, 6))?, &bt.gt_orient, None)?;
+        let terms = loss::terms(
+            &kin,
+            &out.local.reshape((batch * frames, mcfg.joints, 6))?,
+            &bt.gt_local,
+            &out.orient.reshape((batch * frames, 6))?,
+            &bt.gt_orient,
+            None,
+        )?;
         let total = (terms.total()? + ((nemf::kl(&ml, &ll)? + nemf::kl(&mg, &lg)?)? * 1e-5)?)?;
         let _ = total.to_scalar::<f32>()?;
         let t4 = t.elapsed().as_secs_f64();
@@ -63,7 +70,14 @@ pub fn profile_step(data: &Path, batch: usize, frames: usize, preset: Preset) ->
             let t = Instant::now();
             let _ = (out.local.sum_all()? + out.orient.sum_all()?)?.backward()?;
             mags.insert("dec_backward_ms".into(), serde_json::json!(t.elapsed().as_secs_f64() * 1e3));
-            let terms = loss::terms(&kin, &out.local.reshape((batch * frames, mcfg.joints, 6))?.detach(), &bt.gt_local, &out.orient.reshape((batch * frames, 6))?, &bt.gt_orient, None)?;
+            let terms = loss::terms(
+                &kin,
+                &out.local.reshape((batch * frames, mcfg.joints, 6))?.detach(),
+                &bt.gt_local,
+                &out.orient.reshape((batch * frames, 6))?,
+                &bt.gt_orient,
+                None,
+            )?;
             let lv = candle_core::Var::from_tensor(&out.local.reshape((batch * frames, mcfg.joints, 6))?.detach())?;
             let terms2 = loss::terms(&kin, lv.as_tensor(), &bt.gt_local, &out.orient.reshape((batch * frames, 6))?.detach(), &bt.gt_orient, None)?;
             let t = Instant::now();

@@ -112,12 +112,7 @@ fn validate(model: &Nemf, kin: &Kinematics, d: &Tensors) -> candle_core::Result<
         }
     }
     let c = cnt.max(1.0);
-    Ok(ValMetrics {
-        loss: (loss / c) as f32,
-        mpe_cm: (pos / c * 100.0) as f32,
-        mre_deg: (rot / c).to_degrees() as f32,
-        moe_deg: (ori / c).to_degrees() as f32,
-    })
+    Ok(ValMetrics { loss: (loss / c) as f32, mpe_cm: (pos / c * 100.0) as f32, mre_deg: (rot / c).to_degrees() as f32, moe_deg: (ori / c).to_degrees() as f32 })
 }
 
 struct Vae<'a> {
@@ -153,7 +148,14 @@ impl Trainee for Vae<'_> {
         let zl = (&ml + (ll.affine(0.5, 0.0)?.exp()? * noise(rng, (b, self.mcfg.z_local))?)?)?;
         let zg = (&mg + (lg.affine(0.5, 0.0)?.exp()? * noise(rng, (b, self.mcfg.z_global))?)?)?;
         let out = self.model.decode(&batch.t, &zl, &zg)?;
-        let terms = loss::terms(&self.kin, &out.local.reshape((b * s, self.mcfg.joints, 6))?, &batch.gt_local, &out.orient.reshape((b * s, 6))?, &batch.gt_orient, None)?;
+        let terms = loss::terms(
+            &self.kin,
+            &out.local.reshape((b * s, self.mcfg.joints, 6))?,
+            &batch.gt_local,
+            &out.orient.reshape((b * s, 6))?,
+            &batch.gt_orient,
+            None,
+        )?;
         let klv = (nemf::kl(&ml, &ll)? + nemf::kl(&mg, &lg)?)?;
         let total = (terms.total()? + (&klv * kl_w)?)?;
         let values = [&total, &terms.rot, &terms.ori, &terms.pos, &klv].iter().map(|t| t.to_scalar::<f32>()).collect::<candle_core::Result<Vec<_>>>()?;

@@ -17,7 +17,12 @@ impl GridPipeline {
             primitive: wgpu::PrimitiveState::default(),
             depth_stencil: cx.depth(true),
             multisample: cx.multisample(),
-            fragment: Some(wgpu::FragmentState { module: &module, entry_point: Some("fs_main"), targets: &cx.target(true), compilation_options: Default::default() }),
+            fragment: Some(wgpu::FragmentState {
+                module: &module,
+                entry_point: Some("fs_main"),
+                targets: &cx.target(true),
+                compilation_options: Default::default(),
+            }),
             multiview_mask: None,
             cache: None,
         });

@@ -47,13 +47,22 @@ impl MeshPipeline {
                 // Ghosts test against the solid figure but do not hide each other.
                 depth_stencil: cx.depth(!translucent),
                 multisample: cx.multisample(),
-                fragment: Some(wgpu::FragmentState { module: &module, entry_point: Some("fs_main"), targets: &cx.target(translucent), compilation_options: Default::default() }),
+                fragment: Some(wgpu::FragmentState {
+                    module: &module,
+                    entry_point: Some("fs_main"),
+                    targets: &cx.target(translucent),
+                    compilation_options: Default::default(),
+                }),
                 multiview_mask: None,
                 cache: None,
             })
         };
         let shaped = |label: &'static str, verts: Vec<Vertex>| Shaped {
-            vertices: cx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents: bytemuck::cast_slice(&verts), usage: wgpu::BufferUsages::VERTEX }),
+            vertices: cx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some(label),
+                contents: bytemuck::cast_slice(&verts),
+                usage: wgpu::BufferUsages::VERTEX,
+            }),
             count: verts.len() as u32,
             opaque: GrowBuffer::new("mesh instances"),
             translucent: GrowBuffer::new("mesh ghost instances"),

@@ -38,7 +38,11 @@ impl PipelineContext<'_> {
     }
 
     pub fn layout(&self, label: &str) -> wgpu::PipelineLayout {
-        self.device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some(label), bind_group_layouts: &[Some(self.globals_layout)], immediate_size: 0 })
+        self.device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some(label),
+            bind_group_layouts: &[Some(self.globals_layout)],
+            immediate_size: 0,
+        })
     }
 
     pub fn depth(&self, write: bool) -> Option<wgpu::DepthStencilState> {
@@ -118,7 +122,12 @@ impl InstancedQuads {
             primitive: wgpu::PrimitiveState::default(),
             depth_stencil: cx.depth(false),
             multisample: cx.multisample(),
-            fragment: Some(wgpu::FragmentState { module: &module, entry_point: Some("fs_main"), targets: &cx.target(true), compilation_options: Default::default() }),
+            fragment: Some(wgpu::FragmentState {
+                module: &module,
+                entry_point: Some("fs_main"),
+                targets: &cx.target(true),
+                compilation_options: Default::default(),
+            }),
             multiview_mask: None,
             cache: None,
         });
