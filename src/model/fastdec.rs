@@ -34,7 +34,10 @@ fn threads_for(m: usize, n: usize, k: usize) -> usize {
 #[allow(clippy::too_many_arguments)]
 fn gemm_into(dst: &mut [f32], accumulate: bool, lhs: &[f32], m: usize, k: usize, rhs: &[f32], n: usize, rs: isize, cs: isize, parallel: bool) {
     assert!(dst.len() >= m * n && lhs.len() >= m * k);
-    // SAFETY: the slices hold m·k, k·n and m·n elements at the given strides.
+    assert!(rs >= 0 && cs >= 0, "gemm_into: negative rhs strides");
+    assert!(m == 0 || n == 0 || k == 0 || (k - 1) * (rs as usize) + (n - 1) * (cs as usize) < rhs.len(), "gemm_into: rhs too short");
+    // SAFETY: the asserts above: dst holds m·n, lhs m·k values (row-major),
+    // and every rhs index (i·rs + j·cs for i < k, j < n) is in bounds.
     unsafe {
         gemm::gemm(
             m,

@@ -76,6 +76,9 @@ impl Packed {
     }
 
     fn rows(&self, y: &mut [f32], accumulate: bool, x: &[f32], m: usize) {
+        // What `avx512::tile` needs of its pointers, checked once per call.
+        assert!(x.len() >= m * self.n_in && y.len() >= m * self.n_out, "rows: x or y shorter than m rows");
+        assert_eq!(self.panels.len(), self.n_out.div_ceil(NR) * self.n_in * NR, "rows: panels do not match the shape");
         #[cfg(target_arch = "x86_64")]
         {
             let np = self.n_out.div_ceil(NR);
@@ -85,8 +88,10 @@ impl Packed {
                 for p in 0..np {
                     let cols = (self.n_out - p * NR).min(NR);
                     let panel = &self.panels[p * self.n_in * NR..(p + 1) * self.n_in * NR];
-                    // SAFETY: available() was checked by `apply`; the tile
-                    // reads r rows of x and writes r × cols of y in bounds.
+                    // SAFETY: available() was checked by `apply`; rows r0..r0+r
+                    // of x (n_in each) and of y (n_out each, this panel's
+                    // cols ≤ 32 from column p·32) are in bounds by the asserts
+                    // above, and the panel slice holds n_in·32 values.
                     unsafe {
                         let xp = x.as_ptr().add(r0 * self.n_in);
                         let yp = y.as_mut_ptr().add(r0 * self.n_out + p * NR);
@@ -122,12 +127,25 @@ impl Packed {
 mod avx512 {
     use std::arch::x86_64::*;
 
-    /// R rows × up to 32 columns over the full depth k.
+    /// R rows × up to 32 columns over the full depth k: y[r, c] (+)= Σ_kk
+    /// x[r, kk] · panel[kk, c] for r < R, c < `cols`.
+    ///
+    /// # Safety
+    /// * The CPU supports AVX-512F ([`super::available`]).
+    /// * `x` points at R rows of at least `k` readable `f32`s, row r starting
+    ///   at `x + r·ldx`.
+    /// * `panel` points at `k · 32` readable `f32`s (one packed panel).
+    /// * `y` points at R rows of at least `cols` writable `f32`s, row r
+    ///   starting at `y + r·ldy`, not aliasing `x` or `panel`; `cols ≤ 32`.
+    ///   Only the first `cols` values of a row are read or written (masked).
     #[target_feature(enable = "avx512f")]
     #[allow(clippy::too_many_arguments)]
     pub unsafe fn tile<const R: usize>(x: *const f32, ldx: usize, panel: *const f32, k: usize, y: *mut f32, ldy: usize, cols: usize, accumulate: bool) {
         let mut c0 = [_mm512_setzero_ps(); R];
         let mut c1 = [_mm512_setzero_ps(); R];
+        // SAFETY: every load and store below stays inside the regions the
+        // caller guarantees (see `# Safety`): x rows up to k, the panel up to
+        // k·32, y rows up to `cols` through the masks m0/m1.
         unsafe {
             for kk in 0..k {
                 let w0 = _mm512_loadu_ps(panel.add(kk * 32));
