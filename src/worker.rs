@@ -174,6 +174,9 @@ struct Request {
     cancel: Arc<AtomicBool>,
 }
 
+/// Latest job id and cancel flag per target, shared with the thread.
+type Latest = Arc<Mutex<HashMap<String, (u64, Arc<AtomicBool>)>>>;
+
 type Loader = Box<dyn Fn() -> Result<Prior, WeightsError> + Send>;
 
 pub struct Worker {
@@ -181,7 +184,7 @@ pub struct Worker {
     rx: Receiver<Event>,
     next: AtomicU64,
     /// Latest job id and cancel flag per target.
-    latest: Arc<Mutex<HashMap<String, (u64, Arc<AtomicBool>)>>>,
+    latest: Latest,
     handle: Option<JoinHandle<()>>,
 }
 
@@ -190,7 +193,7 @@ impl Worker {
     pub fn spawn(load: impl Fn() -> Result<Prior, WeightsError> + Send + 'static) -> Worker {
         let (tx, req_rx) = channel::<Request>();
         let (ev_tx, rx) = channel::<Event>();
-        let latest: Arc<Mutex<HashMap<String, (u64, Arc<AtomicBool>)>>> = Arc::default();
+        let latest: Latest = Arc::default();
         let l2 = latest.clone();
         let load: Loader = Box::new(load);
         let handle = std::thread::Builder::new().name("nemf-worker".into()).spawn(move || run(load, req_rx, ev_tx, l2)).expect("spawn worker thread");
@@ -251,7 +254,7 @@ impl Drop for Worker {
     }
 }
 
-fn run(load: Loader, rx: Receiver<Request>, tx: Sender<Event>, latest: Arc<Mutex<HashMap<String, (u64, Arc<AtomicBool>)>>>) {
+fn run(load: Loader, rx: Receiver<Request>, tx: Sender<Event>, latest: Latest) {
     let mut prior: Option<Prior> = None;
     while let Ok(req) = rx.recv() {
         let current = latest.lock().unwrap_or_else(|e| e.into_inner()).get(&req.target).map(|(id, _)| *id);

@@ -98,7 +98,7 @@ fn rewrite_json(src: &Path, dst: &Path, edit: impl Fn(&mut serde_json::Value)) {
     let mut v: serde_json::Value = serde_json::from_slice(&glb.json).unwrap();
     edit(&mut v);
     let mut json = serde_json::to_vec(&v).unwrap();
-    while json.len() % 4 != 0 {
+    while !json.len().is_multiple_of(4) {
         json.push(b' ');
     }
     let bin = glb.bin.clone().unwrap();
@@ -114,7 +114,7 @@ fn rewrite_json(src: &Path, dst: &Path, edit: impl Fn(&mut serde_json::Value)) {
 fn unsupported_and_malformed_files_are_clear_errors() {
     let dir = tempfile::tempdir().unwrap();
     let good = export(&common::walk(10, 30.0), dir.path(), "good.glb");
-    let err = |p: &Path| nemf::io::gltf::load(p, 30.0).err().expect("error").to_string();
+    let err = |p: &Path| nemf::io::gltf::load(p, 30.0).expect_err("error").to_string();
     let cubic = dir.path().join("cubic.glb");
     rewrite_json(&good, &cubic, |v| v["animations"][0]["samplers"][0]["interpolation"] = "CUBICSPLINE".into());
     assert!(err(&cubic).contains("CUBICSPLINE"));

@@ -119,10 +119,10 @@ impl LatentPanel {
                 out.push(LatentAction::JoinClips(self.join_gap));
             }
         });
-        if let Some(r) = &doc.result {
-            if ui.button(format!("Keep the {} result as a clip", r.kind)).clicked() {
-                out.push(LatentAction::KeepResultAsClip);
-            }
+        if let Some(r) = &doc.result
+            && ui.button(format!("Keep the {} result as a clip", r.kind)).clicked()
+        {
+            out.push(LatentAction::KeepResultAsClip);
         }
         if let Some(r) = doc.result.as_ref().filter(|r| r.alternatives.len() > 1) {
             ui.separator();

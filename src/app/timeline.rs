@@ -181,10 +181,10 @@ impl Timeline {
                 self.drag_from = resp.interact_pointer_pos().map(|p| p.x);
                 self.drag_delta = 0;
             }
-            if resp.dragged() {
-                if let (Some(from), Some(p)) = (self.drag_from, resp.interact_pointer_pos()) {
-                    self.drag_delta = ((p.x - from) / width * last.max(1) as f32).round() as i64;
-                }
+            if resp.dragged()
+                && let (Some(from), Some(p)) = (self.drag_from, resp.interact_pointer_pos())
+            {
+                self.drag_delta = ((p.x - from) / width * last.max(1) as f32).round() as i64;
             }
             if resp.drag_stopped() {
                 if self.drag_delta != 0 {

@@ -155,17 +155,17 @@ impl TrajectoryCanvas {
                 }
             }
         } else {
-            if resp.drag_started() {
-                if let Some(p) = pos {
-                    self.editing = path
-                        .iter()
-                        .enumerate()
-                        .map(|(i, q)| (i, to_screen(*q).distance(p)))
-                        .filter(|(_, d)| *d < 10.0)
-                        .min_by(|a, b| a.1.total_cmp(&b.1))
-                        .map(|(i, _)| i);
-                    self.edited = path.to_vec();
-                }
+            if resp.drag_started()
+                && let Some(p) = pos
+            {
+                self.editing = path
+                    .iter()
+                    .enumerate()
+                    .map(|(i, q)| (i, to_screen(*q).distance(p)))
+                    .filter(|(_, d)| *d < 10.0)
+                    .min_by(|a, b| a.1.total_cmp(&b.1))
+                    .map(|(i, _)| i);
+                self.edited = path.to_vec();
             }
             if let (Some(i), Some(p)) = (self.editing, pos) {
                 if resp.dragged() {

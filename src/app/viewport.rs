@@ -265,19 +265,22 @@ impl Viewport {
                 self.camera.target = Vec3::new(root.x, self.camera.target.y, root.z);
             }
             // Selection and pose edits with the left button (no Alt).
-            if resp.clicked() && !alt {
-                if let Some(pos) = resp.interact_pointer_pos() {
-                    edits.push(PoseEdit::Select(self.pick(rect, input, pos)));
-                }
+            if resp.clicked()
+                && !alt
+                && let Some(pos) = resp.interact_pointer_pos()
+            {
+                edits.push(PoseEdit::Select(self.pick(rect, input, pos)));
             }
-            if input.editable && resp.drag_started_by(egui::PointerButton::Primary) && !alt {
-                if let Some(pos) = resp.interact_pointer_pos() {
-                    let j = self.pick(rect, input, pos).or(input.selected);
-                    if let Some(j) = j {
-                        self.dragging = Some(j);
-                        if input.selected != Some(j) {
-                            edits.push(PoseEdit::Select(Some(j)));
-                        }
+            if input.editable
+                && resp.drag_started_by(egui::PointerButton::Primary)
+                && !alt
+                && let Some(pos) = resp.interact_pointer_pos()
+            {
+                let j = self.pick(rect, input, pos).or(input.selected);
+                if let Some(j) = j {
+                    self.dragging = Some(j);
+                    if input.selected != Some(j) {
+                        edits.push(PoseEdit::Select(Some(j)));
                     }
                 }
             }
@@ -407,16 +410,16 @@ impl Viewport {
             }
         }
         // Joint names on hover help picking.
-        if let Some(pos) = ui.input(|i| i.pointer.hover_pos()).filter(|p| rect.contains(*p)) {
-            if let Some(j) = self.pick(rect, input, pos) {
-                painter.text(
-                    pos + Vec2::new(12.0, -12.0),
-                    egui::Align2::LEFT_BOTTOM,
-                    &input.motion.skeleton.joints[j].name,
-                    egui::FontId::proportional(13.0),
-                    egui::Color32::from_rgb(255, 200, 90),
-                );
-            }
+        if let Some(pos) = ui.input(|i| i.pointer.hover_pos()).filter(|p| rect.contains(*p))
+            && let Some(j) = self.pick(rect, input, pos)
+        {
+            painter.text(
+                pos + Vec2::new(12.0, -12.0),
+                egui::Align2::LEFT_BOTTOM,
+                &input.motion.skeleton.joints[j].name,
+                egui::FontId::proportional(13.0),
+                egui::Color32::from_rgb(255, 200, 90),
+            );
         }
     }
 }

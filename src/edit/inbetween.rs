@@ -180,10 +180,10 @@ pub fn inbetween(
         if k.frame >= n {
             return Err(InbetweenError::KeyOutside(k.frame, n));
         }
-        if let Some(js) = &k.joints {
-            if let Some(&bad) = js.iter().find(|&&j| j >= nj) {
-                return Err(InbetweenError::BadJoint(k.frame, bad, nj));
-            }
+        if let Some(js) = &k.joints
+            && let Some(&bad) = js.iter().find(|&&j| j >= nj)
+        {
+            return Err(InbetweenError::BadJoint(k.frame, bad, nj));
         }
     }
     let (k0, k1) = (keys[0].frame, keys[keys.len() - 1].frame);
@@ -456,9 +456,8 @@ fn fit_root_path(d: &mut Decomposed, gt: &Decomposed, keys: &[Key], idx: &[usize
         }
         let rot = Quat::from_rotation_arc(dp.normalize(), dt.normalize());
         let scale = (dt.length() / dp.length()).clamp(0.2, 5.0);
-        for f in fa..=fb {
-            let h = up * up.dot(orig[f]);
-            d.root_pos[f] = ta + rot * (flat(orig[f]) - pa) * scale + h;
+        for (p, &o) in d.root_pos[fa..=fb].iter_mut().zip(&orig[fa..=fb]) {
+            *p = ta + rot * (flat(o) - pa) * scale + up * up.dot(o);
         }
     }
 }

@@ -40,10 +40,10 @@ pub fn synthetic_clip(frames: usize, joints: usize) -> Motion {
     let mut rotations = Vec::with_capacity(frames * joints);
     let mut translations = Vec::with_capacity(frames * joints);
     for f in 0..frames {
-        for j in 0..joints {
+        for (j, joint) in joints_v.iter().enumerate() {
             let a = (f * 7 + j * 13) as f32 * 0.01;
             rotations.push(Quat::from_euler(glam::EulerRot::ZXY, a.sin(), a.cos() * 0.5, a * 0.1));
-            translations.push(if j == 0 { Vec3::new(f as f32 * 0.1, 90.0, 0.0) } else { joints_v[j].offset });
+            translations.push(if j == 0 { Vec3::new(f as f32 * 0.1, 90.0, 0.0) } else { joint.offset });
         }
     }
     Motion { skeleton: Skeleton { joints: joints_v, end_sites: vec![] }, fps: 30.0, rotations, translations }

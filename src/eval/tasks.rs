@@ -94,10 +94,10 @@ fn windows(prior: &Prior, dir: &Path, len: usize, max: usize) -> Result<Vec<(Str
     let mut round = 0;
     while out.len() < max && per_clip.iter().any(|c| c.len() > round) {
         for c in &per_clip {
-            if let Some(w) = c.get(round) {
-                if out.len() < max {
-                    out.push(w.clone());
-                }
+            if let Some(w) = c.get(round)
+                && out.len() < max
+            {
+                out.push(w.clone());
             }
         }
         round += 1;

@@ -83,11 +83,12 @@ impl Adam {
     /// Restores moments saved by [`Adam::state`]; missing or mis-shaped ones start at zero.
     pub fn load_state(&mut self, state: &HashMap<String, Tensor>, step: usize) -> Result<()> {
         for (i, (n, var)) in self.vars.iter().enumerate() {
-            if let (Some(m), Some(v)) = (state.get(&format!("m.{n}")), state.get(&format!("v.{n}"))) {
-                if m.shape() == var.shape() && v.shape() == var.shape() {
-                    self.m[i] = m.flatten_all()?.to_vec1()?;
-                    self.v[i] = v.flatten_all()?.to_vec1()?;
-                }
+            if let (Some(m), Some(v)) = (state.get(&format!("m.{n}")), state.get(&format!("v.{n}")))
+                && m.shape() == var.shape()
+                && v.shape() == var.shape()
+            {
+                self.m[i] = m.flatten_all()?.to_vec1()?;
+                self.v[i] = v.flatten_all()?.to_vec1()?;
             }
         }
         self.step = step;

@@ -433,8 +433,11 @@ struct DecodeOp {
     t: Vec<f32>,
     /// The forward's activations, for the backward that follows it in every
     /// optimisation step (candle calls them separately): (z_l, z_g, saved).
-    saved: std::sync::Mutex<Option<(Vec<f32>, Vec<f32>, Vec<Saved>)>>,
+    saved: std::sync::Mutex<Option<SavedForward>>,
 }
+
+/// What a forward keeps for its backward: (z_l, z_g, per-layer activations).
+type SavedForward = (Vec<f32>, Vec<f32>, Vec<Saved>);
 
 fn f32s(s: &CpuStorage, l: &Layout) -> Result<Vec<f32>> {
     let Some((a, b)) = l.contiguous_offsets() else { candle_core::bail!("fast decoder: contiguous z expected") };

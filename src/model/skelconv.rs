@@ -286,7 +286,7 @@ pub struct ConvResBlock {
 
 impl ConvResBlock {
     pub fn load(vb: VarBuilder, cin: usize, cout: usize, k: usize, stride: usize) -> Result<Self> {
-        let groups = (1..=8).rev().find(|g| cout % g == 0).unwrap_or(1);
+        let groups = (1..=8).rev().find(|g| cout.is_multiple_of(*g)).unwrap_or(1);
         Ok(ConvResBlock {
             conv: Conv::load(vb.pp("conv"), cin, cout, k, stride, None)?,
             norm: GroupNormT::load(vb.pp("norm"), groups, cout)?,

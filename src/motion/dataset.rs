@@ -76,7 +76,7 @@ pub fn fnv1a(bytes: &[u8]) -> u64 {
 /// One clip in ten goes to validation, chosen by the hash of its file name.
 pub fn is_validation(name: &str) -> bool {
     let file = name.rsplit(['/', '\\']).next().unwrap_or(name);
-    fnv1a(file.as_bytes()) % 10 == 0
+    fnv1a(file.as_bytes()).is_multiple_of(10)
 }
 
 fn cache_key(dir: &Path, files: &[PathBuf]) -> u64 {
@@ -232,7 +232,7 @@ fn read_cache(path: &Path, key: u64) -> Option<ClipSet> {
         let count = r.u64()? as usize;
         let q = r.f32s(count.checked_mul(4)?)?;
         let t = r.f32s(count.checked_mul(3)?)?;
-        if skeleton.is_empty() || count % skeleton.len() != 0 {
+        if skeleton.is_empty() || !count.is_multiple_of(skeleton.len()) {
             return None;
         }
         let rotations = q.chunks_exact(4).map(|c| Quat::from_xyzw(c[0], c[1], c[2], c[3])).collect();

@@ -74,12 +74,11 @@ fn is_static(m: &Motion, j: usize) -> bool {
 pub fn lr_pairs(skel: &Skeleton) -> Vec<(usize, usize)> {
     let mut out = Vec::new();
     for (i, j) in skel.joints.iter().enumerate() {
-        if let Some(other) = mirror_name(&j.name) {
-            if let Some(k) = skel.find(&other) {
-                if is_left(&j.name) {
-                    out.push((i, k));
-                }
-            }
+        if let Some(other) = mirror_name(&j.name)
+            && let Some(k) = skel.find(&other)
+            && is_left(&j.name)
+        {
+            out.push((i, k));
         }
     }
     out
@@ -312,16 +311,16 @@ impl Normalizer {
     pub fn apply(&self, rows: &mut [f32]) {
         let d = self.mean.len();
         for r in rows.chunks_exact_mut(d) {
-            for i in 0..d {
-                r[i] = (r[i] - self.mean[i]) / self.std[i];
+            for ((v, m), s) in r.iter_mut().zip(&self.mean).zip(&self.std) {
+                *v = (*v - m) / s;
             }
         }
     }
     pub fn invert(&self, rows: &mut [f32]) {
         let d = self.mean.len();
         for r in rows.chunks_exact_mut(d) {
-            for i in 0..d {
-                r[i] = r[i] * self.std[i] + self.mean[i];
+            for ((v, m), s) in r.iter_mut().zip(&self.mean).zip(&self.std) {
+                *v = *v * s + m;
             }
         }
     }

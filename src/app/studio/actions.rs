@@ -195,10 +195,10 @@ impl StudioApp {
             }
             LatentAction::PickAlternative(i) => {
                 self.edit(|d| {
-                    if let Some(r) = d.result.as_mut() {
-                        if let Some(m) = r.alternatives.get(i) {
-                            r.motion = m.clone();
-                        }
+                    if let Some(r) = d.result.as_mut()
+                        && let Some(m) = r.alternatives.get(i)
+                    {
+                        r.motion = m.clone();
                     }
                 });
             }

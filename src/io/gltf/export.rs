@@ -31,7 +31,7 @@ struct Bin {
 
 impl Bin {
     fn view(&mut self, bytes: &[u8], target: Option<gj::buffer::Target>) -> gj::Index<gj::buffer::View> {
-        while self.data.len() % 4 != 0 {
+        while !self.data.len().is_multiple_of(4) {
             self.data.push(0);
         }
         let offset = self.data.len();
@@ -309,7 +309,7 @@ pub fn to_glb(m: &Motion, cm_per_unit: f32) -> Result<Vec<u8>, GltfError> {
             add_track(&mut samplers, &mut channels, t_acc, out, j, gj::animation::Property::Translation);
         }
     }
-    while bin.data.len() % 4 != 0 {
+    while !bin.data.len().is_multiple_of(4) {
         bin.data.push(0);
     }
     let roots: Vec<gj::Index<gj::Node>> =

@@ -79,30 +79,6 @@ pub fn integrate(vel: &Tensor, yaw: &Tensor, dt: f64) -> candle_core::Result<Ten
     Tensor::cat(&[zero, steps.narrow(1, 0, t - 1)?], 1)
 }
 
-/// Loss of the predictor: L_vel + L_trans (+ height), on real frames only.
-fn gmp_loss(
-    pred_norm: &Tensor,
-    d: &GmpData,
-    ids: &Tensor,
-    mask: &Tensor,
-    g_norm: &Tensor,
-    g_mean: &Tensor,
-    m_per_unit: f64,
-    dt: f64,
-) -> candle_core::Result<(Tensor, Tensor, Tensor)> {
-    let pred = pred_norm.broadcast_mul(g_norm)?.broadcast_add(g_mean)?;
-    let pred = (pred * m_per_unit)?;
-    let gt = d.raw.index_select(ids, 0)?;
-    let yaw = d.yaw.index_select(ids, 0)?;
-    let msum = mask.sum_all()?;
-    let lv = (((pred.narrow(2, 0, 3)? - gt.narrow(2, 0, 3)?)?.abs()?.broadcast_mul(mask)?.sum_all()? / 3.0)?.div(&msum))?;
-    let pp = integrate(&pred.narrow(2, 0, 3)?, &yaw, dt)?;
-    let gp = integrate(&gt.narrow(2, 0, 3)?, &yaw, dt)?;
-    let lt = ((pp - gp)?.abs()?.broadcast_mul(mask)?.sum_all()? / 2.0)?.div(&msum)?;
-    let lh = (pred.narrow(2, 3, 1)? - gt.narrow(2, 3, 1)?)?.abs()?.broadcast_mul(mask)?.sum_all()?.div(&msum)?;
-    Ok((lv, lt, lh))
-}
-
 struct Predictor {
     model: Gmp,
     gcfg: GmpConfig,
@@ -130,11 +106,21 @@ impl Predictor {
         Ok((ids, x, mask))
     }
 
-    /// (L_vel, L_trans, L_height) of a batch of `d`.
+    /// The predictor's loss on a batch of `d`: (L_vel, L_trans, L_height),
+    /// on real frames only.
     fn losses(&self, d: &GmpData, idx: &[usize]) -> candle_core::Result<(Tensor, Tensor, Tensor)> {
         let (ids, x, mask) = self.batch(d, idx)?;
-        let pred = self.model.forward(&x)?;
-        gmp_loss(&pred, d, &ids, &mask, &self.g_std, &self.g_mean, self.m_per_unit, self.dt)
+        let pred = self.model.forward(&x)?.broadcast_mul(&self.g_std)?.broadcast_add(&self.g_mean)?;
+        let pred = (pred * self.m_per_unit)?;
+        let gt = d.raw.index_select(&ids, 0)?;
+        let yaw = d.yaw.index_select(&ids, 0)?;
+        let msum = mask.sum_all()?;
+        let lv = (((pred.narrow(2, 0, 3)? - gt.narrow(2, 0, 3)?)?.abs()?.broadcast_mul(&mask)?.sum_all()? / 3.0)?.div(&msum))?;
+        let pp = integrate(&pred.narrow(2, 0, 3)?, &yaw, self.dt)?;
+        let gp = integrate(&gt.narrow(2, 0, 3)?, &yaw, self.dt)?;
+        let lt = ((pp - gp)?.abs()?.broadcast_mul(&mask)?.sum_all()? / 2.0)?.div(&msum)?;
+        let lh = (pred.narrow(2, 3, 1)? - gt.narrow(2, 3, 1)?)?.abs()?.broadcast_mul(&mask)?.sum_all()?.div(&msum)?;
+        Ok((lv, lt, lh))
     }
 }
 
