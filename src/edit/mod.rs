@@ -1,4 +1,7 @@
-//! Motion editing: classic baselines now, test-time optimisation tasks later.
+//! Motion editing: the classic baselines (SLERP, inertialization), the
+//! test-time optimisation engine (`tto`) and the tasks built on it
+//! (in-betweening, re-navigation, blend/swap, sampling), plus clip joins
+//! and foot-contact cleanup.
 
 pub mod baselines;
 pub mod blend;
