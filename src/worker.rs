@@ -21,6 +21,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::edit::inbetween::{InbetweenConfig, InbetweenError, Key};
 use crate::edit::renav::{RenavConfig, RenavError};
+use crate::edit::tto::Stage;
 use crate::model::checkpoint::WeightsError;
 use crate::model::prior::{Prior, PriorError};
 use crate::motion::skeleton::Motion;
@@ -142,6 +143,8 @@ pub enum Event {
         target: String,
         iter: usize,
         loss: f32,
+        /// Which part of the job this is (name, answer, share of the whole).
+        stage: Stage,
         motion: Option<Arc<Motion>>,
     },
     /// The result: the motion (for in-betweening, the keyed span spliced into the clip).
@@ -336,7 +339,7 @@ fn execute(p: &Prior, req: &Request, tx: &Sender<Event>) -> Result<Option<Output
             let last = keys.iter().map(|k| k.frame).max().unwrap_or(0);
             let mut on = |pr: &crate::edit::tto::Progress| {
                 let motion = if last > first { preview(p, clip, first, last, pr, cfg.fps).map(Arc::new) } else { None };
-                let _ = tx.send(Event::Progress { id, target: target.clone(), iter: pr.iter, loss: pr.loss, motion });
+                let _ = tx.send(Event::Progress { id, target: target.clone(), iter: pr.iter, loss: pr.loss, stage: pr.stage, motion });
             };
             let r = crate::edit::inbetween::inbetween(p, clip, keys, cfg, cancel, &mut on)?;
             if cancel.load(Ordering::Relaxed) {
@@ -348,7 +351,7 @@ fn execute(p: &Prior, req: &Request, tx: &Sender<Event>) -> Result<Option<Output
         }
         Job::Renavigate { reference, path, cfg } => {
             let mut on = |pr: &crate::edit::tto::Progress| {
-                let _ = tx.send(Event::Progress { id, target: target.clone(), iter: pr.iter, loss: pr.loss, motion: None });
+                let _ = tx.send(Event::Progress { id, target: target.clone(), iter: pr.iter, loss: pr.loss, stage: pr.stage, motion: None });
             };
             let r = crate::edit::renav::renavigate(p, reference, path, cfg, cancel, &mut on)?;
             if cancel.load(Ordering::Relaxed) {

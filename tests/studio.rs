@@ -376,3 +376,247 @@ fn main_window_snapshot() {
     h.step();
     h.snapshot_options("studio_main", &SnapshotOptions::new().threshold(2.0).max_failed_pixels(2000));
 }
+
+fn harness_with(opts: StudioOptions) -> Harness<'static, StudioApp> {
+    Harness::builder().with_size(egui::vec2(1280.0, 800.0)).with_max_steps(10_000).build_eframe(move |cc| StudioApp::new(cc, opts))
+}
+
+#[test]
+fn quitting_with_unsaved_changes_asks_first() {
+    use nemf::app::studio::Quit;
+    let dir = tempfile::tempdir().unwrap();
+    let (a, _) = model_clips(dir.path());
+    let mut h = harness(dir.path(), Some(a), None, false);
+    h.state_mut().timeline.playing = false;
+    h.step();
+    seek(&mut h, 5);
+    h.key_press(egui::Key::I);
+    h.step();
+    assert!(h.state().dirty());
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Q);
+    h.step();
+    assert_eq!(h.state().quit_state(), Quit::Asking);
+    let _ = h.get_by_label_contains("not saved");
+    h.get_by_label("Cancel").click();
+    h.step();
+    assert_eq!(h.state().quit_state(), Quit::No, "Cancel keeps the window");
+    assert_eq!(h.state().doc.keys.len(), 1);
+    // Save from the question: the project exists and quitting goes ahead.
+    let project = dir.path().join("q.nemf.json");
+    h.state_mut().save_project(&project);
+    assert!(!h.state().dirty());
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Q);
+    h.step();
+    assert_eq!(h.state().quit_state(), Quit::Confirmed, "nothing unsaved: no question");
+    // A new change, then Discard.
+    let mut h = harness(dir.path(), Some(project), None, false);
+    h.step();
+    seek(&mut h, 8);
+    h.key_press(egui::Key::I);
+    h.step();
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Q);
+    h.step();
+    h.get_by_label("Discard").click();
+    h.step();
+    assert_eq!(h.state().quit_state(), Quit::Confirmed);
+}
+
+#[test]
+fn saving_without_a_system_dialog_uses_the_studio_dialog() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, _) = model_clips(dir.path());
+    let opts = StudioOptions { home: dir.path().to_path_buf(), file: Some(a), native_dialogs: false, ..StudioOptions::default() };
+    let mut h = harness_with(opts);
+    h.state_mut().timeline.playing = false;
+    h.step();
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::S);
+    h.step();
+    h.step();
+    // It starts in the folder of the last file, with a project name filled in.
+    h.get_by_label("Save here").click();
+    h.step();
+    let saved = dir.path().join("project.nemf.json");
+    assert!(saved.exists(), "no project written; error: {:?}", h.state().error);
+    assert_eq!(nemf::app::document::load(&saved).unwrap().clips.len(), 1);
+    assert!(h.state().notice.as_deref().is_some_and(|n| n.contains("saved")));
+    h.step();
+    assert!(h.query_by_label("Save here").is_none(), "the dialog closed");
+    // Export and Open go the same way; Cancel closes without a change.
+    h.state_mut().apply(nemf::app::studio::AppAction::Export("bvh"));
+    h.step();
+    h.step();
+    h.get_by_label("Cancel").click();
+    h.step();
+    h.step();
+    assert!(h.query_by_label("Save here").is_none());
+    assert!(!dir.path().join("motion.bvh").exists());
+}
+
+#[test]
+fn a_missing_desktop_portal_falls_back_to_the_studio_dialog() {
+    // Only where no session bus can answer: there rfd's portal backend fails at once.
+    if std::env::var_os("DBUS_SESSION_BUS_ADDRESS").is_some() {
+        eprintln!("skipping: a session bus is present, a real dialog could open");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let (a, _) = model_clips(dir.path());
+    let opts = StudioOptions { home: dir.path().to_path_buf(), file: Some(a), native_dialogs: true, ..StudioOptions::default() };
+    let mut h = harness_with(opts);
+    h.step();
+    h.state_mut().apply(nemf::app::studio::AppAction::Export("glb"));
+    h.step();
+    h.step();
+    let _ = h.get_by_label_contains("could not open");
+    h.get_by_label("Save here").click();
+    h.step();
+    assert!(dir.path().join("motion.glb").exists(), "error: {:?}", h.state().error);
+}
+
+#[test]
+fn an_edit_is_autosaved_even_when_no_input_follows() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, _) = model_clips(dir.path());
+    let mut h = harness(dir.path(), Some(a), None, false);
+    h.state_mut().timeline.playing = false;
+    h.step();
+    std::thread::sleep(nemf::app::autosave::INTERVAL + Duration::from_millis(100));
+    h.step();
+    seek(&mut h, 12);
+    h.key_press(egui::Key::I);
+    h.step();
+    // No more frames: the autosave's own timer writes the key.
+    std::thread::sleep(nemf::app::autosave::INTERVAL * 2 + Duration::from_millis(500));
+    let text = std::fs::read_to_string(h.state().autosave_path()).unwrap();
+    let (mark, body) = text.split_once('\n').unwrap();
+    assert_eq!(mark, "dirty");
+    let doc = nemf::app::document::from_json(body, "recovery").unwrap();
+    assert_eq!(doc.keys.iter().map(|k| k.frame).collect::<Vec<_>>(), vec![12]);
+}
+
+#[test]
+fn a_file_given_at_start_is_kept_when_a_recovery_is_pending() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = model_clips(dir.path());
+    {
+        let mut h = harness(dir.path(), Some(a), None, false);
+        h.step();
+        seek(&mut h, 10);
+        h.key_press(egui::Key::I);
+        h.step();
+        std::thread::sleep(nemf::app::autosave::INTERVAL + Duration::from_millis(300));
+        h.step();
+        // Dropped without on_exit: a crash.
+    }
+    let mut h = harness(dir.path(), Some(b.clone()), None, false);
+    h.step();
+    assert!(h.state().doc.clips.is_empty(), "nothing replaced before the user answers");
+    h.get_by_label("Restore").click();
+    h.step();
+    let s = h.state();
+    assert_eq!(s.doc.clips.len(), 2, "the restored clip and the file from the command line");
+    assert!(s.doc.clips.iter().any(|c| c.source.as_deref() == Some(b.as_path())));
+    assert!(s.notice.as_deref().is_some_and(|n| n.contains("clip_b")), "{:?}", s.notice);
+}
+
+#[test]
+fn undo_ends_a_running_job_and_blend_says_what_it_did() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = model_clips(dir.path());
+    let mut h = harness(dir.path(), Some(a), None, false);
+    drop_file(&mut h, &b);
+    h.state_mut().timeline.playing = false;
+    h.state_mut().doc.settings.iterations = 2000;
+    seek(&mut h, 0);
+    h.key_press(egui::Key::I);
+    h.step();
+    seek(&mut h, 60);
+    h.key_press(egui::Key::I);
+    h.step();
+    wait_for(&mut h, "the solve to start", |s| s.monitor.status.contains("main solve"));
+    assert!(h.state().monitor.status.contains("/2000"), "{}", h.state().monitor.status);
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
+    h.step();
+    assert!(!h.state().busy() && !h.state().monitor.busy);
+    assert!(h.state().monitor.status.contains("cancelled"), "{}", h.state().monitor.status);
+    for _ in 0..20 {
+        h.step();
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(h.state().monitor.status.contains("cancelled"), "no stale progress after the cancel: {}", h.state().monitor.status);
+    // A blend reports what it did, not an energy.
+    h.state_mut().doc.latent.a = 0;
+    h.state_mut().doc.latent.b = 1;
+    h.state_mut().apply(nemf::app::studio::AppAction::Timeline(nemf::app::timeline::TimelineAction::Seek(0)));
+    let slider = h.get_all_by_label("α_l").map(|n| n.rect()).max_by(|a, b| a.width().total_cmp(&b.width())).unwrap();
+    h.hover_at(slider.center());
+    h.step();
+    h.drag_at(slider.center());
+    h.step();
+    h.drop_at(slider.center() + egui::vec2(20.0, 0.0));
+    h.step();
+    wait_for(&mut h, "the blend", |s| !s.busy() && s.doc.result.as_ref().is_some_and(|r| r.kind == "blend"));
+    let status = h.state().monitor.status.clone();
+    assert!(status.contains("blend of") && !status.contains("energy"), "{status}");
+}
+
+/// Where joint `j` is drawn now, in screen points.
+fn joint_on_screen(h: &Harness<'static, StudioApp>, j: usize) -> egui::Pos2 {
+    let (m, f) = h.state().drawn_pose().expect("a motion on screen");
+    h.state().viewport.screen_of(m.fk().frame_positions(f)[j]).expect("joint on screen")
+}
+
+#[test]
+fn a_dragged_hand_or_elbow_stays_under_the_pointer() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, _) = model_clips(dir.path());
+    let mut h = harness(dir.path(), Some(a), None, false);
+    h.state_mut().timeline.playing = false;
+    h.state_mut().doc.settings.iterations = 60;
+    h.state_mut().doc.settings.alternatives = 1;
+    h.step();
+    for k in [0, 30, 60] {
+        seek(&mut h, k);
+        h.key_press(egui::Key::I);
+        h.step();
+    }
+    wait_for(&mut h, "the in-between", |s| !s.busy() && s.doc.result.is_some());
+    seek(&mut h, 45);
+    h.step();
+    let skel = h.state().doc.active_clip().unwrap().motion.skeleton.clone();
+    let find = |part: &str| skel.joints.iter().position(|j| j.name.to_ascii_lowercase().contains(part)).unwrap_or_else(|| panic!("no {part}"));
+    let root = find("hips");
+    let (m, f) = h.state().drawn_pose().unwrap();
+    assert!(m.fk().frame_positions(f)[root].length() > 20.0, "the test wants the character away from the origin");
+    h.key_press(egui::Key::G);
+    h.step();
+    for joint in [find("hand_r"), find("lowerarm_l")] {
+        let start = joint_on_screen(&h, joint);
+        h.hover_at(start);
+        h.step();
+        h.drag_at(start);
+        h.step();
+        let mut worst = 0.0f32;
+        let camera = h.state().viewport.screen_of(glam::Vec3::ZERO);
+        for (k, (dx, dy)) in [(4.0, -4.0), (10.0, -8.0), (16.0, -14.0), (22.0, -18.0)].into_iter().enumerate() {
+            let p = start + egui::vec2(dx, dy);
+            h.hover_at(p);
+            h.step();
+            h.step();
+            // The first move only passes egui's drag threshold.
+            if k > 0 {
+                worst = worst.max((joint_on_screen(&h, joint) - p).length());
+            }
+            let moved = h.state().viewport.screen_of(glam::Vec3::ZERO).zip(camera).map_or(0.0, |(a, b)| (a - b).length());
+            assert!(moved < 0.5, "the view moved by {moved} px during the drag");
+        }
+        let end = start + egui::vec2(22.0, -18.0);
+        h.drop_at(end);
+        h.step();
+        assert!(worst < 4.0, "joint {} lagged the pointer by {worst} px", skel.joints[joint].name);
+        wait_for(&mut h, "the solve after the drag", |s| !s.busy());
+        h.step();
+        let settled = joint_on_screen(&h, joint);
+        assert!((settled - end).length() < 4.0, "after release joint {} is {} px from where it was dropped", skel.joints[joint].name, (settled - end).length());
+    }
+}

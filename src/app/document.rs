@@ -131,7 +131,11 @@ impl Document {
         self.key_at(frame).expect("just inserted")
     }
 
+    /// Adds a clip under a name no other clip has ("walk", "walk (2)", …),
+    /// so two files of the same name can be told apart.
     pub fn add_clip(&mut self, name: String, source: Option<PathBuf>, motion: Motion) -> usize {
+        let taken = |n: &str| self.clips.iter().any(|c| c.name == n);
+        let name = if taken(&name) { (2..).map(|k| format!("{name} ({k})")).find(|n| !taken(n)).expect("some number is free") } else { name };
         self.clips.push(Clip { name, source, motion: Arc::new(motion) });
         self.clips.len() - 1
     }
@@ -251,6 +255,17 @@ mod tests {
     fn clip() -> Motion {
         let text = "HIERARCHY\nROOT hips\n{\n  OFFSET 0 0 0\n  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n  End Site\n  {\n    OFFSET 0 10 0\n  }\n}\nMOTION\nFrames: 2\nFrame Time: 0.0333333\n0 90 0 0 0 0\n1 90 0 0 10 0\n";
         bvh::parse_bytes(text.as_bytes()).unwrap()
+    }
+
+    #[test]
+    fn clips_of_the_same_name_get_distinct_names() {
+        let mut doc = Document::default();
+        for _ in 0..3 {
+            doc.add_clip("walk".into(), None, clip());
+        }
+        doc.add_clip("walk (2)".into(), None, clip());
+        let names: Vec<&str> = doc.clips.iter().map(|c| c.name.as_str()).collect();
+        assert_eq!(names, ["walk", "walk (2)", "walk (3)", "walk (2) (2)"]);
     }
 
     #[test]

@@ -18,6 +18,7 @@ pub fn help_ui(ui: &mut egui::Ui) {
             ("F", "frame selected joint (or the whole motion)"),
             ("Ctrl+Z / Ctrl+Shift+Z, Ctrl+Y", "undo / redo"),
             ("Ctrl+O / Ctrl+S", "open / save project"),
+            ("Ctrl+Q", "quit (asks when changes are unsaved)"),
             ("? / F1", "this help"),
         ] {
             ui.monospace(k);

@@ -103,7 +103,7 @@ impl LatentPanel {
             let mut seed = doc.latent.seed;
             let l = ui.label("Seed");
             ui.add(egui::DragValue::new(&mut seed)).labelled_by(l.id);
-            if ui.button("Sample z ~ N(0, I)").clicked() {
+            if ui.button("Sample a motion").on_hover_text("Codes drawn where real motions' codes lie (the fitted latent distribution)").clicked() {
                 out.push(LatentAction::Sample(seed));
             }
         });

@@ -4,6 +4,7 @@
 
 pub mod autosave;
 pub mod document;
+pub mod file_dialog;
 pub mod help;
 pub mod history;
 pub mod latent;

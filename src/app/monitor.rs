@@ -3,16 +3,20 @@
 
 use egui::Color32;
 
-/// The running optimisation: loss curve (egui_plot) and what the worker does.
+use crate::edit::tto::Stage;
+
+/// The running job: status line, one progress bar over all its stages,
+/// and the energy curve with a marker where each stage begins.
 #[derive(Default)]
 pub struct JobMonitor {
     pub status: String,
     pub busy: bool,
     pub losses: Vec<[f64; 2]>,
     pub last_error: Option<String>,
-    /// Iterations of earlier stages/alternatives, so the curve runs on.
-    base: usize,
-    last_iter: usize,
+    /// Share of the running job done (0..=1), when it reports stages.
+    pub progress: Option<f32>,
+    /// Where each stage starts on the curve's x axis, and its label.
+    stage_marks: Vec<(f64, String)>,
 }
 
 impl JobMonitor {
@@ -20,30 +24,73 @@ impl JobMonitor {
         JobMonitor { status: status.into(), ..JobMonitor::default() }
     }
 
+    /// A new job starts: empty curve, no progress yet.
     pub fn clear(&mut self) {
         self.losses.clear();
-        self.base = 0;
-        self.last_iter = 0;
+        self.stage_marks.clear();
+        self.progress = None;
     }
 
-    /// Adds a reported (iteration, energy); a restart at a lower iteration
-    /// (the next alternative or the root stage) continues the x axis.
-    pub fn push(&mut self, iter: usize, loss: f32) {
-        if iter < self.last_iter {
-            self.base += self.last_iter;
+    /// Adds a reported (iteration, energy) of `stage`; the x axis counts
+    /// iterations over the whole job, so stages and answers follow each other.
+    pub fn push(&mut self, iter: usize, loss: f32, stage: &Stage) {
+        let x = (stage.done_before + iter) as f64;
+        let label = stage.describe(0);
+        let label = label.split_once(' ').map_or(label.as_str(), |(name, _)| name).to_string();
+        if self.stage_marks.last().is_none_or(|(at, _)| *at < stage.done_before as f64) {
+            self.stage_marks.push((stage.done_before as f64, format!("{label} {}", stage.answer + 1)));
         }
-        self.last_iter = iter;
         if loss.is_finite() {
-            self.losses.push([(self.base + iter) as f64, loss as f64]);
+            self.losses.push([x, loss as f64]);
         }
+        self.progress = Some(stage.fraction(iter));
+    }
+
+    /// The job ended (done, failed, cancelled or superseded): its status line stays, nothing runs.
+    pub fn finish(&mut self, status: String) {
+        self.busy = false;
+        self.progress = None;
+        self.status = status;
     }
 
     pub fn ui(&mut self, ui: &mut egui::Ui) {
         ui.label(&self.status);
+        if let Some(p) = self.progress {
+            ui.add(egui::ProgressBar::new(p).show_percentage());
+        }
         let line = egui_plot::Line::new("energy", egui_plot::PlotPoints::from(self.losses.clone()));
-        egui_plot::Plot::new("loss").height(140.0).allow_scroll(false).x_axis_label("iteration (all stages)").y_axis_label("energy").show(ui, |p| p.line(line));
+        let marks: Vec<egui_plot::VLine> = self.stage_marks.iter().map(|(x, name)| egui_plot::VLine::new(name.clone(), *x)).collect();
+        egui_plot::Plot::new("loss").height(140.0).allow_scroll(false).x_axis_label("iteration (all stages)").y_axis_label("energy").show(ui, |p| {
+            p.line(line);
+            for m in marks {
+                p.vline(m);
+            }
+        });
         if let Some(e) = &self.last_error {
             ui.colored_label(Color32::LIGHT_RED, e);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn progress_runs_over_all_stages_and_answers() {
+        let mut m = JobMonitor::new("ready");
+        let main = Stage { name: "main solve", iters: 600, answer: 0, answers: 2, done_before: 0, total: 1400 };
+        m.push(300, 1.0, &main);
+        assert!((m.progress.unwrap() - 300.0 / 1400.0).abs() < 1e-6);
+        let root = Stage { name: "root path", iters: 100, done_before: 600, ..main };
+        m.push(50, 0.5, &root);
+        let second = Stage { answer: 1, done_before: 700, ..main };
+        m.push(600, 0.4, &second);
+        assert!((m.progress.unwrap() - 1300.0 / 1400.0).abs() < 1e-6);
+        assert_eq!(m.losses.iter().map(|p| p[0]).collect::<Vec<_>>(), vec![300.0, 650.0, 1300.0], "one x axis for the whole job");
+        assert_eq!(m.stage_marks.len(), 3);
+        assert_eq!(main.describe(340), "main solve 340/600 (answer 1/2)");
+        m.finish("in-between: done".into());
+        assert!(!m.busy && m.progress.is_none());
     }
 }

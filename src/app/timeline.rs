@@ -78,7 +78,8 @@ impl Timeline {
                 .response
                 .on_hover_text("Playback rate: model results are decoded at this rate");
             ui.separator();
-            ui.label(format!("frame {} / {}", self.frame, last));
+            let clip_fps = doc.active_clip().map_or(doc.settings.rate, |c| c.motion.fps);
+            ui.label(counter_text(self.frame, last, clip_fps, doc.settings.rate));
             ui.separator();
             if ui.button("Insert key").on_hover_text("Key the pose at the playhead (I)").clicked() {
                 out.push(TimelineAction::InsertKey);
@@ -229,5 +230,24 @@ impl Timeline {
         let x = to_x(self.frame as f32);
         painter.line_segment([Pos2::new(x, rect.top()), Pos2::new(x, rect.bottom())], Stroke::new(2.0, Color32::from_rgb(230, 70, 60)));
         out
+    }
+}
+
+/// The playhead as the user counts it: frames at the playback rate (the
+/// ruler itself runs over the clip's own frames) and seconds.
+pub fn counter_text(frame: usize, last: usize, clip_fps: f32, rate: f32) -> String {
+    let at = |f: usize| ((f as f32 / clip_fps) * rate).round() as usize;
+    format!("frame {} / {} at {rate} fps · {:.2} s", at(frame), at(last), frame as f32 / clip_fps)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::counter_text;
+
+    #[test]
+    fn the_counter_counts_at_the_playback_rate() {
+        assert_eq!(counter_text(30, 206, 30.0, 30.0), "frame 30 / 206 at 30 fps · 1.00 s");
+        assert_eq!(counter_text(30, 206, 30.0, 120.0), "frame 120 / 824 at 120 fps · 1.00 s");
+        assert_eq!(counter_text(45, 90, 30.0, 24.0), "frame 36 / 72 at 24 fps · 1.50 s");
     }
 }

@@ -271,10 +271,12 @@ impl Viewport {
             {
                 edits.push(PoseEdit::Select(self.pick(rect, input, pos)));
             }
+            // A drag grabs the joint under the press, not under the pointer
+            // once it has moved past egui's drag threshold.
             if input.editable
                 && resp.drag_started_by(egui::PointerButton::Primary)
                 && !alt
-                && let Some(pos) = resp.interact_pointer_pos()
+                && let Some(pos) = ui.input(|i| i.pointer.press_origin()).or_else(|| resp.interact_pointer_pos())
             {
                 let j = self.pick(rect, input, pos).or(input.selected);
                 if let Some(j) = j {

@@ -5,6 +5,7 @@ use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
 
+pub use nemf::edit::sample::SampleFrom;
 pub use nemf::eval::tasks::Mode;
 pub use nemf::model::nemf::Preset;
 pub use nemf::model::train::Stem;
@@ -30,6 +31,8 @@ pub enum Cmd {
     TrainGmp(TrainArgs),
     /// Train the motion feature extractor used by FID and Diversity.
     TrainFid(TrainFidArgs),
+    /// Fit the distribution random codes are drawn from to a model's codes of real motions.
+    FitLatent(FitLatentArgs),
     /// Copy a checkpoint's weights (as f16) into the shipped assets folder.
     Export(ExportArgs),
     /// Evaluate the prior: `recon --data DIR`.
@@ -152,6 +155,19 @@ pub struct TrainFidArgs {
 }
 
 #[derive(Args)]
+pub struct FitLatentArgs {
+    /// Clips whose training split (validation clips are left out) gives the codes.
+    #[arg(long)]
+    pub data: PathBuf,
+    /// The model folder; the fit is written beside its weights.
+    #[arg(long, default_value = "assets")]
+    pub model: PathBuf,
+    /// Kernel width h (a training code plus h·L·ε); 0 fits one Gaussian instead.
+    #[arg(long, default_value_t = 0.1)]
+    pub bandwidth: f64,
+}
+
+#[derive(Args)]
 pub struct ExportArgs {
     /// Checkpoint folder, e.g. runs/nemf/best.
     pub ckpt: PathBuf,
@@ -209,6 +225,9 @@ pub struct EvalInbetweenArgs {
 pub struct EvalSampleArgs {
     #[arg(long, default_value_t = 400)]
     pub n: usize,
+    /// Codes from the Gaussian fitted to real motions (`data`) or from N(0, I) (`prior`).
+    #[arg(long, value_enum, default_value_t = SampleFrom::Data)]
+    pub from: SampleFrom,
     #[arg(long, default_value_t = 128)]
     pub frames: usize,
     #[arg(long, default_value_t = 0)]
@@ -299,6 +318,9 @@ pub struct SwapArgs {
 pub struct SampleArgs {
     #[arg(long)]
     pub out: PathBuf,
+    /// Codes from the Gaussian fitted to real motions (`data`) or from N(0, I) (`prior`).
+    #[arg(long, value_enum, default_value_t = SampleFrom::Data)]
+    pub from: SampleFrom,
     /// Duration in frames at --fps.
     #[arg(long, default_value_t = 120)]
     pub frames: usize,

@@ -66,7 +66,9 @@ pub fn sample(a: EvalSampleArgs) -> Result<()> {
     }
     let prior = load_prior(a.model.as_deref())?;
     let ex = load_fid(a.fid.as_deref())?;
-    let r = tasks::sample(&prior, &ex, a.n, a.frames, a.seed, a.data.as_deref(), !a.json)?;
+    super::warn_if_unfitted(&prior, a.from);
+    let args = tasks::SampleArgs { n: a.n, frames: a.frames, seed: a.seed, from: a.from };
+    let r = tasks::sample(&prior, &ex, &args, a.data.as_deref(), !a.json)?;
     if a.json {
         return say_json(&r);
     }

@@ -33,6 +33,7 @@ pub fn run(cmd: Option<Cmd>) -> Result<()> {
         Cmd::Train(a) => train::train(a),
         Cmd::TrainGmp(a) => train::train_gmp(a),
         Cmd::TrainFid(a) => train::train_fid(a),
+        Cmd::FitLatent(a) => train::fit_latent(a),
         Cmd::Export(a) => train::export(a),
         Cmd::Eval { what: EvalCmd::Recon { data, model, json } } => eval::recon(&data, model.as_deref(), json),
         Cmd::Eval { what: EvalCmd::Inbetween(a) } => eval::inbetween(a),
@@ -71,6 +72,13 @@ fn load_prior(path: Option<&Path>) -> Result<nemf::model::prior::Prior> {
         Some(p) => nemf::model::prior::Prior::load(p)?,
         None => nemf::model::prior::Prior::load_default()?,
     })
+}
+
+/// Says on stderr when `--from data` falls back to N(0, I).
+fn warn_if_unfitted(prior: &nemf::model::prior::Prior, from: nemf::edit::sample::SampleFrom) {
+    if from == nemf::edit::sample::SampleFrom::Data && prior.latent.is_none() {
+        eprintln!("warning: {} has no fitted latent distribution (`nemf fit-latent`); codes come from N(0, I)", prior.path.display());
+    }
 }
 
 /// The shipped feature extractor unless `--fid` names another.

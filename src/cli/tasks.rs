@@ -129,7 +129,8 @@ pub fn sample(a: SampleArgs) -> Result<()> {
     }
     check_fps("--fps", a.fps)?;
     let prior = load_prior(a.model.as_deref())?;
-    let m = nemf::edit::sample::sample(&prior, a.frames, a.fps, a.seed).with_context(|| format!("{}:0", prior.path.display()))?;
+    super::warn_if_unfitted(&prior, a.from);
+    let m = nemf::edit::sample::sample_from(&prior, a.frames, a.fps, a.seed, a.from).with_context(|| format!("{}:0", prior.path.display()))?;
     save(&m, &a.out, None)?;
     eprintln!("wrote {} ({} frames at {} fps)", a.out.display(), m.frames(), m.fps);
     Ok(())

@@ -2,7 +2,7 @@
 
 use anyhow::Result;
 
-use super::args::{ExportArgs, TrainArgs, TrainFidArgs};
+use super::args::{ExportArgs, FitLatentArgs, TrainArgs, TrainFidArgs};
 use super::say;
 use nemf::model::train::{self as t, TrainConfig};
 
@@ -35,4 +35,24 @@ pub fn export(a: ExportArgs) -> Result<()> {
     t::export(&a.ckpt, &a.assets, a.which)?;
     eprintln!("exported {} from {} to {}", a.which.name(), a.ckpt.display(), a.assets.display());
     Ok(())
+}
+
+pub fn fit_latent(a: FitLatentArgs) -> Result<()> {
+    let prior = super::load_prior(Some(&a.model))?;
+    let dir = prior.path.parent().map(std::path::Path::to_path_buf).unwrap_or_default();
+    if !(a.bandwidth.is_finite() && a.bandwidth >= 0.0) {
+        anyhow::bail!("--bandwidth: {} is not a width ≥ 0", a.bandwidth);
+    }
+    let fit = nemf::eval::latent::fit(&prior, &a.data, (a.bandwidth > 0.0).then_some(a.bandwidth), true)?;
+    fit.save(&dir).map_err(|e| anyhow::anyhow!("{}:0: cannot write: {e}", dir.join("latent.safetensors").display()))?;
+    let kind = match fit.meta.bandwidth {
+        Some(h) => format!("a kernel density (h = {h})"),
+        None => "one Gaussian".into(),
+    };
+    say(format_args!(
+        "fitted {kind} over [z_l, z_g] ({} dimensions) to {} training windows → {}",
+        fit.dim(),
+        fit.meta.windows,
+        dir.join("latent.safetensors").display()
+    ))
 }

@@ -280,7 +280,8 @@ pub fn renavigate(
             Term { name: "angle", weight: cfg.lambda_angle, value: angle },
         ])
     };
-    let r = tto::optimise(&zl0, &zg0, &cfg.tto, &energy, cancel, on_progress)?;
+    let stage = tto::Stage { name: "re-navigation", iters: cfg.tto.iters, answers: 1, total: cfg.tto.iters, ..Default::default() };
+    let r = tto::optimise(&zl0, &zg0, &cfg.tto, &energy, cancel, &mut tto::in_stage(stage, on_progress))?;
     let frames = ((t - 1) as f32 / rate * cfg.fps + 1e-3).floor() as usize + 1;
     let mut d = prior.decode(&r.z_l, &r.z_g, frames, cfg.fps)?.remove(0);
     let origin = Vec3::new(start[0], 0.0, start[1]);

@@ -1,4 +1,6 @@
-//! Random motions from the prior: z ~ N(0, I).
+//! Random motions from the prior: codes drawn where real motions' codes
+//! lie (the fitted [`LatentPrior`](crate::model::latent_prior::LatentPrior))
+//! or, for comparison, from N(0, I).
 
 use candle_core::{Device, Tensor};
 use rand::SeedableRng;
@@ -7,9 +9,22 @@ use rand_distr::{Distribution, StandardNormal};
 use crate::model::prior::{Prior, PriorError};
 use crate::motion::skeleton::Motion;
 
-/// Codes drawn from the prior, seeded.
-pub fn random_codes(prior: &Prior, n: usize, seed: u64) -> candle_core::Result<(Tensor, Tensor)> {
+/// Where random codes come from.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum SampleFrom {
+    /// The Gaussian fitted to the training codes (N(0, I) when the model has none).
+    #[default]
+    Data,
+    /// The VAE's prior N(0, I).
+    Prior,
+}
+
+/// Codes drawn from `from`, seeded.
+pub fn codes_from(prior: &Prior, n: usize, seed: u64, from: SampleFrom) -> candle_core::Result<(Tensor, Tensor)> {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    if let (SampleFrom::Data, Some(l)) = (from, &prior.latent) {
+        return l.sample(n, &mut rng);
+    }
     let (zl, zg) = (prior.meta.config.z_local, prior.meta.config.z_global);
     let mut draw = |k: usize| -> Vec<f32> { (0..k).map(|_| StandardNormal.sample(&mut rng)).collect() };
     let l = Tensor::from_vec(draw(n * zl), (n, zl), &Device::Cpu)?;
@@ -17,9 +32,19 @@ pub fn random_codes(prior: &Prior, n: usize, seed: u64) -> candle_core::Result<(
     Ok((l, g))
 }
 
-/// One random motion of `frames` frames at `fps`.
-pub fn sample(prior: &Prior, frames: usize, fps: f32, seed: u64) -> Result<Motion, PriorError> {
-    let (zl, zg) = random_codes(prior, 1, seed)?;
+/// Codes from the default source, seeded.
+pub fn random_codes(prior: &Prior, n: usize, seed: u64) -> candle_core::Result<(Tensor, Tensor)> {
+    codes_from(prior, n, seed, SampleFrom::Data)
+}
+
+/// One random motion of `frames` frames at `fps`, codes from `from`.
+pub fn sample_from(prior: &Prior, frames: usize, fps: f32, seed: u64, from: SampleFrom) -> Result<Motion, PriorError> {
+    let (zl, zg) = codes_from(prior, 1, seed, from)?;
     let d = prior.decode(&zl, &zg, frames, fps)?.remove(0);
     Ok(d.to_motion(&prior.rest_template(), &prior.meta.features))
+}
+
+/// One random motion of `frames` frames at `fps` (default source).
+pub fn sample(prior: &Prior, frames: usize, fps: f32, seed: u64) -> Result<Motion, PriorError> {
+    sample_from(prior, frames, fps, seed, SampleFrom::Data)
 }

@@ -41,6 +41,38 @@ pub struct Term {
     pub value: Tensor,
 }
 
+/// Which part of a task's solve a report belongs to, so the user sees
+/// "root path 20/100 (answer 2/3)" and one progress bar over all of it.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Stage {
+    /// e.g. "main solve", "root path", "re-navigation"; empty: one unnamed stage.
+    pub name: &'static str,
+    /// Iterations of this stage.
+    pub iters: usize,
+    /// Which answer (0-based) of how many a task computes.
+    pub answer: usize,
+    pub answers: usize,
+    /// Iterations of the whole task before this stage, and in all.
+    pub done_before: usize,
+    pub total: usize,
+}
+
+impl Stage {
+    /// Fraction of the whole task done at iteration `iter` of this stage.
+    pub fn fraction(&self, iter: usize) -> f32 {
+        if self.total == 0 { 0.0 } else { ((self.done_before + iter.min(self.iters)) as f32 / self.total as f32).min(1.0) }
+    }
+
+    /// "main solve 340/600 (answer 2/3)".
+    pub fn describe(&self, iter: usize) -> String {
+        let mut s = format!("{} {iter}/{}", if self.name.is_empty() { "iteration" } else { self.name }, self.iters);
+        if self.answers > 1 {
+            s.push_str(&format!(" (answer {}/{})", self.answer + 1, self.answers));
+        }
+        s
+    }
+}
+
 /// What the engine reports while it runs.
 #[derive(Clone, Debug)]
 pub struct Progress {
@@ -49,6 +81,13 @@ pub struct Progress {
     pub terms: Vec<(&'static str, f32)>,
     pub z_l: Tensor,
     pub z_g: Tensor,
+    /// Filled in by the task that runs the engine (the engine knows one stage).
+    pub stage: Stage,
+}
+
+/// Forwards `on` with every report marked as `stage`.
+pub fn in_stage<'a>(stage: Stage, on: &'a mut dyn FnMut(&Progress)) -> impl FnMut(&Progress) + 'a {
+    move |p: &Progress| on(&Progress { stage, ..p.clone() })
 }
 
 #[derive(Debug)]
@@ -104,7 +143,8 @@ pub fn optimise(
         history.push(loss);
         if it % cfg.report_every.max(1) == 0 || it + 1 == cfg.iters {
             let named = terms.iter().map(|t| Ok((t.name, t.value.to_scalar::<f32>()?))).collect::<Result<Vec<_>>>()?;
-            on_progress(&Progress { iter: it, loss, terms: named, z_l: best_l.clone(), z_g: best_g.clone() });
+            let stage = Stage { iters: cfg.iters, answers: 1, total: cfg.iters, ..Stage::default() };
+            on_progress(&Progress { iter: it, loss, terms: named, z_l: best_l.clone(), z_g: best_g.clone(), stage });
         }
         opt.apply(&total.backward()?)?;
     }

@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub mod fid;
+pub mod latent;
 pub mod metrics;
 pub mod recon;
 pub mod tasks;

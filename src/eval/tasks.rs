@@ -214,6 +214,9 @@ pub struct SampleReport {
     /// the data's own diversity.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub data_fid: Option<f64>,
+    /// With `--data`: the real windows' foot skating (same contacts as `fs`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub data_fs: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub data_diversity: Option<f64>,
 }
@@ -224,9 +227,20 @@ fn mean(v: &[Vec<f64>]) -> Vec<f64> {
     (0..d).map(|k| v.iter().map(|f| f[k]).sum::<f64>() / v.len() as f64).collect()
 }
 
+/// How many samples of what length, from which codes.
+pub struct SampleArgs {
+    pub n: usize,
+    pub frames: usize,
+    pub seed: u64,
+    pub from: crate::edit::sample::SampleFrom,
+}
+
 /// FID and Diversity as in the paper: 20 rounds of 100 random samples
-/// (fewer when `n` < 100), FID against the reference statistics; FS over all samples.
-pub fn sample(prior: &Prior, ex: &Extractor, n: usize, frames: usize, seed: u64, data: Option<&Path>, progress: bool) -> Result<SampleReport, TaskEvalError> {
+/// (fewer when `n` < 100), FID against the reference statistics; FS over all
+/// samples, with foot contacts measured from each foot's resting height in
+/// the real windows (`data`) or, without them, in the samples.
+pub fn sample(prior: &Prior, ex: &Extractor, args: &SampleArgs, data: Option<&Path>, progress: bool) -> Result<SampleReport, TaskEvalError> {
+    let SampleArgs { n, frames, seed, from } = *args;
     use rand::SeedableRng;
     use rand::seq::SliceRandom;
     let bar = if progress { indicatif::ProgressBar::new(n as u64) } else { indicatif::ProgressBar::hidden() };
@@ -234,22 +248,30 @@ pub fn sample(prior: &Prior, ex: &Extractor, n: usize, frames: usize, seed: u64,
     for i in 0..n {
         bar.inc(1);
         motions.push(
-            crate::edit::sample::sample(prior, frames, prior.meta.fps, seed.wrapping_mul(1_000_003).wrapping_add(i as u64))
+            crate::edit::sample::sample_from(prior, frames, prior.meta.fps, seed.wrapping_mul(1_000_003).wrapping_add(i as u64), from)
                 .map_err(|e| TaskEvalError::Clip("sample".into(), e.to_string()))?,
         );
     }
     bar.finish_and_clear();
     let refs: Vec<&Motion> = motions.iter().collect();
-    let feet = FootConfig::detect(&[&prior.rest_template()], prior.meta.features.up);
+    let real_windows = match data {
+        Some(dir) => Some(windows(prior, dir, frames, usize::MAX)?),
+        None => None,
+    };
+    let real_motions: Vec<&Motion> = real_windows.iter().flatten().map(|(_, m)| m).collect();
+    // The feet's resting heights come from real motion (the model's rest
+    // template has the training rig's bind pose, not a standing one).
+    let feet = FootConfig::detect(if real_motions.is_empty() { &refs } else { &real_motions }, prior.meta.features.up);
     let cm = prior.meta.cm_per_unit;
-    let fs = motions.iter().map(|m| metrics::foot_skating(m, &feet, cm) as f64).sum::<f64>() / n.max(1) as f64;
+    let mean_fs = |ms: &[&Motion]| ms.iter().map(|m| metrics::foot_skating(m, &feet, cm) as f64).sum::<f64>() / ms.len().max(1) as f64;
+    let fs = mean_fs(&refs);
+    let data_fs = (!real_motions.is_empty()).then(|| mean_fs(&real_motions));
     // Window features once per motion; a motion's feature is their mean.
     let windows_of: Vec<Vec<Vec<f64>>> = refs.iter().map(|m| ex.features(&[*m])).collect::<Result<_, _>>()?;
     let per_motion: Vec<Vec<f64>> = windows_of.iter().map(|w| mean(w)).collect();
     let mut real: Vec<Vec<f64>> = Vec::new();
-    let (ref_mu, ref_cov, reference) = match data {
-        Some(dir) => {
-            let wins = windows(prior, dir, frames, usize::MAX)?;
+    let (ref_mu, ref_cov, reference) = match &real_windows {
+        Some(wins) => {
             let feats: Vec<Vec<f64>> = wins.iter().map(|(_, m)| ex.features(&[m]).map(|w| mean(&w))).collect::<Result<_, _>>()?;
             let (mu, cov) = fid::stats(&feats);
             real = feats;
@@ -286,5 +308,5 @@ pub fn sample(prior: &Prior, ex: &Extractor, n: usize, frames: usize, seed: u64,
         data_fid = Some(f / rounds as f64);
         data_diversity = Some(d / rounds as f64);
     }
-    Ok(SampleReport { n, frames, fid: fid_sum / rounds as f64, diversity: div_sum / rounds as f64, fs, reference, data_fid, data_diversity })
+    Ok(SampleReport { n, frames, fid: fid_sum / rounds as f64, diversity: div_sum / rounds as f64, fs, reference, data_fid, data_diversity, data_fs })
 }

@@ -8,6 +8,7 @@ pub mod fastgmp;
 pub mod fit;
 pub mod gmp;
 pub mod init;
+pub mod latent_prior;
 pub mod loss;
 pub mod nemf;
 pub mod ops;

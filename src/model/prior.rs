@@ -73,6 +73,8 @@ pub struct Prior {
     pub gmp: Option<(Gmp, GmpMeta)>,
     /// The predictor's host-memory inference path, where the CPU allows it.
     fast_gmp: Option<super::fastgmp::FastGmp>,
+    /// The distribution of real motions' codes, for sampling (None: N(0, I)).
+    pub latent: Option<super::latent_prior::LatentPrior>,
     pub path: PathBuf,
 }
 
@@ -115,7 +117,20 @@ impl Prior {
             Some((g, _)) => build(&gj, super::fastgmp::FastGmp::new(g))?,
             None => None,
         };
-        Ok(Prior { model, fast, meta, gmp, fast_gmp, path: weights })
+        // Fitted to this model's codes only: one from another epoch is ignored.
+        let latent = super::latent_prior::LatentPrior::load(&dir)?.filter(|l| {
+            let fits = l.meta.model_epoch == meta.epoch && l.meta.z_local == meta.config.z_local && l.meta.z_global == meta.config.z_global;
+            if !fits {
+                eprintln!(
+                    "warning: {}: fitted to model epoch {}, not {}; sampling uses N(0, I)",
+                    dir.join("latent.json").display(),
+                    l.meta.model_epoch,
+                    meta.epoch
+                );
+            }
+            fits
+        });
+        Ok(Prior { model, fast, meta, gmp, fast_gmp, latent, path: weights })
     }
 
     /// A one-frame rest pose on the model's skeleton, the template for

@@ -30,10 +30,14 @@ pub fn two_bone(m: &mut Motion, f: usize, top: usize, mid: usize, end: usize, ta
         if axis.length() < 1e-6 {
             axis = chain.any_orthogonal_vector();
         }
+        // Bend a straight chain the way it always bent (a knee forward).
+        axis = -axis;
     }
     let axis = axis.normalize();
-    // Opening the middle angle rotates the lower bone about the axis away from the upper.
-    let dk = Quat::from_axis_angle(axis, cur - want);
+    // A positive turn about (c − a) × (b − a) opens the middle angle (moves
+    // the lower bone away from the upper), so turning by want − cur gives
+    // the angle `want`. (For a straight chain either sign bends it.)
+    let dk = Quat::from_axis_angle(axis, want - cur);
     let c2 = b + dk * (c - b);
     let dir = target - a;
     let dh = if dir.length() > 1e-6 { Quat::from_rotation_arc((c2 - a).normalize(), dir.normalize()) } else { Quat::IDENTITY };
@@ -128,6 +132,19 @@ mod tests {
         assert!(w.frame_rotations(0)[3].angle_between(hand) < 1e-4);
         // Bone lengths are untouched.
         assert!(((w.frame_positions(0)[2] - w.frame_positions(0)[1]).length() - 10.0).abs() < 1e-4);
+    }
+
+    #[test]
+    fn two_bone_reaches_from_a_slightly_bent_chain_both_ways() {
+        for bend in [0.05f32, -0.05, 0.6, -0.6] {
+            for target in [Vec3::new(8.0, 9.0, 3.0), Vec3::new(15.0, -4.0, 2.0), Vec3::new(2.0, 3.0, -6.0)] {
+                let mut m = arm();
+                m.rotations[2] = Quat::from_rotation_z(bend);
+                two_bone(&mut m, 0, 1, 2, 3, target);
+                let p = m.fk().frame_positions(0)[3];
+                assert!((p - target).length() < 1e-3, "bend {bend}, target {target}: reached {p}");
+            }
+        }
     }
 
     #[test]

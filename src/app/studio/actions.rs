@@ -34,6 +34,12 @@ pub enum AppAction {
     CopyPose,
     PastePose,
     DismissError,
+    /// Ctrl+Q (the window's close button asks the same).
+    Quit,
+    /// Answers to "unsaved changes": save then quit, quit without saving, stay.
+    QuitSave,
+    QuitDiscard,
+    QuitCancel,
     RestoreRecovery,
     DiscardRecovery,
     Timeline(TimelineAction),
@@ -48,11 +54,11 @@ impl StudioApp {
 
     pub fn apply(&mut self, a: AppAction) {
         match a {
-            AppAction::Open => self.open_dialog(),
+            AppAction::Open => self.choose_file(crate::app::file_dialog::Purpose::Open),
             AppAction::OpenRecent(p) => self.open_path(&p),
             AppAction::Save => self.save(),
             AppAction::SaveAs => self.save_as(),
-            AppAction::Export(ext) => self.export_dialog(ext),
+            AppAction::Export(ext) => self.choose_file(crate::app::file_dialog::Purpose::Export(ext)),
             AppAction::Undo => self.undo(),
             AppAction::Redo => self.redo(),
             AppAction::SolveNow => self.solve_inbetween(),
@@ -65,6 +71,16 @@ impl StudioApp {
             AppAction::CopyPose => self.copy_pose(),
             AppAction::PastePose => self.paste_pose(),
             AppAction::DismissError => self.error = None,
+            AppAction::Quit => self.request_quit(),
+            AppAction::QuitSave => {
+                self.save();
+                // Only once the save went through (a cancelled dialog keeps the question open).
+                if !self.dirty() {
+                    self.quit = super::Quit::Confirmed;
+                }
+            }
+            AppAction::QuitDiscard => self.quit = super::Quit::Confirmed,
+            AppAction::QuitCancel => self.quit = super::Quit::No,
             AppAction::RestoreRecovery => {
                 if let Some(doc) = self.restore_offer.take() {
                     self.history.record(&self.doc);
@@ -72,10 +88,16 @@ impl StudioApp {
                     self.after_load();
                     self.changed();
                 }
+                if let Some(f) = self.open_after_recovery.take() {
+                    self.open_path(&f);
+                }
             }
             AppAction::DiscardRecovery => {
                 self.restore_offer = None;
-                self.start_sample();
+                match self.open_after_recovery.take() {
+                    Some(f) => self.open_path(&f),
+                    None => self.start_sample(),
+                }
             }
             AppAction::Timeline(t) => self.apply_timeline(t),
         }
@@ -130,6 +152,9 @@ impl StudioApp {
                     self.timeline.selected.clear();
                     if self.doc.keys.len() >= 2 {
                         self.solve_inbetween();
+                    } else {
+                        // Too few keys left for the running in-between to mean anything.
+                        self.cancel_job();
                     }
                 }
             }
@@ -191,7 +216,7 @@ impl StudioApp {
             LatentAction::Sample(seed) => {
                 self.edit(|d| d.latent.seed = seed.wrapping_add(1));
                 let fps = self.doc.settings.rate;
-                self.submit(crate::worker::Job::Sample { frames: (8.0 * fps) as usize, fps, seed });
+                self.submit(crate::worker::Job::Sample { frames: (8.0 * fps) as usize, fps, seed }, format!("sample (seed {seed})"));
             }
             LatentAction::PickAlternative(i) => {
                 self.edit(|d| {

@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 
 use super::StudioApp;
 use crate::app::document;
+use crate::app::file_dialog::{self, Answer, PathDialog, Picked, Purpose};
 use crate::motion::Motion;
 
 /// Where the project is saved and what was opened lately.
@@ -14,14 +15,18 @@ pub(super) struct Files {
     recent_path: PathBuf,
     /// The project file the document was opened from or last saved to.
     project_path: Option<PathBuf>,
+    /// Try the system file dialog first (else only the studio's own).
+    native_dialogs: bool,
+    /// The studio's own file dialog, while it is open.
+    pub dialog: Option<PathDialog>,
 }
 
 impl Files {
     /// Reads the recent-files list kept in `home`.
-    pub fn load(home: &Path) -> Files {
+    pub fn load(home: &Path, native_dialogs: bool) -> Files {
         let recent_path = home.join("recent.json");
         let recent = std::fs::read_to_string(&recent_path).ok().and_then(|t| serde_json::from_str(&t).ok()).unwrap_or_default();
-        Files { recent, recent_path, project_path: None }
+        Files { recent, recent_path, project_path: None, native_dialogs, dialog: None }
     }
 
     fn push_recent(&mut self, path: &Path) {
@@ -36,11 +41,6 @@ impl Files {
     }
 }
 
-/// The save dialog for one kind of file.
-fn pick_save(filter: &str, ext: &str, name: &str) -> Option<PathBuf> {
-    rfd::FileDialog::new().add_filter(filter, &[ext]).set_file_name(name).save_file()
-}
-
 impl StudioApp {
     /// Opens a clip (BVH/glTF) or a project; a bad file changes nothing.
     pub fn open_path(&mut self, path: &Path) {
@@ -52,6 +52,8 @@ impl StudioApp {
                     self.doc = doc;
                     self.files.project_path = Some(path.to_path_buf());
                     self.after_load();
+                    self.changed();
+                    self.mark_saved();
                     self.files.push_recent(path);
                     self.notice = Some(format!("opened project {name}"));
                 }
@@ -116,6 +118,11 @@ impl StudioApp {
     pub fn save_project(&mut self, path: &Path) {
         match document::save(&self.doc, path) {
             Ok(()) => {
+                self.mark_saved();
+                // "Save" in the quit question may have waited for this dialog.
+                if self.quit == super::Quit::Asking {
+                    self.quit = super::Quit::Confirmed;
+                }
                 self.files.project_path = Some(path.to_path_buf());
                 self.files.push_recent(path);
                 self.notice = Some(format!("saved {}", path.display()));
@@ -133,21 +140,58 @@ impl StudioApp {
     }
 
     pub(super) fn save_as(&mut self) {
-        if let Some(p) = pick_save("NeMF project", "json", "project.nemf.json") {
-            self.save_project(&p);
+        self.choose_file(Purpose::SaveProject);
+    }
+
+    /// Asks for a path for `purpose`: the system dialog, or the studio's own
+    /// when that one cannot open (or is switched off); never nothing.
+    pub(super) fn choose_file(&mut self, purpose: Purpose) {
+        if self.files.native_dialogs {
+            match file_dialog::pick_native(&purpose) {
+                Picked::Path(p) => return self.use_chosen(&purpose, &p),
+                Picked::Cancelled => return,
+                Picked::Unavailable => {
+                    // Do not keep trying a dialog that is not there.
+                    self.files.native_dialogs = false;
+                    let note = "The system file dialog could not open (no desktop portal running?): type or pick a path here.";
+                    self.open_path_dialog(purpose, Some(note.into()));
+                    return;
+                }
+            }
+        }
+        self.open_path_dialog(purpose, None);
+    }
+
+    fn open_path_dialog(&mut self, purpose: Purpose, note: Option<String>) {
+        let start = self
+            .files
+            .project_path
+            .clone()
+            .or_else(|| self.files.recent.first().cloned())
+            .or_else(|| std::env::current_dir().ok())
+            .unwrap_or_else(|| PathBuf::from("."));
+        self.files.dialog = Some(PathDialog::new(purpose, &start, note));
+    }
+
+    /// Draws the studio's own file dialog while it is open and acts on its answer.
+    pub(super) fn path_dialog(&mut self, ctx: &egui::Context) {
+        let Some(d) = self.files.dialog.as_mut() else { return };
+        match d.show(ctx) {
+            Answer::Open => {}
+            Answer::Cancelled => self.files.dialog = None,
+            Answer::Chosen(p) => {
+                let purpose = d.purpose.clone();
+                self.files.dialog = None;
+                self.use_chosen(&purpose, &p);
+            }
         }
     }
 
-    pub(super) fn open_dialog(&mut self) {
-        if let Some(p) = rfd::FileDialog::new().add_filter("Motion or project", &["bvh", "glb", "gltf", "json"]).pick_file() {
-            self.open_path(&p);
-        }
-    }
-
-    /// Asks where to export the shown motion as `ext` (glb or bvh).
-    pub(super) fn export_dialog(&mut self, ext: &str) {
-        if let Some(p) = pick_save(ext, ext, &format!("motion.{ext}")) {
-            self.export(&p);
+    fn use_chosen(&mut self, purpose: &Purpose, path: &Path) {
+        match purpose {
+            Purpose::Open => self.open_path(path),
+            Purpose::SaveProject => self.save_project(path),
+            Purpose::Export(_) => self.export(path),
         }
     }
 

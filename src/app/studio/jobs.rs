@@ -26,8 +26,9 @@ const LIVE_INTERVAL: Duration = Duration::from_millis(120);
 /// The worker and the jobs the studio waits for.
 pub(super) struct Jobs {
     worker: Worker,
-    /// The job whose answer becomes the shown result.
-    pending: Option<(u64, JobKind)>,
+    /// The job whose answer becomes the shown result, and what it does in
+    /// words ("blend of 'walk' and 'run' (α_l 0.50, α_g 0.50)").
+    pending: Option<(u64, JobKind, String)>,
     startup_sample: Option<u64>,
     /// The motion streamed by the running job, drawn until its result lands.
     pub preview: Option<Arc<Motion>>,
@@ -45,11 +46,12 @@ impl Jobs {
         self.pending.is_some() || self.startup_sample.is_some()
     }
 
-    /// Cancels the job for the shown result (undo, redo) and drops its preview.
-    pub fn cancel_result(&mut self) {
+    /// Cancels the job for the shown result (undo, redo) and drops its
+    /// preview; returns what it was doing, if it ran.
+    pub fn cancel_result(&mut self) -> Option<String> {
         self.worker.cancel(RESULT);
-        self.pending = None;
         self.preview = None;
+        self.pending.take().map(|p| p.2)
     }
 
     /// True at most every [`LIVE_INTERVAL`]: live solves while dragging.
@@ -71,13 +73,27 @@ impl StudioApp {
         self.monitor.status = "sampling a motion from the prior…".into();
     }
 
-    pub(super) fn submit(&mut self, job: Job) {
+    /// Sends `job` for the shown result; `what` says what it does, in words.
+    pub(super) fn submit(&mut self, job: Job, what: String) {
         let kind = job.kind();
         self.notice = None;
         let id = self.jobs.worker.submit(RESULT, job);
-        self.jobs.pending = Some((id, kind));
         self.monitor.busy = true;
-        self.monitor.status = format!("{kind}: queued");
+        self.monitor.progress = None;
+        self.monitor.status = format!("{what}: queued");
+        self.jobs.pending = Some((id, kind, what));
+    }
+
+    /// Stops the job for the shown result (undo, redo, its input went away);
+    /// the status says so instead of a stale "working".
+    pub(super) fn cancel_job(&mut self) {
+        if let Some(what) = self.jobs.cancel_result() {
+            self.monitor.finish(format!("{what}: cancelled"));
+        }
+    }
+
+    fn clip_name(&self, i: usize) -> &str {
+        self.doc.clips.get(i).map_or("?", |c| c.name.as_str())
     }
 
     /// Re-solves the in-between for the current keys (needs two).
@@ -98,8 +114,9 @@ impl StudioApp {
         let (alternatives, iters) = if live { (1, s.iterations.min(200)) } else { (s.alternatives.max(1), s.iterations) };
         let tto = TtoConfig { iters, report_every: 10, milestones: vec![iters / 3, 2 * iters / 3], ..TtoConfig::default() };
         let cfg = InbetweenConfig { fps: s.rate, alternatives, tto, ..InbetweenConfig::default() };
+        let what = format!("in-between of {} keys", self.doc.keys.len());
         let job = Job::Inbetween { clip: clip.motion.clone(), keys, cfg };
-        self.submit(job);
+        self.submit(job, what);
     }
 
     /// A live in-between while a drag runs (throttled).
@@ -116,8 +133,9 @@ impl StudioApp {
         }
         let tto = TtoConfig { iters: self.doc.settings.iterations.min(300), report_every: 10, ..TtoConfig::default() };
         let cfg = RenavConfig { fps: self.doc.settings.rate, tto, ..RenavConfig::default() };
+        let what = format!("re-navigation of '{}'", clip.name);
         let job = Job::Renavigate { reference: clip.motion.clone(), path: self.doc.path.clone(), cfg };
-        self.submit(job);
+        self.submit(job, what);
     }
 
     /// Re-navigation while the path is still being drawn (throttled).
@@ -130,8 +148,9 @@ impl StudioApp {
     pub(super) fn solve_blend(&mut self) {
         let l = &self.doc.latent;
         let (Some(a), Some(b)) = (self.doc.clips.get(l.a), self.doc.clips.get(l.b)) else { return };
+        let what = format!("blend of '{}' and '{}' (α_l {:.2}, α_g {:.2})", a.name, b.name, l.alpha_l, l.alpha_g);
         let job = Job::Blend { a: a.motion.clone(), b: b.motion.clone(), alpha_l: l.alpha_l, alpha_g: l.alpha_g, fps: self.doc.settings.rate };
-        self.submit(job);
+        self.submit(job, what);
     }
 
     /// A blend while a slider is dragged (throttled).
@@ -144,8 +163,9 @@ impl StudioApp {
     pub(super) fn solve_swap(&mut self) {
         let l = &self.doc.latent;
         if let (Some(a), Some(b)) = (self.doc.clips.get(l.a), self.doc.clips.get(l.b)) {
+            let what = format!("swap: local motion of '{}' with the root orientation of '{}'", self.clip_name(l.a), self.clip_name(l.b));
             let job = Job::Swap { a: a.motion.clone(), b: b.motion.clone(), fps: self.doc.settings.rate };
-            self.submit(job);
+            self.submit(job, what);
         }
     }
 
@@ -160,7 +180,7 @@ impl StudioApp {
     }
 
     fn is_pending(&self, id: u64) -> bool {
-        self.jobs.pending.is_some_and(|p| p.0 == id)
+        self.jobs.pending.as_ref().is_some_and(|p| p.0 == id)
     }
 
     pub(super) fn handle_events(&mut self) {
@@ -172,10 +192,10 @@ impl StudioApp {
                         self.monitor.clear();
                     }
                 }
-                Event::Progress { id, iter, loss, motion, .. } => {
-                    if let Some((_, kind)) = self.jobs.pending.filter(|p| p.0 == id) {
-                        self.monitor.push(iter, loss);
-                        self.monitor.status = format!("{kind}: iteration {iter}, energy {loss:.4}");
+                Event::Progress { id, iter, loss, stage, motion, .. } => {
+                    if let Some((_, _, what)) = self.jobs.pending.as_ref().filter(|p| p.0 == id) {
+                        self.monitor.status = format!("{what}: {}, energy {loss:.4}", stage.describe(iter));
+                        self.monitor.push(iter, loss, &stage);
                         if let Some(m) = motion {
                             self.jobs.preview = Some(m);
                         }
@@ -188,17 +208,22 @@ impl StudioApp {
                             self.doc.add_clip("sample (from the prior)".into(), None, (*motion).clone());
                             self.after_load();
                             self.changed();
+                            // Nothing of the user's yet: quitting need not ask.
+                            self.mark_saved();
                             self.timeline.playing = true;
                         }
                         self.monitor.status = "ready".into();
-                    } else if let Some((_, kind)) = self.jobs.pending.filter(|p| p.0 == id) {
+                    } else if let Some((_, kind, what)) = self.jobs.pending.take_if(|p| p.0 == id) {
                         let mut alts = vec![motion.clone()];
                         alts.extend(alternatives);
+                        let frames = motion.frames();
                         self.doc.result = Some(ModelResult { kind, motion, alternatives: alts });
-                        self.jobs.pending = None;
                         self.jobs.preview = None;
-                        self.monitor.busy = false;
-                        self.monitor.status = format!("{kind}: done (energy {loss:.4})");
+                        // Optimisations end at an energy; the others just did what they say.
+                        self.monitor.finish(match kind {
+                            JobKind::Inbetween | JobKind::Renavigate => format!("{what}: done (energy {loss:.4})"),
+                            _ => format!("{what}: done, {frames} frames"),
+                        });
                         self.monitor.last_error = None;
                         self.changed();
                     }
@@ -206,6 +231,10 @@ impl StudioApp {
                 Event::Cancelled { id, .. } => {
                     if self.jobs.startup_sample == Some(id) {
                         self.jobs.startup_sample = None;
+                    }
+                    if let Some((_, _, what)) = self.jobs.pending.take_if(|p| p.0 == id) {
+                        self.jobs.preview = None;
+                        self.monitor.finish(format!("{what}: cancelled"));
                     }
                 }
                 Event::Failed { id, error, .. } => {
@@ -215,8 +244,7 @@ impl StudioApp {
                     if self.is_pending(id) || self.jobs.startup_sample.is_none() {
                         self.jobs.pending = None;
                         self.jobs.preview = None;
-                        self.monitor.busy = false;
-                        self.monitor.status = "the last job failed; the previous result is kept".into();
+                        self.monitor.finish("the last job failed; the previous result is kept".into());
                         self.monitor.last_error = Some(error.clone());
                         self.error = Some(format!("model job failed: {error}"));
                     }

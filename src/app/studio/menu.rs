@@ -115,6 +115,9 @@ fn edit_menu(ui: &mut egui::Ui, s: &MenuState<'_>, out: &mut Vec<AppAction>) {
 pub(super) fn status_bar(ui: &mut egui::Ui, monitor: &JobMonitor, notice: Option<&str>, doc: &Document) {
     ui.horizontal(|ui| {
         ui.label(if monitor.busy { "working" } else { "idle" });
+        if let Some(p) = monitor.progress {
+            ui.add(egui::ProgressBar::new(p).desired_width(120.0).show_percentage());
+        }
         ui.label(&monitor.status);
         if let Some(n) = notice {
             ui.separator();

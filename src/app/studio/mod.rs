@@ -37,12 +37,27 @@ pub struct StudioOptions {
     pub file: Option<PathBuf>,
     /// Model folder (assets) the worker loads.
     pub model: PathBuf,
+    /// Try the system file dialog before the studio's own (off with
+    /// `NEMF_FILE_DIALOG=builtin`).
+    pub native_dialogs: bool,
 }
 
 impl Default for StudioOptions {
     fn default() -> Self {
-        StudioOptions { home: autosave::home(), file: None, model: crate::model::checkpoint::default_assets() }
+        let native_dialogs = std::env::var_os("NEMF_FILE_DIALOG").is_none_or(|v| v != "builtin");
+        StudioOptions { home: autosave::home(), file: None, model: crate::model::checkpoint::default_assets(), native_dialogs }
     }
+}
+
+/// Where quitting stands.
+#[derive(Clone, Copy, PartialEq, Eq, Debug, Default)]
+pub enum Quit {
+    #[default]
+    No,
+    /// Unsaved changes: the Save / Discard / Cancel question is open.
+    Asking,
+    /// Saved, discarded or nothing to lose: the window closes.
+    Confirmed,
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, Debug)]
@@ -57,6 +72,13 @@ pub struct StudioApp {
     history: History,
     /// Bumped on every document change (autosave and caches key on it).
     generation: u64,
+    /// `generation` when the document was last saved or opened as a project:
+    /// anything else is unsaved work that quitting asks about.
+    saved_generation: u64,
+    quit: Quit,
+    /// A file given at start-up while a recovery was pending: opened as a
+    /// clip once the user restores or discards.
+    open_after_recovery: Option<PathBuf>,
     jobs: jobs::Jobs,
     pub viewport: Viewport,
     pub timeline: Timeline,
@@ -104,6 +126,9 @@ impl StudioApp {
             doc: Document { model: opts.model.display().to_string(), ..Document::default() },
             history: History::default(),
             generation: 0,
+            saved_generation: 0,
+            quit: Quit::No,
+            open_after_recovery: None,
             jobs: jobs::Jobs::spawn(opts.model.clone()),
             viewport: Viewport::new(cc.wgpu_render_state.as_ref()),
             timeline: Timeline::default(),
@@ -112,7 +137,7 @@ impl StudioApp {
             monitor: JobMonitor::new("ready"),
             side: SidePanel::Latent,
             autosave: Autosave::new(&opts.home),
-            files: files::Files::load(&opts.home),
+            files: files::Files::load(&opts.home, opts.native_dialogs),
             error: None,
             notice: None,
             restore_offer: None,
@@ -125,11 +150,16 @@ impl StudioApp {
             world_cache: WorldCache::default(),
         };
         app.restore_offer = app.autosave.pending_recovery();
-        match opts.file {
-            Some(f) => app.open_path(&f),
+        match (opts.file, app.restore_offer.is_some()) {
+            // Both are kept: the file opens as a clip after Restore or Discard.
+            (Some(f), true) => {
+                app.notice = Some(format!("{} opens after you restore or discard the unsaved work", f.display()));
+                app.open_after_recovery = Some(f);
+            }
+            (Some(f), false) => app.open_path(&f),
             // Never an empty window: start with a motion from the prior.
-            None if app.restore_offer.is_none() => app.start_sample(),
-            None => {}
+            (None, false) => app.start_sample(),
+            (None, true) => {}
         }
         app
     }
@@ -137,6 +167,7 @@ impl StudioApp {
     /// One UI frame; `pub` so tests drive it without a window.
     pub fn frame_ui(&mut self, root: &mut egui::Ui) {
         let ctx = &root.ctx().clone();
+        self.check_close(ctx);
         self.handle_events();
         self.open_dropped(ctx);
         let keys = shortcuts::read(ctx, &self.timeline);
@@ -148,8 +179,9 @@ impl StudioApp {
         self.timeline_panel(root);
         self.side_panel(root);
         self.viewport_panel(root);
-        let dialog = dialogs::show(ctx, self.error.as_deref(), self.restore_offer.is_some(), &mut self.show_help);
+        let dialog = dialogs::show(ctx, self.error.as_deref(), self.restore_offer.is_some(), self.quit == Quit::Asking, &mut self.show_help);
         self.apply_all(dialog);
+        self.path_dialog(ctx);
         self.autosave.tick(&self.doc, self.generation, false);
         if let Some(e) = self.autosave.last_error.take() {
             self.monitor.last_error = Some(e);
@@ -158,6 +190,39 @@ impl StudioApp {
 
     fn changed(&mut self) {
         self.generation += 1;
+    }
+
+    /// Unsaved work: changes since the last save (an empty document has none).
+    pub fn dirty(&self) -> bool {
+        self.generation != self.saved_generation && !self.doc.clips.is_empty()
+    }
+
+    /// The document as it is now counts as saved.
+    fn mark_saved(&mut self) {
+        self.saved_generation = self.generation;
+    }
+
+    pub fn quit_state(&self) -> Quit {
+        self.quit
+    }
+
+    /// Ctrl+Q or the window's close button: asks first when work is unsaved.
+    pub fn request_quit(&mut self) {
+        self.quit = if self.dirty() { Quit::Asking } else { Quit::Confirmed };
+    }
+
+    /// Holds a close request while the question is open, and closes the
+    /// window once quitting is confirmed.
+    fn check_close(&mut self, ctx: &egui::Context) {
+        if ctx.input(|i| i.viewport().close_requested()) && self.quit != Quit::Confirmed {
+            self.request_quit();
+            if self.quit == Quit::Asking {
+                ctx.send_viewport_cmd(egui::ViewportCommand::CancelClose);
+            }
+        }
+        if self.quit == Quit::Confirmed {
+            ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+        }
     }
 
     /// Records an undo step, then lets `f` edit the document.
@@ -177,7 +242,7 @@ impl StudioApp {
     }
 
     pub fn undo(&mut self) {
-        self.jobs.cancel_result();
+        self.cancel_job();
         if self.history.undo(&mut self.doc) {
             self.changed();
             self.notice = Some("undone".into());
@@ -185,7 +250,7 @@ impl StudioApp {
     }
 
     pub fn redo(&mut self) {
-        self.jobs.cancel_result();
+        self.cancel_job();
         if self.history.redo(&mut self.doc) {
             self.changed();
         }
@@ -218,10 +283,14 @@ impl StudioApp {
         ((self.time * m.fps).round() as usize).min(m.frames().saturating_sub(1))
     }
 
+    /// Playback follows the wall clock: on a slow or loaded machine frames
+    /// are dropped, the motion does not slow down.
     fn advance_playback(&mut self, ctx: &egui::Context) {
         let now = Instant::now();
-        let dt = self.last_paint.map_or(0.0, |t| (now - t).as_secs_f32()).min(0.1);
-        self.last_paint = Some(now);
+        // Time since the previous frame, only while playing (starting to play
+        // after a pause does not jump); a stall longer than a second is capped.
+        let dt = if self.timeline.playing { self.last_paint.map_or(0.0, |t| (now - t).as_secs_f32()).min(1.0) } else { 0.0 };
+        self.last_paint = self.timeline.playing.then_some(now);
         if self.timeline.playing {
             if let Some(m) = self.shown_motion() {
                 let duration = (m.frames().saturating_sub(1)) as f32 / m.fps;

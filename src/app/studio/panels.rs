@@ -60,9 +60,14 @@ impl StudioApp {
                     if self.viewport.needs_framing() {
                         self.frame_start(&m);
                     }
-                    let (world, root) = self.world_of(&m);
+                    let (world, own_root) = self.world_of(&m);
                     let clip = self.doc.active_clip().map(|c| c.motion.clone());
-                    let clip_world = clip.as_ref().map(|c| self.world_of(c).0);
+                    let clip_world = clip.as_ref().map(|c| self.world_of(c));
+                    // The root is the clip's: a decoded motion moves every joint a
+                    // little (its static top joint too), and detecting the root on
+                    // it would put the camera and the root path on the wrong joint.
+                    let root = clip_world.as_ref().map_or(own_root, |(_, r)| *r);
+                    let clip_world = clip_world.map(|(w, _)| w);
                     let frame = self.display_frame(&m);
                     let mut ghosts = Vec::new();
                     if let (Some(c), Some(w)) = (clip.as_deref(), clip_world.as_deref()) {

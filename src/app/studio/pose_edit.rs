@@ -81,6 +81,14 @@ impl StudioApp {
         }
     }
 
+    /// What the viewport draws now and at which of its frames (tests
+    /// compare joints on screen with the pointer).
+    pub fn drawn_pose(&self) -> Option<(Arc<Motion>, usize)> {
+        let m = self.with_dragged_pose(self.shown_motion()?);
+        let f = self.display_frame(&m);
+        Some((m, f))
+    }
+
     pub(super) fn copy_pose(&mut self) {
         if let Some(m) = self.shown_motion() {
             let f = self.display_frame(&m);

@@ -14,14 +14,18 @@ pub(super) fn read(ctx: &egui::Context, timeline: &Timeline) -> Vec<AppAction> {
         return Vec::new();
     }
     let mut out = Vec::new();
-    let (undo, redo, save, open) = ctx.input_mut(|i| {
+    let (undo, redo, save, open, quit) = ctx.input_mut(|i| {
         let redo = i.consume_shortcut(&KeyboardShortcut::new(Modifiers::COMMAND | Modifiers::SHIFT, Key::Z))
             || i.consume_shortcut(&KeyboardShortcut::new(Modifiers::COMMAND, Key::Y));
         let undo = i.consume_shortcut(&KeyboardShortcut::new(Modifiers::COMMAND, Key::Z));
         let save = i.consume_shortcut(&KeyboardShortcut::new(Modifiers::COMMAND, Key::S));
         let open = i.consume_shortcut(&KeyboardShortcut::new(Modifiers::COMMAND, Key::O));
-        (undo, redo, save, open)
+        let quit = i.consume_shortcut(&KeyboardShortcut::new(Modifiers::COMMAND, Key::Q));
+        (undo, redo, save, open, quit)
     });
+    if quit {
+        out.push(AppAction::Quit);
+    }
     if redo {
         out.push(AppAction::Redo);
     } else if undo {

@@ -19,7 +19,7 @@ mod correct;
 use correct::{correct, key_errors};
 
 use crate::edit::baselines::slerp_inbetween;
-use crate::edit::tto::{self, Progress, Term, TtoConfig};
+use crate::edit::tto::{self, Progress, Stage, Term, TtoConfig};
 use crate::model::loss::Kinematics;
 use crate::model::ops::{geodesic, sixd_to_mat};
 use crate::model::prior::{Prior, PriorError};
@@ -280,7 +280,10 @@ pub fn inbetween(
             };
             (noise(&zl0)?, noise(&zg0)?)
         };
-        let mut r = tto::optimise(&zl, &zg, &cfg.tto, &energy, cancel, on_progress)?;
+        let answers = cfg.alternatives.max(1);
+        let per_answer = cfg.tto.iters + if root_stage.is_some() { cfg.root_iters } else { 0 };
+        let main = Stage { name: "main solve", iters: cfg.tto.iters, answer: a, answers, done_before: a * per_answer, total: answers * per_answer };
+        let mut r = tto::optimise(&zl, &zg, &cfg.tto, &energy, cancel, &mut tto::in_stage(main, on_progress))?;
         if let Some(stage2) = &root_stage {
             let two = TtoConfig { iters: cfg.root_iters, lr: 0.02, milestones: vec![], ..cfg.tto.clone() };
             let energy2 = |zl: &Tensor, zg: &Tensor| -> candle_core::Result<Vec<Term>> {
@@ -288,7 +291,8 @@ pub fn inbetween(
                 t.push(stage2.term(zl, zg)?);
                 Ok(t)
             };
-            let r2 = tto::optimise(&r.z_l, &r.z_g, &two, &energy2, cancel, on_progress)?;
+            let root = Stage { name: "root path", iters: cfg.root_iters, done_before: main.done_before + cfg.tto.iters, ..main };
+            let r2 = tto::optimise(&r.z_l, &r.z_g, &two, &energy2, cancel, &mut tto::in_stage(root, on_progress))?;
             r.history.extend(r2.history);
             r = tto::TtoResult { history: r.history, iters: r.iters + r2.iters, ..r2 };
         }
