@@ -117,6 +117,52 @@ pub struct TtoBench {
     pub iters_600_ms: f64,
     pub ms_per_iter: f64,
     pub decode_2400_frames_ms: f64,
+    /// What the studio runs when a key is released, start to finish: every
+    /// stage of every answer it shows (3), each answer decoded, corrected and
+    /// spliced at the playback rate (30 fps).
+    pub converged_ms: f64,
+    /// Its stages in order; a stage lasts from its first report to the
+    /// next stage's (an answer's decode and correction count in its last stage).
+    pub stages: Vec<StageTime>,
+}
+
+#[derive(Debug, serde::Serialize)]
+pub struct StageTime {
+    /// e.g. "main solve (answer 1/3)".
+    pub name: String,
+    pub iterations: usize,
+    pub ms: f64,
+}
+
+/// The studio's solve on key release (see `app::studio::jobs`): timed per stage.
+fn converged(prior: &crate::model::prior::Prior, clip: &crate::motion::Motion, keys: &[crate::edit::inbetween::Key]) -> Result<(f64, Vec<StageTime>), crate::edit::inbetween::InbetweenError> {
+    use crate::edit::inbetween::{InbetweenConfig, inbetween};
+    use crate::edit::tto::TtoConfig;
+    let iters = 600;
+    let tto = TtoConfig { iters, report_every: 10, milestones: vec![iters / 3, 2 * iters / 3], ..TtoConfig::default() };
+    let cfg = InbetweenConfig { fps: 30.0, alternatives: 3, tto, ..InbetweenConfig::default() };
+    let cancel = std::sync::atomic::AtomicBool::new(false);
+    let t = Instant::now();
+    // (name, answer, iterations, first report in ms)
+    let mut seen: Vec<(&'static str, usize, usize, usize, f64)> = Vec::new();
+    let r = inbetween(prior, clip, keys, &cfg, &cancel, &mut |p| {
+        let s = p.stage;
+        if seen.last().is_none_or(|l| (l.0, l.1) != (s.name, s.answer)) {
+            seen.push((s.name, s.answer, s.answers, s.iters, t.elapsed().as_secs_f64() * 1e3));
+        }
+    })?;
+    let spliced: Vec<_> = (0..r.solutions.len()).map(|i| r.splice(clip, i)).collect();
+    std::hint::black_box(&spliced);
+    let total = t.elapsed().as_secs_f64() * 1e3;
+    let stages = seen
+        .iter()
+        .enumerate()
+        .map(|(k, &(name, answer, answers, iterations, start))| {
+            let end = seen.get(k + 1).map_or(total, |n| n.4);
+            StageTime { name: format!("{name} (answer {}/{answers})", answer + 1), iterations, ms: end - start }
+        })
+        .collect();
+    Ok((total, stages))
 }
 
 /// In-betweening of a 128-frame clip with keys every 20 frames, through the
@@ -148,7 +194,8 @@ pub fn tto(prior: &crate::model::prior::Prior) -> Result<TtoBench, crate::edit::
         std::hint::black_box(&d);
         best = best.min(t.elapsed().as_secs_f64() * 1e3);
     }
-    Ok(TtoBench { first_result_ms: first.unwrap_or(total), iters_600_ms: total, ms_per_iter: total / iters as f64, decode_2400_frames_ms: best })
+    let (converged_ms, stages) = converged(prior, &clip, &keys)?;
+    Ok(TtoBench { first_result_ms: first.unwrap_or(total), iters_600_ms: total, ms_per_iter: total / iters as f64, decode_2400_frames_ms: best, converged_ms, stages })
 }
 
 #[derive(Debug, serde::Serialize)]
