@@ -103,3 +103,19 @@ fn bad_input_exits_2_with_one_line() {
     let out = nemf(&["convert", &good, "/tmp/x.bvh", "--fps", "-3"]);
     assert_eq!(out.status.code(), Some(2));
 }
+
+#[test]
+fn a_gltf_that_panics_its_reader_is_one_error_line() {
+    let dir = tempfile::tempdir().unwrap();
+    // Index out of bounds inside gltf-json's validation (issue 15).
+    let text =
+        r#"{"asset":{"version":"2.0"},"scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],"meshes":[{"primitives":[{"attributes":{"POSITION":0}}]}],"accessors":[]}"#;
+    let p = write(dir.path(), "bad.gltf", text);
+    for args in [vec!["info", &p], vec!["fk", &p, "--json"]] {
+        let out = nemf(&args);
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        let err = String::from_utf8(out.stderr).unwrap();
+        assert_eq!(err.lines().count(), 1, "{err}");
+        assert!(err.starts_with(&format!("error: {p}:0:")), "{err}");
+    }
+}

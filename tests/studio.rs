@@ -620,3 +620,24 @@ fn a_dragged_hand_or_elbow_stays_under_the_pointer() {
         assert!((settled - end).length() < 4.0, "after release joint {} is {} px from where it was dropped", skel.joints[joint].name, (settled - end).length());
     }
 }
+
+#[test]
+fn a_gltf_that_panics_its_reader_is_a_message_not_a_crash() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, _) = model_clips(dir.path());
+    let mut h = harness(dir.path(), Some(a), None, false);
+    h.step();
+    let before = h.state().doc.clone();
+    let bad = dir.path().join("panics.gltf");
+    std::fs::write(
+        &bad,
+        r#"{"asset":{"version":"2.0"},"scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],"meshes":[{"primitives":[{"attributes":{"POSITION":0}}]}],"accessors":[]}"#,
+    )
+    .unwrap();
+    drop_file(&mut h, &bad);
+    h.step();
+    let err = h.state().error.clone().expect("an error message");
+    assert!(err.contains("panics.gltf"), "{err}");
+    assert!(h.state().doc == before, "the document changed");
+    let _ = h.get_by_label_contains("panics.gltf");
+}

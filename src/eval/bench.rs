@@ -135,7 +135,11 @@ pub struct StageTime {
 }
 
 /// The studio's solve on key release (see `app::studio::jobs`): timed per stage.
-fn converged(prior: &crate::model::prior::Prior, clip: &crate::motion::Motion, keys: &[crate::edit::inbetween::Key]) -> Result<(f64, Vec<StageTime>), crate::edit::inbetween::InbetweenError> {
+fn converged(
+    prior: &crate::model::prior::Prior,
+    clip: &crate::motion::Motion,
+    keys: &[crate::edit::inbetween::Key],
+) -> Result<(f64, Vec<StageTime>), crate::edit::inbetween::InbetweenError> {
     use crate::edit::inbetween::{InbetweenConfig, inbetween};
     use crate::edit::tto::TtoConfig;
     let iters = 600;
@@ -195,7 +199,14 @@ pub fn tto(prior: &crate::model::prior::Prior) -> Result<TtoBench, crate::edit::
         best = best.min(t.elapsed().as_secs_f64() * 1e3);
     }
     let (converged_ms, stages) = converged(prior, &clip, &keys)?;
-    Ok(TtoBench { first_result_ms: first.unwrap_or(total), iters_600_ms: total, ms_per_iter: total / iters as f64, decode_2400_frames_ms: best, converged_ms, stages })
+    Ok(TtoBench {
+        first_result_ms: first.unwrap_or(total),
+        iters_600_ms: total,
+        ms_per_iter: total / iters as f64,
+        decode_2400_frames_ms: best,
+        converged_ms,
+        stages,
+    })
 }
 
 #[derive(Debug, serde::Serialize)]

@@ -26,7 +26,7 @@ pub enum LoadMotionError {
 /// panic inside a reader becomes [`LoadMotionError::ReaderFailed`], so a
 /// malformed file never takes the caller down with it.
 pub fn load_motion(path: &Path, gltf_fps: f32) -> Result<crate::motion::Motion, LoadMotionError> {
-    std::panic::catch_unwind(|| load_unguarded(path, gltf_fps)).unwrap_or_else(|panic| {
+    crate::catch_quietly(|| load_unguarded(path, gltf_fps)).unwrap_or_else(|panic| {
         let msg = crate::panic_message(panic.as_ref());
         Err(LoadMotionError::ReaderFailed { path: path.display().to_string(), msg })
     })
