@@ -641,3 +641,28 @@ fn a_gltf_that_panics_its_reader_is_a_message_not_a_crash() {
     assert!(h.state().doc == before, "the document changed");
     let _ = h.get_by_label_contains("panics.gltf");
 }
+
+#[test]
+fn the_main_in_between_is_shown_before_its_alternatives() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, _) = model_clips(dir.path());
+    let mut h = harness(dir.path(), Some(a), None, false);
+    h.state_mut().timeline.playing = false;
+    h.state_mut().doc.settings.iterations = 60;
+    h.state_mut().doc.settings.alternatives = 3;
+    h.step();
+    for k in [0, 40] {
+        seek(&mut h, k);
+        h.key_press(egui::Key::I);
+        h.step();
+    }
+    wait_for(&mut h, "the main answer", |s| s.doc.result.is_some());
+    let main = h.state().doc.result.clone().unwrap();
+    assert_eq!(main.alternatives.len(), 1, "shown before the alternatives are computed");
+    assert!(h.state().busy(), "the alternatives run next");
+    assert!(h.state().monitor.status.contains("alternatives"), "{}", h.state().monitor.status);
+    wait_for(&mut h, "the alternatives", |s| !s.busy());
+    let r = h.state().doc.result.clone().unwrap();
+    assert!(Arc::ptr_eq(&r.motion, &main.motion), "the shown answer stays");
+    assert_eq!(r.alternatives.len(), 3);
+}

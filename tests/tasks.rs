@@ -121,3 +121,25 @@ fn renavigation_follows_the_drawn_path() {
     assert!(matches!(err(vec![[0.0, 0.0], [f32::NAN, 1.0]]), RenavError::NonFinite(1)));
     assert!(matches!(err(vec![[1.0, 1.0], [1.0, 1.0]]), RenavError::ZeroLength));
 }
+
+#[test]
+fn alternatives_asked_for_after_the_main_answer_are_the_same_answers() {
+    let prior = Prior::load_default().unwrap();
+    let clip = nemf::edit::sample::sample(&prior, 70, 30.0, 31).unwrap();
+    let keys: Vec<Key> = [0, 30, 60].into_iter().map(Key::full).collect();
+    let run = |cfg: InbetweenConfig| {
+        let r = inbetween(&prior, &clip, &keys, &cfg, &AtomicBool::new(false), &mut |_| {}).unwrap();
+        r.solutions.iter().map(|s| s.energy).collect::<Vec<f32>>()
+    };
+    let all = InbetweenConfig { alternatives: 3, ..quick() };
+    let mut whole = run(all.clone());
+    let mut split = run(InbetweenConfig { alternatives: 1, ..all.clone() });
+    let later = run(InbetweenConfig { first_answer: 1, ..all });
+    assert_eq!(later.len(), 2, "answers 1 and 2 only");
+    split.extend(later);
+    whole.sort_by(f32::total_cmp);
+    split.sort_by(f32::total_cmp);
+    for (a, b) in whole.iter().zip(&split) {
+        assert!((a - b).abs() <= 1e-4 * a.abs().max(1e-3), "{whole:?} vs {split:?}");
+    }
+}

@@ -80,11 +80,15 @@ pub struct InbetweenConfig {
     /// Spread of the perturbed starts for alternatives.
     pub sigma: f32,
     pub seed: u64,
+    /// Skip the answers before this one (the studio shows answer 0 first and
+    /// asks for the alternatives 1.. in a second job; they come out the same
+    /// as in one run, the perturbations being drawn in answer order).
+    pub first_answer: usize,
 }
 
 impl Default for InbetweenConfig {
     fn default() -> Self {
-        InbetweenConfig { fps: 30.0, alternatives: 1, tto: TtoConfig::default(), root_iters: 100, sigma: 0.5, seed: 0 }
+        InbetweenConfig { fps: 30.0, alternatives: 1, tto: TtoConfig::default(), root_iters: 100, sigma: 0.5, seed: 0, first_answer: 0 }
     }
 }
 
@@ -270,7 +274,10 @@ pub fn inbetween(
     };
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(cfg.seed);
     let mut solutions = Vec::new();
-    for a in 0..cfg.alternatives.max(1) {
+    let answers = cfg.alternatives.max(1);
+    // At least the last answer runs.
+    let first = cfg.first_answer.min(answers - 1);
+    for a in 0..answers {
         let (zl, zg) = if a == 0 {
             (zl0.clone(), zg0.clone())
         } else {
@@ -280,9 +287,18 @@ pub fn inbetween(
             };
             (noise(&zl0)?, noise(&zg0)?)
         };
-        let answers = cfg.alternatives.max(1);
+        if a < first {
+            continue;
+        }
         let per_answer = cfg.tto.iters + if root_stage.is_some() { cfg.root_iters } else { 0 };
-        let main = Stage { name: "main solve", iters: cfg.tto.iters, answer: a, answers, done_before: a * per_answer, total: answers * per_answer };
+        let main = Stage {
+            name: "main solve",
+            iters: cfg.tto.iters,
+            answer: a,
+            answers,
+            done_before: (a - first) * per_answer,
+            total: (answers - first) * per_answer,
+        };
         let mut r = tto::optimise(&zl, &zg, &cfg.tto, &energy, cancel, &mut tto::in_stage(main, on_progress))?;
         if let Some(stage2) = &root_stage {
             let two = TtoConfig { iters: cfg.root_iters, lr: 0.02, milestones: vec![], ..cfg.tto.clone() };
