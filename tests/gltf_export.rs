@@ -73,7 +73,7 @@ fn bvh_gltf_bvh_round_trip_within_a_millimetre() {
     let dir = tempfile::tempdir().unwrap();
     let m = common::walk(61, 30.0);
     let p = export(&m, dir.path(), "rt.glb");
-    let back = nemf::io::gltf::load(&p, 30.0).unwrap();
+    let back = nemf::io::gltf::load(&p, Some(30.0)).unwrap();
     assert_eq!(back.frames(), m.frames());
     assert_eq!(back.skeleton.names(), m.skeleton.names());
     assert_eq!(back.skeleton.end_sites.len(), 5);
@@ -82,7 +82,7 @@ fn bvh_gltf_bvh_round_trip_within_a_millimetre() {
     // Through BVH text as well, and resampled on import.
     let bvh = nemf::motion::bvh::parse(&nemf::motion::bvh::write(&back, None)).unwrap();
     assert!(common::max_position_error(&m, &bvh) < 0.1);
-    let at60 = nemf::io::gltf::load(&p, 60.0).unwrap();
+    let at60 = nemf::io::gltf::load(&p, Some(60.0)).unwrap();
     assert_eq!(at60.frames(), 121);
     let (a, b) = (m.fk(), at60.fk());
     for f in 0..61 {
@@ -114,7 +114,7 @@ fn rewrite_json(src: &Path, dst: &Path, edit: impl Fn(&mut serde_json::Value)) {
 fn unsupported_and_malformed_files_are_clear_errors() {
     let dir = tempfile::tempdir().unwrap();
     let good = export(&common::walk(10, 30.0), dir.path(), "good.glb");
-    let err = |p: &Path| nemf::io::gltf::load(p, 30.0).expect_err("error").to_string();
+    let err = |p: &Path| nemf::io::gltf::load(p, Some(30.0)).expect_err("error").to_string();
     let cubic = dir.path().join("cubic.glb");
     rewrite_json(&good, &cubic, |v| v["animations"][0]["samplers"][0]["interpolation"] = "CUBICSPLINE".into());
     assert!(err(&cubic).contains("CUBICSPLINE"));
@@ -139,4 +139,17 @@ fn unsupported_and_malformed_files_are_clear_errors() {
     let out = Command::new(env!("CARGO_BIN_EXE_nemf")).args(["convert", cubic.to_str().unwrap(), "/tmp/x.bvh"]).output().unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert_eq!(String::from_utf8_lossy(&out.stderr).lines().count(), 1);
+}
+
+#[test]
+fn a_60_fps_clip_comes_back_at_60_fps_with_all_its_frames() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = common::walk(50, 60.0);
+    let p = export(&m, dir.path(), "walk60.glb");
+    let (back, rate) = nemf::io::gltf::load_with_rate(&p, None).unwrap();
+    assert_eq!(rate, nemf::io::gltf::KeyRate::FileKeys(60.0));
+    assert_eq!(back.fps, 60.0);
+    assert_eq!(back.frames(), m.frames());
+    // A rate asked for wins.
+    assert_eq!(nemf::io::gltf::load_with_rate(&p, Some(24.0)).unwrap().1, nemf::io::gltf::KeyRate::Given(24.0));
 }

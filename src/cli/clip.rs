@@ -71,8 +71,21 @@ pub fn convert(a: ConvertArgs) -> Result<()> {
         check_fps("--fps", f)?;
     }
     let ext = a.input.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
-    // glTF keys are sampled at the requested rate directly.
-    let m = if ext == "glb" || ext == "gltf" { nemf::io::load_motion(&a.input, a.fps.unwrap_or(30.0))? } else { load(&a.input)? };
+    // glTF keys are sampled at the requested rate directly (else the file's own).
+    let m = if ext == "glb" || ext == "gltf" {
+        let (m, rate) = nemf::catch_quietly(|| nemf::io::gltf::load_with_rate(&a.input, a.fps))
+            .map_err(|p| anyhow::anyhow!("{}:0: the file could not be read (the reader failed: {})", a.input.display(), nemf::panic_message(p.as_ref())))??;
+        match rate {
+            nemf::io::gltf::KeyRate::FileKeys(f) => eprintln!("{}: keys at {f} fps (the file's own rate)", a.input.display()),
+            nemf::io::gltf::KeyRate::Resampled(f) => {
+                eprintln!("{}: keys are not on one uniform time grid: resampled at {f} fps (--fps to choose)", a.input.display())
+            }
+            nemf::io::gltf::KeyRate::Given(_) => {}
+        }
+        m
+    } else {
+        load(&a.input)?
+    };
     let m = match a.fps {
         Some(f) => m.resample(f),
         None => m,

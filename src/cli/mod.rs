@@ -56,9 +56,9 @@ pub fn run(cmd: Option<Cmd>) -> Result<()> {
     }
 }
 
-/// A motion file (BVH or glTF, by extension; glTF sampled at 30 fps).
+/// A motion file (BVH or glTF, by extension; glTF at its own key rate).
 fn load(path: &Path) -> Result<Motion> {
-    Ok(nemf::io::load_motion(path, 30.0)?)
+    Ok(nemf::io::load_motion(path, None)?)
 }
 
 /// The one frame-rate check of every `--fps`-like option.

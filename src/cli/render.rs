@@ -19,7 +19,7 @@ struct RenderJson<'a> {
     render_ms: f64,
 }
 
-fn load_frames(path: &std::path::Path, gltf_fps: f32) -> Result<Motion> {
+fn load_frames(path: &std::path::Path, gltf_fps: Option<f32>) -> Result<Motion> {
     let m = nemf::io::load_motion(path, gltf_fps)?;
     if m.frames() == 0 {
         bail!("{}:0: the motion has no frames", path.display());
@@ -40,9 +40,9 @@ fn image_size(r: &RenderArgs) -> (u32, u32) {
 }
 
 pub fn render(r: RenderArgs) -> Result<()> {
-    let main = load_frames(&r.input, 30.0)?;
+    let main = load_frames(&r.input, None)?;
     let compare = match &r.compare {
-        Some(p) => Some(load_frames(p, main.fps)?),
+        Some(p) => Some(load_frames(p, Some(main.fps))?),
         None => None,
     };
     if r.sheet && r.onion {

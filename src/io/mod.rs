@@ -22,17 +22,17 @@ pub enum LoadMotionError {
 }
 
 /// Loads a motion from a BVH or glTF file, chosen by extension; glTF is
-/// resampled to `gltf_fps`. Errors name the file (and line for BVH). A
+/// sampled at `gltf_fps`, or at the file's own key rate (see [`gltf::load_with_rate`]). Errors name the file (and line for BVH). A
 /// panic inside a reader becomes [`LoadMotionError::ReaderFailed`], so a
 /// malformed file never takes the caller down with it.
-pub fn load_motion(path: &Path, gltf_fps: f32) -> Result<crate::motion::Motion, LoadMotionError> {
+pub fn load_motion(path: &Path, gltf_fps: Option<f32>) -> Result<crate::motion::Motion, LoadMotionError> {
     crate::catch_quietly(|| load_unguarded(path, gltf_fps)).unwrap_or_else(|panic| {
         let msg = crate::panic_message(panic.as_ref());
         Err(LoadMotionError::ReaderFailed { path: path.display().to_string(), msg })
     })
 }
 
-fn load_unguarded(path: &Path, gltf_fps: f32) -> Result<crate::motion::Motion, LoadMotionError> {
+fn load_unguarded(path: &Path, gltf_fps: Option<f32>) -> Result<crate::motion::Motion, LoadMotionError> {
     let ext = path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
     match ext.as_str() {
         "glb" | "gltf" => Ok(gltf::load(path, gltf_fps)?),

@@ -61,7 +61,7 @@ impl StudioApp {
             }
             return;
         }
-        match crate::io::load_motion(path, self.doc.settings.rate) {
+        match crate::io::load_motion(path, None) {
             Ok(m) if m.frames() == 0 => self.error = Some(format!("{}:0: the clip has no frames", path.display())),
             Ok(m) => {
                 let stem = path.file_stem().map(|n| n.to_string_lossy().into_owned()).unwrap_or(name);

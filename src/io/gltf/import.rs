@@ -17,11 +17,58 @@ pub enum GltfImportError {
     Unsupported(String, String),
 }
 
+/// The rate a glTF animation was sampled at.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum KeyRate {
+    /// The caller asked for this rate.
+    Given(f32),
+    /// Every track keys one uniform time grid: the file's own rate.
+    FileKeys(f32),
+    /// The keys are not on one uniform grid: resampled at this default rate.
+    Resampled(f32),
+}
+
+impl KeyRate {
+    pub fn fps(self) -> f32 {
+        match self {
+            KeyRate::Given(f) | KeyRate::FileKeys(f) | KeyRate::Resampled(f) => f,
+        }
+    }
+}
+
+/// The rate when a non-uniform file gives none.
+pub const DEFAULT_FPS: f32 = 30.0;
+
+/// The frame rate of keys on one uniform grid shared by all tracks (within
+/// 1 % of the step), if they are. Tracks of one or two keys (a constant
+/// channel keyed at its ends) say nothing about the grid.
+fn uniform_rate<'a>(tracks: impl Iterator<Item = &'a [f32]>) -> Option<f32> {
+    let mut dt: Option<f32> = None;
+    for times in tracks.filter(|t| t.len() >= 3) {
+        for w in times.windows(2) {
+            let d = w[1] - w[0];
+            match dt {
+                None if d > 0.0 => dt = Some(d),
+                Some(s) if (d - s).abs() > 0.01 * s => return None,
+                _ => {}
+            }
+        }
+    }
+    dt.map(|d| 1.0 / d).filter(|f| f.is_finite() && *f > 0.0 && *f <= 10_000.0)
+}
+
+/// [`load_with_rate`] without the report of the rate.
+pub fn load(path: &Path, fps: Option<f32>) -> Result<Motion, GltfImportError> {
+    load_with_rate(path, fps).map(|(m, _)| m)
+}
+
 /// Reads a .glb or .gltf (buffers embedded, as data: URIs, or in files beside
-/// it): the one skin becomes the skeleton, its animation the clip, sampled at
-/// `fps` (LINEAR and STEP keys; CUBICSPLINE is refused). Metres become
-/// centimetres, the unit BVH tools expect.
-pub fn load(path: &Path, fps: f32) -> Result<Motion, GltfImportError> {
+/// it): the one skin becomes the skeleton, its animation the clip (LINEAR and
+/// STEP keys; CUBICSPLINE is refused), sampled at `fps`, or without one at
+/// the file's own key rate when its keys are uniform (else at
+/// [`DEFAULT_FPS`]); the rate used is returned. Metres become centimetres,
+/// the unit BVH tools expect.
+pub fn load_with_rate(path: &Path, fps: Option<f32>) -> Result<(Motion, KeyRate), GltfImportError> {
     use base64::Engine as _;
     let p = path.display().to_string();
     let bytes = std::fs::read(path).map_err(|e| GltfImportError::Io(p.clone(), e.to_string()))?;
@@ -148,6 +195,15 @@ pub fn load(path: &Path, fps: f32) -> Result<Motion, GltfImportError> {
             }
         }
     }
+    let rate = match fps {
+        Some(f) => KeyRate::Given(f),
+        None => {
+            let rot = rot_tracks.iter().flatten().map(|(t, _, _)| t.as_slice());
+            let tracks = rot.chain(pos_tracks.iter().flatten().map(|(t, _, _)| t.as_slice()));
+            uniform_rate(tracks).map_or(KeyRate::Resampled(DEFAULT_FPS), |f| KeyRate::FileKeys((f * 1000.0).round() / 1000.0))
+        }
+    };
+    let fps = rate.fps();
     let frames = (duration * fps + 1e-3).floor() as usize + 1;
     if frames > 10_000_000 {
         return Err(GltfImportError::Malformed(p.clone(), format!("animation of {duration} s is too long")));
@@ -195,5 +251,25 @@ pub fn load(path: &Path, fps: f32) -> Result<Motion, GltfImportError> {
             joint.channels = ch;
         }
     }
-    Ok(Motion { skeleton: crate::motion::Skeleton { joints, end_sites }, fps, rotations, translations })
+    Ok((Motion { skeleton: crate::motion::Skeleton { joints, end_sites }, fps, rotations, translations }, rate))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::uniform_rate;
+
+    #[test]
+    fn key_rate_of_uniform_and_uneven_grids() {
+        let a: Vec<f32> = (0..10).map(|i| i as f32 / 60.0).collect();
+        let b: Vec<f32> = (0..4).map(|i| i as f32 / 60.0).collect();
+        assert!((uniform_rate([a.as_slice(), b.as_slice()].into_iter()).unwrap() - 60.0).abs() < 1e-3);
+        let uneven = [0.0, 0.1, 0.15, 0.3];
+        assert_eq!(uniform_rate([uneven.as_slice()].into_iter()), None);
+        // Two tracks on different grids.
+        let c: Vec<f32> = (0..5).map(|i| i as f32 / 30.0).collect();
+        assert_eq!(uniform_rate([a.as_slice(), c.as_slice()].into_iter()), None);
+        assert_eq!(uniform_rate([[0.5f32].as_slice()].into_iter()), None, "one key gives no rate");
+        let ends = [0.0f32, 0.15];
+        assert!((uniform_rate([a.as_slice(), ends.as_slice()].into_iter()).unwrap() - 60.0).abs() < 1e-3, "a constant track keyed at its ends");
+    }
 }
