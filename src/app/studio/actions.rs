@@ -203,7 +203,7 @@ impl StudioApp {
                 self.record_once();
                 self.doc.latent = s;
                 self.changed();
-                self.solve_blend_live();
+                self.solve_live(StudioApp::solve_blend);
             }
             LatentAction::BlendCommitted(s) => {
                 self.record_once();
@@ -275,7 +275,7 @@ impl StudioApp {
                 self.record_once();
                 self.doc.path = p;
                 self.changed();
-                self.solve_renav_live();
+                self.solve_live(StudioApp::solve_renav);
             }
             PathAction::Committed(p) => {
                 self.record_once();

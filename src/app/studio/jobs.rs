@@ -137,11 +137,17 @@ impl StudioApp {
         self.jobs.alternatives = later;
     }
 
-    /// A live in-between while a drag runs (throttled).
-    pub(super) fn solve_inbetween_live(&mut self) {
+    /// Runs `solve` at most every [`LIVE_INTERVAL`]: the live re-solves while
+    /// a pose, a path or a slider is dragged.
+    pub(super) fn solve_live(&mut self, solve: fn(&mut StudioApp)) {
         if self.jobs.throttled() {
-            self.solve_inbetween_with(true);
+            solve(self);
         }
+    }
+
+    /// The quick in-between of a running drag (one answer, fewer iterations).
+    pub(super) fn solve_inbetween_quick(&mut self) {
+        self.solve_inbetween_with(true);
     }
 
     pub(super) fn solve_renav(&mut self) {
@@ -156,26 +162,12 @@ impl StudioApp {
         self.submit(job, what);
     }
 
-    /// Re-navigation while the path is still being drawn (throttled).
-    pub(super) fn solve_renav_live(&mut self) {
-        if self.jobs.throttled() {
-            self.solve_renav();
-        }
-    }
-
     pub(super) fn solve_blend(&mut self) {
         let l = &self.doc.latent;
         let (Some(a), Some(b)) = (self.doc.clips.get(l.a), self.doc.clips.get(l.b)) else { return };
         let what = format!("blend of '{}' and '{}' (α_l {:.2}, α_g {:.2})", a.name, b.name, l.alpha_l, l.alpha_g);
         let job = Job::Blend { a: a.motion.clone(), b: b.motion.clone(), alpha_l: l.alpha_l, alpha_g: l.alpha_g, fps: self.doc.settings.rate };
         self.submit(job, what);
-    }
-
-    /// A blend while a slider is dragged (throttled).
-    pub(super) fn solve_blend_live(&mut self) {
-        if self.jobs.throttled() {
-            self.solve_blend();
-        }
     }
 
     pub(super) fn solve_swap(&mut self) {

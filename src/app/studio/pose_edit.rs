@@ -45,7 +45,7 @@ impl StudioApp {
                 }
                 self.world_cache.clear();
                 self.changed();
-                self.solve_inbetween_live();
+                self.solve_live(StudioApp::solve_inbetween_quick);
             }
         }
     }
