@@ -403,6 +403,13 @@ pub enum BenchCmd {
         #[arg(long)]
         json: bool,
     },
+    /// Re-navigation speed with the shipped model (a drawn path → converged motion).
+    Renav {
+        #[arg(long)]
+        model: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
     /// BVH import → export → import over a folder: worst world-position error.
     Roundtrip {
         #[arg(long)]

@@ -22,6 +22,12 @@ pub fn tto(model: Option<&Path>, json: bool) -> Result<()> {
     if json { say_json(&r) } else { say(format_args!("{r:?}")) }
 }
 
+pub fn renav(model: Option<&Path>, json: bool) -> Result<()> {
+    let prior = load_prior(model)?;
+    let r = bench::renav(&prior)?;
+    if json { say_json(&r) } else { say(format_args!("{r:?}")) }
+}
+
 pub fn roundtrip(data: &Path) -> Result<()> {
     say_json(&bench::roundtrip(data)?)
 }

@@ -210,6 +210,50 @@ pub fn tto(prior: &crate::model::prior::Prior) -> Result<TtoBench, crate::edit::
 }
 
 #[derive(Debug, serde::Serialize)]
+pub struct RenavBench {
+    /// From the request to the first streamed report.
+    pub first_result_ms: f64,
+    /// The whole re-navigation the studio runs when a path is drawn (300
+    /// iterations, decoded at 30 fps).
+    pub converged_ms: f64,
+    pub stages: Vec<StageTime>,
+    /// Mean floor distance of the result's root path to the drawn path (cm).
+    pub path_err_cm: f64,
+}
+
+/// Re-navigation of a 128-frame clip sampled from the prior along a quarter
+/// circle as long as its own root path, with the studio's settings.
+pub fn renav(prior: &crate::model::prior::Prior) -> Result<RenavBench, crate::edit::renav::RenavError> {
+    use crate::edit::renav::{RenavConfig, renavigate};
+    use crate::edit::tto::TtoConfig;
+    let clip = crate::edit::sample::sample(prior, 128, prior.meta.fps, 11)?;
+    let w = clip.fk();
+    let root = prior.meta.features.root;
+    let floor: Vec<glam::Vec2> = (0..w.frames()).map(|f| glam::Vec2::new(w.frame_positions(f)[root].x, w.frame_positions(f)[root].z)).collect();
+    let length = floor.windows(2).map(|p| (p[1] - p[0]).length()).sum::<f32>().max(50.0 / prior.meta.cm_per_unit);
+    let r = length / std::f32::consts::FRAC_PI_2;
+    let path: Vec<[f32; 2]> =
+        (0..=32).map(|i| i as f32 / 32.0 * std::f32::consts::FRAC_PI_2).map(|a| [floor[0].x + r * (1.0 - a.cos()), floor[0].y + r * a.sin()]).collect();
+    let cfg = RenavConfig { fps: 30.0, tto: TtoConfig { iters: 300, report_every: 10, ..TtoConfig::default() }, ..RenavConfig::default() };
+    let cancel = std::sync::atomic::AtomicBool::new(false);
+    let t = Instant::now();
+    let mut seen: Vec<(&'static str, usize, f64)> = Vec::new();
+    let out = renavigate(prior, &clip, &path, &cfg, &cancel, &mut |p| {
+        if seen.last().is_none_or(|l| l.0 != p.stage.name) {
+            seen.push((p.stage.name, p.stage.iters, t.elapsed().as_secs_f64() * 1e3));
+        }
+    })?;
+    let total = t.elapsed().as_secs_f64() * 1e3;
+    let first = seen.first().map_or(total, |s| s.2);
+    let stages = seen
+        .iter()
+        .enumerate()
+        .map(|(k, &(name, iterations, start))| StageTime { name: name.to_string(), iterations, ms: seen.get(k + 1).map_or(total, |n| n.2) - start })
+        .collect();
+    Ok(RenavBench { first_result_ms: first, converged_ms: total, stages, path_err_cm: (out.path_err * prior.meta.cm_per_unit) as f64 })
+}
+
+#[derive(Debug, serde::Serialize)]
 pub struct RenderBench {
     pub adapter: String,
     pub width: u32,
