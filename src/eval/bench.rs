@@ -134,6 +134,44 @@ pub struct StageTime {
     pub ms: f64,
 }
 
+/// Times the stages of a task from its progress reports: a stage starts at
+/// its first report and lasts until the next stage's first report (or the end).
+struct StageClock {
+    start: Instant,
+    /// (stage, first report in ms)
+    seen: Vec<(crate::edit::tto::Stage, f64)>,
+}
+
+impl StageClock {
+    fn new() -> StageClock {
+        StageClock { start: Instant::now(), seen: Vec::new() }
+    }
+
+    fn report(&mut self, s: &crate::edit::tto::Stage) {
+        if self.seen.last().is_none_or(|(l, _)| (l.name, l.answer) != (s.name, s.answer)) {
+            self.seen.push((*s, self.start.elapsed().as_secs_f64() * 1e3));
+        }
+    }
+
+    fn first_report_ms(&self) -> Option<f64> {
+        self.seen.first().map(|(_, t)| *t)
+    }
+
+    /// Total ms and the stages, named "main solve (answer 1/3)" where a task has several answers.
+    fn finish(self) -> (f64, Vec<StageTime>) {
+        let total = self.start.elapsed().as_secs_f64() * 1e3;
+        let stages = (0..self.seen.len())
+            .map(|k| {
+                let (s, start) = self.seen[k];
+                let end = self.seen.get(k + 1).map_or(total, |n| n.1);
+                let name = if s.answers > 1 { format!("{} (answer {}/{})", s.name, s.answer + 1, s.answers) } else { s.name.to_string() };
+                StageTime { name, iterations: s.iters, ms: end - start }
+            })
+            .collect();
+        (total, stages)
+    }
+}
+
 /// The studio's solve on key release (see `app::studio::jobs`): timed per stage.
 fn converged(
     prior: &crate::model::prior::Prior,
@@ -146,26 +184,11 @@ fn converged(
     let tto = TtoConfig { iters, report_every: 10, milestones: vec![iters / 3, 2 * iters / 3], ..TtoConfig::default() };
     let cfg = InbetweenConfig { fps: 30.0, alternatives: 3, tto, ..InbetweenConfig::default() };
     let cancel = std::sync::atomic::AtomicBool::new(false);
-    let t = Instant::now();
-    // (name, answer, iterations, first report in ms)
-    let mut seen: Vec<(&'static str, usize, usize, usize, f64)> = Vec::new();
-    let r = inbetween(prior, clip, keys, &cfg, &cancel, &mut |p| {
-        let s = p.stage;
-        if seen.last().is_none_or(|l| (l.0, l.1) != (s.name, s.answer)) {
-            seen.push((s.name, s.answer, s.answers, s.iters, t.elapsed().as_secs_f64() * 1e3));
-        }
-    })?;
+    let mut clock = StageClock::new();
+    let r = inbetween(prior, clip, keys, &cfg, &cancel, &mut |p| clock.report(&p.stage))?;
     let spliced: Vec<_> = (0..r.solutions.len()).map(|i| r.splice(clip, i)).collect();
     std::hint::black_box(&spliced);
-    let total = t.elapsed().as_secs_f64() * 1e3;
-    let stages = seen
-        .iter()
-        .enumerate()
-        .map(|(k, &(name, answer, answers, iterations, start))| {
-            let end = seen.get(k + 1).map_or(total, |n| n.4);
-            StageTime { name: format!("{name} (answer {}/{answers})", answer + 1), iterations, ms: end - start }
-        })
-        .collect();
+    let (total, stages) = clock.finish();
     Ok((total, stages))
 }
 
@@ -236,20 +259,11 @@ pub fn renav(prior: &crate::model::prior::Prior) -> Result<RenavBench, crate::ed
         (0..=32).map(|i| i as f32 / 32.0 * std::f32::consts::FRAC_PI_2).map(|a| [floor[0].x + r * (1.0 - a.cos()), floor[0].y + r * a.sin()]).collect();
     let cfg = RenavConfig { fps: 30.0, tto: TtoConfig { iters: 300, report_every: 10, ..TtoConfig::default() }, ..RenavConfig::default() };
     let cancel = std::sync::atomic::AtomicBool::new(false);
-    let t = Instant::now();
-    let mut seen: Vec<(&'static str, usize, f64)> = Vec::new();
-    let out = renavigate(prior, &clip, &path, &cfg, &cancel, &mut |p| {
-        if seen.last().is_none_or(|l| l.0 != p.stage.name) {
-            seen.push((p.stage.name, p.stage.iters, t.elapsed().as_secs_f64() * 1e3));
-        }
-    })?;
-    let total = t.elapsed().as_secs_f64() * 1e3;
-    let first = seen.first().map_or(total, |s| s.2);
-    let stages = seen
-        .iter()
-        .enumerate()
-        .map(|(k, &(name, iterations, start))| StageTime { name: name.to_string(), iterations, ms: seen.get(k + 1).map_or(total, |n| n.2) - start })
-        .collect();
+    let mut clock = StageClock::new();
+    let out = renavigate(prior, &clip, &path, &cfg, &cancel, &mut |p| clock.report(&p.stage))?;
+    let first = clock.first_report_ms();
+    let (total, stages) = clock.finish();
+    let first = first.unwrap_or(total);
     Ok(RenavBench { first_result_ms: first, converged_ms: total, stages, path_err_cm: (out.path_err * prior.meta.cm_per_unit) as f64 })
 }
 
@@ -312,4 +326,32 @@ pub fn render(width: u32, height: u32, frames: usize) -> Result<RenderBench, cra
         frame_ms_median: median(&mut with),
         frame_ms_no_readback_median: median(&mut without),
     })
+}
+
+#[cfg(test)]
+mod stage_clock_tests {
+    use super::StageClock;
+    use crate::edit::tto::Stage;
+
+    #[test]
+    fn stages_follow_each_other_and_name_their_answer() {
+        let main = Stage { name: "main solve", iters: 600, answer: 0, answers: 2, done_before: 0, total: 1400 };
+        let root = Stage { name: "root path", iters: 100, done_before: 600, ..main };
+        let second = Stage { answer: 1, done_before: 700, ..main };
+        let mut c = StageClock::new();
+        for s in [main, main, root, root, second] {
+            c.report(&s);
+        }
+        assert!(c.first_report_ms().is_some());
+        let (total, stages) = c.finish();
+        let names: Vec<&str> = stages.iter().map(|s| s.name.as_str()).collect();
+        assert_eq!(names, ["main solve (answer 1/2)", "root path (answer 1/2)", "main solve (answer 2/2)"]);
+        assert_eq!(stages.iter().map(|s| s.iterations).collect::<Vec<_>>(), [600, 100, 600]);
+        let sum: f64 = stages.iter().map(|s| s.ms).sum();
+        assert!(stages.iter().all(|s| s.ms >= 0.0) && sum <= total + 1e-9);
+        let single = Stage { name: "re-navigation", iters: 300, answers: 1, total: 300, ..Stage::default() };
+        let mut c = StageClock::new();
+        c.report(&single);
+        assert_eq!(c.finish().1[0].name, "re-navigation", "one answer: no suffix");
+    }
 }
