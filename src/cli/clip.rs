@@ -4,7 +4,7 @@ use anyhow::Result;
 use serde::Serialize;
 
 use super::args::{ConvertArgs, FileArgs};
-use super::{check_fps, load, save, say, say_json};
+use super::{check_fps, load, say, say_json};
 use nemf::motion::Motion;
 
 /// Indices of joints that have channels (End Sites are never joints here).
@@ -70,25 +70,18 @@ pub fn convert(a: ConvertArgs) -> Result<()> {
     if let Some(f) = a.fps {
         check_fps("--fps", f)?;
     }
-    let ext = a.input.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
     // glTF keys are sampled at the requested rate directly (else the file's own).
-    let m = if ext == "glb" || ext == "gltf" {
-        let (m, rate) = nemf::catch_quietly(|| nemf::io::gltf::load_with_rate(&a.input, a.fps))
-            .map_err(|p| anyhow::anyhow!("{}:0: the file could not be read (the reader failed: {})", a.input.display(), nemf::panic_message(p.as_ref())))??;
-        match rate {
-            nemf::io::gltf::KeyRate::FileKeys(f) => eprintln!("{}: keys at {f} fps (the file's own rate)", a.input.display()),
-            nemf::io::gltf::KeyRate::Resampled(f) => {
-                eprintln!("{}: keys are not on one uniform time grid: resampled at {f} fps (--fps to choose)", a.input.display())
-            }
-            nemf::io::gltf::KeyRate::Given(_) => {}
+    let (m, rate) = nemf::io::load_motion_with_rate(&a.input, a.fps)?;
+    match rate {
+        Some(nemf::io::gltf::KeyRate::FileKeys(f)) => eprintln!("{}: keys at {f} fps (the file's own rate)", a.input.display()),
+        Some(nemf::io::gltf::KeyRate::Resampled(f)) => {
+            eprintln!("{}: keys are not on one uniform time grid: resampled at {f} fps (--fps to choose)", a.input.display())
         }
-        m
-    } else {
-        load(&a.input)?
-    };
+        _ => {}
+    }
     let m = match a.fps {
         Some(f) => m.resample(f),
         None => m,
     };
-    save(&m, &a.output, a.order.map(|o| o.euler()))
+    Ok(nemf::io::save_motion(&m, &a.output, a.order.map(|o| o.euler()))?)
 }

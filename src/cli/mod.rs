@@ -1,6 +1,6 @@
 //! The `nemf` subcommands: one function per subcommand, in files by topic,
-//! and the few helpers they share (loading, the one frame-rate check, the
-//! one save, printing that survives a closed pipe).
+//! and the few helpers they share (loading, the one frame-rate check,
+//! printing that survives a closed pipe; saving is `nemf::io::save_motion`).
 
 pub mod args;
 mod bench;
@@ -13,12 +13,11 @@ mod train;
 use std::io::Write as _;
 use std::path::Path;
 
-use anyhow::{Context as _, Result, bail};
+use anyhow::{Result, bail};
 use serde::Serialize;
 
 use args::{BenchCmd, Cmd, EvalCmd};
 use nemf::motion::Motion;
-use nemf::motion::rotation::EulerOrder;
 
 /// Runs one subcommand (`None`: the studio).
 pub fn run(cmd: Option<Cmd>) -> Result<()> {
@@ -88,22 +87,6 @@ fn load_fid(path: Option<&Path>) -> Result<nemf::eval::fid::Extractor> {
         Some(p) => nemf::eval::fid::Extractor::load(p)?,
         None => nemf::eval::fid::Extractor::load_default()?,
     })
-}
-
-/// The one save of every command that writes a motion: BVH (optionally in
-/// one Euler order) or glTF binary, by the extension of `path`.
-fn save(m: &Motion, path: &Path, order: Option<EulerOrder>) -> Result<()> {
-    let ext = path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
-    match ext.as_str() {
-        "bvh" => nemf::motion::bvh::save(m, path, order).with_context(|| format!("{}:0: cannot write", path.display())),
-        "glb" => match nemf::io::gltf::save_glb(m, nemf::eval::metrics::units_to_cm(m), path) {
-            Ok(()) => Ok(()),
-            // Write failures name the file already.
-            Err(e @ nemf::io::gltf::GltfError::Io(..)) => Err(e.into()),
-            Err(e) => Err(anyhow::Error::new(e).context(format!("{}:0: cannot export", path.display()))),
-        },
-        _ => bail!("{}:0: unsupported output format '.{ext}' (use .bvh or .glb)", path.display()),
-    }
 }
 
 /// One line on standard output (an error, not a panic, when the pipe closed).

@@ -7,7 +7,7 @@ use anyhow::{Context as _, Result, bail};
 use serde::Serialize;
 
 use super::args::{BlendArgs, FitArgs, InbetweenArgs, RenavigateArgs, SampleArgs, SwapArgs};
-use super::{check_fps, load, load_prior, save, say, say_json};
+use super::{check_fps, load, load_prior, say, say_json};
 use nemf::edit::inbetween::{self, InbetweenConfig, Key};
 use nemf::edit::tto::TtoConfig;
 use nemf::eval::metrics;
@@ -62,7 +62,7 @@ pub fn inbetween(a: InbetweenArgs) -> Result<()> {
         } else {
             (spliced, None)
         };
-        save(&result, &path, None)?;
+        nemf::io::save_motion(&result, &path, None)?;
         rows.push(SolutionJson {
             file: path.display().to_string(),
             energy: s.energy,
@@ -103,7 +103,7 @@ pub fn renavigate(a: RenavigateArgs) -> Result<()> {
     let prior = load_prior(a.model.as_deref())?;
     let cfg = nemf::edit::renav::RenavConfig { fps: a.fps, tto: TtoConfig { iters: a.iters, ..Default::default() }, ..Default::default() };
     let r = nemf::edit::renav::renavigate(&prior, &m, &pts, &cfg, &AtomicBool::new(false), &mut |_| {}).with_context(|| format!("{}:0", a.path.display()))?;
-    save(&r.motion, &a.out, None)?;
+    nemf::io::save_motion(&r.motion, &a.out, None)?;
     say_json(&RenavJson { file: a.out.display().to_string(), energy: r.energy, iters: r.iters, path_err: r.path_err })
 }
 
@@ -112,7 +112,7 @@ pub fn blend(a: BlendArgs) -> Result<()> {
     let (ma, mb) = (load(&a.a)?, load(&a.b)?);
     let prior = load_prior(a.model.as_deref())?;
     let m = nemf::edit::blend::blend(&prior, &ma, &mb, a.alpha, a.alpha_g.unwrap_or(a.alpha), a.fps).with_context(|| format!("{}:0", a.b.display()))?;
-    save(&m, &a.out, None)
+    Ok(nemf::io::save_motion(&m, &a.out, None)?)
 }
 
 pub fn swap(a: SwapArgs) -> Result<()> {
@@ -120,7 +120,7 @@ pub fn swap(a: SwapArgs) -> Result<()> {
     let (ma, mb) = (load(&a.a)?, load(&a.b)?);
     let prior = load_prior(a.model.as_deref())?;
     let m = nemf::edit::blend::swap(&prior, &ma, &mb, a.fps).with_context(|| format!("{}:0", a.b.display()))?;
-    save(&m, &a.out, None)
+    Ok(nemf::io::save_motion(&m, &a.out, None)?)
 }
 
 pub fn sample(a: SampleArgs) -> Result<()> {
@@ -131,7 +131,7 @@ pub fn sample(a: SampleArgs) -> Result<()> {
     let prior = load_prior(a.model.as_deref())?;
     super::warn_if_unfitted(&prior, a.from);
     let m = nemf::edit::sample::sample_from(&prior, a.frames, a.fps, a.seed, a.from).with_context(|| format!("{}:0", prior.path.display()))?;
-    save(&m, &a.out, None)?;
+    nemf::io::save_motion(&m, &a.out, None)?;
     eprintln!("wrote {} ({} frames at {} fps)", a.out.display(), m.frames(), m.fps);
     Ok(())
 }

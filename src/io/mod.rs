@@ -1,9 +1,13 @@
 //! File formats above the motion core: glTF 2.0 export/import, and one
-//! entry point that opens any supported motion file by its extension.
+//! entry point that opens (and one that saves) any supported motion file by
+//! its extension.
 //! (BVH itself lives in `motion::bvh`, the core's own format; atomic writes
 //! in [`crate::atomic_file`].)
 
 use std::path::Path;
+
+use crate::motion::Motion;
+use crate::motion::rotation::EulerOrder;
 
 pub mod gltf;
 
@@ -21,22 +25,60 @@ pub enum LoadMotionError {
     ReaderFailed { path: String, msg: String },
 }
 
+/// [`load_motion_with_rate`] without the report of the glTF key rate.
+pub fn load_motion(path: &Path, gltf_fps: Option<f32>) -> Result<Motion, LoadMotionError> {
+    load_motion_with_rate(path, gltf_fps).map(|(m, _)| m)
+}
+
 /// Loads a motion from a BVH or glTF file, chosen by extension; glTF is
-/// sampled at `gltf_fps`, or at the file's own key rate (see [`gltf::load_with_rate`]). Errors name the file (and line for BVH). A
-/// panic inside a reader becomes [`LoadMotionError::ReaderFailed`], so a
-/// malformed file never takes the caller down with it.
-pub fn load_motion(path: &Path, gltf_fps: Option<f32>) -> Result<crate::motion::Motion, LoadMotionError> {
+/// sampled at `gltf_fps`, or at the file's own key rate, which is returned
+/// (see [`gltf::load_with_rate`]; `None` for BVH). Errors name the file (and
+/// line for BVH). A panic inside a reader becomes
+/// [`LoadMotionError::ReaderFailed`], so a malformed file never takes the
+/// caller down with it.
+pub fn load_motion_with_rate(path: &Path, gltf_fps: Option<f32>) -> Result<(Motion, Option<gltf::KeyRate>), LoadMotionError> {
     crate::catch_quietly(|| load_unguarded(path, gltf_fps)).unwrap_or_else(|panic| {
         let msg = crate::panic_message(panic.as_ref());
         Err(LoadMotionError::ReaderFailed { path: path.display().to_string(), msg })
     })
 }
 
-fn load_unguarded(path: &Path, gltf_fps: Option<f32>) -> Result<crate::motion::Motion, LoadMotionError> {
-    let ext = path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
-    match ext.as_str() {
-        "glb" | "gltf" => Ok(gltf::load(path, gltf_fps)?),
-        "bvh" => Ok(crate::motion::bvh::load(path)?),
-        _ => Err(LoadMotionError::Unsupported { path: path.display().to_string(), ext }),
+fn extension(path: &Path) -> String {
+    path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default()
+}
+
+fn load_unguarded(path: &Path, gltf_fps: Option<f32>) -> Result<(Motion, Option<gltf::KeyRate>), LoadMotionError> {
+    match extension(path).as_str() {
+        "glb" | "gltf" => gltf::load_with_rate(path, gltf_fps).map(|(m, r)| (m, Some(r))).map_err(Into::into),
+        "bvh" => Ok((crate::motion::bvh::load(path)?, None)),
+        ext => Err(LoadMotionError::Unsupported { path: path.display().to_string(), ext: ext.to_string() }),
+    }
+}
+
+/// Why a motion could not be saved; every variant names the file.
+#[derive(Debug, thiserror::Error)]
+pub enum SaveMotionError {
+    #[error("{path}:0: cannot write: {source}")]
+    Bvh { path: String, source: std::io::Error },
+    /// A glTF write failure (names the file itself).
+    #[error(transparent)]
+    GltfWrite(gltf::GltfError),
+    #[error("{path}:0: cannot export: {source}")]
+    Gltf { path: String, source: gltf::GltfError },
+    #[error("{path}:0: unsupported output format '.{ext}' (use .bvh or .glb)")]
+    Unsupported { path: String, ext: String },
+}
+
+/// The one save of a motion, by the extension of `path`: BVH (optionally
+/// with every joint in one Euler `order`) or glTF binary; atomic.
+pub fn save_motion(m: &Motion, path: &Path, order: Option<EulerOrder>) -> Result<(), SaveMotionError> {
+    let name = || path.display().to_string();
+    match extension(path).as_str() {
+        "bvh" => crate::motion::bvh::save(m, path, order).map_err(|source| SaveMotionError::Bvh { path: name(), source }),
+        "glb" => gltf::save_glb(m, crate::eval::metrics::units_to_cm(m), path).map_err(|e| match e {
+            gltf::GltfError::Io(..) => SaveMotionError::GltfWrite(e),
+            source => SaveMotionError::Gltf { path: name(), source },
+        }),
+        ext => Err(SaveMotionError::Unsupported { path: name(), ext: ext.to_string() }),
     }
 }

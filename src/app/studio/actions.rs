@@ -72,13 +72,9 @@ impl StudioApp {
             AppAction::PastePose => self.paste_pose(),
             AppAction::DismissError => self.error = None,
             AppAction::Quit => self.request_quit(),
-            AppAction::QuitSave => {
-                self.save();
-                // Only once the save went through (a cancelled dialog keeps the question open).
-                if !self.dirty() {
-                    self.quit = super::Quit::Confirmed;
-                }
-            }
+            // A save that goes through confirms the quit (`save_project`); a
+            // cancelled dialog keeps the question open.
+            AppAction::QuitSave => self.save(),
             AppAction::QuitDiscard => self.quit = super::Quit::Confirmed,
             AppAction::QuitCancel => self.quit = super::Quit::No,
             AppAction::RestoreRecovery => {

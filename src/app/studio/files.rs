@@ -200,15 +200,9 @@ impl StudioApp {
             self.error = Some("nothing to export: open a clip first".into());
             return;
         };
-        let ext = path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
-        let r = match ext.as_str() {
-            "glb" => crate::io::gltf::save_glb(&m, crate::eval::metrics::units_to_cm(&m), path).map_err(|e| e.to_string()),
-            "bvh" => crate::motion::bvh::save(&m, path, None).map_err(|e| format!("{}:0: {e}", path.display())),
-            _ => Err(format!("{}:0: export as .glb or .bvh", path.display())),
-        };
-        match r {
+        match crate::io::save_motion(&m, path, None) {
             Ok(()) => self.notice = Some(format!("exported {}", path.display())),
-            Err(e) => self.error = Some(e),
+            Err(e) => self.error = Some(e.to_string()),
         }
     }
 }
