@@ -35,8 +35,7 @@ impl JobMonitor {
     /// iterations over the whole job, so stages and answers follow each other.
     pub fn push(&mut self, iter: usize, loss: f32, stage: &Stage) {
         let x = (stage.done_before + iter) as f64;
-        let label = stage.describe(0);
-        let label = label.split_once(' ').map_or(label.as_str(), |(name, _)| name).to_string();
+        let label = if stage.name.is_empty() { "stage" } else { stage.name };
         if self.stage_marks.last().is_none_or(|(at, _)| *at < stage.done_before as f64) {
             self.stage_marks.push((stage.done_before as f64, format!("{label} {}", stage.answer + 1)));
         }
