@@ -5,7 +5,8 @@
 //! every other module reads (skeletons, rotations, BVH, features, datasets);
 //! `model`, the candle networks and their training; `edit`, the editing
 //! tasks (baselines and test-time optimisation); `eval`, metrics and
-//! benchmarks; `io`, file formats above the core (glTF); `render`, the wgpu
+//! benchmarks; `io`, file formats above the core (glTF); `rig`, joint maps
+//! and retargeting between the user's skeleton and the prior's; `render`, the wgpu
 //! renderer (no UI code); `worker`, the thread that runs model jobs for the
 //! UI; `app`, the egui studio.
 
@@ -17,6 +18,7 @@ pub mod io;
 pub mod model;
 pub mod motion;
 pub mod render;
+pub mod rig;
 pub mod worker;
 
 /// The text of a caught panic's payload (for the places that isolate one:

@@ -1,12 +1,14 @@
 //! Motion editing: the classic baselines (SLERP, inertialization), the
 //! test-time optimisation engine (`tto`) and the tasks built on it
 //! (in-betweening, re-navigation, blend/swap, sampling), plus clip joins
-//! and foot-contact cleanup.
+//! and foot-contact cleanup; `foreign` runs them on clips of the user's
+//! own skeleton.
 
 pub mod baselines;
 pub mod blend;
 pub mod compose;
 pub mod footlock;
+pub mod foreign;
 pub mod inbetween;
 pub mod renav;
 pub mod sample;

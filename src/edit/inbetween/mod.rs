@@ -39,6 +39,9 @@ pub enum InbetweenError {
     BadJoint(usize, usize, usize),
     #[error(transparent)]
     Prior(#[from] PriorError),
+    /// The clip's skeleton could not be mapped onto the prior's.
+    #[error(transparent)]
+    Rig(#[from] crate::rig::RigError),
     /// The SLERP in-between the solve starts from could not be built.
     #[error("SLERP start: {0}")]
     Start(#[from] crate::edit::baselines::BaselineError),
@@ -155,6 +158,9 @@ pub fn inbetween(
     cancel: &AtomicBool,
     on_progress: &mut dyn FnMut(&Progress),
 ) -> Result<Inbetween, InbetweenError> {
+    if crate::edit::foreign::is_foreign(prior, clip) {
+        return crate::edit::foreign::inbetween(prior, clip, None, keys, cfg, cancel, on_progress);
+    }
     prior.check(clip)?;
     let mut keys = keys.to_vec();
     keys.sort_by_key(|k| k.frame);

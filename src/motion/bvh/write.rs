@@ -31,6 +31,10 @@ pub fn write(m: &Motion, order: Option<EulerOrder>) -> String {
     // Explicit stack: (joint, depth, closing?) to stay safe on deep chains.
     let roots: Vec<usize> = (0..skel.len()).filter(|&j| skel.joints[j].parent.is_none()).collect();
     let mut stack: Vec<(usize, usize, bool)> = roots.iter().rev().map(|&r| (r, 0, false)).collect();
+    // The order joints appear in the hierarchy, which is the order a reader
+    // assigns the motion columns in (not the clip's own joint order, which
+    // need not be depth first: glTF imports, breadth-first rigs).
+    let mut written = Vec::with_capacity(skel.len());
     while let Some((j, d, closing)) = stack.pop() {
         let ind = "  ".repeat(d);
         if closing {
@@ -40,6 +44,7 @@ pub fn write(m: &Motion, order: Option<EulerOrder>) -> String {
             let _ = writeln!(s, "{ind}}}");
             continue;
         }
+        written.push(j);
         let joint = &skel.joints[j];
         let kw = if joint.parent.is_none() { "ROOT" } else { "JOINT" };
         let _ = writeln!(s, "{ind}{kw} {}\n{ind}{{\n{ind}  OFFSET {}", joint.name, v3(joint.offset));
@@ -53,7 +58,8 @@ pub fn write(m: &Motion, order: Option<EulerOrder>) -> String {
     let _ = writeln!(s, "MOTION\nFrames: {}\nFrame Time: {:.8}", m.frames(), 1.0 / m.fps as f64);
     for f in 0..m.frames() {
         let mut first = true;
-        for (j, cs) in chans.iter().enumerate() {
+        for &j in &written {
+            let cs = &chans[j];
             let q = m.rot(f, j);
             let t = m.trans(f, j);
             let mut rot_done = false;

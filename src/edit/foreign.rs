@@ -1,0 +1,155 @@
+//! The editing tasks on clips of the user's own skeleton.
+//!
+//! A clip whose skeleton is not the prior's is carried onto the prior's
+//! skeleton ([`crate::rig`]), solved there by the same code as any clip, and
+//! carried back onto the user's skeleton. Joints the prior has no role for
+//! (fingers, extra spine joints) take the user's own motion from a base: the
+//! keys interpolated (in-betweening) or the clip itself (the other tasks).
+//! In-betweens then get the same smooth residual correction as on the
+//! prior's rig, on the user's joints, so every key is exact on every joint.
+
+use std::sync::atomic::AtomicBool;
+
+use glam::Vec3;
+
+use super::baselines::slerp_inbetween;
+use super::inbetween::{self, Inbetween, InbetweenConfig, InbetweenError, Key};
+use super::tto::Progress;
+use crate::model::prior::Prior;
+use crate::motion::rotation::{geodesic, quat_to_rotvec, rotvec_to_quat};
+use crate::motion::skeleton::Motion;
+use crate::rig::{JointMap, MapFile, Rig, RigError};
+
+/// True when `m` is not on the prior's own skeleton.
+pub fn is_foreign(prior: &Prior, m: &Motion) -> bool {
+    !m.skeleton.same_topology(&prior.meta.skeleton)
+}
+
+/// The rig relating `clip`'s skeleton to the prior's (auto-mapped, with the
+/// roles of `map` overriding).
+pub fn rig_for(prior: &Prior, clip: &Motion, map: Option<&MapFile>) -> Result<Rig, RigError> {
+    let jm = JointMap::resolve(&clip.skeleton, map)?;
+    Rig::new(clip, jm, &prior.meta.skeleton)
+}
+
+/// `clip` on the prior's skeleton with the rig that carried it there (None
+/// when it already was).
+pub fn onto_prior(prior: &Prior, clip: &Motion, map: Option<&MapFile>) -> Result<(Motion, Option<Rig>), RigError> {
+    if !is_foreign(prior, clip) {
+        return Ok((clip.clone(), None));
+    }
+    let rig = rig_for(prior, clip, map)?;
+    Ok((rig.to_prior(clip), Some(rig)))
+}
+
+fn smoothstep(x: f32) -> f32 {
+    let x = x.clamp(0.0, 1.0);
+    x * x * (3.0 - 2.0 * x)
+}
+
+/// Makes `span` (frames of `clip` from key `first`, at `span.fps`) equal
+/// `clip` at every key: per joint, the rotation and translation offsets at
+/// the keys, blended between neighbouring keys with smoothstep weights.
+fn exact_keys(span: &mut Motion, clip: &Motion, keys: &[Key], first: usize) {
+    let nj = span.joints();
+    let n = span.frames();
+    if n == 0 || keys.is_empty() {
+        return;
+    }
+    let at = |k: &Key| (((k.frame - first) as f32 / clip.fps * span.fps).round() as usize).min(n - 1);
+    let idx: Vec<usize> = keys.iter().map(at).collect();
+    // Offsets at each key (zero for joints a key leaves free).
+    let offs: Vec<(Vec<Vec3>, Vec<Vec3>)> = keys
+        .iter()
+        .zip(&idx)
+        .map(|(k, &f)| {
+            let mut rot = vec![Vec3::ZERO; nj];
+            let mut tr = vec![Vec3::ZERO; nj];
+            for j in 0..nj {
+                let keyed = k.joints.as_ref().is_none_or(|js| js.contains(&j));
+                if keyed {
+                    rot[j] = quat_to_rotvec(clip.rot(k.frame, j) * span.rot(f, j).inverse());
+                }
+                if keyed || (k.root && clip.skeleton.joints[j].parent.is_none()) {
+                    tr[j] = clip.trans(k.frame, j) - span.trans(f, j);
+                }
+            }
+            (rot, tr)
+        })
+        .collect();
+    for f in 0..n {
+        let seg = idx.windows(2).position(|w| f >= w[0] && f <= w[1]);
+        let (a, b, w) = match seg {
+            Some(s) => (s, s + 1, smoothstep((f - idx[s]) as f32 / (idx[s + 1] - idx[s]).max(1) as f32)),
+            None if f < idx[0] => (0, 0, 0.0),
+            None => (idx.len() - 1, idx.len() - 1, 0.0),
+        };
+        for j in 0..nj {
+            let r = offs[a].0[j] * (1.0 - w) + offs[b].0[j] * w;
+            let t = offs[a].1[j] * (1.0 - w) + offs[b].1[j] * w;
+            let i = f * nj + j;
+            span.rotations[i] = (rotvec_to_quat(r) * span.rotations[i]).normalize();
+            span.translations[i] += t;
+        }
+    }
+}
+
+/// Largest rotation error (°) over all joints and world position error (clip
+/// units) over all joints at the keys.
+fn key_errors(span: &Motion, clip: &Motion, keys: &[Key], first: usize) -> (f32, f32) {
+    let n = span.frames();
+    let (ws, wc) = (span.fk(), clip.fk());
+    let (mut deg, mut pos) = (0f32, 0f32);
+    for k in keys {
+        let f = (((k.frame - first) as f32 / clip.fps * span.fps).round() as usize).min(n.saturating_sub(1));
+        for j in 0..span.joints() {
+            deg = deg.max(geodesic(span.rot(f, j), clip.rot(k.frame, j)).to_degrees());
+            pos = pos.max((ws.frame_positions(f)[j] - wc.frame_positions(k.frame)[j]).length());
+        }
+    }
+    (deg, pos)
+}
+
+/// In-betweening of a clip on any mapped skeleton; the result's spans are on
+/// the clip's own skeleton, every key exact on every joint.
+pub fn inbetween(
+    prior: &Prior,
+    clip: &Motion,
+    map: Option<&MapFile>,
+    keys: &[Key],
+    cfg: &InbetweenConfig,
+    cancel: &AtomicBool,
+    on_progress: &mut dyn FnMut(&Progress),
+) -> Result<Inbetween, InbetweenError> {
+    if !is_foreign(prior, clip) {
+        return inbetween::inbetween(prior, clip, keys, cfg, cancel, on_progress);
+    }
+    let mut keys = keys.to_vec();
+    keys.sort_by_key(|k| k.frame);
+    keys.dedup_by_key(|k| k.frame);
+    if keys.len() < 2 {
+        return Err(InbetweenError::TooFewKeys(keys.len()));
+    }
+    if let Some(k) = keys.iter().find(|k| k.frame >= clip.frames()) {
+        return Err(InbetweenError::KeyOutside(k.frame, clip.frames()));
+    }
+    let rig = rig_for(prior, clip, map)?;
+    let on_prior = rig.to_prior(clip);
+    let pkeys: Vec<Key> = keys
+        .iter()
+        .map(|k| Key { frame: k.frame, root: k.root, joints: k.joints.as_ref().map(|js| js.iter().filter_map(|&j| rig.prior_joint(j)).collect()) })
+        .collect();
+    let mut r = inbetween::inbetween(prior, &on_prior, &pkeys, cfg, cancel, on_progress)?;
+    let frames: Vec<usize> = keys.iter().map(|k| k.frame).collect();
+    let (first, last) = (r.first, r.last);
+    let base = slerp_inbetween(clip, &frames)?.slice(first, last + 1).resample(cfg.fps);
+    for s in &mut r.solutions {
+        let mut span = rig.to_user(&s.span, &base);
+        let (deg_raw, pos_raw) = key_errors(&span, clip, &keys, first);
+        exact_keys(&mut span, clip, &keys, first);
+        let (deg, pos) = key_errors(&span, clip, &keys, first);
+        s.span = span;
+        (s.key_err_deg_raw, s.key_err_root_raw, s.key_err_deg, s.key_err_root) = (deg_raw, pos_raw, deg, pos);
+    }
+    Ok(r)
+}

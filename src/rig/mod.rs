@@ -1,0 +1,45 @@
+//! Bring your own skeleton: joint maps onto the prior's roles and
+//! retargeting between the user's rig and the prior's.
+//!
+//! The prior only knows its training rig. A clip on any other humanoid rig is
+//! mapped role by role ([`map`]), carried onto the prior's skeleton, solved
+//! there, and carried back onto the user's own skeleton ([`retarget`]): same
+//! joints, order, offsets, channels and units, with the joints the prior has
+//! no role for keeping the user's own motion.
+
+pub mod map;
+pub mod retarget;
+pub mod roles;
+pub mod synth;
+
+pub use map::{JointMap, MapFile, MapJson};
+pub use retarget::Rig;
+pub use roles::{Role, Side};
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RigError {
+    #[error(
+        "joint map: '{0}' is not a role (roles: hips, spine, chest, neck, head, shoulder_l, upper_arm_l, lower_arm_l, hand_l, upper_leg_l, lower_leg_l, foot_l, toes_l and the _r ones)"
+    )]
+    UnknownRole(String),
+    #[error("joint map: no joint named '{0}' (given for {1})")]
+    NoSuchJoint(String, String),
+    #[error("joint map: joint '{0}' is given two roles, {1} and {2}")]
+    TwoRoles(String, String, String),
+    #[error("cannot map this skeleton onto the prior: no joint for {0} (is it a humanoid? give the roles with --map MAP.json)")]
+    Missing(String),
+    #[error("joint map: joint '{0}' is not below joint '{1}' in the hierarchy")]
+    NotBelow(String, String),
+    #[error("joint map: the bone from joint '{0}' has zero length")]
+    ZeroBone(String),
+    #[error("the prior's own skeleton has no full joint map: {0}")]
+    PriorUnmapped(String),
+    #[error("the clip has no frames")]
+    Empty,
+}
+
+/// Reads a joint map file (`nemf map --json` output, edited).
+pub fn read_map_file(path: &std::path::Path) -> Result<MapFile, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}:0: cannot read: {e}", path.display()))?;
+    serde_json::from_str(&text).map_err(|e| format!("{}:{}: not a joint map ({{\"roles\": {{role: joint}}}}): {e}", path.display(), e.line()))
+}

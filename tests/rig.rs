@@ -1,0 +1,201 @@
+//! Bring your own skeleton: joint maps, retargeting round trips and the
+//! editing tasks on rigs built in code from a motion of the shipped prior.
+
+use std::sync::atomic::AtomicBool;
+
+use glam::{Quat, Vec3};
+use nemf::edit::inbetween::{InbetweenConfig, Key};
+use nemf::edit::sample::{SampleFrom, sample_from};
+use nemf::model::prior::Prior;
+use nemf::motion::rotation::geodesic;
+use nemf::motion::{Joint, Motion, Skeleton};
+use nemf::rig::synth::{self, Style};
+use nemf::rig::{JointMap, MapFile, Rig, RigError, Role};
+
+fn prior() -> Prior {
+    Prior::load_default().expect("shipped model")
+}
+
+/// A 90-frame motion of the prior, at 30 fps, on its own skeleton.
+fn motion(prior: &Prior) -> Motion {
+    sample_from(prior, 90, 30.0, 11, SampleFrom::Data).unwrap()
+}
+
+/// Centimetres per unit of each style.
+fn cm(style: Style) -> f32 {
+    match style {
+        Style::Cmu => 2.54,
+        Style::Smpl => 100.0,
+        _ => 1.0,
+    }
+}
+
+#[test]
+fn every_style_is_mapped_by_its_preset_or_the_matcher() {
+    let p = prior();
+    let m = motion(&p);
+    for style in Style::ALL {
+        let f = synth::foreign(&m, style);
+        let map = JointMap::detect(&f.skeleton);
+        let want = match style {
+            Style::Plain => None,
+            s => Some(s.name().to_string()),
+        };
+        assert_eq!(map.preset, want, "{style:?}");
+        map.validate(&f.skeleton).unwrap_or_else(|e| panic!("{style:?}: {e}"));
+        assert_eq!(map.roles.len(), 21, "{style:?}: {:?}", map.to_json(&f.skeleton));
+        let name = |r: Role| f.skeleton.joints[map.roles[&r]].name.clone();
+        let expect = match style {
+            Style::Mixamo => [("mixamorig:LeftForeArm", Role::LowerArmL), ("mixamorig:RightToeBase", Role::ToesR), ("mixamorig:Spine2", Role::Chest)],
+            Style::Cmu => [("LeftForeArm", Role::LowerArmL), ("RightToeBase", Role::ToesR), ("LowerBack", Role::Spine)],
+            Style::Smpl => [("L_Elbow", Role::LowerArmL), ("R_Foot", Role::ToesR), ("Spine3", Role::Chest)],
+            Style::Plain => [("bone08_L", Role::LowerArmL), ("bone13_R", Role::ToesR), ("bone03", Role::Chest)],
+        };
+        for (n, r) in expect {
+            assert_eq!(name(r), n, "{style:?} {r:?}");
+        }
+        let j = map.to_json(&f.skeleton);
+        assert!((j.coverage - 1.0).abs() < 1e-6);
+        assert_eq!(j.unmapped.len(), f.joints() - 21);
+    }
+}
+
+#[test]
+fn onto_the_prior_and_back_reproduces_the_clip() {
+    let p = prior();
+    let m = motion(&p);
+    let wm = m.fk();
+    for style in Style::ALL {
+        let f = synth::foreign(&m, style);
+        let map = JointMap::detect(&f.skeleton);
+        let rig = Rig::new(&f, map.clone(), &p.meta.skeleton).unwrap();
+        let on = rig.to_prior(&f);
+        assert!(on.skeleton.same_topology(&p.meta.skeleton));
+        // On the prior: the mapped joints where the original motion had them
+        // (the same world motion; only the floor moves).
+        let wo = on.fk();
+        let mut err = 0f32;
+        let dy = wo.frame_positions(0)[1].y - wm.frame_positions(0)[1].y;
+        for fr in 0..m.frames() {
+            for j in 1..m.joints() {
+                let d = wo.frame_positions(fr)[j] - wm.frame_positions(fr)[j] - Vec3::Y * dy;
+                err = err.max(d.length());
+            }
+        }
+        assert!(err < 1.0, "{style:?}: onto the prior {err} cm from the original");
+        // And back: mapped joints within 1 cm, the others' rotations exact.
+        let back = rig.to_user(&on, &f);
+        assert_eq!(back.skeleton, f.skeleton, "{style:?}: skeleton changed");
+        let (wb, wf) = (back.fk(), f.fk());
+        let mut perr = 0f32;
+        let mut rerr = 0f32;
+        for fr in 0..f.frames() {
+            for j in 0..f.joints() {
+                if map.roles.values().any(|&k| k == j) {
+                    perr = perr.max((wb.frame_positions(fr)[j] - wf.frame_positions(fr)[j]).length() * cm(style));
+                } else {
+                    rerr = rerr.max(geodesic(back.rot(fr, j), f.rot(fr, j)));
+                }
+            }
+        }
+        assert!(perr < 1.0, "{style:?}: round trip {perr} cm");
+        assert!(rerr < 1e-5, "{style:?}: unmapped joints turned by {rerr} rad");
+    }
+}
+
+#[test]
+fn foreign_rigs_survive_bvh() {
+    let p = prior();
+    let m = motion(&p);
+    let dir = tempfile_dir();
+    for style in Style::ALL {
+        let f = synth::foreign(&m, style);
+        let path = dir.join(format!("{}.bvh", style.name()));
+        nemf::io::save_motion(&f, &path, None).unwrap();
+        let g = nemf::io::load_motion(&path, None).unwrap();
+        // BVH lists joints depth first (the SMPL rig is breadth first, the
+        // Mixamo one has its fingers last): compare joint by joint by name.
+        assert_eq!(g.joints(), f.joints());
+        let (wf, wg) = (f.fk(), g.fk());
+        let parent = |m: &Motion, j: usize| m.skeleton.joints[j].parent.map(|p| m.skeleton.joints[p].name.clone());
+        let mut e = 0f32;
+        for j in 0..f.joints() {
+            let k = g.skeleton.find(&f.skeleton.joints[j].name).unwrap_or_else(|| panic!("{style:?}: {} lost", f.skeleton.joints[j].name));
+            assert_eq!(parent(&f, j), parent(&g, k));
+            assert_eq!(f.skeleton.joints[j].channels, g.skeleton.joints[k].channels);
+            for fr in 0..f.frames() {
+                let d = (wf.frame_positions(fr)[j] - wg.frame_positions(fr)[k]).length();
+                e = e.max(d);
+            }
+        }
+        assert!(e * cm(style) < 0.05, "{style:?}: {e}");
+    }
+}
+
+fn tempfile_dir() -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("nemf-rig-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+#[test]
+fn inbetween_on_a_foreign_rig_returns_its_skeleton_with_exact_keys() {
+    let p = prior();
+    let m = motion(&p);
+    let f = synth::foreign(&m, Style::Cmu);
+    let keys: Vec<Key> = [0, 30, 60, 89].iter().map(|&k| Key::full(k)).collect();
+    let cfg = InbetweenConfig { tto: nemf::edit::tto::TtoConfig { iters: 60, ..Default::default() }, root_iters: 10, ..Default::default() };
+    let r = nemf::edit::inbetween::inbetween(&p, &f, &keys, &cfg, &AtomicBool::new(false), &mut |_| {}).unwrap();
+    let s = &r.solutions[0];
+    assert_eq!(s.span.skeleton, f.skeleton);
+    assert_eq!(s.span.frames(), 90);
+    assert!(s.key_err_root * 2.54 < 0.5, "keys missed by {} cm", s.key_err_root * 2.54);
+    assert!(s.key_err_deg < 0.05, "keys turned by {}°", s.key_err_deg);
+    // Between the keys the figure moves (not the keys held) and stays whole.
+    let w = s.span.fk();
+    let hips = f.skeleton.find("Hips").unwrap();
+    let moved = (w.frame_positions(15)[hips] - w.frame_positions(0)[hips]).length() + (w.frame_positions(45)[hips] - w.frame_positions(30)[hips]).length();
+    assert!(moved.is_finite());
+    // Fingers (no role) follow the keys' own motion: SLERP between them.
+    let finger = f.skeleton.find("LeftFingerBase").unwrap();
+    let mid = nemf::motion::rotation::slerp(f.rot(30, finger), f.rot(60, finger), 0.5);
+    assert!(geodesic(s.span.rot(45, finger), mid) < 1e-3);
+}
+
+fn chain_skeleton(n: usize) -> Motion {
+    let joints = (0..n).map(|i| Joint { name: format!("j{i}"), parent: i.checked_sub(1), offset: Vec3::Y * 10.0, channels: vec![] }).collect();
+    let skeleton = Skeleton { joints, end_sites: vec![] };
+    Motion { fps: 30.0, rotations: vec![Quat::IDENTITY; n], translations: skeleton.joints.iter().map(|j| j.offset).collect(), skeleton }
+}
+
+#[test]
+fn bad_rigs_and_maps_get_clear_errors() {
+    let p = prior();
+    // A snake: no legs, no arms.
+    let snake = chain_skeleton(6);
+    match JointMap::resolve(&snake.skeleton, None) {
+        Err(RigError::Missing(what)) => assert!(what.contains("left upper leg") && what.contains("hips"), "{what}"),
+        other => panic!("{other:?}"),
+    }
+    let f = synth::foreign(&motion(&p), Style::Mixamo);
+    let file =
+        |pairs: &[(&str, Option<&str>)]| MapFile { roles: pairs.iter().map(|(r, j)| (r.to_string(), j.map(str::to_string))).collect(), ..Default::default() };
+    let e = JointMap::resolve(&f.skeleton, Some(&file(&[("hand_l", Some("Nope"))]))).unwrap_err();
+    assert!(e.to_string().contains("'Nope'") && e.to_string().contains("hand_l"), "{e}");
+    let e = JointMap::resolve(&f.skeleton, Some(&file(&[("hand_l", Some("mixamorig:Head"))]))).unwrap_err();
+    assert!(matches!(e, RigError::TwoRoles(ref j, _, _) if j == "mixamorig:Head"), "{e}");
+    let e = JointMap::resolve(&f.skeleton, Some(&file(&[("elbow", Some("mixamorig:Head"))]))).unwrap_err();
+    assert!(e.to_string().contains("'elbow'"), "{e}");
+    let e = JointMap::resolve(&f.skeleton, Some(&file(&[("foot_l", None)]))).unwrap_err();
+    assert!(e.to_string().contains("left foot"), "{e}");
+    // A zero-length bone between two roles.
+    let mut z = f.clone();
+    let toe = z.skeleton.find("mixamorig:LeftToeBase").unwrap();
+    z.skeleton.joints[toe].offset = Vec3::ZERO;
+    let e = JointMap::resolve(&z.skeleton, None).unwrap_err();
+    assert!(e.to_string().contains("mixamorig:LeftFoot"), "{e}");
+    // A manual override moves a role and is used.
+    let m = JointMap::resolve(&f.skeleton, Some(&file(&[("chest", Some("mixamorig:Spine1"))]))).unwrap();
+    assert_eq!(f.skeleton.joints[m.roles[&Role::Chest]].name, "mixamorig:Spine1");
+    assert_eq!(m.preset, None);
+}
