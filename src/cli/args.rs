@@ -40,6 +40,10 @@ pub enum Cmd {
         #[command(subcommand)]
         what: EvalCmd,
     },
+    /// Which joint of FILE plays which role of the prior's skeleton (presets, automatic matcher, --map overrides).
+    Map(MapArgs),
+    /// Put IN's motion onto TARGET's skeleton (any two mapped humanoid rigs).
+    Retarget(RetargetArgs),
     /// Fill the frames between keys with the prior (keys are frames of IN).
     Inbetween(InbetweenArgs),
     /// Walk IN's motion along a new floor path (PATH.json: [[x, z], ...] in IN's units).
@@ -184,6 +188,8 @@ pub enum EvalCmd {
     Inbetween(EvalInbetweenArgs),
     /// FID / Diversity / FS of N random samples from the prior.
     Sample(EvalSampleArgs),
+    /// Retargeting round trips and in-betweening on foreign rigs made from DIR's clips (one per style).
+    Retarget(EvalRetargetArgs),
     /// Encode and decode every 128-frame window of every clip in DIR.
     Recon {
         #[arg(long)]
@@ -193,6 +199,22 @@ pub enum EvalCmd {
         #[arg(long)]
         json: bool,
     },
+}
+
+#[derive(Args)]
+pub struct EvalRetargetArgs {
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Clips to use (evenly spaced over DIR's sorted files).
+    #[arg(long, default_value_t = 20)]
+    pub clips: usize,
+    /// Also in-between each foreign clip with keys every 20 frames over 121 frames, against SLERP.
+    #[arg(long)]
+    pub inbetween: bool,
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Args)]
@@ -244,6 +266,34 @@ pub struct EvalSampleArgs {
 }
 
 #[derive(Args)]
+pub struct MapArgs {
+    pub file: PathBuf,
+    /// Roles that replace the detected ones: {"roles": {"hand_l": "MyLeftHand", ...}} (null removes one).
+    #[arg(long)]
+    pub map: Option<PathBuf>,
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Args)]
+pub struct RetargetArgs {
+    pub input: PathBuf,
+    /// A BVH or glTF file whose skeleton the motion is put onto (its first frame gives the joints without a role).
+    #[arg(long)]
+    pub onto: PathBuf,
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Joint map of IN (see `nemf map`).
+    #[arg(long)]
+    pub map: Option<PathBuf>,
+    /// Joint map of TARGET.
+    #[arg(long)]
+    pub onto_map: Option<PathBuf>,
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+}
+
+#[derive(Args)]
 pub struct InbetweenArgs {
     pub input: PathBuf,
     /// Comma-separated key frames, e.g. 0,20,40.
@@ -265,6 +315,9 @@ pub struct InbetweenArgs {
     /// Pin planted feet with two-bone IK after solving.
     #[arg(long)]
     pub foot_cleanup: bool,
+    /// Joint map of IN when its skeleton is not the prior's (see `nemf map`).
+    #[arg(long)]
+    pub map: Option<PathBuf>,
     #[arg(long)]
     pub model: Option<PathBuf>,
     #[arg(long)]
@@ -282,6 +335,9 @@ pub struct RenavigateArgs {
     pub fps: f32,
     #[arg(long, default_value_t = 600)]
     pub iters: usize,
+    /// Joint map of IN when its skeleton is not the prior's.
+    #[arg(long)]
+    pub map: Option<PathBuf>,
     #[arg(long)]
     pub model: Option<PathBuf>,
 }
@@ -298,6 +354,11 @@ pub struct BlendArgs {
     pub out: PathBuf,
     #[arg(long, default_value_t = 30.0)]
     pub fps: f32,
+    /// Joint maps of A and B when not on the prior's skeleton (the result is on A's).
+    #[arg(long)]
+    pub map: Option<PathBuf>,
+    #[arg(long)]
+    pub map_b: Option<PathBuf>,
     #[arg(long)]
     pub model: Option<PathBuf>,
 }
@@ -310,6 +371,11 @@ pub struct SwapArgs {
     pub out: PathBuf,
     #[arg(long, default_value_t = 30.0)]
     pub fps: f32,
+    /// Joint maps of A and B when not on the prior's skeleton (the result is on A's).
+    #[arg(long)]
+    pub map: Option<PathBuf>,
+    #[arg(long)]
+    pub map_b: Option<PathBuf>,
     #[arg(long)]
     pub model: Option<PathBuf>,
 }
@@ -328,6 +394,12 @@ pub struct SampleArgs {
     pub fps: f32,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Put the sample onto this file's skeleton (BVH or glTF).
+    #[arg(long)]
+    pub onto: Option<PathBuf>,
+    /// Joint map of the --onto file.
+    #[arg(long)]
+    pub onto_map: Option<PathBuf>,
     #[arg(long)]
     pub model: Option<PathBuf>,
 }

@@ -77,3 +77,37 @@ pub fn sample(a: EvalSampleArgs) -> Result<()> {
         r.n, r.frames, r.fid, r.diversity, r.fs, r.reference
     ))
 }
+
+/// `eval retarget`: round trips per rig style (and in-betweening on them).
+pub fn retarget(a: super::args::EvalRetargetArgs) -> Result<()> {
+    let prior = load_prior(a.model.as_deref())?;
+    let files = nemf::motion::dataset::list_bvh(&a.data)?;
+    if files.is_empty() || a.clips == 0 {
+        bail!("{}: no BVH files (or --clips 0)", a.data.display());
+    }
+    let step = (files.len() / a.clips).max(1);
+    let picked: Vec<_> = files.into_iter().step_by(step).take(a.clips).collect();
+    let cfg = nemf::edit::inbetween::InbetweenConfig::default();
+    let rows = nemf::eval::retarget::evaluate(&prior, &picked, a.inbetween, &cfg)?;
+    if a.json {
+        return say_json(&rows);
+    }
+    for r in &rows {
+        say(format_args!(
+            "{:<7} preset {:<8} {} clips: round trip {:.3} cm mean, {:.3} cm max; onto the prior {:.2} cm from the original",
+            r.style,
+            r.preset.as_deref().unwrap_or("-"),
+            r.clips,
+            r.roundtrip_cm_mean,
+            r.roundtrip_cm_max,
+            r.onto_prior_cm_mean
+        ))?;
+        if let Some(i) = &r.inbetween {
+            say(format_args!(
+                "        in-between ({} clips): keys {:.3} cm max; FS NeMF {:.3} / SLERP {:.3} / data {:.3} (NeMF lower on {}); position error NeMF {:.2} / SLERP {:.2} cm (no worse on {})",
+                i.clips, i.key_err_cm_max, i.fs_nemf, i.fs_slerp, i.fs_gt, i.fs_wins, i.pos_err_nemf_cm, i.pos_err_slerp_cm, i.pos_wins
+            ))?;
+        }
+    }
+    Ok(())
+}

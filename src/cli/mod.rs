@@ -7,6 +7,7 @@ mod bench;
 mod clip;
 mod eval;
 mod render;
+mod rig;
 mod tasks;
 mod train;
 
@@ -37,6 +38,9 @@ pub fn run(cmd: Option<Cmd>) -> Result<()> {
         Cmd::Eval { what: EvalCmd::Recon { data, model, json } } => eval::recon(&data, model.as_deref(), json),
         Cmd::Eval { what: EvalCmd::Inbetween(a) } => eval::inbetween(a),
         Cmd::Eval { what: EvalCmd::Sample(a) } => eval::sample(a),
+        Cmd::Eval { what: EvalCmd::Retarget(a) } => eval::retarget(a),
+        Cmd::Map(a) => rig::map(a),
+        Cmd::Retarget(a) => rig::retarget(a),
         Cmd::Inbetween(a) => tasks::inbetween(a),
         Cmd::Renavigate(a) => tasks::renavigate(a),
         Cmd::Blend(a) => tasks::blend(a),
@@ -59,6 +63,14 @@ pub fn run(cmd: Option<Cmd>) -> Result<()> {
 /// A motion file (BVH or glTF, by extension; glTF at its own key rate).
 fn load(path: &Path) -> Result<Motion> {
     Ok(nemf::io::load_motion(path, None)?)
+}
+
+/// An optional joint map file.
+fn load_map(path: Option<&Path>) -> Result<Option<nemf::rig::MapFile>> {
+    match path {
+        Some(p) => Ok(Some(nemf::rig::read_map_file(p).map_err(anyhow::Error::msg)?)),
+        None => Ok(None),
+    }
 }
 
 /// The one frame-rate check of every `--fps`-like option.

@@ -7,8 +7,8 @@ use anyhow::{Context as _, Result, bail};
 use serde::Serialize;
 
 use super::args::{BlendArgs, FitArgs, InbetweenArgs, RenavigateArgs, SampleArgs, SwapArgs};
-use super::{check_fps, load, load_prior, say, say_json};
-use nemf::edit::inbetween::{self, InbetweenConfig, Key};
+use super::{check_fps, load, load_map, load_prior, say, say_json};
+use nemf::edit::inbetween::{InbetweenConfig, Key};
 use nemf::edit::tto::TtoConfig;
 use nemf::eval::metrics;
 
@@ -43,10 +43,12 @@ pub fn inbetween(a: InbetweenArgs) -> Result<()> {
     check_fps("--fps", a.fps)?;
     let keys = parse_keys(&a.keys)?;
     let m = load(&a.input)?;
+    let map = load_map(a.map.as_deref())?;
     let prior = load_prior(a.model.as_deref())?;
     let tto = TtoConfig { iters: a.iters, ..Default::default() };
     let cfg = InbetweenConfig { fps: a.fps, alternatives: a.alternatives.max(1), tto, root_iters: a.root_iters, ..Default::default() };
-    let r = inbetween::inbetween(&prior, &m, &keys, &cfg, &AtomicBool::new(false), &mut |_| {}).with_context(|| format!("{}:0", a.input.display()))?;
+    let r = nemf::edit::foreign::inbetween(&prior, &m, map.as_ref(), &keys, &cfg, &AtomicBool::new(false), &mut |_| {})
+        .with_context(|| format!("{}:0", a.input.display()))?;
     let cm = metrics::units_to_cm(&m);
     let feet = metrics::FootConfig::detect(&[&m], glam::Vec3::Y);
     let mut rows = vec![];
@@ -100,9 +102,11 @@ pub fn renavigate(a: RenavigateArgs) -> Result<()> {
         Err(e) => bail!("{}:{}: expected [[x, z], ...]: {e}", a.path.display(), e.line()),
     };
     let m = load(&a.input)?;
+    let map = load_map(a.map.as_deref())?;
     let prior = load_prior(a.model.as_deref())?;
     let cfg = nemf::edit::renav::RenavConfig { fps: a.fps, tto: TtoConfig { iters: a.iters, ..Default::default() }, ..Default::default() };
-    let r = nemf::edit::renav::renavigate(&prior, &m, &pts, &cfg, &AtomicBool::new(false), &mut |_| {}).with_context(|| format!("{}:0", a.path.display()))?;
+    let r = nemf::edit::foreign::renavigate(&prior, &m, map.as_ref(), &pts, &cfg, &AtomicBool::new(false), &mut |_| {})
+        .with_context(|| format!("{}:0", a.path.display()))?;
     nemf::io::save_motion(&r.motion, &a.out, None)?;
     say_json(&RenavJson { file: a.out.display().to_string(), energy: r.energy, iters: r.iters, path_err: r.path_err })
 }
@@ -110,16 +114,19 @@ pub fn renavigate(a: RenavigateArgs) -> Result<()> {
 pub fn blend(a: BlendArgs) -> Result<()> {
     check_fps("--fps", a.fps)?;
     let (ma, mb) = (load(&a.a)?, load(&a.b)?);
+    let (map_a, map_b) = (load_map(a.map.as_deref())?, load_map(a.map_b.as_deref())?);
     let prior = load_prior(a.model.as_deref())?;
-    let m = nemf::edit::blend::blend(&prior, &ma, &mb, a.alpha, a.alpha_g.unwrap_or(a.alpha), a.fps).with_context(|| format!("{}:0", a.b.display()))?;
+    let m = nemf::edit::foreign::blend(&prior, &ma, &mb, [map_a.as_ref(), map_b.as_ref()], a.alpha, a.alpha_g.unwrap_or(a.alpha), a.fps)
+        .with_context(|| format!("{}:0", a.b.display()))?;
     Ok(nemf::io::save_motion(&m, &a.out, None)?)
 }
 
 pub fn swap(a: SwapArgs) -> Result<()> {
     check_fps("--fps", a.fps)?;
     let (ma, mb) = (load(&a.a)?, load(&a.b)?);
+    let (map_a, map_b) = (load_map(a.map.as_deref())?, load_map(a.map_b.as_deref())?);
     let prior = load_prior(a.model.as_deref())?;
-    let m = nemf::edit::blend::swap(&prior, &ma, &mb, a.fps).with_context(|| format!("{}:0", a.b.display()))?;
+    let m = nemf::edit::foreign::swap(&prior, &ma, &mb, [map_a.as_ref(), map_b.as_ref()], a.fps).with_context(|| format!("{}:0", a.b.display()))?;
     Ok(nemf::io::save_motion(&m, &a.out, None)?)
 }
 
@@ -130,7 +137,13 @@ pub fn sample(a: SampleArgs) -> Result<()> {
     check_fps("--fps", a.fps)?;
     let prior = load_prior(a.model.as_deref())?;
     super::warn_if_unfitted(&prior, a.from);
+    let target = a.onto.as_deref().map(load).transpose()?;
+    let onto_map = load_map(a.onto_map.as_deref())?;
     let m = nemf::edit::sample::sample_from(&prior, a.frames, a.fps, a.seed, a.from).with_context(|| format!("{}:0", prior.path.display()))?;
+    let m = match (&target, &a.onto) {
+        (Some(t), Some(p)) => nemf::edit::foreign::onto(&prior, &m, t, onto_map.as_ref()).with_context(|| format!("{}:0", p.display()))?,
+        _ => m,
+    };
     nemf::io::save_motion(&m, &a.out, None)?;
     eprintln!("wrote {} ({} frames at {} fps)", a.out.display(), m.frames(), m.fps);
     Ok(())

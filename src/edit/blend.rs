@@ -57,6 +57,9 @@ fn lerp(a: &Tensor, b: &Tensor, t: f64) -> candle_core::Result<Tensor> {
 
 /// Blend of A and B: α_l for the local code, α_g for the root orientation code.
 pub fn blend(prior: &Prior, a: &Motion, b: &Motion, alpha_l: f32, alpha_g: f32, fps: f32) -> Result<Motion, PriorError> {
+    if crate::edit::foreign::is_foreign(prior, a) || crate::edit::foreign::is_foreign(prior, b) {
+        return crate::edit::foreign::blend(prior, a, b, [None, None], alpha_l, alpha_g, fps);
+    }
     let (ca, cb) = (encode(prior, a)?, encode(prior, b)?);
     let zl = lerp(&ca.z_l, &cb.z_l, alpha_l as f64)?;
     let zg = lerp(&ca.z_g, &cb.z_g, alpha_g as f64)?;
@@ -66,6 +69,9 @@ pub fn blend(prior: &Prior, a: &Motion, b: &Motion, alpha_l: f32, alpha_g: f32, 
 
 /// A's local motion with B's root orientation code.
 pub fn swap(prior: &Prior, a: &Motion, b: &Motion, fps: f32) -> Result<Motion, PriorError> {
+    if crate::edit::foreign::is_foreign(prior, a) || crate::edit::foreign::is_foreign(prior, b) {
+        return crate::edit::foreign::swap(prior, a, b, [None, None], fps);
+    }
     let (ca, cb) = (encode(prior, a)?, encode(prior, b)?);
     decode_at(prior, &ca.z_l, &cb.z_g, ca.seconds.min(cb.seconds), fps, &ca)
 }

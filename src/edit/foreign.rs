@@ -14,8 +14,9 @@ use glam::Vec3;
 
 use super::baselines::slerp_inbetween;
 use super::inbetween::{self, Inbetween, InbetweenConfig, InbetweenError, Key};
+use super::renav::{self, Renav, RenavConfig, RenavError};
 use super::tto::Progress;
-use crate::model::prior::Prior;
+use crate::model::prior::{Prior, PriorError};
 use crate::motion::rotation::{geodesic, quat_to_rotvec, rotvec_to_quat};
 use crate::motion::skeleton::Motion;
 use crate::rig::{JointMap, MapFile, Rig, RigError};
@@ -133,7 +134,7 @@ pub fn inbetween(
     if let Some(k) = keys.iter().find(|k| k.frame >= clip.frames()) {
         return Err(InbetweenError::KeyOutside(k.frame, clip.frames()));
     }
-    let rig = rig_for(prior, clip, map)?;
+    let rig = rig_for(prior, clip, map).map_err(PriorError::from)?;
     let on_prior = rig.to_prior(clip);
     let pkeys: Vec<Key> = keys
         .iter()
@@ -152,4 +153,65 @@ pub fn inbetween(
         (s.key_err_deg_raw, s.key_err_root_raw, s.key_err_deg, s.key_err_root) = (deg_raw, pos_raw, deg, pos);
     }
     Ok(r)
+}
+
+/// Re-navigation of a clip on any mapped skeleton along `path` (the clip's
+/// units); the joints without a role keep the clip's own motion, their last
+/// frame held past the clip's end.
+pub fn renavigate(
+    prior: &Prior,
+    clip: &Motion,
+    map: Option<&MapFile>,
+    path: &[[f32; 2]],
+    cfg: &RenavConfig,
+    cancel: &AtomicBool,
+    on_progress: &mut dyn FnMut(&Progress),
+) -> Result<Renav, RenavError> {
+    let (on_prior, rig) = onto_prior(prior, clip, map).map_err(PriorError::from)?;
+    let Some(rig) = rig else {
+        return renav::renavigate(prior, clip, path, cfg, cancel, on_progress);
+    };
+    let s = rig.scale();
+    let scaled: Vec<[f32; 2]> = path.iter().map(|p| [p[0] * s, p[1] * s]).collect();
+    let mut r = renav::renavigate(prior, &on_prior, &scaled, cfg, cancel, on_progress)?;
+    r.motion = rig.to_user(&r.motion, &clip.resample(cfg.fps));
+    r.path_err /= s;
+    Ok(r)
+}
+
+/// Both clips onto the prior's skeleton; the result comes back on A's.
+fn pair(prior: &Prior, a: &Motion, b: &Motion, maps: [Option<&MapFile>; 2]) -> Result<(Motion, Motion, Option<Rig>), PriorError> {
+    let (pa, rig) = onto_prior(prior, a, maps[0])?;
+    let (pb, _) = onto_prior(prior, b, maps[1])?;
+    Ok((pa, pb, rig))
+}
+
+/// Latent blend of two clips of any mapped skeletons, on A's skeleton.
+pub fn blend(prior: &Prior, a: &Motion, b: &Motion, maps: [Option<&MapFile>; 2], alpha_l: f32, alpha_g: f32, fps: f32) -> Result<Motion, PriorError> {
+    let (pa, pb, rig) = pair(prior, a, b, maps)?;
+    let m = super::blend::blend(prior, &pa, &pb, alpha_l, alpha_g, fps)?;
+    Ok(match rig {
+        Some(rig) => rig.to_user(&m, &a.resample(fps)),
+        None => m,
+    })
+}
+
+/// A's local motion with B's root orientation code, on A's skeleton.
+pub fn swap(prior: &Prior, a: &Motion, b: &Motion, maps: [Option<&MapFile>; 2], fps: f32) -> Result<Motion, PriorError> {
+    let (pa, pb, rig) = pair(prior, a, b, maps)?;
+    let m = super::blend::swap(prior, &pa, &pb, fps)?;
+    Ok(match rig {
+        Some(rig) => rig.to_user(&m, &a.resample(fps)),
+        None => m,
+    })
+}
+
+/// A motion on the prior's skeleton carried onto `target`'s (its joints
+/// without a role hold `target`'s first frame).
+pub fn onto(prior: &Prior, m: &Motion, target: &Motion, map: Option<&MapFile>) -> Result<Motion, PriorError> {
+    if !is_foreign(prior, target) {
+        return Ok(m.clone());
+    }
+    let rig = rig_for(prior, target, map)?;
+    Ok(rig.to_user(m, &target.slice(0, 1)))
 }

@@ -198,6 +198,9 @@ pub fn renavigate(
     cancel: &AtomicBool,
     on_progress: &mut dyn FnMut(&Progress),
 ) -> Result<Renav, RenavError> {
+    if crate::edit::foreign::is_foreign(prior, reference) {
+        return crate::edit::foreign::renavigate(prior, reference, None, path, cfg, cancel, on_progress);
+    }
     prior.check(reference)?;
     if path.len() < 2 {
         return Err(RenavError::TooFewPoints(path.len()));

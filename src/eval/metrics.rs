@@ -86,7 +86,7 @@ pub struct FootConfig {
 
 impl FootConfig {
     /// Ankles (`foot`/`ankle` in the name, H = 8 cm) and toes (`toe`,
-    /// H = 4 cm). The resting height is the 5th percentile of each joint's
+    /// H = 4 cm); on rigs with other names, the joints mapped as feet and toes. The resting height is the 5th percentile of each joint's
     /// height over the reference clips: the paper's thresholds were set for
     /// SMPL, whose joints sit near the floor, while a BVH ankle stands ~12 cm up.
     pub fn detect(reference: &[&Motion], up: Vec3) -> Self {
@@ -104,6 +104,16 @@ impl FootConfig {
             } else if n.contains("foot") || n.contains("ankle") {
                 joints.push(i);
                 threshold_cm.push(8.0);
+            }
+        }
+        // A rig whose names say nothing: its mapped feet and toes.
+        if joints.is_empty() {
+            let map = crate::rig::JointMap::detect(skel);
+            for (r, h) in [(crate::rig::Role::FootL, 8.0), (crate::rig::Role::FootR, 8.0), (crate::rig::Role::ToesL, 4.0), (crate::rig::Role::ToesR, 4.0)] {
+                if let Some(&j) = map.roles.get(&r) {
+                    joints.push(j);
+                    threshold_cm.push(h);
+                }
             }
         }
         let mut heights: Vec<Vec<f32>> = vec![Vec::new(); joints.len()];

@@ -5,4 +5,5 @@ pub mod fid;
 pub mod latent;
 pub mod metrics;
 pub mod recon;
+pub mod retarget;
 pub mod tasks;

@@ -25,6 +25,9 @@ pub enum PriorError {
     Candle(#[from] candle_core::Error),
     #[error("the model produced NaN or infinite values")]
     NonFinite,
+    /// A clip on another skeleton that could not be mapped onto the model's.
+    #[error(transparent)]
+    Rig(#[from] crate::rig::RigError),
 }
 
 /// Every `r`-th frame of `d` (n frames), as a clip at `fps`.

@@ -39,9 +39,6 @@ pub enum InbetweenError {
     BadJoint(usize, usize, usize),
     #[error(transparent)]
     Prior(#[from] PriorError),
-    /// The clip's skeleton could not be mapped onto the prior's.
-    #[error(transparent)]
-    Rig(#[from] crate::rig::RigError),
     /// The SLERP in-between the solve starts from could not be built.
     #[error("SLERP start: {0}")]
     Start(#[from] crate::edit::baselines::BaselineError),
