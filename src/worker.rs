@@ -25,6 +25,7 @@ use crate::edit::tto::Stage;
 use crate::model::checkpoint::WeightsError;
 use crate::model::prior::{Prior, PriorError};
 use crate::motion::skeleton::Motion;
+use crate::rig::MapFile;
 
 /// What the UI asks for.
 #[derive(Clone)]
@@ -33,11 +34,14 @@ pub enum Job {
         clip: Arc<Motion>,
         keys: Vec<Key>,
         cfg: InbetweenConfig,
+        /// The clip's joint map when it is not on the prior's skeleton.
+        map: Option<MapFile>,
     },
     Renavigate {
         reference: Arc<Motion>,
         path: Vec<[f32; 2]>,
         cfg: RenavConfig,
+        map: Option<MapFile>,
     },
     Blend {
         a: Arc<Motion>,
@@ -45,11 +49,13 @@ pub enum Job {
         alpha_l: f32,
         alpha_g: f32,
         fps: f32,
+        maps: [Option<MapFile>; 2],
     },
     Swap {
         a: Arc<Motion>,
         b: Arc<Motion>,
         fps: f32,
+        maps: [Option<MapFile>; 2],
     },
     Sample {
         frames: usize,
@@ -332,16 +338,29 @@ fn execute(p: &Prior, req: &Request, tx: &Sender<Event>) -> Result<Option<Output
     match &req.job {
         Job::Crash => panic!("fault injection"),
         Job::Sample { frames, fps, seed } => Ok(Output::plain(crate::edit::sample::sample(p, *frames, *fps, *seed)?)),
-        Job::Blend { a, b, alpha_l, alpha_g, fps } => Ok(Output::plain(crate::edit::blend::blend(p, a, b, *alpha_l, *alpha_g, *fps)?)),
-        Job::Swap { a, b, fps } => Ok(Output::plain(crate::edit::blend::swap(p, a, b, *fps)?)),
-        Job::Inbetween { clip, keys, cfg } => {
+        Job::Blend { a, b, alpha_l, alpha_g, fps, maps } => {
+            Ok(Output::plain(crate::edit::foreign::blend(p, a, b, [maps[0].as_ref(), maps[1].as_ref()], *alpha_l, *alpha_g, *fps)?))
+        }
+        Job::Swap { a, b, fps, maps } => Ok(Output::plain(crate::edit::foreign::swap(p, a, b, [maps[0].as_ref(), maps[1].as_ref()], *fps)?)),
+        Job::Inbetween { clip, keys, cfg, map } => {
             let first = keys.iter().map(|k| k.frame).min().unwrap_or(0);
             let last = keys.iter().map(|k| k.frame).max().unwrap_or(0);
+            // A clip on another rig previews on the prior's skeleton and
+            // is carried back onto its own for display.
+            let (on_prior, rig) = crate::edit::foreign::onto_prior(p, clip, map.as_ref()).map_err(crate::model::prior::PriorError::from)?;
+            let base = rig.as_ref().map(|_| clip.resample(cfg.fps));
             let mut on = |pr: &crate::edit::tto::Progress| {
-                let motion = if last > first { preview(p, clip, first, last, pr, cfg.fps).map(Arc::new) } else { None };
+                let motion = if last > first {
+                    preview(p, &on_prior, first, last, pr, cfg.fps).map(|m| match (&rig, &base) {
+                        (Some(rig), Some(base)) => Arc::new(rig.to_user(&m, base)),
+                        _ => Arc::new(m),
+                    })
+                } else {
+                    None
+                };
                 let _ = tx.send(Event::Progress { id, target: target.clone(), iter: pr.iter, loss: pr.loss, stage: pr.stage, motion });
             };
-            let r = crate::edit::inbetween::inbetween(p, clip, keys, cfg, cancel, &mut on)?;
+            let r = crate::edit::foreign::inbetween(p, clip, map.as_ref(), keys, cfg, cancel, &mut on)?;
             if cancel.load(Ordering::Relaxed) {
                 return Ok(None);
             }
@@ -349,11 +368,11 @@ fn execute(p: &Prior, req: &Request, tx: &Sender<Event>) -> Result<Option<Output
             let alternatives = (1..r.solutions.len()).map(|i| r.splice(clip, i)).collect();
             Ok(Some(Output { motion: r.splice(clip, 0), loss, alternatives }))
         }
-        Job::Renavigate { reference, path, cfg } => {
+        Job::Renavigate { reference, path, cfg, map } => {
             let mut on = |pr: &crate::edit::tto::Progress| {
                 let _ = tx.send(Event::Progress { id, target: target.clone(), iter: pr.iter, loss: pr.loss, stage: pr.stage, motion: None });
             };
-            let r = crate::edit::renav::renavigate(p, reference, path, cfg, cancel, &mut on)?;
+            let r = crate::edit::foreign::renavigate(p, reference, map.as_ref(), path, cfg, cancel, &mut on)?;
             if cancel.load(Ordering::Relaxed) {
                 return Ok(None);
             }

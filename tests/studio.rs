@@ -666,3 +666,71 @@ fn the_main_in_between_is_shown_before_its_alternatives() {
     assert!(Arc::ptr_eq(&r.motion, &main.motion), "the shown answer stays");
     assert_eq!(r.alternatives.len(), 3);
 }
+
+#[test]
+fn a_clip_on_another_rig_is_keyed_solved_and_exported_on_that_rig() {
+    let dir = tempfile::tempdir().unwrap();
+    let prior = nemf::model::prior::Prior::load_default().expect("shipped model");
+    let m = nemf::edit::sample::sample(&prior, 90, 30.0, 11).unwrap();
+    let mixamo = nemf::rig::synth::foreign(&m, nemf::rig::synth::Style::Mixamo);
+    let path = dir.path().join("mixamo.bvh");
+    nemf::io::save_motion(&mixamo, &path, None).unwrap();
+    let clip = nemf::io::load_motion(&path, None).unwrap();
+    let mut h = harness(dir.path(), None, None, false);
+    drop_file(&mut h, &path);
+    h.state_mut().doc.settings.iterations = 60;
+    h.state_mut().doc.settings.alternatives = 1;
+    h.state_mut().timeline.playing = false;
+    h.step();
+    for f in [0, 40, 80] {
+        seek(&mut h, f);
+        h.key_press(egui::Key::I);
+        h.step();
+    }
+    wait_for(&mut h, "the in-between on the Mixamo rig", |s| s.doc.result.as_ref().is_some_and(|r| r.kind == "in-between") && !s.busy());
+    assert!(h.state().monitor.last_error.is_none(), "{:?}", h.state().monitor.last_error);
+    let r = h.state().doc.result.clone().unwrap().motion;
+    assert_eq!(r.skeleton.names(), clip.skeleton.names(), "the result is on the user's own skeleton");
+    for f in [0, 40, 80] {
+        let d = max_diff(&pose(&r, f), &pose(&clip, f));
+        assert!(d < 0.5, "key {f} missed by {d} cm");
+    }
+    let moved = max_diff(&pose(&r, 20), &pose(&clip, 0));
+    assert!(moved > 1.0, "the in-between should move between the keys");
+    // Exported as glTF, the rig's joints come back by name.
+    let glb = dir.path().join("out.glb");
+    nemf::io::save_motion(&r, &glb, None).unwrap();
+    let back = nemf::io::load_motion(&glb, None).unwrap();
+    let mut want = clip.skeleton.names();
+    let mut got = back.skeleton.names();
+    want.sort();
+    got.sort();
+    assert_eq!(got, want);
+
+    // The Rig tab shows the detected map.
+    h.get_by_label("Rig").click();
+    h.step();
+    h.step();
+    assert!(h.query_by_label_contains("preset: mixamo").is_some(), "rig tab shows the preset");
+    // A map naming a joint the rig lacks is refused and changes nothing.
+    use nemf::app::rig_panel::RigAction;
+    use nemf::rig::MapFile;
+    let before = h.state().doc.clone();
+    let bad = MapFile { roles: [("hand_l".to_string(), Some("NoSuchHand".to_string()))].into_iter().collect(), ..Default::default() };
+    h.state_mut().apply_rig(RigAction::SetMap(Some(bad)));
+    h.step();
+    assert!(h.state().error.as_deref().is_some_and(|e| e.contains("NoSuchHand")), "{:?}", h.state().error);
+    assert_eq!(h.state().doc, before, "a refused map leaves the project as it was");
+    h.state_mut().error = None;
+    // A good override is kept with the clip and saved with the project.
+    let good = MapFile { roles: [("chest".to_string(), Some("mixamorig:Spine1".to_string()))].into_iter().collect(), ..Default::default() };
+    h.state_mut().apply_rig(RigAction::SetMap(Some(good.clone())));
+    h.step();
+    assert_eq!(h.state().doc.active_clip().unwrap().map.as_ref(), Some(&good));
+    let project = dir.path().join("rig.nemf.json");
+    nemf::app::document::save(&h.state().doc, &project).unwrap();
+    let loaded = nemf::app::document::load(&project).unwrap();
+    assert_eq!(loaded.active_clip().unwrap().map.as_ref(), Some(&good));
+    wait_for(&mut h, "the re-solve with the new map", |s| !s.busy());
+    assert!(h.state().monitor.last_error.is_none(), "{:?}", h.state().monitor.last_error);
+}

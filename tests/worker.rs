@@ -35,12 +35,12 @@ fn newer_job_cancels_older_and_progress_streams() {
     let clip = Arc::new(nemf::edit::sample::sample(&prior, 80, 30.0, 4).unwrap());
     let keys: Vec<Key> = [0, 40, 79].into_iter().map(Key::full).collect();
     let slow = InbetweenConfig { tto: TtoConfig { iters: 5000, report_every: 5, ..Default::default() }, root_iters: 0, ..Default::default() };
-    let first = w.submit("clip", Job::Inbetween { clip: clip.clone(), keys: keys.clone(), cfg: slow });
+    let first = w.submit("clip", Job::Inbetween { clip: clip.clone(), keys: keys.clone(), cfg: slow, map: None });
     // Let the first job start and stream, then replace it.
     let early = until(&w, |e| matches!(e, Event::Progress { .. }));
     assert!(early.iter().any(|e| matches!(e, Event::Started { id, .. } if *id == first)));
     let quick = InbetweenConfig { tto: TtoConfig { iters: 30, report_every: 10, ..Default::default() }, root_iters: 0, ..Default::default() };
-    let second = w.submit("clip", Job::Inbetween { clip: clip.clone(), keys, cfg: quick });
+    let second = w.submit("clip", Job::Inbetween { clip: clip.clone(), keys, cfg: quick, map: None });
     let events = until(&w, |e| matches!(e, Event::Done { id, .. } if *id == second));
     assert!(events.iter().any(|e| matches!(e, Event::Cancelled { id, .. } if *id == first)), "the stale job is cancelled");
     let done = events.iter().find_map(|e| match e {
@@ -66,7 +66,7 @@ fn a_crash_is_reported_and_the_worker_keeps_serving() {
     // Bad requests fail with a message, not a crash.
     let prior = Prior::load_default().unwrap();
     let clip = Arc::new(nemf::edit::sample::sample(&prior, 20, 30.0, 4).unwrap());
-    let e = w.submit("b", Job::Inbetween { clip, keys: vec![Key::full(3)], cfg: InbetweenConfig::default() });
+    let e = w.submit("b", Job::Inbetween { clip, keys: vec![Key::full(3)], cfg: InbetweenConfig::default(), map: None });
     let ev = until(&w, |x| matches!(x, Event::Failed { .. } | Event::Done { .. }));
     assert!(ev.iter().any(|x| matches!(x, Event::Failed { id, error, .. } if *id == e && error.contains("two keys"))));
 }

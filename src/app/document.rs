@@ -19,6 +19,8 @@ pub struct Clip {
     pub name: String,
     pub source: Option<PathBuf>,
     pub motion: Arc<Motion>,
+    /// Roles the user set for a clip on another rig (None: detected).
+    pub map: Option<crate::rig::MapFile>,
 }
 
 /// A key on the active clip: the clip's pose at `frame` is the constraint.
@@ -136,7 +138,7 @@ impl Document {
     pub fn add_clip(&mut self, name: String, source: Option<PathBuf>, motion: Motion) -> usize {
         let taken = |n: &str| self.clips.iter().any(|c| c.name == n);
         let name = if taken(&name) { (2..).map(|k| format!("{name} ({k})")).find(|n| !taken(n)).expect("some number is free") } else { name };
-        self.clips.push(Clip { name, source, motion: Arc::new(motion) });
+        self.clips.push(Clip { name, source, motion: Arc::new(motion), map: None });
         self.clips.len() - 1
     }
 }
@@ -159,6 +161,9 @@ struct ClipFile {
     source: Option<PathBuf>,
     /// The clip as BVH text, so a project opens even when the source moved.
     bvh: String,
+    /// The user's joint map for a clip on another rig.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    map: Option<crate::rig::MapFile>,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -185,7 +190,11 @@ struct ProjectFile {
 pub fn to_json(doc: &Document) -> String {
     let file = ProjectFile {
         version: PROJECT_VERSION,
-        clips: doc.clips.iter().map(|c| ClipFile { name: c.name.clone(), source: c.source.clone(), bvh: bvh::write(&c.motion, None) }).collect(),
+        clips: doc
+            .clips
+            .iter()
+            .map(|c| ClipFile { name: c.name.clone(), source: c.source.clone(), bvh: bvh::write(&c.motion, None), map: c.map.clone() })
+            .collect(),
         active: doc.active,
         keys: doc.keys.clone(),
         path: doc.path.clone(),
@@ -215,7 +224,11 @@ pub fn from_json(text: &str, name: &str) -> Result<Document, ProjectError> {
     };
     for c in file.clips {
         let m = bvh::parse_bytes(c.bvh.as_bytes()).map_err(|e| ProjectError::Clip(name.into(), c.name.clone(), e.to_string()))?;
-        doc.add_clip(c.name, c.source, m);
+        if let Some(map) = &c.map {
+            crate::rig::JointMap::resolve(&m.skeleton, Some(map)).map_err(|e| ProjectError::Clip(name.into(), c.name.clone(), e.to_string()))?;
+        }
+        let i = doc.add_clip(c.name, c.source, m);
+        doc.clips[i].map = c.map;
     }
     if let Some(r) = file.result {
         let m = bvh::parse_bytes(r.bvh.as_bytes()).map_err(|e| ProjectError::Clip(name.into(), "result".into(), e.to_string()))?;

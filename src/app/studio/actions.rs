@@ -46,6 +46,24 @@ pub enum AppAction {
 }
 
 impl StudioApp {
+    /// A new joint map for the active clip: checked first (a map naming a
+    /// missing joint or two roles on one joint changes nothing and says
+    /// why), then stored with the clip as an undo step, then solved again.
+    pub fn apply_rig(&mut self, a: crate::app::rig_panel::RigAction) {
+        let crate::app::rig_panel::RigAction::SetMap(map) = a;
+        let Some(clip) = self.doc.active_clip() else { return };
+        if let Err(e) = crate::rig::JointMap::resolve(&clip.motion.skeleton, map.as_ref()) {
+            self.error = Some(format!("joint map of '{}': {e}", clip.name));
+            return;
+        }
+        let i = self.doc.active;
+        self.edit(|doc| doc.clips[i].map = map);
+        self.notice = Some("joint map changed".into());
+        if self.doc.keys.len() >= 2 {
+            self.solve_inbetween();
+        }
+    }
+
     pub(super) fn apply_all(&mut self, actions: Vec<AppAction>) {
         for a in actions {
             self.apply(a);

@@ -130,9 +130,10 @@ impl StudioApp {
             clip: clip.motion.clone(),
             keys: keys.clone(),
             cfg: InbetweenConfig { alternatives, first_answer: 1, ..cfg.clone() },
+            map: clip.map.clone(),
         });
         let what = format!("in-between of {} keys", self.doc.keys.len());
-        let job = Job::Inbetween { clip: clip.motion.clone(), keys, cfg };
+        let job = Job::Inbetween { clip: clip.motion.clone(), keys, cfg, map: clip.map.clone() };
         self.submit(job, what);
         self.jobs.alternatives = later;
     }
@@ -158,7 +159,7 @@ impl StudioApp {
         let tto = TtoConfig { iters: self.doc.settings.iterations.min(300), report_every: 10, ..TtoConfig::default() };
         let cfg = RenavConfig { fps: self.doc.settings.rate, tto, ..RenavConfig::default() };
         let what = format!("re-navigation of '{}'", clip.name);
-        let job = Job::Renavigate { reference: clip.motion.clone(), path: self.doc.path.clone(), cfg };
+        let job = Job::Renavigate { reference: clip.motion.clone(), path: self.doc.path.clone(), cfg, map: clip.map.clone() };
         self.submit(job, what);
     }
 
@@ -166,7 +167,8 @@ impl StudioApp {
         let l = &self.doc.latent;
         let (Some(a), Some(b)) = (self.doc.clips.get(l.a), self.doc.clips.get(l.b)) else { return };
         let what = format!("blend of '{}' and '{}' (α_l {:.2}, α_g {:.2})", a.name, b.name, l.alpha_l, l.alpha_g);
-        let job = Job::Blend { a: a.motion.clone(), b: b.motion.clone(), alpha_l: l.alpha_l, alpha_g: l.alpha_g, fps: self.doc.settings.rate };
+        let maps = [a.map.clone(), b.map.clone()];
+        let job = Job::Blend { a: a.motion.clone(), b: b.motion.clone(), alpha_l: l.alpha_l, alpha_g: l.alpha_g, fps: self.doc.settings.rate, maps };
         self.submit(job, what);
     }
 
@@ -174,7 +176,8 @@ impl StudioApp {
         let l = &self.doc.latent;
         if let (Some(a), Some(b)) = (self.doc.clips.get(l.a), self.doc.clips.get(l.b)) {
             let what = format!("swap: local motion of '{}' with the root orientation of '{}'", self.clip_name(l.a), self.clip_name(l.b));
-            let job = Job::Swap { a: a.motion.clone(), b: b.motion.clone(), fps: self.doc.settings.rate };
+            let maps = [a.map.clone(), b.map.clone()];
+            let job = Job::Swap { a: a.motion.clone(), b: b.motion.clone(), fps: self.doc.settings.rate, maps };
             self.submit(job, what);
         }
     }

@@ -65,6 +65,7 @@ pub enum SidePanel {
     Latent,
     Trajectory,
     Optimisation,
+    Rig,
 }
 
 pub struct StudioApp {
@@ -84,6 +85,7 @@ pub struct StudioApp {
     pub timeline: Timeline,
     trajectory: TrajectoryCanvas,
     latent: LatentPanel,
+    rig: crate::app::rig_panel::RigPanel,
     pub monitor: JobMonitor,
     pub side: SidePanel,
     autosave: Autosave,
@@ -134,6 +136,7 @@ impl StudioApp {
             timeline: Timeline::default(),
             trajectory: TrajectoryCanvas::default(),
             latent: LatentPanel::default(),
+            rig: crate::app::rig_panel::RigPanel,
             monitor: JobMonitor::new("ready"),
             side: SidePanel::Latent,
             autosave: Autosave::new(&opts.home),

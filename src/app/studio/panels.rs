@@ -20,23 +20,28 @@ impl StudioApp {
                 ui.selectable_value(&mut self.side, SidePanel::Latent, "Latent");
                 ui.selectable_value(&mut self.side, SidePanel::Trajectory, "Trajectory");
                 ui.selectable_value(&mut self.side, SidePanel::Optimisation, "Optimisation");
+                ui.selectable_value(&mut self.side, SidePanel::Rig, "Rig");
             });
             ui.separator();
             match self.side {
-                SidePanel::Latent => (self.latent.ui(ui, &self.doc), Vec::new()),
+                SidePanel::Latent => (self.latent.ui(ui, &self.doc), Vec::new(), Vec::new()),
                 SidePanel::Trajectory => {
                     let reference = self.reference_path();
                     let spacing = self.doc.active_clip().map_or(5.0, |c| crate::render::figure::character_height(&c.motion) / 34.0);
-                    (Vec::new(), self.trajectory.ui(ui, &reference, &self.doc.path, spacing))
+                    (Vec::new(), self.trajectory.ui(ui, &reference, &self.doc.path, spacing), Vec::new())
                 }
                 SidePanel::Optimisation => {
                     self.monitor.ui(ui);
                     ui.label(format!("viewport draw: {:.1} ms", self.viewport.frame_time_ms()));
-                    (Vec::new(), Vec::new())
+                    (Vec::new(), Vec::new(), Vec::new())
                 }
+                SidePanel::Rig => (Vec::new(), Vec::new(), self.rig.ui(ui, self.doc.active_clip())),
             }
         });
-        let (latent_actions, path_actions) = side.inner;
+        let (latent_actions, path_actions, rig_actions) = side.inner;
+        for a in rig_actions {
+            self.apply_rig(a);
+        }
         for a in latent_actions {
             self.apply_latent(a);
         }
