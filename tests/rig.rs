@@ -199,3 +199,32 @@ fn bad_rigs_and_maps_get_clear_errors() {
     assert_eq!(f.skeleton.joints[m.roles[&Role::Chest]].name, "mixamorig:Spine1");
     assert_eq!(m.preset, None);
 }
+
+#[test]
+fn other_proportions_scale_the_root_and_keep_the_feet_on_the_floor() {
+    let p = prior();
+    let m = motion(&p);
+    // Longer legs, shorter arms, in inches.
+    let f = synth::proportions(&synth::foreign(&m, Style::Cmu), 1.2, 0.9);
+    let map = JointMap::detect(&f.skeleton);
+    let rig = Rig::new(&f, map, &p.meta.skeleton).unwrap();
+    assert!((rig.scale() - 2.54 / 1.2).abs() < 0.05, "scale {}", rig.scale());
+    let on = rig.to_prior(&f);
+    let w = on.fk();
+    let toes = ["Toes_L", "Toes_R", "Foot_L", "Foot_R"].map(|n| p.meta.skeleton.find(n).unwrap());
+    let low = (0..w.frames()).flat_map(|fr| toes.iter().map(move |&j| (fr, j))).map(|(fr, j)| w.frame_positions(fr)[j].y).fold(f32::MAX, f32::min);
+    assert!((low - nemf::rig::retarget::PRIOR_FLOOR).abs() < 0.5, "lowest foot joint at {low} cm");
+    // The prior's rig travels like the original motion (its own leg length).
+    let wm = m.fk();
+    let travel = |w: &nemf::motion::WorldPose| {
+        let (a, b) = (w.frame_positions(0)[1], w.frame_positions(w.frames() - 1)[1]);
+        glam::Vec2::new(b.x - a.x, b.z - a.z).length()
+    };
+    let (t_on, t_m) = (travel(&w), travel(&wm));
+    assert!((t_on - t_m).abs() < 0.05 * t_m.max(10.0), "travel {t_on} vs {t_m} cm");
+    // And back, exactly.
+    let back = rig.to_user(&on, &f);
+    let (wb, wf) = (back.fk(), f.fk());
+    let e = (0..wf.positions.len()).map(|i| (wb.positions[i] - wf.positions[i]).length()).fold(0f32, f32::max);
+    assert!(e * 2.54 < 1.0, "{e}");
+}

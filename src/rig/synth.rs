@@ -359,3 +359,39 @@ pub fn foreign(m: &Motion, style: Style) -> Motion {
     }
     out
 }
+
+/// Other proportions: leg bones times `legs`, arm bones times `arms`, and
+/// the root's path times `legs` (a longer-legged character covers more
+/// ground with the same steps).
+pub fn proportions(m: &Motion, legs: f32, arms: f32) -> Motion {
+    let mut out = m.clone();
+    let nj = m.joints();
+    let k: Vec<f32> = m
+        .skeleton
+        .joints
+        .iter()
+        .map(|j| {
+            let n = j.name.to_ascii_lowercase();
+            let is = |w: &[&str]| w.iter().any(|x| n.contains(x));
+            if is(&["leg", "knee", "ankle", "foot", "toe", "calf", "thigh"]) {
+                legs
+            } else if is(&["arm", "elbow", "wrist", "hand"]) {
+                arms
+            } else {
+                1.0
+            }
+        })
+        .collect();
+    for (j, joint) in out.skeleton.joints.iter_mut().enumerate() {
+        if joint.parent.is_some() {
+            joint.offset *= k[j];
+        }
+    }
+    for f in 0..m.frames() {
+        for j in 0..nj {
+            let s = if m.skeleton.joints[j].parent.is_some() { k[j] } else { legs };
+            out.translations[f * nj + j] *= s;
+        }
+    }
+    out
+}
