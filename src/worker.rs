@@ -265,6 +265,8 @@ impl Drop for Worker {
 
 fn run(load: Loader, rx: Receiver<Request>, tx: Sender<Event>, latest: Latest) {
     let mut prior: Option<Prior> = None;
+    // Windows of long in-betweens already solved: an edit re-solves only those it touches.
+    let cache = Arc::new(Mutex::new(crate::edit::long::WindowCache::default()));
     while let Ok(req) = rx.recv() {
         let current = latest.lock().unwrap_or_else(|e| e.into_inner()).get(&req.target).map(|(id, _)| *id);
         if current != Some(req.id) || req.cancel.load(Ordering::Relaxed) {
@@ -283,7 +285,7 @@ fn run(load: Loader, rx: Receiver<Request>, tx: Sender<Event>, latest: Latest) {
         }
         let p = prior.as_ref().expect("loaded above");
         let _ = tx.send(Event::Started { id: req.id, target: req.target.clone(), what: req.job.kind() });
-        let outcome = catch_unwind(AssertUnwindSafe(|| execute(p, &req, &tx)));
+        let outcome = catch_unwind(AssertUnwindSafe(|| execute(p, &req, &tx, &cache)));
         match outcome {
             Ok(Ok(Some(Output { motion, loss, alternatives }))) => {
                 let alternatives = alternatives.into_iter().map(Arc::new).collect();
@@ -332,7 +334,7 @@ fn preview(p: &Prior, clip: &Motion, first: usize, last: usize, pr: &crate::edit
 }
 
 /// Runs one job; `Ok(None)` when it was cancelled.
-fn execute(p: &Prior, req: &Request, tx: &Sender<Event>) -> Result<Option<Output>, JobError> {
+fn execute(p: &Prior, req: &Request, tx: &Sender<Event>, cache: &Arc<Mutex<crate::edit::long::WindowCache>>) -> Result<Option<Output>, JobError> {
     let cancel = &req.cancel;
     let (id, target) = (req.id, req.target.clone());
     match &req.job {
@@ -350,6 +352,8 @@ fn execute(p: &Prior, req: &Request, tx: &Sender<Event>) -> Result<Option<Output
             let (on_prior, rig) = crate::edit::foreign::onto_prior(p, clip, map.as_ref()).map_err(crate::model::prior::PriorError::from)?;
             let base = rig.as_ref().map(|_| clip.resample(cfg.fps));
             let mut on = |pr: &crate::edit::tto::Progress| {
+                // On a long span the code being solved covers its own window only.
+                let (first, last) = pr.stage.window.map_or((first, last), |w| (w.first, w.last));
                 let motion = if last > first {
                     preview(p, &on_prior, first, last, pr, cfg.fps).map(|m| match (&rig, &base) {
                         (Some(rig), Some(base)) => Arc::new(rig.to_user(&m, base)),
@@ -360,6 +364,7 @@ fn execute(p: &Prior, req: &Request, tx: &Sender<Event>) -> Result<Option<Output
                 };
                 let _ = tx.send(Event::Progress { id, target: target.clone(), iter: pr.iter, loss: pr.loss, stage: pr.stage, motion });
             };
+            let cfg = &InbetweenConfig { cache: Some(cache.clone()), ..cfg.clone() };
             let r = crate::edit::foreign::inbetween(p, clip, map.as_ref(), keys, cfg, cancel, &mut on)?;
             if cancel.load(Ordering::Relaxed) {
                 return Ok(None);

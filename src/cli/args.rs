@@ -234,6 +234,10 @@ pub struct EvalInbetweenArgs {
     pub iters: usize,
     #[arg(long, default_value_t = 100)]
     pub root_iters: usize,
+    /// Long mode: in-between spans of this many frames (at the model's rate)
+    /// instead of one 128-frame window, and report the seams between windows.
+    #[arg(long)]
+    pub span: Option<usize>,
     #[arg(long)]
     pub model: Option<PathBuf>,
     /// Feature extractor (default: the shipped assets/fid.*).
@@ -470,6 +474,9 @@ pub enum BenchCmd {
     },
     /// Test-time optimisation speed with the shipped model.
     Tto {
+        /// Shot length in frames (30 fps); longer than 128 spans several model windows.
+        #[arg(long, default_value_t = 128)]
+        frames: usize,
         #[arg(long)]
         model: Option<PathBuf>,
         #[arg(long)]

@@ -16,9 +16,12 @@ pub fn train_step(data: &Path, batch: usize, frames: usize, preset: Preset) -> R
     say(nemf::model::train::profile_step(data, batch, frames, preset)?)
 }
 
-pub fn tto(model: Option<&Path>, json: bool) -> Result<()> {
+pub fn tto(frames: usize, model: Option<&Path>, json: bool) -> Result<()> {
+    if !(2..=18_000).contains(&frames) {
+        anyhow::bail!("--frames: {frames} is not in 2..=18000 (10 minutes at 30 fps)");
+    }
     let prior = load_prior(model)?;
-    let r = bench::tto(&prior)?;
+    let r = bench::tto(&prior, frames)?;
     if json { say_json(&r) } else { say(format_args!("{r:?}")) }
 }
 

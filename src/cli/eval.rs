@@ -43,7 +43,7 @@ pub fn inbetween(a: EvalInbetweenArgs) -> Result<()> {
     }
     let prior = load_prior(a.model.as_deref())?;
     let ex = load_fid(a.fid.as_deref())?;
-    let args = tasks::InbetweenArgs { mode: a.mode, gaps, max_windows: a.max_windows, iters: a.iters, root_iters: a.root_iters };
+    let args = tasks::InbetweenArgs { mode: a.mode, gaps, max_windows: a.max_windows, iters: a.iters, root_iters: a.root_iters, span: a.span };
     let r = tasks::inbetween(&prior, &ex, &a.data, &args, !a.json)?;
     if a.json {
         return say_json(&r);
@@ -56,6 +56,12 @@ pub fn inbetween(a: EvalInbetweenArgs) -> Result<()> {
     }
     for (g, fs) in &r.fs_ground_truth {
         say(format_args!("{:<16} {:>4} {:>9} {:>9.4}", "ground truth", g, "-", fs))?;
+    }
+    for s in &r.seams {
+        say(format_args!(
+            "seams, gap {}: largest acceleration at window joins / inside windows: NeMF {:.2} (worst {:.2}), ground truth {:.2}",
+            s.gap, s.nemf_ratio_mean, s.nemf_ratio_max, s.truth_ratio_mean
+        ))?;
     }
     Ok(())
 }

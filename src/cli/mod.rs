@@ -51,7 +51,7 @@ pub fn run(cmd: Option<Cmd>) -> Result<()> {
         Cmd::Bench { what } => match what {
             BenchCmd::Load { data } => bench::load(&data),
             BenchCmd::TrainStep { data, batch, frames, preset } => bench::train_step(&data, batch, frames, preset),
-            BenchCmd::Tto { model, json } => bench::tto(model.as_deref(), json),
+            BenchCmd::Tto { frames, model, json } => bench::tto(frames, model.as_deref(), json),
             BenchCmd::Renav { model, json } => bench::renav(model.as_deref(), json),
             BenchCmd::Roundtrip { data } => bench::roundtrip(&data),
             BenchCmd::Render { width, height, frames } => bench::render(width, height, frames),

@@ -10,6 +10,7 @@ pub mod compose;
 pub mod footlock;
 pub mod foreign;
 pub mod inbetween;
+pub mod long;
 pub mod renav;
 pub mod sample;
 pub mod softdtw;

@@ -55,6 +55,17 @@ pub struct Stage {
     /// Iterations of the whole task before this stage, and in all.
     pub done_before: usize,
     pub total: usize,
+    /// The model window being solved, on spans longer than one.
+    pub window: Option<WindowMark>,
+}
+
+/// One model window of a long span: which of how many, and the clip frames it covers.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct WindowMark {
+    pub index: usize,
+    pub count: usize,
+    pub first: usize,
+    pub last: usize,
 }
 
 impl Stage {
@@ -68,6 +79,9 @@ impl Stage {
         let mut s = format!("{} {iter}/{}", if self.name.is_empty() { "iteration" } else { self.name }, self.iters);
         if self.answers > 1 {
             s.push_str(&format!(" (answer {}/{})", self.answer + 1, self.answers));
+        }
+        if let Some(w) = self.window {
+            s.push_str(&format!(", window {}/{} (frames {}–{})", w.index + 1, w.count, w.first, w.last));
         }
         s
     }

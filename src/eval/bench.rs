@@ -113,6 +113,8 @@ pub fn roundtrip(dir: &Path) -> Result<RoundtripBench, dataset::DatasetError> {
 
 #[derive(Debug, serde::Serialize)]
 pub struct TtoBench {
+    /// Length of the shot (`--frames`).
+    pub frames: usize,
     pub first_result_ms: f64,
     pub iters_600_ms: f64,
     pub ms_per_iter: f64,
@@ -124,6 +126,20 @@ pub struct TtoBench {
     /// Its stages in order; a stage lasts from its first report to the
     /// next stage's (an answer's decode and correction count in its last stage).
     pub stages: Vec<StageTime>,
+    /// Model windows covering the keys.
+    pub windows: usize,
+    /// The same solve after one key in the middle changes its pose: only the
+    /// windows holding that key are solved again.
+    pub edit_converged_ms: f64,
+    pub edit_windows_solved: usize,
+}
+
+/// Distinct windows named in stage names ("…, window 2/3 (…)"); 1 when none is.
+fn stage_windows(stages: &[StageTime]) -> usize {
+    let mut seen: Vec<&str> = stages.iter().filter_map(|s| s.name.split(", window ").nth(1)).map(|w| w.split(' ').next().unwrap_or("")).collect();
+    seen.sort_unstable();
+    seen.dedup();
+    seen.len().max(usize::from(!stages.is_empty()))
 }
 
 #[derive(Debug, serde::Serialize)]
@@ -148,7 +164,7 @@ impl StageClock {
     }
 
     fn report(&mut self, s: &crate::edit::tto::Stage) {
-        if self.seen.last().is_none_or(|(l, _)| (l.name, l.answer) != (s.name, s.answer)) {
+        if self.seen.last().is_none_or(|(l, _)| (l.name, l.answer, l.window) != (s.name, s.answer, s.window)) {
             self.seen.push((*s, self.start.elapsed().as_secs_f64() * 1e3));
         }
     }
@@ -164,7 +180,10 @@ impl StageClock {
             .map(|k| {
                 let (s, start) = self.seen[k];
                 let end = self.seen.get(k + 1).map_or(total, |n| n.1);
-                let name = if s.answers > 1 { format!("{} (answer {}/{})", s.name, s.answer + 1, s.answers) } else { s.name.to_string() };
+                let mut name = if s.answers > 1 { format!("{} (answer {}/{})", s.name, s.answer + 1, s.answers) } else { s.name.to_string() };
+                if let Some(w) = s.window {
+                    name.push_str(&format!(", window {}/{} (frames {}–{})", w.index + 1, w.count, w.first, w.last));
+                }
                 StageTime { name, iterations: s.iters, ms: end - start }
             })
             .collect();
@@ -177,12 +196,13 @@ fn converged(
     prior: &crate::model::prior::Prior,
     clip: &crate::motion::Motion,
     keys: &[crate::edit::inbetween::Key],
+    cache: Option<std::sync::Arc<std::sync::Mutex<crate::edit::long::WindowCache>>>,
 ) -> Result<(f64, Vec<StageTime>), crate::edit::inbetween::InbetweenError> {
     use crate::edit::inbetween::{InbetweenConfig, inbetween};
     use crate::edit::tto::TtoConfig;
     let iters = 600;
     let tto = TtoConfig { iters, report_every: 10, milestones: vec![iters / 3, 2 * iters / 3], ..TtoConfig::default() };
-    let cfg = InbetweenConfig { fps: 30.0, alternatives: 3, tto, ..InbetweenConfig::default() };
+    let cfg = InbetweenConfig { fps: 30.0, alternatives: 3, tto, cache, ..InbetweenConfig::default() };
     let cancel = std::sync::atomic::AtomicBool::new(false);
     let mut clock = StageClock::new();
     let r = inbetween(prior, clip, keys, &cfg, &cancel, &mut |p| clock.report(&p.stage))?;
@@ -192,14 +212,29 @@ fn converged(
     Ok((total, stages))
 }
 
-/// In-betweening of a 128-frame clip with keys every 20 frames, through the
-/// shipped model. The clip is sampled from the prior so the benchmark needs
-/// no data; first_result_ms is the time from the request to the first
-/// progress report (initial encode + first energy evaluation).
-pub fn tto(prior: &crate::model::prior::Prior) -> Result<TtoBench, crate::edit::inbetween::InbetweenError> {
+/// A clip of `frames` frames from the prior: 128-frame samples end to end
+/// (the benchmark times the solve; the joins need not be smooth).
+fn long_clip(prior: &crate::model::prior::Prior, frames: usize) -> Result<crate::motion::Motion, crate::model::prior::PriorError> {
+    let mut clip = crate::edit::sample::sample(prior, frames.min(128), prior.meta.fps, 11)?;
+    let mut seed = 12;
+    while clip.frames() < frames {
+        let more = crate::edit::sample::sample(prior, (frames - clip.frames()).min(128), prior.meta.fps, seed)?;
+        clip.rotations.extend(more.rotations);
+        clip.translations.extend(more.translations);
+        seed += 1;
+    }
+    Ok(clip)
+}
+
+/// In-betweening of a clip of `frames` frames (128: one model window) with
+/// keys every 20 frames, through the shipped model. The clip is sampled from
+/// the prior so the benchmark needs no data; first_result_ms is the time from
+/// the request to the first progress report (initial encode + first energy
+/// evaluation).
+pub fn tto(prior: &crate::model::prior::Prior, frames: usize) -> Result<TtoBench, crate::edit::inbetween::InbetweenError> {
     use crate::edit::inbetween::{InbetweenConfig, Key, inbetween};
-    let clip = crate::edit::sample::sample(prior, 128, prior.meta.fps, 11)?;
-    let keys: Vec<Key> = (0..128).step_by(20).map(Key::full).collect();
+    let clip = long_clip(prior, frames.max(2))?;
+    let keys: Vec<Key> = (0..clip.frames()).step_by(20).map(Key::full).collect();
     // The 600-iteration loop the editor streams; the optional root stage
     // (predictor in the loop) is timed separately in the README.
     let cfg = InbetweenConfig { root_iters: 0, ..Default::default() };
@@ -221,14 +256,26 @@ pub fn tto(prior: &crate::model::prior::Prior) -> Result<TtoBench, crate::edit::
         std::hint::black_box(&d);
         best = best.min(t.elapsed().as_secs_f64() * 1e3);
     }
-    let (converged_ms, stages) = converged(prior, &clip, &keys)?;
+    let cache = std::sync::Arc::new(std::sync::Mutex::new(crate::edit::long::WindowCache::default()));
+    let (converged_ms, stages) = converged(prior, &clip, &keys, Some(cache.clone()))?;
+    // An edit in the middle: one key takes another frame's pose; only the
+    // windows holding it are solved again (the others come from the cache).
+    let mut edited = clip.clone();
+    let mid = keys[keys.len() / 2].frame;
+    edited.copy_frame_from(mid, &clip, (mid + 7).min(clip.frames() - 1));
+    let windows = stage_windows(&stages);
+    let (edit_ms, edit_stages) = converged(prior, &edited, &keys, Some(cache))?;
     Ok(TtoBench {
+        frames: clip.frames(),
         first_result_ms: first.unwrap_or(total),
         iters_600_ms: total,
         ms_per_iter: total / iters as f64,
         decode_2400_frames_ms: best,
         converged_ms,
         stages,
+        windows,
+        edit_converged_ms: edit_ms,
+        edit_windows_solved: stage_windows(&edit_stages),
     })
 }
 
@@ -335,7 +382,7 @@ mod stage_clock_tests {
 
     #[test]
     fn stages_follow_each_other_and_name_their_answer() {
-        let main = Stage { name: "main solve", iters: 600, answer: 0, answers: 2, done_before: 0, total: 1400 };
+        let main = Stage { name: "main solve", iters: 600, answer: 0, answers: 2, done_before: 0, total: 1400, window: None };
         let root = Stage { name: "root path", iters: 100, done_before: 600, ..main };
         let second = Stage { answer: 1, done_before: 700, ..main };
         let mut c = StageClock::new();

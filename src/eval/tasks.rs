@@ -48,6 +48,39 @@ pub struct InbetweenReport {
     pub rows: Vec<Row>,
     /// FS of the ground truth over the same frames, for reference.
     pub fs_ground_truth: Vec<(usize, f64)>,
+    /// Long mode (`span`): per gap, the largest frame-to-frame joint
+    /// acceleration at window joins over the largest inside windows.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub seams: Vec<SeamRow>,
+}
+
+/// Window joins against window insides, per gap (long spans only).
+#[derive(Debug, Serialize, Clone)]
+pub struct SeamRow {
+    pub gap: usize,
+    pub windows_per_span: usize,
+    pub nemf_ratio_mean: f64,
+    pub nemf_ratio_max: f64,
+    /// The same frames of the ground truth (how uneven real motion is there).
+    pub truth_ratio_mean: f64,
+}
+
+/// Largest joint acceleration (world, per frame²) in the join frames
+/// against the largest elsewhere.
+fn seam_ratio(m: &Motion, joins: &[(usize, usize)]) -> f64 {
+    let w = m.fk();
+    let n = w.frames();
+    let (mut at, mut inside) = (0f32, 0f32);
+    for f in 1..n.saturating_sub(1) {
+        let a =
+            (0..m.joints()).map(|j| (w.frame_positions(f + 1)[j] - 2.0 * w.frame_positions(f)[j] + w.frame_positions(f - 1)[j]).length()).fold(0f32, f32::max);
+        if joins.iter().any(|&(s, e)| f >= s && f <= e) {
+            at = at.max(a);
+        } else {
+            inside = inside.max(a);
+        }
+    }
+    if inside > 0.0 { (at / inside) as f64 } else { 0.0 }
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -70,6 +103,8 @@ pub struct InbetweenArgs {
     pub max_windows: usize,
     pub iters: usize,
     pub root_iters: usize,
+    /// Long spans of this many frames (keyframe mode), else one window.
+    pub span: Option<usize>,
 }
 
 /// Loads the clips of `dir` at the model's rate and picks the windows.
@@ -117,7 +152,10 @@ fn fid_between(ex: &Extractor, results: &[Motion], truth: &[Motion]) -> Result<f
 }
 
 pub fn inbetween(prior: &Prior, ex: &Extractor, dir: &Path, args: &InbetweenArgs, progress: bool) -> Result<InbetweenReport, TaskEvalError> {
-    let len = prior.window();
+    let len = args.span.map_or(prior.window(), |s| s + 1);
+    if args.span.is_some() && args.mode == Mode::Clip {
+        return Err(TaskEvalError::Gap("--span is for keyframe mode".into()));
+    }
     for &g in &args.gaps {
         let ok = match args.mode {
             Mode::Keyframe => g >= 1 && g < len,
@@ -135,6 +173,7 @@ pub fn inbetween(prior: &Prior, ex: &Extractor, dir: &Path, args: &InbetweenArgs
     let bar = if progress { indicatif::ProgressBar::new((wins.len() * args.gaps.len()) as u64) } else { indicatif::ProgressBar::hidden() };
     let mut rows = Vec::new();
     let mut fs_gt = Vec::new();
+    let mut seams = Vec::new();
     let methods: &[&'static str] = match args.mode {
         Mode::Keyframe => &["nemf", "slerp"],
         Mode::Clip => &["nemf", "slerp", "inertialization"],
@@ -144,6 +183,8 @@ pub fn inbetween(prior: &Prior, ex: &Extractor, dir: &Path, args: &InbetweenArgs
         let mut fs: Vec<f64> = vec![0.0; methods.len()];
         let mut truth = Vec::new();
         let (mut kraw, mut kfix, mut gt_fs) = (0.0, 0.0, 0.0);
+        let mut ratios: Vec<(f64, f64)> = Vec::new();
+        let mut per_span = 1;
         for (name, w) in &wins {
             bar.inc(1);
             let (keys, span): (Vec<usize>, (usize, usize)) = match args.mode {
@@ -171,6 +212,15 @@ pub fn inbetween(prior: &Prior, ex: &Extractor, dir: &Path, args: &InbetweenArgs
             kraw += r.solutions[0].key_err_deg_raw as f64;
             kfix += r.solutions[0].key_err_deg as f64;
             let nemf = r.splice(&gt, 0);
+            if args.span.is_some() {
+                let max_span = prior.window() - 1;
+                let overlap = (crate::edit::long::MIN_OVERLAP_S * prior.meta.fps).round() as usize;
+                if let Ok(plan) = crate::edit::long::plan(&keys, max_span, overlap) {
+                    per_span = plan.len();
+                    let joins: Vec<(usize, usize)> = plan.windows(2).map(|p| (keys[p[1].0], keys[p[0].1])).collect();
+                    ratios.push((seam_ratio(&nemf, &joins), seam_ratio(&gt, &joins)));
+                }
+            }
             let slerp = match args.mode {
                 Mode::Keyframe => baselines::slerp_inbetween(&gt, &keys),
                 Mode::Clip => baselines::slerp_gap(&gt, span.0, gap),
@@ -194,9 +244,19 @@ pub fn inbetween(prior: &Prior, ex: &Extractor, dir: &Path, args: &InbetweenArgs
             rows.push(Row { method, gap, fid, fs: fs[i] / n, windows: wins.len(), key_err_deg_raw: raw, key_err_deg: fixed });
         }
         fs_gt.push((gap, gt_fs / n));
+        if !ratios.is_empty() {
+            let k = ratios.len() as f64;
+            seams.push(SeamRow {
+                gap,
+                windows_per_span: per_span,
+                nemf_ratio_mean: ratios.iter().map(|r| r.0).sum::<f64>() / k,
+                nemf_ratio_max: ratios.iter().map(|r| r.0).fold(0.0, f64::max),
+                truth_ratio_mean: ratios.iter().map(|r| r.1).sum::<f64>() / k,
+            });
+        }
     }
     bar.finish_and_clear();
-    Ok(InbetweenReport { mode: if args.mode == Mode::Keyframe { "keyframe" } else { "clip" }, rows, fs_ground_truth: fs_gt })
+    Ok(InbetweenReport { mode: if args.mode == Mode::Keyframe { "keyframe" } else { "clip" }, rows, fs_ground_truth: fs_gt, seams })
 }
 
 #[derive(Debug, Serialize)]

@@ -33,8 +33,10 @@ pub enum InbetweenError {
     TooFewKeys(usize),
     #[error("key frame {0} is outside the clip (0..{1})")]
     KeyOutside(usize, usize),
-    #[error("keys span {0:.2} s; the model covers at most {1:.2} s per in-between")]
+    #[error("keys span {0:.2} s; at most {1:.0} s can be in-betweened at once")]
     SpanTooLong(f32, f32),
+    #[error("keys at frames {0} and {1} are {2:.2} s apart; neighbouring keys may be at most {3:.2} s apart (one model window)")]
+    GapTooLong(usize, usize, f32, f32),
     #[error("key frame {0} lists joint {1}, the skeleton has {2}")]
     BadJoint(usize, usize, usize),
     #[error(transparent)]
@@ -84,11 +86,14 @@ pub struct InbetweenConfig {
     /// asks for the alternatives 1.. in a second job; they come out the same
     /// as in one run, the perturbations being drawn in answer order).
     pub first_answer: usize,
+    /// Windows of long spans solved before (the studio's worker keeps one, so
+    /// an edit re-solves only the windows it touches); None: none kept.
+    pub cache: Option<std::sync::Arc<std::sync::Mutex<crate::edit::long::WindowCache>>>,
 }
 
 impl Default for InbetweenConfig {
     fn default() -> Self {
-        InbetweenConfig { fps: 30.0, alternatives: 1, tto: TtoConfig::default(), root_iters: 100, sigma: 0.5, seed: 0, first_answer: 0 }
+        InbetweenConfig { fps: 30.0, alternatives: 1, tto: TtoConfig::default(), root_iters: 100, sigma: 0.5, seed: 0, first_answer: 0, cache: None }
     }
 }
 
@@ -158,6 +163,28 @@ pub fn inbetween(
     if crate::edit::foreign::is_foreign(prior, clip) {
         return crate::edit::foreign::inbetween(prior, clip, None, keys, cfg, cancel, on_progress);
     }
+    let mut sorted = keys.to_vec();
+    sorted.sort_by_key(|k| k.frame);
+    sorted.dedup_by_key(|k| k.frame);
+    if let (Some(a), Some(b)) = (sorted.first(), sorted.last())
+        && b.frame < clip.frames()
+        && (b.frame - a.frame) as f32 / clip.fps > (prior.window() - 1) as f32 / prior.meta.fps + 1e-4
+    {
+        prior.check(clip)?;
+        return crate::edit::long::inbetween(prior, clip, &sorted, cfg, cancel, on_progress);
+    }
+    inbetween_window(prior, clip, keys, cfg, cancel, on_progress)
+}
+
+/// One model window: the keys span at most 4.23 s.
+pub(crate) fn inbetween_window(
+    prior: &Prior,
+    clip: &Motion,
+    keys: &[Key],
+    cfg: &InbetweenConfig,
+    cancel: &AtomicBool,
+    on_progress: &mut dyn FnMut(&Progress),
+) -> Result<Inbetween, InbetweenError> {
     prior.check(clip)?;
     let mut keys = keys.to_vec();
     keys.sort_by_key(|k| k.frame);
@@ -301,6 +328,7 @@ pub fn inbetween(
             answers,
             done_before: (a - first) * per_answer,
             total: (answers - first) * per_answer,
+            window: None,
         };
         let mut r = tto::optimise(&zl, &zg, &cfg.tto, &energy, cancel, &mut tto::in_stage(main, on_progress))?;
         if let Some(stage2) = &root_stage {

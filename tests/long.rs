@@ -1,0 +1,107 @@
+//! Shots longer than one model window: in-betweening over overlapping
+//! windows, cross-faded, keys exact, only touched windows solved again.
+
+use std::sync::atomic::AtomicBool;
+use std::sync::{Arc, Mutex};
+
+use nemf::edit::inbetween::{InbetweenConfig, InbetweenError, Key, inbetween};
+use nemf::edit::long::WindowCache;
+use nemf::edit::tto::TtoConfig;
+use nemf::model::prior::Prior;
+use nemf::motion::Motion;
+use nemf::motion::rotation::geodesic;
+
+fn prior() -> Prior {
+    Prior::load_default().expect("shipped model")
+}
+
+/// `frames` frames: samples of the prior end to end.
+fn long_clip(p: &Prior, frames: usize) -> Motion {
+    let mut clip = nemf::edit::sample::sample(p, 128, 30.0, 11).unwrap();
+    let mut seed = 12;
+    while clip.frames() < frames {
+        let more = nemf::edit::sample::sample(p, (frames - clip.frames()).min(128), 30.0, seed).unwrap();
+        clip.rotations.extend(more.rotations);
+        clip.translations.extend(more.translations);
+        seed += 1;
+    }
+    clip
+}
+
+fn quick() -> InbetweenConfig {
+    InbetweenConfig { tto: TtoConfig { iters: 40, ..Default::default() }, root_iters: 5, ..Default::default() }
+}
+
+#[test]
+fn a_241_frame_span_is_solved_over_windows_with_every_key_exact() {
+    let p = prior();
+    let clip = long_clip(&p, 250);
+    let keys: Vec<Key> = (0..=240).step_by(20).map(Key::full).collect();
+    let mut windows = std::collections::BTreeSet::new();
+    let r = inbetween(&p, &clip, &keys, &quick(), &AtomicBool::new(false), &mut |pr| {
+        if let Some(w) = pr.stage.window {
+            windows.insert((w.index, w.count, w.first, w.last));
+        }
+    })
+    .unwrap();
+    assert_eq!(windows.len(), 3, "{windows:?}");
+    let span = &r.solutions[0].span;
+    assert_eq!(span.frames(), 241);
+    let (ws, wc) = (span.fk(), clip.fk());
+    for k in (0..=240).step_by(20) {
+        for j in 0..clip.joints() {
+            let d = (ws.frame_positions(k)[j] - wc.frame_positions(k)[j]).length();
+            assert!(d < 0.5, "key {k} joint {j} missed by {d} cm");
+            assert!(geodesic(span.rot(k, j), clip.rot(k, j)) < 1e-3);
+        }
+    }
+    assert!(span.rotations.iter().all(|q| q.is_finite()) && span.translations.iter().all(|t| t.is_finite()));
+    // The spliced clip keeps its length.
+    assert_eq!(r.splice(&clip, 0).frames(), clip.frames());
+}
+
+#[test]
+fn an_edit_solves_again_only_the_windows_holding_the_changed_key() {
+    let p = prior();
+    let clip = long_clip(&p, 250);
+    let keys: Vec<Key> = (0..=240).step_by(20).map(Key::full).collect();
+    let cache = Arc::new(Mutex::new(WindowCache::default()));
+    let cfg = InbetweenConfig { cache: Some(cache), ..quick() };
+    let solved = |clip: &Motion| {
+        let mut w = std::collections::BTreeSet::new();
+        inbetween(&p, clip, &keys, &cfg, &AtomicBool::new(false), &mut |pr| {
+            if let Some(m) = pr.stage.window {
+                w.insert(m.index);
+            }
+        })
+        .unwrap();
+        w
+    };
+    assert_eq!(solved(&clip).len(), 3);
+    assert!(solved(&clip).is_empty(), "nothing changed: every window from the cache");
+    // Key 20 lies in the first window only.
+    let mut edited = clip.clone();
+    edited.copy_frame_from(20, &clip, 27);
+    assert_eq!(solved(&edited), [0].into_iter().collect());
+}
+
+#[test]
+fn gaps_and_spans_beyond_the_limits_are_refused_clearly() {
+    let p = prior();
+    let clip = long_clip(&p, 400);
+    let keys = [Key::full(0), Key::full(50), Key::full(350)];
+    let e = inbetween(&p, &clip, &keys, &quick(), &AtomicBool::new(false), &mut |_| {}).err().unwrap();
+    assert!(matches!(e, InbetweenError::GapTooLong(50, 350, ..)), "{e}");
+    assert!(e.to_string().contains("frames 50 and 350"), "{e}");
+    // Longer than the 10-minute limit.
+    let mut huge = clip.slice(0, 1);
+    let one = huge.clone();
+    for _ in 0..18_100 {
+        huge.rotations.extend_from_slice(&one.rotations);
+        huge.translations.extend_from_slice(&one.translations);
+    }
+    let keys: Vec<Key> = (0..huge.frames()).step_by(100).map(Key::full).collect();
+    let e = inbetween(&p, &huge, &keys, &quick(), &AtomicBool::new(false), &mut |_| {}).err().unwrap();
+    assert!(matches!(e, InbetweenError::SpanTooLong(..)), "{e}");
+    assert!(e.to_string().contains("600 s"), "{e}");
+}
