@@ -105,3 +105,49 @@ fn gaps_and_spans_beyond_the_limits_are_refused_clearly() {
     assert!(matches!(e, InbetweenError::SpanTooLong(..)), "{e}");
     assert!(e.to_string().contains("600 s"), "{e}");
 }
+
+/// Largest joint acceleration (per frame²) in frames `inside` against the rest.
+fn accel(m: &Motion, f: usize) -> f32 {
+    let w = m.fk();
+    (0..m.joints()).map(|j| (w.frame_positions(f + 1)[j] - 2.0 * w.frame_positions(f)[j] + w.frame_positions(f - 1)[j]).length()).fold(0.0, f32::max)
+}
+
+#[test]
+fn a_900_frame_sample_is_a_chain_of_windows_without_pops() {
+    let p = prior();
+    let m = nemf::edit::sample::sample(&p, 900, 30.0, 3).unwrap();
+    assert_eq!(m.frames(), 900);
+    assert!(m.rotations.iter().all(|q| q.is_finite()) && m.translations.iter().all(|t| t.is_finite()));
+    let starts = nemf::edit::long::chain_starts(900, 128, 30);
+    assert!(starts.len() >= 8, "{starts:?}");
+    let join = |f: usize| starts.iter().skip(1).any(|&s| f >= s && f <= s + 30);
+    let (mut at, mut inside) = (0f32, 0f32);
+    for f in 1..899 {
+        let a = accel(&m, f);
+        if join(f) { at = at.max(a) } else { inside = inside.max(a) }
+    }
+    assert!(at <= 1.5 * inside, "joins {at} vs inside {inside}");
+}
+
+#[test]
+fn long_clips_blend_and_swap_over_their_whole_length() {
+    let p = prior();
+    let a = long_clip(&p, 300);
+    let b = nemf::edit::sample::sample(&p, 260, 30.0, 40).unwrap();
+    let m = nemf::edit::blend::blend(&p, &a, &b, 0.5, 0.5, 30.0).unwrap();
+    assert_eq!(m.frames(), 260, "as long as the shorter clip");
+    let s = nemf::edit::blend::swap(&p, &a, &b, 30.0).unwrap();
+    assert_eq!(s.frames(), 260);
+    // α = 0 gives A back (through the VAE): root-relative poses close to A's.
+    let z = nemf::edit::blend::blend(&p, &a, &b, 0.0, 0.0, 30.0).unwrap();
+    let (wz, wa) = (z.fk(), a.fk());
+    let mut err = 0f32;
+    for f in 0..260 {
+        let (rz, ra) = (wz.frame_positions(f)[1], wa.frame_positions(f)[1]);
+        for j in 0..a.joints() {
+            err += ((wz.frame_positions(f)[j] - rz) - (wa.frame_positions(f)[j] - ra)).length();
+        }
+    }
+    let err = err / (260 * a.joints()) as f32;
+    assert!(err < 6.0, "α = 0 is {err} cm from A");
+}

@@ -94,6 +94,31 @@ fn window_hash(prior: &Prior, clip: &Motion, keys: &[Key], cfg: &InbetweenConfig
     h.finish()
 }
 
+/// Window starts (model-rate frames) covering `n` frames with windows of
+/// `w` frames overlapping by `overlap`: the last window ends on frame n − 1.
+pub fn chain_starts(n: usize, w: usize, overlap: usize) -> Vec<usize> {
+    if n <= w {
+        return vec![0];
+    }
+    let step = (w - overlap.min(w - 1)).max(1);
+    let mut s: Vec<usize> = (0..).map(|i| i * step).take_while(|&s| s + w < n).collect();
+    s.push(n - w);
+    s.dedup();
+    s
+}
+
+/// Appends window `next` (its own frames, any placement) to `out` from
+/// output frame `start`: `next` is first placed so that its first frame
+/// stands where `out` is at `start` and faces the same way, then cross-faded.
+pub fn chain(out: &mut Motion, mut next: Motion, start: usize, cfg: &crate::motion::features::FeatureConfig) {
+    let start = start.min(out.frames().saturating_sub(1));
+    let w = out.fk();
+    let pos = w.frame_positions(start)[cfg.root];
+    let heading = crate::edit::compose::root_heading(out, cfg, start);
+    crate::edit::compose::place(&mut next, cfg, 0, pos, heading);
+    crossfade(out, &next, start);
+}
+
 fn smoothstep(x: f32) -> f32 {
     let x = x.clamp(0.0, 1.0);
     x * x * (3.0 - 2.0 * x)
@@ -101,7 +126,7 @@ fn smoothstep(x: f32) -> f32 {
 
 /// Cross-fades `next` (starting at output frame `start`) into `out`, which
 /// covers frames up to `out.frames()`; frames after the overlap are appended.
-fn crossfade(out: &mut Motion, next: &Motion, start: usize) {
+pub(crate) fn crossfade(out: &mut Motion, next: &Motion, start: usize) {
     let nj = out.joints();
     let end = out.frames();
     let overlap = end.saturating_sub(start);
@@ -143,38 +168,66 @@ pub fn inbetween(
     let plan = plan(&frames, max_span, overlap).map_err(|(a, b)| InbetweenError::GapTooLong(a, b, (b - a) as f32 / clip.fps, max_s))?;
     let cache = cfg.cache.clone().unwrap_or_else(|| Arc::new(Mutex::new(WindowCache::default())));
     let count = plan.len();
-    let mut per_window: Vec<Vec<Solution>> = Vec::with_capacity(count);
-    for (index, &(s, e)) in plan.iter().enumerate() {
-        let wkeys = &keys[s..=e];
-        let h = window_hash(prior, clip, wkeys, cfg);
-        let hit = cache.lock().ok().and_then(|c| c.map.get(&h).cloned());
-        let sols = match hit {
-            Some(sols) => sols,
-            None => {
-                let mark = WindowMark { index, count, first: frames[s], last: frames[e] };
-                let mut on = |p: &Progress| {
-                    let mut stage = p.stage;
-                    stage.window = Some(mark);
-                    stage.done_before += index * stage.total;
-                    stage.total *= count;
-                    on_progress(&Progress { stage, ..p.clone() });
-                };
-                let one = InbetweenConfig { cache: None, ..cfg.clone() };
-                let r = super::inbetween::inbetween_window(prior, clip, wkeys, &one, cancel, &mut on)?;
-                if cancel.load(std::sync::atomic::Ordering::Relaxed) {
-                    return Ok(Inbetween { solutions: r.solutions, first: frames[s], last: frames[e] });
-                }
-                if let Ok(mut c) = cache.lock() {
-                    if c.map.len() >= CACHE_WINDOWS {
-                        c.map.clear();
+    let hashes: Vec<u64> = plan.iter().map(|&(s, e)| window_hash(prior, clip, &keys[s..=e], cfg)).collect();
+    let mut per_window: Vec<Option<Vec<Solution>>> = hashes.iter().map(|h| cache.lock().ok().and_then(|c| c.map.get(h).cloned())).collect();
+    // The windows to solve, on up to as many threads as there are cores
+    // (windows are independent; one window's solve is mostly one core's work).
+    let todo: Vec<usize> = (0..count).filter(|&i| per_window[i].is_none()).collect();
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(todo.len()).max(1);
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let solved: Mutex<Vec<(usize, Result<Vec<Solution>, InbetweenError>)>> = Mutex::new(Vec::new());
+    // The solving threads send their reports here; this thread forwards them
+    // (the caller's callback need not be thread-safe).
+    let (tx, rx) = std::sync::mpsc::channel::<Progress>();
+    std::thread::scope(|scope| {
+        for _ in 0..threads {
+            let tx = tx.clone();
+            let (next, solved, todo, plan, frames) = (&next, &solved, &todo, &plan, &frames);
+            scope.spawn(move || {
+                loop {
+                    let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    let Some(&index) = todo.get(i) else { break };
+                    if cancel.load(std::sync::atomic::Ordering::Relaxed) {
+                        break;
                     }
-                    c.map.insert(h, r.solutions.clone());
+                    let (s, e) = plan[index];
+                    let mark = WindowMark { index, count, first: frames[s], last: frames[e] };
+                    let mut on = |p: &Progress| {
+                        let mut stage = p.stage;
+                        stage.window = Some(mark);
+                        stage.done_before += index * stage.total;
+                        stage.total *= count;
+                        let _ = tx.send(Progress { stage, ..p.clone() });
+                    };
+                    let one = InbetweenConfig { cache: None, ..cfg.clone() };
+                    let r = super::inbetween::inbetween_window(prior, clip, &keys[s..=e], &one, cancel, &mut on).map(|r| r.solutions);
+                    if let Ok(mut v) = solved.lock() {
+                        v.push((index, r));
+                    }
                 }
-                r.solutions
-            }
-        };
-        per_window.push(sols);
+            });
+        }
+        drop(tx);
+        for p in rx.iter() {
+            on_progress(&p);
+        }
+    });
+    for (index, r) in solved.into_inner().unwrap_or_default() {
+        per_window[index] = Some(r?);
     }
+    if cancel.load(std::sync::atomic::Ordering::Relaxed) || per_window.iter().any(Option::is_none) {
+        let first = per_window.iter().flatten().next().cloned().unwrap_or_default();
+        return Ok(Inbetween { solutions: first, first: k0, last: k0 });
+    }
+    if let Ok(mut c) = cache.lock() {
+        if c.map.len() + count > CACHE_WINDOWS {
+            c.map.clear();
+        }
+        for (h, sols) in hashes.iter().zip(&per_window) {
+            c.map.insert(*h, sols.clone().unwrap_or_default());
+        }
+    }
+    let per_window: Vec<Vec<Solution>> = per_window.into_iter().flatten().collect();
     // Rank r of every window, cross-faded.
     let answers = per_window.iter().map(Vec::len).min().unwrap_or(0);
     let scale = cfg.fps / clip.fps;

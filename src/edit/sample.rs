@@ -38,10 +38,29 @@ pub fn random_codes(prior: &Prior, n: usize, seed: u64) -> candle_core::Result<(
 }
 
 /// One random motion of `frames` frames at `fps`, codes from `from`.
+/// Longer than one model window, it is a chain of windows with a code
+/// each, every window starting where the previous one stands, cross-faded
+/// over a second.
 pub fn sample_from(prior: &Prior, frames: usize, fps: f32, seed: u64, from: SampleFrom) -> Result<Motion, PriorError> {
-    let (zl, zg) = codes_from(prior, 1, seed, from)?;
-    let d = prior.decode(&zl, &zg, frames, fps)?.remove(0);
-    Ok(d.to_motion(&prior.rest_template(), &prior.meta.features))
+    let per = ((prior.window() - 1) as f32 / prior.meta.fps * fps + 1e-3).floor() as usize + 1;
+    if frames <= per {
+        let (zl, zg) = codes_from(prior, 1, seed, from)?;
+        let d = prior.decode(&zl, &zg, frames, fps)?.remove(0);
+        return Ok(d.to_motion(&prior.rest_template(), &prior.meta.features));
+    }
+    let overlap = (fps * crate::edit::long::MIN_OVERLAP_S).round() as usize;
+    let starts = crate::edit::long::chain_starts(frames, per, overlap);
+    let (zl, zg) = codes_from(prior, starts.len(), seed, from)?;
+    let mut out: Option<Motion> = None;
+    for (i, &s) in starts.iter().enumerate() {
+        let d = prior.decode(&zl.narrow(0, i, 1)?, &zg.narrow(0, i, 1)?, per.min(frames - s), fps)?.remove(0);
+        let piece = d.to_motion(&prior.rest_template(), &prior.meta.features);
+        match &mut out {
+            None => out = Some(piece),
+            Some(o) => crate::edit::long::chain(o, piece, s, &prior.meta.features),
+        }
+    }
+    out.ok_or(PriorError::NonFinite)
 }
 
 /// One random motion of `frames` frames at `fps` (default source).
