@@ -734,3 +734,44 @@ fn a_clip_on_another_rig_is_keyed_solved_and_exported_on_that_rig() {
     wait_for(&mut h, "the re-solve with the new map", |s| !s.busy());
     assert!(h.state().monitor.last_error.is_none(), "{:?}", h.state().monitor.last_error);
 }
+
+#[test]
+fn a_30_second_shot_plays_and_in_betweens_keys_across_several_windows() {
+    let dir = tempfile::tempdir().unwrap();
+    let prior = nemf::model::prior::Prior::load_default().expect("shipped model");
+    let shot = nemf::edit::sample::sample(&prior, 900, 30.0, 5).unwrap();
+    let path = dir.path().join("shot.bvh");
+    nemf::io::save_motion(&shot, &path, None).unwrap();
+    let mut h = harness(dir.path(), None, None, false);
+    drop_file(&mut h, &path);
+    h.state_mut().doc.settings.iterations = 40;
+    h.state_mut().doc.settings.alternatives = 1;
+    h.state_mut().timeline.playing = false;
+    h.step();
+    // Keys every 20 frames from 300 to 540 (8 s: three model windows).
+    for f in (300..=540).step_by(20) {
+        h.state_mut().timeline.frame = f;
+        h.step();
+        h.key_press(egui::Key::I);
+        h.step();
+    }
+    assert_eq!(h.state().doc.keys.len(), 13);
+    wait_for(&mut h, "the long in-between", |s| s.doc.result.as_ref().is_some_and(|r| r.kind == "in-between") && !s.busy());
+    assert!(h.state().monitor.last_error.is_none(), "{:?}", h.state().monitor.last_error);
+    let r = h.state().doc.result.clone().unwrap().motion;
+    assert_eq!(r.frames(), 900);
+    let clip = nemf::io::load_motion(&path, None).unwrap();
+    let errs: Vec<f32> = (300..=540).step_by(20).map(|f| max_diff(&pose(&r, f), &pose(&clip, f))).collect();
+    assert!(errs.iter().all(|&d| d < 0.5), "keys missed by {errs:?} cm; status {}", h.state().monitor.status);
+    // Frames outside the keyed span are the shot's own.
+    assert!(max_diff(&pose(&r, 100), &pose(&clip, 100)) < 1e-3);
+    assert!(max_diff(&pose(&r, 800), &pose(&clip, 800)) < 1e-3);
+    // Playback runs over the whole shot.
+    h.state_mut().timeline.frame = 890;
+    h.state_mut().timeline.playing = true;
+    for _ in 0..5 {
+        h.step();
+        std::thread::sleep(Duration::from_millis(30));
+    }
+    assert!(h.state().timeline.frame < 900);
+}

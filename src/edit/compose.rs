@@ -13,26 +13,34 @@ pub fn root_heading(m: &Motion, cfg: &FeatureConfig, f: usize) -> Quat {
     heading(m.fk().frame_rotations(f)[cfg.root], cfg.forward, cfg.up).unwrap_or(Quat::IDENTITY)
 }
 
-/// Rotates and translates the whole clip (its top joints) so that frame
-/// `f`'s root has heading `to_heading` and stands over `to_pos` (height kept).
+/// Rotates and translates the whole clip so that frame `f`'s root has
+/// heading `to_heading` and stands over `to_pos` (height kept). The feature
+/// root (the hips) is moved in its parent's frame, so a fixed origin joint
+/// above it (the training rig's `joint_Root`) stays where it is, as the
+/// model and the data expect.
 pub fn place(m: &mut Motion, cfg: &FeatureConfig, f: usize, to_pos: Vec3, to_heading: Quat) {
-    if f >= m.frames() {
+    if f >= m.frames() || cfg.root >= m.joints() {
         return;
     }
     let up = cfg.up;
     let turn = to_heading * root_heading(m, cfg, f).inverse();
-    let pivot = m.fk().frame_positions(f)[cfg.root];
+    let w = m.fk();
+    let pivot = w.frame_positions(f)[cfg.root];
     let shift = to_pos - pivot;
     let shift = shift - up * up.dot(shift);
     let nj = m.joints();
+    let r = cfg.root;
+    let parent = m.skeleton.joints[r].parent;
     for k in 0..m.frames() {
-        for j in 0..nj {
-            if m.skeleton.joints[j].parent.is_none() {
-                let i = k * nj + j;
-                m.rotations[i] = (turn * m.rotations[i]).normalize();
-                m.translations[i] = turn * (m.translations[i] - pivot) + pivot + shift;
-            }
-        }
+        let (pw, pp) = match parent {
+            Some(p) => (w.frame_rotations(k)[p], w.frame_positions(k)[p]),
+            None => (Quat::IDENTITY, Vec3::ZERO),
+        };
+        let world_rot = (turn * w.frame_rotations(k)[r]).normalize();
+        let world_pos = turn * (w.frame_positions(k)[r] - pivot) + pivot + shift;
+        let i = k * nj + r;
+        m.rotations[i] = (pw.inverse() * world_rot).normalize();
+        m.translations[i] = pw.inverse() * (world_pos - pp);
     }
 }
 
