@@ -151,3 +151,37 @@ fn long_clips_blend_and_swap_over_their_whole_length() {
     let err = err / (260 * a.joints()) as f32;
     assert!(err < 6.0, "α = 0 is {err} cm from A");
 }
+
+#[test]
+fn a_path_three_times_the_clips_stride_gives_a_longer_motion_along_it() {
+    let p = prior();
+    let clip = nemf::edit::sample::sample(&p, 128, 30.0, 11).unwrap();
+    let w = clip.fk();
+    let travel: f32 = (1..128)
+        .map(|f| {
+            let (a, b) = (w.frame_positions(f - 1)[1], w.frame_positions(f)[1]);
+            glam::Vec2::new(b.x - a.x, b.z - a.z).length()
+        })
+        .sum();
+    let start = w.frame_positions(0)[1];
+    let len = 3.0 * travel.max(60.0);
+    let path: Vec<[f32; 2]> = (0..=30).map(|i| [start.x + len * i as f32 / 30.0, start.z + 20.0 * (i as f32 / 5.0).sin()]).collect();
+    let cfg = nemf::edit::renav::RenavConfig { tto: TtoConfig { iters: 150, ..Default::default() }, ..Default::default() };
+    let mut windows = std::collections::BTreeSet::new();
+    let r = nemf::edit::renav::renavigate(&p, &clip, &path, &cfg, &AtomicBool::new(false), &mut |pr| {
+        if let Some(w) = pr.stage.window {
+            windows.insert(w.index);
+        }
+    })
+    .unwrap();
+    assert!(windows.len() >= 3, "{windows:?}");
+    assert!(r.motion.frames() > 2 * 128, "{} frames", r.motion.frames());
+    // It ends near the path's end and never jumps.
+    let wr = r.motion.fk();
+    let end = wr.frame_positions(r.motion.frames() - 1)[1];
+    let goal = path[path.len() - 1];
+    let miss = glam::Vec2::new(end.x - goal[0], end.z - goal[1]).length();
+    assert!(miss < 0.25 * len, "ends {miss} cm from the path's end (path {len} cm, mean path error {}, {} frames)", r.path_err, r.motion.frames());
+    let step = (1..r.motion.frames()).map(|f| (wr.frame_positions(f)[1] - wr.frame_positions(f - 1)[1]).length()).fold(0f32, f32::max);
+    assert!(step < 15.0, "root jumps {step} cm in one frame");
+}

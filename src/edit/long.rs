@@ -119,6 +119,57 @@ pub fn chain(out: &mut Motion, mut next: Motion, start: usize, cfg: &crate::moti
     crossfade(out, &next, start);
 }
 
+/// Runs `solve(i, report)` for every `i` in `todo` on up to as many threads
+/// as there are cores (the windows of a long shot are independent), passing
+/// each thread's progress reports on to `on_progress` from this thread (the
+/// caller's callback need not be thread-safe). Results come back by index.
+pub fn solve_parallel<R: Send>(
+    todo: &[usize],
+    cancel: &AtomicBool,
+    on_progress: &mut dyn FnMut(&Progress),
+    solve: &(dyn Fn(usize, &mut dyn FnMut(&Progress)) -> R + Sync),
+) -> Vec<(usize, R)> {
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(todo.len()).max(1);
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let done: Mutex<Vec<(usize, R)>> = Mutex::new(Vec::new());
+    let (tx, rx) = std::sync::mpsc::channel::<Progress>();
+    std::thread::scope(|scope| {
+        for _ in 0..threads {
+            let tx = tx.clone();
+            let (next, done) = (&next, &done);
+            scope.spawn(move || {
+                loop {
+                    let k = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    let Some(&i) = todo.get(k) else { break };
+                    if cancel.load(std::sync::atomic::Ordering::Relaxed) {
+                        break;
+                    }
+                    let r = solve(i, &mut |p: &Progress| {
+                        let _ = tx.send(p.clone());
+                    });
+                    if let Ok(mut v) = done.lock() {
+                        v.push((i, r));
+                    }
+                }
+            });
+        }
+        drop(tx);
+        for p in rx.iter() {
+            on_progress(&p);
+        }
+    });
+    done.into_inner().unwrap_or_default()
+}
+
+/// Marks a window's reports: which window, and its share of the whole.
+pub fn in_window(p: &Progress, mark: WindowMark) -> Progress {
+    let mut stage = p.stage;
+    stage.window = Some(mark);
+    stage.done_before += mark.index * stage.total;
+    stage.total *= mark.count;
+    Progress { stage, ..p.clone() }
+}
+
 fn smoothstep(x: f32) -> f32 {
     let x = x.clamp(0.0, 1.0);
     x * x * (3.0 - 2.0 * x)
@@ -173,46 +224,13 @@ pub fn inbetween(
     // The windows to solve, on up to as many threads as there are cores
     // (windows are independent; one window's solve is mostly one core's work).
     let todo: Vec<usize> = (0..count).filter(|&i| per_window[i].is_none()).collect();
-    let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(todo.len()).max(1);
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    let solved: Mutex<Vec<(usize, Result<Vec<Solution>, InbetweenError>)>> = Mutex::new(Vec::new());
-    // The solving threads send their reports here; this thread forwards them
-    // (the caller's callback need not be thread-safe).
-    let (tx, rx) = std::sync::mpsc::channel::<Progress>();
-    std::thread::scope(|scope| {
-        for _ in 0..threads {
-            let tx = tx.clone();
-            let (next, solved, todo, plan, frames) = (&next, &solved, &todo, &plan, &frames);
-            scope.spawn(move || {
-                loop {
-                    let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                    let Some(&index) = todo.get(i) else { break };
-                    if cancel.load(std::sync::atomic::Ordering::Relaxed) {
-                        break;
-                    }
-                    let (s, e) = plan[index];
-                    let mark = WindowMark { index, count, first: frames[s], last: frames[e] };
-                    let mut on = |p: &Progress| {
-                        let mut stage = p.stage;
-                        stage.window = Some(mark);
-                        stage.done_before += index * stage.total;
-                        stage.total *= count;
-                        let _ = tx.send(Progress { stage, ..p.clone() });
-                    };
-                    let one = InbetweenConfig { cache: None, ..cfg.clone() };
-                    let r = super::inbetween::inbetween_window(prior, clip, &keys[s..=e], &one, cancel, &mut on).map(|r| r.solutions);
-                    if let Ok(mut v) = solved.lock() {
-                        v.push((index, r));
-                    }
-                }
-            });
-        }
-        drop(tx);
-        for p in rx.iter() {
-            on_progress(&p);
-        }
-    });
-    for (index, r) in solved.into_inner().unwrap_or_default() {
+    let solve = |index: usize, report: &mut dyn FnMut(&Progress)| {
+        let (s, e) = plan[index];
+        let mark = WindowMark { index, count, first: frames[s], last: frames[e] };
+        let one = InbetweenConfig { cache: None, ..cfg.clone() };
+        super::inbetween::inbetween_window(prior, clip, &keys[s..=e], &one, cancel, &mut |p| report(&in_window(p, mark))).map(|r| r.solutions)
+    };
+    for (index, r) in solve_parallel(&todo, cancel, on_progress, &solve) {
         per_window[index] = Some(r?);
     }
     if cancel.load(std::sync::atomic::Ordering::Relaxed) || per_window.iter().any(Option::is_none) {

@@ -28,6 +28,8 @@ pub enum RenavError {
     ZeroLength,
     #[error("global motion predictor missing beside the model: re-navigation needs it")]
     NoPredictor,
+    #[error("the path needs {0} model windows; at most {1} (10 minutes) are solved at once")]
+    TooLong(usize, usize),
     #[error(transparent)]
     Prior(#[from] PriorError),
 }
@@ -202,6 +204,118 @@ pub fn renavigate(
         return crate::edit::foreign::renavigate(prior, reference, None, path, cfg, cancel, on_progress);
     }
     prior.check(reference)?;
+    if path.len() < 2 {
+        return Err(RenavError::TooFewPoints(path.len()));
+    }
+    if let Some(i) = path.iter().position(|p| !(p[0].is_finite() && p[1].is_finite())) {
+        return Err(RenavError::NonFinite(i));
+    }
+    if let Some(r) = long(prior, reference, path, cfg, cancel, on_progress)? {
+        return Ok(r);
+    }
+    renavigate_window(prior, reference, path, cfg, cancel, on_progress)
+}
+
+/// The floor distance `r30`'s root covers over its first `t` frames.
+fn travel(r30: &Motion, t: usize, root: usize) -> f32 {
+    let w = r30.fk();
+    (1..t.min(w.frames()))
+        .map(|f| {
+            let (a, b) = (w.frame_positions(f - 1)[root], w.frame_positions(f)[root]);
+            glam::Vec2::new(b.x - a.x, b.z - a.z).length()
+        })
+        .sum()
+}
+
+/// The part of polyline `p` between arc lengths `a` and `b`.
+fn sub_path(p: &[[f32; 2]], a: f32, b: f32) -> Vec<[f32; 2]> {
+    let mut acc = 0f32;
+    let mut out = vec![];
+    let lerp = |u: [f32; 2], v: [f32; 2], t: f32| [u[0] + (v[0] - u[0]) * t, u[1] + (v[1] - u[1]) * t];
+    for w in p.windows(2) {
+        let d = ((w[1][0] - w[0][0]).powi(2) + (w[1][1] - w[0][1]).powi(2)).sqrt();
+        let (s, e) = (acc, acc + d);
+        if e >= a && s <= b && d > 0.0 {
+            if out.is_empty() {
+                out.push(lerp(w[0], w[1], ((a - s) / d).clamp(0.0, 1.0)));
+            }
+            if e <= b {
+                out.push(w[1]);
+            } else {
+                out.push(lerp(w[0], w[1], ((b - s) / d).clamp(0.0, 1.0)));
+            }
+        }
+        acc = e;
+    }
+    out
+}
+
+/// A path longer than the reference walks in one window (by a quarter):
+/// windows chained along it, each re-navigating the reference along its
+/// stretch, every window starting where the previous stands, cross-faded.
+fn long(
+    prior: &Prior,
+    reference: &Motion,
+    path: &[[f32; 2]],
+    cfg: &RenavConfig,
+    cancel: &AtomicBool,
+    on_progress: &mut dyn FnMut(&Progress),
+) -> Result<Option<Renav>, RenavError> {
+    let rate = prior.meta.fps;
+    let r30 = if (reference.fps - rate).abs() > 1e-3 { reference.resample(rate) } else { reference.clone() };
+    let t = r30.frames().min(prior.window());
+    let per = travel(&r30, t, prior.meta.features.root);
+    let length: f32 = path.windows(2).map(|w| ((w[1][0] - w[0][0]).powi(2) + (w[1][1] - w[0][1]).powi(2)).sqrt()).sum();
+    if t < 4 || per <= 1e-6 || length <= 1.25 * per {
+        return Ok(None);
+    }
+    let overlap = (crate::edit::long::MIN_OVERLAP_S * rate).round() as usize;
+    let frac = overlap as f32 / (t - 1) as f32;
+    let count = ((length / per - frac) / (1.0 - frac)).ceil().max(2.0) as usize;
+    let limit = (crate::edit::long::MAX_SPAN_S * rate) as usize / (t - overlap);
+    if count > limit {
+        return Err(RenavError::TooLong(count, limit));
+    }
+    let seg = length / (count as f32 - (count - 1) as f32 * frac);
+    let step = seg * (1.0 - frac);
+    let todo: Vec<usize> = (0..count).collect();
+    let solve = |i: usize, report: &mut dyn FnMut(&Progress)| {
+        let sub = sub_path(path, i as f32 * step, i as f32 * step + seg);
+        let mark = crate::edit::tto::WindowMark { index: i, count, first: i * (t - 1 - overlap), last: i * (t - 1 - overlap) + t - 1 };
+        renavigate_window(prior, reference, &sub, cfg, cancel, &mut |p| report(&crate::edit::long::in_window(p, mark)))
+    };
+    let mut parts: Vec<Option<Renav>> = (0..count).map(|_| None).collect();
+    for (i, r) in crate::edit::long::solve_parallel(&todo, cancel, on_progress, &solve) {
+        parts[i] = Some(r?);
+    }
+    let parts: Vec<Renav> = parts.into_iter().flatten().collect();
+    if parts.len() < count {
+        // Cancelled: what was solved, the caller discards it.
+        return Ok(parts.into_iter().next());
+    }
+    let mut out = parts[0].motion.clone();
+    let (mut energy, mut iters, mut err) = (0.0, 0, 0.0);
+    for (i, r) in parts.iter().enumerate() {
+        if i > 0 {
+            let start = ((i * (t - 1 - overlap)) as f32 * cfg.fps / rate).round() as usize;
+            crate::edit::long::chain(&mut out, r.motion.clone(), start, &prior.meta.features);
+        }
+        energy += r.energy;
+        iters += r.iters;
+        err += r.path_err / count as f32;
+    }
+    Ok(Some(Renav { motion: out, energy, iters, path_err: err }))
+}
+
+/// Re-navigation within one model window.
+fn renavigate_window(
+    prior: &Prior,
+    reference: &Motion,
+    path: &[[f32; 2]],
+    cfg: &RenavConfig,
+    cancel: &AtomicBool,
+    on_progress: &mut dyn FnMut(&Progress),
+) -> Result<Renav, RenavError> {
     if path.len() < 2 {
         return Err(RenavError::TooFewPoints(path.len()));
     }
