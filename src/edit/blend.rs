@@ -51,12 +51,15 @@ fn encode_range(prior: &Prior, m30: &Motion, s: usize, e: usize) -> Result<Code,
     })
 }
 
+/// The codes of one window pair: (z_l, z_g) from A's and B's codes.
+type CodePick<'a> = &'a dyn Fn(&Code, &Code) -> candle_core::Result<(Tensor, Tensor)>;
+
 /// Frames of overlap between neighbouring windows of whole-clip edits (model rate).
 const OVERLAP: usize = 32;
 
 /// Both clips window by window: `codes(a_window, b_window)` gives the code to
 /// decode; windows chained and cross-faded, as long as the shorter clip.
-fn whole(prior: &Prior, a: &Motion, b: &Motion, fps: f32, codes: &dyn Fn(&Code, &Code) -> candle_core::Result<(Tensor, Tensor)>) -> Result<Motion, PriorError> {
+fn whole(prior: &Prior, a: &Motion, b: &Motion, fps: f32, codes: CodePick) -> Result<Motion, PriorError> {
     prior.check(a)?;
     prior.check(b)?;
     let (a30, b30) = (at_model_rate(prior, a), at_model_rate(prior, b));

@@ -119,6 +119,9 @@ pub fn chain(out: &mut Motion, mut next: Motion, start: usize, cfg: &crate::moti
     crossfade(out, &next, start);
 }
 
+/// One window's solve: its index and where to send its progress.
+pub type WindowSolve<'a, R> = &'a (dyn Fn(usize, &mut dyn FnMut(&Progress)) -> R + Sync);
+
 /// Runs `solve(i, report)` for every `i` in `todo` on up to as many threads
 /// as there are cores (the windows of a long shot are independent), passing
 /// each thread's progress reports on to `on_progress` from this thread (the
@@ -127,7 +130,7 @@ pub fn solve_parallel<R: Send>(
     todo: &[usize],
     cancel: &AtomicBool,
     on_progress: &mut dyn FnMut(&Progress),
-    solve: &(dyn Fn(usize, &mut dyn FnMut(&Progress)) -> R + Sync),
+    solve: WindowSolve<R>,
 ) -> Vec<(usize, R)> {
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(todo.len()).max(1);
     let next = std::sync::atomic::AtomicUsize::new(0);
@@ -251,11 +254,11 @@ pub fn inbetween(
     let scale = cfg.fps / clip.fps;
     let mut solutions = Vec::with_capacity(answers);
     for r in 0..answers {
-        let mut out = per_window[0][r].span.clone();
         let mut sol = per_window[0][r].clone();
-        for (w, &(s, _)) in plan.iter().enumerate().skip(1) {
+        let mut out = sol.span.clone();
+        for (sols, &(s, _)) in per_window.iter().zip(&plan).skip(1) {
             let start = ((frames[s] - k0) as f32 * scale).round() as usize;
-            let next = &per_window[w][r];
+            let next = &sols[r];
             crossfade(&mut out, &next.span, start);
             sol.energy += next.energy;
             sol.iters += next.iters;

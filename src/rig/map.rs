@@ -72,8 +72,10 @@ pub fn side_of(name: &str) -> Option<Side> {
         if boundary && !tokens.last().is_some_and(|t| t.is_empty()) {
             tokens.push(String::new());
         }
-        if c.is_ascii_alphanumeric() {
-            tokens.last_mut().map(|t| t.push(c));
+        if c.is_ascii_alphanumeric()
+            && let Some(t) = tokens.last_mut()
+        {
+            t.push(c);
         }
     }
     for t in &tokens {

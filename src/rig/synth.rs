@@ -153,9 +153,9 @@ pub fn rebase(m: &Motion, b: &dyn Fn(usize) -> Quat) -> Motion {
     let mut out = m.clone();
     let nj = s.len();
     for f in 0..m.frames() {
-        for j in 0..nj {
+        for (j, b) in bs.iter().enumerate() {
             let i = f * nj + j;
-            out.rotations[i] = (par(j).inverse() * m.rotations[i] * bs[j]).normalize();
+            out.rotations[i] = (par(j).inverse() * m.rotations[i] * *b).normalize();
             out.translations[i] = par(j).inverse() * m.translations[i];
         }
     }
@@ -388,8 +388,8 @@ pub fn proportions(m: &Motion, legs: f32, arms: f32) -> Motion {
         }
     }
     for f in 0..m.frames() {
-        for j in 0..nj {
-            let s = if m.skeleton.joints[j].parent.is_some() { k[j] } else { legs };
+        for (j, &kj) in k.iter().enumerate() {
+            let s = if m.skeleton.joints[j].parent.is_some() { kj } else { legs };
             out.translations[f * nj + j] *= s;
         }
     }
