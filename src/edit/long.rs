@@ -126,12 +126,7 @@ pub type WindowSolve<'a, R> = &'a (dyn Fn(usize, &mut dyn FnMut(&Progress)) -> R
 /// as there are cores (the windows of a long shot are independent), passing
 /// each thread's progress reports on to `on_progress` from this thread (the
 /// caller's callback need not be thread-safe). Results come back by index.
-pub fn solve_parallel<R: Send>(
-    todo: &[usize],
-    cancel: &AtomicBool,
-    on_progress: &mut dyn FnMut(&Progress),
-    solve: WindowSolve<R>,
-) -> Vec<(usize, R)> {
+pub fn solve_parallel<R: Send>(todo: &[usize], cancel: &AtomicBool, on_progress: &mut dyn FnMut(&Progress), solve: WindowSolve<R>) -> Vec<(usize, R)> {
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(todo.len()).max(1);
     let next = std::sync::atomic::AtomicUsize::new(0);
     let done: Mutex<Vec<(usize, R)>> = Mutex::new(Vec::new());
