@@ -110,7 +110,8 @@ fn renavigation_follows_the_drawn_path() {
     };
     let (before, after) = (run(0), run(60));
     assert!(after.path_err < 0.5 * before.path_err, "{} → {}", before.path_err, after.path_err);
-    assert_eq!(after.motion.frames(), 90);
+    // A path longer than the clip walks in its 90 frames gives a longer motion.
+    assert!(after.motion.frames() >= 90, "{}", after.motion.frames());
     // It starts on the path's first point.
     let w = after.motion.fk();
     let root = w.frame_positions(0)[prior.meta.features.root];

@@ -264,9 +264,11 @@ fn long(
     let rate = prior.meta.fps;
     let r30 = if (reference.fps - rate).abs() > 1e-3 { reference.resample(rate) } else { reference.clone() };
     let t = r30.frames().min(prior.window());
-    let per = travel(&r30, t, prior.meta.features.root);
+    // A clip that hardly moves still walks at least a metre per window (a
+    // slow walk), so a long path does not become hundreds of windows.
+    let per = travel(&r30, t, prior.meta.features.root).max(100.0 / prior.meta.cm_per_unit);
     let length: f32 = path.windows(2).map(|w| ((w[1][0] - w[0][0]).powi(2) + (w[1][1] - w[0][1]).powi(2)).sqrt()).sum();
-    if t < 4 || per <= 1e-6 || length <= 1.25 * per {
+    if t < 4 || length <= 1.25 * per {
         return Ok(None);
     }
     let overlap = (crate::edit::long::MIN_OVERLAP_S * rate).round() as usize;

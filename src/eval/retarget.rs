@@ -76,14 +76,18 @@ pub fn evaluate(prior: &Prior, files: &[PathBuf], with_inbetween: bool, cfg: &In
         return Err(RetargetEvalError::NoClips);
     }
     let mut rows = vec![];
-    for style in Style::ALL {
-        let mut row = StyleRow { style: style.name().into(), ..Default::default() };
+    // The training rig itself first (no retargeting): the in-between numbers
+    // of the other rows are to be read against it.
+    let styles: Vec<Option<Style>> = std::iter::once(None).chain(Style::ALL.map(Some)).collect();
+    for style in styles {
+        let label = style.map_or("native", Style::name);
+        let mut row = StyleRow { style: label.into(), ..Default::default() };
         let mut ib = InbetweenRow::default();
         let (mut rt_sum, mut rt_n, mut op_sum) = (0f64, 0usize, 0f64);
         for (name, m) in &clips {
             let m = m.slice(0, 121);
-            let f = synth::foreign(&m, style);
-            let err = |e: String| RetargetEvalError::Clip(name.clone(), format!("{}: {e}", style.name()));
+            let f = style.map_or_else(|| m.clone(), |s| synth::foreign(&m, s));
+            let err = |e: String| RetargetEvalError::Clip(name.clone(), format!("{label}: {e}"));
             let map = JointMap::resolve(&f.skeleton, None).map_err(|e| err(e.to_string()))?;
             row.preset = map.preset.clone();
             let rig = Rig::new(&f, map.clone(), &prior.meta.skeleton).map_err(|e| err(e.to_string()))?;
