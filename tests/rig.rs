@@ -228,3 +228,16 @@ fn other_proportions_scale_the_root_and_keep_the_feet_on_the_floor() {
     let e = (0..wf.positions.len()).map(|i| (wb.positions[i] - wf.positions[i]).length()).fold(0f32, f32::max);
     assert!(e * 2.54 < 1.0, "{e}");
 }
+
+/// Writes the foreign rigs of a sampled motion as BVH, for trying them by
+/// hand (`NEMF_FOREIGN_OUT=dir cargo test --release --test rig write_foreign -- --ignored`).
+#[test]
+#[ignore]
+fn write_foreign_examples() {
+    let dir = std::path::PathBuf::from(std::env::var("NEMF_FOREIGN_OUT").expect("NEMF_FOREIGN_OUT"));
+    let p = prior();
+    let m = sample_from(&p, 240, 30.0, 7, SampleFrom::Data).unwrap();
+    for style in Style::ALL {
+        nemf::io::save_motion(&synth::foreign(&m, style), &dir.join(format!("{}.bvh", style.name())), None).unwrap();
+    }
+}

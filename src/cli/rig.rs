@@ -17,8 +17,8 @@ pub fn map(a: MapArgs) -> Result<()> {
         return say_json(&j);
     }
     say(format_args!("{}: {} ({:.0} % of the prior's roles)", a.file.display(), j.preset.as_deref().unwrap_or("matched by hierarchy"), j.coverage * 100.0))?;
-    for (role, joint) in &j.roles {
-        say(format_args!("  {role:<12} {joint}"))?;
+    for (role, &joint) in &jm.roles {
+        say(format_args!("  {:<12} {}", role.name(), m.skeleton.joints[joint].name))?;
     }
     if !j.unmapped.is_empty() {
         say(format_args!("  no role (keep their own motion): {}", j.unmapped.join(", ")))?;
