@@ -211,6 +211,9 @@ pub struct EvalRetargetArgs {
     /// Also in-between each foreign clip with keys every 20 frames over 121 frames, against SLERP.
     #[arg(long)]
     pub inbetween: bool,
+    /// Pin planted feet in the in-betweens before measuring (`inbetween --foot-cleanup`).
+    #[arg(long)]
+    pub foot_cleanup: bool,
     #[arg(long)]
     pub model: Option<PathBuf>,
     #[arg(long)]

@@ -94,7 +94,7 @@ pub fn retarget(a: super::args::EvalRetargetArgs) -> Result<()> {
     let step = (files.len() / a.clips).max(1);
     let picked: Vec<_> = files.into_iter().step_by(step).take(a.clips).collect();
     let cfg = nemf::edit::inbetween::InbetweenConfig::default();
-    let rows = nemf::eval::retarget::evaluate(&prior, &picked, a.inbetween, &cfg)?;
+    let rows = nemf::eval::retarget::evaluate(&prior, &picked, a.inbetween, a.foot_cleanup, &cfg)?;
     if a.json {
         return say_json(&rows);
     }

@@ -64,7 +64,9 @@ fn pos_err(a: &Motion, b: &Motion, cm: f32) -> f32 {
     (0..n).map(|i| (wa.positions[i] - wb.positions[i]).length()).sum::<f32>() / n.max(1) as f32 * cm
 }
 
-pub fn evaluate(prior: &Prior, files: &[PathBuf], with_inbetween: bool, cfg: &InbetweenConfig) -> Result<Vec<StyleRow>, RetargetEvalError> {
+/// `foot_cleanup`: the in-betweens get `edit::footlock::clean` (as
+/// `nemf inbetween --foot-cleanup` does) before they are measured.
+pub fn evaluate(prior: &Prior, files: &[PathBuf], with_inbetween: bool, foot_cleanup: bool, cfg: &InbetweenConfig) -> Result<Vec<StyleRow>, RetargetEvalError> {
     let mut clips = vec![];
     for f in files {
         let m = crate::io::load_motion(f, None).map_err(|e| RetargetEvalError::Clip(f.display().to_string(), e.to_string()))?;
@@ -117,9 +119,10 @@ pub fn evaluate(prior: &Prior, files: &[PathBuf], with_inbetween: bool, cfg: &In
             if with_inbetween {
                 let keys: Vec<Key> = (0..=120).step_by(20).map(Key::full).collect();
                 let r = crate::edit::foreign::inbetween(prior, &f, None, &keys, cfg, &AtomicBool::new(false), &mut |_| {}).map_err(|e| err(e.to_string()))?;
-                let out = r.splice(&f, 0);
-                let slerp = slerp_inbetween(&f, &(0..=120).step_by(20).collect::<Vec<_>>()).map_err(|e| err(e.to_string()))?;
                 let feet = FootConfig::detect(&[&f], glam::Vec3::Y);
+                let out = r.splice(&f, 0);
+                let out = if foot_cleanup { crate::edit::footlock::clean(&out, &feet, cm, &Default::default()) } else { out };
+                let slerp = slerp_inbetween(&f, &(0..=120).step_by(20).collect::<Vec<_>>()).map_err(|e| err(e.to_string()))?;
                 let w = out.fk();
                 let wf = f.fk();
                 for k in (0..=120).step_by(20) {
