@@ -35,6 +35,9 @@ pub struct Row {
     pub gap: usize,
     pub fid: f64,
     pub fs: f64,
+    /// Mean per-joint world position error against the ground truth over
+    /// the in-between frames (cm; keys included, where every method is exact).
+    pub pos_err_cm: f64,
     pub windows: usize,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub key_err_deg_raw: Option<f64>,
@@ -63,6 +66,13 @@ pub struct SeamRow {
     pub nemf_ratio_max: f64,
     /// The same frames of the ground truth (how uneven real motion is there).
     pub truth_ratio_mean: f64,
+}
+
+/// Mean per-joint world distance between two clips of the same skeleton (clip units).
+fn mean_position_error(a: &Motion, b: &Motion) -> f32 {
+    let (wa, wb) = (a.fk(), b.fk());
+    let n = wa.positions.len().min(wb.positions.len()).max(1);
+    (0..wa.positions.len().min(wb.positions.len())).map(|i| (wa.positions[i] - wb.positions[i]).length()).sum::<f32>() / n as f32
 }
 
 /// Largest joint acceleration (world, per frame²) in the join frames
@@ -181,6 +191,7 @@ pub fn inbetween(prior: &Prior, ex: &Extractor, dir: &Path, args: &InbetweenArgs
     for &gap in &args.gaps {
         let mut results: Vec<Vec<Motion>> = vec![Vec::new(); methods.len()];
         let mut fs: Vec<f64> = vec![0.0; methods.len()];
+        let mut pos: Vec<f64> = vec![0.0; methods.len()];
         let mut truth = Vec::new();
         let (mut kraw, mut kfix, mut gt_fs) = (0.0, 0.0, 0.0);
         let mut ratios: Vec<(f64, f64)> = Vec::new();
@@ -232,6 +243,7 @@ pub fn inbetween(prior: &Prior, ex: &Extractor, dir: &Path, args: &InbetweenArgs
             }
             for (i, m) in outs.into_iter().enumerate() {
                 fs[i] += metrics::foot_skating(&m.slice(span.0, span.1 + 1), &feet, cm) as f64;
+                pos[i] += mean_position_error(&m.slice(span.0, span.1 + 1), &gt.slice(span.0, span.1 + 1)) as f64 * cm as f64;
                 results[i].push(m);
             }
             gt_fs += metrics::foot_skating(&gt.slice(span.0, span.1 + 1), &feet, cm) as f64;
@@ -241,7 +253,7 @@ pub fn inbetween(prior: &Prior, ex: &Extractor, dir: &Path, args: &InbetweenArgs
         for (i, &method) in methods.iter().enumerate() {
             let fid = fid_between(ex, &results[i], &truth)?;
             let (raw, fixed) = if method == "nemf" { (Some(kraw / n), Some(kfix / n)) } else { (None, None) };
-            rows.push(Row { method, gap, fid, fs: fs[i] / n, windows: wins.len(), key_err_deg_raw: raw, key_err_deg: fixed });
+            rows.push(Row { method, gap, fid, fs: fs[i] / n, pos_err_cm: pos[i] / n, windows: wins.len(), key_err_deg_raw: raw, key_err_deg: fixed });
         }
         fs_gt.push((gap, gt_fs / n));
         if !ratios.is_empty() {
