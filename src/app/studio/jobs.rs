@@ -160,7 +160,16 @@ impl StudioApp {
         let cfg = RenavConfig { fps: self.doc.settings.rate, tto, ..RenavConfig::default() };
         let what = format!("re-navigation of '{}'", clip.name);
         let job = Job::Renavigate { reference: clip.motion.clone(), path: self.doc.path.clone(), cfg, map: clip.map.clone() };
+        // The walk along the path is new motion: the clip's keys do not
+        // constrain it. Say so, naming them, rather than drop them silently.
+        let frames: Vec<String> = self.doc.keys.iter().map(|k| k.frame.to_string()).collect();
         self.submit(job, what);
+        if !frames.is_empty() {
+            self.notice = Some(format!(
+                "re-navigation makes new motion along the path: the keys at frames {} are not applied to it (they stay for in-betweening)",
+                frames.join(", ")
+            ));
+        }
     }
 
     pub(super) fn solve_blend(&mut self) {
