@@ -107,6 +107,40 @@ pub fn clean(m: &Motion, feet: &FootConfig, cm: f32, cfg: &FootLockConfig) -> Mo
     out
 }
 
+/// Horizontal distance (cm) under which a foot at two neighbouring keys
+/// counts as standing on the same spot.
+pub const KEY_PLANT_CM: f32 = 2.0;
+
+/// Keeps a foot planted between two neighbouring keys that both have it on
+/// the floor at the same spot (within [`KEY_PLANT_CM`]): between them the
+/// ankle follows the line from one key's position to the other's, by
+/// two-bone IK on hip–knee–ankle. The keys' own frames are not touched, so
+/// they stay exact. `keys`: frames of `m` that are keys, sorted.
+pub fn lock_between_keys(m: &mut Motion, keys: &[usize], feet: &FootConfig, cm: f32) {
+    let up = feet.up;
+    let n = m.frames();
+    for leg in legs(m, feet) {
+        let w = m.fk();
+        for pair in keys.windows(2) {
+            let (a, b) = (pair[0], pair[1]);
+            if b >= n || b <= a + 1 {
+                continue;
+            }
+            let (pa, pb) = (w.frame_positions(a)[leg.ankle], w.frame_positions(b)[leg.ankle]);
+            let low = |p: Vec3| (up.dot(p) - leg.rest) * cm < leg.threshold_cm;
+            let d = pb - pa;
+            let flat = (d - up * up.dot(d)).length() * cm;
+            if !(low(pa) && low(pb) && flat < KEY_PLANT_CM) {
+                continue;
+            }
+            for g in a + 1..b {
+                let t = (g - a) as f32 / (b - a) as f32;
+                two_bone(m, g, &leg, pa.lerp(pb, t));
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -152,5 +186,32 @@ mod tests {
             let p = wb.frame_positions(f);
             assert!(((p[2] - p[1]).length() - 45.0).abs() < 1e-3 && ((p[3] - p[2]).length() - 45.0).abs() < 1e-3);
         }
+    }
+
+    #[test]
+    fn a_foot_planted_at_two_keys_stays_planted_between_them() {
+        let m = leg_clip(21);
+        let feet = FootConfig::detect(&[&m], Vec3::Y);
+        // Keys where the sliding foot is (nearly) at one spot: pin it there.
+        let mut still = m.clone();
+        for f in 0..21 {
+            still.translations[f * 4].x = 0.05 * f as f32;
+        }
+        let mut locked = still.clone();
+        lock_between_keys(&mut locked, &[0, 20], &feet, 1.0);
+        let (w0, w) = (still.fk(), locked.fk());
+        let a = w0.frame_positions(0)[3];
+        let b = w0.frame_positions(20)[3];
+        for f in 1..20 {
+            let want = a.lerp(b, f as f32 / 20.0);
+            assert!((w.frame_positions(f)[3] - want).length() < 0.05, "frame {f}");
+        }
+        // The keys themselves are untouched.
+        assert_eq!(locked.frame_rotations(0), still.frame_rotations(0));
+        assert_eq!(locked.frame_rotations(20), still.frame_rotations(20));
+        // A foot that moves 6 cm between the keys is walking: left alone.
+        let mut walk = m.clone();
+        lock_between_keys(&mut walk, &[0, 20], &feet, 1.0);
+        assert_eq!(walk, m);
     }
 }

@@ -86,6 +86,9 @@ pub struct InbetweenConfig {
     /// asks for the alternatives 1.. in a second job; they come out the same
     /// as in one run, the perturbations being drawn in answer order).
     pub first_answer: usize,
+    /// Keep a foot that two neighbouring full keys show planted on one spot
+    /// planted between them (`edit::footlock::lock_between_keys`).
+    pub lock_planted_feet: bool,
     /// Windows of long spans solved before (the studio's worker keeps one, so
     /// an edit re-solves only the windows it touches); None: none kept.
     pub cache: Option<std::sync::Arc<std::sync::Mutex<crate::edit::long::WindowCache>>>,
@@ -93,7 +96,17 @@ pub struct InbetweenConfig {
 
 impl Default for InbetweenConfig {
     fn default() -> Self {
-        InbetweenConfig { fps: 30.0, alternatives: 1, tto: TtoConfig::default(), root_iters: 100, sigma: 0.5, seed: 0, first_answer: 0, cache: None }
+        InbetweenConfig {
+            fps: 30.0,
+            alternatives: 1,
+            tto: TtoConfig::default(),
+            root_iters: 100,
+            sigma: 0.5,
+            seed: 0,
+            first_answer: 0,
+            lock_planted_feet: true,
+            cache: None,
+        }
     }
 }
 
@@ -302,6 +315,9 @@ pub(crate) fn inbetween_window(
     } else {
         None
     };
+    // Feet planted on one spot at two neighbouring keys stay planted between them.
+    let feet = crate::eval::metrics::FootConfig::detect(&[&seg], up);
+    let cm = crate::eval::metrics::units_to_cm(&seg);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(cfg.seed);
     let mut solutions = Vec::new();
     let answers = cfg.alternatives.max(1);
@@ -356,7 +372,12 @@ pub(crate) fn inbetween_window(
             d.heading[f] = (h0 * d.heading[f]).normalize();
             d.root_pos[f] = h0 * d.root_pos[f] + p0;
         }
-        let span = d.to_motion(&seg, fcfg);
+        let mut span = d.to_motion(&seg, fcfg);
+        if cfg.lock_planted_feet {
+            let at: Vec<usize> =
+                keys.iter().zip(&key_t).filter(|(k, _)| k.joints.is_none()).map(|(_, &t)| correct::frame_at(t, cfg.fps, span.frames())).collect();
+            crate::edit::footlock::lock_between_keys(&mut span, &at, &feet, cm);
+        }
         solutions.push(Solution {
             span,
             energy: r.loss,
