@@ -329,47 +329,68 @@ impl Rig {
         self.role_user.get(j).copied().flatten().map(|r| self.prior_roles[&r])
     }
 
+    /// The two skeletons as source or target of a transfer.
+    fn user_side(&self) -> Side<'_> {
+        Side { skel: &self.user, roles: &self.map.roles, role_of: &self.role_user, reference: &self.ref_user }
+    }
+
+    fn prior_side(&self) -> Side<'_> {
+        Side { skel: &self.prior, roles: &self.prior_roles, role_of: &self.role_prior, reference: &self.ref_prior }
+    }
+
+    /// One frame carried from `src` (its world rotations `ws` and positions
+    /// `ps`) onto `dst`, whose `local`/`trans` start as the pose joints
+    /// without a mapped role keep; `hips` is the target's hips position. The
+    /// same code serves both directions.
+    #[allow(clippy::too_many_arguments)]
+    fn carry_frame(&self, src: &Side, ws: &[Quat], ps: &[Vec3], dst: &Side, local: &mut [Quat], trans: &mut [Vec3], hips: Vec3) {
+        let n = dst.skel.len();
+        let hips_dst = dst.roles[&Role::Hips];
+        let (mut w, mut p) = (vec![Quat::IDENTITY; n], vec![Vec3::ZERO; n]);
+        for k in 0..n {
+            let (wpar, ppar) = match dst.skel.joints[k].parent {
+                Some(q) => (w[q], p[q]),
+                None => (Quat::IDENTITY, Vec3::ZERO),
+            };
+            if k == hips_dst {
+                trans[k] = wpar.inverse() * (hips - ppar);
+            }
+            p[k] = ppar + wpar * trans[k];
+            let Some(r) = dst.role_of[k].filter(|r| src.roles.contains_key(r)) else {
+                w[k] = wpar * local[k];
+                continue;
+            };
+            let i = src.roles[&r];
+            let mut wk = ws[i] * src.reference[i].inverse() * dst.reference[k];
+            if let Some(&a) = self.aim.get(&r) {
+                // Joints between this one and the one it aims at are not
+                // mapped: their pose is still the starting one.
+                let at = |c: usize, wk: Quat| chain_point(dst.skel, k, c, wk, p[k], &|j| local[j], &|j| trans[j]);
+                let d = at(dst.roles[&a], wk) - p[k];
+                let d2 = ps[src.roles[&a]] - ps[i];
+                let lat = self.lateral.get(&r);
+                let l = lat.map(|(x, y)| at(dst.roles[x], wk) - at(dst.roles[y], wk));
+                let l2 = lat.map(|(x, y)| ps[src.roles[x]] - ps[src.roles[y]]);
+                wk = align(d, l, d2, l2) * wk;
+            }
+            local[k] = (wpar.inverse() * wk).normalize();
+            w[k] = wk;
+        }
+    }
+
     /// `m` (on the user's skeleton) carried onto the prior's skeleton.
     pub fn to_prior(&self, m: &Motion) -> Motion {
         let np = self.prior.len();
         let offsets: Vec<Vec3> = self.prior.joints.iter().map(|j| j.offset).collect();
         let hips_u = self.map.roles[&Role::Hips];
-        let hips_p = self.prior_roles[&Role::Hips];
+        let (src, dst) = (self.user_side(), self.prior_side());
         let mut rotations = Vec::with_capacity(m.frames() * np);
         let mut translations = Vec::with_capacity(m.frames() * np);
         for f in 0..m.frames() {
             let (wu, pu) = fk(&m.skeleton, m.frame_rotations(f), m.frame_translations(f));
             let mut local = self.ref_prior_local.clone();
             let mut trans = offsets.clone();
-            let (mut w, mut p) = (vec![Quat::IDENTITY; np], vec![Vec3::ZERO; np]);
-            for i in 0..np {
-                let (wpar, ppar) = match self.prior.joints[i].parent {
-                    Some(q) => (w[q], p[q]),
-                    None => (Quat::IDENTITY, Vec3::ZERO),
-                };
-                if i == hips_p {
-                    trans[i] = wpar.inverse() * (self.point_to_prior(pu[hips_u]) - ppar);
-                }
-                p[i] = ppar + wpar * trans[i];
-                match self.role_prior[i].filter(|r| self.map.roles.contains_key(r)) {
-                    Some(r) => {
-                        let k = self.map.roles[&r];
-                        let mut wi = wu[k] * self.ref_user[k].inverse() * self.ref_prior[i];
-                        if let Some(&a) = self.aim.get(&r) {
-                            let at = |c: usize, wi: Quat| chain_point(&self.prior, i, c, wi, p[i], &|j| self.ref_prior_local[j], &|j| offsets[j]);
-                            let d = at(self.prior_roles[&a], wi) - p[i];
-                            let d2 = pu[self.map.roles[&a]] - pu[k];
-                            let lat = self.lateral.get(&r);
-                            let l = lat.map(|(x, y)| at(self.prior_roles[x], wi) - at(self.prior_roles[y], wi));
-                            let l2 = lat.map(|(x, y)| pu[self.map.roles[x]] - pu[self.map.roles[y]]);
-                            wi = align(d, l, d2, l2) * wi;
-                        }
-                        local[i] = (wpar.inverse() * wi).normalize();
-                        w[i] = wi;
-                    }
-                    None => w[i] = wpar * local[i],
-                }
-            }
+            self.carry_frame(&src, &wu, &pu, &dst, &mut local, &mut trans, self.point_to_prior(pu[hips_u]));
             rotations.extend(local);
             translations.extend(trans);
         }
@@ -381,9 +402,9 @@ impl Rig {
     /// (frame `f` of `base` for frame `f`, its last frame past its end).
     pub fn to_user(&self, p: &Motion, base: &Motion) -> Motion {
         let nu = self.user.len();
-        let hips_u = self.map.roles[&Role::Hips];
         let hips_p = self.prior_roles[&Role::Hips];
         let rest: Vec<Vec3> = self.user.joints.iter().map(|j| j.offset).collect();
+        let (src, dst) = (self.prior_side(), self.user_side());
         let mut rotations = Vec::with_capacity(p.frames() * nu);
         let mut translations = Vec::with_capacity(p.frames() * nu);
         for f in 0..p.frames() {
@@ -394,41 +415,20 @@ impl Rig {
             } else {
                 (vec![Quat::IDENTITY; nu], rest.clone())
             };
-            let (mut w, mut pu) = (vec![Quat::IDENTITY; nu], vec![Vec3::ZERO; nu]);
-            for k in 0..nu {
-                let (wpar, ppar) = match self.user.joints[k].parent {
-                    Some(q) => (w[q], pu[q]),
-                    None => (Quat::IDENTITY, Vec3::ZERO),
-                };
-                if k == hips_u {
-                    trans[k] = wpar.inverse() * (self.point_to_user(pp[hips_p]) - ppar);
-                }
-                pu[k] = ppar + wpar * trans[k];
-                match self.role_user[k] {
-                    Some(r) => {
-                        let i = self.prior_roles[&r];
-                        let mut wk = wp[i] * self.ref_prior[i].inverse() * self.ref_user[k];
-                        if let Some(&a) = self.aim.get(&r) {
-                            let (lc, tc) = (local.clone(), trans.clone());
-                            let at = |c: usize, wk: Quat| chain_point(&self.user, k, c, wk, pu[k], &|j| lc[j], &|j| tc[j]);
-                            let d = at(self.map.roles[&a], wk) - pu[k];
-                            let d2 = pp[self.prior_roles[&a]] - pp[i];
-                            let lat = self.lateral.get(&r);
-                            let l = lat.map(|(x, y)| at(self.map.roles[x], wk) - at(self.map.roles[y], wk));
-                            let l2 = lat.map(|(x, y)| pp[self.prior_roles[x]] - pp[self.prior_roles[y]]);
-                            wk = align(d, l, d2, l2) * wk;
-                        }
-                        local[k] = (wpar.inverse() * wk).normalize();
-                        w[k] = wk;
-                    }
-                    None => w[k] = wpar * local[k],
-                }
-            }
+            self.carry_frame(&src, &wp, &pp, &dst, &mut local, &mut trans, self.point_to_user(pp[hips_p]));
             rotations.extend(local);
             translations.extend(trans);
         }
         Motion { skeleton: self.user.clone(), fps: p.fps, rotations, translations }
     }
+}
+
+/// A skeleton with its roles and reference pose, as one end of a transfer.
+struct Side<'a> {
+    skel: &'a Skeleton,
+    roles: &'a BTreeMap<Role, usize>,
+    role_of: &'a [Option<Role>],
+    reference: &'a [Quat],
 }
 
 #[cfg(test)]
