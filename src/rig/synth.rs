@@ -226,6 +226,30 @@ fn fingers(m: &Motion, names: [[&str; 2]; 2]) -> Motion {
     out
 }
 
+/// The limb names Mixamo and CMU share (`LeftForeArm`, `RightUpLeg`, …) for
+/// the training rig's; other names unchanged.
+fn limb_name(n: &str) -> &str {
+    match n {
+        "Shoulder_L" => "LeftShoulder",
+        "UpperArm_L" => "LeftArm",
+        "LowerArm_L" => "LeftForeArm",
+        "Hand_L" => "LeftHand",
+        "UpperLeg_L" => "LeftUpLeg",
+        "LowerLeg_L" => "LeftLeg",
+        "Foot_L" => "LeftFoot",
+        "Toes_L" => "LeftToeBase",
+        "Shoulder_R" => "RightShoulder",
+        "UpperArm_R" => "RightArm",
+        "LowerArm_R" => "RightForeArm",
+        "Hand_R" => "RightHand",
+        "UpperLeg_R" => "RightUpLeg",
+        "LowerLeg_R" => "RightLeg",
+        "Foot_R" => "RightFoot",
+        "Toes_R" => "RightToeBase",
+        other => other,
+    }
+}
+
 /// `m` (on the training rig) rebuilt in `style`, with identical world motion
 /// of the joints the two share (lengths in the style's units).
 pub fn foreign(m: &Motion, style: Style) -> Motion {
@@ -238,23 +262,7 @@ pub fn foreign(m: &Motion, style: Style) -> Motion {
             rename(&mut out, &|n| {
                 let t = match n {
                     "Chest" => "Spine2",
-                    "Shoulder_L" => "LeftShoulder",
-                    "UpperArm_L" => "LeftArm",
-                    "LowerArm_L" => "LeftForeArm",
-                    "Hand_L" => "LeftHand",
-                    "UpperLeg_L" => "LeftUpLeg",
-                    "LowerLeg_L" => "LeftLeg",
-                    "Foot_L" => "LeftFoot",
-                    "Toes_L" => "LeftToeBase",
-                    "Shoulder_R" => "RightShoulder",
-                    "UpperArm_R" => "RightArm",
-                    "LowerArm_R" => "RightForeArm",
-                    "Hand_R" => "RightHand",
-                    "UpperLeg_R" => "RightUpLeg",
-                    "LowerLeg_R" => "RightLeg",
-                    "Foot_R" => "RightFoot",
-                    "Toes_R" => "RightToeBase",
-                    other => other,
+                    other => limb_name(other),
                 };
                 Some(format!("mixamorig:{t}"))
             });
@@ -276,23 +284,7 @@ pub fn foreign(m: &Motion, style: Style) -> Motion {
                         "Spine" => "LowerBack",
                         "MidSpine" => "Spine",
                         "Chest" => "Spine1",
-                        "Shoulder_L" => "LeftShoulder",
-                        "UpperArm_L" => "LeftArm",
-                        "LowerArm_L" => "LeftForeArm",
-                        "Hand_L" => "LeftHand",
-                        "UpperLeg_L" => "LeftUpLeg",
-                        "LowerLeg_L" => "LeftLeg",
-                        "Foot_L" => "LeftFoot",
-                        "Toes_L" => "LeftToeBase",
-                        "Shoulder_R" => "RightShoulder",
-                        "UpperArm_R" => "RightArm",
-                        "LowerArm_R" => "RightForeArm",
-                        "Hand_R" => "RightHand",
-                        "UpperLeg_R" => "RightUpLeg",
-                        "LowerLeg_R" => "RightLeg",
-                        "Foot_R" => "RightFoot",
-                        "Toes_R" => "RightToeBase",
-                        other => other,
+                        other => limb_name(other),
                     }
                     .to_string(),
                 )
