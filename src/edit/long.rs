@@ -211,7 +211,7 @@ pub fn inbetween(
     if span_s > MAX_SPAN_S {
         return Err(InbetweenError::SpanTooLong(span_s, MAX_SPAN_S));
     }
-    let max_s = (prior.window() - 1) as f32 / prior.meta.fps;
+    let max_s = prior.window_seconds();
     let max_span = (max_s * clip.fps + 1e-3).floor() as usize;
     let overlap = (MIN_OVERLAP_S * clip.fps).round() as usize;
     let plan = plan(&frames, max_span, overlap).map_err(|(a, b)| InbetweenError::GapTooLong(a, b, (b - a) as f32 / clip.fps, max_s))?;

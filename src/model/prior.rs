@@ -175,6 +175,11 @@ impl Prior {
         self.meta.config.window
     }
 
+    /// Seconds one model window covers (first to last frame at the model rate).
+    pub fn window_seconds(&self) -> f32 {
+        (self.window() - 1) as f32 / self.meta.fps
+    }
+
     /// Normalised time of frame `i` at `fps` (the decoder's t = 1 is the last
     /// frame of a training window at the training rate).
     pub fn t_of(&self, seconds: f32) -> f32 {

@@ -181,7 +181,7 @@ pub fn inbetween(
     sorted.dedup_by_key(|k| k.frame);
     if let (Some(a), Some(b)) = (sorted.first(), sorted.last())
         && b.frame < clip.frames()
-        && (b.frame - a.frame) as f32 / clip.fps > (prior.window() - 1) as f32 / prior.meta.fps + 1e-4
+        && (b.frame - a.frame) as f32 / clip.fps > prior.window_seconds() + 1e-4
     {
         prior.check(clip)?;
         return crate::edit::long::inbetween(prior, clip, &sorted, cfg, cancel, on_progress);
@@ -219,7 +219,7 @@ pub(crate) fn inbetween_window(
     }
     let (k0, k1) = (keys[0].frame, keys[keys.len() - 1].frame);
     let span_s = (k1 - k0) as f32 / clip.fps;
-    let max_s = (prior.window() - 1) as f32 / prior.meta.fps;
+    let max_s = prior.window_seconds();
     if span_s > max_s + 1e-4 {
         return Err(InbetweenError::SpanTooLong(span_s, max_s));
     }
