@@ -227,6 +227,11 @@ fn travel(r30: &Motion, t: usize, root: usize) -> f32 {
         .sum()
 }
 
+/// Length of a floor polyline.
+fn path_length(p: &[[f32; 2]]) -> f32 {
+    p.windows(2).map(|w| ((w[1][0] - w[0][0]).powi(2) + (w[1][1] - w[0][1]).powi(2)).sqrt()).sum()
+}
+
 /// The part of polyline `p` between arc lengths `a` and `b`.
 fn sub_path(p: &[[f32; 2]], a: f32, b: f32) -> Vec<[f32; 2]> {
     let mut acc = 0f32;
@@ -267,7 +272,7 @@ fn long(
     // A clip that hardly moves still walks at least a metre per window (a
     // slow walk), so a long path does not become hundreds of windows.
     let per = travel(&r30, t, prior.meta.features.root).max(100.0 / prior.meta.cm_per_unit);
-    let length: f32 = path.windows(2).map(|w| ((w[1][0] - w[0][0]).powi(2) + (w[1][1] - w[0][1]).powi(2)).sqrt()).sum();
+    let length = path_length(path);
     if t < 4 || length <= 1.25 * per {
         return Ok(None);
     }
@@ -318,12 +323,7 @@ fn renavigate_window(
     cancel: &AtomicBool,
     on_progress: &mut dyn FnMut(&Progress),
 ) -> Result<Renav, RenavError> {
-    if path.len() < 2 {
-        return Err(RenavError::TooFewPoints(path.len()));
-    }
-    if let Some(i) = path.iter().position(|p| !(p[0].is_finite() && p[1].is_finite())) {
-        return Err(RenavError::NonFinite(i));
-    }
+    // The path's points were checked by `renavigate`; stretches of it are too.
     if prior.gmp.is_none() {
         return Err(RenavError::NoPredictor);
     }
@@ -333,7 +333,7 @@ fn renavigate_window(
     if t < 4 {
         return Err(RenavError::Prior(PriorError::Skeleton(format!("reference has {} frames; at least 4 are needed", r30.frames()))));
     }
-    let length: f32 = path.windows(2).map(|w| ((w[1][0] - w[0][0]).powi(2) + (w[1][1] - w[0][1]).powi(2)).sqrt()).sum();
+    let length = path_length(path);
     if length <= 1e-6 {
         return Err(RenavError::ZeroLength);
     }
