@@ -7,7 +7,7 @@
 //! tasks (baselines and test-time optimisation); `eval`, metrics and
 //! benchmarks; `io`, file formats above the core (glTF); `rig`, joint maps
 //! and retargeting between the user's skeleton and the prior's; `render`, the wgpu
-//! renderer (no UI code); `worker`, the thread that runs model jobs for the
+//! renderer (no UI code); `parallel`, how many threads a computation may use; `worker`, the thread that runs model jobs for the
 //! UI; `app`, the egui studio.
 
 pub mod app;
@@ -17,6 +17,7 @@ pub mod eval;
 pub mod io;
 pub mod model;
 pub mod motion;
+pub mod parallel;
 pub mod render;
 pub mod rig;
 pub mod worker;

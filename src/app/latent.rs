@@ -32,25 +32,20 @@ impl Default for LatentPanel {
     }
 }
 
-/// A side-view stick figure of the middle frame, for alternative previews.
+/// A side-view stick figure at a quarter, half and three quarters of the
+/// motion, for alternative previews.
 fn thumbnail(ui: &mut egui::Ui, m: &Motion, selected: bool) -> egui::Response {
     let (rect, resp) = ui.allocate_exact_size(Vec2::new(72.0, 96.0), Sense::click());
     let painter = ui.painter_at(rect);
     painter.rect_filled(rect, 4.0, if selected { Color32::from_rgb(60, 70, 90) } else { Color32::from_rgb(32, 34, 40) });
-    if m.frames() > 0 {
-        let w = m.fk();
-        let n = m.frames();
-        let (lo, hi) = crate::render::figure::bounds(&w, 0..n);
-        let span = (hi - lo).max_element().max(1e-3);
-        for (k, f) in [n / 4, n / 2, 3 * n / 4].into_iter().enumerate() {
-            let p = w.frame_positions(f);
-            let to = |v: glam::Vec3| {
-                Pos2::new(rect.left() + 6.0 + (v.x - lo.x) / span * (rect.width() - 12.0), rect.bottom() - 6.0 - (v.y - lo.y) / span * (rect.height() - 12.0))
-            };
+    let n = m.frames();
+    if n > 0 {
+        let frames = [n / 4, n / 2, 3 * n / 4];
+        for (k, pts) in thumbnail_figures(&m.fk(), &frames, rect.shrink(6.0)).iter().enumerate() {
             let alpha = [90, 160, 255][k];
             for (j, joint) in m.skeleton.joints.iter().enumerate() {
                 if let Some(q) = joint.parent {
-                    painter.line_segment([to(p[q]), to(p[j])], Stroke::new(1.5, Color32::from_rgba_unmultiplied(230, 140, 60, alpha)));
+                    painter.line_segment([pts[q], pts[j]], Stroke::new(1.5, Color32::from_rgba_unmultiplied(230, 140, 60, alpha)));
                 }
             }
         }
@@ -59,6 +54,33 @@ fn thumbnail(ui: &mut egui::Ui, m: &Motion, selected: bool) -> egui::Response {
         painter.rect_stroke(rect, 4.0, Stroke::new(1.5, Color32::from_rgb(255, 200, 60)), egui::StrokeKind::Inside);
     }
     resp
+}
+
+/// Screen points of each frame's joints (world positions `w`), side view
+/// (x across, up the y axis), each figure centred on its own joints so a
+/// motion that travels still shows the whole figure, all figures scaled
+/// together (aspect kept) to fill `rect` and centred in it.
+fn thumbnail_figures(w: &crate::motion::skeleton::WorldPose, frames: &[usize], rect: egui::Rect) -> Vec<Vec<Pos2>> {
+    let figs: Vec<Vec<glam::Vec2>> = frames
+        .iter()
+        .map(|&f| {
+            let p = w.frame_positions(f.min(w.frames().saturating_sub(1)));
+            let cx = p.iter().map(|v| v.x).sum::<f32>() / p.len().max(1) as f32;
+            p.iter().map(|v| glam::Vec2::new(v.x - cx, v.y)).collect()
+        })
+        .collect();
+    let (mut lo, mut hi) = (glam::Vec2::splat(f32::INFINITY), glam::Vec2::splat(f32::NEG_INFINITY));
+    for v in figs.iter().flatten() {
+        lo = lo.min(*v);
+        hi = hi.max(*v);
+    }
+    if !lo.is_finite() || !hi.is_finite() {
+        return figs.iter().map(|f| vec![rect.center(); f.len()]).collect();
+    }
+    let size = (hi - lo).max(glam::Vec2::splat(1e-6));
+    let scale = (rect.width() / size.x).min(rect.height() / size.y);
+    let mid = (lo + hi) * 0.5;
+    figs.iter().map(|f| f.iter().map(|v| Pos2::new(rect.center().x + (v.x - mid.x) * scale, rect.center().y - (v.y - mid.y) * scale)).collect()).collect()
 }
 
 impl LatentPanel {
@@ -137,5 +159,35 @@ impl LatentPanel {
             });
         }
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn thumbnails_frame_the_whole_figure_of_a_travelling_motion() {
+        // A 22-joint chain walking 6 units along x in 120 frames (taller than wide, 1.7 units high).
+        let mut m = crate::eval::bench::synthetic_clip(120, 22);
+        let nj = m.joints();
+        for f in 0..m.frames() {
+            m.translations[f * nj].x = f as f32 * 0.05;
+        }
+        let w = m.fk();
+        let rect = egui::Rect::from_min_size(Pos2::new(10.0, 20.0), Vec2::new(60.0, 84.0));
+        let figs = thumbnail_figures(&w, &[30, 60, 90], rect);
+        let all: Vec<Pos2> = figs.iter().flatten().copied().collect();
+        assert!(all.iter().all(|p| rect.expand(1e-3).contains(*p)), "a point outside the frame");
+        let (lo, hi) = all.iter().fold((Pos2::new(f32::MAX, f32::MAX), Pos2::new(f32::MIN, f32::MIN)), |(a, b), p| (a.min(*p), b.max(*p)));
+        // The figures fill the frame along one side and are centred along the other.
+        let fill = ((hi.x - lo.x) / rect.width()).max((hi.y - lo.y) / rect.height());
+        assert!(fill > 0.99, "figures fill {fill:.2} of the frame");
+        assert!(((lo.x + hi.x) * 0.5 - rect.center().x).abs() < 0.5 && ((lo.y + hi.y) * 0.5 - rect.center().y).abs() < 0.5);
+        // Each figure stays near the middle however far the motion has travelled.
+        for f in &figs {
+            let cx = f.iter().map(|p| p.x).sum::<f32>() / f.len() as f32;
+            assert!((cx - rect.center().x).abs() < rect.width() * 0.3, "figure centred at {cx}");
+        }
     }
 }

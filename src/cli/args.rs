@@ -235,7 +235,7 @@ pub struct EvalInbetweenArgs {
     pub max_windows: usize,
     #[arg(long, default_value_t = 600)]
     pub iters: usize,
-    #[arg(long, default_value_t = 100)]
+    #[arg(long, default_value_t = nemf::edit::inbetween::ROOT_ITERS)]
     pub root_iters: usize,
     /// Long mode: in-between spans of this many frames (at the model's rate)
     /// instead of one 128-frame window, and report the seams between windows.
@@ -317,7 +317,7 @@ pub struct InbetweenArgs {
     pub iters: usize,
     /// Iterations of the second stage that fits the keyed root positions
     /// through the global motion predictor (0: off).
-    #[arg(long, default_value_t = 100)]
+    #[arg(long, default_value_t = nemf::edit::inbetween::ROOT_ITERS)]
     pub root_iters: usize,
     /// Pin planted feet with two-bone IK after solving.
     #[arg(long)]

@@ -119,46 +119,6 @@ pub fn chain(out: &mut Motion, mut next: Motion, start: usize, cfg: &crate::moti
     crossfade(out, &next, start);
 }
 
-/// One window's solve: its index and where to send its progress.
-pub type WindowSolve<'a, R> = &'a (dyn Fn(usize, &mut dyn FnMut(&Progress)) -> R + Sync);
-
-/// Runs `solve(i, report)` for every `i` in `todo` on up to as many threads
-/// as there are cores (the windows of a long shot are independent), passing
-/// each thread's progress reports on to `on_progress` from this thread (the
-/// caller's callback need not be thread-safe). Results come back by index.
-pub fn solve_parallel<R: Send>(todo: &[usize], cancel: &AtomicBool, on_progress: &mut dyn FnMut(&Progress), solve: WindowSolve<R>) -> Vec<(usize, R)> {
-    let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(todo.len()).max(1);
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    let done: Mutex<Vec<(usize, R)>> = Mutex::new(Vec::new());
-    let (tx, rx) = std::sync::mpsc::channel::<Progress>();
-    std::thread::scope(|scope| {
-        for _ in 0..threads {
-            let tx = tx.clone();
-            let (next, done) = (&next, &done);
-            scope.spawn(move || {
-                loop {
-                    let k = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                    let Some(&i) = todo.get(k) else { break };
-                    if cancel.load(std::sync::atomic::Ordering::Relaxed) {
-                        break;
-                    }
-                    let r = solve(i, &mut |p: &Progress| {
-                        let _ = tx.send(p.clone());
-                    });
-                    if let Ok(mut v) = done.lock() {
-                        v.push((i, r));
-                    }
-                }
-            });
-        }
-        drop(tx);
-        for p in rx.iter() {
-            on_progress(&p);
-        }
-    });
-    done.into_inner().unwrap_or_default()
-}
-
 /// Marks a window's reports: which window, and its share of the whole.
 pub fn in_window(p: &Progress, mark: WindowMark) -> Progress {
     let mut stage = p.stage;
@@ -228,7 +188,7 @@ pub fn inbetween(
         let one = InbetweenConfig { cache: None, ..cfg.clone() };
         super::inbetween::inbetween_window(prior, clip, &keys[s..=e], &one, cancel, &mut |p| report(&in_window(p, mark))).map(|r| r.solutions)
     };
-    for (index, r) in solve_parallel(&todo, cancel, on_progress, &solve) {
+    for (index, r) in crate::parallel::run_pieces(&todo, cancel, on_progress, &solve) {
         per_window[index] = Some(r?);
     }
     if cancel.load(std::sync::atomic::Ordering::Relaxed) || per_window.iter().any(Option::is_none) {

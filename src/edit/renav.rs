@@ -171,7 +171,12 @@ impl<'a> RootPath<'a> {
         let rot = sixd_to_mat(&local)?;
         // Predictor input in clip units, as it was trained.
         let x = features(&self.kin, &rot, fps, 1.0 / self.m)?.broadcast_sub(&self.x_mean)?.broadcast_div(&self.x_std)?;
-        let g = gmp.forward(&x.unsqueeze(0)?)?.squeeze(0)?.broadcast_mul(&self.g_std)?.broadcast_add(&self.g_mean)?;
+        let x = x.unsqueeze(0)?;
+        let g = match &self.prior.fast_gmp {
+            Some(f) => crate::model::fastgmp::forward(f, &x)?,
+            None => gmp.forward(&x)?,
+        };
+        let g = g.squeeze(0)?.broadcast_mul(&self.g_std)?.broadcast_add(&self.g_mean)?;
         let ro = sixd_to_mat(&orient)?;
         let f = ro.matmul(&self.fwd.broadcast_as((t, 3, 1))?.contiguous()?)?.squeeze(2)?;
         let (fx, fz) = (f.narrow(1, 0, 1)?, f.narrow(1, 2, 1)?);
@@ -292,7 +297,7 @@ fn long(
         renavigate_window(prior, reference, &sub, cfg, cancel, &mut |p| report(&crate::edit::long::in_window(p, mark)))
     };
     let mut parts: Vec<Option<Renav>> = (0..count).map(|_| None).collect();
-    for (i, r) in crate::edit::long::solve_parallel(&todo, cancel, on_progress, &solve) {
+    for (i, r) in crate::parallel::run_pieces(&todo, cancel, on_progress, &solve) {
         parts[i] = Some(r?);
     }
     let parts: Vec<Renav> = parts.into_iter().flatten().collect();

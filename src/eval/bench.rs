@@ -150,12 +150,21 @@ pub struct StageTime {
     pub ms: f64,
 }
 
-/// Times the stages of a task from its progress reports: a stage starts at
-/// its first report and lasts until the next stage's first report (or the end).
+/// Times the stages of a task from its progress reports. Answers may run at
+/// once, so reports interleave: a stage lasts from its first report to the
+/// first report of the same answer's next stage; an answer's last stage to
+/// its own last report, or to the end for the last stage to report (so an
+/// answer's decode and correction count there when it finishes last).
 struct StageClock {
     start: Instant,
-    /// (stage, first report in ms)
-    seen: Vec<(crate::edit::tto::Stage, f64)>,
+    /// (stage, first report, last report), ms, in the order first seen.
+    seen: Vec<(crate::edit::tto::Stage, f64, f64)>,
+}
+
+type StageKey = (&'static str, usize, Option<crate::edit::tto::WindowMark>);
+
+fn stage_key(s: &crate::edit::tto::Stage) -> StageKey {
+    (s.name, s.answer, s.window)
 }
 
 impl StageClock {
@@ -164,22 +173,30 @@ impl StageClock {
     }
 
     fn report(&mut self, s: &crate::edit::tto::Stage) {
-        if self.seen.last().is_none_or(|(l, _)| (l.name, l.answer, l.window) != (s.name, s.answer, s.window)) {
-            self.seen.push((*s, self.start.elapsed().as_secs_f64() * 1e3));
+        let now = self.start.elapsed().as_secs_f64() * 1e3;
+        match self.seen.iter_mut().find(|(l, _, _)| stage_key(l) == stage_key(s)) {
+            Some(e) => e.2 = now,
+            None => self.seen.push((*s, now, now)),
         }
     }
 
     fn first_report_ms(&self) -> Option<f64> {
-        self.seen.first().map(|(_, t)| *t)
+        self.seen.first().map(|(_, t, _)| *t)
     }
 
     /// Total ms and the stages, named "main solve (answer 1/3)" where a task has several answers.
     fn finish(self) -> (f64, Vec<StageTime>) {
         let total = self.start.elapsed().as_secs_f64() * 1e3;
+        let last_to_report = self.seen.iter().enumerate().max_by(|a, b| a.1.2.total_cmp(&b.1.2)).map(|(k, _)| k);
         let stages = (0..self.seen.len())
             .map(|k| {
-                let (s, start) = self.seen[k];
-                let end = self.seen.get(k + 1).map_or(total, |n| n.1);
+                let (s, start, last) = self.seen[k];
+                let next_of_answer = self.seen[k + 1..].iter().find(|(n, _, _)| (n.answer, n.window) == (s.answer, s.window)).map(|n| n.1);
+                let end = match next_of_answer {
+                    Some(e) => e,
+                    None if Some(k) == last_to_report => total,
+                    None => last,
+                };
                 let mut name = if s.answers > 1 { format!("{} (answer {}/{})", s.name, s.answer + 1, s.answers) } else { s.name.to_string() };
                 if let Some(w) = s.window {
                     name.push_str(&format!(", window {}/{} (frames {}–{})", w.index + 1, w.count, w.first, w.last));
@@ -396,6 +413,16 @@ mod stage_clock_tests {
         assert_eq!(stages.iter().map(|s| s.iterations).collect::<Vec<_>>(), [600, 100, 600]);
         let sum: f64 = stages.iter().map(|s| s.ms).sum();
         assert!(stages.iter().all(|s| s.ms >= 0.0) && sum <= total + 1e-9);
+        // Answers solved at once: their reports interleave, each stage is listed once.
+        let root2 = Stage { answer: 1, done_before: 1300, ..root };
+        let mut c = StageClock::new();
+        for s in [main, second, main, second, root, second, root2, root, root2] {
+            c.report(&s);
+        }
+        let (total, stages) = c.finish();
+        let names: Vec<&str> = stages.iter().map(|s| s.name.as_str()).collect();
+        assert_eq!(names, ["main solve (answer 1/2)", "main solve (answer 2/2)", "root path (answer 1/2)", "root path (answer 2/2)"]);
+        assert!(stages.iter().all(|s| s.ms >= 0.0 && s.ms <= total + 1e-9));
         let single = Stage { name: "re-navigation", iters: 300, answers: 1, total: 300, ..Stage::default() };
         let mut c = StageClock::new();
         c.report(&single);

@@ -38,7 +38,7 @@ impl Adam {
         let step_size = (self.lr / c1) as f32;
         let inv_sqrt_c2 = (1.0 / c2.sqrt()) as f32;
         let (eps, wd) = (self.eps as f32, self.weight_decay as f32);
-        let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(8);
+        let threads = crate::parallel::threads();
         for (i, (_, var)) in self.vars.iter().enumerate() {
             let Some(g) = grads.get(var.as_tensor()) else { continue };
             let g: Vec<f32> = g.flatten_all()?.to_vec1()?;

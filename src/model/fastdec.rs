@@ -26,7 +26,7 @@ struct Lin {
 
 /// Threads for a product of this size: one below ~4 MFLOP.
 fn threads_for(m: usize, n: usize, k: usize) -> usize {
-    if m * n * k > (1 << 22) { std::thread::available_parallelism().map_or(1, |n| n.get()).min(8) } else { 1 }
+    if m * n * k > (1 << 22) { crate::parallel::threads() } else { 1 }
 }
 
 /// dst (m × n, row-major) = lhs (m × k) · rhs, or dst += lhs · rhs when
@@ -257,7 +257,7 @@ impl FastDecoder {
             }
         };
         // Long decodes split the rows across cores.
-        let threads = if k >= 256 { std::thread::available_parallelism().map_or(1, |n| n.get()).min(8) } else { 1 };
+        let threads = if k >= 256 { crate::parallel::threads() } else { 1 };
         let rows = k.div_ceil(threads);
         if threads == 1 {
             norm_rows(&mut a, &mut xhat, &mut inv, &mut out);
@@ -483,11 +483,16 @@ impl FastDecoder {
 /// Decodes one clip's code at normalised times `t`: (local (K, J, 6), orient (K, 6)),
 /// differentiable with respect to z_l (1, Z_l) and z_g (1, Z_g).
 pub fn decode(dec: &Arc<FastDecoder>, t: &[f32], z_l: &Tensor, z_g: &Tensor) -> Result<(Tensor, Tensor)> {
-    let out = z_l.contiguous()?.apply_op2(&z_g.contiguous()?, DecodeOp { dec: dec.clone(), t: t.to_vec(), saved: Default::default() })?;
+    let out = decode_rows(dec, t, z_l, z_g)?;
     let (k, j6) = (t.len(), dec.cfg.joints * 6);
     let local = out.narrow(1, 0, j6)?.reshape((k, dec.cfg.joints, 6))?;
     let orient = out.narrow(1, j6, 6)?;
     Ok((local, orient))
+}
+
+/// The same as one (K, J·6 + 6) tensor: each row the local 6D rotations, then the orientation's.
+pub fn decode_rows(dec: &Arc<FastDecoder>, t: &[f32], z_l: &Tensor, z_g: &Tensor) -> Result<Tensor> {
+    z_l.contiguous()?.apply_op2(&z_g.contiguous()?, DecodeOp { dec: dec.clone(), t: t.to_vec(), saved: Default::default() })
 }
 
 #[cfg(test)]

@@ -1,14 +1,24 @@
-//! The global motion predictor for inference on one clip, on host memory:
-//! each convolution is a sum over taps of products with a shifted view of
-//! the padded input (no im2col copy), through the packed AVX-512 kernel.
-//! Display decodes run it on every edit; through candle it was a third of
-//! the 2400-frame decode.
+//! The global motion predictor on host memory, forward and backward: each
+//! convolution is a sum over taps of products with a shifted view of the
+//! padded input (no im2col copy), through the packed AVX-512 kernel, rows
+//! split over the cores once per convolution. Display decodes run the
+//! forward on every edit; the root stage of in-betweening and
+//! re-navigation differentiates through it every iteration, where candle's
+//! convolution backward cost ~50 ms a step on a 128-frame window.
 
-use candle_core::Result;
+use std::sync::{Arc, Mutex};
+
+use candle_core::{CpuStorage, CustomOp1, Layout, Result, Shape, Tensor};
 
 use super::gmp::Gmp;
 use super::sgemm::{self, Packed};
 use super::skelconv::{Conv, GroupNormT, PReluT};
+
+/// Cores to split a product of `rows` rows over (one below ~64 rows: the
+/// hand-off costs more than it saves).
+fn threads_for(rows: usize) -> usize {
+    if rows < 64 { 1 } else { crate::parallel::threads() }
+}
 
 struct FastConv {
     /// One packed (Cout × Cin) weight per tap.
@@ -16,10 +26,14 @@ struct FastConv {
     bias: Vec<f32>,
     cin: usize,
     cout: usize,
+    /// Zero frames before the first input frame (k/2 for a "same" convolution).
+    left: usize,
 }
 
 impl FastConv {
-    fn new(c: &Conv) -> Result<Self> {
+    /// The forward convolution and its transpose (input gradient: the taps
+    /// reversed, each Wᵀ, padded on the other side).
+    fn new(c: &Conv) -> Result<(Self, Self)> {
         let (w, b, k, stride) = c.effective()?;
         if stride != 1 {
             candle_core::bail!("fast predictor: stride {stride} convolutions are not supported");
@@ -27,23 +41,41 @@ impl FastConv {
         let (rows, cout) = w.dims2()?;
         let cin = rows / k;
         let w: Vec<f32> = w.flatten_all()?.to_vec1()?;
+        let block = |t: usize| &w[t * cin * cout..(t + 1) * cin * cout];
         // Tap t's (Cin × Cout) block is W_tᵀ of y = x·W_tᵀ.
-        let taps = (0..k).map(|t| Packed::transposed(&w[t * cin * cout..(t + 1) * cin * cout], cin, cout)).collect();
-        Ok(FastConv { taps, bias: b.to_vec1()?, cin, cout })
+        let taps = (0..k).map(|t| Packed::transposed(block(t), cin, cout)).collect();
+        let fwd = FastConv { taps, bias: b.to_vec1()?, cin, cout, left: k / 2 };
+        // dx[s] = Σ_t dy[s + k/2 − t]·W_t: a convolution with tap k−1−t's weight W_t.
+        let back = (0..k).rev().map(|t| Packed::new(block(t), cin, cout)).collect();
+        let bwd = FastConv { taps: back, bias: vec![0.0; cin], cin: cout, cout: cin, left: k - 1 - k / 2 };
+        Ok((fwd, bwd))
     }
 
-    /// x (T × Cin) → (T × Cout), "same" zero padding.
+    /// x (T × Cin) → (T × Cout), zero padding.
     fn apply(&self, x: &[f32], t: usize) -> Vec<f32> {
         let k = self.taps.len();
-        let left = k / 2;
         let mut padded = vec![0f32; (t + k - 1) * self.cin];
-        padded[left * self.cin..(left + t) * self.cin].copy_from_slice(&x[..t * self.cin]);
+        padded[self.left * self.cin..(self.left + t) * self.cin].copy_from_slice(&x[..t * self.cin]);
         let mut y = Vec::with_capacity(t * self.cout);
         for _ in 0..t {
             y.extend_from_slice(&self.bias);
         }
-        for (tap, p) in self.taps.iter().enumerate() {
-            p.apply(&mut y, true, &padded[tap * self.cin..(tap + t) * self.cin], t, 1);
+        let threads = threads_for(t);
+        let rows = |y: &mut [f32], r0: usize, n: usize| {
+            for (tap, p) in self.taps.iter().enumerate() {
+                p.apply(y, true, &padded[(r0 + tap) * self.cin..(r0 + tap + n) * self.cin], n, 1);
+            }
+        };
+        if threads == 1 {
+            rows(&mut y, 0, t);
+        } else {
+            let per = t.div_ceil(threads);
+            std::thread::scope(|s| {
+                for (i, chunk) in y.chunks_mut(per * self.cout).enumerate() {
+                    let n = chunk.len() / self.cout;
+                    s.spawn(move || rows(chunk, i * per, n));
+                }
+            });
         }
         y
     }
@@ -64,6 +96,17 @@ impl Norm {
 
     /// GroupNorm over time and each group's channels, then PReLU, in place.
     fn apply(&self, x: &mut [f32], t: usize) {
+        self.run(x, t, None);
+    }
+
+    /// The same, keeping the normalised values and each group's 1/σ for the backward.
+    fn apply_saving(&self, x: &mut [f32], t: usize) -> NormSaved {
+        let mut saved = NormSaved { xhat: vec![0.0; x.len()], inv: vec![0.0; self.groups] };
+        self.run(x, t, Some(&mut saved));
+        saved
+    }
+
+    fn run(&self, x: &mut [f32], t: usize, mut keep: Option<&mut NormSaved>) {
         let c = self.w.len();
         let per = c / self.groups;
         for g in 0..self.groups {
@@ -78,38 +121,110 @@ impl Norm {
             let mean = s / n;
             let var = (s2 / n - mean * mean).max(0.0);
             let (mean, iv) = (mean as f32, (1.0 / (var + 1e-5).sqrt()) as f32);
+            if let Some(k) = keep.as_deref_mut() {
+                k.inv[g] = iv;
+            }
             for r in 0..t {
                 for ch in g * per..(g + 1) * per {
                     let v = &mut x[r * c + ch];
-                    let y = (*v - mean) * iv * self.w[ch] + self.b[ch];
+                    let xh = (*v - mean) * iv;
+                    if let Some(k) = keep.as_deref_mut() {
+                        k.xhat[r * c + ch] = xh;
+                    }
+                    let y = xh * self.w[ch] + self.b[ch];
                     *v = if y >= 0.0 { y } else { y * self.slope[ch] };
+                }
+            }
+        }
+    }
+
+    /// Gradient at the output → gradient at the input, in place.
+    fn backward(&self, dy: &mut [f32], s: &NormSaved, t: usize) {
+        let c = self.w.len();
+        let per = c / self.groups;
+        for g in 0..self.groups {
+            // Through PReLU and the affine map: d x̂.
+            let (mut m1, mut m2) = (0f64, 0f64);
+            for r in 0..t {
+                for ch in g * per..(g + 1) * per {
+                    let i = r * c + ch;
+                    let xh = s.xhat[i];
+                    let y = xh * self.w[ch] + self.b[ch];
+                    let d = if y >= 0.0 { dy[i] } else { dy[i] * self.slope[ch] } * self.w[ch];
+                    dy[i] = d;
+                    m1 += d as f64;
+                    m2 += (d * xh) as f64;
+                }
+            }
+            let n = (t * per) as f64;
+            let (m1, m2, iv) = ((m1 / n) as f32, (m2 / n) as f32, s.inv[g]);
+            for r in 0..t {
+                for ch in g * per..(g + 1) * per {
+                    let i = r * c + ch;
+                    dy[i] = iv * (dy[i] - m1 - s.xhat[i] * m2);
                 }
             }
         }
     }
 }
 
+/// What a group norm's backward needs from its forward.
+struct NormSaved {
+    xhat: Vec<f32>,
+    inv: Vec<f32>,
+}
+
 struct Block {
     conv: FastConv,
     norm: Norm,
     skip: FastConv,
+    conv_back: FastConv,
+    skip_back: FastConv,
 }
 
 impl Block {
-    fn apply(&self, x: &[f32], t: usize) -> Vec<f32> {
+    fn new(c: &Conv, n: &GroupNormT, a: &PReluT, s: &Conv) -> Result<Self> {
+        let (conv, conv_back) = FastConv::new(c)?;
+        let (skip, skip_back) = FastConv::new(s)?;
+        Ok(Block { conv, norm: Norm::new(n, a)?, skip, conv_back, skip_back })
+    }
+
+    fn apply(&self, x: &[f32], t: usize, keep: Option<&mut Vec<NormSaved>>) -> Vec<f32> {
         let mut h = self.conv.apply(x, t);
-        self.norm.apply(&mut h, t);
+        match keep {
+            Some(k) => k.push(self.norm.apply_saving(&mut h, t)),
+            None => self.norm.apply(&mut h, t),
+        }
         for (a, b) in h.iter_mut().zip(self.skip.apply(x, t)) {
             *a += b;
         }
         h
+    }
+
+    /// Gradient at the block's output → at its input.
+    fn backward(&self, mut dh: Vec<f32>, s: &NormSaved, t: usize) -> Vec<f32> {
+        let mut dx = self.skip_back.apply(&dh, t);
+        self.norm.backward(&mut dh, s, t);
+        for (a, b) in dx.iter_mut().zip(self.conv_back.apply(&dh, t)) {
+            *a += b;
+        }
+        dx
     }
 }
 
 pub struct FastGmp {
     blocks: Vec<Block>,
     out: Packed,
+    out_back: Packed,
     out_bias: Vec<f32>,
+    /// Input channels (J·15).
+    n_in: usize,
+}
+
+/// A forward's activations, for the backward.
+pub struct Saved {
+    norms: Vec<NormSaved>,
+    t: usize,
 }
 
 impl FastGmp {
@@ -125,26 +240,38 @@ impl FastGmp {
             if pool {
                 candle_core::bail!("fast predictor: pooling blocks are not supported");
             }
-            blocks.push(Block { conv: FastConv::new(c)?, norm: Norm::new(n, a)?, skip: FastConv::new(s)? });
+            blocks.push(Block::new(c, n, a, s)?);
         }
         for b in conv {
             let (c, n, a, s) = b.parts();
-            blocks.push(Block { conv: FastConv::new(c)?, norm: Norm::new(n, a)?, skip: FastConv::new(s)? });
+            blocks.push(Block::new(c, n, a, s)?);
         }
-        let (n_out, n_in) = out.weight().dims2()?;
+        let n_in = blocks.first().map_or(0, |b| b.conv.cin);
+        let (n_out, n_hidden) = out.weight().dims2()?;
         let w: Vec<f32> = out.weight().flatten_all()?.to_vec1()?;
         let out_bias = match out.bias() {
             Some(b) => b.to_vec1()?,
             None => vec![0.0; n_out],
         };
-        Ok(Some(FastGmp { blocks, out: Packed::new(&w, n_out, n_in), out_bias }))
+        Ok(Some(FastGmp { blocks, out: Packed::new(&w, n_out, n_hidden), out_back: Packed::transposed(&w, n_out, n_hidden), out_bias, n_in }))
     }
 
     /// x (T × J·15), normalised → (T × 4), normalised: `Gmp::forward` for one clip.
     pub fn forward(&self, x: &[f32], t: usize) -> Vec<f32> {
+        self.run(x, t, None)
+    }
+
+    /// The forward, keeping what [`FastGmp::backward`] needs.
+    pub fn forward_saving(&self, x: &[f32], t: usize) -> (Vec<f32>, Saved) {
+        let mut norms = Vec::with_capacity(self.blocks.len());
+        let y = self.run(x, t, Some(&mut norms));
+        (y, Saved { norms, t })
+    }
+
+    fn run(&self, x: &[f32], t: usize, mut keep: Option<&mut Vec<NormSaved>>) -> Vec<f32> {
         let mut h = x.to_vec();
         for b in &self.blocks {
-            h = b.apply(&h, t);
+            h = b.apply(&h, t, keep.as_deref_mut());
         }
         let mut y = Vec::with_capacity(t * self.out.n_out);
         for _ in 0..t {
@@ -153,6 +280,68 @@ impl FastGmp {
         self.out.apply(&mut y, true, &h, t, 1);
         y
     }
+
+    /// Gradient at the output (T × 4) → at the input (T × J·15).
+    pub fn backward(&self, s: &Saved, dy: &[f32]) -> Vec<f32> {
+        let t = s.t;
+        let mut dh = vec![0f32; t * self.out_back.n_out];
+        self.out_back.apply(&mut dh, false, dy, t, 1);
+        for (b, n) in self.blocks.iter().zip(&s.norms).rev() {
+            dh = b.backward(dh, n, t);
+        }
+        dh
+    }
+}
+
+/// The predictor as one candle op on (1, T, J·15) → (1, T, 4), with the
+/// input gradient written out by hand.
+struct GmpOp {
+    gmp: Arc<FastGmp>,
+    /// The forward's input and activations, for the backward that follows it.
+    saved: Mutex<Option<(Vec<f32>, Saved)>>,
+}
+
+fn f32s(s: &CpuStorage, l: &Layout) -> Result<Vec<f32>> {
+    let Some((a, b)) = l.contiguous_offsets() else { candle_core::bail!("fast predictor: contiguous input expected") };
+    match s {
+        CpuStorage::F32(v) => Ok(v[a..b].to_vec()),
+        _ => candle_core::bail!("fast predictor: f32 input expected"),
+    }
+}
+
+impl CustomOp1 for GmpOp {
+    fn name(&self) -> &'static str {
+        "nemf-fast-gmp"
+    }
+
+    fn cpu_fwd(&self, s: &CpuStorage, l: &Layout) -> Result<(CpuStorage, Shape)> {
+        let x = f32s(s, l)?;
+        let t = x.len() / self.gmp.n_in.max(1);
+        let (y, saved) = self.gmp.forward_saving(&x, t);
+        *self.saved.lock().unwrap_or_else(|e| e.into_inner()) = Some((x, saved));
+        Ok((CpuStorage::F32(y), Shape::from((1, t, self.gmp.out.n_out))))
+    }
+
+    fn bwd(&self, arg: &Tensor, _res: &Tensor, grad: &Tensor) -> Result<Option<Tensor>> {
+        let x: Vec<f32> = arg.flatten_all()?.to_vec1()?;
+        let t = x.len() / self.gmp.n_in.max(1);
+        let cached = self.saved.lock().unwrap_or_else(|e| e.into_inner()).take();
+        let saved = match cached {
+            Some((a, s)) if a == x => s,
+            _ => self.gmp.forward_saving(&x, t).1,
+        };
+        let dy: Vec<f32> = grad.flatten_all()?.to_vec1()?;
+        Ok(Some(Tensor::from_vec(self.gmp.backward(&saved, &dy), arg.shape(), arg.device())?))
+    }
+}
+
+/// `Gmp::forward` of one clip's features x (1, T, J·15), differentiable in x.
+pub fn forward(gmp: &Arc<FastGmp>, x: &Tensor) -> Result<Tensor> {
+    let (b, _, c) = x.dims3()?;
+    if b != 1 || c != gmp.n_in {
+        candle_core::bail!("fast predictor: input (1, T, {}) expected, got {:?}", gmp.n_in, x.dims());
+    }
+    x.contiguous()?.apply_op1(GmpOp { gmp: gmp.clone(), saved: Default::default() })
 }
 
 #[cfg(test)]
@@ -182,6 +371,35 @@ mod tests {
         match compare(&g, &x).unwrap() {
             Some(d) => assert!(d < 1e-3, "predictor outputs differ by {d}"),
             None => eprintln!("no AVX-512 here: the candle predictor is used"),
+        }
+    }
+
+    #[test]
+    fn input_gradient_matches_autograd() {
+        let parents = vec![None, Some(0), Some(1), Some(1), Some(0)];
+        let mut cfg = GmpConfig::cpu(5, parents);
+        cfg.conv_channels = vec![24, 16];
+        cfg.kernel = 5;
+        let vm = candle_nn::VarMap::new();
+        let g = Gmp::load(crate::model::init::seeded(&vm, 4), &cfg).unwrap();
+        let Some(f) = FastGmp::new(&g).unwrap() else {
+            eprintln!("no AVX-512 here: the candle predictor is used");
+            return;
+        };
+        let f = Arc::new(f);
+        // Long enough that the convolutions split rows over cores.
+        for t in [37, 150] {
+            let x = candle_core::Var::from_tensor(&Tensor::randn(0f32, 1.0, (1, t, 5 * 15), &Device::Cpu).unwrap()).unwrap();
+            let w = Tensor::randn(0f32, 1.0, (1, t, 4), &Device::Cpu).unwrap();
+            let a = (g.forward(x.as_tensor()).unwrap() * &w).unwrap().sum_all().unwrap().backward().unwrap();
+            let y = forward(&f, x.as_tensor()).unwrap();
+            let dv = (&y - g.forward(x.as_tensor()).unwrap()).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+            assert!(dv < 1e-3, "T = {t}: values differ by {dv}");
+            let b = (y * &w).unwrap().sum_all().unwrap().backward().unwrap();
+            let (ga, gb) = (a.get(x.as_tensor()).unwrap(), b.get(x.as_tensor()).unwrap());
+            let d = (ga - gb).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+            let s = ga.abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+            assert!(s > 1e-3 && d < 1e-3 * s.max(1.0), "T = {t}: input gradients differ by {d} (scale {s})");
         }
     }
 }

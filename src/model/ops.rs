@@ -164,7 +164,7 @@ impl LayerNorm {
                 r[k] = ((r[k] - mean) * inv * gw[k] + gb[k]).max(0.0);
             }
         };
-        let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(8);
+        let threads = crate::parallel::threads();
         let rows_per = (b * s).div_ceil(threads).max(1);
         std::thread::scope(|sc| {
             for (ci, chunk) in av.chunks_mut(rows_per * w).enumerate() {

@@ -75,7 +75,7 @@ pub struct Prior {
     pub meta: ModelMeta,
     pub gmp: Option<(Gmp, GmpMeta)>,
     /// The predictor's host-memory inference path, where the CPU allows it.
-    fast_gmp: Option<super::fastgmp::FastGmp>,
+    pub(crate) fast_gmp: Option<std::sync::Arc<super::fastgmp::FastGmp>>,
     /// The distribution of real motions' codes, for sampling (None: N(0, I)).
     pub latent: Option<super::latent_prior::LatentPrior>,
     pub path: PathBuf,
@@ -117,7 +117,7 @@ impl Prior {
         };
         let fast = std::sync::Arc::new(build(&json, super::fastdec::FastDecoder::new(&model.decoder))?);
         let fast_gmp = match &gmp {
-            Some((g, _)) => build(&gj, super::fastgmp::FastGmp::new(g))?,
+            Some((g, _)) => build(&gj, super::fastgmp::FastGmp::new(g))?.map(std::sync::Arc::new),
             None => None,
         };
         // Fitted to this model's codes only: one from another epoch is ignored.
@@ -169,6 +169,11 @@ impl Prior {
     /// (local (K, J, 6), orient (K, 6)).
     pub fn decode_for_optimisation(&self, t: &[f32], z_l: &Tensor, z_g: &Tensor) -> candle_core::Result<(Tensor, Tensor)> {
         super::fastdec::decode(&self.fast, t, z_l, z_g)
+    }
+
+    /// [`Prior::decode_for_optimisation`] as one (K, J·6 + 6) tensor (local 6D, then orientation 6D).
+    pub fn decode_rows_for_optimisation(&self, t: &[f32], z_l: &Tensor, z_g: &Tensor) -> candle_core::Result<Tensor> {
+        super::fastdec::decode_rows(&self.fast, t, z_l, z_g)
     }
 
     pub fn window(&self) -> usize {

@@ -10,18 +10,19 @@
 
 use std::sync::atomic::AtomicBool;
 
-use candle_core::{D, Device, Tensor};
+use candle_core::{Device, Tensor};
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 
 mod correct;
+mod key_energy;
 
 use correct::{correct, key_errors};
 
 use crate::edit::baselines::slerp_inbetween;
 use crate::edit::tto::{self, Progress, Stage, Term, TtoConfig};
 use crate::model::loss::Kinematics;
-use crate::model::ops::{geodesic, sixd_to_mat};
+use crate::model::ops::sixd_to_mat;
 use crate::model::prior::{Prior, PriorError};
 use crate::motion::features::{Decomposed, ancestors};
 use crate::motion::rotation::quat_to_6d;
@@ -70,6 +71,13 @@ impl Key {
     }
 }
 
+/// Iterations of the root stage by default. Measured on the validation
+/// clips (keys every 20 frames, `nemf eval inbetween --gaps 20 --root-iters
+/// N`): 20 iterations gave the foot skating and position error of 100
+/// (FS 1.15 vs 1.16 cm/frame, 2.53 vs 2.48 cm; none: 1.22, 2.93) at a fifth
+/// of the cost.
+pub const ROOT_ITERS: usize = 20;
+
 #[derive(Clone, Debug)]
 pub struct InbetweenConfig {
     pub fps: f32,
@@ -100,7 +108,7 @@ impl Default for InbetweenConfig {
             fps: 30.0,
             alternatives: 1,
             tto: TtoConfig::default(),
-            root_iters: 100,
+            root_iters: ROOT_ITERS,
             sigma: 0.5,
             seed: 0,
             first_answer: 0,
@@ -287,25 +295,38 @@ pub(crate) fn inbetween_window(
             }
         }
     }
-    let mask_t = Tensor::from_vec(mask.clone(), (kk, nj), &dev)?;
-    let msum = mask.iter().sum::<f32>().max(1.0) as f64;
-    let ori_t = Tensor::from_vec(ori_mask.clone(), kk, &dev)?;
-    let osum = ori_mask.iter().sum::<f32>() as f64;
+    let msum = mask.iter().sum::<f32>().max(1.0);
+    let osum = ori_mask.iter().sum::<f32>();
     let times: Vec<f32> = active.iter().map(|&a| prior.t_of(key_t[a])).collect();
+    let rows = |t: &Tensor| -> candle_core::Result<Vec<[f32; 9]>> {
+        let v: Vec<f32> = t.flatten_all()?.to_vec1()?;
+        Ok(v.chunks_exact(9).map(|c| std::array::from_fn(|i| c[i])).collect())
+    };
+    let kp: Vec<f32> = key_pos.flatten_all()?.to_vec1()?;
+    let kin_offsets: Vec<f32> = kin.offsets.flatten_all()?.to_vec1()?;
+    let targets = std::sync::Arc::new(key_energy::KeyTargets {
+        keys: kk,
+        joints: nj,
+        parents: kin.parents.clone(),
+        root: kin.root,
+        skip: kin.skip.clone(),
+        offsets: kin_offsets.chunks_exact(3).map(|c| glam::Vec3::new(c[0], c[1], c[2])).collect(),
+        local: rows(&key_local)?,
+        pos: kp.chunks_exact(3).map(|c| glam::Vec3::new(c[0], c[1], c[2])).collect(),
+        orient: rows(&key_orient)?,
+        mask,
+        msum,
+        ori_mask,
+        osum,
+    });
     let energy = |zl: &Tensor, zg: &Tensor| -> candle_core::Result<Vec<Term>> {
-        let (local, orient) = prior.decode_for_optimisation(&times, zl, zg)?;
-        let pr = sixd_to_mat(&local)?;
-        let rot = (geodesic(&pr, &key_local)? * &mask_t)?.sum_all()?.affine(1.0 / msum, 0.0)?;
-        let pp = kin.positions(&pr)?;
-        let pos = ((pp - &key_pos)?.abs()?.sum(D::Minus1)?.affine(1.0 / 3.0, 0.0)? * &mask_t)?.sum_all()?.affine(1.0 / msum, 0.0)?;
+        let t = key_energy::terms(&targets, &prior.decode_rows_for_optimisation(&times, zl, zg)?)?;
         let mut terms = vec![
-            Term { name: "rot", weight: crate::model::loss::LAMBDA_ROT, value: rot },
-            Term { name: "pos", weight: crate::model::loss::LAMBDA_POS, value: pos },
+            Term { name: "rot", weight: crate::model::loss::LAMBDA_ROT, value: t.get(0)? },
+            Term { name: "pos", weight: crate::model::loss::LAMBDA_POS, value: t.get(1)? },
         ];
         if osum > 0.0 {
-            let po = sixd_to_mat(&orient)?;
-            let ori = (geodesic(&po, &key_orient)? * &ori_t)?.sum_all()?.affine(1.0 / osum, 0.0)?;
-            terms.push(Term { name: "ori", weight: crate::model::loss::LAMBDA_ORI, value: ori });
+            terms.push(Term { name: "ori", weight: crate::model::loss::LAMBDA_ORI, value: t.get(2)? });
         }
         Ok(terms)
     };
@@ -319,12 +340,14 @@ pub(crate) fn inbetween_window(
     let feet = crate::eval::metrics::FootConfig::detect(&[&seg], up);
     let cm = crate::eval::metrics::units_to_cm(&seg);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(cfg.seed);
-    let mut solutions = Vec::new();
     let answers = cfg.alternatives.max(1);
     // At least the last answer runs.
     let first = cfg.first_answer.min(answers - 1);
+    // Every answer's start, drawn in answer order (so a run that skips the
+    // first answers gives the same alternatives as one that does not).
+    let mut starts = Vec::with_capacity(answers);
     for a in 0..answers {
-        let (zl, zg) = if a == 0 {
+        starts.push(if a == 0 {
             (zl0.clone(), zg0.clone())
         } else {
             let mut noise = |t: &Tensor| -> candle_core::Result<Tensor> {
@@ -332,11 +355,13 @@ pub(crate) fn inbetween_window(
                 t + Tensor::from_vec(v, t.shape(), &dev)?
             };
             (noise(&zl0)?, noise(&zg0)?)
-        };
-        if a < first {
-            continue;
-        }
-        let per_answer = cfg.tto.iters + if root_stage.is_some() { cfg.root_iters } else { 0 };
+        });
+    }
+    let per_answer = cfg.tto.iters + if root_stage.is_some() { cfg.root_iters } else { 0 };
+    // One answer: main solve, root stage, decode at the requested rate, the
+    // correction that makes the keys exact, back to the clip's world frame.
+    let solve = |a: usize, on_progress: &mut dyn FnMut(&Progress)| -> Result<Solution, InbetweenError> {
+        let (zl, zg) = &starts[a];
         let main = Stage {
             name: "main solve",
             iters: cfg.tto.iters,
@@ -346,7 +371,7 @@ pub(crate) fn inbetween_window(
             total: (answers - first) * per_answer,
             window: None,
         };
-        let mut r = tto::optimise(&zl, &zg, &cfg.tto, &energy, cancel, &mut tto::in_stage(main, on_progress))?;
+        let mut r = tto::optimise(zl, zg, &cfg.tto, &energy, cancel, &mut tto::in_stage(main, on_progress))?;
         if let Some(stage2) = &root_stage {
             let two = TtoConfig { iters: cfg.root_iters, lr: 0.02, milestones: vec![], ..cfg.tto.clone() };
             let energy2 = |zl: &Tensor, zg: &Tensor| -> candle_core::Result<Vec<Term>> {
@@ -378,7 +403,7 @@ pub(crate) fn inbetween_window(
                 keys.iter().zip(&key_t).filter(|(k, _)| k.joints.is_none()).map(|(_, &t)| correct::frame_at(t, cfg.fps, span.frames())).collect();
             crate::edit::footlock::lock_between_keys(&mut span, &at, &feet, cm);
         }
-        solutions.push(Solution {
+        Ok(Solution {
             span,
             energy: r.loss,
             iters: r.iters,
@@ -387,10 +412,29 @@ pub(crate) fn inbetween_window(
             key_err_root_raw: raw_root,
             key_err_root: root,
             history: r.history,
-        });
-        if cancel.load(std::sync::atomic::Ordering::Relaxed) {
-            break;
-        }
+        })
+    };
+    // The answers are independent: on all cores at once, with one progress
+    // bar over all of them (each report counts every answer's iterations).
+    let todo: Vec<usize> = (first..answers).collect();
+    let mut progress = vec![0usize; answers];
+    let mut merged = |p: &Progress| {
+        let a = p.stage.answer.min(answers - 1);
+        let base = (a - first) * per_answer;
+        progress[a] = p.stage.done_before.saturating_sub(base) + p.iter;
+        let others: usize = progress.iter().enumerate().filter(|&(b, _)| b != a).map(|(_, v)| v).sum();
+        let stage = Stage { done_before: others + p.stage.done_before.saturating_sub(base), ..p.stage };
+        on_progress(&Progress { stage, ..p.clone() });
+    };
+    let mut done = crate::parallel::run_pieces(&todo, cancel, &mut merged, &solve);
+    if done.is_empty() {
+        // Cancelled before any answer started: the start itself, decoded and corrected.
+        done.push((first, solve(first, &mut merged)));
+    }
+    done.sort_by_key(|(a, _)| *a);
+    let mut solutions = Vec::with_capacity(done.len());
+    for (_, s) in done {
+        solutions.push(s?);
     }
     solutions.sort_by(|a, b| a.energy.total_cmp(&b.energy));
     Ok(Inbetween { solutions, first: k0, last: k1 })
