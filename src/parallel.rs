@@ -14,8 +14,12 @@ thread_local! {
     static RUNNING: std::cell::RefCell<Option<Arc<AtomicUsize>>> = const { std::cell::RefCell::new(None) };
 }
 
+/// Cores this process may use (at most 8), asked of the system once: the
+/// query reads the scheduler's affinity and cgroup limits, a cost that
+/// showed in every optimisation step when asked per product.
 fn cores() -> usize {
-    std::thread::available_parallelism().map_or(1, |n| n.get()).min(8)
+    static CORES: std::sync::OnceLock<usize> = std::sync::OnceLock::new();
+    *CORES.get_or_init(|| std::thread::available_parallelism().map_or(1, |n| n.get()).min(8))
 }
 
 /// Threads this thread's products may split over: every core (at most 8),
@@ -31,14 +35,18 @@ pub fn threads() -> usize {
 /// A piece of work: `solve(i, report)`.
 pub type PieceSolve<'a, R> = &'a (dyn Fn(usize, &mut dyn FnMut(&Progress)) -> R + Sync);
 
-/// Runs `solve(i, report)` for every `i` in `todo`, on up to [`threads`]
-/// threads, passing each thread's progress reports on to `on_progress` from
+/// Runs `solve(i, report)` for every `i` in `todo`, on [`threads`]
+/// threads (all pieces at once when there are at most twice as many), passing each thread's progress reports on to `on_progress` from
 /// this thread (the caller's callback need not be thread-safe). Pieces not
 /// started when `cancel` is set are skipped. Results come back by index, in
 /// the order they finished. One piece, or a caller that is itself a piece,
 /// runs on this thread.
 pub fn run_pieces<R: Send>(todo: &[usize], cancel: &AtomicBool, on_progress: &mut dyn FnMut(&Progress), solve: PieceSolve<R>) -> Vec<(usize, R)> {
-    let threads = threads().min(todo.len()).max(1);
+    // A few more pieces than cores all start at once, sharing the cores:
+    // in rounds of one piece per core the last round would leave cores idle
+    // (three answers on two cores: 2 rounds, 1.5 would do).
+    let free = threads();
+    let threads = if todo.len() <= 2 * free && free > 1 { todo.len() } else { free.min(todo.len()) }.max(1);
     if threads == 1 {
         let mut out = Vec::new();
         for &i in todo {

@@ -86,15 +86,15 @@ pub fn resample_path(p: &[[f32; 2]], n: usize) -> Vec<[f32; 2]> {
 /// Local-motion features X (T, J·15) from rotation matrices (T, J, 3, 3),
 /// differentiably: the same layout as `motion::features::local_features`
 /// (angular velocity by the small-angle vee map of R(t+1)R(t)ᵀ).
-fn features(kin: &Kinematics, rot: &Tensor, fps: f64, to_units: f64) -> candle_core::Result<Tensor> {
+fn features(pos_m: &Tensor, rot: &Tensor, fps: f64, to_units: f64) -> candle_core::Result<Tensor> {
     let (t, j) = (rot.dim(0)?, rot.dim(1)?);
-    let pos = (kin.positions(rot)? * to_units)?;
+    let pos = (pos_m * to_units)?;
     let next = |x: &Tensor| -> candle_core::Result<Tensor> { Tensor::cat(&[x.narrow(0, 1, t - 1)?, x.narrow(0, t - 1, 1)?], 0) };
     let prev = |x: &Tensor| -> candle_core::Result<Tensor> { Tensor::cat(&[x.narrow(0, 0, t - 1)?, x.narrow(0, t - 2, 1)?], 0) };
     let vel = ((next(&pos)? - prev(&pos)?)? * fps)?;
     let col = |c: usize| rot.narrow(D::Minus1, c, 1).and_then(|x| x.squeeze(D::Minus1));
     let six = Tensor::cat(&[col(0)?, col(1)?], D::Minus1)?;
-    let rel = next(rot)?.matmul(&prev(rot)?.transpose(2, 3)?.contiguous()?)?;
+    let rel = crate::model::ops::small_matmul(&next(rot)?, &prev(rot)?.transpose(2, 3)?)?;
     let e = |r: usize, c: usize| rel.narrow(2, r, 1).and_then(|x| x.narrow(3, c, 1)).and_then(|x| x.squeeze(3));
     let w = (Tensor::cat(&[(e(2, 1)? - e(1, 2)?)?, (e(0, 2)? - e(2, 0)?)?, (e(1, 0)? - e(0, 1)?)?], D::Minus1)? * (0.5 * fps))?;
     Tensor::cat(&[pos, vel, six, w], D::Minus1)?.reshape((t, j * JOINT_FEATURES))
@@ -118,9 +118,12 @@ pub struct RootPath<'a> {
     pub m: f64,
 }
 
-/// Local rotations (as matrices), facing (unit floor vector) and root path.
+/// Local rotations (as matrices), their forward kinematics, facing (unit
+/// floor vector) and root path.
 pub struct Decoded {
     pub rot: Tensor,
+    /// (T, J, 3) root-relative joint positions, metres.
+    pub pos: Tensor,
     pub facing: Tensor,
     /// (T, 2) floor positions, metres.
     pub floor: Tensor,
@@ -170,7 +173,8 @@ impl<'a> RootPath<'a> {
         let local = (local.broadcast_mul(&self.skip_mask)? + self.identity.broadcast_as((t, nj, 6))?)?;
         let rot = sixd_to_mat(&local)?;
         // Predictor input in clip units, as it was trained.
-        let x = features(&self.kin, &rot, fps, 1.0 / self.m)?.broadcast_sub(&self.x_mean)?.broadcast_div(&self.x_std)?;
+        let pos = self.kin.positions(&rot)?;
+        let x = features(&pos, &rot, fps, 1.0 / self.m)?.broadcast_sub(&self.x_mean)?.broadcast_div(&self.x_std)?;
         let x = x.unsqueeze(0)?;
         let g = match &self.prior.fast_gmp {
             Some(f) => crate::model::fastgmp::forward(f, &x)?,
@@ -178,7 +182,7 @@ impl<'a> RootPath<'a> {
         };
         let g = g.squeeze(0)?.broadcast_mul(&self.g_std)?.broadcast_add(&self.g_mean)?;
         let ro = sixd_to_mat(&orient)?;
-        let f = ro.matmul(&self.fwd.broadcast_as((t, 3, 1))?.contiguous()?)?.squeeze(2)?;
+        let f = crate::model::ops::small_matmul(&ro, &self.fwd.broadcast_as((t, 3, 1))?)?.squeeze(2)?;
         let (fx, fz) = (f.narrow(1, 0, 1)?, f.narrow(1, 2, 1)?);
         let norm = (fx.sqr()? + fz.sqr()?)?.affine(1.0, 1e-8)?.sqrt()?;
         let (ux, uz) = ((fx / &norm)?, (fz / &norm)?);
@@ -193,7 +197,7 @@ impl<'a> RootPath<'a> {
         let steps = (Tensor::cat(&[wx, wz], 1)? * (self.m / fps))?.cumsum(0)?;
         let floor = Tensor::cat(&[Tensor::zeros((1, 2), candle_core::DType::F32, &Device::Cpu)?, steps.narrow(0, 0, t - 1)?], 0)?;
         let height = (g.narrow(1, 3, 1)? * self.m)?;
-        Ok(Decoded { rot, facing: Tensor::cat(&[ux, uz], 1)?, floor, height })
+        Ok(Decoded { rot, pos, facing: Tensor::cat(&[ux, uz], 1)?, floor, height })
     }
 }
 
@@ -388,7 +392,7 @@ fn renavigate_window(
     let gamma = cfg.gamma;
     let energy = |zl: &Tensor, zg: &Tensor| -> candle_core::Result<Vec<Term>> {
         let dec = rp.decode(&times, zl, zg)?;
-        let pos = kin.positions(&dec.rot)?.reshape((t, nj * 3))?;
+        let pos = dec.pos.reshape((t, nj * 3))?;
         let sim = (soft_dtw(&(sq_dist(&pos, &ref_pos)? / nj as f64)?, gamma)? / t as f64)?;
         let traj = (&dec.floor - &target)?.abs()?.mean_all()?;
         // Facing (sin, cos of the yaw) against the drawn tangent, as (cos, sin) of the difference.

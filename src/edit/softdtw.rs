@@ -6,69 +6,93 @@ use candle_core::{CpuStorage, CustomOp1, Layout, Result, Shape, Tensor};
 
 struct SoftDtw {
     gamma: f64,
+    /// The forward's input and tables, for the backward that follows it.
+    saved: std::sync::Mutex<Option<(Vec<f64>, Tables)>>,
 }
 
-fn softmin(a: f64, b: f64, c: f64, g: f64) -> f64 {
-    let m = a.min(b).min(c);
-    if !m.is_finite() {
-        return m;
-    }
-    m - g * ((-(a - m) / g).exp() + (-(b - m) / g).exp() + (-(c - m) / g).exp()).ln()
+/// The forward recursion's table R (with a border row/column of +∞ and
+/// R[0][0] = 0) and, per cell, the soft-min weights of its three
+/// predecessors (diagonal, above, left): the backward recursion's factors
+/// exp((R[s] − R[c] − D[s])/γ) are exactly these weights, so it needs no
+/// exponentials of its own.
+struct Tables {
+    r: Vec<f64>,
+    p: Vec<[f64; 3]>,
+    n: usize,
+    m: usize,
 }
 
-/// Forward table R (with a border row/column of +∞ and R[0][0] = 0).
-fn forward(d: &[f64], n: usize, m: usize, g: f64) -> Vec<f64> {
+fn forward(d: &[f64], n: usize, m: usize, g: f64) -> Tables {
     let w = m + 1;
     let mut r = vec![f64::INFINITY; (n + 1) * w];
+    let mut p = vec![[0f64; 3]; (n + 1) * w];
     r[0] = 0.0;
     for i in 1..=n {
         for j in 1..=m {
-            r[i * w + j] = d[(i - 1) * m + (j - 1)] + softmin(r[(i - 1) * w + j - 1], r[(i - 1) * w + j], r[i * w + j - 1], g);
+            let x = [r[(i - 1) * w + j - 1], r[(i - 1) * w + j], r[i * w + j - 1]];
+            let lo = x[0].min(x[1]).min(x[2]);
+            let c = i * w + j;
+            if !lo.is_finite() {
+                r[c] = lo;
+                continue;
+            }
+            // A predecessor more than 40γ above the minimum weighs < e⁻⁴⁰: 0
+            // (the exponential is most of the recursion's cost, and with a
+            // small γ most predecessors are far above the minimum).
+            let e = x.map(|v| {
+                let a = (v - lo) / g;
+                if a == 0.0 {
+                    1.0
+                } else if a > 40.0 {
+                    0.0
+                } else {
+                    (-a).exp()
+                }
+            });
+            let sum = e[0] + e[1] + e[2];
+            r[c] = d[(i - 1) * m + (j - 1)] + lo - g * sum.ln();
+            p[c] = e.map(|v| v / sum);
         }
     }
-    r
+    Tables { r, p, n, m }
 }
 
-/// ∂R[n][m]/∂D by the backward recursion (Algorithm 2 of the paper).
-fn gradient(d: &[f64], n: usize, m: usize, g: f64) -> Vec<f64> {
-    let w = m + 2;
-    let r0 = forward(d, n, m, g);
-    let mut r = vec![f64::NEG_INFINITY; (n + 2) * w];
-    for i in 0..=n {
-        for j in 0..=m {
-            r[i * w + j] = r0[i * (m + 1) + j];
-        }
+impl Tables {
+    fn value(&self) -> f64 {
+        self.r[self.n * (self.m + 1) + self.m]
     }
-    for i in 1..=n {
-        r[i * w + m + 1] = f64::NEG_INFINITY;
-    }
-    for j in 1..=m {
-        r[(n + 1) * w + j] = f64::NEG_INFINITY;
-    }
-    r[(n + 1) * w + m + 1] = r[n * w + m];
-    let dd = |i: usize, j: usize| if i >= 1 && i <= n && j >= 1 && j <= m { d[(i - 1) * m + (j - 1)] } else { 0.0 };
-    let mut e = vec![0f64; (n + 2) * w];
-    e[(n + 1) * w + m + 1] = 1.0;
-    for i in (1..=n).rev() {
-        for j in (1..=m).rev() {
-            let rij = r[i * w + j];
-            let term = |ri: usize, rj: usize| -> f64 {
-                let rn = r[ri * w + rj];
-                if rn == f64::NEG_INFINITY || !rij.is_finite() {
-                    return 0.0;
+
+    /// ∂R[n][m]/∂D: the expected alignment, by the backward recursion
+    /// (Algorithm 2 of the paper) on the stored weights.
+    fn gradient(&self) -> Vec<f64> {
+        let (n, m) = (self.n, self.m);
+        let w = m + 1;
+        let mut e = vec![0f64; (n + 1) * w];
+        e[n * w + m] = 1.0;
+        for i in (1..=n).rev() {
+            for j in (1..=m).rev() {
+                if i == n && j == m {
+                    continue;
                 }
-                ((rn - rij - dd(ri, rj)) / g).exp() * e[ri * w + rj]
-            };
-            e[i * w + j] = term(i + 1, j) + term(i, j + 1) + term(i + 1, j + 1);
+                let mut v = 0.0;
+                if i < n {
+                    v += e[(i + 1) * w + j] * self.p[(i + 1) * w + j][1];
+                }
+                if j < m {
+                    v += e[i * w + j + 1] * self.p[i * w + j + 1][2];
+                }
+                if i < n && j < m {
+                    v += e[(i + 1) * w + j + 1] * self.p[(i + 1) * w + j + 1][0];
+                }
+                e[i * w + j] = v;
+            }
         }
-    }
-    let mut out = vec![0f64; n * m];
-    for i in 1..=n {
-        for j in 1..=m {
-            out[(i - 1) * m + (j - 1)] = e[i * w + j];
+        let mut out = vec![0f64; n * m];
+        for i in 1..=n {
+            out[(i - 1) * m..i * m].copy_from_slice(&e[i * w + 1..i * w + 1 + m]);
         }
+        out
     }
-    out
 }
 
 impl CustomOp1 for SoftDtw {
@@ -83,8 +107,9 @@ impl CustomOp1 for SoftDtw {
             CpuStorage::F64(v) => v[a..b].to_vec(),
             _ => candle_core::bail!("soft-dtw: f32/f64 only"),
         };
-        let r = forward(&d, n, m, self.gamma);
-        let v = r[n * (m + 1) + m];
+        let t = forward(&d, n, m, self.gamma);
+        let v = t.value();
+        *self.saved.lock().unwrap_or_else(|e| e.into_inner()) = Some((d, t));
         let st = match s {
             CpuStorage::F64(_) => CpuStorage::F64(vec![v]),
             _ => CpuStorage::F32(vec![v as f32]),
@@ -94,15 +119,19 @@ impl CustomOp1 for SoftDtw {
     fn bwd(&self, arg: &Tensor, _res: &Tensor, grad: &Tensor) -> Result<Option<Tensor>> {
         let (n, m) = arg.dims2()?;
         let d: Vec<f64> = arg.to_dtype(candle_core::DType::F64)?.flatten_all()?.to_vec1()?;
-        let e = gradient(&d, n, m, self.gamma);
-        let e = Tensor::from_vec(e, (n, m), arg.device())?.to_dtype(arg.dtype())?;
+        let cached = self.saved.lock().unwrap_or_else(|e| e.into_inner()).take();
+        let t = match cached {
+            Some((x, t)) if x == d => t,
+            _ => forward(&d, n, m, self.gamma),
+        };
+        let e = Tensor::from_vec(t.gradient(), (n, m), arg.device())?.to_dtype(arg.dtype())?;
         Ok(Some(e.broadcast_mul(grad)?))
     }
 }
 
 /// Soft-DTW value of a cost matrix (n, m) with smoothing γ > 0.
 pub fn soft_dtw(cost: &Tensor, gamma: f64) -> Result<Tensor> {
-    cost.contiguous()?.apply_op1(SoftDtw { gamma })
+    cost.contiguous()?.apply_op1(SoftDtw { gamma, saved: Default::default() })
 }
 
 /// Squared Euclidean cost between rows of x (n, d) and y (m, d).
@@ -140,6 +169,76 @@ mod tests {
         let mut costs = vec![];
         walk(0, 0, 0.0, d, n, m, &mut costs);
         -g * costs.iter().map(|c| (-c / g).exp()).sum::<f64>().ln()
+    }
+
+    fn softmin(a: f64, b: f64, c: f64, g: f64) -> f64 {
+        let m = a.min(b).min(c);
+        if !m.is_finite() {
+            return m;
+        }
+        m - g * ((-(a - m) / g).exp() + (-(b - m) / g).exp() + (-(c - m) / g).exp()).ln()
+    }
+
+    /// The plain recursions of the paper (forward table, then Algorithm 2
+    /// with its exponentials), which the stored-weight version replaces.
+    fn algorithm2(d: &[f64], n: usize, m: usize, g: f64) -> Vec<f64> {
+        let w0 = m + 1;
+        let mut r0 = vec![f64::INFINITY; (n + 1) * w0];
+        r0[0] = 0.0;
+        for i in 1..=n {
+            for j in 1..=m {
+                r0[i * w0 + j] = d[(i - 1) * m + (j - 1)] + softmin(r0[(i - 1) * w0 + j - 1], r0[(i - 1) * w0 + j], r0[i * w0 + j - 1], g);
+            }
+        }
+        let w = m + 2;
+        let mut r = vec![f64::NEG_INFINITY; (n + 2) * w];
+        for i in 0..=n {
+            for j in 0..=m {
+                r[i * w + j] = r0[i * (m + 1) + j];
+            }
+        }
+        for i in 1..=n {
+            r[i * w + m + 1] = f64::NEG_INFINITY;
+        }
+        for j in 1..=m {
+            r[(n + 1) * w + j] = f64::NEG_INFINITY;
+        }
+        r[(n + 1) * w + m + 1] = r[n * w + m];
+        let dd = |i: usize, j: usize| if i >= 1 && i <= n && j >= 1 && j <= m { d[(i - 1) * m + (j - 1)] } else { 0.0 };
+        let mut e = vec![0f64; (n + 2) * w];
+        e[(n + 1) * w + m + 1] = 1.0;
+        for i in (1..=n).rev() {
+            for j in (1..=m).rev() {
+                let rij = r[i * w + j];
+                let term = |ri: usize, rj: usize| -> f64 {
+                    let rn = r[ri * w + rj];
+                    if rn == f64::NEG_INFINITY || !rij.is_finite() {
+                        return 0.0;
+                    }
+                    ((rn - rij - dd(ri, rj)) / g).exp() * e[ri * w + rj]
+                };
+                e[i * w + j] = term(i + 1, j) + term(i, j + 1) + term(i + 1, j + 1);
+            }
+        }
+        let mut out = vec![0f64; n * m];
+        for i in 1..=n {
+            for j in 1..=m {
+                out[(i - 1) * m + (j - 1)] = e[i * w + j];
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn stored_weights_give_the_papers_gradient() {
+        let (n, m) = (23, 31);
+        let d: Vec<f64> = (0..n * m).map(|k| ((k * 7919) % 101) as f64 * 0.05).collect();
+        for g in [0.1, 1.0] {
+            let want = algorithm2(&d, n, m, g);
+            let got = forward(&d, n, m, g).gradient();
+            let diff = want.iter().zip(&got).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            assert!(diff < 1e-9, "γ={g}: gradients differ by {diff}");
+        }
     }
 
     #[test]

@@ -20,14 +20,30 @@ fn threads_for(rows: usize) -> usize {
     if rows < 64 { 1 } else { crate::parallel::threads() }
 }
 
+/// A convolution as blocks of output channels, each reading only the input
+/// channels its weights touch: a skeleton convolution lets a joint read its
+/// neighbours only, so a block of 32 output channels (four joints) reads
+/// about a third of the input and the zeros of the mask are never
+/// multiplied. Dense convolutions are one block per 32 outputs reading every input.
 struct FastConv {
-    /// One packed (Cout × Cin) weight per tap.
-    taps: Vec<Packed>,
+    blocks: Vec<ConvBlock>,
     bias: Vec<f32>,
     cin: usize,
     cout: usize,
     /// Zero frames before the first input frame (k/2 for a "same" convolution).
     left: usize,
+    /// Taps.
+    k: usize,
+}
+
+/// y[:, outs] += Σ_t x_padded[t.., ins]·W_t over the block's channels.
+struct ConvBlock {
+    ins: Vec<usize>,
+    outs: Vec<usize>,
+    /// One packed (outs × ins) weight per tap.
+    taps: Vec<Packed>,
+    /// `ins` is 0..cin: the padded input is read in place.
+    all_inputs: bool,
 }
 
 impl FastConv {
@@ -41,19 +57,33 @@ impl FastConv {
         let (rows, cout) = w.dims2()?;
         let cin = rows / k;
         let w: Vec<f32> = w.flatten_all()?.to_vec1()?;
-        let block = |t: usize| &w[t * cin * cout..(t + 1) * cin * cout];
-        // Tap t's (Cin × Cout) block is W_tᵀ of y = x·W_tᵀ.
-        let taps = (0..k).map(|t| Packed::transposed(block(t), cin, cout)).collect();
-        let fwd = FastConv { taps, bias: b.to_vec1()?, cin, cout, left: k / 2 };
-        // dx[s] = Σ_t dy[s + k/2 − t]·W_t: a convolution with tap k−1−t's weight W_t.
-        let back = (0..k).rev().map(|t| Packed::new(block(t), cin, cout)).collect();
-        let bwd = FastConv { taps: back, bias: vec![0.0; cin], cin: cout, cout: cin, left: k - 1 - k / 2 };
+        // Weight of input channel i → output o at tap t (rows ordered [tap][channel]).
+        let at = |t: usize, i: usize, o: usize| w[(t * cin + i) * cout + o];
+        let mut fwd_blocks = Vec::new();
+        let mut bwd_blocks = Vec::new();
+        for o0 in (0..cout).step_by(32) {
+            let outs: Vec<usize> = (o0..(o0 + 32).min(cout)).collect();
+            let ins: Vec<usize> = (0..cin).filter(|&i| (0..k).any(|t| outs.iter().any(|&o| at(t, i, o) != 0.0))).collect();
+            if ins.is_empty() {
+                continue;
+            }
+            // Tap t's (outs × ins) weight, and its transpose for the backward.
+            let sub = |t: usize| -> Vec<f32> { outs.iter().flat_map(|&o| ins.iter().map(move |&i| at(t, i, o))).collect() };
+            let taps = (0..k).map(|t| Packed::new(&sub(t), outs.len(), ins.len())).collect();
+            // dx[s] = Σ_t dy[s + k/2 − t]·W_t: a convolution with tap k−1−t's weight W_t.
+            let back = (0..k).rev().map(|t| Packed::transposed(&sub(t), outs.len(), ins.len())).collect();
+            let all_inputs = ins.len() == cin;
+            fwd_blocks.push(ConvBlock { ins: ins.clone(), outs: outs.clone(), taps, all_inputs });
+            bwd_blocks.push(ConvBlock { all_inputs: outs.len() == cout, ins: outs, outs: ins, taps: back });
+        }
+        let fwd = FastConv { blocks: fwd_blocks, bias: b.to_vec1()?, cin, cout, left: k / 2, k };
+        let bwd = FastConv { blocks: bwd_blocks, bias: vec![0.0; cin], cin: cout, cout: cin, left: k - 1 - k / 2, k };
         Ok((fwd, bwd))
     }
 
     /// x (T × Cin) → (T × Cout), zero padding.
     fn apply(&self, x: &[f32], t: usize) -> Vec<f32> {
-        let k = self.taps.len();
+        let k = self.k;
         let mut padded = vec![0f32; (t + k - 1) * self.cin];
         padded[self.left * self.cin..(self.left + t) * self.cin].copy_from_slice(&x[..t * self.cin]);
         let mut y = Vec::with_capacity(t * self.cout);
@@ -61,9 +91,33 @@ impl FastConv {
             y.extend_from_slice(&self.bias);
         }
         let threads = threads_for(t);
+        // Output rows r0..r0+n (read padded rows r0..r0+n+k−1).
         let rows = |y: &mut [f32], r0: usize, n: usize| {
-            for (tap, p) in self.taps.iter().enumerate() {
-                p.apply(y, true, &padded[(r0 + tap) * self.cin..(r0 + tap + n) * self.cin], n, 1);
+            let mut gathered = Vec::new();
+            let mut out = Vec::new();
+            for b in &self.blocks {
+                let ni = b.ins.len();
+                let src: &[f32] = if b.all_inputs {
+                    &padded[r0 * self.cin..(r0 + n + k - 1) * self.cin]
+                } else {
+                    gathered.clear();
+                    for r in r0..r0 + n + k - 1 {
+                        let row = &padded[r * self.cin..(r + 1) * self.cin];
+                        gathered.extend(b.ins.iter().map(|&i| row[i]));
+                    }
+                    &gathered
+                };
+                out.clear();
+                out.resize(n * b.outs.len(), 0.0);
+                for (tap, p) in b.taps.iter().enumerate() {
+                    p.apply(&mut out, true, &src[tap * ni..(tap + n) * ni], n, 1);
+                }
+                for (r, o) in out.chunks_exact(b.outs.len()).enumerate() {
+                    let yr = &mut y[r * self.cout..(r + 1) * self.cout];
+                    for (&c, v) in b.outs.iter().zip(o) {
+                        yr[c] += v;
+                    }
+                }
             }
         };
         if threads == 1 {
@@ -246,7 +300,7 @@ impl FastGmp {
             let (c, n, a, s) = b.parts();
             blocks.push(Block::new(c, n, a, s)?);
         }
-        let n_in = blocks.first().map_or(0, |b| b.conv.cin);
+        let n_in = blocks.first().map_or(0, |b: &Block| b.conv.cin);
         let (n_out, n_hidden) = out.weight().dims2()?;
         let w: Vec<f32> = out.weight().flatten_all()?.to_vec1()?;
         let out_bias = match out.bias() {

@@ -30,6 +30,90 @@ pub fn safe_acos(x: &Tensor) -> Result<Tensor> {
     x.clamp(-1.0 + 1e-6, 1.0 - 1e-6)?.contiguous()?.apply_op1(Acos)
 }
 
+/// A batch of tiny matrix products (…, M, K) · (…, K, N), M, K, N ≤ 4:
+/// rotations and offsets in forward kinematics. candle runs a general
+/// matrix product per batch item, whose fixed cost (~1 µs) made these
+/// products most of a re-navigation step (thousands of 3×3 products).
+struct SmallMatMul {
+    m: usize,
+    k: usize,
+    n: usize,
+}
+
+fn contiguous_f32<'a>(s: &'a CpuStorage, l: &Layout, what: &str) -> Result<&'a [f32]> {
+    let Some((a, b)) = l.contiguous_offsets() else { candle_core::bail!("{what}: input must be contiguous") };
+    match s {
+        CpuStorage::F32(v) => Ok(&v[a..b]),
+        _ => candle_core::bail!("{what}: only f32"),
+    }
+}
+
+/// c[i] = a[i] · b[i] for row-major blocks; `ta`/`tb` read a block transposed.
+#[allow(clippy::too_many_arguments)]
+fn small_products(a: &[f32], b: &[f32], batch: usize, m: usize, k: usize, n: usize, ta: bool, tb: bool) -> Vec<f32> {
+    // a block: m × k (stored k × m when ta); b block: k × n (stored n × k when tb).
+    let mut c = vec![0f32; batch * m * n];
+    for i in 0..batch {
+        let (ab, bb, cb) = (&a[i * m * k..(i + 1) * m * k], &b[i * k * n..(i + 1) * k * n], &mut c[i * m * n..(i + 1) * m * n]);
+        for r in 0..m {
+            for col in 0..n {
+                let mut acc = 0f32;
+                for q in 0..k {
+                    let x = if ta { ab[q * m + r] } else { ab[r * k + q] };
+                    let y = if tb { bb[col * k + q] } else { bb[q * n + col] };
+                    acc += x * y;
+                }
+                cb[r * n + col] = acc;
+            }
+        }
+    }
+    c
+}
+
+impl candle_core::CustomOp2 for SmallMatMul {
+    fn name(&self) -> &'static str {
+        "small-matmul"
+    }
+    fn cpu_fwd(&self, s1: &CpuStorage, l1: &Layout, s2: &CpuStorage, l2: &Layout) -> Result<(CpuStorage, Shape)> {
+        let (a, b) = (contiguous_f32(s1, l1, "small matmul")?, contiguous_f32(s2, l2, "small matmul")?);
+        let batch = a.len() / (self.m * self.k);
+        let mut dims = l1.shape().dims().to_vec();
+        let nd = dims.len();
+        dims[nd - 1] = self.n;
+        Ok((CpuStorage::F32(small_products(a, b, batch, self.m, self.k, self.n, false, false)), Shape::from(dims)))
+    }
+    fn bwd(&self, a: &Tensor, b: &Tensor, _res: &Tensor, grad: &Tensor) -> Result<(Option<Tensor>, Option<Tensor>)> {
+        let (av, bv): (Vec<f32>, Vec<f32>) = (a.flatten_all()?.to_vec1()?, b.flatten_all()?.to_vec1()?);
+        let g: Vec<f32> = grad.flatten_all()?.to_vec1()?;
+        let batch = av.len() / (self.m * self.k);
+        // dA = G·Bᵀ (m × k), dB = Aᵀ·G (k × n).
+        let da = small_products(&g, &bv, batch, self.m, self.n, self.k, false, true);
+        let db = small_products(&av, &g, batch, self.k, self.m, self.n, true, false);
+        Ok((Some(Tensor::from_vec(da, a.shape(), a.device())?), Some(Tensor::from_vec(db, b.shape(), b.device())?)))
+    }
+}
+
+/// `a` (…, M, K) · `b` (…, K, N) with the same leading dimensions, for M,
+/// K, N ≤ 4 (other sizes and dtypes go to candle's matmul).
+pub fn small_matmul(a: &Tensor, b: &Tensor) -> Result<Tensor> {
+    let (da, db) = (a.dims(), b.dims());
+    let nd = da.len();
+    let small = nd >= 2
+        && db.len() == nd
+        && da[..nd - 2] == db[..nd - 2]
+        && da[nd - 1] == db[nd - 2]
+        && da[nd - 2] <= 4
+        && da[nd - 1] <= 4
+        && db[nd - 1] <= 4
+        && a.dtype() == DType::F32
+        && b.dtype() == DType::F32
+        && a.device().is_cpu();
+    if !small {
+        return a.matmul(b);
+    }
+    a.contiguous()?.apply_op2(&b.contiguous()?, SmallMatMul { m: da[nd - 2], k: da[nd - 1], n: db[nd - 1] })
+}
+
 /// 6D (…, 6) → rotation matrices (…, 3, 3) by Gram–Schmidt; columns x, y, z.
 pub fn sixd_to_mat(d: &Tensor) -> Result<Tensor> {
     let a = d.narrow(D::Minus1, 0, 3)?;
@@ -102,8 +186,8 @@ pub fn fk(rot: &Tensor, offsets: &Tensor, parents: &[Option<usize>], root: usize
         let ci = idx(cur)?;
         let local = rot.index_select(&ci, 1)?;
         let off = offsets.index_select(&ci, 0)?.reshape((1, cur.len(), 3, 1))?.broadcast_as((n, cur.len(), 3, 1))?.contiguous()?;
-        pos = (pp + pr.matmul(&off)?.squeeze(3)?)?;
-        world = pr.matmul(&local)?;
+        pos = (pp + small_matmul(&pr, &off)?.squeeze(3)?)?;
+        world = small_matmul(&pr, &local)?;
         parts.push(pos.clone());
     }
     // Back to joint order; skipped joints at the origin.
@@ -276,6 +360,30 @@ mod tests {
         let b = m.narrow(0, 1, 1).unwrap();
         let ang: Vec<f32> = geodesic(&a, &b).unwrap().to_vec1().unwrap();
         assert!((ang[0] - glam_geodesic(qs[0], qs[1])).abs() < 1e-4);
+    }
+
+    #[test]
+    fn small_matmul_matches_candle_values_and_gradients() {
+        let dev = Device::Cpu;
+        for (m, k, n) in [(3, 3, 3), (3, 3, 1), (2, 4, 3)] {
+            let a = candle_core::Var::from_tensor(&Tensor::randn(0f32, 1.0, (5, 4, m, k), &dev).unwrap()).unwrap();
+            let b = candle_core::Var::from_tensor(&Tensor::randn(0f32, 1.0, (5, 4, k, n), &dev).unwrap()).unwrap();
+            let w = Tensor::randn(0f32, 1.0, (5, 4, m, n), &dev).unwrap();
+            let want = a.as_tensor().matmul(b.as_tensor()).unwrap();
+            // b as a transposed view: the op takes any layout.
+            let bt = b.as_tensor().transpose(2, 3).unwrap().contiguous().unwrap().transpose(2, 3).unwrap();
+            let got = small_matmul(a.as_tensor(), &bt).unwrap();
+            let d = (&want - &got).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+            assert!(d < 1e-5, "{m}×{k}·{k}×{n}: values differ by {d}");
+            let g1 = (want * &w).unwrap().sum_all().unwrap().backward().unwrap();
+            let g2 = (got * &w).unwrap().sum_all().unwrap().backward().unwrap();
+            for v in [&a, &b] {
+                let x = g1.get(v.as_tensor()).unwrap();
+                let y = g2.get(v.as_tensor()).unwrap();
+                let d = (x - y).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+                assert!(d < 1e-4, "{m}×{k}·{k}×{n}: gradients differ by {d}");
+            }
+        }
     }
 
     #[test]
