@@ -118,6 +118,7 @@ mod tests {
         // Two pieces at once get half the cores each; the one left running gets them all.
         cancel.store(false, Ordering::Relaxed);
         let started = AtomicUsize::new(0);
+        let read = AtomicUsize::new(0);
         let finished = AtomicUsize::new(0);
         let wait = |what: &AtomicUsize, n: usize| {
             let t = Instant::now();
@@ -129,6 +130,8 @@ mod tests {
             started.fetch_add(1, Ordering::SeqCst);
             wait(&started, 2);
             let together = threads();
+            read.fetch_add(1, Ordering::SeqCst);
+            wait(&read, 2);
             if i == 1 {
                 wait(&finished, 1);
             }
