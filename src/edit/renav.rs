@@ -7,7 +7,7 @@
 
 use std::sync::atomic::AtomicBool;
 
-use candle_core::{D, Device, Tensor};
+use candle_core::{Device, Tensor};
 use glam::{Quat, Vec3};
 
 use super::softdtw::{soft_dtw, sq_dist};
@@ -81,23 +81,6 @@ pub fn resample_path(p: &[[f32; 2]], n: usize) -> Vec<[f32; 2]> {
             [p[k - 1][0] + (p[k][0] - p[k - 1][0]) * t, p[k - 1][1] + (p[k][1] - p[k - 1][1]) * t]
         })
         .collect()
-}
-
-/// Local-motion features X (T, J·15) from rotation matrices (T, J, 3, 3),
-/// differentiably: the same layout as `motion::features::local_features`
-/// (angular velocity by the small-angle vee map of R(t+1)R(t)ᵀ).
-fn features(pos_m: &Tensor, rot: &Tensor, fps: f64, to_units: f64) -> candle_core::Result<Tensor> {
-    let (t, j) = (rot.dim(0)?, rot.dim(1)?);
-    let pos = (pos_m * to_units)?;
-    let next = |x: &Tensor| -> candle_core::Result<Tensor> { Tensor::cat(&[x.narrow(0, 1, t - 1)?, x.narrow(0, t - 1, 1)?], 0) };
-    let prev = |x: &Tensor| -> candle_core::Result<Tensor> { Tensor::cat(&[x.narrow(0, 0, t - 1)?, x.narrow(0, t - 2, 1)?], 0) };
-    let vel = ((next(&pos)? - prev(&pos)?)? * fps)?;
-    let col = |c: usize| rot.narrow(D::Minus1, c, 1).and_then(|x| x.squeeze(D::Minus1));
-    let six = Tensor::cat(&[col(0)?, col(1)?], D::Minus1)?;
-    let rel = crate::model::ops::small_matmul(&next(rot)?, &prev(rot)?.transpose(2, 3)?)?;
-    let e = |r: usize, c: usize| rel.narrow(2, r, 1).and_then(|x| x.narrow(3, c, 1)).and_then(|x| x.squeeze(3));
-    let w = (Tensor::cat(&[(e(2, 1)? - e(1, 2)?)?, (e(0, 2)? - e(2, 0)?)?, (e(1, 0)? - e(0, 1)?)?], D::Minus1)? * (0.5 * fps))?;
-    Tensor::cat(&[pos, vel, six, w], D::Minus1)?.reshape((t, j * JOINT_FEATURES))
 }
 
 /// The root path of a decoded clip, differentiable in the decoder outputs:
@@ -174,7 +157,7 @@ impl<'a> RootPath<'a> {
         let rot = sixd_to_mat(&local)?;
         // Predictor input in clip units, as it was trained.
         let pos = self.kin.positions(&rot)?;
-        let x = features(&pos, &rot, fps, 1.0 / self.m)?.broadcast_sub(&self.x_mean)?.broadcast_div(&self.x_std)?;
+        let x = crate::edit::gmp_input::features(&pos, &rot, fps, 1.0 / self.m)?.broadcast_sub(&self.x_mean)?.broadcast_div(&self.x_std)?;
         let x = x.unsqueeze(0)?;
         let g = match &self.prior.fast_gmp {
             Some(f) => crate::model::fastgmp::forward(f, &x)?,

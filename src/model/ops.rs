@@ -147,15 +147,165 @@ pub fn geodesic(a: &Tensor, b: &Tensor) -> Result<Tensor> {
 
 /// Batched forward kinematics on rotation matrices.
 ///
-/// `rot`: (N, J, 3, 3) local rotations; `offsets`: (J, 3) bone offsets;
-/// the root is placed at the origin and joints above it (`skip`) are
-/// ignored (they stay at the origin). Returns positions (N, J, 3).
+/// `rot`: (N, J, 3, 3) local rotations; `offsets`: (J, 3) bone offsets (no
+/// gradient); the root is placed at the origin and joints above it
+/// (`skip`) are ignored (they stay at the origin). Returns positions (N, J, 3).
 ///
-/// Joints are processed a depth level at a time (all joints of one depth in
-/// one batched matmul), so the op count grows with the skeleton's depth (8
-/// for a humanoid) rather than its joint count: candle's per-op overhead
-/// dominated the small per-joint matmuls of test-time optimisation.
+/// On f32 CPU tensors this is one op with its backward written out (a
+/// joint at a time, parents first); through candle the same chain was ~80
+/// small ops forward and as many backward per call, most of a
+/// re-navigation step. [`fk_levels`] is the plain candle version.
 pub fn fk(rot: &Tensor, offsets: &Tensor, parents: &[Option<usize>], root: usize, skip: &[bool]) -> Result<Tensor> {
+    let nj = parents.len();
+    if rot.dtype() != DType::F32 || !rot.device().is_cpu() || rot.rank() != 4 || rot.dim(1)? != nj || skip.len() != nj || root >= nj {
+        return fk_levels(rot, offsets, parents, root, skip);
+    }
+    let off: Vec<f32> = offsets.to_dtype(DType::F32)?.flatten_all()?.to_vec1()?;
+    if off.len() != nj * 3 {
+        candle_core::bail!("fk: {} offsets for {nj} joints", off.len() / 3);
+    }
+    let chain = Chain::new(parents, root, skip, off)?;
+    rot.contiguous()?.apply_op1(FkOp { chain: std::sync::Arc::new(chain) })
+}
+
+/// A skeleton below its root, parents before children.
+struct Chain {
+    /// (joint, parent) in an order where parents come first; the root has none.
+    order: Vec<(usize, Option<usize>)>,
+    offsets: Vec<f32>,
+    joints: usize,
+}
+
+impl Chain {
+    fn new(parents: &[Option<usize>], root: usize, skip: &[bool], offsets: Vec<f32>) -> Result<Self> {
+        let nj = parents.len();
+        let mut depth = vec![usize::MAX; nj];
+        depth[root] = 0;
+        // Parents may come after their children in joint order: settle depths by passes.
+        for _ in 0..nj {
+            let mut changed = false;
+            for j in 0..nj {
+                if j == root || skip[j] || depth[j] != usize::MAX {
+                    continue;
+                }
+                let Some(p) = parents[j] else { candle_core::bail!("fk: joint {j} below the root has no parent") };
+                if depth[p] != usize::MAX {
+                    depth[j] = depth[p] + 1;
+                    changed = true;
+                }
+            }
+            if !changed {
+                break;
+            }
+        }
+        if let Some(j) = (0..nj).find(|&j| !skip[j] && depth[j] == usize::MAX) {
+            candle_core::bail!("fk: joint {j} is not below the root");
+        }
+        let mut js: Vec<usize> = (0..nj).filter(|&j| depth[j] != usize::MAX).collect();
+        js.sort_by_key(|&j| depth[j]);
+        let order = js.into_iter().map(|j| (j, if j == root { None } else { parents[j] })).collect();
+        Ok(Chain { order, offsets, joints: nj })
+    }
+
+    /// World rotations and positions of one frame's local rotations (row-major 3×3 each).
+    fn forward(&self, r: &[f32], world: &mut [[f32; 9]], pos: &mut [[f32; 3]]) {
+        for p in pos.iter_mut() {
+            *p = [0.0; 3];
+        }
+        for &(j, parent) in &self.order {
+            let rj: &[f32; 9] = r[j * 9..j * 9 + 9].try_into().expect("9 values");
+            match parent {
+                None => world[j] = *rj,
+                Some(p) => {
+                    let (wp, pp) = (world[p], pos[p]);
+                    let o = &self.offsets[j * 3..j * 3 + 3];
+                    for a in 0..3 {
+                        pos[j][a] = pp[a] + wp[a * 3] * o[0] + wp[a * 3 + 1] * o[1] + wp[a * 3 + 2] * o[2];
+                    }
+                    world[j] = mat3_mul(&wp, rj);
+                }
+            }
+        }
+    }
+}
+
+fn mat3_mul(a: &[f32; 9], b: &[f32; 9]) -> [f32; 9] {
+    std::array::from_fn(|i| {
+        let (r, c) = (i / 3, i % 3);
+        a[r * 3] * b[c] + a[r * 3 + 1] * b[3 + c] + a[r * 3 + 2] * b[6 + c]
+    })
+}
+
+struct FkOp {
+    chain: std::sync::Arc<Chain>,
+}
+
+impl CustomOp1 for FkOp {
+    fn name(&self) -> &'static str {
+        "fk"
+    }
+    fn cpu_fwd(&self, s: &CpuStorage, l: &Layout) -> Result<(CpuStorage, Shape)> {
+        let Some((a, b)) = l.contiguous_offsets() else { candle_core::bail!("fk: input must be contiguous") };
+        let CpuStorage::F32(v) = s else { candle_core::bail!("fk: only f32") };
+        let nj = self.chain.joints;
+        let n = (b - a) / (nj * 9);
+        let mut out = vec![0f32; n * nj * 3];
+        let mut world = vec![[0f32; 9]; nj];
+        let mut pos = vec![[0f32; 3]; nj];
+        for f in 0..n {
+            self.chain.forward(&v[a + f * nj * 9..a + (f + 1) * nj * 9], &mut world, &mut pos);
+            out[f * nj * 3..(f + 1) * nj * 3].copy_from_slice(pos.as_flattened());
+        }
+        Ok((CpuStorage::F32(out), Shape::from((n, nj, 3))))
+    }
+    fn bwd(&self, arg: &Tensor, _res: &Tensor, grad: &Tensor) -> Result<Option<Tensor>> {
+        let r: Vec<f32> = arg.flatten_all()?.to_vec1()?;
+        let g: Vec<f32> = grad.flatten_all()?.to_vec1()?;
+        let nj = self.chain.joints;
+        let n = r.len() / (nj * 9);
+        let mut dr = vec![0f32; r.len()];
+        let mut world = vec![[0f32; 9]; nj];
+        let mut pos = vec![[0f32; 3]; nj];
+        let mut dw = vec![[0f32; 9]; nj];
+        let mut dp = vec![[0f32; 3]; nj];
+        for f in 0..n {
+            let rf = &r[f * nj * 9..(f + 1) * nj * 9];
+            self.chain.forward(rf, &mut world, &mut pos);
+            for j in 0..nj {
+                dw[j] = [0.0; 9];
+                dp[j].copy_from_slice(&g[(f * nj + j) * 3..(f * nj + j) * 3 + 3]);
+            }
+            let drf = &mut dr[f * nj * 9..(f + 1) * nj * 9];
+            // Children before parents.
+            for &(j, parent) in self.chain.order.iter().rev() {
+                let Some(p) = parent else {
+                    // W_root = R_root (its position is fixed at the origin).
+                    drf[j * 9..j * 9 + 9].copy_from_slice(&dw[j]);
+                    continue;
+                };
+                let rj: &[f32; 9] = rf[j * 9..j * 9 + 9].try_into().expect("9 values");
+                let o = &self.chain.offsets[j * 3..j * 3 + 3];
+                let (wp, dwj, dpj) = (world[p], dw[j], dp[j]);
+                // pos_j = pos_p + W_p·o_j; W_j = W_p·R_j.
+                for a in 0..3 {
+                    dp[p][a] += dpj[a];
+                    for c in 0..3 {
+                        // dW_p += dpos_j ⊗ o_j + dW_j·R_jᵀ.
+                        dw[p][a * 3 + c] += dpj[a] * o[c] + dwj[a * 3] * rj[c * 3] + dwj[a * 3 + 1] * rj[c * 3 + 1] + dwj[a * 3 + 2] * rj[c * 3 + 2];
+                        // dR_j = W_pᵀ·dW_j.
+                        drf[j * 9 + a * 3 + c] = wp[a] * dwj[c] + wp[3 + a] * dwj[3 + c] + wp[6 + a] * dwj[6 + c];
+                    }
+                }
+            }
+        }
+        Ok(Some(Tensor::from_vec(dr, arg.shape(), arg.device())?))
+    }
+}
+
+/// [`fk`] in candle ops, a depth level at a time (all joints of one depth
+/// in one batched product): the reference for the hand-written op, and the
+/// path for other dtypes and devices.
+pub fn fk_levels(rot: &Tensor, offsets: &Tensor, parents: &[Option<usize>], root: usize, skip: &[bool]) -> Result<Tensor> {
     let n = rot.dim(0)?;
     let nj = parents.len();
     let dev = rot.device();
@@ -422,6 +572,28 @@ mod tests {
             let g = Vec3::new(got[k * 3], got[k * 3 + 1], got[k * 3 + 2]);
             assert!((g - *w).length() < 1e-4, "joint {}: {g} vs {w}", k % 7);
         }
+    }
+
+    #[test]
+    fn fk_op_matches_the_level_version_values_and_gradients() {
+        // Branching (three chains from the root) and a joint above the root.
+        let parents = [None, Some(0), Some(1), Some(2), Some(1), Some(4), Some(1), Some(6)];
+        let skip = [true, false, false, false, false, false, false, false];
+        let dev = Device::Cpu;
+        let offsets = Tensor::randn(0f32, 1.0, (8, 3), &dev).unwrap();
+        let six = Tensor::randn(0f32, 1.0, (5, 8, 6), &dev).unwrap();
+        let rot = candle_core::Var::from_tensor(&sixd_to_mat(&six).unwrap()).unwrap();
+        let w = Tensor::randn(0f32, 1.0, (5, 8, 3), &dev).unwrap();
+        let a = fk_levels(rot.as_tensor(), &offsets, &parents, 1, &skip).unwrap();
+        let b = fk(rot.as_tensor(), &offsets, &parents, 1, &skip).unwrap();
+        let d = (&a - &b).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+        assert!(d < 1e-5, "positions differ by {d}");
+        let ga = (a * &w).unwrap().sum_all().unwrap().backward().unwrap();
+        let gb = (b * &w).unwrap().sum_all().unwrap().backward().unwrap();
+        let (x, y) = (ga.get(rot.as_tensor()).unwrap(), gb.get(rot.as_tensor()).unwrap());
+        let d = (x - y).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+        let s = x.abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+        assert!(s > 0.1 && d < 1e-4 * s, "gradients differ by {d} (scale {s})");
     }
 
     #[test]
