@@ -436,8 +436,62 @@ struct DecodeOp {
     saved: std::sync::Mutex<Option<SavedForward>>,
 }
 
-/// What a forward keeps for its backward: (z_l, z_g, per-layer activations).
-type SavedForward = (Vec<f32>, Vec<f32>, Vec<Saved>);
+/// What a forward keeps for its backward: (z_l, z_g, the blocks of rows
+/// and each block's per-layer activations).
+type SavedForward = (Vec<f32>, Vec<f32>, Blocks);
+
+type Blocks = Vec<(std::ops::Range<usize>, Vec<Saved>)>;
+
+/// Blocks of rows decoded on their own cores. The rows of the decoder are
+/// independent (LayerNorm is per row), so a long decode with gradients (a
+/// root-stage or re-navigation step: 128 frames) runs whole blocks end to
+/// end on each core — one hand-off per pass instead of one per product.
+fn row_blocks(k: usize) -> Vec<std::ops::Range<usize>> {
+    let threads = if k >= 64 { crate::parallel::threads() } else { 1 };
+    let per = k.div_ceil(threads.max(1)).max(1);
+    (0..k).step_by(per).map(|a| a..(a + per).min(k)).collect()
+}
+
+impl DecodeOp {
+    fn forward(&self, zl: &[f32], zg: &[f32]) -> Result<(Vec<f32>, Blocks)> {
+        let blocks = row_blocks(self.t.len());
+        if blocks.len() == 1 {
+            let (out, saved) = self.dec.forward(&self.t, zl, zg, true)?;
+            return Ok((out, vec![(0..self.t.len(), saved)]));
+        }
+        let todo: Vec<usize> = (0..blocks.len()).collect();
+        let solve = |i: usize, _: &mut dyn FnMut(&crate::edit::tto::Progress)| self.dec.forward(&self.t[blocks[i].clone()], zl, zg, true);
+        let mut done = crate::parallel::run_pieces(&todo, &std::sync::atomic::AtomicBool::new(false), &mut |_| {}, &solve);
+        done.sort_by_key(|d| d.0);
+        let (mut out, mut saved) = (Vec::new(), Vec::new());
+        for (i, r) in done {
+            let (o, s) = r?;
+            out.extend(o);
+            saved.push((blocks[i].clone(), s));
+        }
+        Ok((out, saved))
+    }
+
+    /// The backward over the forward's own blocks of rows.
+    fn backward(&self, saved: &Blocks, grad: &[f32]) -> Result<(Vec<f32>, Vec<f32>)> {
+        let row = self.dec.cfg.joints * 6 + 6;
+        if let [(b, s)] = saved.as_slice() {
+            return self.dec.backward(s, &grad[b.start * row..b.end * row], b.len());
+        }
+        let todo: Vec<usize> = (0..saved.len()).collect();
+        let solve = |i: usize, _: &mut dyn FnMut(&crate::edit::tto::Progress)| {
+            let (b, s) = &saved[i];
+            self.dec.backward(s, &grad[b.start * row..b.end * row], b.len())
+        };
+        let (mut dl, mut dg) = (vec![0f32; self.dec.cfg.z_local], vec![0f32; self.dec.cfg.z_global]);
+        for (_, r) in crate::parallel::run_pieces(&todo, &std::sync::atomic::AtomicBool::new(false), &mut |_| {}, &solve) {
+            let (a, b) = r?;
+            dl.iter_mut().zip(a).for_each(|(x, y)| *x += y);
+            dg.iter_mut().zip(b).for_each(|(x, y)| *x += y);
+        }
+        Ok((dl, dg))
+    }
+}
 
 fn f32s(s: &CpuStorage, l: &Layout) -> Result<Vec<f32>> {
     let Some((a, b)) = l.contiguous_offsets() else { candle_core::bail!("fast decoder: contiguous z expected") };
@@ -453,7 +507,7 @@ impl CustomOp2 for DecodeOp {
     }
     fn cpu_fwd(&self, s1: &CpuStorage, l1: &Layout, s2: &CpuStorage, l2: &Layout) -> Result<(CpuStorage, Shape)> {
         let (zl, zg) = (f32s(s1, l1)?, f32s(s2, l2)?);
-        let (out, saved) = self.dec.forward(&self.t, &zl, &zg, true)?;
+        let (out, saved) = self.forward(&zl, &zg)?;
         *self.saved.lock().unwrap_or_else(|e| e.into_inner()) = Some((zl, zg, saved));
         let k = self.t.len();
         Ok((CpuStorage::F32(out), Shape::from((k, self.dec.cfg.joints * 6 + 6))))
@@ -464,10 +518,10 @@ impl CustomOp2 for DecodeOp {
         let cached = self.saved.lock().unwrap_or_else(|e| e.into_inner()).take();
         let saved = match cached {
             Some((a, b, saved)) if a == zlv && b == zgv => saved,
-            _ => self.dec.forward(&self.t, &zlv, &zgv, true)?.1,
+            _ => self.forward(&zlv, &zgv)?.1,
         };
         let g: Vec<f32> = grad.flatten_all()?.to_vec1()?;
-        let (dl, dg) = self.dec.backward(&saved, &g, self.t.len())?;
+        let (dl, dg) = self.backward(&saved, &g)?;
         Ok((Some(Tensor::from_vec(dl, zl.shape(), zl.device())?), Some(Tensor::from_vec(dg, zg.shape(), zg.device())?)))
     }
 }
@@ -539,6 +593,20 @@ mod tests {
         let (lb, ob) = portable.decode(&long, &zlv, &zgv).unwrap();
         let dl = la.iter().zip(&lb).chain(oa.iter().zip(&ob)).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
         assert!(dl < 1e-4 && la.len() == 4500 * 24 && oa.len() == 4500 * 6, "packed and portable decodes differ by {dl}");
+        // 150 samples: past the size where blocks of rows go to their own cores.
+        let many: Vec<f32> = (0..150).map(|i| i as f32 / 149.0).collect();
+        let tm = Tensor::from_vec(many.clone(), (1, 150, 1), &Device::Cpu).unwrap();
+        let wm = Tensor::randn(0f32, 1.0, (150, 4 * 6 + 6), &Device::Cpu).unwrap();
+        let om = dec.forward(&tm, &dec.z_terms(zl.as_tensor(), zg.as_tensor()).unwrap()).unwrap();
+        let cm = Tensor::cat(&[om.local.reshape((150, 24)).unwrap(), om.orient.reshape((150, 6)).unwrap()], 1).unwrap();
+        let ga = (cm * &wm).unwrap().sum_all().unwrap().backward().unwrap();
+        let gb = (decode_rows(&fast, &many, zl.as_tensor(), zg.as_tensor()).unwrap() * &wm).unwrap().sum_all().unwrap().backward().unwrap();
+        for v in [&zl, &zg] {
+            let (a, b) = (ga.get(v.as_tensor()).unwrap(), gb.get(v.as_tensor()).unwrap());
+            let d = (a - b).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+            let s = a.abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+            assert!(d < 1e-3 * s.max(1.0), "150 samples: gradients differ by {d} (scale {s})");
+        }
         let g2 = (cat2 * &weights).unwrap().sum_all().unwrap().backward().unwrap();
         for v in [&zl, &zg] {
             let a = g1.get(v.as_tensor()).unwrap();
@@ -547,5 +615,49 @@ mod tests {
             let s = a.abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
             assert!(d < 1e-3 * s.max(1.0), "gradients differ by {d} (scale {s})");
         }
+    }
+}
+
+#[cfg(test)]
+mod timing {
+    use super::*;
+
+    /// The pieces `screenshots/jax_decoder_bench.py` times in JAX, here:
+    /// `cargo test --release --lib fastdec::timing -- --ignored --nocapture`.
+    #[test]
+    #[ignore]
+    fn decoder_pieces() {
+        let prior = crate::model::prior::Prior::load_default().expect("shipped model");
+        let dec = &prior.fast;
+        let (zl, zg) = (vec![0.1f32; prior.meta.config.z_local], vec![0.1f32; prior.meta.config.z_global]);
+        let best = |reps: usize, f: &mut dyn FnMut()| {
+            (0..reps)
+                .map(|_| {
+                    let t = std::time::Instant::now();
+                    f();
+                    t.elapsed().as_secs_f64() * 1e3
+                })
+                .fold(f64::INFINITY, f64::min)
+        };
+        let keys: Vec<f32> = (0..=120).step_by(20).map(|f| f as f32 / 127.0).collect();
+        let out = dec.cfg.joints * 6 + 6;
+        let ms_keys = best(3, &mut || {
+            for _ in 0..600 {
+                let (y, saved) = dec.forward(&keys, &zl, &zg, true).unwrap();
+                std::hint::black_box(dec.backward(&saved, &vec![1e-3; y.len()], keys.len()).unwrap());
+            }
+        });
+        let t128: Vec<f32> = (0..128).map(|f| f as f32 / 127.0).collect();
+        let ms_128 = best(10, &mut || {
+            let (_, saved) = dec.forward(&t128, &zl, &zg, true).unwrap();
+            std::hint::black_box(dec.backward(&saved, &vec![1e-3; 128 * out], 128).unwrap());
+        });
+        let t2400: Vec<f32> = (0..2400).map(|f| f as f32 / 2399.0).collect();
+        let ms_2400 = best(5, &mut || {
+            std::hint::black_box(dec.decode(&t2400, &zl, &zg).unwrap());
+        });
+        eprintln!(
+            "{{\"decoder_fwd_bwd_7_keys_x600_ms\": {ms_keys:.1}, \"fwd_bwd_128_frames_ms\": {ms_128:.2}, \"decode_2400_frames_field_ms\": {ms_2400:.1}}}"
+        );
     }
 }

@@ -238,6 +238,32 @@ mod tests {
 mod timing {
     #[test]
     #[ignore]
+    fn throughput_few_rows() {
+        if !super::available() {
+            return;
+        }
+        // 7 rows through 16 different 512 × 512 weights (the decoder at the keys).
+        let (m, n, k) = (7, 512, 512);
+        let ps: Vec<super::Packed> = (0..16).map(|i| super::Packed::new(&vec![0.01f32 * i as f32; n * k], n, k)).collect();
+        let x = vec![0.5f32; m * k];
+        let mut y = vec![0f32; m * n];
+        for (label, count) in [("one weight (cache)", 1), ("16 weights (streamed)", 16)] {
+            let mut best = f64::INFINITY;
+            for _ in 0..20 {
+                let t = std::time::Instant::now();
+                for _ in 0..16 / count {
+                    for p in &ps[..count] {
+                        p.apply(&mut y, false, &x, m, 1);
+                    }
+                }
+                best = best.min(t.elapsed().as_secs_f64());
+            }
+            eprintln!("{label}: {:.3} ms for 16 products, {:.1} GFLOP/s", best * 1e3, 16.0 * 2.0 * (m * n * k) as f64 / best / 1e9);
+        }
+    }
+
+    #[test]
+    #[ignore]
     fn throughput() {
         if !super::available() {
             return;
