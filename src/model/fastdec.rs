@@ -620,7 +620,6 @@ mod tests {
 
 #[cfg(test)]
 mod timing {
-    use super::*;
 
     /// The pieces `screenshots/jax_decoder_bench.py` times in JAX, here:
     /// `cargo test --release --lib fastdec::timing -- --ignored --nocapture`.
