@@ -103,6 +103,17 @@ fn add_and_stats(row: &mut [f32], z: &[f32]) -> (f32, f32) {
     (mean, 1.0 / (var + 1e-5).sqrt())
 }
 
+/// Σ over rows of a row-major (rows × w) matrix, row by row (contiguous reads).
+fn column_sums(x: &[f32], w: usize) -> Vec<f32> {
+    let mut sum = vec![0f32; w];
+    for row in x.chunks_exact(w) {
+        for (s, v) in sum.iter_mut().zip(row) {
+            *s += v;
+        }
+    }
+    sum
+}
+
 fn matmul(lhs: &[f32], m: usize, k: usize, rhs: &[f32], n: usize, rs: isize, cs: isize) -> Vec<f32> {
     let mut dst = vec![0f32; m * n];
     gemm_into(&mut dst, false, lhs, m, k, rhs, n, rs, cs, true);
@@ -334,20 +345,34 @@ impl FastDecoder {
 
     /// dy of a layer's output → dA (pre-LayerNorm), in place of `dy`.
     fn layer_bwd(&self, l: &Layer, s: &Saved, dy: &mut [f32], k: usize) {
+        // Sums in 16 lanes so they vectorise (as `add_and_stats`).
+        const L: usize = 16;
         let w = self.cfg.width;
+        let split = w - w % L;
         for r in 0..k {
-            let (xh, d) = (&s.xhat[r * w..(r + 1) * w], &mut dy[r * w..(r + 1) * w]);
-            let (mut m1, mut m2) = (0f32, 0f32);
-            for c in 0..w {
-                let g = if s.out[r * w + c] > 0.0 { d[c] * l.gamma[c] } else { 0.0 };
-                d[c] = g;
-                m1 += g;
-                m2 += g * xh[c];
+            let (xh, out, d) = (&s.xhat[r * w..(r + 1) * w], &s.out[r * w..(r + 1) * w], &mut dy[r * w..(r + 1) * w]);
+            let (mut m1, mut m2) = ([0f32; L], [0f32; L]);
+            for c0 in (0..split).step_by(L) {
+                for i in 0..L {
+                    let c = c0 + i;
+                    let g = if out[c] > 0.0 { d[c] * l.gamma[c] } else { 0.0 };
+                    d[c] = g;
+                    m1[i] += g;
+                    m2[i] += g * xh[c];
+                }
             }
-            m1 /= w as f32;
-            m2 /= w as f32;
-            for c in 0..w {
-                d[c] = s.inv[r] * (d[c] - m1 - xh[c] * m2);
+            let (mut t1, mut t2) = (0f32, 0f32);
+            for c in split..w {
+                let g = if out[c] > 0.0 { d[c] * l.gamma[c] } else { 0.0 };
+                d[c] = g;
+                t1 += g;
+                t2 += g * xh[c];
+            }
+            let m1 = (m1.iter().sum::<f32>() + t1) / w as f32;
+            let m2 = (m2.iter().sum::<f32>() + t2) / w as f32;
+            let iv = s.inv[r];
+            for (dc, x) in d.iter_mut().zip(xh) {
+                *dc = iv * (*dc - m1 - x * m2);
             }
         }
     }
@@ -400,7 +425,7 @@ impl FastDecoder {
         let mut dg = self.global_out.back(&d_orient, k)?;
         for (i, l) in self.global.iter().enumerate().rev() {
             self.layer_bwd(l, &saved[nl + i], &mut dg, k);
-            let sum: Vec<f32> = (0..w).map(|c| (0..k).map(|r| dg[r * w + c]).sum()).collect();
+            let sum = column_sums(&dg, w);
             let dz = l.wz.back(&sum, 1)?;
             for (a, b) in dzl.iter_mut().zip(&dz[..zl_n]) {
                 *a += b;
@@ -416,7 +441,7 @@ impl FastDecoder {
         }
         for (i, l) in self.local.iter().enumerate().rev() {
             self.layer_bwd(l, &saved[i], &mut dh, k);
-            let sum: Vec<f32> = (0..w).map(|c| (0..k).map(|r| dh[r * w + c]).sum()).collect();
+            let sum = column_sums(&dh, w);
             for (a, b) in dzl.iter_mut().zip(l.wz.back(&sum, 1)?) {
                 *a += b;
             }
@@ -651,6 +676,19 @@ mod timing {
             let (_, saved) = dec.forward(&t128, &zl, &zg, true).unwrap();
             std::hint::black_box(dec.backward(&saved, &vec![1e-3; 128 * out], 128).unwrap());
         });
+        let t64: Vec<f32> = (0..64).map(|f| f as f32 / 127.0).collect();
+        let ms_64 = best(10, &mut || {
+            let (_, saved) = dec.forward(&t64, &zl, &zg, true).unwrap();
+            std::hint::black_box(dec.backward(&saved, &vec![1e-3; 64 * out], 64).unwrap());
+        });
+        let zlt = candle_core::Tensor::from_vec(zl.clone(), (1, zl.len()), &candle_core::Device::Cpu).unwrap();
+        let zgt = candle_core::Tensor::from_vec(zg.clone(), (1, zg.len()), &candle_core::Device::Cpu).unwrap();
+        let (vl, vg) = (candle_core::Var::from_tensor(&zlt).unwrap(), candle_core::Var::from_tensor(&zgt).unwrap());
+        let ms_op = best(10, &mut || {
+            let y = super::decode_rows(dec, &t128, vl.as_tensor(), vg.as_tensor()).unwrap();
+            std::hint::black_box(y.sum_all().unwrap().backward().unwrap());
+        });
+        eprintln!("64 rows one thread fwd+bwd {ms_64:.2} ms; 128 rows through the op {ms_op:.2} ms");
         let t2400: Vec<f32> = (0..2400).map(|f| f as f32 / 2399.0).collect();
         let ms_2400 = best(5, &mut || {
             std::hint::black_box(dec.decode(&t2400, &zl, &zg).unwrap());
