@@ -57,7 +57,10 @@ pub fn inbetween(a: InbetweenArgs) -> Result<()> {
         let spliced = r.splice(&m, i);
         let fs_raw = metrics::foot_skating(&s.span, &feet, cm);
         let (result, fs_cleaned) = if a.foot_cleanup {
-            let cleaned = nemf::edit::footlock::clean(&spliced, &feet, cm, &Default::default());
+            // The keys, as frames of the spliced result (at --fps): the cleanup leaves them exact.
+            let scale = spliced.fps / m.fps;
+            let key_frames: Vec<usize> = keys.iter().map(|k| ((k.frame as f32 * scale).round() as usize).min(spliced.frames().saturating_sub(1))).collect();
+            let cleaned = nemf::edit::footlock::clean(&spliced, &feet, cm, &Default::default(), &key_frames);
             let span = r.spliced_range(m.frames(), cleaned.frames());
             let fs = metrics::foot_skating(&cleaned.slice(span.start, span.end), &feet, cm);
             (cleaned, Some(fs))

@@ -66,11 +66,20 @@ fn two_bone(m: &mut Motion, f: usize, leg: &Leg, target: Vec3) {
     crate::motion::ik::two_bone(m, f, leg.hip, leg.knee, leg.ankle, target);
 }
 
-/// Pins planted feet; returns the cleaned clip.
-pub fn clean(m: &Motion, feet: &FootConfig, cm: f32, cfg: &FootLockConfig) -> Motion {
+/// Pins planted feet; returns the cleaned clip. `keys`: frames that must
+/// stay as they are (an in-between's keys): they are not touched, the pin
+/// fades out over `blend_frames` before and after each, and a contact that
+/// holds a key is pinned where the key has the foot.
+pub fn clean(m: &Motion, feet: &FootConfig, cm: f32, cfg: &FootLockConfig, keys: &[usize]) -> Motion {
     let mut out = m.clone();
     let n = m.frames();
     let up = feet.up;
+    let bl = cfg.blend_frames;
+    // 0 at a key, rising to 1 at blend_frames + 1 frames from it.
+    let key_weight = |g: usize| -> f32 {
+        let d = keys.iter().map(|&k| k.abs_diff(g)).min().unwrap_or(usize::MAX);
+        (d as f32 / (bl + 1) as f32).min(1.0)
+    };
     for leg in legs(m, feet) {
         let contact = contacts(m, &leg, up, cm, cfg);
         let w = m.fk();
@@ -86,8 +95,8 @@ pub fn clean(m: &Motion, feet: &FootConfig, cm: f32, cfg: &FootLockConfig) -> Mo
                 f += 1;
             }
             let e = f;
-            let pin = w.frame_positions(s)[leg.ankle];
-            let bl = cfg.blend_frames;
+            let held = keys.iter().copied().find(|k| (s..e).contains(k)).unwrap_or(s);
+            let pin = w.frame_positions(held)[leg.ankle];
             for g in s.saturating_sub(bl)..(e + bl).min(n) {
                 let weight = if g < s {
                     1.0 - (s - g) as f32 / (bl + 1) as f32
@@ -95,7 +104,10 @@ pub fn clean(m: &Motion, feet: &FootConfig, cm: f32, cfg: &FootLockConfig) -> Mo
                     1.0 - (g + 1 - e) as f32 / (bl + 1) as f32
                 } else {
                     1.0
-                };
+                } * key_weight(g);
+                if weight <= 0.0 {
+                    continue;
+                }
                 let now = out.fk().frame_positions(g)[leg.ankle];
                 // Keep the current height; pin only the floor position.
                 let flat_pin = pin - up * up.dot(pin) + up * up.dot(now);
@@ -175,7 +187,7 @@ mod tests {
         let m = leg_clip(20);
         let feet = FootConfig::detect(&[&m], Vec3::Y);
         let before = crate::eval::metrics::foot_skating(&m, &feet, 1.0);
-        let out = clean(&m, &feet, 1.0, &FootLockConfig::default());
+        let out = clean(&m, &feet, 1.0, &FootLockConfig::default(), &[]);
         let after = crate::eval::metrics::foot_skating(&out, &feet, 1.0);
         assert!(before > 0.2, "{before}");
         assert!(after < 0.3 * before, "{before} → {after}");
@@ -185,6 +197,25 @@ mod tests {
             assert!((wa.frame_positions(f)[0] - wb.frame_positions(f)[0]).length() < 1e-5);
             let p = wb.frame_positions(f);
             assert!(((p[2] - p[1]).length() - 45.0).abs() < 1e-3 && ((p[3] - p[2]).length() - 45.0).abs() < 1e-3);
+        }
+    }
+
+    #[test]
+    fn cleanup_leaves_key_frames_as_they_are() {
+        let m = leg_clip(20);
+        let feet = FootConfig::detect(&[&m], Vec3::Y);
+        let keys = [0, 19];
+        let out = clean(&m, &feet, 1.0, &FootLockConfig::default(), &keys);
+        for &k in &keys {
+            assert_eq!(out.frame_rotations(k), m.frame_rotations(k), "key {k} moved");
+        }
+        // Away from the keys the sliding foot is pinned where the first key has it.
+        let (w0, w) = (m.fk(), out.fk());
+        let pin = w0.frame_positions(0)[3];
+        let flat = |v: Vec3| Vec3::new(v.x, 0.0, v.z);
+        for f in 5..14 {
+            let (was, now) = (flat(w0.frame_positions(f)[3] - pin).length(), flat(w.frame_positions(f)[3] - pin).length());
+            assert!(now < 0.05 && was > 1.0, "frame {f}: {was} → {now}");
         }
     }
 

@@ -121,7 +121,8 @@ pub fn evaluate(prior: &Prior, files: &[PathBuf], with_inbetween: bool, foot_cle
                 let r = crate::edit::foreign::inbetween(prior, &f, None, &keys, cfg, &AtomicBool::new(false), &mut |_| {}).map_err(|e| err(e.to_string()))?;
                 let feet = FootConfig::detect(&[&f], glam::Vec3::Y);
                 let out = r.splice(&f, 0);
-                let out = if foot_cleanup { crate::edit::footlock::clean(&out, &feet, cm, &Default::default()) } else { out };
+                let key_frames: Vec<usize> = (0..=120).step_by(20).collect();
+                let out = if foot_cleanup { crate::edit::footlock::clean(&out, &feet, cm, &Default::default(), &key_frames) } else { out };
                 let slerp = slerp_inbetween(&f, &(0..=120).step_by(20).collect::<Vec<_>>()).map_err(|e| err(e.to_string()))?;
                 let w = out.fk();
                 let wf = f.fk();
