@@ -333,6 +333,11 @@ fn preview(p: &Prior, clip: &Motion, first: usize, last: usize, pr: &crate::edit
     Some(crate::edit::inbetween::splice_span(clip, first, last, &span, fps))
 }
 
+/// Least time between two preview decodes of a running in-between (the
+/// viewport redraws at most at the display rate; the decodes take cores
+/// from the solve).
+const PREVIEW_INTERVAL: std::time::Duration = std::time::Duration::from_millis(40);
+
 /// Runs one job; `Ok(None)` when it was cancelled.
 fn execute(p: &Prior, req: &Request, tx: &Sender<Event>, cache: &Arc<Mutex<crate::edit::long::WindowCache>>) -> Result<Option<Output>, JobError> {
     let cancel = &req.cancel;
@@ -351,10 +356,16 @@ fn execute(p: &Prior, req: &Request, tx: &Sender<Event>, cache: &Arc<Mutex<crate
             // is carried back onto its own for display.
             let (on_prior, rig) = crate::edit::foreign::onto_prior(p, clip, map.as_ref()).map_err(crate::model::prior::PriorError::from)?;
             let base = rig.as_ref().map(|_| clip.resample(cfg.fps));
+            let mut last_preview: Option<std::time::Instant> = None;
             let mut on = |pr: &crate::edit::tto::Progress| {
                 // On a long span the code being solved covers its own window only.
                 let (first, last) = pr.stage.window.map_or((first, last), |w| (w.first, w.last));
-                let motion = if last > first {
+                // Previews of the main answer only (the viewport shows no
+                // other), at most every PREVIEW_INTERVAL and at each stage's
+                // end: each is a decode on the thread the answers report to.
+                let due = last_preview.is_none_or(|t| t.elapsed() >= PREVIEW_INTERVAL) || pr.iter + 1 >= pr.stage.iters;
+                let motion = if last > first && pr.stage.answer == 0 && due {
+                    last_preview = Some(std::time::Instant::now());
                     preview(p, &on_prior, first, last, pr, cfg.fps).map(|m| match (&rig, &base) {
                         (Some(rig), Some(base)) => Arc::new(rig.to_user(&m, base)),
                         _ => Arc::new(m),

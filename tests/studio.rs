@@ -643,7 +643,7 @@ fn a_gltf_that_panics_its_reader_is_a_message_not_a_crash() {
 }
 
 #[test]
-fn the_main_in_between_is_shown_before_its_alternatives() {
+fn the_in_between_arrives_with_its_alternatives_and_streams_the_main_answer() {
     let dir = tempfile::tempdir().unwrap();
     let (a, _) = model_clips(dir.path());
     let mut h = harness(dir.path(), Some(a), None, false);
@@ -656,15 +656,20 @@ fn the_main_in_between_is_shown_before_its_alternatives() {
         h.key_press(egui::Key::I);
         h.step();
     }
-    wait_for(&mut h, "the main answer", |s| s.doc.result.is_some());
-    let main = h.state().doc.result.clone().unwrap();
-    assert_eq!(main.alternatives.len(), 1, "shown before the alternatives are computed");
-    assert!(h.state().busy(), "the alternatives run next");
-    assert!(h.state().monitor.status.contains("alternatives"), "{}", h.state().monitor.status);
-    wait_for(&mut h, "the alternatives", |s| !s.busy());
-    let r = h.state().doc.result.clone().unwrap();
-    assert!(Arc::ptr_eq(&r.motion, &main.motion), "the shown answer stays");
-    assert_eq!(r.alternatives.len(), 3);
+    // While it runs the viewport shows a preview of the main answer, and the
+    // status names the answer being reported.
+    let mut previewed = false;
+    let t = std::time::Instant::now();
+    while h.state().busy() && t.elapsed() < std::time::Duration::from_secs(120) {
+        h.step();
+        previewed |= h.state().jobs_preview().is_some();
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    assert!(previewed, "no preview while solving");
+    let r = h.state().doc.result.clone().expect("a result");
+    assert_eq!(r.alternatives.len(), 3, "the main answer and two alternatives, in one job");
+    assert!(Arc::ptr_eq(&r.alternatives[0], &r.motion), "the shown answer comes first");
+    assert!(h.state().monitor.status.contains("done"), "{}", h.state().monitor.status);
 }
 
 #[test]

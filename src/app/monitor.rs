@@ -33,14 +33,19 @@ impl JobMonitor {
 
     /// Adds a reported (iteration, energy) of `stage`; the x axis counts
     /// iterations over the whole job, so stages and answers follow each other.
+    /// Answers solved at once report in turns: each keeps its own stretch of
+    /// the axis, the curve stays ordered by x and each stage gets one mark.
     pub fn push(&mut self, iter: usize, loss: f32, stage: &Stage) {
         let x = (stage.done_before + iter) as f64;
         let label = if stage.name.is_empty() { "stage" } else { stage.name };
-        if self.stage_marks.last().is_none_or(|(at, _)| *at < stage.done_before as f64) {
-            self.stage_marks.push((stage.done_before as f64, format!("{label} {}", stage.answer + 1)));
+        let at = stage.done_before as f64;
+        if !self.stage_marks.iter().any(|(m, _)| *m == at) {
+            let i = self.stage_marks.partition_point(|(m, _)| *m < at);
+            self.stage_marks.insert(i, (at, format!("{label} {}", stage.answer + 1)));
         }
         if loss.is_finite() {
-            self.losses.push([x, loss as f64]);
+            let i = self.losses.partition_point(|p| p[0] <= x);
+            self.losses.insert(i, [x, loss as f64]);
         }
         self.progress = Some(stage.fraction(iter));
     }
@@ -78,7 +83,7 @@ mod tests {
     #[test]
     fn progress_runs_over_all_stages_and_answers() {
         let mut m = JobMonitor::new("ready");
-        let main = Stage { name: "main solve", iters: 600, answer: 0, answers: 2, done_before: 0, total: 1400, window: None };
+        let main = Stage { name: "main solve", iters: 600, answer: 0, answers: 2, done_before: 0, total: 1400, window: None, done_all: None };
         m.push(300, 1.0, &main);
         assert!((m.progress.unwrap() - 300.0 / 1400.0).abs() < 1e-6);
         let root = Stage { name: "root path", iters: 100, done_before: 600, ..main };
@@ -91,5 +96,14 @@ mod tests {
         assert_eq!(main.describe(340), "main solve 340/600 (answer 1/2)");
         m.finish("in-between: done".into());
         assert!(!m.busy && m.progress.is_none());
+        // Two answers solved at once: their reports interleave.
+        let mut m = JobMonitor::new("ready");
+        let (a, b) = (Stage { done_all: Some(100), ..main }, Stage { done_all: Some(300), ..second });
+        m.push(100, 1.0, &a);
+        m.push(200, 0.9, &b);
+        assert!((m.progress.unwrap() - 300.0 / 1400.0).abs() < 1e-6, "the bar counts both answers");
+        m.push(150, 0.8, &Stage { done_all: Some(350), ..main });
+        assert_eq!(m.losses.iter().map(|p| p[0]).collect::<Vec<_>>(), vec![100.0, 150.0, 900.0], "each answer keeps its stretch, in order");
+        assert_eq!(m.stage_marks.len(), 2);
     }
 }

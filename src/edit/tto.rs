@@ -57,6 +57,10 @@ pub struct Stage {
     pub total: usize,
     /// The model window being solved, on spans longer than one.
     pub window: Option<WindowMark>,
+    /// Iterations of the whole task done at this report, where parts of it
+    /// run at once (the answers of an in-between); None: those before this
+    /// stage plus this stage's.
+    pub done_all: Option<usize>,
 }
 
 /// One model window of a long span: which of how many, and the clip frames it covers.
@@ -71,7 +75,8 @@ pub struct WindowMark {
 impl Stage {
     /// Fraction of the whole task done at iteration `iter` of this stage.
     pub fn fraction(&self, iter: usize) -> f32 {
-        if self.total == 0 { 0.0 } else { ((self.done_before + iter.min(self.iters)) as f32 / self.total as f32).min(1.0) }
+        let done = self.done_all.unwrap_or(self.done_before + iter.min(self.iters));
+        if self.total == 0 { 0.0 } else { (done as f32 / self.total as f32).min(1.0) }
     }
 
     /// "main solve 340/600 (answer 2/3)".

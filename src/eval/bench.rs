@@ -119,9 +119,9 @@ pub struct TtoBench {
     pub iters_600_ms: f64,
     pub ms_per_iter: f64,
     pub decode_2400_frames_ms: f64,
-    /// What the studio runs when a key is released, start to finish: every
-    /// stage of every answer it shows (3), each answer decoded, corrected and
-    /// spliced at the playback rate (30 fps).
+    /// What the studio runs when a key is released, start to finish: the
+    /// main answer and its two alternatives (one job, solved at once), every
+    /// stage, each answer decoded, corrected and spliced at the playback rate (30 fps).
     pub converged_ms: f64,
     /// Its stages in order; a stage lasts from its first report to the
     /// next stage's (an answer's decode and correction count in its last stage).
@@ -219,6 +219,7 @@ fn converged(
     use crate::edit::tto::TtoConfig;
     let iters = 600;
     let tto = TtoConfig { iters, report_every: 10, milestones: vec![iters / 3, 2 * iters / 3], ..TtoConfig::default() };
+    // As the studio: the main answer and its two alternatives in one job, solved at once.
     let cfg = InbetweenConfig { fps: 30.0, alternatives: 3, tto, cache, ..InbetweenConfig::default() };
     let cancel = std::sync::atomic::AtomicBool::new(false);
     let mut clock = StageClock::new();
@@ -399,7 +400,7 @@ mod stage_clock_tests {
 
     #[test]
     fn stages_follow_each_other_and_name_their_answer() {
-        let main = Stage { name: "main solve", iters: 600, answer: 0, answers: 2, done_before: 0, total: 1400, window: None };
+        let main = Stage { name: "main solve", iters: 600, answer: 0, answers: 2, done_before: 0, total: 1400, window: None, done_all: None };
         let root = Stage { name: "root path", iters: 100, done_before: 600, ..main };
         let second = Stage { answer: 1, done_before: 700, ..main };
         let mut c = StageClock::new();

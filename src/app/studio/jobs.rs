@@ -27,12 +27,8 @@ const LIVE_INTERVAL: Duration = Duration::from_millis(120);
 pub(super) struct Jobs {
     worker: Worker,
     /// The job whose answer becomes the shown result, and what it does in
-    /// words ("blend of 'walk' and 'run' (α_l 0.50, α_g 0.50)"); `true` when
-    /// it computes the alternatives of the shown in-between.
-    pending: Option<(u64, JobKind, String, bool)>,
-    /// The alternatives of a full in-between, sent once its main answer is
-    /// shown (they triple the wait; the main answer should not wait for them).
-    alternatives: Option<Job>,
+    /// words ("blend of 'walk' and 'run' (α_l 0.50, α_g 0.50)").
+    pending: Option<(u64, JobKind, String)>,
     startup_sample: Option<u64>,
     /// The motion streamed by the running job, drawn until its result lands.
     pub preview: Option<Arc<Motion>>,
@@ -43,7 +39,7 @@ impl Jobs {
     /// Starts the worker; it loads the model in `model` on its own thread.
     pub fn spawn(model: PathBuf) -> Jobs {
         let worker = Worker::spawn(move || crate::model::prior::Prior::load(&model));
-        Jobs { worker, pending: None, alternatives: None, startup_sample: None, preview: None, last_live: None }
+        Jobs { worker, pending: None, startup_sample: None, preview: None, last_live: None }
     }
 
     pub fn busy(&self) -> bool {
@@ -55,7 +51,6 @@ impl Jobs {
     pub fn cancel_result(&mut self) -> Option<String> {
         self.worker.cancel(RESULT);
         self.preview = None;
-        self.alternatives = None;
         self.pending.take().map(|p| p.2)
     }
 
@@ -79,20 +74,14 @@ impl StudioApp {
     }
 
     /// Sends `job` for the shown result; `what` says what it does, in words.
-    /// A newer job drops alternatives still waiting to be sent.
     pub(super) fn submit(&mut self, job: Job, what: String) {
-        self.jobs.alternatives = None;
-        self.send(job, what, false);
-    }
-
-    fn send(&mut self, job: Job, what: String, alternatives: bool) {
         let kind = job.kind();
         self.notice = None;
         let id = self.jobs.worker.submit(RESULT, job);
         self.monitor.busy = true;
         self.monitor.progress = None;
         self.monitor.status = format!("{what}: queued");
-        self.jobs.pending = Some((id, kind, what, alternatives));
+        self.jobs.pending = Some((id, kind, what));
     }
 
     /// Stops the job for the shown result (undo, redo, its input went away);
@@ -124,18 +113,14 @@ impl StudioApp {
         let s = &self.doc.settings;
         let (alternatives, iters) = if live { (1, s.iterations.min(200)) } else { (s.alternatives.max(1), s.iterations) };
         let tto = TtoConfig { iters, report_every: 10, milestones: vec![iters / 3, 2 * iters / 3], ..TtoConfig::default() };
-        // The main answer first; its alternatives follow in a second job.
-        let cfg = InbetweenConfig { fps: s.rate, alternatives: 1, tto, ..InbetweenConfig::default() };
-        let later = (alternatives > 1).then(|| Job::Inbetween {
-            clip: clip.motion.clone(),
-            keys: keys.clone(),
-            cfg: InbetweenConfig { alternatives, first_answer: 1, ..cfg.clone() },
-            map: clip.map.clone(),
-        });
+        // The main answer and its alternatives in one job: they are solved at
+        // once, on all cores, which converges all of them sooner than the
+        // main answer alone followed by its alternatives (`nemf bench tto`);
+        // the viewport streams the main answer meanwhile.
+        let cfg = InbetweenConfig { fps: s.rate, alternatives, tto, ..InbetweenConfig::default() };
         let what = format!("in-between of {} keys", self.doc.keys.len());
         let job = Job::Inbetween { clip: clip.motion.clone(), keys, cfg, map: clip.map.clone() };
         self.submit(job, what);
-        self.jobs.alternatives = later;
     }
 
     /// Runs `solve` at most every [`LIVE_INTERVAL`]: the live re-solves while
@@ -215,11 +200,11 @@ impl StudioApp {
                     }
                 }
                 Event::Progress { id, iter, loss, stage, motion, .. } => {
-                    if let Some((_, _, what, alternatives)) = self.jobs.pending.as_ref().filter(|p| p.0 == id) {
+                    if let Some((_, _, what)) = self.jobs.pending.as_ref().filter(|p| p.0 == id) {
                         self.monitor.status = format!("{what}: {}, energy {loss:.4}", stage.describe(iter));
                         self.monitor.push(iter, loss, &stage);
-                        // While alternatives run, the main answer stays on screen.
-                        if let (Some(m), false) = (motion, *alternatives) {
+                        // The viewport streams the main answer (the worker previews no other).
+                        if let (Some(m), 0) = (motion, stage.answer) {
                             self.jobs.preview = Some(m);
                         }
                     }
@@ -236,16 +221,7 @@ impl StudioApp {
                             self.timeline.playing = true;
                         }
                         self.monitor.status = "ready".into();
-                    } else if let Some((_, _, what, _)) = self.jobs.pending.take_if(|p| p.0 == id && p.3) {
-                        // The alternatives of the shown in-between, after its main answer.
-                        if let Some(r) = self.doc.result.as_mut().filter(|r| r.kind == JobKind::Inbetween) {
-                            r.alternatives.truncate(1);
-                            r.alternatives.push(motion);
-                            r.alternatives.extend(alternatives);
-                        }
-                        self.monitor.finish(format!("{what}: done (best energy {loss:.4})"));
-                        self.changed();
-                    } else if let Some((_, kind, what, _)) = self.jobs.pending.take_if(|p| p.0 == id && !p.3) {
+                    } else if let Some((_, kind, what)) = self.jobs.pending.take_if(|p| p.0 == id) {
                         let mut alts = vec![motion.clone()];
                         alts.extend(alternatives);
                         let frames = motion.frames();
@@ -258,20 +234,13 @@ impl StudioApp {
                         });
                         self.monitor.last_error = None;
                         self.changed();
-                        if let Some(job) = self.jobs.alternatives.take() {
-                            let n = match &job {
-                                Job::Inbetween { cfg, .. } => cfg.alternatives - 1,
-                                _ => 0,
-                            };
-                            self.send(job, format!("{n} alternatives of {what}"), true);
-                        }
                     }
                 }
                 Event::Cancelled { id, .. } => {
                     if self.jobs.startup_sample == Some(id) {
                         self.jobs.startup_sample = None;
                     }
-                    if let Some((_, _, what, _)) = self.jobs.pending.take_if(|p| p.0 == id) {
+                    if let Some((_, _, what)) = self.jobs.pending.take_if(|p| p.0 == id) {
                         self.jobs.preview = None;
                         self.monitor.finish(format!("{what}: cancelled"));
                     }

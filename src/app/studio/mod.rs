@@ -263,6 +263,11 @@ impl StudioApp {
         self.jobs.busy()
     }
 
+    /// The motion the running job streams (drawn until its result lands).
+    pub fn jobs_preview(&self) -> Option<&Arc<Motion>> {
+        self.jobs.preview.as_ref()
+    }
+
     fn clip_fps(&self) -> f32 {
         self.doc.active_clip().map_or(30.0, |c| c.motion.fps)
     }

@@ -370,6 +370,7 @@ pub(crate) fn inbetween_window(
             done_before: (a - first) * per_answer,
             total: (answers - first) * per_answer,
             window: None,
+            done_all: None,
         };
         let mut r = tto::optimise(zl, zg, &cfg.tto, &energy, cancel, &mut tto::in_stage(main, on_progress))?;
         if let Some(stage2) = &root_stage {
@@ -415,15 +416,14 @@ pub(crate) fn inbetween_window(
         })
     };
     // The answers are independent: on all cores at once, with one progress
-    // bar over all of them (each report counts every answer's iterations).
+    // bar over all of them (each report says how far all answers are).
     let todo: Vec<usize> = (first..answers).collect();
     let mut progress = vec![0usize; answers];
     let mut merged = |p: &Progress| {
         let a = p.stage.answer.min(answers - 1);
         let base = (a - first) * per_answer;
         progress[a] = p.stage.done_before.saturating_sub(base) + p.iter;
-        let others: usize = progress.iter().enumerate().filter(|&(b, _)| b != a).map(|(_, v)| v).sum();
-        let stage = Stage { done_before: others + p.stage.done_before.saturating_sub(base), ..p.stage };
+        let stage = Stage { done_all: Some(progress.iter().sum()), ..p.stage };
         on_progress(&Progress { stage, ..p.clone() });
     };
     let mut done = crate::parallel::run_pieces(&todo, cancel, &mut merged, &solve);
