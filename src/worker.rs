@@ -264,7 +264,10 @@ impl Drop for Worker {
 }
 
 fn run(load: Loader, rx: Receiver<Request>, tx: Sender<Event>, latest: Latest) {
-    let mut prior: Option<Prior> = None;
+    // Loaded at once, while the user looks at the window: the first edit
+    // should not wait for it (~1 s). A failure is reported with the first
+    // job, which tries again.
+    let mut prior: Option<Prior> = load().ok();
     // Windows of long in-betweens already solved: an edit re-solves only those it touches.
     let cache = Arc::new(Mutex::new(crate::edit::long::WindowCache::default()));
     while let Ok(req) = rx.recv() {
