@@ -32,21 +32,14 @@ fn pair(f: usize, t: usize) -> (usize, usize) {
     if f + 1 < t { (f + 1, f) } else { (f, f - 1) }
 }
 
-fn floats<'a>(s: &'a CpuStorage, l: &Layout) -> Result<&'a [f32]> {
-    let Some((a, b)) = l.contiguous_offsets() else { candle_core::bail!("predictor input: contiguous tensors expected") };
-    match s {
-        CpuStorage::F32(v) => Ok(&v[a..b]),
-        _ => candle_core::bail!("predictor input: f32 expected"),
-    }
-}
-
 impl CustomOp2 for FeaturesOp {
     fn name(&self) -> &'static str {
         "predictor-input"
     }
 
     fn cpu_fwd(&self, s1: &CpuStorage, l1: &Layout, s2: &CpuStorage, l2: &Layout) -> Result<(CpuStorage, Shape)> {
-        let (pos, rot) = (floats(s1, l1)?, floats(s2, l2)?);
+        let f = |s, l| crate::model::ops::contiguous_f32(s, l, "predictor input");
+        let (pos, rot) = (f(s1, l1)?, f(s2, l2)?);
         let nj = self.joints;
         let t = pos.len() / (nj * 3);
         if t < 2 || rot.len() != t * nj * 9 {

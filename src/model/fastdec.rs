@@ -518,19 +518,12 @@ impl DecodeOp {
     }
 }
 
-fn f32s(s: &CpuStorage, l: &Layout) -> Result<Vec<f32>> {
-    let Some((a, b)) = l.contiguous_offsets() else { candle_core::bail!("fast decoder: contiguous z expected") };
-    match s {
-        CpuStorage::F32(v) => Ok(v[a..b].to_vec()),
-        _ => candle_core::bail!("fast decoder: f32 z expected"),
-    }
-}
-
 impl CustomOp2 for DecodeOp {
     fn name(&self) -> &'static str {
         "nemf-fast-decode"
     }
     fn cpu_fwd(&self, s1: &CpuStorage, l1: &Layout, s2: &CpuStorage, l2: &Layout) -> Result<(CpuStorage, Shape)> {
+        let f32s = |s, l| super::ops::contiguous_f32(s, l, "fast decoder").map(<[f32]>::to_vec);
         let (zl, zg) = (f32s(s1, l1)?, f32s(s2, l2)?);
         let (out, saved) = self.forward(&zl, &zg)?;
         *self.saved.lock().unwrap_or_else(|e| e.into_inner()) = Some((zl, zg, saved));

@@ -355,21 +355,13 @@ struct GmpOp {
     saved: Mutex<Option<(Vec<f32>, Saved)>>,
 }
 
-fn f32s(s: &CpuStorage, l: &Layout) -> Result<Vec<f32>> {
-    let Some((a, b)) = l.contiguous_offsets() else { candle_core::bail!("fast predictor: contiguous input expected") };
-    match s {
-        CpuStorage::F32(v) => Ok(v[a..b].to_vec()),
-        _ => candle_core::bail!("fast predictor: f32 input expected"),
-    }
-}
-
 impl CustomOp1 for GmpOp {
     fn name(&self) -> &'static str {
         "nemf-fast-gmp"
     }
 
     fn cpu_fwd(&self, s: &CpuStorage, l: &Layout) -> Result<(CpuStorage, Shape)> {
-        let x = f32s(s, l)?;
+        let x = super::ops::contiguous_f32(s, l, "fast predictor")?.to_vec();
         let t = x.len() / self.gmp.n_in.max(1);
         let (y, saved) = self.gmp.forward_saving(&x, t);
         *self.saved.lock().unwrap_or_else(|e| e.into_inner()) = Some((x, saved));

@@ -40,7 +40,9 @@ struct SmallMatMul {
     n: usize,
 }
 
-fn contiguous_f32<'a>(s: &'a CpuStorage, l: &Layout, what: &str) -> Result<&'a [f32]> {
+/// The f32 values of a contiguous CPU tensor, for the hand-written ops;
+/// `what` names the op in the error.
+pub(crate) fn contiguous_f32<'a>(s: &'a CpuStorage, l: &Layout, what: &str) -> Result<&'a [f32]> {
     let Some((a, b)) = l.contiguous_offsets() else { candle_core::bail!("{what}: input must be contiguous") };
     match s {
         CpuStorage::F32(v) => Ok(&v[a..b]),
@@ -168,8 +170,10 @@ pub fn fk(rot: &Tensor, offsets: &Tensor, parents: &[Option<usize>], root: usize
     rot.contiguous()?.apply_op1(FkOp { chain: std::sync::Arc::new(chain) })
 }
 
-/// A skeleton below its root, parents before children.
-struct Chain {
+/// A skeleton below its root, parents before children: forward kinematics
+/// of one frame and its backward, for the hand-written ops (this one and
+/// the in-between's key energy).
+pub(crate) struct Chain {
     /// (joint, parent) in an order where parents come first; the root has none.
     order: Vec<(usize, Option<usize>)>,
     offsets: Vec<f32>,
@@ -177,7 +181,8 @@ struct Chain {
 }
 
 impl Chain {
-    fn new(parents: &[Option<usize>], root: usize, skip: &[bool], offsets: Vec<f32>) -> Result<Self> {
+    /// `offsets`: (J × 3) bone offsets, row-major.
+    pub(crate) fn new(parents: &[Option<usize>], root: usize, skip: &[bool], offsets: Vec<f32>) -> Result<Self> {
         let nj = parents.len();
         let mut depth = vec![usize::MAX; nj];
         depth[root] = 0;
@@ -208,7 +213,7 @@ impl Chain {
     }
 
     /// World rotations and positions of one frame's local rotations (row-major 3×3 each).
-    fn forward(&self, r: &[f32], world: &mut [[f32; 9]], pos: &mut [[f32; 3]]) {
+    pub(crate) fn forward(&self, r: &[f32], world: &mut [[f32; 9]], pos: &mut [[f32; 3]]) {
         for p in pos.iter_mut() {
             *p = [0.0; 3];
         }
@@ -223,6 +228,38 @@ impl Chain {
                         pos[j][a] = pp[a] + wp[a * 3] * o[0] + wp[a * 3 + 1] * o[1] + wp[a * 3 + 2] * o[2];
                     }
                     world[j] = mat3_mul(&wp, rj);
+                }
+            }
+        }
+    }
+}
+
+impl Chain {
+    /// Back through [`Chain::forward`] of local rotations `r` (whose world
+    /// rotations are `world`): adds d(positions)·∂positions/∂R to `dr`
+    /// (J × 9). `dpos` is used up (it collects the parents' gradients).
+    pub(crate) fn backward(&self, r: &[f32], world: &[[f32; 9]], dpos: &mut [[f32; 3]], dr: &mut [f32]) {
+        let mut dw = vec![[0f32; 9]; self.joints];
+        // Children before parents.
+        for &(j, parent) in self.order.iter().rev() {
+            let Some(p) = parent else {
+                // W_root = R_root (its position is fixed at the origin).
+                for (d, w) in dr[j * 9..j * 9 + 9].iter_mut().zip(&dw[j]) {
+                    *d += w;
+                }
+                continue;
+            };
+            let rj: &[f32; 9] = r[j * 9..j * 9 + 9].try_into().expect("9 values");
+            let o = &self.offsets[j * 3..j * 3 + 3];
+            let (wp, dwj, dpj) = (world[p], dw[j], dpos[j]);
+            // pos_j = pos_p + W_p·o_j; W_j = W_p·R_j.
+            for a in 0..3 {
+                dpos[p][a] += dpj[a];
+                for c in 0..3 {
+                    // dW_p += dpos_j ⊗ o_j + dW_j·R_jᵀ.
+                    dw[p][a * 3 + c] += dpj[a] * o[c] + dwj[a * 3] * rj[c * 3] + dwj[a * 3 + 1] * rj[c * 3 + 1] + dwj[a * 3 + 2] * rj[c * 3 + 2];
+                    // dR_j += W_pᵀ·dW_j.
+                    dr[j * 9 + a * 3 + c] += wp[a] * dwj[c] + wp[3 + a] * dwj[3 + c] + wp[6 + a] * dwj[6 + c];
                 }
             }
         }
@@ -245,15 +282,14 @@ impl CustomOp1 for FkOp {
         "fk"
     }
     fn cpu_fwd(&self, s: &CpuStorage, l: &Layout) -> Result<(CpuStorage, Shape)> {
-        let Some((a, b)) = l.contiguous_offsets() else { candle_core::bail!("fk: input must be contiguous") };
-        let CpuStorage::F32(v) = s else { candle_core::bail!("fk: only f32") };
+        let v = contiguous_f32(s, l, "fk")?;
         let nj = self.chain.joints;
-        let n = (b - a) / (nj * 9);
+        let n = v.len() / (nj * 9);
         let mut out = vec![0f32; n * nj * 3];
         let mut world = vec![[0f32; 9]; nj];
         let mut pos = vec![[0f32; 3]; nj];
         for f in 0..n {
-            self.chain.forward(&v[a + f * nj * 9..a + (f + 1) * nj * 9], &mut world, &mut pos);
+            self.chain.forward(&v[f * nj * 9..(f + 1) * nj * 9], &mut world, &mut pos);
             out[f * nj * 3..(f + 1) * nj * 3].copy_from_slice(pos.as_flattened());
         }
         Ok((CpuStorage::F32(out), Shape::from((n, nj, 3))))
@@ -266,37 +302,14 @@ impl CustomOp1 for FkOp {
         let mut dr = vec![0f32; r.len()];
         let mut world = vec![[0f32; 9]; nj];
         let mut pos = vec![[0f32; 3]; nj];
-        let mut dw = vec![[0f32; 9]; nj];
         let mut dp = vec![[0f32; 3]; nj];
         for f in 0..n {
             let rf = &r[f * nj * 9..(f + 1) * nj * 9];
             self.chain.forward(rf, &mut world, &mut pos);
-            for j in 0..nj {
-                dw[j] = [0.0; 9];
-                dp[j].copy_from_slice(&g[(f * nj + j) * 3..(f * nj + j) * 3 + 3]);
+            for (j, d) in dp.iter_mut().enumerate() {
+                d.copy_from_slice(&g[(f * nj + j) * 3..(f * nj + j) * 3 + 3]);
             }
-            let drf = &mut dr[f * nj * 9..(f + 1) * nj * 9];
-            // Children before parents.
-            for &(j, parent) in self.chain.order.iter().rev() {
-                let Some(p) = parent else {
-                    // W_root = R_root (its position is fixed at the origin).
-                    drf[j * 9..j * 9 + 9].copy_from_slice(&dw[j]);
-                    continue;
-                };
-                let rj: &[f32; 9] = rf[j * 9..j * 9 + 9].try_into().expect("9 values");
-                let o = &self.chain.offsets[j * 3..j * 3 + 3];
-                let (wp, dwj, dpj) = (world[p], dw[j], dp[j]);
-                // pos_j = pos_p + W_p·o_j; W_j = W_p·R_j.
-                for a in 0..3 {
-                    dp[p][a] += dpj[a];
-                    for c in 0..3 {
-                        // dW_p += dpos_j ⊗ o_j + dW_j·R_jᵀ.
-                        dw[p][a * 3 + c] += dpj[a] * o[c] + dwj[a * 3] * rj[c * 3] + dwj[a * 3 + 1] * rj[c * 3 + 1] + dwj[a * 3 + 2] * rj[c * 3 + 2];
-                        // dR_j = W_pᵀ·dW_j.
-                        drf[j * 9 + a * 3 + c] = wp[a] * dwj[c] + wp[3 + a] * dwj[3 + c] + wp[6 + a] * dwj[6 + c];
-                    }
-                }
-            }
+            self.chain.backward(rf, &world, &mut dp, &mut dr[f * nj * 9..(f + 1) * nj * 9]);
         }
         Ok(Some(Tensor::from_vec(dr, arg.shape(), arg.device())?))
     }

@@ -11,6 +11,8 @@ use std::sync::Arc;
 use candle_core::{CpuStorage, CustomOp1, Layout, Result, Shape, Tensor};
 use glam::Vec3;
 
+use crate::model::ops::Chain;
+
 /// Acos is clamped here, as `model::ops::safe_acos` does.
 const ACOS_EDGE: f32 = 1.0 - 1e-6;
 
@@ -91,40 +93,6 @@ impl Frame {
     }
 }
 
-fn mul(a: &[f32; 9], b: &[f32; 9]) -> [f32; 9] {
-    let mut o = [0f32; 9];
-    for r in 0..3 {
-        for c in 0..3 {
-            o[r * 3 + c] = a[r * 3] * b[c] + a[r * 3 + 1] * b[3 + c] + a[r * 3 + 2] * b[6 + c];
-        }
-    }
-    o
-}
-
-fn mul_vec(a: &[f32; 9], v: Vec3) -> Vec3 {
-    Vec3::new(a[0] * v.x + a[1] * v.y + a[2] * v.z, a[3] * v.x + a[4] * v.y + a[5] * v.z, a[6] * v.x + a[7] * v.y + a[8] * v.z)
-}
-
-/// Aᵀ B and A Bᵀ.
-fn tmul(a: &[f32; 9], b: &[f32; 9]) -> [f32; 9] {
-    let mut o = [0f32; 9];
-    for r in 0..3 {
-        for c in 0..3 {
-            o[r * 3 + c] = a[r] * b[c] + a[3 + r] * b[3 + c] + a[6 + r] * b[6 + c];
-        }
-    }
-    o
-}
-fn mul_t(a: &[f32; 9], b: &[f32; 9]) -> [f32; 9] {
-    let mut o = [0f32; 9];
-    for r in 0..3 {
-        for c in 0..3 {
-            o[r * 3 + c] = a[r * 3] * b[c * 3] + a[r * 3 + 1] * b[c * 3 + 1] + a[r * 3 + 2] * b[c * 3 + 2];
-        }
-    }
-    o
-}
-
 /// d|x|/dx, taken as 1 at 0 (as candle's abs).
 fn sign(x: f32) -> f32 {
     if x >= 0.0 { 1.0 } else { -1.0 }
@@ -141,44 +109,21 @@ fn geodesic(a: &[f32; 9], b: &[f32; 9]) -> (f32, f32) {
 }
 
 impl KeyTargets {
-    /// Joints in an order where parents come first, below the root only.
-    fn order(&self) -> Vec<usize> {
-        let mut depth = vec![usize::MAX; self.joints];
-        depth[self.root] = 0;
-        let mut changed = true;
-        while changed {
-            changed = false;
-            for j in 0..self.joints {
-                if depth[j] == usize::MAX
-                    && !self.skip[j]
-                    && let Some(p) = self.parents[j]
-                    && depth[p] != usize::MAX
-                {
-                    depth[j] = depth[p] + 1;
-                    changed = true;
-                }
-            }
-        }
-        let mut o: Vec<usize> = (0..self.joints).filter(|&j| depth[j] != usize::MAX).collect();
-        o.sort_by_key(|&j| depth[j]);
-        o
-    }
-
     /// (terms [rot, pos, ori], gradient of Σ g_i·term_i at the decoder
     /// output) for decoder output `d` (keys × (J·6 + 6)), when `g` is given.
-    fn eval(&self, d: &[f32], g: Option<[f32; 3]>) -> ([f32; 3], Vec<f32>) {
+    fn eval(&self, d: &[f32], g: Option<[f32; 3]>) -> Result<([f32; 3], Vec<f32>)> {
         let nj = self.joints;
         let row = nj * 6 + 6;
-        let order = self.order();
+        let offsets: Vec<f32> = self.offsets.iter().flat_map(|o| o.to_array()).collect();
+        let chain = Chain::new(&self.parents, self.root, &self.skip, offsets)?;
         let mut terms = [0f64; 3];
         let mut grad = if g.is_some() { vec![0f32; d.len()] } else { Vec::new() };
         let (msum, osum) = (self.msum.max(1e-12), self.osum.max(1e-12));
         let mut frames = vec![None; nj];
         let mut world = vec![[0f32; 9]; nj];
-        let mut pos = vec![Vec3::ZERO; nj];
-        let mut d_rot = vec![[0f32; 9]; nj];
-        let mut d_world = vec![[0f32; 9]; nj];
-        let mut d_pos = vec![Vec3::ZERO; nj];
+        let mut pos = vec![[0f32; 3]; nj];
+        let mut d_rot = vec![0f32; nj * 9];
+        let mut d_pos = vec![[0f32; 3]; nj];
         for k in 0..self.keys {
             let dk = &d[k * row..(k + 1) * row];
             let mut mats = vec![[0f32; 9]; nj];
@@ -187,25 +132,11 @@ impl KeyTargets {
                 mats[j] = f.mat();
                 frames[j] = Some(f);
             }
-            // Forward kinematics from the root at the origin.
-            for &j in &order {
-                if j == self.root {
-                    world[j] = mats[j];
-                    pos[j] = Vec3::ZERO;
-                } else {
-                    let p = self.parents[j].expect("a joint below the root has a parent");
-                    pos[j] = pos[p] + mul_vec(&world[p], self.offsets[j]);
-                    world[j] = mul(&world[p], &mats[j]);
-                }
-            }
-            for v in d_rot.iter_mut().chain(d_world.iter_mut()) {
-                *v = [0.0; 9];
-            }
-            d_pos.iter_mut().for_each(|v| *v = Vec3::ZERO);
-            // Joints above the root stay at the origin, as their targets do.
-            for v in pos.iter_mut().enumerate().filter(|(j, _)| self.skip[*j]) {
-                *v.1 = Vec3::ZERO;
-            }
+            // Forward kinematics from the root at the origin (joints above
+            // the root stay there, as their targets do).
+            chain.forward(mats.as_flattened(), &mut world, &mut pos);
+            d_rot.iter_mut().for_each(|v| *v = 0.0);
+            d_pos.iter_mut().for_each(|v| *v = [0.0; 3]);
             for j in 0..nj {
                 let w = self.mask[k * nj + j];
                 if w == 0.0 {
@@ -213,17 +144,16 @@ impl KeyTargets {
                 }
                 let (angle, da) = geodesic(&mats[j], &self.local[k * nj + j]);
                 terms[0] += (w * angle) as f64;
-                let e = pos[j] - self.pos[k * nj + j];
+                let e = Vec3::from_array(pos[j]) - self.pos[k * nj + j];
                 terms[1] += (w * (e.x.abs() + e.y.abs() + e.z.abs()) / 3.0) as f64;
                 if let Some([gr, gp, _]) = g {
                     let s = gr * w * da / msum;
-                    for (o, t) in d_rot[j].iter_mut().zip(&self.local[k * nj + j]) {
+                    for (o, t) in d_rot[j * 9..j * 9 + 9].iter_mut().zip(&self.local[k * nj + j]) {
                         *o += s * t;
                     }
+                    // (Joints above the root do not move: the backward ignores them.)
                     let sp = gp * w / (3.0 * msum);
-                    if !self.skip[j] {
-                        d_pos[j] += Vec3::new(sign(e.x), sign(e.y), sign(e.z)) * sp;
-                    }
+                    d_pos[j] = [sign(e.x) * sp, sign(e.y) * sp, sign(e.z) * sp];
                 }
             }
             let wo = self.ori_mask[k];
@@ -233,41 +163,11 @@ impl KeyTargets {
                 terms[2] += (wo * angle) as f64;
             }
             let Some([_, _, go]) = g else { continue };
-            // Back through forward kinematics, children before parents.
-            for &j in order.iter().rev() {
-                if j == self.root {
-                    for (r, w) in d_rot[j].iter_mut().zip(&d_world[j]) {
-                        *r += w;
-                    }
-                    continue;
-                }
-                let p = self.parents[j].expect("a joint below the root has a parent");
-                // pos_j = pos_p + W_p·off_j.
-                let dp = d_pos[j];
-                d_pos[p] += dp;
-                let off = self.offsets[j];
-                let o = [off.x, off.y, off.z];
-                let dv = [dp.x, dp.y, dp.z];
-                for r in 0..3 {
-                    for c in 0..3 {
-                        d_world[p][r * 3 + c] += dv[r] * o[c];
-                    }
-                }
-                // W_j = W_p·R_j.
-                let dw = d_world[j];
-                let a = mul_t(&dw, &mats[j]);
-                for (x, y) in d_world[p].iter_mut().zip(&a) {
-                    *x += y;
-                }
-                let b = tmul(&world[p], &dw);
-                for (x, y) in d_rot[j].iter_mut().zip(&b) {
-                    *x += y;
-                }
-            }
+            chain.backward(mats.as_flattened(), &world, &mut d_pos, &mut d_rot);
             let gk = &mut grad[k * row..(k + 1) * row];
             for j in 0..nj {
                 if let Some(f) = &frames[j] {
-                    f.back(&d_rot[j], &mut gk[j * 6..j * 6 + 6]);
+                    f.back(d_rot[j * 9..j * 9 + 9].try_into().expect("9 values"), &mut gk[j * 6..j * 6 + 6]);
                 }
             }
             if self.osum > 0.0 && wo != 0.0 {
@@ -277,7 +177,7 @@ impl KeyTargets {
             }
         }
         let out = [(terms[0] / msum as f64) as f32, (terms[1] / msum as f64) as f32, if self.osum > 0.0 { (terms[2] / osum as f64) as f32 } else { 0.0 }];
-        (out, grad)
+        Ok((out, grad))
     }
 }
 
@@ -291,19 +191,17 @@ impl CustomOp1 for KeyEnergyOp {
     }
 
     fn cpu_fwd(&self, s: &CpuStorage, l: &Layout) -> Result<(CpuStorage, Shape)> {
-        let Some((a, b)) = l.contiguous_offsets() else { candle_core::bail!("key energy: contiguous input expected") };
-        let CpuStorage::F32(v) = s else { candle_core::bail!("key energy: f32 input expected") };
-        let d = &v[a..b];
+        let d = crate::model::ops::contiguous_f32(s, l, "key energy")?;
         if d.len() != self.targets.keys * (self.targets.joints * 6 + 6) {
             candle_core::bail!("key energy: {} values for {} keys of {} joints", d.len(), self.targets.keys, self.targets.joints);
         }
-        Ok((CpuStorage::F32(self.targets.eval(d, None).0.to_vec()), Shape::from(3)))
+        Ok((CpuStorage::F32(self.targets.eval(d, None)?.0.to_vec()), Shape::from(3)))
     }
 
     fn bwd(&self, arg: &Tensor, _res: &Tensor, grad: &Tensor) -> Result<Option<Tensor>> {
         let d: Vec<f32> = arg.flatten_all()?.to_vec1()?;
         let g: Vec<f32> = grad.to_vec1()?;
-        let (_, dd) = self.targets.eval(&d, Some([g[0], g[1], g[2]]));
+        let (_, dd) = self.targets.eval(&d, Some([g[0], g[1], g[2]]))?;
         Ok(Some(Tensor::from_vec(dd, arg.shape(), arg.device())?))
     }
 }
