@@ -4,7 +4,8 @@
 
 use candle_core::{Device, Result, Tensor};
 
-use super::ops::{fk, geodesic, l1, sixd_to_mat};
+use super::fk::fk;
+use super::ops::{geodesic, l1, sixd_to_mat};
 use crate::motion::features::{FeatureConfig, ancestors};
 use crate::motion::skeleton::Skeleton;
 

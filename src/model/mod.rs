@@ -6,6 +6,7 @@ pub mod data;
 pub mod fastdec;
 pub mod fastgmp;
 pub mod fit;
+pub mod fk;
 pub mod gmp;
 pub mod init;
 pub mod latent_prior;

@@ -11,7 +11,7 @@ use std::sync::Arc;
 use candle_core::{CpuStorage, CustomOp1, Layout, Result, Shape, Tensor};
 use glam::Vec3;
 
-use crate::model::ops::Chain;
+use crate::model::fk::Chain;
 
 /// Acos is clamped here, as `model::ops::safe_acos` does.
 const ACOS_EDGE: f32 = 1.0 - 1e-6;
@@ -215,7 +215,8 @@ pub fn terms(targets: &Arc<KeyTargets>, out: &Tensor) -> Result<Tensor> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::ops::{fk, geodesic as geo, sixd_to_mat};
+    use crate::model::fk::fk;
+    use crate::model::ops::{geodesic as geo, sixd_to_mat};
     use candle_core::{D, Device, Var};
 
     /// The plain candle energy the hand-written one replaces.
