@@ -8,7 +8,8 @@
 //! benchmarks; `io`, file formats above the core (glTF); `rig`, joint maps
 //! and retargeting between the user's skeleton and the prior's; `render`, the wgpu
 //! renderer (no UI code); `parallel`, how many threads a computation may use; `worker`, the thread that runs model jobs for the
-//! UI; `app`, the egui studio.
+//! UI; `app`, the egui studio; `readers`, every reader of user bytes by
+//! kind of file (what the fuzz targets call).
 
 pub mod app;
 pub mod atomic_file;
@@ -18,6 +19,7 @@ pub mod io;
 pub mod model;
 pub mod motion;
 pub mod parallel;
+pub mod readers;
 pub mod render;
 pub mod rig;
 pub mod worker;

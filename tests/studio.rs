@@ -13,6 +13,8 @@ use egui_kittest::{Harness, SnapshotOptions};
 use nemf::app::{StudioApp, StudioOptions};
 use nemf::motion::Motion;
 
+mod common;
+
 #[derive(Debug)]
 struct PathFile(PathBuf);
 
@@ -640,6 +642,101 @@ fn a_gltf_that_panics_its_reader_is_a_message_not_a_crash() {
     assert!(err.contains("panics.gltf"), "{err}");
     assert!(h.state().doc == before, "the document changed");
     let _ = h.get_by_label_contains("panics.gltf");
+    // Every crash the fuzzers found, opened as a user would: a message each.
+    // Their messages quote characters no font here has; the studio draws
+    // boxes for them (as egui does by default and the studio asks for),
+    // while kittest's own default would panic.
+    let mut h = Harness::builder().with_size(egui::vec2(1280.0, 800.0)).allow_missing_glyphs().build_eframe({
+        let home = dir.path().to_path_buf();
+        let file = Some(dir.path().join("clip_a.bvh"));
+        move |cc| StudioApp::new(cc, StudioOptions { home, file, ..StudioOptions::default() })
+    });
+    h.step();
+    let before = h.state().doc.clone();
+    let found = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fuzz/regressions");
+    let mut opened = 0;
+    for kind in ["bvh", "gltf", "project"] {
+        for f in std::fs::read_dir(found.join(kind)).into_iter().flatten().flatten() {
+            let name = f.file_name().to_string_lossy().into_owned();
+            // Projects are told by their extension.
+            let name = if kind == "project" && !name.ends_with(".json") { format!("{name}.nemf.json") } else { name };
+            let copy = dir.path().join(&name);
+            std::fs::copy(f.path(), &copy).unwrap();
+            h.state_mut().error = None;
+            drop_file(&mut h, &copy);
+            h.step();
+            let err = h.state().error.clone().unwrap_or_else(|| panic!("no message for {name}"));
+            assert!(err.contains(&name), "{err}");
+            assert!(h.state().doc == before, "{name} changed the document");
+            opened += 1;
+        }
+    }
+    assert!(opened >= 3, "only {opened} fuzz findings replayed");
+}
+
+#[test]
+fn a_large_file_opens_in_the_background_and_a_large_broken_one_is_a_message() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, _) = model_clips(dir.path());
+    let mut h = harness(dir.path(), Some(a), None, false);
+    h.step();
+    let before = h.state().doc.clone();
+    // Almost 7 minutes of a 15-joint clip at 30 fps: over the threshold.
+    let big = dir.path().join("long_take.bvh");
+    let m = common_walk(12_000);
+    nemf::motion::bvh::save(&m, &big, None).unwrap();
+    assert!(std::fs::metadata(&big).unwrap().len() >= nemf::app::studio::BACKGROUND_LOAD_BYTES);
+    drop_file(&mut h, &big);
+    assert!(h.state().loading().is_some(), "a large file is read off the UI thread");
+    assert!(h.state().notice.as_deref().is_some_and(|n| n.contains("opening") && n.contains("long_take.bvh")), "{:?}", h.state().notice);
+    assert!(h.state().doc == before, "nothing changes until the file is read");
+    let _ = h.get_by_label_contains("opening");
+    wait_for(&mut h, "the large clip", |s| s.loading().is_none());
+    assert!(h.state().error.is_none(), "{:?}", h.state().error);
+    assert_eq!(h.state().doc.active_clip().map(|c| c.motion.frames()), Some(12_000));
+    // A large file that is not a BVH after all.
+    let broken = dir.path().join("broken_take.bvh");
+    let mut text = std::fs::read_to_string(&big).unwrap();
+    text.truncate(text.len() / 2);
+    text.push_str("\n1 2 three\n");
+    std::fs::write(&broken, text).unwrap();
+    let with_big = h.state().doc.clone();
+    drop_file(&mut h, &broken);
+    wait_for(&mut h, "the broken clip", |s| s.loading().is_none());
+    let err = h.state().error.clone().expect("an error message");
+    assert!(err.contains("broken_take.bvh"), "{err}");
+    assert!(h.state().doc == with_big, "the document changed");
+}
+
+/// The test humanoid's walk, `frames` long at 30 fps.
+fn common_walk(frames: usize) -> Motion {
+    common::walk(frames, 30.0)
+}
+
+#[test]
+fn an_autosave_folder_that_cannot_be_written_is_a_warning_and_a_failed_save_keeps_the_work() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, _) = model_clips(dir.path());
+    let home = dir.path().join("home");
+    std::fs::write(&home, "a file where the folder should be").unwrap();
+    let mut h = harness(&home, Some(a), None, false);
+    h.step();
+    assert!(h.state().doc.active_clip().is_some(), "the studio runs and opens the clip");
+    let warning = h.state().autosave_failure().expect("a warning");
+    assert!(warning.contains("not writable"), "{warning}");
+    let _ = h.get_by_label_contains("autosave folder");
+    // Saving into a folder that was removed: a message, the work still unsaved.
+    h.key_press(egui::Key::I);
+    h.step();
+    assert!(h.state().dirty());
+    let gone = dir.path().join("gone");
+    std::fs::create_dir(&gone).unwrap();
+    std::fs::remove_dir(&gone).unwrap();
+    h.state_mut().save_project(&gone.join("shot.nemf.json"));
+    h.step();
+    let err = h.state().error.clone().expect("an error message");
+    assert!(err.contains("shot.nemf.json"), "{err}");
+    assert!(h.state().dirty(), "a failed save does not count as saved");
 }
 
 #[test]

@@ -4,7 +4,9 @@
 //!
 //! Writing happens on a thread of its own with a timer: a change is on disk
 //! within [`INTERVAL`] even when no further input (and so no UI frame)
-//! follows, and serialising a long project never stalls a frame.
+//! follows, and serialising a long project never stalls a frame. A failed
+//! write is retried every [`INTERVAL`] until one succeeds, and the failure
+//! stays visible ([`Autosave::failure`]) meanwhile.
 
 use std::path::{Path, PathBuf};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender, channel};
@@ -28,8 +30,10 @@ pub struct Autosave {
     tx: Option<Sender<Msg>>,
     thread: Option<JoinHandle<()>>,
     sent_generation: u64,
-    /// The latest write failure, until it is taken (the UI shows it).
-    errors: Arc<Mutex<Option<String>>>,
+    /// Why autosaving fails right now (cleared by the next good write).
+    failure: Arc<Mutex<Option<String>>>,
+    /// The failure of the latest explicit write ([`Autosave::tick`] with
+    /// `force`, [`Autosave::finish`]), until the caller takes it.
     pub last_error: Option<String>,
 }
 
@@ -49,9 +53,18 @@ fn write(path: &Path, doc: &Document, clean: bool) -> Option<String> {
     r.err().map(|e| format!("autosave to {} failed: {e} (it keeps trying)", path.display()))
 }
 
+/// Whether the recovery folder can be written: its failure, named, if not.
+/// Checked at start so the warning shows before any work is at stake.
+fn probe(dir: &Path) -> Option<String> {
+    let test = dir.join(".nemf-write-test");
+    let r = std::fs::create_dir_all(dir).and_then(|_| std::fs::write(&test, b"ok")).and_then(|_| std::fs::remove_file(&test));
+    r.err().map(|e| format!("autosave folder {} is not writable: {e}; work is not autosaved until it is (it keeps trying)", dir.display()))
+}
+
 /// The writer thread: the newest pending document goes to disk once
 /// INTERVAL has passed since the previous write.
-fn run(path: PathBuf, rx: Receiver<Msg>, errors: Arc<Mutex<Option<String>>>) {
+fn run(path: PathBuf, rx: Receiver<Msg>, failure: Arc<Mutex<Option<String>>>) {
+    let set = |e: Option<String>| *failure.lock().unwrap_or_else(|p| p.into_inner()) = e;
     let mut pending: Option<Box<Document>> = None;
     let mut last = Instant::now();
     loop {
@@ -64,6 +77,10 @@ fn run(path: PathBuf, rx: Receiver<Msg>, errors: Arc<Mutex<Option<String>>>) {
             Ok(Msg::Flush(doc, clean, reply)) => {
                 pending = None;
                 let e = write(&path, &doc, clean);
+                set(e.clone());
+                if e.is_some() && !clean {
+                    pending = Some(doc);
+                }
                 last = Instant::now();
                 let _ = reply.send(e);
                 continue;
@@ -75,7 +92,11 @@ fn run(path: PathBuf, rx: Receiver<Msg>, errors: Arc<Mutex<Option<String>>>) {
             && let Some(doc) = pending.take()
         {
             let e = write(&path, &doc, false);
-            *errors.lock().unwrap_or_else(|p| p.into_inner()) = e;
+            if e.is_some() {
+                // Kept, and written again after INTERVAL (or a newer one).
+                pending = Some(doc);
+            }
+            set(e);
             last = Instant::now();
         }
     }
@@ -85,14 +106,19 @@ impl Autosave {
     pub fn new(dir: &Path) -> Autosave {
         let path = dir.join("recovery.nemf.json");
         let (tx, rx) = channel();
-        let errors = Arc::new(Mutex::new(None));
-        let (p, e) = (path.clone(), errors.clone());
+        let failure = Arc::new(Mutex::new(probe(dir)));
+        let (p, e) = (path.clone(), failure.clone());
         let thread = std::thread::Builder::new().name("nemf-autosave".into()).spawn(move || run(p, rx, e)).ok();
-        Autosave { path, tx: Some(tx), thread, sent_generation: 0, errors, last_error: None }
+        Autosave { path, tx: Some(tx), thread, sent_generation: 0, failure, last_error: None }
     }
 
     pub fn path(&self) -> &Path {
         &self.path
+    }
+
+    /// Why work is not being autosaved right now, if it is not.
+    pub fn failure(&self) -> Option<String> {
+        self.failure.lock().unwrap_or_else(|p| p.into_inner()).clone()
     }
 
     /// The recovered document if the last session did not end cleanly.
@@ -108,9 +134,6 @@ impl Autosave {
     /// Hands the document to the writer when `generation` changed (cheap:
     /// the clips are shared, not copied); `force` writes now.
     pub fn tick(&mut self, doc: &Document, generation: u64, force: bool) {
-        if let Some(e) = self.errors.lock().unwrap_or_else(|p| p.into_inner()).take() {
-            self.last_error = Some(e);
-        }
         if force {
             self.flush(doc, false);
         } else if generation != self.sent_generation
@@ -126,7 +149,13 @@ impl Autosave {
         let (reply, answer) = channel();
         let sent = self.tx.as_ref().is_some_and(|tx| tx.send(Msg::Flush(Box::new(doc.clone()), clean, reply)).is_ok());
         // Without the thread (it could not start), write here.
-        let e = if sent { answer.recv().unwrap_or(None) } else { write(&self.path, doc, clean) };
+        let e = if sent {
+            answer.recv().unwrap_or(None)
+        } else {
+            let e = write(&self.path, doc, clean);
+            *self.failure.lock().unwrap_or_else(|p| p.into_inner()) = e.clone();
+            e
+        };
         self.last_error = e;
     }
 
@@ -166,6 +195,26 @@ mod tests {
         assert_eq!(a.pending_recovery().unwrap().path, doc.path);
         a.finish(&doc);
         assert!(a.pending_recovery().is_none(), "a finished session offers no restore");
+    }
+
+    #[test]
+    fn a_folder_that_cannot_be_written_warns_at_start_and_a_timed_write_retries_until_it_lands() {
+        let dir = tempfile::tempdir().unwrap();
+        let blocked = dir.path().join("home");
+        std::fs::write(&blocked, "not a folder").unwrap();
+        let mut a = Autosave::new(&blocked);
+        assert!(a.failure().is_some_and(|e| e.contains("not writable") && e.contains("home")), "{:?}", a.failure());
+        let mut doc = Document::default();
+        doc.path = vec![[5.0, 6.0], [7.0, 8.0]];
+        a.tick(&doc, 1, false);
+        std::thread::sleep(INTERVAL + Duration::from_millis(500));
+        assert!(a.failure().is_some_and(|e| e.contains("recovery.nemf.json")), "{:?}", a.failure());
+        // The folder becomes writable; no further tick: the retry writes it.
+        std::fs::remove_file(&blocked).unwrap();
+        std::fs::create_dir(&blocked).unwrap();
+        std::thread::sleep(INTERVAL * 2 + Duration::from_millis(500));
+        assert!(a.failure().is_none(), "{:?}", a.failure());
+        assert_eq!(a.pending_recovery().unwrap().path, doc.path);
     }
 
     #[test]

@@ -223,9 +223,10 @@ pub fn from_json(text: &str, name: &str) -> Result<Document, ProjectError> {
         ..Document::default()
     };
     for c in file.clips {
-        let m = bvh::parse_bytes(c.bvh.as_bytes()).map_err(|e| ProjectError::Clip(name.into(), c.name.clone(), e.to_string()))?;
+        let m = bvh::parse_bytes(c.bvh.as_bytes()).map_err(|e| ProjectError::Clip(name.into(), c.name.escape_debug().to_string(), e.to_string()))?;
         if let Some(map) = &c.map {
-            crate::rig::JointMap::resolve(&m.skeleton, Some(map)).map_err(|e| ProjectError::Clip(name.into(), c.name.clone(), e.to_string()))?;
+            crate::rig::JointMap::resolve(&m.skeleton, Some(map))
+                .map_err(|e| ProjectError::Clip(name.into(), c.name.escape_debug().to_string(), e.to_string()))?;
         }
         let i = doc.add_clip(c.name, c.source, m);
         doc.clips[i].map = c.map;

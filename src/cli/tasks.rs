@@ -99,11 +99,8 @@ struct RenavJson {
 
 pub fn renavigate(a: RenavigateArgs) -> Result<()> {
     check_fps("--fps", a.fps)?;
-    let text = std::fs::read_to_string(&a.path).with_context(|| format!("{}:0: cannot read", a.path.display()))?;
-    let pts: Vec<[f32; 2]> = match serde_json::from_str(&text) {
-        Ok(p) => p,
-        Err(e) => bail!("{}:{}: expected [[x, z], ...]: {e}", a.path.display(), e.line()),
-    };
+    let bytes = std::fs::read(&a.path).with_context(|| format!("{}:0: cannot read", a.path.display()))?;
+    let pts = nemf::edit::renav::path_from_json(&bytes, &a.path.display().to_string())?;
     let m = load(&a.input)?;
     let map = load_map(a.map.as_deref())?;
     let prior = load_prior(a.model.as_deref())?;

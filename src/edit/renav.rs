@@ -24,6 +24,10 @@ pub enum RenavError {
     TooFewPoints(usize),
     #[error("path point {0} is not finite")]
     NonFinite(usize),
+    #[error("path has {0} points; at most {MAX_PATH_POINTS} are accepted")]
+    TooManyPoints(usize),
+    #[error("path point {0} is {1} units from the origin; at most {MAX_PATH_COORD} are accepted")]
+    TooFar(usize, f32),
     #[error("path has zero length")]
     ZeroLength,
     #[error("global motion predictor missing beside the model: re-navigation needs it")]
@@ -38,6 +42,47 @@ impl From<candle_core::Error> for RenavError {
     fn from(e: candle_core::Error) -> Self {
         RenavError::Prior(PriorError::Candle(e))
     }
+}
+
+/// The most points a drawn or loaded path may have (a stroke sampled at
+/// 1 kHz for 100 s).
+pub const MAX_PATH_POINTS: usize = 100_000;
+/// The farthest a path point may lie from the origin, in clip units (10 km in
+/// centimetres): farther is a broken file, and lengths stay finite.
+pub const MAX_PATH_COORD: f32 = 1e6;
+
+/// Why a path file (`[[x, z], ...]`) was refused; names the file.
+#[derive(Debug, thiserror::Error)]
+pub enum PathFileError {
+    #[error("{0}:{1}: expected [[x, z], ...]: {2}")]
+    Json(String, usize, String),
+    #[error("{0}:0: {1}")]
+    Invalid(String, RenavError),
+}
+
+/// Parses and checks a path file; `name` names it in errors.
+pub fn path_from_json(bytes: &[u8], name: &str) -> Result<Vec<[f32; 2]>, PathFileError> {
+    let pts: Vec<[f32; 2]> = serde_json::from_slice(bytes).map_err(|e| PathFileError::Json(name.into(), e.line(), e.to_string()))?;
+    check_path(&pts).map_err(|e| PathFileError::Invalid(name.into(), e))?;
+    Ok(pts)
+}
+
+/// A path the solver accepts: 2 to [`MAX_PATH_POINTS`] finite points within
+/// [`MAX_PATH_COORD`] of the origin.
+pub fn check_path(path: &[[f32; 2]]) -> Result<(), RenavError> {
+    if path.len() < 2 {
+        return Err(RenavError::TooFewPoints(path.len()));
+    }
+    if path.len() > MAX_PATH_POINTS {
+        return Err(RenavError::TooManyPoints(path.len()));
+    }
+    if let Some(i) = path.iter().position(|p| !(p[0].is_finite() && p[1].is_finite())) {
+        return Err(RenavError::NonFinite(i));
+    }
+    if let Some(i) = path.iter().position(|p| p[0].abs().max(p[1].abs()) > MAX_PATH_COORD) {
+        return Err(RenavError::TooFar(i, path[i][0].abs().max(path[i][1].abs())));
+    }
+    Ok(())
 }
 
 #[derive(Clone, Debug)]
@@ -196,12 +241,7 @@ pub fn renavigate(
         return crate::edit::foreign::renavigate(prior, reference, None, path, cfg, cancel, on_progress);
     }
     prior.check(reference)?;
-    if path.len() < 2 {
-        return Err(RenavError::TooFewPoints(path.len()));
-    }
-    if let Some(i) = path.iter().position(|p| !(p[0].is_finite() && p[1].is_finite())) {
-        return Err(RenavError::NonFinite(i));
-    }
+    check_path(path)?;
     if let Some(r) = long(prior, reference, path, cfg, cancel, on_progress)? {
         return Ok(r);
     }

@@ -72,6 +72,135 @@ pub struct ValMetrics {
     pub moe_deg: f32,
 }
 
+/// Bounds on a model description read from disk, checked before any tensor
+/// is allocated: a hand-edited or damaged `.json` is refused with the field
+/// it breaks, instead of a multi-gigabyte allocation or a panic in candle.
+pub mod limits {
+    pub const MAX_JOINTS: usize = 512;
+    pub const MAX_WINDOW: usize = 4096;
+    pub const MAX_CODE: usize = 4096;
+    pub const MAX_CHANNELS: usize = 4096;
+    pub const MAX_BLOCKS: usize = 16;
+    pub const MAX_KERNEL: usize = 63;
+    pub const MAX_WIDTH: usize = 8192;
+    pub const MAX_LAYERS: usize = 64;
+    pub const MAX_PE_FREQS: usize = 30;
+}
+
+fn in_range(field: &str, v: usize, lo: usize, hi: usize) -> Result<(), String> {
+    if v < lo || v > hi { Err(format!("{field} = {v}, expected {lo}..={hi}")) } else { Ok(()) }
+}
+
+fn check_list(field: &str, v: &[usize], lo: usize) -> Result<(), String> {
+    in_range(&format!("{field} (blocks)"), v.len(), lo, limits::MAX_BLOCKS)?;
+    v.iter().enumerate().try_for_each(|(i, &c)| in_range(&format!("{field}[{i}]"), c, 1, limits::MAX_CHANNELS))
+}
+
+/// The joint count, parent list and skeleton agree, parents come first.
+fn check_skeleton(joints: usize, parents: &[Option<usize>], skel: &Skeleton) -> Result<(), String> {
+    in_range("config.joints", joints, 1, limits::MAX_JOINTS)?;
+    if parents.len() != joints || skel.len() != joints {
+        return Err(format!("config.joints = {joints}, config.parents has {}, skeleton has {} joints", parents.len(), skel.len()));
+    }
+    for (i, (p, j)) in parents.iter().zip(&skel.joints).enumerate() {
+        if p.is_some_and(|p| p >= i) || (i > 0 && p.is_none()) || (i == 0 && p.is_some()) {
+            return Err(format!("config.parents[{i}] = {p:?}: joint 0 is the one root and parents come before their children"));
+        }
+        if j.parent != *p {
+            return Err(format!("skeleton joint {i} ('{}') has parent {:?}, config.parents says {p:?}", j.name, j.parent));
+        }
+        if !j.offset.is_finite() {
+            return Err(format!("skeleton joint {i} ('{}') has a non-finite offset", j.name));
+        }
+    }
+    Ok(())
+}
+
+fn check_norm(field: &str, n: &Normalizer, dim: usize) -> Result<(), String> {
+    if n.mean.len() != dim || n.std.len() != dim {
+        return Err(format!("{field}: mean has {}, std {} values, the features have {dim}", n.mean.len(), n.std.len()));
+    }
+    if n.mean.iter().chain(&n.std).any(|v| !v.is_finite()) || n.std.iter().any(|&s| s <= 0.0) {
+        return Err(format!("{field}: values must be finite and std positive"));
+    }
+    Ok(())
+}
+
+fn check_common(features: &FeatureConfig, joints: usize, cm_per_unit: f32, fps: f32) -> Result<(), String> {
+    if features.root >= joints {
+        return Err(format!("features.root = {}, the skeleton has {joints} joints", features.root));
+    }
+    for (name, v) in [("features.up", features.up), ("features.forward", features.forward)] {
+        if !v.is_finite() || v.length() < 1e-6 {
+            return Err(format!("{name} is not a direction"));
+        }
+    }
+    if !(cm_per_unit.is_finite() && cm_per_unit > 0.0) {
+        return Err(format!("cm_per_unit = {cm_per_unit}, expected a positive number"));
+    }
+    if !(fps.is_finite() && fps > 0.0 && fps <= 1000.0) {
+        return Err(format!("fps = {fps}, expected 0 < fps <= 1000"));
+    }
+    Ok(())
+}
+
+impl ModelMeta {
+    /// Every size within [`limits`], and the parts consistent with each other.
+    pub fn check(&self) -> Result<(), String> {
+        let c = &self.config;
+        check_skeleton(c.joints, &c.parents, &self.skeleton)?;
+        in_range("config.window", c.window, 2, limits::MAX_WINDOW)?;
+        in_range("config.z_local", c.z_local, 1, limits::MAX_CODE)?;
+        in_range("config.z_global", c.z_global, 1, limits::MAX_CODE)?;
+        check_list("config.enc_channels", &c.enc_channels, 1)?;
+        check_list("config.root_channels", &c.root_channels, 1)?;
+        in_range("config.kernel", c.kernel, 1, limits::MAX_KERNEL)?;
+        in_range("config.width", c.width, 1, limits::MAX_WIDTH)?;
+        in_range("config.local_layers", c.local_layers, 1, limits::MAX_LAYERS)?;
+        in_range("config.global_layers", c.global_layers, 1, limits::MAX_LAYERS)?;
+        in_range("config.pe_freqs", c.pe_freqs, 0, limits::MAX_PE_FREQS)?;
+        check_norm("x_norm", &self.x_norm, c.x_dim())?;
+        check_common(&self.features, c.joints, self.cm_per_unit, self.fps)
+    }
+}
+
+impl GmpMeta {
+    /// As [`ModelMeta::check`], for the predictor.
+    pub fn check(&self) -> Result<(), String> {
+        let c = &self.config;
+        check_skeleton(c.joints, &c.parents, &self.skeleton)?;
+        check_list("config.skel_channels", &c.skel_channels, 1)?;
+        check_list("config.conv_channels", &c.conv_channels, 1)?;
+        in_range("config.kernel", c.kernel, 1, limits::MAX_KERNEL)?;
+        if self.x_norm.mean.len() != self.x_norm.std.len() || self.g_norm.mean.len() != self.g_norm.std.len() {
+            return Err("x_norm / g_norm: mean and std differ in length".into());
+        }
+        for (field, n) in [("x_norm", &self.x_norm), ("g_norm", &self.g_norm)] {
+            check_norm(field, n, n.mean.len())?;
+        }
+        check_common(&self.features, c.joints, self.cm_per_unit, self.fps)
+    }
+}
+
+/// Reads `path` as bytes for one of the `*_from_json` parsers below.
+pub fn read_bytes(path: &Path) -> Result<Vec<u8>, WeightsError> {
+    std::fs::read(path).map_err(|e| WeightsError::Io { path: path.display().to_string(), msg: e.to_string() })
+}
+
+/// Parses and checks a model description (`nemf.json`); `name` names it in errors.
+pub fn model_meta_from_json(text: &[u8], name: &str) -> Result<ModelMeta, WeightsError> {
+    let meta: ModelMeta = serde_json::from_slice(text).map_err(|e| WeightsError::Meta { path: name.into(), msg: e.to_string() })?;
+    meta.check().map_err(|msg| WeightsError::Meta { path: name.into(), msg })?;
+    Ok(meta)
+}
+
+/// Parses and checks a predictor description (`gmp.json`).
+pub fn gmp_meta_from_json(text: &[u8], name: &str) -> Result<GmpMeta, WeightsError> {
+    let meta: GmpMeta = serde_json::from_slice(text).map_err(|e| WeightsError::Meta { path: name.into(), msg: e.to_string() })?;
+    meta.check().map_err(|msg| WeightsError::Meta { path: name.into(), msg })?;
+    Ok(meta)
+}
+
 /// The `.json` beside a `.safetensors` (or the reverse); a folder means
 /// `DIR/nemf.safetensors`.
 pub fn pair(path: &Path, default_stem: &str) -> (PathBuf, PathBuf) {
@@ -104,14 +233,23 @@ pub fn read_tensors(path: &Path) -> Result<HashMap<String, Tensor>, WeightsError
         return Err(WeightsError::Io { path: p, msg: "no such file".into() });
     }
     let bytes = std::fs::read(path).map_err(|e| WeightsError::Io { path: p.clone(), msg: e.to_string() })?;
-    candle_core::safetensors::load_buffer(&bytes, &Device::Cpu).map_err(|e| WeightsError::Format { path: p, msg: e.to_string() })
+    tensors_from_bytes(&bytes, &p)
+}
+
+/// Parses safetensors bytes; `name` names the file in errors.
+pub fn tensors_from_bytes(bytes: &[u8], name: &str) -> Result<HashMap<String, Tensor>, WeightsError> {
+    candle_core::safetensors::load_buffer(bytes, &Device::Cpu).map_err(|e| WeightsError::Format { path: name.into(), msg: e.to_string() })
 }
 
 /// Copies the file's tensors into every variable of `varmap`, converting to
 /// f32; every variable must be present with its exact shape.
 pub fn load_into(varmap: &VarMap, path: &Path) -> Result<(), WeightsError> {
-    let p = path.display().to_string();
-    let tensors = read_tensors(path)?;
+    set_vars(varmap, &read_tensors(path)?, &path.display().to_string())
+}
+
+/// [`load_into`] from tensors already read; `p` names their file in errors.
+pub fn set_vars(varmap: &VarMap, tensors: &HashMap<String, Tensor>, p: &str) -> Result<(), WeightsError> {
+    let p = p.to_string();
     let data = varmap.data().lock().unwrap_or_else(|e| e.into_inner());
     let mut names: Vec<&String> = data.keys().collect();
     names.sort();

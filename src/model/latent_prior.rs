@@ -50,6 +50,25 @@ pub struct LatentPrior {
     centres: Vec<f32>,
 }
 
+impl LatentMeta {
+    /// Sizes within the model limits, numbers finite (before the tensors are read).
+    pub fn check(&self) -> Result<(), String> {
+        use checkpoint::limits::MAX_CODE;
+        for (f, v) in [("z_local", self.z_local), ("z_global", self.z_global)] {
+            if v == 0 || v > MAX_CODE {
+                return Err(format!("{f} = {v}, expected 1..={MAX_CODE}"));
+            }
+        }
+        if self.windows > 10_000_000 {
+            return Err(format!("windows = {}, expected at most 10000000", self.windows));
+        }
+        if !self.shrink.is_finite() || self.bandwidth.is_some_and(|h| !(h.is_finite() && h > 0.0)) {
+            return Err("shrink and bandwidth must be finite (bandwidth positive)".into());
+        }
+        Ok(())
+    }
+}
+
 #[derive(Debug, thiserror::Error)]
 pub enum FitError {
     #[error("need at least 2 codes to fit, got {0}")]
@@ -158,6 +177,7 @@ impl LatentPrior {
             return Ok(None);
         }
         let meta: LatentMeta = checkpoint::read_json(&j)?;
+        meta.check().map_err(|msg| WeightsError::Meta { path: j.display().to_string(), msg })?;
         let t = checkpoint::read_tensors(&w)?;
         let path = w.display().to_string();
         let d = meta.z_local + meta.z_global;

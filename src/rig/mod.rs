@@ -40,6 +40,11 @@ pub enum RigError {
 
 /// Reads a joint map file (`nemf map --json` output, edited).
 pub fn read_map_file(path: &std::path::Path) -> Result<MapFile, String> {
-    let text = std::fs::read_to_string(path).map_err(|e| format!("{}:0: cannot read: {e}", path.display()))?;
-    serde_json::from_str(&text).map_err(|e| format!("{}:{}: not a joint map ({{\"roles\": {{role: joint}}}}): {e}", path.display(), e.line()))
+    let bytes = std::fs::read(path).map_err(|e| format!("{}:0: cannot read: {e}", path.display()))?;
+    map_from_json(&bytes, &path.display().to_string())
+}
+
+/// Parses a joint map; `name` names the file in errors.
+pub fn map_from_json(bytes: &[u8], name: &str) -> Result<MapFile, String> {
+    serde_json::from_slice(bytes).map_err(|e| format!("{name}:{}: not a joint map ({{\"roles\": {{role: joint}}}}): {e}", e.line()))
 }

@@ -3,9 +3,10 @@
 //! recent-files list on disk. A bad file shows a message; nothing changes.
 
 use std::path::{Path, PathBuf};
+use std::sync::mpsc::{Receiver, TryRecvError, channel};
 
 use super::StudioApp;
-use crate::app::document;
+use crate::app::document::{self, Document};
 use crate::app::file_dialog::{self, Answer, PathDialog, Picked, Purpose};
 use crate::motion::Motion;
 
@@ -19,6 +20,8 @@ pub(super) struct Files {
     native_dialogs: bool,
     /// The studio's own file dialog, while it is open.
     pub dialog: Option<PathDialog>,
+    /// A large file being opened in the background.
+    pub loading: Option<Loading>,
 }
 
 impl Files {
@@ -26,7 +29,7 @@ impl Files {
     pub fn load(home: &Path, native_dialogs: bool) -> Files {
         let recent_path = home.join("recent.json");
         let recent = std::fs::read_to_string(&recent_path).ok().and_then(|t| serde_json::from_str(&t).ok()).unwrap_or_default();
-        Files { recent, recent_path, project_path: None, native_dialogs, dialog: None }
+        Files { recent, recent_path, project_path: None, native_dialogs, dialog: None, loading: None }
     }
 
     fn push_recent(&mut self, path: &Path) {
@@ -41,29 +44,98 @@ impl Files {
     }
 }
 
+/// Files at least this large open on a thread of their own, with the status
+/// bar saying so (a 10-minute 60 fps BVH is ~20 MB and parses in about a
+/// second); smaller ones open at once.
+pub const BACKGROUND_LOAD_BYTES: u64 = 4 << 20;
+
+/// What a file held.
+pub(super) enum Loaded {
+    Clip(Motion),
+    Project(Document),
+}
+
+/// A file being read on its own thread.
+pub(super) struct Loading {
+    pub path: PathBuf,
+    rx: Receiver<Result<Loaded, String>>,
+}
+
+fn is_project(path: &Path) -> bool {
+    path.file_name().is_some_and(|n| n.to_string_lossy().ends_with(".json"))
+}
+
+/// Reads a clip or a project; a panic in any reader is an error naming the file.
+fn read_file(path: &Path) -> Result<Loaded, String> {
+    if is_project(path) {
+        return match crate::catch_quietly(|| document::load(path)) {
+            Ok(r) => r.map(Loaded::Project).map_err(|e| e.to_string()),
+            Err(panic) => Err(format!("{}:0: the project could not be read (the reader failed: {})", path.display(), crate::panic_message(panic.as_ref()))),
+        };
+    }
+    match crate::io::load_motion(path, None) {
+        Ok(m) if m.frames() == 0 => Err(format!("{}:0: the clip has no frames", path.display())),
+        Ok(m) => Ok(Loaded::Clip(m)),
+        Err(e) => Err(e.to_string()),
+    }
+}
+
 impl StudioApp {
     /// Opens a clip (BVH/glTF) or a project; a bad file changes nothing.
+    /// Large files are read off the UI thread ([`BACKGROUND_LOAD_BYTES`]).
     pub fn open_path(&mut self, path: &Path) {
-        let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-        if name.ends_with(".json") {
-            match document::load(path) {
-                Ok(doc) => {
-                    self.history.record(&self.doc);
-                    self.doc = doc;
-                    self.files.project_path = Some(path.to_path_buf());
-                    self.after_load();
-                    self.changed();
-                    self.mark_saved();
-                    self.files.push_recent(path);
-                    self.notice = Some(format!("opened project {name}"));
-                }
-                Err(e) => self.error = Some(e.to_string()),
+        let bytes = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
+        if bytes >= BACKGROUND_LOAD_BYTES {
+            let (tx, rx) = channel();
+            let p = path.to_path_buf();
+            let spawned = std::thread::Builder::new().name("nemf-open".into()).spawn(move || {
+                let _ = tx.send(read_file(&p));
+            });
+            if spawned.is_ok() {
+                self.notice = Some(format!("opening {} ({:.1} MB)…", path.display(), bytes as f64 / (1 << 20) as f64));
+                self.files.loading = Some(Loading { path: path.to_path_buf(), rx });
+                return;
             }
-            return;
         }
-        match crate::io::load_motion(path, None) {
-            Ok(m) if m.frames() == 0 => self.error = Some(format!("{}:0: the clip has no frames", path.display())),
-            Ok(m) => {
+        let r = read_file(path);
+        self.apply_loaded(path, r);
+    }
+
+    /// The file being opened in the background, if any.
+    pub fn loading(&self) -> Option<&Path> {
+        self.files.loading.as_ref().map(|l| l.path.as_path())
+    }
+
+    /// Takes the background read's result when it has arrived.
+    pub(super) fn poll_loading(&mut self, ctx: &egui::Context) {
+        let Some(l) = &self.files.loading else { return };
+        let r = match l.rx.try_recv() {
+            Ok(r) => r,
+            Err(TryRecvError::Empty) => {
+                ctx.request_repaint_after(std::time::Duration::from_millis(50));
+                return;
+            }
+            Err(TryRecvError::Disconnected) => Err(format!("{}:0: the reader stopped without an answer", l.path.display())),
+        };
+        let path = l.path.clone();
+        self.files.loading = None;
+        self.apply_loaded(&path, r);
+    }
+
+    fn apply_loaded(&mut self, path: &Path, r: Result<Loaded, String>) {
+        let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        match r {
+            Ok(Loaded::Project(doc)) => {
+                self.history.record(&self.doc);
+                self.doc = doc;
+                self.files.project_path = Some(path.to_path_buf());
+                self.after_load();
+                self.changed();
+                self.mark_saved();
+                self.files.push_recent(path);
+                self.notice = Some(format!("opened project {name}"));
+            }
+            Ok(Loaded::Clip(m)) => {
                 let stem = path.file_stem().map(|n| n.to_string_lossy().into_owned()).unwrap_or(name);
                 self.edit(|d| {
                     let i = d.add_clip(stem, Some(path.to_path_buf()), m);
@@ -78,7 +150,10 @@ impl StudioApp {
                 self.files.push_recent(path);
                 self.notice = Some(format!("opened {}", path.display()));
             }
-            Err(e) => self.error = Some(e.to_string()),
+            Err(e) => {
+                self.notice = None;
+                self.error = Some(e);
+            }
         }
     }
 

@@ -111,17 +111,33 @@ fn edit_menu(ui: &mut egui::Ui, s: &MenuState<'_>, out: &mut Vec<AppAction>) {
     });
 }
 
+/// The studio's own lines in the status bar, beside the worker's.
+pub(super) struct Status<'a> {
+    pub notice: Option<&'a str>,
+    /// A file is being opened in the background.
+    pub loading: bool,
+    /// A standing problem (autosave failing), shown until it is over.
+    pub warning: Option<&'a str>,
+}
+
 /// What the worker does, the latest notice and error, and the document's size.
-pub(super) fn status_bar(ui: &mut egui::Ui, monitor: &JobMonitor, notice: Option<&str>, doc: &Document) {
+pub(super) fn status_bar(ui: &mut egui::Ui, monitor: &JobMonitor, status: &Status, doc: &Document) {
     ui.horizontal(|ui| {
         ui.label(if monitor.busy { "working" } else { "idle" });
         if let Some(p) = monitor.progress {
             ui.add(egui::ProgressBar::new(p).desired_width(120.0).show_percentage());
         }
         ui.label(&monitor.status);
-        if let Some(n) = notice {
+        if let Some(n) = status.notice {
             ui.separator();
+            if status.loading {
+                ui.spinner();
+            }
             ui.label(n);
+        }
+        if let Some(w) = status.warning {
+            ui.separator();
+            ui.colored_label(egui::Color32::YELLOW, format!("warning: {w}"));
         }
         if let Some(e) = &monitor.last_error {
             ui.separator();

@@ -20,6 +20,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 pub use actions::AppAction;
+pub use files::BACKGROUND_LOAD_BYTES;
 
 use super::autosave::{self, Autosave};
 use super::document::Document;
@@ -124,6 +125,10 @@ fn frame_at_rate(frame: usize, from_fps: f32, to_fps: f32) -> usize {
 impl StudioApp {
     pub fn new(cc: &eframe::CreationContext<'_>, opts: StudioOptions) -> StudioApp {
         cc.egui_ctx.set_visuals(egui::Visuals::dark());
+        // Names and messages quote the user's files, which may hold any
+        // character: one no font has is drawn as a box, never a panic
+        // (egui_kittest asks for panics; a fuzzed BVH found it).
+        cc.egui_ctx.set_missing_glyph_policy(egui::MissingGlyphPolicy::Tofu);
         let mut app = StudioApp {
             doc: Document { model: opts.model.display().to_string(), ..Document::default() },
             history: History::default(),
@@ -172,13 +177,16 @@ impl StudioApp {
         let ctx = &root.ctx().clone();
         self.check_close(ctx);
         self.handle_events();
+        self.poll_loading(ctx);
         self.open_dropped(ctx);
         let keys = shortcuts::read(ctx, &self.timeline);
         self.apply_all(keys);
         self.advance_playback(ctx);
         let menu = egui::Panel::top("menu").show(root, |ui| menu::menu_bar(ui, &self.menu_state())).inner;
         self.apply_all(menu);
-        egui::Panel::bottom("status").show(root, |ui| menu::status_bar(ui, &self.monitor, self.notice.as_deref(), &self.doc));
+        let autosave_failure = self.autosave.failure();
+        let status = menu::Status { notice: self.notice.as_deref(), loading: self.files.loading.is_some(), warning: autosave_failure.as_deref() };
+        egui::Panel::bottom("status").show(root, |ui| menu::status_bar(ui, &self.monitor, &status, &self.doc));
         self.timeline_panel(root);
         self.side_panel(root);
         self.viewport_panel(root);
@@ -317,6 +325,11 @@ impl StudioApp {
     /// Forward kinematics and root joint of a drawn motion, cached per edit.
     fn world_of(&mut self, m: &Arc<Motion>) -> (Arc<WorldPose>, usize) {
         self.world_cache.get(self.generation, m)
+    }
+
+    /// Why work is not being autosaved, while it is not (shown in the status bar).
+    pub fn autosave_failure(&self) -> Option<String> {
+        self.autosave.failure()
     }
 
     pub fn autosave_path(&self) -> &Path {

@@ -36,6 +36,11 @@ impl KeyRate {
     }
 }
 
+/// The most joint samples (frames × joints) an import makes: 2 hours of a
+/// 40-joint rig at 30 fps, a few hundred MB; an animation claiming more is
+/// refused before anything is allocated.
+pub const MAX_SAMPLES: usize = 10_000_000;
+
 /// The rate when a non-uniform file gives none.
 pub const DEFAULT_FPS: f32 = 30.0;
 
@@ -69,10 +74,24 @@ pub fn load(path: &Path, fps: Option<f32>) -> Result<Motion, GltfImportError> {
 /// [`DEFAULT_FPS`]); the rate used is returned. Metres become centimetres,
 /// the unit BVH tools expect.
 pub fn load_with_rate(path: &Path, fps: Option<f32>) -> Result<(Motion, KeyRate), GltfImportError> {
-    use base64::Engine as _;
     let p = path.display().to_string();
     let bytes = std::fs::read(path).map_err(|e| GltfImportError::Io(p.clone(), e.to_string()))?;
-    let g = gltf::Gltf::from_slice(&bytes).map_err(|e| GltfImportError::Malformed(p.clone(), e.to_string()))?;
+    parse_with_rate(&bytes, &p, Some(path.parent().unwrap_or(Path::new("."))), fps)
+}
+
+/// [`load_with_rate`] from the file's bytes; `p` names it in errors, and
+/// buffers in files beside it are read from `beside` (refused without one).
+/// Not guarded against panics: the callers that take user files go through
+/// [`crate::io::load_motion`].
+pub fn parse_with_rate(bytes: &[u8], p: &str, beside: Option<&Path>, fps: Option<f32>) -> Result<(Motion, KeyRate), GltfImportError> {
+    use base64::Engine as _;
+    let p = p.to_string();
+    // The gltf crate's validation has panicked on malformed indices
+    // (gltf-json 1.4.1, mesh.rs:151): its panics are this file's error, ours
+    // below stay visible to the fuzzer.
+    let g = crate::catch_quietly(|| gltf::Gltf::from_slice(bytes))
+        .unwrap_or_else(|panic| Err(gltf::Error::Io(std::io::Error::other(format!("the glTF reader failed: {}", crate::panic_message(panic.as_ref()))))))
+        .map_err(|e| GltfImportError::Malformed(p.clone(), e.to_string()))?;
     let unsupported = |m: &str| GltfImportError::Unsupported(p.clone(), m.to_string());
     let mut buffers: Vec<Vec<u8>> = Vec::new();
     for b in g.buffers() {
@@ -83,7 +102,10 @@ pub fn load_with_rate(path: &Path, fps: Option<f32>) -> Result<(Motion, KeyRate)
                 base64::engine::general_purpose::STANDARD.decode(b64).map_err(|e| GltfImportError::Malformed(p.clone(), format!("buffer data URI: {e}")))?
             }
             gltf::buffer::Source::Uri(uri) => {
-                let f = path.parent().unwrap_or(Path::new(".")).join(uri);
+                let Some(dir) = beside else {
+                    return Err(GltfImportError::Unsupported(p.clone(), format!("buffer {} is in another file ('{uri}')", b.index())));
+                };
+                let f = dir.join(uri);
                 std::fs::read(&f).map_err(|e| GltfImportError::Io(f.display().to_string(), e.to_string()))?
             }
         };
@@ -95,7 +117,10 @@ pub fn load_with_rate(path: &Path, fps: Option<f32>) -> Result<(Motion, KeyRate)
     let skins: Vec<_> = g.skins().collect();
     match skins.len() {
         0 => {
-            let morph = g.animations().any(|a| a.channels().any(|c| c.target().property() == gltf::animation::Property::MorphTargetWeights));
+            let morph = crate::catch_quietly(std::panic::AssertUnwindSafe(|| {
+                g.animations().any(|a| a.channels().any(|c| c.target().property() == gltf::animation::Property::MorphTargetWeights))
+            }))
+            .unwrap_or(false);
             return Err(unsupported(if morph { "morph-target animation only: no skin to import" } else { "no skin: only skinned skeletons can be imported" }));
         }
         1 => {}
@@ -111,20 +136,29 @@ pub fn load_with_rate(path: &Path, fps: Option<f32>) -> Result<(Motion, KeyRate)
         }
     }
     // Joints in hierarchy order (parents first), as BVH needs.
-    let is_joint = |i: usize| joint_nodes.contains(&i);
+    let nodes: Vec<gltf::Node> = g.nodes().collect();
+    let mut joint_flag = vec![false; node_count];
+    joint_nodes.iter().for_each(|&i| joint_flag[i] = true);
+    let is_joint = |i: usize| joint_flag[i];
     let mut order: Vec<usize> = Vec::new();
     let mut stack: Vec<usize> = joint_nodes.iter().copied().filter(|&i| parent_of[i].is_none_or(|p| !is_joint(p))).rev().collect();
+    let mut seen = vec![false; node_count];
     while let Some(i) = stack.pop() {
+        // A node reached twice: the children lists do not form a tree.
+        if std::mem::replace(&mut seen[i], true) {
+            return Err(GltfImportError::Malformed(p.clone(), "skin joints do not form a tree".into()));
+        }
         order.push(i);
-        let kids: Vec<usize> = g.nodes().nth(i).map(|n| n.children().map(|c| c.index()).filter(|&c| is_joint(c)).collect()).unwrap_or_default();
+        let kids: Vec<usize> = nodes[i].children().map(|c| c.index()).filter(|&c| is_joint(c)).collect();
         stack.extend(kids.into_iter().rev());
     }
     if order.len() != joint_nodes.len() {
         return Err(GltfImportError::Malformed(p.clone(), "skin joints do not form a tree".into()));
     }
-    let index_of = |node: usize| order.iter().position(|&o| o == node);
+    let mut order_of = vec![None; node_count];
+    order.iter().enumerate().for_each(|(k, &n)| order_of[n] = Some(k));
+    let index_of = |node: usize| order_of[node];
     let to_cm = 100.0;
-    let nodes: Vec<gltf::Node> = g.nodes().collect();
     let mut joints = Vec::new();
     let mut rest_rot = Vec::new();
     for &ni in &order {
@@ -162,36 +196,59 @@ pub fn load_with_rate(path: &Path, fps: Option<f32>) -> Result<(Motion, KeyRate)
     let mut rot_tracks: Vec<Track<Quat>> = vec![None; nj];
     let mut pos_tracks: Vec<Track<Vec3>> = vec![None; nj];
     let mut duration = 0f32;
+    /// What one channel holds, as the gltf crate reads it.
+    enum Keys {
+        Rot(Vec<Quat>),
+        Pos(Vec<Vec3>),
+        Other,
+    }
     if let Some(anim) = g.animations().next() {
         for ch in anim.channels() {
-            let Some(j) = index_of(ch.target().node().index()) else { continue };
-            let interp = ch.sampler().interpolation();
+            // The gltf crate's readers unwrap what its validation let
+            // through (an unknown target path, fuzzing found): their panics
+            // are this file's error.
+            let read = crate::catch_quietly(std::panic::AssertUnwindSafe(|| {
+                let node = ch.target().node().index();
+                let interp = ch.sampler().interpolation();
+                let reader = ch.reader(|b| buffers.get(b.index()).map(|v| v.as_slice()));
+                let times: Option<Vec<f32>> = reader.read_inputs().map(|i| i.collect());
+                let keys = match reader.read_outputs() {
+                    Some(gltf::animation::util::ReadOutputs::Rotations(r)) => Keys::Rot(r.into_f32().map(|q| Quat::from_array(q).normalize()).collect()),
+                    Some(gltf::animation::util::ReadOutputs::Translations(t)) => Keys::Pos(t.map(|x| Vec3::from(x) * to_cm).collect()),
+                    _ => Keys::Other,
+                };
+                (node, interp, times, keys)
+            }));
+            let (node, interp, times, keys) = read.map_err(|panic| {
+                GltfImportError::Malformed(
+                    p.clone(),
+                    format!("animation channel {}: the glTF reader failed: {}", ch.index(), crate::panic_message(panic.as_ref())),
+                )
+            })?;
+            let Some(j) = index_of(node) else { continue };
             if interp == gltf::animation::Interpolation::CubicSpline {
                 return Err(unsupported("CUBICSPLINE interpolation is not supported; export with LINEAR keys"));
             }
             let step = interp == gltf::animation::Interpolation::Step;
-            let reader = ch.reader(|b| buffers.get(b.index()).map(|v| v.as_slice()));
-            let times: Vec<f32> = reader.read_inputs().ok_or_else(|| GltfImportError::Malformed(p.clone(), "animation input missing".into()))?.collect();
+            let times = times.ok_or_else(|| GltfImportError::Malformed(p.clone(), "animation input missing".into()))?;
             if times.windows(2).any(|w| w[1] < w[0]) || times.iter().any(|t| !t.is_finite()) {
                 return Err(GltfImportError::Malformed(p.clone(), "animation times must be finite and increasing".into()));
             }
             duration = duration.max(times.last().copied().unwrap_or(0.0));
-            match reader.read_outputs() {
-                Some(gltf::animation::util::ReadOutputs::Rotations(r)) => {
-                    let v: Vec<Quat> = r.into_f32().map(|q| Quat::from_array(q).normalize()).collect();
+            match keys {
+                Keys::Rot(v) => {
                     if v.len() != times.len() {
                         return Err(GltfImportError::Malformed(p.clone(), "rotation keys do not match their times".into()));
                     }
                     rot_tracks[j] = Some((times, v, step));
                 }
-                Some(gltf::animation::util::ReadOutputs::Translations(t)) => {
-                    let v: Vec<Vec3> = t.map(|x| Vec3::from(x) * to_cm).collect();
+                Keys::Pos(v) => {
                     if v.len() != times.len() {
                         return Err(GltfImportError::Malformed(p.clone(), "translation keys do not match their times".into()));
                     }
                     pos_tracks[j] = Some((times, v, step));
                 }
-                _ => {}
+                Keys::Other => {}
             }
         }
     }
@@ -204,10 +261,15 @@ pub fn load_with_rate(path: &Path, fps: Option<f32>) -> Result<(Motion, KeyRate)
         }
     };
     let fps = rate.fps();
-    let frames = (duration * fps + 1e-3).floor() as usize + 1;
-    if frames > 10_000_000 {
-        return Err(GltfImportError::Malformed(p.clone(), format!("animation of {duration} s is too long")));
+    // In f64 first: a key time of 1e38 s is a count no integer holds.
+    let frames = (f64::from(duration) * f64::from(fps) + 1e-3).floor() + 1.0;
+    if !(frames.is_finite() && frames * nj.max(1) as f64 <= MAX_SAMPLES as f64) {
+        return Err(GltfImportError::Unsupported(
+            p.clone(),
+            format!("animation of {duration} s at {fps} fps on {nj} joints is {frames} frames: more than {MAX_SAMPLES} joint samples (frames × joints)"),
+        ));
     }
+    let frames = frames as usize;
     fn seek(times: &[f32], t: f32) -> (usize, usize, f32) {
         let k = times.partition_point(|&x| x <= t);
         if k == 0 {

@@ -5,4 +5,4 @@ mod export;
 mod import;
 
 pub use export::{GltfError, save_glb, to_glb};
-pub use import::{DEFAULT_FPS, GltfImportError, KeyRate, load, load_with_rate};
+pub use import::{DEFAULT_FPS, GltfImportError, KeyRate, MAX_SAMPLES, load, load_with_rate, parse_with_rate};

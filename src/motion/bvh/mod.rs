@@ -445,7 +445,7 @@ fn strip_prefix_ci<'a>(s: &'a str, prefix: &str) -> Option<&'a str> {
     }
     // Accept "Frame Time:" written with several spaces or tabs.
     let norm: String = s.split_whitespace().collect::<Vec<_>>().join(" ");
-    if norm.len() >= n && norm[..n].eq_ignore_ascii_case(prefix) {
+    if norm.len() >= n && norm.is_char_boundary(n) && norm[..n].eq_ignore_ascii_case(prefix) {
         let words = prefix.split_whitespace().count();
         let mut rest = s;
         for _ in 0..words {
