@@ -160,6 +160,9 @@ pub enum Event {
         motion: Arc<Motion>,
         loss: f32,
         alternatives: Vec<Arc<Motion>>,
+        /// Something the user should know about the result (the energy
+        /// became NaN and the last good result was kept).
+        note: Option<String>,
     },
     Cancelled {
         id: u64,
@@ -290,9 +293,9 @@ fn run(load: Loader, rx: Receiver<Request>, tx: Sender<Event>, latest: Latest) {
         let _ = tx.send(Event::Started { id: req.id, target: req.target.clone(), what: req.job.kind() });
         let outcome = catch_unwind(AssertUnwindSafe(|| execute(p, &req, &tx, &cache)));
         match outcome {
-            Ok(Ok(Some(Output { motion, loss, alternatives }))) => {
+            Ok(Ok(Some(Output { motion, loss, alternatives, note }))) => {
                 let alternatives = alternatives.into_iter().map(Arc::new).collect();
-                let _ = tx.send(Event::Done { id: req.id, target: req.target, motion: Arc::new(motion), loss, alternatives });
+                let _ = tx.send(Event::Done { id: req.id, target: req.target, motion: Arc::new(motion), loss, alternatives, note });
             }
             Ok(Ok(None)) => {
                 let _ = tx.send(Event::Cancelled { id: req.id, target: req.target });
@@ -314,11 +317,17 @@ struct Output {
     motion: Motion,
     loss: f32,
     alternatives: Vec<Motion>,
+    note: Option<String>,
+}
+
+/// What the user is told when an optimisation's energy stopped being finite.
+fn non_finite_note(at: Option<usize>) -> Option<String> {
+    at.map(|i| format!("the energy became NaN or infinite at iteration {i}: the result is the last good one"))
 }
 
 impl Output {
     fn plain(motion: Motion) -> Option<Output> {
-        Some(Output { motion, loss: 0.0, alternatives: Vec::new() })
+        Some(Output { motion, loss: 0.0, alternatives: Vec::new(), note: None })
     }
 }
 
@@ -385,7 +394,8 @@ fn execute(p: &Prior, req: &Request, tx: &Sender<Event>, cache: &Arc<Mutex<crate
             }
             let loss = r.solutions[0].energy;
             let alternatives = (1..r.solutions.len()).map(|i| r.splice(clip, i)).collect();
-            Ok(Some(Output { motion: r.splice(clip, 0), loss, alternatives }))
+            let note = non_finite_note(r.solutions[0].non_finite_at);
+            Ok(Some(Output { motion: r.splice(clip, 0), loss, alternatives, note }))
         }
         Job::Renavigate { reference, path, cfg, map } => {
             let mut on = |pr: &crate::edit::tto::Progress| {
@@ -395,7 +405,7 @@ fn execute(p: &Prior, req: &Request, tx: &Sender<Event>, cache: &Arc<Mutex<crate
             if cancel.load(Ordering::Relaxed) {
                 return Ok(None);
             }
-            Ok(Some(Output { motion: r.motion, loss: r.energy, alternatives: Vec::new() }))
+            Ok(Some(Output { motion: r.motion, loss: r.energy, alternatives: Vec::new(), note: non_finite_note(r.non_finite_at) }))
         }
     }
 }

@@ -80,3 +80,55 @@ fn a_missing_model_is_reported_to_the_ui() {
     assert!(ev.iter().any(|e| matches!(e, Event::Failed { id: i, .. } if *i == id)));
     assert!(w.poll().is_empty(), "poll never blocks");
 }
+
+#[test]
+fn an_energy_that_becomes_nan_keeps_the_last_good_result_and_says_so() {
+    let w = worker();
+    let prior = Prior::load_default().unwrap();
+    let clip = Arc::new(nemf::edit::sample::sample(&prior, 40, 30.0, 5).unwrap());
+    // A NaN step size: the first step makes the code NaN, so the energy is.
+    let mut cfg = InbetweenConfig { alternatives: 1, ..InbetweenConfig::default() };
+    cfg.tto.lr = f64::NAN;
+    let id = w.submit("a", Job::Inbetween { clip: clip.clone(), keys: vec![Key::full(0), Key::full(30)], cfg, map: None });
+    let ev = until(&w, |e| matches!(e, Event::Done { .. } | Event::Failed { .. }));
+    let (motion, note, loss) = ev
+        .iter()
+        .find_map(|e| match e {
+            Event::Done { id: i, motion, note, loss, .. } if *i == id => Some((motion.clone(), note.clone(), *loss)),
+            _ => None,
+        })
+        .unwrap_or_else(|| panic!("no result: {:?}", failures(&ev)));
+    let energies: Vec<f32> = ev.iter().filter_map(|e| if let Event::Progress { loss, .. } = e { Some(*loss) } else { None }).collect();
+    assert!(note.as_deref().is_some_and(|n| n.contains("NaN")), "{note:?}, energy {loss}, reported {energies:?}");
+    let w0 = motion.fk();
+    assert!((0..motion.frames()).all(|f| w0.frame_positions(f).iter().all(|p| p.is_finite())), "the kept result is finite");
+}
+
+#[test]
+fn the_weights_file_removed_while_the_studio_runs_changes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let assets = nemf::model::checkpoint::default_assets();
+    for f in std::fs::read_dir(&assets).unwrap().flatten() {
+        std::fs::copy(f.path(), dir.path().join(f.file_name())).unwrap();
+    }
+    let path = dir.path().to_path_buf();
+    let w = Worker::spawn(move || Prior::load(&path));
+    let first = w.submit("a", Job::Sample { frames: 20, fps: 30.0, seed: 3 });
+    let ev = until(&w, |e| matches!(e, Event::Done { .. } | Event::Failed { .. }));
+    assert!(ev.iter().any(|e| matches!(e, Event::Done { id, .. } if *id == first)), "{:?}", failures(&ev));
+    // The weights vanish (a branch switch, a cleanup): the loaded model keeps serving.
+    drop(dir);
+    let second = w.submit("a", Job::Sample { frames: 20, fps: 30.0, seed: 4 });
+    let ev = until(&w, |e| matches!(e, Event::Done { .. } | Event::Failed { .. }));
+    assert!(ev.iter().any(|e| matches!(e, Event::Done { id, motion, .. } if *id == second && motion.frames() == 20)), "{:?}", failures(&ev));
+}
+
+/// The failure messages among `ev` (for assertion messages).
+fn failures(ev: &[Event]) -> Vec<String> {
+    ev.iter()
+        .filter_map(|e| match e {
+            Event::Failed { error, .. } => Some(error.clone()),
+            _ => None,
+        })
+        .collect()
+}

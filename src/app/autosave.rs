@@ -204,8 +204,7 @@ mod tests {
         std::fs::write(&blocked, "not a folder").unwrap();
         let mut a = Autosave::new(&blocked);
         assert!(a.failure().is_some_and(|e| e.contains("not writable") && e.contains("home")), "{:?}", a.failure());
-        let mut doc = Document::default();
-        doc.path = vec![[5.0, 6.0], [7.0, 8.0]];
+        let doc = Document { path: vec![[5.0, 6.0], [7.0, 8.0]], ..Document::default() };
         a.tick(&doc, 1, false);
         std::thread::sleep(INTERVAL + Duration::from_millis(500));
         assert!(a.failure().is_some_and(|e| e.contains("recovery.nemf.json")), "{:?}", a.failure());

@@ -222,6 +222,7 @@ pub fn inbetween(
             sol.key_err_root_raw = sol.key_err_root_raw.max(next.key_err_root_raw);
             sol.key_err_root = sol.key_err_root.max(next.key_err_root);
             sol.history.extend_from_slice(&next.history);
+            sol.non_finite_at = sol.non_finite_at.or(next.non_finite_at);
         }
         sol.span = out;
         solutions.push(sol);

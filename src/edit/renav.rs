@@ -107,6 +107,8 @@ pub struct Renav {
     pub iters: usize,
     /// Mean floor distance between the result's root path and the drawn path (clip units).
     pub path_err: f32,
+    /// The energy became NaN/inf at this iteration: the result is the last good code's.
+    pub non_finite_at: Option<usize>,
 }
 
 /// `n` points spaced evenly along the polyline by arc length.
@@ -343,7 +345,8 @@ fn long(
         iters += r.iters;
         err += r.path_err / count as f32;
     }
-    Ok(Some(Renav { motion: out, energy, iters, path_err: err }))
+    let non_finite_at = parts.iter().find_map(|r| r.non_finite_at);
+    Ok(Some(Renav { motion: out, energy, iters, path_err: err, non_finite_at }))
 }
 
 /// Re-navigation within one model window.
@@ -443,7 +446,11 @@ fn renavigate_window(
         err += glam::Vec2::new(d.root_pos[f].x - p[0], d.root_pos[f].z - p[1]).length();
     }
     let motion = d.to_motion(&r30.slice(0, 1), fcfg);
-    Ok(Renav { motion, energy: r.loss, iters: r.iters, path_err: err / d.frames as f32 })
+    let non_finite_at = match r.outcome {
+        crate::edit::tto::Outcome::NonFinite(i) => Some(i),
+        _ => None,
+    };
+    Ok(Renav { motion, energy: r.loss, iters: r.iters, path_err: err / d.frames as f32, non_finite_at })
 }
 
 #[cfg(test)]

@@ -126,6 +126,10 @@ pub struct TtoResult {
     pub history: Vec<f32>,
 }
 
+fn finite(t: &Tensor) -> Result<bool> {
+    Ok(t.flatten_all()?.to_vec1::<f32>()?.iter().all(|x| x.is_finite()))
+}
+
 /// Minimises `energy(z_l, z_g)` from the warm start (z_l0, z_g0).
 pub fn optimise(
     z_l0: &Tensor,
@@ -152,7 +156,9 @@ pub fn optimise(
             total = (total + t.value.affine(t.weight, 0.0)?)?;
         }
         let loss = total.to_scalar::<f32>()?;
-        if !loss.is_finite() {
+        // A NaN code can decode to a finite energy (ReLU's max(0, NaN) is
+        // 0), so the code itself is checked too.
+        if !loss.is_finite() || !finite(zl.as_tensor())? || !finite(zg.as_tensor())? {
             return Ok(TtoResult { z_l: best_l, z_g: best_g, loss: last, iters: it, outcome: Outcome::NonFinite(it), history });
         }
         // The z that produced this (finite) energy is the last good one.
@@ -173,7 +179,7 @@ pub fn optimise(
     for t in &terms {
         total += (t.value.to_scalar::<f32>()? as f64 * t.weight) as f32;
     }
-    if total.is_finite() && total <= last {
+    if total.is_finite() && total <= last && finite(zl.as_tensor())? && finite(zg.as_tensor())? {
         best_l = zl.as_tensor().detach().copy()?;
         best_g = zg.as_tensor().detach().copy()?;
         last = total;

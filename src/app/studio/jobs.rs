@@ -209,7 +209,7 @@ impl StudioApp {
                         }
                     }
                 }
-                Event::Done { id, motion, loss, alternatives, .. } => {
+                Event::Done { id, motion, loss, alternatives, note, .. } => {
                     if self.jobs.startup_sample == Some(id) {
                         self.jobs.startup_sample = None;
                         if self.doc.clips.is_empty() {
@@ -232,7 +232,7 @@ impl StudioApp {
                             JobKind::Inbetween | JobKind::Renavigate => format!("{what}: done (energy {loss:.4})"),
                             _ => format!("{what}: done, {frames} frames"),
                         });
-                        self.monitor.last_error = None;
+                        self.monitor.last_error = note.map(|n| format!("{what}: {n}"));
                         self.changed();
                     }
                 }

@@ -132,6 +132,9 @@ pub struct Solution {
     pub key_err_root_raw: f32,
     pub key_err_root: f32,
     pub history: Vec<f32>,
+    /// The energy became NaN/inf at this iteration (counted over both
+    /// stages): the solution is the last good code's.
+    pub non_finite_at: Option<usize>,
 }
 
 /// Solutions sorted by energy (best first).
@@ -373,7 +376,11 @@ pub(crate) fn inbetween_window(
             done_all: None,
         };
         let mut r = tto::optimise(zl, zg, &cfg.tto, &energy, cancel, &mut tto::in_stage(main, on_progress))?;
-        if let Some(stage2) = &root_stage {
+        let mut non_finite_at = match r.outcome {
+            tto::Outcome::NonFinite(i) => Some(i),
+            _ => None,
+        };
+        if let Some(stage2) = root_stage.as_ref().filter(|_| non_finite_at.is_none()) {
             let two = TtoConfig { iters: cfg.root_iters, lr: 0.02, milestones: vec![], ..cfg.tto.clone() };
             let energy2 = |zl: &Tensor, zg: &Tensor| -> candle_core::Result<Vec<Term>> {
                 let mut t = energy(zl, zg)?;
@@ -383,6 +390,9 @@ pub(crate) fn inbetween_window(
             let root = Stage { name: "root path", iters: cfg.root_iters, done_before: main.done_before + cfg.tto.iters, ..main };
             let r2 = tto::optimise(&r.z_l, &r.z_g, &two, &energy2, cancel, &mut tto::in_stage(root, on_progress))?;
             r.history.extend(r2.history);
+            if let tto::Outcome::NonFinite(i) = r2.outcome {
+                non_finite_at = Some(cfg.tto.iters + i);
+            }
             r = tto::TtoResult { history: r.history, iters: r.iters + r2.iters, ..r2 };
         }
         let frames = (span_s * cfg.fps + 1e-3).floor() as usize + 1;
@@ -413,6 +423,7 @@ pub(crate) fn inbetween_window(
             key_err_root_raw: raw_root,
             key_err_root: root,
             history: r.history,
+            non_finite_at,
         })
     };
     // The answers are independent: on all cores at once, with one progress
