@@ -48,7 +48,23 @@ fn one_line(e: &anyhow::Error) -> String {
             msg.push_str(&c);
         }
     }
-    msg.replace('\n', " ")
+    printable(&msg)
+}
+
+/// One printable line: line breaks become spaces, other control characters
+/// (quoted from a damaged file) are escaped.
+fn printable(msg: &str) -> String {
+    msg.chars()
+        .map(|c| {
+            if c == '\n' {
+                " ".to_string()
+            } else if c.is_control() {
+                c.escape_default().to_string()
+            } else {
+                c.to_string()
+            }
+        })
+        .collect()
 }
 
 fn closed_pipe(e: &anyhow::Error) -> bool {
