@@ -121,6 +121,11 @@ fn renavigation_follows_the_drawn_path() {
     assert!(matches!(err(vec![[0.0, 0.0]]), RenavError::TooFewPoints(1)));
     assert!(matches!(err(vec![[0.0, 0.0], [f32::NAN, 1.0]]), RenavError::NonFinite(1)));
     assert!(matches!(err(vec![[1.0, 1.0], [1.0, 1.0]]), RenavError::ZeroLength));
+    assert!(matches!(err(vec![[0.0, 0.0]; nemf::edit::renav::MAX_PATH_POINTS + 1]), RenavError::TooManyPoints(_)));
+    assert!(matches!(err(vec![[0.0, 0.0], [3e38, 0.0]]), RenavError::TooFar(1, _)));
+    // A path file: its name and line in the error.
+    let e = nemf::edit::renav::path_from_json(b"[[0, 0],\n [1, \"x\"]]", "walk.json").unwrap_err().to_string();
+    assert!(e.starts_with("walk.json:2:"), "{e}");
 }
 
 #[test]

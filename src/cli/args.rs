@@ -340,7 +340,8 @@ pub struct RenavigateArgs {
     pub out: PathBuf,
     #[arg(long, default_value_t = 30.0)]
     pub fps: f32,
-    #[arg(long, default_value_t = 600)]
+    /// Adam iterations (lr halved at half and three quarters, as the studio).
+    #[arg(long, default_value_t = nemf::edit::renav::RENAV_ITERS)]
     pub iters: usize,
     /// Joint map of IN when its skeleton is not the prior's.
     #[arg(long)]

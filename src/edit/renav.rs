@@ -85,6 +85,19 @@ pub fn check_path(path: &[[f32; 2]]) -> Result<(), RenavError> {
     Ok(())
 }
 
+/// Iterations of a re-navigation (the studio, the CLI and `bench renav`).
+pub const RENAV_ITERS: usize = 200;
+
+/// Adam's schedule for re-navigation: lr 0.1, halved at half and at three
+/// quarters of `iters`. Measured against the in-betweening schedule at 300
+/// iterations (×0.7 at 200), 3 validation walks × 3 drawn paths: energy
+/// −0.2257 vs −0.2243, path error 1.54 vs 1.97 cm (max 1.78 vs 3.09); on 4
+/// other walks × 3 paths −0.2646 vs −0.2699, 1.77 vs 1.67 cm: as good, in
+/// two thirds of the iterations.
+pub fn tto_schedule(iters: usize) -> TtoConfig {
+    TtoConfig { iters, lr: 0.1, decay: 0.5, milestones: vec![iters / 2, iters * 3 / 4], report_every: 10 }
+}
+
 #[derive(Clone, Debug)]
 pub struct RenavConfig {
     pub fps: f32,
@@ -97,7 +110,7 @@ pub struct RenavConfig {
 
 impl Default for RenavConfig {
     fn default() -> Self {
-        RenavConfig { fps: 30.0, tto: TtoConfig::default(), gamma: 0.1, lambda_sim: 0.5, lambda_traj: 1.0, lambda_angle: 1.0 }
+        RenavConfig { fps: 30.0, tto: tto_schedule(RENAV_ITERS), gamma: 0.1, lambda_sim: 0.5, lambda_traj: 1.0, lambda_angle: 1.0 }
     }
 }
 

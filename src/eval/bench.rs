@@ -313,7 +313,6 @@ pub struct RenavBench {
 /// circle as long as its own root path, with the studio's settings.
 pub fn renav(prior: &crate::model::prior::Prior) -> Result<RenavBench, crate::edit::renav::RenavError> {
     use crate::edit::renav::{RenavConfig, renavigate};
-    use crate::edit::tto::TtoConfig;
     let clip = crate::edit::sample::sample(prior, 128, prior.meta.fps, 11)?;
     let w = clip.fk();
     let root = prior.meta.features.root;
@@ -322,7 +321,8 @@ pub fn renav(prior: &crate::model::prior::Prior) -> Result<RenavBench, crate::ed
     let r = length / std::f32::consts::FRAC_PI_2;
     let path: Vec<[f32; 2]> =
         (0..=32).map(|i| i as f32 / 32.0 * std::f32::consts::FRAC_PI_2).map(|a| [floor[0].x + r * (1.0 - a.cos()), floor[0].y + r * a.sin()]).collect();
-    let cfg = RenavConfig { fps: 30.0, tto: TtoConfig { iters: 300, report_every: 10, ..TtoConfig::default() }, ..RenavConfig::default() };
+    // The studio's settings.
+    let cfg = RenavConfig { fps: 30.0, ..RenavConfig::default() };
     let cancel = std::sync::atomic::AtomicBool::new(false);
     let mut clock = StageClock::new();
     let out = renavigate(prior, &clip, &path, &cfg, &cancel, &mut |p| clock.report(&p.stage))?;

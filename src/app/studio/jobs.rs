@@ -141,7 +141,7 @@ impl StudioApp {
         if self.doc.path.len() < 2 {
             return;
         }
-        let tto = TtoConfig { iters: self.doc.settings.iterations.min(300), report_every: 10, ..TtoConfig::default() };
+        let tto = crate::edit::renav::tto_schedule(self.doc.settings.iterations.min(crate::edit::renav::RENAV_ITERS));
         let cfg = RenavConfig { fps: self.doc.settings.rate, tto, ..RenavConfig::default() };
         let what = format!("re-navigation of '{}'", clip.name);
         let job = Job::Renavigate { reference: clip.motion.clone(), path: self.doc.path.clone(), cfg, map: clip.map.clone() };
