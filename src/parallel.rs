@@ -92,10 +92,177 @@ pub fn run_pieces<R: Send>(todo: &[usize], cancel: &AtomicBool, on_progress: &mu
     done.into_inner().unwrap_or_default()
 }
 
+/// A job handed to the helper thread by [`join`]: the closure, with its
+/// lifetime erased, and what became of it (0 pending, 1 done, 2 panicked).
+struct Handoff {
+    f: *const (dyn Fn() + Sync + 'static),
+    state: std::sync::atomic::AtomicU8,
+}
+
+/// One helper thread that runs the second half of a [`join`]: it spins
+/// 0.2 ms after each job (the products of an optimisation step come every
+/// few microseconds), then parks; a caller that finds its half not taken
+/// runs it itself, so a parked helper never makes anyone wait.
+struct Helper {
+    /// The job waiting for the helper, or null.
+    slot: std::sync::atomic::AtomicPtr<Handoff>,
+    /// A caller holds the helper (one join at a time; others run inline).
+    claimed: AtomicBool,
+    parked: AtomicBool,
+    thread: std::thread::Thread,
+}
+
+fn helper() -> Option<&'static Helper> {
+    static HELPER: std::sync::OnceLock<Option<&'static Helper>> = std::sync::OnceLock::new();
+    *HELPER.get_or_init(|| {
+        if cores() < 2 {
+            return None;
+        }
+        let (tx, rx) = std::sync::mpsc::channel::<&'static Helper>();
+        let spawned = std::thread::Builder::new().name("nemf-join".into()).spawn(move || {
+            let Ok(h) = rx.recv() else { return };
+            let mut idle = std::time::Instant::now();
+            loop {
+                let p = h.slot.swap(std::ptr::null_mut(), Ordering::AcqRel);
+                if !p.is_null() {
+                    // SAFETY: a non-null slot is a `Handoff` on the stack of
+                    // a caller of `join`, which does not return (or unwind)
+                    // before `state` leaves 0, so it and the closure it
+                    // points at are alive until the store below.
+                    let job = unsafe { &*p };
+                    // SAFETY: as above, the closure outlives this call.
+                    let f = unsafe { &*job.f };
+                    let ok = std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)).is_ok();
+                    job.state.store(if ok { 1 } else { 2 }, Ordering::Release);
+                    idle = std::time::Instant::now();
+                } else if idle.elapsed() > std::time::Duration::from_micros(200) {
+                    h.parked.store(true, Ordering::SeqCst);
+                    if h.slot.load(Ordering::SeqCst).is_null() {
+                        std::thread::park_timeout(std::time::Duration::from_millis(100));
+                    }
+                    h.parked.store(false, Ordering::SeqCst);
+                    idle = std::time::Instant::now();
+                } else {
+                    std::hint::spin_loop();
+                }
+            }
+        });
+        let handle = spawned.ok()?;
+        let h: &'static Helper = Box::leak(Box::new(Helper {
+            slot: std::sync::atomic::AtomicPtr::new(std::ptr::null_mut()),
+            claimed: AtomicBool::new(false),
+            parked: AtomicBool::new(false),
+            thread: handle.thread().clone(),
+        }));
+        tx.send(h).ok()?;
+        Some(h)
+    })
+}
+
+/// Runs `a` here and `b` on the helper thread at once, returning when both
+/// are done: two halves of one small matrix product, where spawning a thread
+/// (tens of microseconds) would cost more than the half it saves. Runs both
+/// here, one after the other, on one core or while another caller holds the
+/// helper. A panic in either is re-raised here after both have finished.
+pub fn join(a: impl FnOnce(), b: impl Fn() + Sync) {
+    let Some(h) = helper().filter(|h| !h.claimed.swap(true, Ordering::Acquire)) else {
+        a();
+        b();
+        return;
+    };
+    let f: &(dyn Fn() + Sync) = &b;
+    // SAFETY: only the lifetime is erased. This function does not return or
+    // unwind until the helper has set `state` (the wait below runs whether
+    // or not `a` panics), so `b` outlives every use the helper makes of it.
+    let f: *const (dyn Fn() + Sync + 'static) = unsafe { std::mem::transmute(f) };
+    let job = Handoff { f, state: std::sync::atomic::AtomicU8::new(0) };
+    h.slot.store(&job as *const Handoff as *mut Handoff, Ordering::SeqCst);
+    if h.parked.load(Ordering::SeqCst) {
+        h.thread.unpark();
+    }
+    let mine = std::panic::catch_unwind(std::panic::AssertUnwindSafe(a));
+    // Not taken yet (the helper was parked or slow to wake): take it back
+    // and run it here rather than wait.
+    let job_ptr = &job as *const Handoff as *mut Handoff;
+    if h.slot.compare_exchange(job_ptr, std::ptr::null_mut(), Ordering::AcqRel, Ordering::Acquire).is_ok() {
+        let ok = std::panic::catch_unwind(std::panic::AssertUnwindSafe(&b)).is_ok();
+        job.state.store(if ok { 1 } else { 2 }, Ordering::Release);
+    }
+    let mut spins = 0u32;
+    while job.state.load(Ordering::Acquire) == 0 {
+        spins += 1;
+        if spins < 1 << 16 {
+            std::hint::spin_loop();
+        } else {
+            std::thread::yield_now();
+        }
+    }
+    h.claimed.store(false, Ordering::Release);
+    if let Err(p) = mine {
+        std::panic::resume_unwind(p);
+    }
+    assert_eq!(job.state.load(Ordering::Acquire), 1, "parallel::join: the helper's half panicked");
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use std::time::{Duration, Instant};
+
+    #[test]
+    fn join_runs_both_halves_and_reports_a_panic_in_either() {
+        for n in [0usize, 1, 1000] {
+            let (left, right) = (AtomicUsize::new(0), AtomicUsize::new(0));
+            let mut out = vec![0u64; n];
+            let (lo, hi) = out.split_at_mut(n / 2);
+            let hi = Mutex::new(hi);
+            join(
+                || {
+                    lo.iter_mut().enumerate().for_each(|(i, v)| *v = i as u64);
+                    left.fetch_add(1, Ordering::SeqCst);
+                },
+                || {
+                    let mut hi = hi.lock().unwrap();
+                    let base = n / 2;
+                    hi.iter_mut().enumerate().for_each(|(i, v)| *v = (base + i) as u64);
+                    right.fetch_add(1, Ordering::SeqCst);
+                },
+            );
+            assert_eq!((left.load(Ordering::SeqCst), right.load(Ordering::SeqCst)), (1, 1));
+            assert!(out.iter().enumerate().all(|(i, &v)| v == i as u64));
+        }
+        // Many joins in a row (the helper spins, parks and wakes).
+        let total = AtomicUsize::new(0);
+        for k in 0..2000 {
+            if k == 1000 {
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            join(
+                || {
+                    total.fetch_add(1, Ordering::Relaxed);
+                },
+                || {
+                    total.fetch_add(1, Ordering::Relaxed);
+                },
+            );
+        }
+        assert_eq!(total.load(Ordering::SeqCst), 4000);
+        let r = std::panic::catch_unwind(|| join(|| {}, || panic!("right half")));
+        assert!(r.is_err(), "a panic in the helper's half reaches the caller");
+        let r = std::panic::catch_unwind(|| join(|| panic!("left half"), || {}));
+        assert!(r.is_err());
+        // The helper still works after both.
+        let after = AtomicUsize::new(0);
+        join(
+            || {
+                after.fetch_add(1, Ordering::SeqCst);
+            },
+            || {
+                after.fetch_add(1, Ordering::SeqCst);
+            },
+        );
+        assert_eq!(after.load(Ordering::SeqCst), 2);
+    }
 
     #[test]
     fn pieces_run_once_each_and_share_the_cores() {

@@ -29,6 +29,20 @@ fn threads_for(m: usize, n: usize, k: usize) -> usize {
     if m * n * k > (1 << 22) { crate::parallel::threads() } else { 1 }
 }
 
+/// y = x·Wᵀ through the packed kernel: large products split their rows over
+/// the cores; the few rows of an optimisation step at the keys split their
+/// columns over two cores (`Packed::apply_small`: a thread hand-off there
+/// costs ~1 µs, a spawned thread tens). Decodes of 64 rows or more run in
+/// blocks per core already ([`row_blocks`]) and stay on their thread.
+fn packed_product(p: &Packed, y: &mut [f32], x: &[f32], k: usize) {
+    let threads = threads_for(k, p.n_out, p.n_in);
+    if threads == 1 && k < 64 {
+        p.apply_small(y, false, x, k);
+    } else {
+        p.apply(y, false, x, k, threads);
+    }
+}
+
 /// dst (m × n, row-major) = lhs (m × k) · rhs, or dst += lhs · rhs when
 /// `accumulate`; rhs element (i, j) at rhs[i·rs + j·cs].
 #[allow(clippy::too_many_arguments)]
@@ -140,7 +154,7 @@ impl Lin {
         let mut y = match &self.packed {
             Some((p, _)) => {
                 let mut y = vec![0f32; k * self.n_out];
-                p.apply(&mut y, false, x, k, threads_for(k, self.n_out, self.n_in));
+                packed_product(p, &mut y, x, k);
                 y
             }
             None => matmul(x, k, self.n_in, &self.w, self.n_out, 1, self.n_in as isize),
@@ -158,7 +172,7 @@ impl Lin {
     fn back(&self, dy: &[f32], k: usize) -> Result<Vec<f32>> {
         if let Some((_, pt)) = &self.packed {
             let mut y = vec![0f32; k * self.n_in];
-            pt.apply(&mut y, false, dy, k, threads_for(k, self.n_out, self.n_in));
+            packed_product(pt, &mut y, dy, k);
             return Ok(y);
         }
         Ok(matmul(dy, k, self.n_out, &self.w, self.n_in, self.n_in as isize, 1))

@@ -10,6 +10,26 @@ const NR: usize = 32;
 /// registers stay within the 32 vector registers.
 const MR: usize = 12;
 
+/// Multiply-adds below which [`Packed::apply_small`] stays on one thread.
+const SPLIT_MIN: usize = 1 << 18;
+
+/// The output pointer shared by the two halves of a split product, which
+/// write disjoint columns.
+#[derive(Clone, Copy)]
+struct SharedOut(*mut f32);
+
+impl SharedOut {
+    fn get(self) -> *mut f32 {
+        self.0
+    }
+}
+
+// SAFETY: the halves holding it write disjoint columns of one buffer that
+// outlives them (see `Packed::apply_small`).
+unsafe impl Send for SharedOut {}
+// SAFETY: as above.
+unsafe impl Sync for SharedOut {}
+
 /// Whether this CPU runs the packed kernel.
 pub fn available() -> bool {
     #[cfg(target_arch = "x86_64")]
@@ -75,26 +95,69 @@ impl Packed {
         });
     }
 
+    /// [`Packed::apply`] for a few rows (a product inside one optimisation
+    /// step): the panels (output columns) split in two halves, one on this
+    /// thread and one on [`crate::parallel::join`]'s helper, when this
+    /// thread may use two cores and the product is worth it; else on this
+    /// thread alone. Same result as `apply` to the last bit (each output is
+    /// the same sum in the same order).
+    pub fn apply_small(&self, y: &mut [f32], accumulate: bool, x: &[f32], m: usize) {
+        assert!(x.len() >= m * self.n_in && y.len() >= m * self.n_out);
+        assert!(available(), "packed kernel needs AVX-512");
+        let np = self.n_out.div_ceil(NR);
+        if np < 2 || m * self.n_in * self.n_out < SPLIT_MIN || crate::parallel::threads() < 2 {
+            self.rows(&mut y[..m * self.n_out], accumulate, &x[..m * self.n_in], m);
+            return;
+        }
+        let half = np / 2;
+        let out = SharedOut(y.as_mut_ptr());
+        let x = &x[..m * self.n_in];
+        // `out` points at y, which holds m·n_out values (asserted above); the
+        // halves write the disjoint column ranges of panels 0..half and
+        // half..np of every row, and `join` returns only after both are
+        // done, while `y` is still borrowed mutably here.
+        crate::parallel::join(
+            // SAFETY: see above (panels 0..half).
+            || unsafe { self.panel_rows(out.get(), accumulate, x, m, 0..half) },
+            // SAFETY: see above (panels half..np).
+            || unsafe { self.panel_rows(out.get(), accumulate, x, m, half..np) },
+        );
+    }
+
     fn rows(&self, y: &mut [f32], accumulate: bool, x: &[f32], m: usize) {
         // What `avx512::tile` needs of its pointers, checked once per call.
         assert!(x.len() >= m * self.n_in && y.len() >= m * self.n_out, "rows: x or y shorter than m rows");
+        // SAFETY: y holds m·n_out values (asserted) and is borrowed mutably
+        // for the call, so no one else writes it.
+        unsafe { self.panel_rows(y.as_mut_ptr(), accumulate, x, m, 0..self.n_out.div_ceil(NR)) }
+    }
+
+    /// Rows 0..m of the output columns of panels `panels`.
+    ///
+    /// # Safety
+    /// `y` points at m·n_out writable `f32`s (row-major m × n_out), and no
+    /// other thread reads or writes the columns of these panels during the
+    /// call.
+    unsafe fn panel_rows(&self, y: *mut f32, accumulate: bool, x: &[f32], m: usize, panels: std::ops::Range<usize>) {
+        assert!(x.len() >= m * self.n_in, "rows: x shorter than m rows");
         assert_eq!(self.panels.len(), self.n_out.div_ceil(NR) * self.n_in * NR, "rows: panels do not match the shape");
+        assert!(panels.end <= self.n_out.div_ceil(NR));
         #[cfg(target_arch = "x86_64")]
         {
-            let np = self.n_out.div_ceil(NR);
             let mut r0 = 0;
             while r0 < m {
                 let r = (m - r0).min(MR);
-                for p in 0..np {
+                for p in panels.clone() {
                     let cols = (self.n_out - p * NR).min(NR);
                     let panel = &self.panels[p * self.n_in * NR..(p + 1) * self.n_in * NR];
-                    // SAFETY: available() was checked by `apply`; rows r0..r0+r
-                    // of x (n_in each) and of y (n_out each, this panel's
-                    // cols ≤ 32 from column p·32) are in bounds by the asserts
-                    // above, and the panel slice holds n_in·32 values.
+                    // SAFETY: available() was checked by the callers; rows
+                    // r0..r0+r of x (n_in each, asserted above) and of y
+                    // (n_out each, this panel's cols ≤ 32 from column p·32;
+                    // the caller's contract) are in bounds, and the panel
+                    // slice holds n_in·32 values.
                     unsafe {
                         let xp = x.as_ptr().add(r0 * self.n_in);
-                        let yp = y.as_mut_ptr().add(r0 * self.n_out + p * NR);
+                        let yp = y.add(r0 * self.n_out + p * NR);
                         let (k, ldx, ldy) = (self.n_in, self.n_in, self.n_out);
                         match r {
                             12 => avx512::tile::<12>(xp, ldx, panel.as_ptr(), k, yp, ldy, cols, accumulate),
@@ -117,7 +180,7 @@ impl Packed {
         }
         #[cfg(not(target_arch = "x86_64"))]
         {
-            let _ = (y, accumulate, x, m);
+            let _ = (y, accumulate, x, m, panels);
             unreachable!("packed kernel needs AVX-512");
         }
     }
@@ -203,7 +266,7 @@ mod tests {
             s = s.wrapping_mul(1664525).wrapping_add(1013904223);
             (s >> 8) as f32 / (1 << 24) as f32 - 0.5
         };
-        for (m, n_out, n_in, threads) in [(1, 6, 15, 1), (7, 132, 512, 1), (13, 33, 9, 1), (50, 512, 100, 2), (25, 31, 17, 3)] {
+        for (m, n_out, n_in, threads) in [(1, 6, 15, 1), (7, 132, 512, 1), (7, 512, 512, 1), (13, 33, 9, 1), (50, 512, 100, 2), (25, 31, 17, 3)] {
             let w: Vec<f32> = (0..n_out * n_in).map(|_| rnd()).collect();
             let x: Vec<f32> = (0..m * n_in).map(|_| rnd()).collect();
             let want = reference(&w, n_out, n_in, &x, m);
@@ -217,6 +280,10 @@ mod tests {
             p.apply(&mut y2, true, &x, m, threads);
             let d = y2.iter().zip(&want).map(|(a, b)| (a - 1.0 - b).abs()).fold(0.0, f32::max);
             assert!(d < 1e-4, "accumulate: max error {d}");
+            // Columns split over two cores: the same sums, bit for bit.
+            let mut y3 = vec![f32::NAN; m * n_out];
+            p.apply_small(&mut y3, false, &x, m);
+            assert!(y3.iter().zip(&y).all(|(a, b)| a.to_bits() == b.to_bits()), "{m}×{n_in}·{n_in}×{n_out}: split columns differ");
             // The transposed packing multiplies by W itself.
             let dy: Vec<f32> = (0..m * n_out).map(|_| rnd()).collect();
             let mut wt = vec![0f32; w.len()];
