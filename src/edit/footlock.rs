@@ -145,12 +145,38 @@ pub fn lock_between_keys(m: &mut Motion, keys: &[usize], feet: &FootConfig, cm: 
             if !(low(pa) && low(pb) && flat < KEY_PLANT_CM) {
                 continue;
             }
+            // The foot's world orientation and the toes' own rotations go
+            // from one key's to the other's as well (as SLERP between the
+            // keys would have them), so the toes stay planted with the ankle.
+            let (qa, qb) = (w.frame_rotations(a)[leg.ankle], w.frame_rotations(b)[leg.ankle]);
+            let nj = m.joints();
+            let toes: Vec<usize> = feet.joints.iter().copied().filter(|&t| m.skeleton.joints[t].parent == Some(leg.ankle)).collect();
             for g in a + 1..b {
                 let t = (g - a) as f32 / (b - a) as f32;
                 two_bone(m, g, &leg, pa.lerp(pb, t));
+                let parent_world = world_rotation(m, g, leg.knee);
+                let want = crate::motion::rotation::slerp(qa, qb, t);
+                m.rotations[g * nj + leg.ankle] = (parent_world.inverse() * want).normalize();
+                for &toe in &toes {
+                    let (ra, rb) = (m.rotations[a * nj + toe], m.rotations[b * nj + toe]);
+                    m.rotations[g * nj + toe] = crate::motion::rotation::slerp(ra, rb, t);
+                }
             }
         }
     }
+}
+
+/// World rotation of joint `j` at frame `f` (the product of the local
+/// rotations from the root down).
+fn world_rotation(m: &Motion, f: usize, j: usize) -> glam::Quat {
+    let nj = m.joints();
+    let mut q = glam::Quat::IDENTITY;
+    let mut k = Some(j);
+    while let Some(i) = k {
+        q = m.rotations[f * nj + i] * q;
+        k = m.skeleton.joints[i].parent;
+    }
+    q
 }
 
 #[cfg(test)]
