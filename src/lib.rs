@@ -24,6 +24,12 @@ pub mod render;
 pub mod rig;
 pub mod worker;
 
+/// `s` with its control characters escaped (`\n`, `\u{1d}`): text quoted
+/// from a damaged file stays one printable line in a message.
+pub fn escape_controls(s: &str) -> String {
+    s.chars().map(|c| if c.is_control() { c.escape_default().to_string() } else { c.to_string() }).collect()
+}
+
 /// The text of a caught panic's payload (for the places that isolate one:
 /// file loads and worker jobs).
 pub fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {

@@ -48,23 +48,9 @@ fn one_line(e: &anyhow::Error) -> String {
             msg.push_str(&c);
         }
     }
-    printable(&msg)
-}
-
-/// One printable line: line breaks become spaces, other control characters
-/// (quoted from a damaged file) are escaped.
-fn printable(msg: &str) -> String {
-    msg.chars()
-        .map(|c| {
-            if c == '\n' {
-                " ".to_string()
-            } else if c.is_control() {
-                c.escape_default().to_string()
-            } else {
-                c.to_string()
-            }
-        })
-        .collect()
+    // One printable line: line breaks become spaces, other control
+    // characters (quoted from a damaged file) are escaped.
+    nemf::escape_controls(&msg.replace('\n', " "))
 }
 
 fn closed_pipe(e: &anyhow::Error) -> bool {

@@ -231,20 +231,24 @@ mod tests {
             assert_eq!((left.load(Ordering::SeqCst), right.load(Ordering::SeqCst)), (1, 1));
             assert!(out.iter().enumerate().all(|(i, &v)| v == i as u64));
         }
+        // Both halves count once into `c`.
+        let count_twice = |c: &AtomicUsize| {
+            join(
+                || {
+                    c.fetch_add(1, Ordering::SeqCst);
+                },
+                || {
+                    c.fetch_add(1, Ordering::SeqCst);
+                },
+            )
+        };
         // Many joins in a row (the helper spins, parks and wakes).
         let total = AtomicUsize::new(0);
         for k in 0..2000 {
             if k == 1000 {
                 std::thread::sleep(Duration::from_millis(5));
             }
-            join(
-                || {
-                    total.fetch_add(1, Ordering::Relaxed);
-                },
-                || {
-                    total.fetch_add(1, Ordering::Relaxed);
-                },
-            );
+            count_twice(&total);
         }
         assert_eq!(total.load(Ordering::SeqCst), 4000);
         let r = std::panic::catch_unwind(|| join(|| {}, || panic!("right half")));
@@ -253,14 +257,7 @@ mod tests {
         assert!(r.is_err());
         // The helper still works after both.
         let after = AtomicUsize::new(0);
-        join(
-            || {
-                after.fetch_add(1, Ordering::SeqCst);
-            },
-            || {
-                after.fetch_add(1, Ordering::SeqCst);
-            },
-        );
+        count_twice(&after);
         assert_eq!(after.load(Ordering::SeqCst), 2);
     }
 

@@ -64,14 +64,11 @@ pub fn project(bytes: &[u8], name: &str) -> Result<crate::app::document::Documen
 /// `latent.json`): whichever of the three parses, checked as the loader
 /// checks it before building anything.
 pub fn model_meta(bytes: &[u8], name: &str) -> Result<(), String> {
-    use crate::model::checkpoint;
-    let model = checkpoint::model_meta_from_json(bytes, name).map(drop);
-    let gmp = checkpoint::gmp_meta_from_json(bytes, name).map(drop);
-    let latent = serde_json::from_slice::<crate::model::latent_prior::LatentMeta>(bytes)
-        .map_err(|e| e.to_string())
-        .and_then(|m| m.check())
-        .map_err(|msg| format!("{name}:0: invalid latent fit: {msg}"));
-    model.or(gmp).map_err(|e| e.to_string()).or(latent)
+    use crate::model::checkpoint::{GmpMeta, ModelMeta, meta_from_json};
+    let model = meta_from_json::<ModelMeta>(bytes, name).map(drop);
+    let gmp = || meta_from_json::<GmpMeta>(bytes, name).map(drop);
+    let latent = || meta_from_json::<crate::model::latent_prior::LatentMeta>(bytes, name).map(drop);
+    model.or_else(|_| gmp()).or_else(|_| latent()).map_err(|e| e.to_string())
 }
 
 /// The variables [`weights`] loads into: a few shapes and names like a

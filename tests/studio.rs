@@ -683,7 +683,7 @@ fn a_large_file_opens_in_the_background_and_a_large_broken_one_is_a_message() {
     let before = h.state().doc.clone();
     // Almost 7 minutes of a 15-joint clip at 30 fps: over the threshold.
     let big = dir.path().join("long_take.bvh");
-    let m = common_walk(12_000);
+    let m = common::walk(12_000, 30.0);
     nemf::motion::bvh::save(&m, &big, None).unwrap();
     assert!(std::fs::metadata(&big).unwrap().len() >= nemf::app::studio::BACKGROUND_LOAD_BYTES);
     drop_file(&mut h, &big);
@@ -706,11 +706,6 @@ fn a_large_file_opens_in_the_background_and_a_large_broken_one_is_a_message() {
     let err = h.state().error.clone().expect("an error message");
     assert!(err.contains("broken_take.bvh"), "{err}");
     assert!(h.state().doc == with_big, "the document changed");
-}
-
-/// The test humanoid's walk, `frames` long at 30 fps.
-fn common_walk(frames: usize) -> Motion {
-    common::walk(frames, 30.0)
 }
 
 #[test]

@@ -197,11 +197,17 @@ mod tests {
         assert!(a.pending_recovery().is_none(), "a finished session offers no restore");
     }
 
+    /// A file where the recovery folder should be: every write fails.
+    fn blocked_home(dir: &tempfile::TempDir) -> PathBuf {
+        let blocked = dir.path().join("home");
+        std::fs::write(&blocked, "not a folder").unwrap();
+        blocked
+    }
+
     #[test]
     fn a_folder_that_cannot_be_written_warns_at_start_and_a_timed_write_retries_until_it_lands() {
         let dir = tempfile::tempdir().unwrap();
-        let blocked = dir.path().join("home");
-        std::fs::write(&blocked, "not a folder").unwrap();
+        let blocked = blocked_home(&dir);
         let mut a = Autosave::new(&blocked);
         assert!(a.failure().is_some_and(|e| e.contains("not writable") && e.contains("home")), "{:?}", a.failure());
         let doc = Document { path: vec![[5.0, 6.0], [7.0, 8.0]], ..Document::default() };
@@ -219,9 +225,7 @@ mod tests {
     #[test]
     fn a_failing_write_is_reported_and_retried() {
         let dir = tempfile::tempdir().unwrap();
-        // A file where the folder should be: every write fails.
-        let blocked = dir.path().join("home");
-        std::fs::write(&blocked, "not a folder").unwrap();
+        let blocked = blocked_home(&dir);
         let mut a = Autosave::new(&blocked);
         a.tick(&Document::default(), 1, true);
         assert!(a.last_error.as_deref().is_some_and(|e| e.contains("recovery.nemf.json")), "{:?}", a.last_error);

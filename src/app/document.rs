@@ -153,6 +153,9 @@ pub enum ProjectError {
     Clip(String, String, String),
     #[error("{0}:0: {1}")]
     Invalid(String, String),
+    /// A reader (ours or a dependency's) panicked on this file.
+    #[error("{0}:0: the project could not be read (the reader failed: {1})")]
+    ReaderFailed(String, String),
 }
 
 #[derive(Serialize, Deserialize)]
@@ -257,9 +260,12 @@ pub fn save(doc: &Document, path: &Path) -> Result<(), ProjectError> {
     crate::atomic_file::write(path, to_json(doc).as_bytes()).map_err(|e| ProjectError::Io(path.display().to_string(), e))
 }
 
+/// Reads a project file; a panic while parsing it becomes
+/// [`ProjectError::ReaderFailed`], as [`crate::io::load_motion`] does for clips.
 pub fn load(path: &Path) -> Result<Document, ProjectError> {
-    let text = std::fs::read_to_string(path).map_err(|e| ProjectError::Io(path.display().to_string(), e))?;
-    from_json(&text, &path.display().to_string())
+    let name = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|e| ProjectError::Io(name.clone(), e))?;
+    crate::catch_quietly(|| from_json(&text, &name)).unwrap_or_else(|panic| Err(ProjectError::ReaderFailed(name.clone(), crate::panic_message(panic.as_ref()))))
 }
 
 #[cfg(test)]

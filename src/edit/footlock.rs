@@ -154,7 +154,7 @@ pub fn lock_between_keys(m: &mut Motion, keys: &[usize], feet: &FootConfig, cm: 
             for g in a + 1..b {
                 let t = (g - a) as f32 / (b - a) as f32;
                 two_bone(m, g, &leg, pa.lerp(pb, t));
-                let parent_world = world_rotation(m, g, leg.knee);
+                let parent_world = m.world_rotation(g, leg.knee);
                 let want = crate::motion::rotation::slerp(qa, qb, t);
                 m.rotations[g * nj + leg.ankle] = (parent_world.inverse() * want).normalize();
                 for &toe in &toes {
@@ -164,19 +164,6 @@ pub fn lock_between_keys(m: &mut Motion, keys: &[usize], feet: &FootConfig, cm: 
             }
         }
     }
-}
-
-/// World rotation of joint `j` at frame `f` (the product of the local
-/// rotations from the root down).
-fn world_rotation(m: &Motion, f: usize, j: usize) -> glam::Quat {
-    let nj = m.joints();
-    let mut q = glam::Quat::IDENTITY;
-    let mut k = Some(j);
-    while let Some(i) = k {
-        q = m.rotations[f * nj + i] * q;
-        k = m.skeleton.joints[i].parent;
-    }
-    q
 }
 
 #[cfg(test)]

@@ -459,11 +459,7 @@ fn renavigate_window(
         err += glam::Vec2::new(d.root_pos[f].x - p[0], d.root_pos[f].z - p[1]).length();
     }
     let motion = d.to_motion(&r30.slice(0, 1), fcfg);
-    let non_finite_at = match r.outcome {
-        crate::edit::tto::Outcome::NonFinite(i) => Some(i),
-        _ => None,
-    };
-    Ok(Renav { motion, energy: r.loss, iters: r.iters, path_err: err / d.frames as f32, non_finite_at })
+    Ok(Renav { motion, energy: r.loss, iters: r.iters, path_err: err / d.frames as f32, non_finite_at: r.outcome.non_finite_at() })
 }
 
 #[cfg(test)]

@@ -117,6 +117,16 @@ pub enum Outcome {
     NonFinite(usize),
 }
 
+impl Outcome {
+    /// The iteration the energy stopped being finite at, if it did.
+    pub fn non_finite_at(&self) -> Option<usize> {
+        match self {
+            Outcome::NonFinite(i) => Some(*i),
+            _ => None,
+        }
+    }
+}
+
 pub struct TtoResult {
     pub z_l: Tensor,
     pub z_g: Tensor,

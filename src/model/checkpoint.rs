@@ -144,9 +144,16 @@ fn check_common(features: &FeatureConfig, joints: usize, cm_per_unit: f32, fps: 
     Ok(())
 }
 
-impl ModelMeta {
-    /// Every size within [`limits`], and the parts consistent with each other.
-    pub fn check(&self) -> Result<(), String> {
+/// A description read from disk (`nemf.json`, `gmp.json`, `latent.json`)
+/// that checks itself before anything is built from it.
+pub trait CheckedMeta: for<'de> Deserialize<'de> {
+    /// Every size within [`limits`], and the parts consistent with each
+    /// other; the field at fault when not.
+    fn check(&self) -> Result<(), String>;
+}
+
+impl CheckedMeta for ModelMeta {
+    fn check(&self) -> Result<(), String> {
         let c = &self.config;
         check_skeleton(c.joints, &c.parents, &self.skeleton)?;
         in_range("config.window", c.window, 2, limits::MAX_WINDOW)?;
@@ -164,17 +171,14 @@ impl ModelMeta {
     }
 }
 
-impl GmpMeta {
-    /// As [`ModelMeta::check`], for the predictor.
-    pub fn check(&self) -> Result<(), String> {
+impl CheckedMeta for GmpMeta {
+    fn check(&self) -> Result<(), String> {
         let c = &self.config;
         check_skeleton(c.joints, &c.parents, &self.skeleton)?;
         check_list("config.skel_channels", &c.skel_channels, 1)?;
         check_list("config.conv_channels", &c.conv_channels, 1)?;
         in_range("config.kernel", c.kernel, 1, limits::MAX_KERNEL)?;
-        if self.x_norm.mean.len() != self.x_norm.std.len() || self.g_norm.mean.len() != self.g_norm.std.len() {
-            return Err("x_norm / g_norm: mean and std differ in length".into());
-        }
+        // Their sizes come from the data: mean and std only have to agree.
         for (field, n) in [("x_norm", &self.x_norm), ("g_norm", &self.g_norm)] {
             check_norm(field, n, n.mean.len())?;
         }
@@ -182,23 +186,17 @@ impl GmpMeta {
     }
 }
 
-/// Reads `path` as bytes for one of the `*_from_json` parsers below.
-pub fn read_bytes(path: &Path) -> Result<Vec<u8>, WeightsError> {
-    std::fs::read(path).map_err(|e| WeightsError::Io { path: path.display().to_string(), msg: e.to_string() })
-}
-
-/// Parses and checks a model description (`nemf.json`); `name` names it in errors.
-pub fn model_meta_from_json(text: &[u8], name: &str) -> Result<ModelMeta, WeightsError> {
-    let meta: ModelMeta = serde_json::from_slice(text).map_err(|e| WeightsError::Meta { path: name.into(), msg: e.to_string() })?;
+/// Parses and checks a description; `name` names its file in errors.
+pub fn meta_from_json<T: CheckedMeta>(bytes: &[u8], name: &str) -> Result<T, WeightsError> {
+    let meta: T = serde_json::from_slice(bytes).map_err(|e| WeightsError::Meta { path: name.into(), msg: e.to_string() })?;
     meta.check().map_err(|msg| WeightsError::Meta { path: name.into(), msg })?;
     Ok(meta)
 }
 
-/// Parses and checks a predictor description (`gmp.json`).
-pub fn gmp_meta_from_json(text: &[u8], name: &str) -> Result<GmpMeta, WeightsError> {
-    let meta: GmpMeta = serde_json::from_slice(text).map_err(|e| WeightsError::Meta { path: name.into(), msg: e.to_string() })?;
-    meta.check().map_err(|msg| WeightsError::Meta { path: name.into(), msg })?;
-    Ok(meta)
+/// [`meta_from_json`] of the file at `path`.
+pub fn read_meta<T: CheckedMeta>(path: &Path) -> Result<T, WeightsError> {
+    let bytes = std::fs::read(path).map_err(|e| WeightsError::Io { path: path.display().to_string(), msg: e.to_string() })?;
+    meta_from_json(&bytes, &path.display().to_string())
 }
 
 /// The `.json` beside a `.safetensors` (or the reverse); a folder means

@@ -50,9 +50,9 @@ pub struct LatentPrior {
     centres: Vec<f32>,
 }
 
-impl LatentMeta {
+impl checkpoint::CheckedMeta for LatentMeta {
     /// Sizes within the model limits, numbers finite (before the tensors are read).
-    pub fn check(&self) -> Result<(), String> {
+    fn check(&self) -> Result<(), String> {
         use checkpoint::limits::MAX_CODE;
         for (f, v) in [("z_local", self.z_local), ("z_global", self.z_global)] {
             if v == 0 || v > MAX_CODE {
@@ -176,8 +176,7 @@ impl LatentPrior {
         if !w.exists() && !j.exists() {
             return Ok(None);
         }
-        let meta: LatentMeta = checkpoint::read_json(&j)?;
-        meta.check().map_err(|msg| WeightsError::Meta { path: j.display().to_string(), msg })?;
+        let meta: LatentMeta = checkpoint::read_meta(&j)?;
         let t = checkpoint::read_tensors(&w)?;
         let path = w.display().to_string();
         let d = meta.z_local + meta.z_global;

@@ -95,7 +95,7 @@ fn build<T>(path: &Path, r: candle_core::Result<T>) -> Result<T, WeightsError> {
 impl Prior {
     /// `path`: a folder with `nemf.{json,safetensors}` (and optionally
     /// `gmp.{json,safetensors}`), or one of those files.
-    /// Checked ([`ModelMeta::check`]) before anything is built; a panic
+    /// Checked ([`checkpoint::CheckedMeta`]) before anything is built; a panic
     /// while building (ours or candle's) becomes [`WeightsError::Build`].
     pub fn load(path: &Path) -> Result<Self, WeightsError> {
         crate::catch_quietly(|| Self::load_unguarded(path))
@@ -104,7 +104,7 @@ impl Prior {
 
     fn load_unguarded(path: &Path) -> Result<Self, WeightsError> {
         let (weights, json) = checkpoint::pair(path, "nemf");
-        let meta: ModelMeta = checkpoint::model_meta_from_json(&checkpoint::read_bytes(&json)?, &json.display().to_string())?;
+        let meta: ModelMeta = checkpoint::read_meta(&json)?;
         let varmap = VarMap::new();
         let vb = VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu);
         build(&json, Nemf::load(vb, &meta.config))?;
@@ -113,7 +113,7 @@ impl Prior {
         let dir = weights.parent().map(Path::to_path_buf).unwrap_or_default();
         let (gw, gj) = checkpoint::pair(&dir.join("gmp.json"), "gmp");
         let gmp = if gj.exists() {
-            let gmeta: GmpMeta = checkpoint::gmp_meta_from_json(&checkpoint::read_bytes(&gj)?, &gj.display().to_string())?;
+            let gmeta: GmpMeta = checkpoint::read_meta(&gj)?;
             let gvm = VarMap::new();
             build(&gj, Gmp::load(VarBuilder::from_varmap(&gvm, DType::F32, &Device::Cpu), &gmeta.config))?;
             checkpoint::load_into(&gvm, &gw)?;

@@ -53,17 +53,15 @@ pub fn two_bone(m: &mut Motion, f: usize, top: usize, mid: usize, end: usize, ta
 
 /// Applies a world-space rotation `delta` to joint `j` at frame `f` (its children follow).
 pub fn rotate_world(m: &mut Motion, f: usize, j: usize, delta: Quat) {
-    let w = m.fk();
-    let r = w.frame_rotations(f);
-    let parent = m.skeleton.joints[j].parent.map_or(Quat::IDENTITY, |q| r[q]);
+    let parent = m.skeleton.joints[j].parent.map_or(Quat::IDENTITY, |q| m.world_rotation(f, q));
+    let world = m.world_rotation(f, j);
     let nj = m.joints();
-    m.rotations[f * nj + j] = (parent.inverse() * delta * r[j]).normalize();
+    m.rotations[f * nj + j] = (parent.inverse() * delta * world).normalize();
 }
 
 /// Moves joint `j` (normally the root) by a world-space offset at frame `f`.
 pub fn translate_world(m: &mut Motion, f: usize, j: usize, delta: Vec3) {
-    let w = m.fk();
-    let parent = m.skeleton.joints[j].parent.map_or(Quat::IDENTITY, |q| w.frame_rotations(f)[q]);
+    let parent = m.skeleton.joints[j].parent.map_or(Quat::IDENTITY, |q| m.world_rotation(f, q));
     let nj = m.joints();
     m.translations[f * nj + j] += parent.inverse() * delta;
 }

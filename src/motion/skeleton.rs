@@ -151,6 +151,21 @@ impl Motion {
         }
     }
 
+    /// World rotation of joint `j` at frame `f`, the same product of local
+    /// rotations from the root down as [`Motion::fk`] forms, without the FK
+    /// of the whole clip (one-frame edits).
+    pub fn world_rotation(&self, f: usize, j: usize) -> Quat {
+        let nj = self.joints();
+        let (mut chain, mut k) = (vec![j], j);
+        while let Some(p) = self.skeleton.joints[k].parent {
+            chain.push(p);
+            k = p;
+        }
+        let mut down = chain.iter().rev().map(|&i| self.rotations[f * nj + i]);
+        let root = down.next().unwrap_or(Quat::IDENTITY);
+        down.fold(root, |q, l| q * l)
+    }
+
     /// Forward kinematics for every frame. Parents precede children, so one
     /// pass per frame suffices.
     pub fn fk(&self) -> WorldPose {
@@ -256,6 +271,16 @@ mod tests {
         assert!((w.positions[2] - Vec3::new(-4.0, 12.0, 3.0)).length() < 1e-5);
         let e = m.end_site_positions(&w, 0);
         assert!((e[0] - Vec3::new(-4.0, 13.0, 3.0)).length() < 1e-5);
+    }
+
+    #[test]
+    fn one_joints_world_rotation_is_the_fks_bit_for_bit() {
+        let mut m = chain();
+        m.rotations = vec![Quat::from_rotation_y(0.3), Quat::from_euler(glam::EulerRot::ZXY, 0.7, -0.2, 1.1), Quat::from_rotation_x(-0.4)];
+        let w = m.fk();
+        for j in 0..3 {
+            assert_eq!(m.world_rotation(0, j).to_array().map(f32::to_bits), w.frame_rotations(0)[j].to_array().map(f32::to_bits), "joint {j}");
+        }
     }
 
     #[test]

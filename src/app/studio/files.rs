@@ -65,13 +65,11 @@ fn is_project(path: &Path) -> bool {
     path.file_name().is_some_and(|n| n.to_string_lossy().ends_with(".json"))
 }
 
-/// Reads a clip or a project; a panic in any reader is an error naming the file.
+/// Reads a clip or a project (both loads turn a reader's panic into an
+/// error naming the file).
 fn read_file(path: &Path) -> Result<Loaded, String> {
     if is_project(path) {
-        return match crate::catch_quietly(|| document::load(path)) {
-            Ok(r) => r.map(Loaded::Project).map_err(|e| e.to_string()),
-            Err(panic) => Err(format!("{}:0: the project could not be read (the reader failed: {})", path.display(), crate::panic_message(panic.as_ref()))),
-        };
+        return document::load(path).map(Loaded::Project).map_err(|e| e.to_string());
     }
     match crate::io::load_motion(path, None) {
         Ok(m) if m.frames() == 0 => Err(format!("{}:0: the clip has no frames", path.display())),

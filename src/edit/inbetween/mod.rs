@@ -376,10 +376,7 @@ pub(crate) fn inbetween_window(
             done_all: None,
         };
         let mut r = tto::optimise(zl, zg, &cfg.tto, &energy, cancel, &mut tto::in_stage(main, on_progress))?;
-        let mut non_finite_at = match r.outcome {
-            tto::Outcome::NonFinite(i) => Some(i),
-            _ => None,
-        };
+        let mut non_finite_at = r.outcome.non_finite_at();
         if let Some(stage2) = root_stage.as_ref().filter(|_| non_finite_at.is_none()) {
             let two = TtoConfig { iters: cfg.root_iters, lr: 0.02, milestones: vec![], ..cfg.tto.clone() };
             let energy2 = |zl: &Tensor, zg: &Tensor| -> candle_core::Result<Vec<Term>> {
@@ -390,7 +387,7 @@ pub(crate) fn inbetween_window(
             let root = Stage { name: "root path", iters: cfg.root_iters, done_before: main.done_before + cfg.tto.iters, ..main };
             let r2 = tto::optimise(&r.z_l, &r.z_g, &two, &energy2, cancel, &mut tto::in_stage(root, on_progress))?;
             r.history.extend(r2.history);
-            if let tto::Outcome::NonFinite(i) = r2.outcome {
+            if let Some(i) = r2.outcome.non_finite_at() {
                 non_finite_at = Some(cfg.tto.iters + i);
             }
             r = tto::TtoResult { history: r.history, iters: r.iters + r2.iters, ..r2 };

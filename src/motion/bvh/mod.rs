@@ -133,7 +133,7 @@ fn parse_num(s: &str, line: usize, what: &str) -> Result<f32, BvhError> {
 /// At most 32 characters of the file's text for a message, control
 /// characters escaped (a message is one printable line).
 fn clip(s: &str) -> String {
-    s.chars().take(32).map(|c| if c.is_control() { c.escape_default().to_string() } else { c.to_string() }).collect()
+    crate::escape_controls(&s.chars().take(32).collect::<String>())
 }
 
 fn is_keyword(s: &str) -> bool {
