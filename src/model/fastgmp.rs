@@ -11,6 +11,8 @@ use std::sync::{Arc, Mutex};
 use candle_core::{CpuStorage, CustomOp1, Layout, Result, Shape, Tensor};
 
 use super::gmp::Gmp;
+use super::bf16gemm::{self, PackedBf16};
+use super::fastdec::Precision;
 use super::sgemm::{self, Packed};
 use super::skelconv::{Conv, GroupNormT, PReluT};
 
@@ -36,12 +38,19 @@ struct FastConv {
     k: usize,
 }
 
-/// y[:, outs] += Σ_t x_padded[t.., ins]·W_t over the block's channels.
+/// y[:, outs] += Σ_t x_padded[t.., ins]·W_t over the block's channels,
+/// as one product: k consecutive padded frames are one contiguous row of
+/// k·|ins| values ([`Packed::apply_strided`]), so the taps need no copy
+/// and no pass per tap.
 struct ConvBlock {
     ins: Vec<usize>,
     outs: Vec<usize>,
-    /// One packed (outs × ins) weight per tap.
-    taps: Vec<Packed>,
+    /// (outs × k·ins), columns ordered [tap][input channel].
+    w: Packed,
+    /// The same in bf16, for [`Precision::Fast`] forwards where the CPU has it.
+    w16: Option<PackedBf16>,
+    /// `outs` is first_out..first_out + |outs| (written in place).
+    first_out: Option<usize>,
     /// `ins` is 0..cin: the padded input is read in place.
     all_inputs: bool,
 }
@@ -67,14 +76,19 @@ impl FastConv {
             if ins.is_empty() {
                 continue;
             }
-            // Tap t's (outs × ins) weight, and its transpose for the backward.
-            let sub = |t: usize| -> Vec<f32> { outs.iter().flat_map(|&o| ins.iter().map(move |&i| at(t, i, o))).collect() };
-            let taps = (0..k).map(|t| Packed::new(&sub(t), outs.len(), ins.len())).collect();
-            // dx[s] = Σ_t dy[s + k/2 − t]·W_t: a convolution with tap k−1−t's weight W_t.
-            let back = (0..k).rev().map(|t| Packed::transposed(&sub(t), outs.len(), ins.len())).collect();
+            // Output o reads tap t, input i at column t·|ins| + i.
+            let (ir, or) = (&ins, &outs);
+            let fw: Vec<f32> = or.iter().flat_map(|&o| (0..k).flat_map(move |t| ir.iter().map(move |&i| at(t, i, o)))).collect();
+            // dx[s] = Σ_t dy[s + k/2 − t]·W_t: a convolution whose tap t′
+            // is tap k−1−t′'s weight transposed (ins ← outs).
+            let bw: Vec<f32> = ir.iter().flat_map(|&i| (0..k).flat_map(move |tb| or.iter().map(move |&o| at(k - 1 - tb, i, o)))).collect();
             let all_inputs = ins.len() == cin;
-            fwd_blocks.push(ConvBlock { ins: ins.clone(), outs: outs.clone(), taps, all_inputs });
-            bwd_blocks.push(ConvBlock { all_inputs: outs.len() == cout, ins: outs, outs: ins, taps: back });
+            let w = Packed::new(&fw, outs.len(), k * ins.len());
+            let w16 = bf16gemm::available().then(|| PackedBf16::new(&fw, outs.len(), k * ins.len()));
+            let back = Packed::new(&bw, ins.len(), k * outs.len());
+            let consecutive = |v: &[usize]| v.windows(2).all(|p| p[1] == p[0] + 1).then_some(v[0]);
+            fwd_blocks.push(ConvBlock { first_out: consecutive(&outs), ins: ins.clone(), outs: outs.clone(), w, w16, all_inputs });
+            bwd_blocks.push(ConvBlock { first_out: consecutive(&ins), all_inputs: outs.len() == cout, ins: outs, outs: ins, w: back, w16: None });
         }
         let fwd = FastConv { blocks: fwd_blocks, bias: b.to_vec1()?, cin, cout, left: k / 2, k };
         let bwd = FastConv { blocks: bwd_blocks, bias: vec![0.0; cin], cin: cout, cout: cin, left: k - 1 - k / 2, k };
@@ -82,7 +96,7 @@ impl FastConv {
     }
 
     /// x (T × Cin) → (T × Cout), zero padding.
-    fn apply(&self, x: &[f32], t: usize) -> Vec<f32> {
+    fn apply(&self, x: &[f32], t: usize, precision: Precision) -> Vec<f32> {
         let k = self.k;
         let mut padded = vec![0f32; (t + k - 1) * self.cin];
         padded[self.left * self.cin..(self.left + t) * self.cin].copy_from_slice(&x[..t * self.cin]);
@@ -90,9 +104,9 @@ impl FastConv {
         for _ in 0..t {
             y.extend_from_slice(&self.bias);
         }
-        let threads = threads_for(t);
         // Output rows r0..r0+n (read padded rows r0..r0+n+k−1).
-        let rows = |y: &mut [f32], r0: usize, n: usize| {
+        let rows = |y: &mut [f32], r0: usize| {
+            let n = y.len() / self.cout;
             let mut gathered = Vec::new();
             let mut out = Vec::new();
             for b in &self.blocks {
@@ -107,30 +121,32 @@ impl FastConv {
                     }
                     &gathered
                 };
-                out.clear();
-                out.resize(n * b.outs.len(), 0.0);
-                for (tap, p) in b.taps.iter().enumerate() {
-                    p.apply(&mut out, true, &src[tap * ni..(tap + n) * ni], n, 1);
-                }
-                for (r, o) in out.chunks_exact(b.outs.len()).enumerate() {
-                    let yr = &mut y[r * self.cout..(r + 1) * self.cout];
-                    for (&c, v) in b.outs.iter().zip(o) {
-                        yr[c] += v;
+                let fast = b.w16.as_ref().filter(|_| precision == Precision::Fast);
+                match b.first_out {
+                    // Consecutive output channels: summed into y in place.
+                    Some(o0) => match fast {
+                        Some(w16) => w16.apply_strided(&mut y[o0..], self.cout, true, src, ni, n),
+                        None => b.w.apply_strided(&mut y[o0..], self.cout, true, src, ni, n),
+                    },
+                    None => {
+                        out.clear();
+                        out.resize(n * b.outs.len(), 0.0);
+                        let no = b.outs.len();
+                        match fast {
+                            Some(w16) => w16.apply_strided(&mut out, no, false, src, ni, n),
+                            None => b.w.apply_strided(&mut out, no, false, src, ni, n),
+                        }
+                        for (r, o) in out.chunks_exact(no).enumerate() {
+                            let yr = &mut y[r * self.cout..(r + 1) * self.cout];
+                            for (&c, v) in b.outs.iter().zip(o) {
+                                yr[c] += v;
+                            }
+                        }
                     }
                 }
             }
         };
-        if threads == 1 {
-            rows(&mut y, 0, t);
-        } else {
-            let per = t.div_ceil(threads);
-            std::thread::scope(|s| {
-                for (i, chunk) in y.chunks_mut(per * self.cout).enumerate() {
-                    let n = chunk.len() / self.cout;
-                    s.spawn(move || rows(chunk, i * per, n));
-                }
-            });
-        }
+        crate::parallel::for_row_blocks(&mut y, self.cout, threads_for(t), rows);
         y
     }
 }
@@ -160,34 +176,42 @@ impl Norm {
         saved
     }
 
+    /// Row by row (the rows are contiguous; a group's channels are not):
+    /// one pass for every group's sums, one to normalise.
     fn run(&self, x: &mut [f32], t: usize, mut keep: Option<&mut NormSaved>) {
         let c = self.w.len();
         let per = c / self.groups;
-        for g in 0..self.groups {
-            let (mut s, mut s2) = (0f64, 0f64);
-            for r in 0..t {
-                for &v in &x[r * c + g * per..r * c + (g + 1) * per] {
-                    s += v as f64;
-                    s2 += v as f64 * v as f64;
-                }
+        let (mut s, mut s2) = (vec![0f64; self.groups], vec![0f64; self.groups]);
+        for row in x[..t * c].chunks_exact(c) {
+            for (g, ch) in row.chunks_exact(per).enumerate() {
+                // f32 partial sums per row, f64 across rows.
+                let (a, b) = ch.iter().fold((0f32, 0f32), |(a, b), &v| (a + v, b + v * v));
+                s[g] += a as f64;
+                s2[g] += b as f64;
             }
-            let n = (t * per) as f64;
-            let mean = s / n;
-            let var = (s2 / n - mean * mean).max(0.0);
-            let (mean, iv) = (mean as f32, (1.0 / (var + 1e-5).sqrt()) as f32);
-            if let Some(k) = keep.as_deref_mut() {
-                k.inv[g] = iv;
+        }
+        let n = (t * per) as f64;
+        let stats: Vec<(f32, f32)> = (0..self.groups)
+            .map(|g| {
+                let mean = s[g] / n;
+                let var = (s2[g] / n - mean * mean).max(0.0);
+                (mean as f32, (1.0 / (var + 1e-5).sqrt()) as f32)
+            })
+            .collect();
+        if let Some(k) = keep.as_deref_mut() {
+            for (g, st) in stats.iter().enumerate() {
+                k.inv[g] = st.1;
             }
-            for r in 0..t {
-                for ch in g * per..(g + 1) * per {
-                    let v = &mut x[r * c + ch];
-                    let xh = (*v - mean) * iv;
-                    if let Some(k) = keep.as_deref_mut() {
-                        k.xhat[r * c + ch] = xh;
-                    }
-                    let y = xh * self.w[ch] + self.b[ch];
-                    *v = if y >= 0.0 { y } else { y * self.slope[ch] };
+        }
+        for (r, row) in x[..t * c].chunks_exact_mut(c).enumerate() {
+            for (ch, v) in row.iter_mut().enumerate() {
+                let (mean, iv) = stats[ch / per];
+                let xh = (*v - mean) * iv;
+                if let Some(k) = keep.as_deref_mut() {
+                    k.xhat[r * c + ch] = xh;
                 }
+                let y = xh * self.w[ch] + self.b[ch];
+                *v = if y >= 0.0 { y } else { y * self.slope[ch] };
             }
         }
     }
@@ -243,13 +267,13 @@ impl Block {
         Ok(Block { conv, norm: Norm::new(n, a)?, skip, conv_back, skip_back })
     }
 
-    fn apply(&self, x: &[f32], t: usize, keep: Option<&mut Vec<NormSaved>>) -> Vec<f32> {
-        let mut h = self.conv.apply(x, t);
+    fn apply(&self, x: &[f32], t: usize, keep: Option<&mut Vec<NormSaved>>, precision: Precision) -> Vec<f32> {
+        let mut h = self.conv.apply(x, t, precision);
         match keep {
             Some(k) => k.push(self.norm.apply_saving(&mut h, t)),
             None => self.norm.apply(&mut h, t),
         }
-        for (a, b) in h.iter_mut().zip(self.skip.apply(x, t)) {
+        for (a, b) in h.iter_mut().zip(self.skip.apply(x, t, precision)) {
             *a += b;
         }
         h
@@ -257,9 +281,9 @@ impl Block {
 
     /// Gradient at the block's output → at its input.
     fn backward(&self, mut dh: Vec<f32>, s: &NormSaved, t: usize) -> Vec<f32> {
-        let mut dx = self.skip_back.apply(&dh, t);
+        let mut dx = self.skip_back.apply(&dh, t, Precision::Exact);
         self.norm.backward(&mut dh, s, t);
-        for (a, b) in dx.iter_mut().zip(self.conv_back.apply(&dh, t)) {
+        for (a, b) in dx.iter_mut().zip(self.conv_back.apply(&dh, t, Precision::Exact)) {
             *a += b;
         }
         dx
@@ -312,20 +336,26 @@ impl FastGmp {
 
     /// x (T × J·15), normalised → (T × 4), normalised: `Gmp::forward` for one clip.
     pub fn forward(&self, x: &[f32], t: usize) -> Vec<f32> {
-        self.run(x, t, None)
+        self.run(x, t, None, Precision::Exact)
+    }
+
+    /// [`FastGmp::forward`] at the given precision (Fast: the convolutions'
+    /// products in bf16 where the CPU has it; display decodes).
+    pub fn forward_with(&self, x: &[f32], t: usize, precision: Precision) -> Vec<f32> {
+        self.run(x, t, None, precision)
     }
 
     /// The forward, keeping what [`FastGmp::backward`] needs.
     pub fn forward_saving(&self, x: &[f32], t: usize) -> (Vec<f32>, Saved) {
         let mut norms = Vec::with_capacity(self.blocks.len());
-        let y = self.run(x, t, Some(&mut norms));
+        let y = self.run(x, t, Some(&mut norms), Precision::Exact);
         (y, Saved { norms, t })
     }
 
-    fn run(&self, x: &[f32], t: usize, mut keep: Option<&mut Vec<NormSaved>>) -> Vec<f32> {
+    fn run(&self, x: &[f32], t: usize, mut keep: Option<&mut Vec<NormSaved>>, precision: Precision) -> Vec<f32> {
         let mut h = x.to_vec();
         for b in &self.blocks {
-            h = b.apply(&h, t, keep.as_deref_mut());
+            h = b.apply(&h, t, keep.as_deref_mut(), precision);
         }
         let mut y = Vec::with_capacity(t * self.out.n_out);
         for _ in 0..t {
@@ -417,6 +447,18 @@ mod tests {
         match compare(&g, &x).unwrap() {
             Some(d) => assert!(d < 1e-3, "predictor outputs differ by {d}"),
             None => eprintln!("no AVX-512 here: the candle predictor is used"),
+        }
+        // The bf16 forward: within bf16's rounding of the f32 one, not equal
+        // to it (where the CPU has the instructions; else the same path).
+        if let Some(f) = FastGmp::new(&g).unwrap() {
+            let xv: Vec<f32> = x.flatten_all().unwrap().to_vec1().unwrap();
+            let (a, b) = (f.forward(&xv, 37), f.forward_with(&xv, 37, Precision::Fast));
+            let d = a.iter().zip(&b).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+            let scale = a.iter().map(|v| v.abs()).fold(0.0, f32::max);
+            assert!(d < 0.03 * scale.max(1.0), "bf16 forward differs by {d} (scale {scale})");
+            if bf16gemm::available() {
+                assert!(d > 0.0, "the bf16 path was not taken");
+            }
         }
     }
 

@@ -44,6 +44,22 @@ fn subsample(d: &Decomposed, r: usize, n: usize, fps: f32) -> Decomposed {
     }
 }
 
+/// Frames `at..` of `d` as their own motion labelled `fps`; `d` keeps `..at`.
+fn split_off(d: &mut Decomposed, at: usize, fps: f32) -> Decomposed {
+    let j = d.joints;
+    let e = Decomposed {
+        frames: d.frames - at,
+        joints: j,
+        fps,
+        local: d.local.split_off(at * j),
+        root_orient: d.root_orient.split_off(at),
+        root_pos: d.root_pos.split_off(at),
+        heading: d.heading.split_off(at),
+    };
+    d.frames = at;
+    e
+}
+
 /// Frames of `e` after those of `d` (same joints and rate).
 fn append(d: &mut Decomposed, e: Decomposed) {
     d.frames += e.frames;
@@ -79,6 +95,8 @@ pub struct Prior {
     /// The distribution of real motions' codes, for sampling (None: N(0, I)).
     pub latent: Option<super::latent_prior::LatentPrior>,
     pub path: PathBuf,
+    /// Arithmetic of [`Prior::decode`] (optimisation is always f32).
+    pub precision: super::fastdec::Precision,
 }
 
 /// The checked weights as plain tensors: optimising z then computes no
@@ -90,6 +108,20 @@ fn frozen(varmap: &VarMap) -> VarBuilder<'static> {
 
 fn build<T>(path: &Path, r: candle_core::Result<T>) -> Result<T, WeightsError> {
     r.map_err(|e| WeightsError::Build { path: path.display().to_string(), msg: e.to_string() })
+}
+
+/// `NEMF_DECODE=exact` decodes in f32 throughout (bit-stable across CPUs
+/// with and without AVX512_BF16); unset or `fast`: [`Precision::Fast`].
+fn precision_from_env() -> super::fastdec::Precision {
+    use super::fastdec::Precision;
+    match std::env::var("NEMF_DECODE").as_deref() {
+        Ok("exact") => Precision::Exact,
+        Ok("fast") | Err(_) => Precision::Fast,
+        Ok(other) => {
+            eprintln!("warning: NEMF_DECODE={}: expected `exact` or `fast`; decoding with `fast`", crate::escape_controls(other));
+            Precision::Fast
+        }
+    }
 }
 
 impl Prior {
@@ -140,7 +172,7 @@ impl Prior {
             }
             fits
         });
-        Ok(Prior { model, fast, meta, gmp, fast_gmp, latent, path: weights })
+        Ok(Prior { model, fast, meta, gmp, fast_gmp, latent, path: weights, precision: precision_from_env() })
     }
 
     /// A one-frame rest pose on the model's skeleton, the template for
@@ -225,31 +257,31 @@ impl Prior {
     /// rate: it runs on a decode at that rate and the path is interpolated
     /// (Catmull–Rom) to the requested times, so every rate gets the same path.
     pub fn decode(&self, z_l: &Tensor, z_g: &Tensor, frames: usize, fps: f32) -> Result<Vec<Decomposed>, PriorError> {
-        let mut out = self.decode_field(z_l, z_g, frames, fps)?;
         if self.gmp.is_none() || frames == 0 {
-            return Ok(out);
+            return self.decode_field(z_l, z_g, frames, fps);
         }
         let rate = self.meta.fps;
         // Model-rate frames covering the span; the predictor normalises over
         // time, so equal spans must give equal lengths at every rate.
         let span = (frames - 1) as f32 / fps * rate;
         let n = (span + 1e-3).floor() as usize + 1 + usize::from(span.fract() > 1e-3 && span.fract() < 1.0 - 1e-3);
+        // At a whole multiple r of the model rate the model-rate frames are
+        // decoded already (every r-th frame); those past the last one (a span
+        // that is not a whole number of model frames) go in the same call.
+        let ratio = fps / rate;
+        let r = ratio.round() as usize;
+        let whole = r >= 1 && (ratio - r as f32).abs() < 1e-4;
+        let covered = if whole { ((frames - 1) / r + 1).min(n) } else { n };
+        let seconds: Vec<f32> = (0..frames).map(|i| i as f32 / fps).chain((covered..n).map(|i| i as f32 / rate)).collect();
+        let mut out = self.decode_at(z_l, z_g, &seconds, fps)?;
+        let extra: Vec<Decomposed> = out.iter_mut().map(|d| split_off(d, frames, rate)).collect();
         if (fps - rate).abs() < 1e-3 && n == frames {
             for d in out.iter_mut() {
                 self.place_root(d)?;
             }
             return Ok(out);
         }
-        // At a whole multiple of the model rate the model-rate frames are
-        // already decoded: every r-th frame. Otherwise decode them.
-        let ratio = fps / rate;
-        let r = ratio.round() as usize;
-        let coarse = if r >= 1 && (ratio - r as f32).abs() < 1e-4 {
-            // Model-rate frames past the last decoded one (a span that is
-            // not a whole number of model frames) are decoded on their own.
-            let covered = ((frames - 1) / r + 1).min(n);
-            let tail: Vec<f32> = (covered..n).map(|i| i as f32 / rate).collect();
-            let extra = if tail.is_empty() { Vec::new() } else { self.decode_at(z_l, z_g, &tail, rate)? };
+        let coarse = if whole {
             let mut c: Vec<Decomposed> = out.iter().map(|d| subsample(d, r, covered, rate)).collect();
             for (c, e) in c.iter_mut().zip(extra) {
                 append(c, e);
@@ -283,7 +315,7 @@ impl Prior {
         let (nl, ng) = (self.meta.config.z_local, self.meta.config.z_global);
         let (mut local, mut orient) = (Vec::new(), Vec::new());
         for bi in 0..b {
-            let (l, o) = self.fast.decode(&times, &zl[bi * nl..(bi + 1) * nl], &zg[bi * ng..(bi + 1) * ng])?;
+            let (l, o) = self.fast.decode_with(&times, &zl[bi * nl..(bi + 1) * nl], &zg[bi * ng..(bi + 1) * ng], self.precision)?;
             local.extend(l);
             orient.extend(o);
         }
@@ -297,17 +329,30 @@ impl Prior {
                 frames,
                 joints: j,
                 fps,
-                local: Vec::with_capacity(frames * j),
+                local: Vec::new(),
                 root_orient: Vec::with_capacity(frames),
                 root_pos: vec![Vec3::ZERO; frames],
                 heading: Vec::with_capacity(frames),
             };
+            // Joint rotations, by blocks of frames on both cores for long
+            // decodes (each value depends on its own six numbers only).
+            let code = &local[bi * frames * j * 6..(bi + 1) * frames * j * 6];
+            let convert = |out: &mut [Quat], six: &[f32]| {
+                for (i, (q, v)) in out.iter_mut().zip(six.chunks_exact(6)).enumerate() {
+                    *q = if anc.contains(&(i % j)) { Quat::IDENTITY } else { sixd_to_quat(v) };
+                }
+            };
+            d.local.resize(frames * j, Quat::IDENTITY);
+            if frames >= 512 && crate::parallel::threads() > 1 {
+                let half = frames / 2 * j;
+                let (a, b) = d.local.split_at_mut(half);
+                let b = std::sync::Mutex::new(b);
+                crate::parallel::join(|| convert(a, &code[..half * 6]), || convert(&mut b.lock().unwrap_or_else(|e| e.into_inner()), &code[half * 6..]));
+            } else {
+                convert(&mut d.local, code);
+            }
             let mut prev = Quat::IDENTITY;
             for f in 0..frames {
-                for k in 0..j {
-                    let o = ((bi * frames + f) * j + k) * 6;
-                    d.local.push(if anc.contains(&k) { Quat::IDENTITY } else { sixd_to_quat(&local[o..o + 6]) });
-                }
                 let o = (bi * frames + f) * 6;
                 let ro = sixd_to_quat(&orient[o..o + 6]);
                 let h = self.meta.features.heading(ro, prev);
@@ -358,7 +403,7 @@ impl Prior {
         gm.x_norm.apply(&mut x);
         let dx = self.meta.config.joints * 15;
         let mut g: Vec<f32> = match &self.fast_gmp {
-            Some(f) => f.forward(&x, d.frames),
+            Some(f) => f.forward_with(&x, d.frames, self.precision),
             None => gmp.forward(&Tensor::from_vec(x, (1, d.frames, dx), &Device::Cpu)?)?.flatten_all()?.to_vec1()?,
         };
         gm.g_norm.invert(&mut g);

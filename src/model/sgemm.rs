@@ -118,9 +118,9 @@ impl Packed {
         // done, while `y` is still borrowed mutably here.
         crate::parallel::join(
             // SAFETY: see above (panels 0..half).
-            || unsafe { self.panel_rows(out.get(), accumulate, x, m, 0..half) },
+            || unsafe { self.panel_rows(out.get(), self.n_out, accumulate, x, self.n_in, m, 0..half) },
             // SAFETY: see above (panels half..np).
-            || unsafe { self.panel_rows(out.get(), accumulate, x, m, half..np) },
+            || unsafe { self.panel_rows(out.get(), self.n_out, accumulate, x, self.n_in, m, half..np) },
         );
     }
 
@@ -129,17 +129,38 @@ impl Packed {
         assert!(x.len() >= m * self.n_in && y.len() >= m * self.n_out, "rows: x or y shorter than m rows");
         // SAFETY: y holds m·n_out values (asserted) and is borrowed mutably
         // for the call, so no one else writes it.
-        unsafe { self.panel_rows(y.as_mut_ptr(), accumulate, x, m, 0..self.n_out.div_ceil(NR)) }
+        unsafe { self.panel_rows(y.as_mut_ptr(), self.n_out, accumulate, x, self.n_in, m, 0..self.n_out.div_ceil(NR)) }
     }
 
-    /// Rows 0..m of the output columns of panels `panels`.
+    /// y (+)= X·Wᵀ on the calling thread, where row r of X is
+    /// `x[r·ldx .. r·ldx + n_in]`: rows may overlap (`ldx < n_in`). A
+    /// convolution over time is then one product: with frames of `c`
+    /// channels stored one after another, `k` consecutive frames are one
+    /// contiguous row of k·c values, and the next output's row starts `c`
+    /// values later.
+    ///
+    /// Row r of y is `y[r·ldy .. r·ldy + n_out]` (ldy ≥ n_out: a block of
+    /// columns of a wider output, written in place).
+    pub fn apply_strided(&self, y: &mut [f32], ldy: usize, accumulate: bool, x: &[f32], ldx: usize, m: usize) {
+        assert!(available(), "packed kernel needs AVX-512");
+        assert!(ldx > 0 && ldy >= self.n_out, "apply_strided: ldx 0 or ldy below n_out");
+        assert!(m == 0 || y.len() >= (m - 1) * ldy + self.n_out, "apply_strided: y shorter than its last row");
+        assert!(m == 0 || x.len() >= (m - 1) * ldx + self.n_in, "apply_strided: x shorter than its last row");
+        // SAFETY: y holds m rows of ldy ≥ n_out values (asserted) and is
+        // borrowed mutably.
+        unsafe { self.panel_rows(y.as_mut_ptr(), ldy, accumulate, x, ldx, m, 0..self.n_out.div_ceil(NR)) }
+    }
+
+    /// Rows 0..m of the output columns of panels `panels`; row r of x starts
+    /// at r·ldx, row r of y at r·ldy.
     ///
     /// # Safety
-    /// `y` points at m·n_out writable `f32`s (row-major m × n_out), and no
-    /// other thread reads or writes the columns of these panels during the
-    /// call.
-    unsafe fn panel_rows(&self, y: *mut f32, accumulate: bool, x: &[f32], m: usize, panels: std::ops::Range<usize>) {
-        assert!(x.len() >= m * self.n_in, "rows: x shorter than m rows");
+    /// `y` points at m rows of `ldy` ≥ n_out writable `f32`s (the last row
+    /// needs only n_out), and no other thread reads or writes the columns
+    /// of these panels during the call.
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn panel_rows(&self, y: *mut f32, ldy: usize, accumulate: bool, x: &[f32], ldx: usize, m: usize, panels: std::ops::Range<usize>) {
+        assert!(m == 0 || x.len() >= (m - 1) * ldx + self.n_in, "rows: x shorter than m rows");
         assert_eq!(self.panels.len(), self.n_out.div_ceil(NR) * self.n_in * NR, "rows: panels do not match the shape");
         assert!(panels.end <= self.n_out.div_ceil(NR));
         #[cfg(target_arch = "x86_64")]
@@ -151,14 +172,14 @@ impl Packed {
                     let cols = (self.n_out - p * NR).min(NR);
                     let panel = &self.panels[p * self.n_in * NR..(p + 1) * self.n_in * NR];
                     // SAFETY: available() was checked by the callers; rows
-                    // r0..r0+r of x (n_in each, asserted above) and of y
-                    // (n_out each, this panel's cols ≤ 32 from column p·32;
-                    // the caller's contract) are in bounds, and the panel
-                    // slice holds n_in·32 values.
+                    // r0..r0+r of x (n_in values from r·ldx each, asserted
+                    // above) and of y (from r·ldy, this panel's cols ≤ 32
+                    // from column p·32; the caller's contract) are in
+                    // bounds, and the panel slice holds n_in·32 values.
                     unsafe {
-                        let xp = x.as_ptr().add(r0 * self.n_in);
-                        let yp = y.add(r0 * self.n_out + p * NR);
-                        let (k, ldx, ldy) = (self.n_in, self.n_in, self.n_out);
+                        let xp = x.as_ptr().add(r0 * ldx);
+                        let yp = y.add(r0 * ldy + p * NR);
+                        let k = self.n_in;
                         match r {
                             12 => avx512::tile::<12>(xp, ldx, panel.as_ptr(), k, yp, ldy, cols, accumulate),
                             11 => avx512::tile::<11>(xp, ldx, panel.as_ptr(), k, yp, ldy, cols, accumulate),
@@ -284,6 +305,19 @@ mod tests {
             let mut y3 = vec![f32::NAN; m * n_out];
             p.apply_small(&mut y3, false, &x, m);
             assert!(y3.iter().zip(&y).all(|(a, b)| a.to_bits() == b.to_bits()), "{m}×{n_in}·{n_in}×{n_out}: split columns differ");
+            // Overlapping rows (a convolution's frames): row r at r·3.
+            if n_in > 3 {
+                let xo: Vec<f32> = (0..(m - 1) * 3 + n_in).map(|_| rnd()).collect();
+                let rows: Vec<f32> = (0..m).flat_map(|r| xo[r * 3..r * 3 + n_in].to_vec()).collect();
+                let want = reference(&w, n_out, n_in, &rows, m);
+                // Written into columns 2.. of a wider output (row stride n_out + 5).
+                let ldy = n_out + 5;
+                let mut y4 = vec![7f32; m * ldy];
+                p.apply_strided(&mut y4[2..], ldy, false, &xo, 3, m);
+                let d = (0..m).flat_map(|r| (0..n_out).map(move |c| (r, c))).map(|(r, c)| (y4[r * ldy + 2 + c] - want[r * n_out + c]).abs()).fold(0.0, f32::max);
+                assert!(d < 1e-4, "overlapping rows: max error {d}");
+                assert!((0..m).all(|r| y4[r * ldy..r * ldy + 2].iter().chain(&y4[r * ldy + 2 + n_out..(r + 1) * ldy]).all(|&v| v == 7.0)), "wrote outside its columns");
+            }
             // The transposed packing multiplies by W itself.
             let dy: Vec<f32> = (0..m * n_out).map(|_| rnd()).collect();
             let mut wt = vec![0f32; w.len()];

@@ -13,7 +13,20 @@ use candle_core::{Result, Tensor};
 pub use op::{decode, decode_rows};
 
 use super::nemf::{Config, Decoder};
+use super::bf16gemm::{self, PackedBf16};
 use super::sgemm::{self, Packed};
+
+/// The arithmetic of an inference decode's hidden-layer products.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Precision {
+    /// f32 throughout (optimisation always; evaluation and exports by choice).
+    Exact,
+    /// Hidden 512×512 products with bf16 operands and f32 sums where the CPU
+    /// has AVX512_BF16 (twice the arithmetic rate), f32 elsewhere. The input
+    /// (positional encoding, code) and output layers stay f32.
+    #[default]
+    Fast,
+}
 
 /// A linear map on host memory, W (out, in) row-major. Small products run
 /// on one core (at K ≈ 10 rows thread hand-off costs more than the
@@ -25,6 +38,8 @@ struct Lin {
     b: Option<Vec<f32>>,
     /// W and Wᵀ packed for the AVX-512 kernel, where the CPU has it.
     packed: Option<(Packed, Packed)>,
+    /// W in bf16 for [`Precision::Fast`] decodes, where the CPU has it.
+    bf16: Option<PackedBf16>,
 }
 
 /// Threads for a product of this size: one below ~4 MFLOP.
@@ -138,19 +153,23 @@ fn matmul(lhs: &[f32], m: usize, k: usize, rhs: &[f32], n: usize, rs: isize, cs:
 }
 
 impl Lin {
-    /// y (+)= x·Wᵀ (no bias) on the calling thread.
-    fn apply_into(&self, y: &mut [f32], accumulate: bool, x: &[f32], k: usize) {
-        match &self.packed {
-            Some((p, _)) => p.apply(y, accumulate, x, k, 1),
-            None => gemm_into(y, accumulate, x, k, self.n_in, &self.w, self.n_out, 1, self.n_in as isize, false),
+    /// y (+)= x·Wᵀ (no bias) on the calling thread; bf16 products when
+    /// `precision` is Fast and this map has them.
+    fn apply_into(&self, y: &mut [f32], accumulate: bool, x: &[f32], k: usize, precision: Precision) {
+        match (&self.packed, &self.bf16) {
+            (_, Some(b)) if precision == Precision::Fast => b.apply(y, accumulate, x, k),
+            (Some((p, _)), _) => p.apply(y, accumulate, x, k, 1),
+            _ => gemm_into(y, accumulate, x, k, self.n_in, &self.w, self.n_out, 1, self.n_in as isize, false),
         }
     }
 
-    fn new(w: &Tensor, b: Option<&Tensor>, packed: bool) -> Result<Self> {
+    /// `bf16`: also pack W for bf16 products (the hidden layers).
+    fn new(w: &Tensor, b: Option<&Tensor>, packed: bool, bf16: bool) -> Result<Self> {
         let (n_out, n_in) = w.dims2()?;
         let w: Vec<f32> = w.flatten_all()?.to_vec1()?;
+        let bf16 = (packed && bf16 && bf16gemm::available()).then(|| PackedBf16::new(&w, n_out, n_in));
         let packed = (packed && sgemm::available()).then(|| (Packed::new(&w, n_out, n_in), Packed::transposed(&w, n_out, n_in)));
-        Ok(Lin { w, n_out, n_in, b: b.map(|b| b.to_vec1()).transpose()?, packed })
+        Ok(Lin { w, n_out, n_in, b: b.map(|b| b.to_vec1()).transpose()?, packed, bf16 })
     }
     /// x (k, in) → x·Wᵀ + b (k, out).
     fn apply(&self, x: &[f32], k: usize) -> Result<Vec<f32>> {
@@ -205,15 +224,28 @@ pub struct FastDecoder {
     cfg: Config,
 }
 
+/// Positional encoding (t, sin 2ᵏπt, cos 2ᵏπt) per sample; long decodes
+/// compute the two halves on both cores (the sines are ~1 ms of 2400 frames).
 fn pe(t: &[f32], freqs: usize) -> Vec<f32> {
-    let mut v = Vec::with_capacity(t.len() * (1 + 2 * freqs));
-    for &x in t {
-        v.push(x);
-        for k in 0..freqs {
-            let s = x as f64 * std::f64::consts::PI * (1u64 << k) as f64;
-            v.push(s.sin() as f32);
-            v.push(s.cos() as f32);
+    let w = 1 + 2 * freqs;
+    let fill = |out: &mut [f32], t: &[f32]| {
+        for (row, &x) in out.chunks_exact_mut(w).zip(t) {
+            row[0] = x;
+            for k in 0..freqs {
+                let s = x as f64 * std::f64::consts::PI * (1u64 << k) as f64;
+                row[1 + 2 * k] = s.sin() as f32;
+                row[2 + 2 * k] = s.cos() as f32;
+            }
         }
+    };
+    let mut v = vec![0f32; t.len() * w];
+    if t.len() >= 512 && crate::parallel::threads() > 1 {
+        let half = t.len() / 2;
+        let (a, b) = v.split_at_mut(half * w);
+        let b = std::sync::Mutex::new(b);
+        crate::parallel::join(|| fill(a, &t[..half]), || fill(&mut b.lock().unwrap_or_else(|e| e.into_inner()), &t[half..]));
+    } else {
+        fill(&mut v, t);
     }
     v
 }
@@ -230,22 +262,22 @@ impl FastDecoder {
             let (wh, wpe, wz, ln) = l.parts();
             let (g, b) = ln.params();
             Ok(Layer {
-                wh: wh.map(|w| Lin::new(w.weight(), None, packed)).transpose()?,
-                wpe: Lin::new(wpe.weight(), None, packed)?,
-                wz: Lin::new(wz.weight(), wz.bias(), packed)?,
+                wh: wh.map(|w| Lin::new(w.weight(), None, packed, true)).transpose()?,
+                wpe: Lin::new(wpe.weight(), None, packed, false)?,
+                wz: Lin::new(wz.weight(), wz.bias(), packed, false)?,
                 gamma: g.to_vec1()?,
                 beta: b.to_vec1()?,
             })
         };
         let (local, lo, global, go, cfg) = dec.parts();
         let lid: Vec<f32> = [1f32, 0.0, 0.0, 0.0, 1.0, 0.0].repeat(cfg.joints);
-        let mut local_out = Lin::new(lo.weight(), lo.bias(), packed)?;
+        let mut local_out = Lin::new(lo.weight(), lo.bias(), packed, false)?;
         if let Some(b) = &mut local_out.b {
             for (v, i) in b.iter_mut().zip(&lid) {
                 *v += i;
             }
         }
-        let mut global_out = Lin::new(go.weight(), go.bias(), packed)?;
+        let mut global_out = Lin::new(go.weight(), go.bias(), packed, false)?;
         if let Some(b) = &mut global_out.b {
             for (v, i) in b.iter_mut().zip([1f32, 0.0, 0.0, 0.0, 1.0, 0.0]) {
                 *v += i;
@@ -304,7 +336,8 @@ impl FastDecoder {
     /// for a backward pass (long display decodes). Long decodes give each
     /// core a block of rows and run the whole layer there — products,
     /// LayerNorm, ReLU — so a layer costs one thread hand-off, not three.
-    fn layer_infer(&self, l: &Layer, h: Option<&[f32]>, pe: &[f32], z: &[f32], k: usize, a: &mut [f32]) -> Result<()> {
+    #[allow(clippy::too_many_arguments)]
+    fn layer_infer(&self, l: &Layer, h: Option<&[f32]>, pe: &[f32], z: &[f32], k: usize, a: &mut [f32], precision: Precision) -> Result<()> {
         let w = self.cfg.width;
         let zt = l.wz.apply(z, 1)?;
         let np = pe.len() / k.max(1);
@@ -312,34 +345,23 @@ impl FastDecoder {
         let a = &mut a[..k * w];
         let rows = |a: &mut [f32], pe: &[f32], h: Option<&[f32]>| {
             let n = a.len() / w;
-            l.wpe.apply_into(a, false, pe, n);
+            l.wpe.apply_into(a, false, pe, n, Precision::Exact);
             if let (Some(wh), Some(h)) = (&l.wh, h) {
-                wh.apply_into(a, true, h, n);
+                wh.apply_into(a, true, h, n, precision);
             }
             for row in a.chunks_exact_mut(w) {
                 norm_relu(row, &zt, &l.gamma, &l.beta);
             }
         };
-        let threads = threads_for(k, w, nh.max(np));
-        if threads == 1 {
-            rows(a, pe, h);
-            return Ok(());
-        }
-        let per = k.div_ceil(threads);
-        std::thread::scope(|s| {
-            for (i, chunk) in a.chunks_mut(per * w).enumerate() {
-                let n = chunk.len() / w;
-                let pc = &pe[i * per * np..(i * per + n) * np];
-                let hc = h.map(|h| &h[i * per * nh..(i * per + n) * nh]);
-                let f = &rows;
-                s.spawn(move || f(chunk, pc, hc));
-            }
+        crate::parallel::for_row_blocks(a, w, threads_for(k, w, nh.max(np)), |chunk, r0| {
+            let n = chunk.len() / w;
+            rows(chunk, &pe[r0 * np..(r0 + n) * np], h.map(|h| &h[r0 * nh..(r0 + n) * nh]));
         });
         Ok(())
     }
 
     /// Forward without saved activations: what `decode` uses for display.
-    fn infer(&self, t: &[f32], zl: &[f32], zg: &[f32]) -> Result<(Vec<f32>, Vec<f32>)> {
+    fn infer(&self, t: &[f32], zl: &[f32], zg: &[f32], precision: Precision) -> Result<(Vec<f32>, Vec<f32>)> {
         let k = t.len();
         let p = pe(t, self.cfg.pe_freqs);
         let zlg: Vec<f32> = zl.iter().chain(zg).copied().collect();
@@ -348,12 +370,12 @@ impl FastDecoder {
         let w = self.cfg.width;
         let (mut h, mut next) = (vec![0f32; k * w], vec![0f32; k * w]);
         for (i, l) in self.local.iter().enumerate() {
-            self.layer_infer(l, (i > 0).then_some(&h[..]), &p, zl, k, &mut next)?;
+            self.layer_infer(l, (i > 0).then_some(&h[..]), &p, zl, k, &mut next, precision)?;
             std::mem::swap(&mut h, &mut next);
         }
         let local = self.local_out.apply(&h, k)?;
         for l in &self.global {
-            self.layer_infer(l, Some(&h), &p, &zlg, k, &mut next)?;
+            self.layer_infer(l, Some(&h), &p, &zlg, k, &mut next, precision)?;
             std::mem::swap(&mut h, &mut next);
         }
         let orient = self.global_out.apply(&h, k)?;
@@ -472,9 +494,14 @@ impl FastDecoder {
 
 impl FastDecoder {
     /// Plain decoding (no gradient) of one code at normalised times:
-    /// (K·J·6 local 6D, K·6 orientation 6D).
+    /// (K·J·6 local 6D, K·6 orientation 6D), in f32.
     pub fn decode(&self, t: &[f32], z_l: &[f32], z_g: &[f32]) -> Result<(Vec<f32>, Vec<f32>)> {
-        self.infer(t, z_l, z_g)
+        self.infer(t, z_l, z_g, Precision::Exact)
+    }
+
+    /// [`FastDecoder::decode`] at the given precision.
+    pub fn decode_with(&self, t: &[f32], z_l: &[f32], z_g: &[f32], precision: Precision) -> Result<(Vec<f32>, Vec<f32>)> {
+        self.infer(t, z_l, z_g, precision)
     }
 }
 

@@ -1,0 +1,316 @@
+//! y = x·Wᵀ with bf16 products and f32 sums, for the long inference decodes
+//! (the motion shown and written at the playback rate). AVX512_BF16's
+//! `vdpbf16ps` does twice the multiply-adds of an f32 FMA per instruction,
+//! and on these cores the f32 kernel ([`super::sgemm`]) already runs at its
+//! peak, so this is the only way to halve the display decode's arithmetic.
+//! Weights and activations are rounded to 8 mantissa bits (round to nearest
+//! even) and every sum is kept in f32; what that does to a decoded motion is
+//! measured against the f32 decode (README, "Decoding precision") and
+//! tested in `fastdec`. Test-time optimisation never uses it.
+
+/// Columns per panel: two 16-lane accumulators per row.
+const NR: usize = 32;
+/// Rows per micro-tile (24 accumulators + 2 weight registers + 1 broadcast).
+const MR: usize = 12;
+
+/// Whether this CPU has the instructions (AVX-512F and AVX512_BF16).
+pub fn available() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("avx512bf16")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// f32 → bf16 bits, rounded to nearest even; NaN stays a (quiet) NaN.
+pub fn to_bf16(v: f32) -> u16 {
+    let b = v.to_bits();
+    if v.is_nan() {
+        return ((b >> 16) as u16) | 0x40;
+    }
+    let round = 0x7fff + ((b >> 16) & 1);
+    (b.wrapping_add(round) >> 16) as u16
+}
+
+/// bf16 bits → f32 (exact).
+pub fn from_bf16(h: u16) -> f32 {
+    f32::from_bits((h as u32) << 16)
+}
+
+/// Two bf16 values in one 32-bit word, the first in the low half: the
+/// operand layout of `vdpbf16ps` (lane i multiplies element pairs 2i, 2i+1).
+fn pair(a: f32, b: f32) -> u32 {
+    to_bf16(a) as u32 | (to_bf16(b) as u32) << 16
+}
+
+/// W (n_out × n_in) in bf16 as ⌈n_out/32⌉ panels; a panel holds, for each
+/// pair of input depths (2q, 2q+1), 32 columns × 2 values: the two halves of
+/// 16 columns each, every column's pair adjacent. Missing columns and an odd
+/// last depth are zero.
+pub struct PackedBf16 {
+    pub n_out: usize,
+    pub n_in: usize,
+    /// ⌈n_in / 2⌉.
+    pairs: usize,
+    panels: Vec<u16>,
+}
+
+impl PackedBf16 {
+    pub fn new(w: &[f32], n_out: usize, n_in: usize) -> Self {
+        assert_eq!(w.len(), n_out * n_in);
+        let pairs = n_in.div_ceil(2);
+        let np = n_out.div_ceil(NR);
+        let mut panels = vec![0u16; np * pairs * 2 * NR];
+        for o in 0..n_out {
+            let (p, c) = (o / NR, o % NR);
+            let (half, lane) = (c / 16, c % 16);
+            for d in 0..n_in {
+                let (q, j) = (d / 2, d % 2);
+                panels[((p * pairs + q) * 2 + half) * 32 + lane * 2 + j] = to_bf16(w[o * n_in + d]);
+            }
+        }
+        PackedBf16 { n_out, n_in, pairs, panels }
+    }
+
+    /// y (m × n_out) = x (m × n_in) · Wᵀ, or y += … when `accumulate`, on
+    /// the calling thread (callers split rows over cores themselves).
+    pub fn apply(&self, y: &mut [f32], accumulate: bool, x: &[f32], m: usize) {
+        self.apply_strided(y, self.n_out, accumulate, x, self.n_in, m);
+    }
+
+    /// [`PackedBf16::apply`] with row r of x at `x[r·ldx ..]` (rows may
+    /// overlap) and row r of y at `y[r·ldy ..]`, as
+    /// [`super::sgemm::Packed::apply_strided`].
+    pub fn apply_strided(&self, y: &mut [f32], ldy: usize, accumulate: bool, x: &[f32], ldx: usize, m: usize) {
+        assert!(ldx > 0 && ldy >= self.n_out, "bf16 apply: ldx 0 or ldy below n_out");
+        assert!(m == 0 || y.len() >= (m - 1) * ldy + self.n_out, "bf16 apply: y shorter than its last row");
+        assert!(m == 0 || x.len() >= (m - 1) * ldx + self.n_in, "bf16 apply: x shorter than its last row");
+        assert!(available(), "bf16 kernel needs AVX512_BF16");
+        assert_eq!(self.panels.len(), self.n_out.div_ceil(NR) * self.pairs * 2 * NR);
+        let q = self.pairs;
+        // One micro-tile's rows in bf16 pairs, converted once and used for
+        // every panel (12 rows × 256 pairs is 12 KB: stays in L1).
+        let mut xq = vec![0u32; MR * q];
+        let mut r0 = 0;
+        while r0 < m {
+            let r = (m - r0).min(MR);
+            for rr in 0..r {
+                convert_row(&x[(r0 + rr) * ldx..(r0 + rr) * ldx + self.n_in], &mut xq[rr * q..(rr + 1) * q]);
+            }
+            for p in 0..self.n_out.div_ceil(NR) {
+                let cols = (self.n_out - p * NR).min(NR);
+                let panel = &self.panels[p * q * 2 * NR..(p + 1) * q * 2 * NR];
+                let row = &mut y[r0 * ldy + p * NR..];
+                #[cfg(target_arch = "x86_64")]
+                // SAFETY: available() is asserted above; xq holds r rows of q
+                // pairs, the panel q·64 values, and y rows r0..r0+r (stride
+                // ldy, asserted to hold them) from column p·32, of which the
+                // kernel touches `cols` ≤ 32 per row through masks.
+                unsafe {
+                    let (xp, wp, yp) = (xq.as_ptr(), panel.as_ptr(), row.as_mut_ptr());
+                    match r {
+                        12 => avx512::tile::<12>(xp, q, wp, q, yp, ldy, cols, accumulate),
+                        11 => avx512::tile::<11>(xp, q, wp, q, yp, ldy, cols, accumulate),
+                        10 => avx512::tile::<10>(xp, q, wp, q, yp, ldy, cols, accumulate),
+                        9 => avx512::tile::<9>(xp, q, wp, q, yp, ldy, cols, accumulate),
+                        8 => avx512::tile::<8>(xp, q, wp, q, yp, ldy, cols, accumulate),
+                        7 => avx512::tile::<7>(xp, q, wp, q, yp, ldy, cols, accumulate),
+                        6 => avx512::tile::<6>(xp, q, wp, q, yp, ldy, cols, accumulate),
+                        5 => avx512::tile::<5>(xp, q, wp, q, yp, ldy, cols, accumulate),
+                        4 => avx512::tile::<4>(xp, q, wp, q, yp, ldy, cols, accumulate),
+                        3 => avx512::tile::<3>(xp, q, wp, q, yp, ldy, cols, accumulate),
+                        2 => avx512::tile::<2>(xp, q, wp, q, yp, ldy, cols, accumulate),
+                        _ => avx512::tile::<1>(xp, q, wp, q, yp, ldy, cols, accumulate),
+                    }
+                }
+                #[cfg(not(target_arch = "x86_64"))]
+                {
+                    let _ = (panel, row, cols);
+                    unreachable!("bf16 kernel needs AVX512_BF16");
+                }
+            }
+            r0 += r;
+        }
+    }
+}
+
+/// One row of f32 into bf16 pairs (`out` holds ⌈len/2⌉ words; an odd last
+/// value is paired with zero). 32 values per instruction where the CPU has
+/// it; the same rounding (to nearest even) either way for normal numbers.
+fn convert_row(x: &[f32], out: &mut [u32]) {
+    assert_eq!(out.len(), x.len().div_ceil(2));
+    let mut done = 0;
+    #[cfg(target_arch = "x86_64")]
+    if available() {
+        done = x.len() - x.len() % 32;
+        // SAFETY: available() checked; x holds `done` values read in blocks
+        // of 32 and out ≥ done/2 words written in blocks of 16.
+        unsafe { avx512::convert(x.as_ptr(), done, out.as_mut_ptr()) };
+    }
+    for (i, o) in out.iter_mut().enumerate().skip(done / 2) {
+        *o = pair(x[2 * i], x.get(2 * i + 1).copied().unwrap_or(0.0));
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx512 {
+    use std::arch::x86_64::*;
+
+    /// `n` values (a multiple of 32) of `x` into n/2 bf16 pairs at `out`.
+    ///
+    /// # Safety
+    /// The CPU has AVX-512F and AVX512_BF16; `x` points at `n` readable
+    /// f32s, `out` at n/2 writable u32s.
+    #[target_feature(enable = "avx512f,avx512bf16")]
+    pub unsafe fn convert(x: *const f32, n: usize, out: *mut u32) {
+        // SAFETY: the reads stay below x + n and the writes below out + n/2
+        // (see `# Safety`).
+        unsafe {
+            for i in (0..n).step_by(32) {
+                let lo = _mm512_loadu_ps(x.add(i));
+                let hi = _mm512_loadu_ps(x.add(i + 16));
+                // Elements of the second operand go to the low half: x[i..i+16]
+                // become bf16 elements 0..16, i.e. pairs in memory order.
+                let v: __m512i = std::mem::transmute(_mm512_cvtne2ps_pbh(hi, lo));
+                _mm512_storeu_si512(out.add(i / 2) as *mut __m512i, v);
+            }
+        }
+    }
+
+    /// R rows × up to 32 columns over q depth pairs: y[r, c] (+)= Σ_d
+    /// x[r, d] · W[c, d], products in bf16, sums in f32.
+    ///
+    /// # Safety
+    /// * The CPU has AVX-512F and AVX512_BF16 ([`super::available`]).
+    /// * `x` points at R rows of at least `q` readable pairs (u32), row r at
+    ///   `x + r·ldx`; `panel` at `q · 64` readable bf16 values (one panel).
+    /// * `y` points at R rows of at least `cols` writable f32s, row r at
+    ///   `y + r·ldy`, not aliasing `x` or `panel`; `cols ≤ 32`. Only the first
+    ///   `cols` values of a row are read or written (masked).
+    #[target_feature(enable = "avx512f,avx512bf16")]
+    #[allow(clippy::too_many_arguments)]
+    pub unsafe fn tile<const R: usize>(x: *const u32, ldx: usize, panel: *const u16, q: usize, y: *mut f32, ldy: usize, cols: usize, accumulate: bool) {
+        let mut c0 = [_mm512_setzero_ps(); R];
+        let mut c1 = [_mm512_setzero_ps(); R];
+        // SAFETY: every load and store stays inside the regions of `# Safety`:
+        // x rows up to q pairs, the panel up to q·64 values, y rows up to
+        // `cols` through the masks.
+        unsafe {
+            for kk in 0..q {
+                let w0: __m512bh = std::mem::transmute(_mm512_loadu_si512(panel.add(kk * 64) as *const __m512i));
+                let w1: __m512bh = std::mem::transmute(_mm512_loadu_si512(panel.add(kk * 64 + 32) as *const __m512i));
+                for r in 0..R {
+                    let a: __m512bh = std::mem::transmute(_mm512_set1_epi32(*x.add(r * ldx + kk) as i32));
+                    c0[r] = _mm512_dpbf16_ps(c0[r], a, w0);
+                    c1[r] = _mm512_dpbf16_ps(c1[r], a, w1);
+                }
+            }
+            let m0: __mmask16 = if cols >= 16 { 0xffff } else { ((1u32 << cols) - 1) as u16 };
+            let m1: __mmask16 = if cols >= 32 {
+                0xffff
+            } else if cols <= 16 {
+                0
+            } else {
+                ((1u32 << (cols - 16)) - 1) as u16
+            };
+            for r in 0..R {
+                let row = y.add(r * ldy);
+                let (mut v0, mut v1) = (c0[r], c1[r]);
+                if accumulate {
+                    v0 = _mm512_add_ps(v0, _mm512_maskz_loadu_ps(m0, row));
+                    v1 = _mm512_add_ps(v1, _mm512_maskz_loadu_ps(m1, row.add(16)));
+                }
+                _mm512_mask_storeu_ps(row, m0, v0);
+                _mm512_mask_storeu_ps(row.add(16), m1, v1);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rnd(s: &mut u32) -> f32 {
+        *s = s.wrapping_mul(1664525).wrapping_add(1013904223);
+        (*s >> 8) as f32 / (1 << 24) as f32 - 0.5
+    }
+
+    #[test]
+    fn rounding_is_to_nearest_even() {
+        assert_eq!(to_bf16(1.0), 0x3f80);
+        // 1 + 2⁻⁸ lies halfway between 1 and 1 + 2⁻⁷: ties go to the even one.
+        assert_eq!(from_bf16(to_bf16(1.0 + 1.0 / 256.0)), 1.0);
+        assert_eq!(from_bf16(to_bf16(1.0 + 3.0 / 256.0)), 1.0 + 4.0 / 256.0);
+        assert_eq!(from_bf16(to_bf16(-2.5)), -2.5);
+        assert!(from_bf16(to_bf16(f32::NAN)).is_nan());
+        assert_eq!(from_bf16(to_bf16(f32::INFINITY)), f32::INFINITY);
+        let mut s = 3;
+        for _ in 0..1000 {
+            let v = rnd(&mut s) * 100.0;
+            let r = from_bf16(to_bf16(v));
+            assert!((r - v).abs() <= v.abs() / 256.0, "{v} → {r}");
+        }
+    }
+
+    #[test]
+    fn vector_conversion_matches_the_scalar_one() {
+        let mut s = 5;
+        for n in [1usize, 31, 32, 33, 64, 100, 512] {
+            let x: Vec<f32> = (0..n).map(|_| rnd(&mut s) * 10.0).collect();
+            let mut got = vec![0u32; n.div_ceil(2)];
+            convert_row(&x, &mut got);
+            let want: Vec<u32> = (0..n.div_ceil(2)).map(|i| pair(x[2 * i], x.get(2 * i + 1).copied().unwrap_or(0.0))).collect();
+            assert_eq!(got, want, "{n} values");
+        }
+    }
+
+    /// Against the plain product of the bf16-rounded operands in f64: the
+    /// kernel's only departure from it is the order of its f32 sums.
+    #[test]
+    fn matches_a_plain_product_of_the_rounded_values() {
+        if !available() {
+            eprintln!("no AVX512_BF16 here: the bf16 kernel is not used");
+            return;
+        }
+        let mut s = 1;
+        for (m, n_out, n_in) in [(1, 6, 15), (7, 132, 512), (12, 512, 512), (13, 33, 9), (50, 512, 100), (25, 31, 17)] {
+            let w: Vec<f32> = (0..n_out * n_in).map(|_| rnd(&mut s)).collect();
+            let x: Vec<f32> = (0..m * n_in).map(|_| rnd(&mut s)).collect();
+            let r = |v: f32| from_bf16(to_bf16(v)) as f64;
+            let mut want = vec![0f32; m * n_out];
+            let mut plain = vec![0f32; m * n_out];
+            for i in 0..m {
+                for o in 0..n_out {
+                    want[i * n_out + o] = (0..n_in).map(|d| r(x[i * n_in + d]) * r(w[o * n_in + d])).sum::<f64>() as f32;
+                    plain[i * n_out + o] = (0..n_in).map(|d| x[i * n_in + d] as f64 * w[o * n_in + d] as f64).sum::<f64>() as f32;
+                }
+            }
+            let p = PackedBf16::new(&w, n_out, n_in);
+            let mut y = vec![f32::NAN; m * n_out];
+            p.apply(&mut y, false, &x, m);
+            let d = y.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+            assert!(d < 1e-4, "{m}×{n_in}·{n_in}×{n_out}: max error {d} against the rounded product");
+            // And how far that is from the f32 product: bf16's 8 bits.
+            let e = y.iter().zip(&plain).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+            assert!(e < 0.02 * (n_in as f32).sqrt() * 0.25, "{m}×{n_in}: {e} from the f32 product");
+            // Overlapping rows: row r at r·3 (a convolution's frames).
+            if n_in > 3 {
+                let xo: Vec<f32> = (0..(m - 1) * 3 + n_in).map(|_| rnd(&mut s)).collect();
+                let mut y3 = vec![f32::NAN; m * n_out];
+                p.apply_strided(&mut y3, n_out, false, &xo, 3, m);
+                let rows: Vec<f32> = (0..m).flat_map(|i| xo[i * 3..i * 3 + n_in].to_vec()).collect();
+                let mut y4 = vec![f32::NAN; m * n_out];
+                p.apply(&mut y4, false, &rows, m);
+                assert!(y3.iter().zip(&y4).all(|(a, b)| a.to_bits() == b.to_bits()), "{m}×{n_in}: overlapping rows differ");
+            }
+            let mut y2 = vec![1f32; m * n_out];
+            p.apply(&mut y2, true, &x, m);
+            let d = y2.iter().zip(&y).map(|(a, b)| (a - 1.0 - b).abs()).fold(0.0, f32::max);
+            assert!(d < 1e-5, "accumulate: max error {d}");
+        }
+    }
+}
