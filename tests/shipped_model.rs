@@ -45,3 +45,31 @@ fn reconstruction_of_real_clips_when_available() {
     assert!(r.windows > 100, "{r:?}");
     assert!(r.mpe_cm < 10.0 && r.mre_deg < 15.0, "{r:?}");
 }
+
+/// `Precision::Fast` (bf16 products where the CPU has AVX512_BF16) against
+/// f32 on the shipped model: the model-rate frames, which the root predictor
+/// reads, are decoded in f32 either way, so the root path is the same to the
+/// bit; the other frames' rotations stay within bf16's rounding.
+#[test]
+fn fast_decoding_keeps_the_root_path_and_rounds_rotations_only() {
+    use nemf::model::fastdec::Precision;
+    let mut p = prior();
+    let (zl, zg) = nemf::edit::sample::random_codes(&p, 1, 11).unwrap();
+    for fps in [30.0f32, 120.0, 50.0] {
+        let frames = (4.0 * fps) as usize + 1;
+        p.precision = Precision::Exact;
+        let a = p.decode(&zl, &zg, frames, fps).unwrap().remove(0);
+        p.precision = Precision::Fast;
+        let b = p.decode(&zl, &zg, frames, fps).unwrap().remove(0);
+        assert_eq!(a.frames, b.frames);
+        assert!(a.root_pos.iter().zip(&b.root_pos).all(|(x, y)| x == y), "{fps} fps: root paths differ");
+        let worst = a.local.iter().zip(&b.local).chain(a.root_orient.iter().zip(&b.root_orient)).map(|(x, y)| x.angle_between(*y).to_degrees()).fold(0.0, f32::max);
+        assert!(worst < 1.0, "{fps} fps: rotations differ by up to {worst}°");
+        let same = a.local == b.local && a.root_orient == b.root_orient;
+        if fps == 30.0 {
+            assert!(same, "at the model rate every frame feeds the predictor and is f32");
+        } else if nemf::model::bf16gemm::available() {
+            assert!(!same, "{fps} fps: the bf16 path was not taken");
+        }
+    }
+}

@@ -11,8 +11,6 @@ use std::sync::{Arc, Mutex};
 use candle_core::{CpuStorage, CustomOp1, Layout, Result, Shape, Tensor};
 
 use super::gmp::Gmp;
-use super::bf16gemm::{self, PackedBf16};
-use super::fastdec::Precision;
 use super::sgemm::{self, Packed};
 use super::skelconv::{Conv, GroupNormT, PReluT};
 
@@ -47,8 +45,6 @@ struct ConvBlock {
     outs: Vec<usize>,
     /// (outs × k·ins), columns ordered [tap][input channel].
     w: Packed,
-    /// The same in bf16, for [`Precision::Fast`] forwards where the CPU has it.
-    w16: Option<PackedBf16>,
     /// `outs` is first_out..first_out + |outs| (written in place).
     first_out: Option<usize>,
     /// `ins` is 0..cin: the padded input is read in place.
@@ -84,11 +80,10 @@ impl FastConv {
             let bw: Vec<f32> = ir.iter().flat_map(|&i| (0..k).flat_map(move |tb| or.iter().map(move |&o| at(k - 1 - tb, i, o)))).collect();
             let all_inputs = ins.len() == cin;
             let w = Packed::new(&fw, outs.len(), k * ins.len());
-            let w16 = bf16gemm::available().then(|| PackedBf16::new(&fw, outs.len(), k * ins.len()));
             let back = Packed::new(&bw, ins.len(), k * outs.len());
             let consecutive = |v: &[usize]| v.windows(2).all(|p| p[1] == p[0] + 1).then_some(v[0]);
-            fwd_blocks.push(ConvBlock { first_out: consecutive(&outs), ins: ins.clone(), outs: outs.clone(), w, w16, all_inputs });
-            bwd_blocks.push(ConvBlock { first_out: consecutive(&ins), all_inputs: outs.len() == cout, ins: outs, outs: ins, w: back, w16: None });
+            fwd_blocks.push(ConvBlock { first_out: consecutive(&outs), ins: ins.clone(), outs: outs.clone(), w, all_inputs });
+            bwd_blocks.push(ConvBlock { first_out: consecutive(&ins), all_inputs: outs.len() == cout, ins: outs, outs: ins, w: back });
         }
         let fwd = FastConv { blocks: fwd_blocks, bias: b.to_vec1()?, cin, cout, left: k / 2, k };
         let bwd = FastConv { blocks: bwd_blocks, bias: vec![0.0; cin], cin: cout, cout: cin, left: k - 1 - k / 2, k };
@@ -96,7 +91,7 @@ impl FastConv {
     }
 
     /// x (T × Cin) → (T × Cout), zero padding.
-    fn apply(&self, x: &[f32], t: usize, precision: Precision) -> Vec<f32> {
+    fn apply(&self, x: &[f32], t: usize) -> Vec<f32> {
         let k = self.k;
         let mut padded = vec![0f32; (t + k - 1) * self.cin];
         padded[self.left * self.cin..(self.left + t) * self.cin].copy_from_slice(&x[..t * self.cin]);
@@ -121,21 +116,14 @@ impl FastConv {
                     }
                     &gathered
                 };
-                let fast = b.w16.as_ref().filter(|_| precision == Precision::Fast);
                 match b.first_out {
                     // Consecutive output channels: summed into y in place.
-                    Some(o0) => match fast {
-                        Some(w16) => w16.apply_strided(&mut y[o0..], self.cout, true, src, ni, n),
-                        None => b.w.apply_strided(&mut y[o0..], self.cout, true, src, ni, n),
-                    },
+                    Some(o0) => b.w.apply_strided(&mut y[o0..], self.cout, true, src, ni, n),
                     None => {
                         out.clear();
                         out.resize(n * b.outs.len(), 0.0);
                         let no = b.outs.len();
-                        match fast {
-                            Some(w16) => w16.apply_strided(&mut out, no, false, src, ni, n),
-                            None => b.w.apply_strided(&mut out, no, false, src, ni, n),
-                        }
+                        b.w.apply_strided(&mut out, no, false, src, ni, n);
                         for (r, o) in out.chunks_exact(no).enumerate() {
                             let yr = &mut y[r * self.cout..(r + 1) * self.cout];
                             for (&c, v) in b.outs.iter().zip(o) {
@@ -267,13 +255,13 @@ impl Block {
         Ok(Block { conv, norm: Norm::new(n, a)?, skip, conv_back, skip_back })
     }
 
-    fn apply(&self, x: &[f32], t: usize, keep: Option<&mut Vec<NormSaved>>, precision: Precision) -> Vec<f32> {
-        let mut h = self.conv.apply(x, t, precision);
+    fn apply(&self, x: &[f32], t: usize, keep: Option<&mut Vec<NormSaved>>) -> Vec<f32> {
+        let mut h = self.conv.apply(x, t);
         match keep {
             Some(k) => k.push(self.norm.apply_saving(&mut h, t)),
             None => self.norm.apply(&mut h, t),
         }
-        for (a, b) in h.iter_mut().zip(self.skip.apply(x, t, precision)) {
+        for (a, b) in h.iter_mut().zip(self.skip.apply(x, t)) {
             *a += b;
         }
         h
@@ -281,9 +269,9 @@ impl Block {
 
     /// Gradient at the block's output → at its input.
     fn backward(&self, mut dh: Vec<f32>, s: &NormSaved, t: usize) -> Vec<f32> {
-        let mut dx = self.skip_back.apply(&dh, t, Precision::Exact);
+        let mut dx = self.skip_back.apply(&dh, t);
         self.norm.backward(&mut dh, s, t);
-        for (a, b) in dx.iter_mut().zip(self.conv_back.apply(&dh, t, Precision::Exact)) {
+        for (a, b) in dx.iter_mut().zip(self.conv_back.apply(&dh, t)) {
             *a += b;
         }
         dx
@@ -336,26 +324,20 @@ impl FastGmp {
 
     /// x (T × J·15), normalised → (T × 4), normalised: `Gmp::forward` for one clip.
     pub fn forward(&self, x: &[f32], t: usize) -> Vec<f32> {
-        self.run(x, t, None, Precision::Exact)
-    }
-
-    /// [`FastGmp::forward`] at the given precision (Fast: the convolutions'
-    /// products in bf16 where the CPU has it; display decodes).
-    pub fn forward_with(&self, x: &[f32], t: usize, precision: Precision) -> Vec<f32> {
-        self.run(x, t, None, precision)
+        self.run(x, t, None)
     }
 
     /// The forward, keeping what [`FastGmp::backward`] needs.
     pub fn forward_saving(&self, x: &[f32], t: usize) -> (Vec<f32>, Saved) {
         let mut norms = Vec::with_capacity(self.blocks.len());
-        let y = self.run(x, t, Some(&mut norms), Precision::Exact);
+        let y = self.run(x, t, Some(&mut norms));
         (y, Saved { norms, t })
     }
 
-    fn run(&self, x: &[f32], t: usize, mut keep: Option<&mut Vec<NormSaved>>, precision: Precision) -> Vec<f32> {
+    fn run(&self, x: &[f32], t: usize, mut keep: Option<&mut Vec<NormSaved>>) -> Vec<f32> {
         let mut h = x.to_vec();
         for b in &self.blocks {
-            h = b.apply(&h, t, keep.as_deref_mut(), precision);
+            h = b.apply(&h, t, keep.as_deref_mut());
         }
         let mut y = Vec::with_capacity(t * self.out.n_out);
         for _ in 0..t {
@@ -447,18 +429,6 @@ mod tests {
         match compare(&g, &x).unwrap() {
             Some(d) => assert!(d < 1e-3, "predictor outputs differ by {d}"),
             None => eprintln!("no AVX-512 here: the candle predictor is used"),
-        }
-        // The bf16 forward: within bf16's rounding of the f32 one, not equal
-        // to it (where the CPU has the instructions; else the same path).
-        if let Some(f) = FastGmp::new(&g).unwrap() {
-            let xv: Vec<f32> = x.flatten_all().unwrap().to_vec1().unwrap();
-            let (a, b) = (f.forward(&xv, 37), f.forward_with(&xv, 37, Precision::Fast));
-            let d = a.iter().zip(&b).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
-            let scale = a.iter().map(|v| v.abs()).fold(0.0, f32::max);
-            assert!(d < 0.03 * scale.max(1.0), "bf16 forward differs by {d} (scale {scale})");
-            if bf16gemm::available() {
-                assert!(d > 0.0, "the bf16 path was not taken");
-            }
         }
     }
 

@@ -343,14 +343,20 @@ impl FastDecoder {
         let np = pe.len() / k.max(1);
         let nh = h.map_or(0, |h| h.len() / k.max(1));
         let a = &mut a[..k * w];
+        // By blocks of a micro-tile's rows (12 × 512 values fit in L1): the
+        // products and the normalisation of a block run while it is hot,
+        // not one pass over megabytes each.
+        const BLOCK: usize = 12;
         let rows = |a: &mut [f32], pe: &[f32], h: Option<&[f32]>| {
-            let n = a.len() / w;
-            l.wpe.apply_into(a, false, pe, n, Precision::Exact);
-            if let (Some(wh), Some(h)) = (&l.wh, h) {
-                wh.apply_into(a, true, h, n, precision);
-            }
-            for row in a.chunks_exact_mut(w) {
-                norm_relu(row, &zt, &l.gamma, &l.beta);
+            for (i, a) in a.chunks_mut(BLOCK * w).enumerate() {
+                let n = a.len() / w;
+                l.wpe.apply_into(a, false, &pe[i * BLOCK * np..(i * BLOCK + n) * np], n, Precision::Exact);
+                if let (Some(wh), Some(h)) = (&l.wh, h) {
+                    wh.apply_into(a, true, &h[i * BLOCK * nh..(i * BLOCK + n) * nh], n, precision);
+                }
+                for row in a.chunks_exact_mut(w) {
+                    norm_relu(row, &zt, &l.gamma, &l.beta);
+                }
             }
         };
         crate::parallel::for_row_blocks(a, w, threads_for(k, w, nh.max(np)), |chunk, r0| {
@@ -551,6 +557,13 @@ mod tests {
         let (lb, ob) = portable.decode(&long, &zlv, &zgv).unwrap();
         let dl = la.iter().zip(&lb).chain(oa.iter().zip(&ob)).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
         assert!(dl < 1e-4 && la.len() == 4500 * 24 && oa.len() == 4500 * 6, "packed and portable decodes differ by {dl}");
+        // bf16 hidden products: close to f32, and taken where the CPU has them.
+        let (lf, of) = fast.decode_with(&long, &zlv, &zgv, Precision::Fast).unwrap();
+        let df = la.iter().zip(&lf).chain(oa.iter().zip(&of)).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+        assert!(df < 0.05, "bf16 decode differs from f32 by {df}");
+        assert_eq!(df > 0.0, bf16gemm::available(), "bf16 path taken: {}", df > 0.0);
+        let (lp, op) = portable.decode_with(&long, &zlv, &zgv, Precision::Fast).unwrap();
+        assert!(lp == lb && op == ob, "without packed weights Fast is the f32 path");
         // 150 samples: past the size where blocks of rows go to their own cores.
         let many: Vec<f32> = (0..150).map(|i| i as f32 / 149.0).collect();
         let tm = Tensor::from_vec(many.clone(), (1, 150, 1), &Device::Cpu).unwrap();
