@@ -7,10 +7,16 @@ use super::skeleton::Motion;
 
 /// Rotates `top` and `mid` so that `end` reaches `target` (clamped to the
 /// chain's reach). The end joint keeps its world orientation.
+///
+/// Computed in f64: for a nearly straight limb (a standing leg) the knee's
+/// bend axis is the cross product of two almost parallel bones and its
+/// angle an arccosine near −1, where f32 left a planted foot half a
+/// millimetre off its pin on some frames.
 pub fn two_bone(m: &mut Motion, f: usize, top: usize, mid: usize, end: usize, target: Vec3) {
-    let w = m.fk();
-    let (p, r) = (w.frame_positions(f), w.frame_rotations(f));
-    let (a, b, c) = (p[top], p[mid], p[end]);
+    use glam::{DQuat, DVec3};
+    let (p, r) = m.frame_world(f);
+    let (a, b, c) = (p[top].as_dvec3(), p[mid].as_dvec3(), p[end].as_dvec3());
+    let target = target.as_dvec3();
     let (l1, l2) = ((b - a).length(), (c - b).length());
     if l1 < 1e-6 || l2 < 1e-6 || !target.is_finite() {
         return;
@@ -18,16 +24,17 @@ pub fn two_bone(m: &mut Motion, f: usize, top: usize, mid: usize, end: usize, ta
     let d = (target - a).length().clamp((l1 - l2).abs() + 1e-4, l1 + l2 - 1e-4);
     let cur = ((a - b).normalize()).dot((c - b).normalize()).clamp(-1.0, 1.0).acos();
     let want = ((l1 * l1 + l2 * l2 - d * d) / (2.0 * l1 * l2)).clamp(-1.0, 1.0).acos();
+    let q64 = |q: Quat| q.as_dquat();
     let mut axis = (c - a).cross(b - a);
     let chain = c - a;
-    if axis.length() < 1e-6 {
+    if axis.length() < 1e-6 * chain.length().max(1e-6) * l1 {
         // A straight chain: bend about the top joint's own x axis (a knee's
         // hinge), unless that lies along the chain.
-        axis = r[top] * Vec3::X;
+        axis = q64(r[top]) * DVec3::X;
         if axis.cross(chain).length() < 1e-3 * chain.length() {
             axis = chain.cross(target - a);
         }
-        if axis.length() < 1e-6 {
+        if axis.length() < 1e-9 {
             axis = chain.any_orthogonal_vector();
         }
         // Bend a straight chain the way it always bent (a knee forward).
@@ -37,18 +44,18 @@ pub fn two_bone(m: &mut Motion, f: usize, top: usize, mid: usize, end: usize, ta
     // A positive turn about (c − a) × (b − a) opens the middle angle (moves
     // the lower bone away from the upper), so turning by want − cur gives
     // the angle `want`. (For a straight chain either sign bends it.)
-    let dk = Quat::from_axis_angle(axis, want - cur);
+    let dk = DQuat::from_axis_angle(axis, want - cur);
     let c2 = b + dk * (c - b);
     let dir = target - a;
-    let dh = if dir.length() > 1e-6 { Quat::from_rotation_arc((c2 - a).normalize(), dir.normalize()) } else { Quat::IDENTITY };
-    let parent_top = m.skeleton.joints[top].parent.map_or(Quat::IDENTITY, |q| r[q]);
-    let (wt, wm, we) = (r[top], r[mid], r[end]);
+    let dh = if dir.length() > 1e-9 { DQuat::from_rotation_arc((c2 - a).normalize(), dir.normalize()) } else { DQuat::IDENTITY };
+    let parent_top = m.skeleton.joints[top].parent.map_or(DQuat::IDENTITY, |q| q64(r[q]));
+    let (wt, wm, we) = (q64(r[top]), q64(r[mid]), q64(r[end]));
     let nj = m.joints();
     let wm_new = dh * dk * wm;
     let wt_new = dh * wt;
-    m.rotations[f * nj + top] = (parent_top.inverse() * wt_new).normalize();
-    m.rotations[f * nj + mid] = (wt_new.inverse() * wm_new).normalize();
-    m.rotations[f * nj + end] = (wm_new.inverse() * we).normalize();
+    m.rotations[f * nj + top] = (parent_top.inverse() * wt_new).normalize().as_quat();
+    m.rotations[f * nj + mid] = (wt_new.inverse() * wm_new).normalize().as_quat();
+    m.rotations[f * nj + end] = (wm_new.inverse() * we).normalize().as_quat();
 }
 
 /// Applies a world-space rotation `delta` to joint `j` at frame `f` (its children follow).

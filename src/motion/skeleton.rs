@@ -175,24 +175,41 @@ impl Motion {
         let mut rotations = vec![Quat::IDENTITY; n];
         let parents = self.skeleton.parents();
         for f in 0..self.frames() {
-            let base = f * j;
-            for (k, parent) in parents.iter().enumerate() {
-                let lr = self.rotations[base + k];
-                let lt = self.translations[base + k];
-                match parent {
-                    Some(p) => {
-                        let pr = rotations[base + p];
-                        positions[base + k] = positions[base + p] + pr * lt;
-                        rotations[base + k] = pr * lr;
-                    }
-                    None => {
-                        positions[base + k] = lt;
-                        rotations[base + k] = lr;
-                    }
+            self.fk_into(f, &parents, &mut positions[f * j..(f + 1) * j], &mut rotations[f * j..(f + 1) * j]);
+        }
+        WorldPose { joints: j, positions, rotations }
+    }
+
+    /// World positions of one frame's joints (FK of that frame alone).
+    pub fn frame_world_positions(&self, f: usize) -> Vec<Vec3> {
+        self.frame_world(f).0
+    }
+
+    /// World positions and rotations of one frame's joints.
+    pub fn frame_world(&self, f: usize) -> (Vec<Vec3>, Vec<Quat>) {
+        let j = self.joints();
+        let (mut p, mut r) = (vec![Vec3::ZERO; j], vec![Quat::IDENTITY; j]);
+        self.fk_into(f, &self.skeleton.parents(), &mut p, &mut r);
+        (p, r)
+    }
+
+    fn fk_into(&self, f: usize, parents: &[Option<usize>], positions: &mut [Vec3], rotations: &mut [Quat]) {
+        let base = f * self.joints();
+        for (k, parent) in parents.iter().enumerate() {
+            let lr = self.rotations[base + k];
+            let lt = self.translations[base + k];
+            match parent {
+                Some(p) => {
+                    let pr = rotations[*p];
+                    positions[k] = positions[*p] + pr * lt;
+                    rotations[k] = pr * lr;
+                }
+                None => {
+                    positions[k] = lt;
+                    rotations[k] = lr;
                 }
             }
         }
-        WorldPose { joints: j, positions, rotations }
     }
 
     /// World positions of the End Sites for one frame, given that frame's FK.
