@@ -16,6 +16,7 @@ use super::baselines::slerp_inbetween;
 use super::inbetween::{self, Inbetween, InbetweenConfig, InbetweenError, Key};
 use super::renav::{self, Renav, RenavConfig, RenavError};
 use super::tto::Progress;
+use crate::eval::metrics::FootConfig;
 use crate::model::prior::{Prior, PriorError};
 use crate::motion::rotation::{geodesic, quat_to_rotvec, rotvec_to_quat};
 use crate::motion::skeleton::Motion;
@@ -148,6 +149,17 @@ pub fn inbetween(
         let mut span = rig.to_user(&s.span, &base);
         let (deg_raw, pos_raw) = key_errors(&span, clip, &keys, first);
         exact_keys(&mut span, clip, &keys, first);
+        if cfg.lock_planted_feet {
+            // Again on the user's own legs: joints the prior does not have
+            // (a hip joint between pelvis and thigh) keep the user's motion
+            // interpolated between keys, which moves the leg under a foot
+            // the prior's side had pinned.
+            let feet = FootConfig::detect(&[clip], Vec3::Y);
+            let scale = cfg.fps / clip.fps;
+            let at: Vec<usize> =
+                keys.iter().filter(|k| k.joints.is_none()).map(|k| (((k.frame - first) as f32 * scale).round() as usize).min(span.frames().saturating_sub(1))).collect();
+            crate::edit::footlock::lock_between_keys(&mut span, &at, &feet, crate::eval::metrics::units_to_cm(clip));
+        }
         let (deg, pos) = key_errors(&span, clip, &keys, first);
         s.span = span;
         (s.key_err_deg_raw, s.key_err_root_raw, s.key_err_deg, s.key_err_root) = (deg_raw, pos_raw, deg, pos);
