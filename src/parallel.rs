@@ -204,6 +204,32 @@ pub fn join(a: impl FnOnce(), b: impl Fn() + Sync) {
     assert_eq!(job.state.load(Ordering::Acquire), 1, "parallel::join: the helper's half panicked");
 }
 
+/// `f(block, first_row)` over `threads` contiguous blocks of whole rows of
+/// `data` (rows of `row_len` values), at once. Two blocks go through
+/// [`join`] (no thread spawned: a long decode does this once per layer);
+/// more through scoped threads; one runs here.
+pub fn for_row_blocks(data: &mut [f32], row_len: usize, threads: usize, f: impl Fn(&mut [f32], usize) + Sync) {
+    let rows = data.len() / row_len.max(1);
+    let threads = threads.clamp(1, rows.max(1));
+    if threads == 1 {
+        f(data, 0);
+        return;
+    }
+    let per = rows.div_ceil(threads);
+    if threads == 2 {
+        let (a, b) = data.split_at_mut(per * row_len);
+        let b = Mutex::new(b);
+        join(|| f(a, 0), || f(&mut b.lock().unwrap_or_else(|e| e.into_inner()), per));
+        return;
+    }
+    std::thread::scope(|s| {
+        for (i, chunk) in data.chunks_mut(per * row_len).enumerate() {
+            let f = &f;
+            s.spawn(move || f(chunk, i * per));
+        }
+    });
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -308,30 +334,20 @@ mod tests {
         assert_eq!(r[0].1.0, cores() / 2, "{r:?}");
         assert_eq!(r[1].1, (cores() / 2, cores()), "{r:?}");
     }
-}
 
-/// `f(block, first_row)` over `threads` contiguous blocks of whole rows of
-/// `data` (rows of `row_len` values), at once. Two blocks go through
-/// [`join`] (no thread spawned: a long decode does this once per layer);
-/// more through scoped threads; one runs here.
-pub fn for_row_blocks(data: &mut [f32], row_len: usize, threads: usize, f: impl Fn(&mut [f32], usize) + Sync) {
-    let rows = data.len() / row_len.max(1);
-    let threads = threads.clamp(1, rows.max(1));
-    if threads == 1 {
-        f(data, 0);
-        return;
-    }
-    let per = rows.div_ceil(threads);
-    if threads == 2 {
-        let (a, b) = data.split_at_mut(per * row_len);
-        let b = Mutex::new(b);
-        join(|| f(a, 0), || f(&mut b.lock().unwrap_or_else(|e| e.into_inner()), per));
-        return;
-    }
-    std::thread::scope(|s| {
-        for (i, chunk) in data.chunks_mut(per * row_len).enumerate() {
-            let f = &f;
-            s.spawn(move || f(chunk, i * per));
+    #[test]
+    fn row_blocks_cover_every_row_once_with_its_index() {
+        for threads in [1, 2, 3, 8] {
+            let mut data = vec![0f32; 7 * 3];
+            super::for_row_blocks(&mut data, 3, threads, |block, first| {
+                for (i, row) in block.chunks_mut(3).enumerate() {
+                    for v in row {
+                        *v += (first + i) as f32 + 1.0;
+                    }
+                }
+            });
+            let want: Vec<f32> = (0..7).flat_map(|r| [r as f32 + 1.0; 3]).collect();
+            assert_eq!(data, want, "{threads} threads");
         }
-    });
+    }
 }

@@ -63,7 +63,8 @@ fn fast_decoding_keeps_the_root_path_and_rounds_rotations_only() {
         let b = p.decode(&zl, &zg, frames, fps).unwrap().remove(0);
         assert_eq!(a.frames, b.frames);
         assert!(a.root_pos.iter().zip(&b.root_pos).all(|(x, y)| x == y), "{fps} fps: root paths differ");
-        let worst = a.local.iter().zip(&b.local).chain(a.root_orient.iter().zip(&b.root_orient)).map(|(x, y)| x.angle_between(*y).to_degrees()).fold(0.0, f32::max);
+        let worst =
+            a.local.iter().zip(&b.local).chain(a.root_orient.iter().zip(&b.root_orient)).map(|(x, y)| x.angle_between(*y).to_degrees()).fold(0.0, f32::max);
         assert!(worst < 1.0, "{fps} fps: rotations differ by up to {worst}°");
         let same = a.local == b.local && a.root_orient == b.root_orient;
         if fps == 30.0 {

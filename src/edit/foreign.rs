@@ -156,8 +156,11 @@ pub fn inbetween(
             // the prior's side had pinned.
             let feet = FootConfig::detect(&[clip], Vec3::Y);
             let scale = cfg.fps / clip.fps;
-            let at: Vec<usize> =
-                keys.iter().filter(|k| k.joints.is_none()).map(|k| (((k.frame - first) as f32 * scale).round() as usize).min(span.frames().saturating_sub(1))).collect();
+            let at: Vec<usize> = keys
+                .iter()
+                .filter(|k| k.joints.is_none())
+                .map(|k| (((k.frame - first) as f32 * scale).round() as usize).min(span.frames().saturating_sub(1)))
+                .collect();
             crate::edit::footlock::lock_between_keys(&mut span, &at, &feet, crate::eval::metrics::units_to_cm(clip));
         }
         let (deg, pos) = key_errors(&span, clip, &keys, first);

@@ -314,9 +314,13 @@ mod tests {
                 let ldy = n_out + 5;
                 let mut y4 = vec![7f32; m * ldy];
                 p.apply_strided(&mut y4[2..], ldy, false, &xo, 3, m);
-                let d = (0..m).flat_map(|r| (0..n_out).map(move |c| (r, c))).map(|(r, c)| (y4[r * ldy + 2 + c] - want[r * n_out + c]).abs()).fold(0.0, f32::max);
+                let d =
+                    (0..m).flat_map(|r| (0..n_out).map(move |c| (r, c))).map(|(r, c)| (y4[r * ldy + 2 + c] - want[r * n_out + c]).abs()).fold(0.0, f32::max);
                 assert!(d < 1e-4, "overlapping rows: max error {d}");
-                assert!((0..m).all(|r| y4[r * ldy..r * ldy + 2].iter().chain(&y4[r * ldy + 2 + n_out..(r + 1) * ldy]).all(|&v| v == 7.0)), "wrote outside its columns");
+                assert!(
+                    (0..m).all(|r| y4[r * ldy..r * ldy + 2].iter().chain(&y4[r * ldy + 2 + n_out..(r + 1) * ldy]).all(|&v| v == 7.0)),
+                    "wrote outside its columns"
+                );
             }
             // The transposed packing multiplies by W itself.
             let dy: Vec<f32> = (0..m * n_out).map(|_| rnd()).collect();

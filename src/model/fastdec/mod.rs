@@ -12,8 +12,8 @@ use candle_core::{Result, Tensor};
 
 pub use op::{decode, decode_rows};
 
-use super::nemf::{Config, Decoder};
 use super::bf16gemm::{self, PackedBf16};
+use super::nemf::{Config, Decoder};
 use super::sgemm::{self, Packed};
 
 /// The arithmetic of an inference decode's hidden-layer products.
