@@ -127,3 +127,23 @@ fn training_is_deterministic_and_resumable() {
     let err = common::max_position_error(&rec, &r16);
     assert!(err < 0.5, "f16 weights move joints by {err}");
 }
+
+/// `gmp_input_noise` perturbs the predictor's training inputs: a run with
+/// noise differs from one without and is as reproducible.
+#[test]
+fn predictor_training_with_input_noise_is_reproducible() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    make_data(&data);
+    let skel = common::humanoid();
+    let gmp = nemf::model::gmp::GmpConfig { joints: skel.len(), parents: skel.parents(), skel_channels: vec![2], conv_channels: vec![8], kernel: 5 };
+    let loss = |name: &str, noise: f32| {
+        let out = tmp.path().join(name);
+        let config = TrainConfig { gmp: Some(gmp.clone()), gmp_input_noise: noise, ..tiny_config() };
+        train::train_gmp(TrainArgs { data: data.clone(), out: out.clone(), config, resume: false, init: None, run_epochs: Some(1) }).unwrap();
+        log_rows(&out)[0][2].clone()
+    };
+    let (plain, noisy, again) = (loss("plain", 0.0), loss("noisy", 0.05), loss("again", 0.05));
+    assert_ne!(plain, noisy, "the noise changed nothing");
+    assert_eq!(noisy, again, "noisy training is not reproducible");
+}

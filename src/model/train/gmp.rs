@@ -93,6 +93,8 @@ struct Predictor {
     m_per_unit: f64,
     dt: f64,
     fps: f32,
+    /// [`super::TrainConfig::gmp_input_noise`].
+    noise: f32,
 }
 
 impl Predictor {
@@ -108,8 +110,17 @@ impl Predictor {
 
     /// The predictor's loss on a batch of `d`: (L_vel, L_trans, L_height),
     /// on real frames only.
-    fn losses(&self, d: &GmpData, idx: &[usize]) -> candle_core::Result<(Tensor, Tensor, Tensor)> {
+    fn losses(&self, d: &GmpData, idx: &[usize], noise: Option<&mut ChaCha8Rng>) -> candle_core::Result<(Tensor, Tensor, Tensor)> {
         let (ids, x, mask) = self.batch(d, idx)?;
+        let x = match noise {
+            Some(rng) if self.noise > 0.0 => {
+                use rand_distr::Distribution;
+                let n: Vec<f32> = (0..x.elem_count()).map(|_| rand_distr::StandardNormal.sample(rng)).collect::<Vec<f32>>();
+                let n = (Tensor::from_vec(n, x.shape(), x.device())? * self.noise as f64)?;
+                (x + n)?
+            }
+            _ => x,
+        };
         let pred = self.model.forward(&x)?.broadcast_mul(&self.g_std)?.broadcast_add(&self.g_mean)?;
         let pred = (pred * self.m_per_unit)?;
         let gt = d.raw.index_select(&ids, 0)?;
@@ -136,8 +147,8 @@ impl Trainee for Predictor {
         self.windows
     }
 
-    fn loss(&self, idx: &[usize], _progress: f64, _rng: &mut ChaCha8Rng) -> Result<(Tensor, Vec<f32>), TrainError> {
-        let (lv, lt, lh) = self.losses(&self.train, idx)?;
+    fn loss(&self, idx: &[usize], _progress: f64, rng: &mut ChaCha8Rng) -> Result<(Tensor, Vec<f32>), TrainError> {
+        let (lv, lt, lh) = self.losses(&self.train, idx, Some(rng))?;
         let total = ((&lv + &lt)? + &lh)?;
         let values = [&total, &lv, &lt, &lh].iter().map(|t| t.to_scalar::<f32>()).collect::<candle_core::Result<Vec<_>>>()?;
         Ok((total, values))
@@ -147,7 +158,7 @@ impl Trainee for Predictor {
         // Means over windows (each batch weighted by its size).
         let (mut vel, mut trans, mut height, mut n) = (0f64, 0f64, 0f64, 0f64);
         for idx in (0..self.val.valid.len()).collect::<Vec<_>>().chunks(32) {
-            let (lv, lt, lh) = self.losses(&self.val, idx)?;
+            let (lv, lt, lh) = self.losses(&self.val, idx, None)?;
             let w = idx.len() as f64;
             vel += lv.to_scalar::<f32>()? as f64 * w;
             trans += lt.to_scalar::<f32>()? as f64 * w;
@@ -228,6 +239,21 @@ pub fn train_gmp(args: TrainArgs) -> Result<(), TrainError> {
     eprintln!("training the global motion predictor on {n_train} windows; config {gcfg:?}");
     let m_per_unit = prep.cm_per_unit as f64 / 100.0;
     let fps = cfg.window.fps;
-    let p = Predictor { model, gcfg, prep, x_norm, g_norm, train, val, windows: n_train, g_std, g_mean, m_per_unit, dt: 1.0 / fps as f64, fps };
+    let p = Predictor {
+        model,
+        gcfg,
+        prep,
+        x_norm,
+        g_norm,
+        train,
+        val,
+        windows: n_train,
+        g_std,
+        g_mean,
+        m_per_unit,
+        dt: 1.0 / fps as f64,
+        fps,
+        noise: cfg.gmp_input_noise,
+    };
     epoch::run(&p, &args, &varmap, &mut opt, &mut state)
 }

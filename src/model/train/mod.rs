@@ -86,6 +86,11 @@ pub struct TrainConfig {
     /// motion this prior reconstructs, which is what the predictor sees at
     /// inference; trained on ground truth alone it drifted ~1 m per window.
     pub gmp_decoded_from: Option<PathBuf>,
+    /// Global motion predictor only: Gaussian noise of this standard
+    /// deviation (normalised input units) added to every training input, so
+    /// the predictor does not turn tiny changes of the local motion (bf16
+    /// decodes, a small edit) into centimetres of root path. 0: none.
+    pub gmp_input_noise: f32,
 }
 
 impl Default for TrainConfig {
@@ -106,6 +111,7 @@ impl Default for TrainConfig {
             window: WindowConfig::default(),
             max_windows: None,
             gmp_decoded_from: None,
+            gmp_input_noise: 0.0,
         }
     }
 }
