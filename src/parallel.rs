@@ -324,6 +324,12 @@ mod tests {
             wait(&read, 2);
             if i == 1 {
                 wait(&finished, 1);
+                // The other piece counts itself out after its `solve`
+                // returns, a moment after `finished` moved: wait for that.
+                let t = Instant::now();
+                while threads() < cores() && t.elapsed() < Duration::from_secs(10) {
+                    std::thread::yield_now();
+                }
             }
             let alone = threads();
             finished.fetch_add(1, Ordering::SeqCst);
