@@ -208,7 +208,7 @@ pub fn join(a: impl FnOnce(), b: impl Fn() + Sync) {
 /// `data` (rows of `row_len` values), at once. Two blocks go through
 /// [`join`] (no thread spawned: a long decode does this once per layer);
 /// more through scoped threads; one runs here.
-pub fn for_row_blocks(data: &mut [f32], row_len: usize, threads: usize, f: impl Fn(&mut [f32], usize) + Sync) {
+pub fn for_row_blocks<T: Send>(data: &mut [T], row_len: usize, threads: usize, f: impl Fn(&mut [T], usize) + Sync) {
     let rows = data.len() / row_len.max(1);
     let threads = threads.clamp(1, rows.max(1));
     if threads == 1 {

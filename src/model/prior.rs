@@ -362,20 +362,14 @@ impl Prior {
             // Joint rotations, by blocks of frames on both cores for long
             // decodes (each value depends on its own six numbers only).
             let code = &local[bi * frames * j * 6..(bi + 1) * frames * j * 6];
-            let convert = |out: &mut [Quat], six: &[f32]| {
-                for (i, (q, v)) in out.iter_mut().zip(six.chunks_exact(6)).enumerate() {
+            d.local.resize(frames * j, Quat::IDENTITY);
+            let threads = if frames >= 512 { crate::parallel::threads().min(2) } else { 1 };
+            crate::parallel::for_row_blocks(&mut d.local, j, threads, |block, f0| {
+                let six = &code[f0 * j * 6..];
+                for (i, (q, v)) in block.iter_mut().zip(six.chunks_exact(6)).enumerate() {
                     *q = if anc.contains(&(i % j)) { Quat::IDENTITY } else { sixd_to_quat(v) };
                 }
-            };
-            d.local.resize(frames * j, Quat::IDENTITY);
-            if frames >= 512 && crate::parallel::threads() > 1 {
-                let half = frames / 2 * j;
-                let (a, b) = d.local.split_at_mut(half);
-                let b = std::sync::Mutex::new(b);
-                crate::parallel::join(|| convert(a, &code[..half * 6]), || convert(&mut b.lock().unwrap_or_else(|e| e.into_inner()), &code[half * 6..]));
-            } else {
-                convert(&mut d.local, code);
-            }
+            });
             let mut prev = Quat::IDENTITY;
             for f in 0..frames {
                 let o = (bi * frames + f) * 6;

@@ -239,14 +239,8 @@ fn pe(t: &[f32], freqs: usize) -> Vec<f32> {
         }
     };
     let mut v = vec![0f32; t.len() * w];
-    if t.len() >= 512 && crate::parallel::threads() > 1 {
-        let half = t.len() / 2;
-        let (a, b) = v.split_at_mut(half * w);
-        let b = std::sync::Mutex::new(b);
-        crate::parallel::join(|| fill(a, &t[..half]), || fill(&mut b.lock().unwrap_or_else(|e| e.into_inner()), &t[half..]));
-    } else {
-        fill(&mut v, t);
-    }
+    let threads = if t.len() >= 512 { crate::parallel::threads().min(2) } else { 1 };
+    crate::parallel::for_row_blocks(&mut v, w, threads, |block, r0| fill(block, &t[r0..]));
     v
 }
 
