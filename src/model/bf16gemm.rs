@@ -111,20 +111,7 @@ impl PackedBf16 {
                 // kernel touches `cols` ≤ 32 per row through masks.
                 unsafe {
                     let (xp, wp, yp) = (xq.as_ptr(), panel.as_ptr(), row.as_mut_ptr());
-                    match r {
-                        12 => avx512::tile::<12>(xp, q, wp, q, yp, ldy, cols, accumulate),
-                        11 => avx512::tile::<11>(xp, q, wp, q, yp, ldy, cols, accumulate),
-                        10 => avx512::tile::<10>(xp, q, wp, q, yp, ldy, cols, accumulate),
-                        9 => avx512::tile::<9>(xp, q, wp, q, yp, ldy, cols, accumulate),
-                        8 => avx512::tile::<8>(xp, q, wp, q, yp, ldy, cols, accumulate),
-                        7 => avx512::tile::<7>(xp, q, wp, q, yp, ldy, cols, accumulate),
-                        6 => avx512::tile::<6>(xp, q, wp, q, yp, ldy, cols, accumulate),
-                        5 => avx512::tile::<5>(xp, q, wp, q, yp, ldy, cols, accumulate),
-                        4 => avx512::tile::<4>(xp, q, wp, q, yp, ldy, cols, accumulate),
-                        3 => avx512::tile::<3>(xp, q, wp, q, yp, ldy, cols, accumulate),
-                        2 => avx512::tile::<2>(xp, q, wp, q, yp, ldy, cols, accumulate),
-                        _ => avx512::tile::<1>(xp, q, wp, q, yp, ldy, cols, accumulate),
-                    }
+                    super::sgemm::by_rows!(r, avx512::tile(xp, q, wp, q, yp, ldy, cols, accumulate));
                 }
                 #[cfg(not(target_arch = "x86_64"))]
                 {
@@ -208,24 +195,7 @@ mod avx512 {
                     c1[r] = _mm512_dpbf16_ps(c1[r], a, w1);
                 }
             }
-            let m0: __mmask16 = if cols >= 16 { 0xffff } else { ((1u32 << cols) - 1) as u16 };
-            let m1: __mmask16 = if cols >= 32 {
-                0xffff
-            } else if cols <= 16 {
-                0
-            } else {
-                ((1u32 << (cols - 16)) - 1) as u16
-            };
-            for r in 0..R {
-                let row = y.add(r * ldy);
-                let (mut v0, mut v1) = (c0[r], c1[r]);
-                if accumulate {
-                    v0 = _mm512_add_ps(v0, _mm512_maskz_loadu_ps(m0, row));
-                    v1 = _mm512_add_ps(v1, _mm512_maskz_loadu_ps(m1, row.add(16)));
-                }
-                _mm512_mask_storeu_ps(row, m0, v0);
-                _mm512_mask_storeu_ps(row.add(16), m1, v1);
-            }
+            super::super::sgemm::avx512::store(&c0, &c1, y, ldy, cols, accumulate);
         }
     }
 }

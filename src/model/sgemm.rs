@@ -30,6 +30,29 @@ unsafe impl Send for SharedOut {}
 // SAFETY: as above.
 unsafe impl Sync for SharedOut {}
 
+/// `$kernel::<R>(args…)` for the R = `$r` rows (1..=12) of a micro-tile:
+/// the kernels take the row count as a constant so their accumulators stay
+/// in registers.
+macro_rules! by_rows {
+    ($r:expr, $($kernel:ident)::+ ($($arg:expr),* $(,)?)) => {
+        match $r {
+            12 => $($kernel)::+::<12>($($arg),*),
+            11 => $($kernel)::+::<11>($($arg),*),
+            10 => $($kernel)::+::<10>($($arg),*),
+            9 => $($kernel)::+::<9>($($arg),*),
+            8 => $($kernel)::+::<8>($($arg),*),
+            7 => $($kernel)::+::<7>($($arg),*),
+            6 => $($kernel)::+::<6>($($arg),*),
+            5 => $($kernel)::+::<5>($($arg),*),
+            4 => $($kernel)::+::<4>($($arg),*),
+            3 => $($kernel)::+::<3>($($arg),*),
+            2 => $($kernel)::+::<2>($($arg),*),
+            _ => $($kernel)::+::<1>($($arg),*),
+        }
+    };
+}
+pub(crate) use by_rows;
+
 /// Whether this CPU runs the packed kernel.
 pub fn available() -> bool {
     #[cfg(target_arch = "x86_64")]
@@ -180,20 +203,7 @@ impl Packed {
                         let xp = x.as_ptr().add(r0 * ldx);
                         let yp = y.add(r0 * ldy + p * NR);
                         let k = self.n_in;
-                        match r {
-                            12 => avx512::tile::<12>(xp, ldx, panel.as_ptr(), k, yp, ldy, cols, accumulate),
-                            11 => avx512::tile::<11>(xp, ldx, panel.as_ptr(), k, yp, ldy, cols, accumulate),
-                            10 => avx512::tile::<10>(xp, ldx, panel.as_ptr(), k, yp, ldy, cols, accumulate),
-                            9 => avx512::tile::<9>(xp, ldx, panel.as_ptr(), k, yp, ldy, cols, accumulate),
-                            8 => avx512::tile::<8>(xp, ldx, panel.as_ptr(), k, yp, ldy, cols, accumulate),
-                            7 => avx512::tile::<7>(xp, ldx, panel.as_ptr(), k, yp, ldy, cols, accumulate),
-                            6 => avx512::tile::<6>(xp, ldx, panel.as_ptr(), k, yp, ldy, cols, accumulate),
-                            5 => avx512::tile::<5>(xp, ldx, panel.as_ptr(), k, yp, ldy, cols, accumulate),
-                            4 => avx512::tile::<4>(xp, ldx, panel.as_ptr(), k, yp, ldy, cols, accumulate),
-                            3 => avx512::tile::<3>(xp, ldx, panel.as_ptr(), k, yp, ldy, cols, accumulate),
-                            2 => avx512::tile::<2>(xp, ldx, panel.as_ptr(), k, yp, ldy, cols, accumulate),
-                            _ => avx512::tile::<1>(xp, ldx, panel.as_ptr(), k, yp, ldy, cols, accumulate),
-                        }
+                        by_rows!(r, avx512::tile(xp, ldx, panel.as_ptr(), k, yp, ldy, cols, accumulate));
                     }
                 }
                 r0 += r;
@@ -208,7 +218,7 @@ impl Packed {
 }
 
 #[cfg(target_arch = "x86_64")]
-mod avx512 {
+pub(crate) mod avx512 {
     use std::arch::x86_64::*;
 
     /// R rows × up to 32 columns over the full depth k: y[r, c] (+)= Σ_kk
@@ -240,14 +250,31 @@ mod avx512 {
                     c1[r] = _mm512_fmadd_ps(a, w1, c1[r]);
                 }
             }
-            let m0: __mmask16 = if cols >= 16 { 0xffff } else { ((1u32 << cols) - 1) as u16 };
-            let m1: __mmask16 = if cols >= 32 {
-                0xffff
-            } else if cols <= 16 {
-                0
-            } else {
-                ((1u32 << (cols - 16)) - 1) as u16
-            };
+            store(&c0, &c1, y, ldy, cols, accumulate);
+        }
+    }
+
+    /// Writes R rows of a tile's two 16-lane accumulators to y, the first
+    /// `cols` (≤ 32) values of each row through masks, added to what is
+    /// there when `accumulate`. Shared by the f32 and bf16 kernels.
+    ///
+    /// # Safety
+    /// The CPU supports AVX-512F; `y` points at R rows of at least `cols`
+    /// writable `f32`s, row r starting at `y + r·ldy`.
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    pub unsafe fn store<const R: usize>(c0: &[__m512; R], c1: &[__m512; R], y: *mut f32, ldy: usize, cols: usize, accumulate: bool) {
+        let m0: __mmask16 = if cols >= 16 { 0xffff } else { ((1u32 << cols) - 1) as u16 };
+        let m1: __mmask16 = if cols >= 32 {
+            0xffff
+        } else if cols <= 16 {
+            0
+        } else {
+            ((1u32 << (cols - 16)) - 1) as u16
+        };
+        // SAFETY: rows r < R of y hold `cols` values (see `# Safety`); the
+        // masks touch no more.
+        unsafe {
             for r in 0..R {
                 let row = y.add(r * ldy);
                 let (mut v0, mut v1) = (c0[r], c1[r]);
