@@ -4,202 +4,22 @@
 //! one candle op, so the energies stay ordinary candle code. Through
 //! autograd the same computation cost ~400 small ops per iteration, whose
 //! fixed overhead (~25 µs each) dominated. This file is the decoder's
-//! arithmetic; `op.rs` the candle op around it.
+//! layers; `lin.rs` its linear maps, `norm.rs` the LayerNorm rows, `op.rs`
+//! the candle op around it.
 
+mod lin;
+mod norm;
 mod op;
 
-use candle_core::{Result, Tensor};
+use candle_core::Result;
 
+pub use lin::Precision;
 pub use op::{decode, decode_rows};
 
-use super::bf16gemm::{self, PackedBf16};
+use lin::{Lin, threads_for};
+use norm::{add_and_stats, column_sums, norm_relu};
+
 use super::nemf::{Config, Decoder};
-use super::sgemm::{self, Packed};
-
-/// The arithmetic of an inference decode's hidden-layer products.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
-pub enum Precision {
-    /// f32 throughout (optimisation always; evaluation and exports by choice).
-    Exact,
-    /// Hidden 512×512 products with bf16 operands and f32 sums where the CPU
-    /// has AVX512_BF16 (twice the arithmetic rate), f32 elsewhere. The input
-    /// (positional encoding, code) and output layers stay f32.
-    #[default]
-    Fast,
-}
-
-/// A linear map on host memory, W (out, in) row-major. Small products run
-/// on one core (at K ≈ 10 rows thread hand-off costs more than the
-/// arithmetic); large ones (decoding thousands of frames) on all cores.
-struct Lin {
-    w: Vec<f32>,
-    n_out: usize,
-    n_in: usize,
-    b: Option<Vec<f32>>,
-    /// W and Wᵀ packed for the AVX-512 kernel, where the CPU has it.
-    packed: Option<(Packed, Packed)>,
-    /// W in bf16 for [`Precision::Fast`] decodes, where the CPU has it.
-    bf16: Option<PackedBf16>,
-}
-
-/// Threads for a product of this size: one below ~4 MFLOP.
-fn threads_for(m: usize, n: usize, k: usize) -> usize {
-    if m * n * k > (1 << 22) { crate::parallel::threads() } else { 1 }
-}
-
-/// y = x·Wᵀ through the packed kernel: large products split their rows over
-/// the cores; the few rows of an optimisation step at the keys split their
-/// columns over two cores (`Packed::apply_small`: a thread hand-off there
-/// costs ~1 µs, a spawned thread tens). Decodes of 64 rows or more run in
-/// blocks per core already ([`row_blocks`]) and stay on their thread.
-fn packed_product(p: &Packed, y: &mut [f32], x: &[f32], k: usize) {
-    let threads = threads_for(k, p.n_out, p.n_in);
-    if threads == 1 && k < 64 {
-        p.apply_small(y, false, x, k);
-    } else {
-        p.apply(y, false, x, k, threads);
-    }
-}
-
-/// dst (m × n, row-major) = lhs (m × k) · rhs, or dst += lhs · rhs when
-/// `accumulate`; rhs element (i, j) at rhs[i·rs + j·cs].
-#[allow(clippy::too_many_arguments)]
-fn gemm_into(dst: &mut [f32], accumulate: bool, lhs: &[f32], m: usize, k: usize, rhs: &[f32], n: usize, rs: isize, cs: isize, parallel: bool) {
-    assert!(dst.len() >= m * n && lhs.len() >= m * k);
-    assert!(rs >= 0 && cs >= 0, "gemm_into: negative rhs strides");
-    assert!(m == 0 || n == 0 || k == 0 || (k - 1) * (rs as usize) + (n - 1) * (cs as usize) < rhs.len(), "gemm_into: rhs too short");
-    // SAFETY: the asserts above: dst holds m·n, lhs m·k values (row-major),
-    // and every rhs index (i·rs + j·cs for i < k, j < n) is in bounds.
-    unsafe {
-        gemm::gemm(
-            m,
-            n,
-            k,
-            dst.as_mut_ptr(),
-            1,
-            n as isize,
-            accumulate,
-            lhs.as_ptr(),
-            1,
-            k as isize,
-            rhs.as_ptr(),
-            cs,
-            rs,
-            if accumulate { 1.0 } else { 0.0 },
-            1.0,
-            false,
-            false,
-            false,
-            if parallel && threads_for(m, n, k) > 1 { gemm::Parallelism::Rayon(0) } else { gemm::Parallelism::None },
-        );
-    }
-}
-
-/// row += z, then LayerNorm (no saved statistics) and ReLU, in place.
-/// Sums run in 16 lanes so they vectorise (a single running f32 sum
-/// cannot be reordered by the compiler).
-fn norm_relu(row: &mut [f32], z: &[f32], gamma: &[f32], beta: &[f32]) {
-    let (mean, iv) = add_and_stats(row, z);
-    for ((x, g), b) in row.iter_mut().zip(gamma).zip(beta) {
-        *x = ((*x - mean) * iv * g + b).max(0.0);
-    }
-}
-
-/// row += z; returns (mean, 1/σ) of the result, ε = 1e-5.
-fn add_and_stats(row: &mut [f32], z: &[f32]) -> (f32, f32) {
-    const L: usize = 16;
-    let w = row.len();
-    let mut s = [0f32; L];
-    let split = w - w % L;
-    for (c, zc) in row[..split].chunks_exact_mut(L).zip(z[..split].chunks_exact(L)) {
-        for i in 0..L {
-            c[i] += zc[i];
-            s[i] += c[i];
-        }
-    }
-    let mut tail = 0f32;
-    for (x, zz) in row[split..].iter_mut().zip(&z[split..]) {
-        *x += zz;
-        tail += *x;
-    }
-    let mean = (s.iter().sum::<f32>() + tail) / w as f32;
-    let mut v = [0f32; L];
-    for c in row[..split].chunks_exact(L) {
-        for i in 0..L {
-            let d = c[i] - mean;
-            v[i] += d * d;
-        }
-    }
-    let tail: f32 = row[split..].iter().map(|x| (x - mean) * (x - mean)).sum();
-    let var = (v.iter().sum::<f32>() + tail) / w as f32;
-    (mean, 1.0 / (var + 1e-5).sqrt())
-}
-
-/// Σ over rows of a row-major (rows × w) matrix, row by row (contiguous reads).
-fn column_sums(x: &[f32], w: usize) -> Vec<f32> {
-    let mut sum = vec![0f32; w];
-    for row in x.chunks_exact(w) {
-        for (s, v) in sum.iter_mut().zip(row) {
-            *s += v;
-        }
-    }
-    sum
-}
-
-fn matmul(lhs: &[f32], m: usize, k: usize, rhs: &[f32], n: usize, rs: isize, cs: isize) -> Vec<f32> {
-    let mut dst = vec![0f32; m * n];
-    gemm_into(&mut dst, false, lhs, m, k, rhs, n, rs, cs, true);
-    dst
-}
-
-impl Lin {
-    /// y (+)= x·Wᵀ (no bias) on the calling thread; bf16 products when
-    /// `precision` is Fast and this map has them.
-    fn apply_into(&self, y: &mut [f32], accumulate: bool, x: &[f32], k: usize, precision: Precision) {
-        match (&self.packed, &self.bf16) {
-            (_, Some(b)) if precision == Precision::Fast => b.apply(y, accumulate, x, k),
-            (Some((p, _)), _) => p.apply(y, accumulate, x, k, 1),
-            _ => gemm_into(y, accumulate, x, k, self.n_in, &self.w, self.n_out, 1, self.n_in as isize, false),
-        }
-    }
-
-    /// `bf16`: also pack W for bf16 products (the hidden layers).
-    fn new(w: &Tensor, b: Option<&Tensor>, packed: bool, bf16: bool) -> Result<Self> {
-        let (n_out, n_in) = w.dims2()?;
-        let w: Vec<f32> = w.flatten_all()?.to_vec1()?;
-        let bf16 = (packed && bf16 && bf16gemm::available()).then(|| PackedBf16::new(&w, n_out, n_in));
-        let packed = (packed && sgemm::available()).then(|| (Packed::new(&w, n_out, n_in), Packed::transposed(&w, n_out, n_in)));
-        Ok(Lin { w, n_out, n_in, b: b.map(|b| b.to_vec1()).transpose()?, packed, bf16 })
-    }
-    /// x (k, in) → x·Wᵀ + b (k, out).
-    fn apply(&self, x: &[f32], k: usize) -> Result<Vec<f32>> {
-        let mut y = match &self.packed {
-            Some((p, _)) => {
-                let mut y = vec![0f32; k * self.n_out];
-                packed_product(p, &mut y, x, k);
-                y
-            }
-            None => matmul(x, k, self.n_in, &self.w, self.n_out, 1, self.n_in as isize),
-        };
-        if let Some(b) = &self.b {
-            for r in y.chunks_mut(self.n_out) {
-                for (v, bb) in r.iter_mut().zip(b) {
-                    *v += bb;
-                }
-            }
-        }
-        Ok(y)
-    }
-    /// dy (k, out) → dy·W (k, in).
-    fn back(&self, dy: &[f32], k: usize) -> Result<Vec<f32>> {
-        if let Some((_, pt)) = &self.packed {
-            let mut y = vec![0f32; k * self.n_in];
-            packed_product(pt, &mut y, dy, k);
-            return Ok(y);
-        }
-        Ok(matmul(dy, k, self.n_out, &self.w, self.n_in, self.n_in as isize, 1))
-    }
-}
 
 struct Layer {
     wh: Option<Lin>,
@@ -510,7 +330,9 @@ mod tests {
     use std::sync::Arc;
 
     use super::*;
-    use candle_core::{Device, Var};
+    use candle_core::{Device, Tensor, Var};
+
+    use crate::model::bf16gemm;
 
     #[test]
     fn matches_the_autograd_decoder_values_and_gradients() {

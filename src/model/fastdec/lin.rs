@@ -1,0 +1,142 @@
+//! The decoder's linear maps on host memory: W kept plain, packed for the
+//! f32 AVX-512 kernel (W and Wᵀ, for the backward) and, for the hidden
+//! layers, in bf16; each product picks its path and its threads by size.
+
+use candle_core::{Result, Tensor};
+
+use crate::model::bf16gemm::{self, PackedBf16};
+use crate::model::sgemm::{self, Packed};
+
+/// The arithmetic of an inference decode's hidden-layer products.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Precision {
+    /// f32 throughout (optimisation always; evaluation and exports by choice).
+    Exact,
+    /// Hidden 512×512 products with bf16 operands and f32 sums where the CPU
+    /// has AVX512_BF16 (twice the arithmetic rate), f32 elsewhere. The input
+    /// (positional encoding, code) and output layers stay f32.
+    #[default]
+    Fast,
+}
+
+/// A linear map on host memory, W (out, in) row-major. Small products run
+/// on one core (at K ≈ 10 rows thread hand-off costs more than the
+/// arithmetic); large ones (decoding thousands of frames) on all cores.
+pub(super) struct Lin {
+    w: Vec<f32>,
+    pub(super) n_out: usize,
+    pub(super) n_in: usize,
+    pub(super) b: Option<Vec<f32>>,
+    /// W and Wᵀ packed for the AVX-512 kernel, where the CPU has it.
+    packed: Option<(Packed, Packed)>,
+    /// W in bf16 for [`Precision::Fast`] decodes, where the CPU has it.
+    bf16: Option<PackedBf16>,
+}
+
+/// Threads for a product of this size: one below ~4 MFLOP.
+pub(super) fn threads_for(m: usize, n: usize, k: usize) -> usize {
+    if m * n * k > (1 << 22) { crate::parallel::threads() } else { 1 }
+}
+
+/// y = x·Wᵀ through the packed kernel: large products split their rows over
+/// the cores; the few rows of an optimisation step at the keys split their
+/// columns over two cores (`Packed::apply_small`: a thread hand-off there
+/// costs ~1 µs, a spawned thread tens). Decodes of 64 rows or more run in
+/// blocks per core already (`op::row_blocks`) and stay on their thread.
+fn packed_product(p: &Packed, y: &mut [f32], x: &[f32], k: usize) {
+    let threads = threads_for(k, p.n_out, p.n_in);
+    if threads == 1 && k < 64 {
+        p.apply_small(y, false, x, k);
+    } else {
+        p.apply(y, false, x, k, threads);
+    }
+}
+
+/// dst (m × n, row-major) = lhs (m × k) · rhs, or dst += lhs · rhs when
+/// `accumulate`; rhs element (i, j) at rhs[i·rs + j·cs].
+#[allow(clippy::too_many_arguments)]
+fn gemm_into(dst: &mut [f32], accumulate: bool, lhs: &[f32], m: usize, k: usize, rhs: &[f32], n: usize, rs: isize, cs: isize, parallel: bool) {
+    assert!(dst.len() >= m * n && lhs.len() >= m * k);
+    assert!(rs >= 0 && cs >= 0, "gemm_into: negative rhs strides");
+    assert!(m == 0 || n == 0 || k == 0 || (k - 1) * (rs as usize) + (n - 1) * (cs as usize) < rhs.len(), "gemm_into: rhs too short");
+    // SAFETY: the asserts above: dst holds m·n, lhs m·k values (row-major),
+    // and every rhs index (i·rs + j·cs for i < k, j < n) is in bounds.
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            dst.as_mut_ptr(),
+            1,
+            n as isize,
+            accumulate,
+            lhs.as_ptr(),
+            1,
+            k as isize,
+            rhs.as_ptr(),
+            cs,
+            rs,
+            if accumulate { 1.0 } else { 0.0 },
+            1.0,
+            false,
+            false,
+            false,
+            if parallel && threads_for(m, n, k) > 1 { gemm::Parallelism::Rayon(0) } else { gemm::Parallelism::None },
+        );
+    }
+}
+
+fn matmul(lhs: &[f32], m: usize, k: usize, rhs: &[f32], n: usize, rs: isize, cs: isize) -> Vec<f32> {
+    let mut dst = vec![0f32; m * n];
+    gemm_into(&mut dst, false, lhs, m, k, rhs, n, rs, cs, true);
+    dst
+}
+
+impl Lin {
+    /// y (+)= x·Wᵀ (no bias) on the calling thread; bf16 products when
+    /// `precision` is Fast and this map has them.
+    pub(super) fn apply_into(&self, y: &mut [f32], accumulate: bool, x: &[f32], k: usize, precision: Precision) {
+        match (&self.packed, &self.bf16) {
+            (_, Some(b)) if precision == Precision::Fast => b.apply(y, accumulate, x, k),
+            (Some((p, _)), _) => p.apply(y, accumulate, x, k, 1),
+            _ => gemm_into(y, accumulate, x, k, self.n_in, &self.w, self.n_out, 1, self.n_in as isize, false),
+        }
+    }
+
+    /// `bf16`: also pack W for bf16 products (the hidden layers).
+    pub(super) fn new(w: &Tensor, b: Option<&Tensor>, packed: bool, bf16: bool) -> Result<Self> {
+        let (n_out, n_in) = w.dims2()?;
+        let w: Vec<f32> = w.flatten_all()?.to_vec1()?;
+        let bf16 = (packed && bf16 && bf16gemm::available()).then(|| PackedBf16::new(&w, n_out, n_in));
+        let packed = (packed && sgemm::available()).then(|| (Packed::new(&w, n_out, n_in), Packed::transposed(&w, n_out, n_in)));
+        Ok(Lin { w, n_out, n_in, b: b.map(|b| b.to_vec1()).transpose()?, packed, bf16 })
+    }
+    /// x (k, in) → x·Wᵀ + b (k, out).
+    pub(super) fn apply(&self, x: &[f32], k: usize) -> Result<Vec<f32>> {
+        let mut y = match &self.packed {
+            Some((p, _)) => {
+                let mut y = vec![0f32; k * self.n_out];
+                packed_product(p, &mut y, x, k);
+                y
+            }
+            None => matmul(x, k, self.n_in, &self.w, self.n_out, 1, self.n_in as isize),
+        };
+        if let Some(b) = &self.b {
+            for r in y.chunks_mut(self.n_out) {
+                for (v, bb) in r.iter_mut().zip(b) {
+                    *v += bb;
+                }
+            }
+        }
+        Ok(y)
+    }
+    /// dy (k, out) → dy·W (k, in).
+    pub(super) fn back(&self, dy: &[f32], k: usize) -> Result<Vec<f32>> {
+        if let Some((_, pt)) = &self.packed {
+            let mut y = vec![0f32; k * self.n_in];
+            packed_product(pt, &mut y, dy, k);
+            return Ok(y);
+        }
+        Ok(matmul(dy, k, self.n_out, &self.w, self.n_in, self.n_in as isize, 1))
+    }
+}
