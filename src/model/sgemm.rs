@@ -147,12 +147,9 @@ impl Packed {
         );
     }
 
+    /// Contiguous rows on the calling thread.
     fn rows(&self, y: &mut [f32], accumulate: bool, x: &[f32], m: usize) {
-        // What `avx512::tile` needs of its pointers, checked once per call.
-        assert!(x.len() >= m * self.n_in && y.len() >= m * self.n_out, "rows: x or y shorter than m rows");
-        // SAFETY: y holds m·n_out values (asserted) and is borrowed mutably
-        // for the call, so no one else writes it.
-        unsafe { self.panel_rows(y.as_mut_ptr(), self.n_out, accumulate, x, self.n_in, m, 0..self.n_out.div_ceil(NR)) }
+        self.apply_strided(y, self.n_out, accumulate, x, self.n_in, m);
     }
 
     /// y (+)= X·Wᵀ on the calling thread, where row r of X is
