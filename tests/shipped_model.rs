@@ -51,26 +51,34 @@ fn reconstruction_of_real_clips_when_available() {
 /// reads, are decoded in f32 either way, so the root path is the same to the
 /// bit; the other frames' rotations stay within bf16's rounding.
 #[test]
-fn fast_decoding_keeps_the_root_path_and_rounds_rotations_only() {
+fn fast_decoding_stays_within_millimetres_of_the_f32_decode() {
     use nemf::model::fastdec::Precision;
     let mut p = prior();
-    let (zl, zg) = nemf::edit::sample::random_codes(&p, 1, 11).unwrap();
-    for fps in [30.0f32, 120.0, 50.0] {
-        let frames = (4.0 * fps) as usize + 1;
-        p.precision = Precision::Exact;
-        let a = p.decode(&zl, &zg, frames, fps).unwrap().remove(0);
-        p.precision = Precision::Fast;
-        let b = p.decode(&zl, &zg, frames, fps).unwrap().remove(0);
-        assert_eq!(a.frames, b.frames);
-        assert!(a.root_pos.iter().zip(&b.root_pos).all(|(x, y)| x == y), "{fps} fps: root paths differ");
-        let worst =
-            a.local.iter().zip(&b.local).chain(a.root_orient.iter().zip(&b.root_orient)).map(|(x, y)| x.angle_between(*y).to_degrees()).fold(0.0, f32::max);
-        assert!(worst < 1.0, "{fps} fps: rotations differ by up to {worst}°");
-        let same = a.local == b.local && a.root_orient == b.root_orient;
-        if fps == 30.0 {
-            assert!(same, "at the model rate every frame feeds the predictor and is f32");
-        } else if nemf::model::bf16gemm::available() {
-            assert!(!same, "{fps} fps: the bf16 path was not taken");
+    let cm = p.meta.cm_per_unit;
+    for seed in [11, 12, 13] {
+        let (zl, zg) = nemf::edit::sample::random_codes(&p, 1, seed).unwrap();
+        for fps in [30.0f32, 120.0, 50.0] {
+            let frames = (4.0 * fps) as usize + 1;
+            p.precision = Precision::Exact;
+            let a = p.decode(&zl, &zg, frames, fps).unwrap().remove(0);
+            p.precision = Precision::Fast;
+            let b = p.decode(&zl, &zg, frames, fps).unwrap().remove(0);
+            assert_eq!(a.frames, b.frames);
+            // The root path comes from the predictor reading bf16-decoded
+            // frames: the README measures 0.24 cm at most on validation windows.
+            let path = a.root_pos.iter().zip(&b.root_pos).map(|(x, y)| (*x - *y).length() * cm).fold(0.0, f32::max);
+            assert!(path < 1.0, "seed {seed}, {fps} fps: root paths differ by up to {path} cm");
+            // Rotation differences, measured from the relative rotation (the
+            // angle between two unit quaternions from their dot product
+            // reads ~0.05° for identical ones).
+            let angle = |x: glam::Quat, y: glam::Quat| {
+                let d = x.inverse() * y;
+                2.0 * d.xyz().length().atan2(d.w.abs()).to_degrees()
+            };
+            let worst = a.local.iter().zip(&b.local).chain(a.root_orient.iter().zip(&b.root_orient)).map(|(x, y)| angle(*x, *y)).fold(0.0, f32::max);
+            assert!(worst < 1.0, "seed {seed}, {fps} fps: rotations differ by up to {worst}°");
+            let same = a.local == b.local && a.root_orient == b.root_orient;
+            assert_eq!(!same, nemf::model::bf16gemm::available(), "{fps} fps: the bf16 path taken where the CPU has it, only there");
         }
     }
 }

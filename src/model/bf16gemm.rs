@@ -85,20 +85,89 @@ impl PackedBf16 {
     /// overlap) and row r of y at `y[r·ldy ..]`, as
     /// [`super::sgemm::Packed::apply_strided`].
     pub fn apply_strided(&self, y: &mut [f32], ldy: usize, accumulate: bool, x: &[f32], ldx: usize, m: usize) {
-        assert!(ldx > 0 && ldy >= self.n_out, "bf16 apply: ldx 0 or ldy below n_out");
-        assert!(m == 0 || y.len() >= (m - 1) * ldy + self.n_out, "bf16 apply: y shorter than its last row");
+        self.product(y, ldy, accumulate, x, ldx, m, super::amx::available());
+    }
+
+    /// Whether the tile path can take this map's products: whole 32-column
+    /// panels and depths in steps of 32 (the tile unit's depth).
+    pub fn tiles_fit(&self) -> bool {
+        self.n_out.is_multiple_of(NR) && self.pairs.is_multiple_of(16) && self.pairs > 0
+    }
+
+    /// `apply_strided` with the AMX tile path for whole 32-row blocks when
+    /// `amx` (and the shape fits it); the vector kernel takes the rest.
+    #[allow(clippy::too_many_arguments)]
+    fn product(&self, y: &mut [f32], ldy: usize, accumulate: bool, x: &[f32], ldx: usize, m: usize, amx: bool) {
+        assert!(ldx > 0, "bf16 apply: ldx 0");
         assert!(m == 0 || x.len() >= (m - 1) * ldx + self.n_in, "bf16 apply: x shorter than its last row");
+        let n_in = self.n_in;
+        self.product_rows(y, ldy, accumulate, m, amx, &|r, out| convert_row(&x[r * ldx..r * ldx + n_in], out));
+    }
+
+    /// W = [W₁ | W₂] (n_out × (n₁ + n₂)) for products with two inputs side
+    /// by side ([`PackedBf16::apply_concat`]); n₂ is padded with zero
+    /// columns to a multiple of 32 so the tile path can take it, and n₁ must
+    /// be even (a pair never straddles the two inputs).
+    pub fn concat(w1: &[f32], n1: usize, w2: &[f32], n2: usize, n_out: usize) -> Self {
+        assert!(n1.is_multiple_of(2) && w1.len() == n_out * n1 && w2.len() == n_out * n2, "bf16 concat: shapes");
+        let n2p = n2.next_multiple_of(32);
+        let mut w = vec![0f32; n_out * (n1 + n2p)];
+        for o in 0..n_out {
+            w[o * (n1 + n2p)..o * (n1 + n2p) + n1].copy_from_slice(&w1[o * n1..(o + 1) * n1]);
+            w[o * (n1 + n2p) + n1..o * (n1 + n2p) + n1 + n2].copy_from_slice(&w2[o * n2..(o + 1) * n2]);
+        }
+        PackedBf16::new(&w, n_out, n1 + n2p)
+    }
+
+    /// y (+)= [x₁ | x₂] · Wᵀ for a map made by [`PackedBf16::concat`]: x₁
+    /// (m × n₁) and x₂ (m × n₂) are never copied side by side in f32; each
+    /// row's two parts are converted into one bf16 row.
+    #[allow(clippy::too_many_arguments)]
+    pub fn apply_concat(&self, y: &mut [f32], accumulate: bool, x1: &[f32], n1: usize, x2: &[f32], n2: usize, m: usize) {
+        assert!(n1.is_multiple_of(2) && n1 + n2.next_multiple_of(32) == self.n_in, "bf16 concat apply: widths {n1} + {n2} against {}", self.n_in);
+        assert!(x1.len() >= m * n1 && x2.len() >= m * n2, "bf16 concat apply: inputs shorter than {m} rows");
+        let h = n1 / 2;
+        self.product_rows(y, self.n_out, accumulate, m, super::amx::available(), &|r, out| {
+            convert_row(&x1[r * n1..(r + 1) * n1], &mut out[..h]);
+            let tail = n2.div_ceil(2);
+            convert_row(&x2[r * n2..(r + 1) * n2], &mut out[h..h + tail]);
+            out[h + tail..].fill(0);
+        });
+    }
+
+    /// The product over m rows whose bf16 pairs `fill(r, out)` writes (q
+    /// words a row); y rows at stride `ldy`.
+    fn product_rows(&self, y: &mut [f32], ldy: usize, accumulate: bool, m: usize, amx: bool, fill: &dyn Fn(usize, &mut [u32])) {
+        assert!(ldy >= self.n_out, "bf16 apply: ldy below n_out");
+        assert!(m == 0 || y.len() >= (m - 1) * ldy + self.n_out, "bf16 apply: y shorter than its last row");
         assert!(available(), "bf16 kernel needs AVX512_BF16");
         assert_eq!(self.panels.len(), self.n_out.div_ceil(NR) * self.pairs * 2 * NR);
         let q = self.pairs;
+        let mut r0 = 0;
+        #[cfg(target_arch = "x86_64")]
+        if amx && self.tiles_fit() && m >= super::amx::MB {
+            use super::amx::MB;
+            let mut xq = vec![0u32; MB * q];
+            while m - r0 >= MB {
+                for rr in 0..MB {
+                    fill(r0 + rr, &mut xq[rr * q..(rr + 1) * q]);
+                }
+                // SAFETY: amx is only passed true from amx::available() (or
+                // by tests after checking it); xq holds MB rows of q pairs, q
+                // a multiple of 16 (tiles_fit); the panels are n_out/32 whole
+                // panels of q·64 values (asserted above); y rows r0..r0+MB
+                // (stride ldy ≥ n_out) exist by the length assert.
+                unsafe { super::amx::block(&xq, q, &self.panels, self.n_out / NR, y[r0 * ldy..].as_mut_ptr(), ldy, accumulate) };
+                r0 += MB;
+            }
+        }
         // One micro-tile's rows in bf16 pairs, converted once and used for
         // every panel (12 rows × 256 pairs is 12 KB: stays in L1).
         let mut xq = vec![0u32; MR * q];
-        let mut r0 = 0;
         while r0 < m {
             let r = (m - r0).min(MR);
             for rr in 0..r {
-                convert_row(&x[(r0 + rr) * ldx..(r0 + rr) * ldx + self.n_in], &mut xq[rr * q..(rr + 1) * q]);
+                fill(r0 + rr, &mut xq[rr * q..(rr + 1) * q]);
             }
             for p in 0..self.n_out.div_ceil(NR) {
                 let cols = (self.n_out - p * NR).min(NR);
@@ -247,7 +316,9 @@ mod tests {
             return;
         }
         let mut s = 1;
-        for (m, n_out, n_in) in [(1, 6, 15), (7, 132, 512), (12, 512, 512), (13, 33, 9), (50, 512, 100), (25, 31, 17)] {
+        for (m, n_out, n_in) in
+            [(1, 6, 15), (7, 132, 512), (12, 512, 512), (13, 33, 9), (50, 512, 100), (25, 31, 17), (32, 64, 32), (77, 512, 512), (96, 96, 64), (40, 32, 544)]
+        {
             let w: Vec<f32> = (0..n_out * n_in).map(|_| rnd(&mut s)).collect();
             let x: Vec<f32> = (0..m * n_in).map(|_| rnd(&mut s)).collect();
             let r = |v: f32| from_bf16(to_bf16(v)) as f64;
@@ -260,6 +331,29 @@ mod tests {
                 }
             }
             let p = PackedBf16::new(&w, n_out, n_in);
+            // The tile path where this CPU has it, and the vector kernel alone.
+            for amx in [false, true] {
+                if amx && !(crate::model::amx::available() && p.tiles_fit() && m >= crate::model::amx::MB) {
+                    continue;
+                }
+                let mut y = vec![f32::NAN; m * n_out];
+                p.product(&mut y, n_out, false, &x, n_in, m, amx);
+                let d = y.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+                assert!(d < 1e-4, "{m}×{n_in}·{n_in}×{n_out}, tiles {amx}: max error {d} against the rounded product");
+                let mut y2 = vec![1f32; m * n_out];
+                p.product(&mut y2, n_out, true, &x, n_in, m, amx);
+                let d = y2.iter().zip(&y).map(|(a, b)| (a - 1.0 - b).abs()).fold(0.0, f32::max);
+                assert!(d < 1e-5, "tiles {amx}: accumulate: max error {d}");
+                // Rows of y further apart than its width: only the first
+                // n_out of each row are written.
+                let ldy = n_out + 7;
+                let mut y5 = vec![-3f32; m * ldy];
+                p.product(&mut y5, ldy, false, &x, n_in, m, amx);
+                for i in 0..m {
+                    assert!(y5[i * ldy..i * ldy + n_out].iter().zip(&y[i * n_out..(i + 1) * n_out]).all(|(a, b)| a == b), "tiles {amx}: row {i} strided");
+                    assert!(y5[i * ldy + n_out..(i + 1) * ldy].iter().all(|&v| v == -3.0), "tiles {amx}: row {i} gap written");
+                }
+            }
             let mut y = vec![f32::NAN; m * n_out];
             p.apply(&mut y, false, &x, m);
             let d = y.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
@@ -281,6 +375,78 @@ mod tests {
             p.apply(&mut y2, true, &x, m);
             let d = y2.iter().zip(&y).map(|(a, b)| (a - 1.0 - b).abs()).fold(0.0, f32::max);
             assert!(d < 1e-5, "accumulate: max error {d}");
+        }
+    }
+
+    /// Two inputs side by side give the product of the map made by
+    /// `concat` on their concatenation, to the bit, on both paths.
+    #[test]
+    fn concatenated_inputs_match_one_wide_input() {
+        if !available() {
+            return;
+        }
+        let mut s = 11;
+        for (m, n_out, n1, n2) in [(5, 64, 512, 15), (70, 512, 512, 15), (33, 96, 64, 40)] {
+            let w1: Vec<f32> = (0..n_out * n1).map(|_| rnd(&mut s)).collect();
+            let w2: Vec<f32> = (0..n_out * n2).map(|_| rnd(&mut s)).collect();
+            let x1: Vec<f32> = (0..m * n1).map(|_| rnd(&mut s)).collect();
+            let x2: Vec<f32> = (0..m * n2).map(|_| rnd(&mut s)).collect();
+            let p = PackedBf16::concat(&w1, n1, &w2, n2, n_out);
+            let wide = p.n_in;
+            assert_eq!(wide % 32, 0);
+            let x: Vec<f32> = (0..m)
+                .flat_map(|r| {
+                    x1[r * n1..(r + 1) * n1]
+                        .iter()
+                        .chain(&x2[r * n2..(r + 1) * n2])
+                        .copied()
+                        .chain(std::iter::repeat_n(0.0, wide - n1 - n2))
+                        .collect::<Vec<_>>()
+                })
+                .collect();
+            let mut want = vec![0f32; m * n_out];
+            p.apply(&mut want, false, &x, m);
+            let mut got = vec![f32::NAN; m * n_out];
+            p.apply_concat(&mut got, false, &x1, n1, &x2, n2, m);
+            assert!(got.iter().zip(&want).all(|(a, b)| a.to_bits() == b.to_bits()), "{m} rows, {n1} + {n2}");
+            // And the rounded product of the two maps.
+            let r = |v: f32| from_bf16(to_bf16(v)) as f64;
+            for i in [0, m / 2, m - 1] {
+                for o in [0, n_out - 1] {
+                    let e: f64 = (0..n1).map(|d| r(x1[i * n1 + d]) * r(w1[o * n1 + d])).sum::<f64>()
+                        + (0..n2).map(|d| r(x2[i * n2 + d]) * r(w2[o * n2 + d])).sum::<f64>();
+                    assert!((got[i * n_out + o] as f64 - e).abs() < 1e-4, "row {i} column {o}");
+                }
+            }
+        }
+    }
+
+    /// One thread, 2400 rows through a 512 × 512 map: the vector kernel and
+    /// the tile path (`cargo test --release -- --ignored bf16_throughput
+    /// --nocapture`).
+    #[test]
+    #[ignore]
+    fn bf16_throughput() {
+        if !available() {
+            return;
+        }
+        let (m, n, k) = (2400, 512, 512);
+        let mut s = 9;
+        let w: Vec<f32> = (0..n * k).map(|_| rnd(&mut s)).collect();
+        let x: Vec<f32> = (0..m * k).map(|_| rnd(&mut s)).collect();
+        let p = PackedBf16::new(&w, n, k);
+        let mut y = vec![0f32; m * n];
+        for amx in [false, true] {
+            if amx && !crate::model::amx::available() {
+                continue;
+            }
+            let mut best = f64::INFINITY;
+            for _ in 0..10 {
+                let t = std::time::Instant::now();
+                p.product(&mut y, n, false, &x, k, m, amx);
+                best = best.min(t.elapsed().as_secs_f64());
+            }
+            eprintln!("tiles {amx}: {:.2} ms, {:.1} GFLOP/s", best * 1e3, 2.0 * (m * n * k) as f64 / best / 1e9);
         }
     }
 }

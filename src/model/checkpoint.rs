@@ -62,6 +62,10 @@ pub struct GmpMeta {
     pub epoch: usize,
     #[serde(default)]
     pub val: Option<ValMetrics>,
+    /// σ of the Gaussian noise added to the normalised inputs in training
+    /// (`gmp_input_noise`); 0 for predictors trained without it.
+    #[serde(default)]
+    pub input_noise: f32,
 }
 
 #[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq)]

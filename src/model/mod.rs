@@ -1,6 +1,7 @@
 //! The NeMF prior in candle: networks, losses, training, weights on disk.
 
 pub mod adam;
+pub mod amx;
 pub mod bf16gemm;
 pub mod checkpoint;
 pub mod data;

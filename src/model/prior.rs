@@ -273,10 +273,10 @@ impl Prior {
         let whole = r >= 1 && (ratio - r as f32).abs() < 1e-4;
         let covered = if whole { ((frames - 1) / r + 1).min(n) } else { n };
         let seconds: Vec<f32> = (0..frames).map(|i| i as f32 / fps).chain((covered..n).map(|i| i as f32 / rate)).collect();
-        // The predictor's input, the model-rate frames, is decoded in f32
-        // whatever the precision: it is sensitive enough that bf16 there
-        // moves root paths by centimetres (README, "Decoding precision").
-        let mut out = self.decode_at(z_l, z_g, &seconds, fps, &|i| whole && (i >= frames || i % r == 0))?;
+        // Every frame in the prior's precision, the predictor's input too:
+        // bf16 products move the root path by 0.016 cm on average and 0.24 cm
+        // at most over the validation windows (README, "Decoding precision").
+        let mut out = self.decode_at(z_l, z_g, &seconds, fps)?;
         let extra: Vec<Decomposed> = out.iter_mut().map(|d| split_off(d, frames, rate)).collect();
         if (fps - rate).abs() < 1e-3 && n == frames {
             for d in out.iter_mut() {
@@ -292,7 +292,7 @@ impl Prior {
             c
         } else {
             let seconds: Vec<f32> = (0..n).map(|i| i as f32 / rate).collect();
-            self.decode_at(z_l, z_g, &seconds, rate, &|_| true)?
+            self.decode_at(z_l, z_g, &seconds, rate)?
         };
         for (d, mut c) in out.iter_mut().zip(coarse) {
             self.place_root(&mut c)?;
@@ -306,13 +306,12 @@ impl Prior {
     /// The decoder alone: rotations at the requested times, root at the origin.
     fn decode_field(&self, z_l: &Tensor, z_g: &Tensor, frames: usize, fps: f32) -> Result<Vec<Decomposed>, PriorError> {
         let seconds: Vec<f32> = (0..frames).map(|i| i as f32 / fps).collect();
-        self.decode_at(z_l, z_g, &seconds, fps, &|_| false)
+        self.decode_at(z_l, z_g, &seconds, fps)
     }
 
-    /// The decoder at the given times (seconds); `fps` labels the result.
-    /// Samples where `exact(i)` holds are decoded in f32 whatever
-    /// [`Prior::precision`] says (those the root predictor reads).
-    fn decode_at(&self, z_l: &Tensor, z_g: &Tensor, seconds: &[f32], fps: f32, exact: &dyn Fn(usize) -> bool) -> Result<Vec<Decomposed>, PriorError> {
+    /// The decoder at the given times (seconds) in [`Prior::precision`];
+    /// `fps` labels the result.
+    fn decode_at(&self, z_l: &Tensor, z_g: &Tensor, seconds: &[f32], fps: f32) -> Result<Vec<Decomposed>, PriorError> {
         let b = z_l.dim(0)?;
         let j = self.meta.config.joints;
         let frames = seconds.len();
@@ -320,29 +319,10 @@ impl Prior {
         let (zl, zg): (Vec<f32>, Vec<f32>) = (z_l.flatten_all()?.to_vec1()?, z_g.flatten_all()?.to_vec1()?);
         let (nl, ng) = (self.meta.config.z_local, self.meta.config.z_global);
         let (mut local, mut orient) = (Vec::new(), Vec::new());
-        use super::fastdec::Precision;
-        let (sure, rest): (Vec<usize>, Vec<usize>) = (0..frames).partition(|&i| self.precision == Precision::Exact || exact(i));
-        let row = j * 6;
         for bi in 0..b {
-            let (zl, zg) = (&zl[bi * nl..(bi + 1) * nl], &zg[bi * ng..(bi + 1) * ng]);
-            if rest.is_empty() || sure.is_empty() {
-                let p = if rest.is_empty() { Precision::Exact } else { self.precision };
-                let (l, o) = self.fast.decode_with(&times, zl, zg, p)?;
-                local.extend(l);
-                orient.extend(o);
-                continue;
-            }
-            let (l0, o0) = (local.len(), orient.len());
-            local.resize(l0 + frames * row, 0.0);
-            orient.resize(o0 + frames * 6, 0.0);
-            for (idx, p) in [(&sure, Precision::Exact), (&rest, self.precision)] {
-                let t: Vec<f32> = idx.iter().map(|&i| times[i]).collect();
-                let (l, o) = self.fast.decode_with(&t, zl, zg, p)?;
-                for (k, &i) in idx.iter().enumerate() {
-                    local[l0 + i * row..l0 + (i + 1) * row].copy_from_slice(&l[k * row..(k + 1) * row]);
-                    orient[o0 + i * 6..o0 + (i + 1) * 6].copy_from_slice(&o[k * 6..(k + 1) * 6]);
-                }
-            }
+            let (l, o) = self.fast.decode_with(&times, &zl[bi * nl..(bi + 1) * nl], &zg[bi * ng..(bi + 1) * ng], self.precision)?;
+            local.extend(l);
+            orient.extend(o);
         }
         if local.iter().chain(&orient).any(|v| !v.is_finite()) {
             return Err(PriorError::NonFinite);

@@ -19,11 +19,16 @@ pub use op::{decode, decode_rows};
 use lin::{Lin, threads_for};
 use norm::{add_and_stats, column_sums, norm_relu};
 
+use super::bf16gemm::{self, PackedBf16};
 use super::nemf::{Config, Decoder};
 
 struct Layer {
     wh: Option<Lin>,
     wpe: Lin,
+    /// [W_h | W_pe] in bf16 for [`Precision::Fast`] decodes of the layers
+    /// that read the trunk: one product per block of rows instead of an f32
+    /// pass for the encoding and a bf16 one for the trunk.
+    fused: Option<PackedBf16>,
     wz: Lin,
     gamma: Vec<f32>,
     beta: Vec<f32>,
@@ -75,9 +80,19 @@ impl FastDecoder {
         let conv = |l: &super::nemf::SkipLayer| -> Result<Layer> {
             let (wh, wpe, wz, ln) = l.parts();
             let (g, b) = ln.params();
+            let fused = match wh {
+                Some(wh) if packed && bf16gemm::available() => {
+                    let (n_out, n1) = wh.weight().dims2()?;
+                    let n2 = wpe.weight().dims2()?.1;
+                    let (w1, w2): (Vec<f32>, Vec<f32>) = (wh.weight().flatten_all()?.to_vec1()?, wpe.weight().flatten_all()?.to_vec1()?);
+                    n1.is_multiple_of(2).then(|| PackedBf16::concat(&w1, n1, &w2, n2, n_out))
+                }
+                _ => None,
+            };
             Ok(Layer {
                 wh: wh.map(|w| Lin::new(w.weight(), None, packed, true)).transpose()?,
                 wpe: Lin::new(wpe.weight(), None, packed, false)?,
+                fused,
                 wz: Lin::new(wz.weight(), wz.bias(), packed, false)?,
                 gamma: g.to_vec1()?,
                 beta: b.to_vec1()?,
@@ -157,16 +172,22 @@ impl FastDecoder {
         let np = pe.len() / k.max(1);
         let nh = h.map_or(0, |h| h.len() / k.max(1));
         let a = &mut a[..k * w];
-        // By blocks of a micro-tile's rows (12 × 512 values fit in L1): the
-        // products and the normalisation of a block run while it is hot,
-        // not one pass over megabytes each.
-        const BLOCK: usize = 12;
+        // By blocks of a micro-tile's rows (12 × 512 values fit in L1; the
+        // tile unit's blocks are 32 rows): the products and the
+        // normalisation of a block run while it is hot, not one pass over
+        // megabytes each.
+        let block = if precision == Precision::Fast && l.fused.is_some() && crate::model::amx::available() { crate::model::amx::MB } else { 12 };
         let rows = |a: &mut [f32], pe: &[f32], h: Option<&[f32]>| {
-            for (i, a) in a.chunks_mut(BLOCK * w).enumerate() {
+            for (i, a) in a.chunks_mut(block * w).enumerate() {
                 let n = a.len() / w;
-                l.wpe.apply_into(a, false, &pe[i * BLOCK * np..(i * BLOCK + n) * np], n, Precision::Exact);
-                if let (Some(wh), Some(h)) = (&l.wh, h) {
-                    wh.apply_into(a, true, &h[i * BLOCK * nh..(i * BLOCK + n) * nh], n, precision);
+                let pe = &pe[i * block * np..(i * block + n) * np];
+                match (&l.fused, &l.wh, h) {
+                    (Some(f), _, Some(h)) if precision == Precision::Fast => f.apply_concat(a, false, &h[i * block * nh..(i * block + n) * nh], nh, pe, np, n),
+                    (_, Some(wh), Some(h)) => {
+                        l.wpe.apply_into(a, false, pe, n, Precision::Exact);
+                        wh.apply_into(a, true, &h[i * block * nh..(i * block + n) * nh], n, precision);
+                    }
+                    _ => l.wpe.apply_into(a, false, pe, n, Precision::Exact),
                 }
                 for row in a.chunks_exact_mut(w) {
                     norm_relu(row, &zt, &l.gamma, &l.beta);

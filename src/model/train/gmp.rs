@@ -187,6 +187,7 @@ impl Trainee for Predictor {
             fps: self.fps,
             epoch: epochs,
             val: Some(val),
+            input_noise: self.noise,
         }
     }
 }
