@@ -88,10 +88,10 @@ impl PackedBf16 {
         self.product(y, ldy, accumulate, x, ldx, m, super::amx::available());
     }
 
-    /// Whether the tile path can take this map's products: whole 32-column
-    /// panels and depths in steps of 32 (the tile unit's depth).
+    /// Whether the tile path can take this map's products: depths in steps
+    /// of 32 (the tile unit's depth).
     pub fn tiles_fit(&self) -> bool {
-        self.n_out.is_multiple_of(NR) && self.pairs.is_multiple_of(16) && self.pairs > 0
+        self.pairs.is_multiple_of(16) && self.pairs > 0
     }
 
     /// `apply_strided` with the AMX tile path for whole 32-row blocks when
@@ -154,10 +154,10 @@ impl PackedBf16 {
                 }
                 // SAFETY: amx is only passed true from amx::available() (or
                 // by tests after checking it); xq holds MB rows of q pairs, q
-                // a multiple of 16 (tiles_fit); the panels are n_out/32 whole
+                // a multiple of 16 (tiles_fit); the panels are ⌈n_out/32⌉
                 // panels of q·64 values (asserted above); y rows r0..r0+MB
                 // (stride ldy ≥ n_out) exist by the length assert.
-                unsafe { super::amx::block(&xq, q, &self.panels, self.n_out / NR, y[r0 * ldy..].as_mut_ptr(), ldy, accumulate) };
+                unsafe { super::amx::block(&xq, q, &self.panels, self.n_out, y[r0 * ldy..].as_mut_ptr(), ldy, accumulate) };
                 r0 += MB;
             }
         }
@@ -316,9 +316,20 @@ mod tests {
             return;
         }
         let mut s = 1;
-        for (m, n_out, n_in) in
-            [(1, 6, 15), (7, 132, 512), (12, 512, 512), (13, 33, 9), (50, 512, 100), (25, 31, 17), (32, 64, 32), (77, 512, 512), (96, 96, 64), (40, 32, 544)]
-        {
+        for (m, n_out, n_in) in [
+            (1, 6, 15),
+            (7, 132, 512),
+            (12, 512, 512),
+            (13, 33, 9),
+            (50, 512, 100),
+            (25, 31, 17),
+            (32, 64, 32),
+            (77, 512, 512),
+            (96, 96, 64),
+            (40, 32, 544),
+            (70, 132, 512),
+            (33, 6, 64),
+        ] {
             let w: Vec<f32> = (0..n_out * n_in).map(|_| rnd(&mut s)).collect();
             let x: Vec<f32> = (0..m * n_in).map(|_| rnd(&mut s)).collect();
             let r = |v: f32| from_bf16(to_bf16(v)) as f64;

@@ -130,6 +130,28 @@ impl Lin {
         }
         Ok(y)
     }
+    /// [`Lin::apply`] with bf16 products for [`Precision::Fast`] where this
+    /// map has them (the rows split over the cores as the f32 path's).
+    pub(super) fn apply_with(&self, x: &[f32], k: usize, precision: Precision) -> Result<Vec<f32>> {
+        let Some(b16) = self.bf16.as_ref().filter(|_| precision == Precision::Fast) else {
+            return self.apply(x, k);
+        };
+        let (n_in, n_out) = (self.n_in, self.n_out);
+        let mut y = vec![0f32; k * n_out];
+        crate::parallel::for_row_blocks(&mut y, n_out, threads_for(k, n_out, n_in), |block, r0| {
+            let n = block.len() / n_out;
+            b16.apply(block, false, &x[r0 * n_in..(r0 + n) * n_in], n);
+            if let Some(b) = &self.b {
+                for r in block.chunks_exact_mut(n_out) {
+                    for (v, bb) in r.iter_mut().zip(b) {
+                        *v += bb;
+                    }
+                }
+            }
+        });
+        Ok(y)
+    }
+
     /// dy (k, out) → dy·W (k, in).
     pub(super) fn back(&self, dy: &[f32], k: usize) -> Result<Vec<f32>> {
         if let Some((_, pt)) = &self.packed {

@@ -100,7 +100,7 @@ impl FastDecoder {
         };
         let (local, lo, global, go, cfg) = dec.parts();
         let lid: Vec<f32> = [1f32, 0.0, 0.0, 0.0, 1.0, 0.0].repeat(cfg.joints);
-        let mut local_out = Lin::new(lo.weight(), lo.bias(), packed, false)?;
+        let mut local_out = Lin::new(lo.weight(), lo.bias(), packed, true)?;
         if let Some(b) = &mut local_out.b {
             for (v, i) in b.iter_mut().zip(&lid) {
                 *v += i;
@@ -214,7 +214,7 @@ impl FastDecoder {
             self.layer_infer(l, (i > 0).then_some(&h[..]), &p, zl, k, &mut next, precision)?;
             std::mem::swap(&mut h, &mut next);
         }
-        let local = self.local_out.apply(&h, k)?;
+        let local = self.local_out.apply_with(&h, k, precision)?;
         for l in &self.global {
             self.layer_infer(l, Some(&h), &p, &zlg, k, &mut next, precision)?;
             std::mem::swap(&mut h, &mut next);
