@@ -94,29 +94,32 @@ impl Config {
 /// block's rows already in bf16 pairs (`xq`, row r at `xq[r·q ..]`, q pairs
 /// a row, q a multiple of 16) and the ⌈n_out/32⌉ weight panels of
 /// [`super::bf16gemm::PackedBf16`] (q pair rows × 64 values each; columns
-/// past n_out are zero). A last panel of fewer than 32 columns goes through a
-/// 32 × 32 scratch tile so nothing past column n_out is written.
+/// past n_out are zero). Only the first `rows` ≤ `MB` rows of y are written
+/// (rows past them in `xq` are read but their results dropped); a last
+/// panel of fewer than 32 columns, and every panel of a short block, goes
+/// through a 32 × 32 scratch tile so nothing outside those rows and columns
+/// is written.
 ///
 /// # Safety
 /// * [`available`] returned true.
 /// * `xq` holds `MB · q` pairs; `panels` holds ⌈n_out/32⌉ · q · 64 values;
 ///   q > 0 and q % 16 == 0.
-/// * `y` points at `MB` rows of at least `n_out` writable f32s, row r at
-///   `y + r·ldy`, not overlapping `xq` or `panels`.
+/// * `y` points at `rows` ≤ `MB` rows of at least `n_out` writable f32s,
+///   row r at `y + r·ldy`, not overlapping `xq` or `panels`.
 #[cfg(target_arch = "x86_64")]
 #[allow(clippy::too_many_arguments)]
-pub unsafe fn block(xq: &[u32], q: usize, panels: &[u16], n_out: usize, y: *mut f32, ldy: usize, accumulate: bool) {
+pub unsafe fn block(xq: &[u32], q: usize, panels: &[u16], n_out: usize, y: *mut f32, ldy: usize, rows: usize, accumulate: bool) {
     let np = n_out.div_ceil(32);
-    debug_assert!(q > 0 && q.is_multiple_of(16) && xq.len() >= MB * q && panels.len() >= np * q * 64);
+    debug_assert!(q > 0 && q.is_multiple_of(16) && xq.len() >= MB * q && panels.len() >= np * q * 64 && rows <= MB);
     let cfg = Config::new();
     let (sa, sb, sy) = (q * 4, 128usize, ldy * 4);
     // SAFETY: the tile instructions need the grant `available` obtained
     // (`# Safety`). Every tile load reads 16 rows of 64 bytes: x from rows
     // 0..16 or 16..32 at byte offset 64·k < 4q, a weight tile from pair rows
     // 16k..16k+16 of one panel (q rows of 128 bytes); y's tiles are 16 rows ×
-    // 16 f32 inside the block's rows and a whole panel's 32 columns, or in
-    // the scratch tile (MB rows of 128 bytes), of which the `cols` < 32
-    // columns that exist in y are copied. Compiled
+    // 16 f32 inside the block's MB rows and a whole panel's 32 columns, or in
+    // the scratch tile (MB rows of 128 bytes), of which the `rows` rows and
+    // `cols` columns that exist in y are copied. Compiled
     // code never uses tmm0–7; each asm block leaves no tile state that a
     // later one relies on except the configuration, loaded first and
     // released last.
@@ -129,11 +132,12 @@ pub unsafe fn block(xq: &[u32], q: usize, panels: &[u16], n_out: usize, y: *mut 
         for p in 0..np {
             let cols = (n_out - p * 32).min(32);
             let w = panels.as_ptr().add(p * q * 64) as *const u8;
-            let (y0, sy) = if cols == 32 {
+            let direct = cols == 32 && rows == MB;
+            let (y0, sy) = if direct {
                 (y.add(p * 32) as *mut u8, sy)
             } else {
                 if accumulate {
-                    for r in 0..MB {
+                    for r in 0..rows {
                         std::ptr::copy_nonoverlapping(y.add(r * ldy + p * 32), scratch.as_mut_ptr().add(r * 32), cols);
                     }
                 }
@@ -183,8 +187,8 @@ pub unsafe fn block(xq: &[u32], q: usize, panels: &[u16], n_out: usize, y: *mut 
                 sy = in(reg) sy,
                 options(nostack),
             );
-            if cols < 32 {
-                for r in 0..MB {
+            if !direct {
+                for r in 0..rows {
                     std::ptr::copy_nonoverlapping(scratch.as_ptr().add(r * 32), y.add(r * ldy + p * 32), cols);
                 }
             }

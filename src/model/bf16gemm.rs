@@ -88,14 +88,98 @@ impl PackedBf16 {
         self.product(y, ldy, accumulate, x, ldx, m, super::amx::available());
     }
 
+    /// [`PackedBf16::apply`] for the few rows of an optimisation step: the
+    /// panels (output columns) split in two halves over this thread and
+    /// [`crate::parallel::join`]'s helper, as
+    /// [`super::sgemm::Packed::apply_small`]; every output is the same sum in
+    /// the same order either way.
+    pub fn apply_small(&self, y: &mut [f32], accumulate: bool, x: &[f32], m: usize) {
+        assert!(x.len() >= m * self.n_in && y.len() >= m * self.n_out, "bf16 apply_small: short buffers");
+        assert!(available(), "bf16 kernel needs AVX512_BF16");
+        let np = self.n_out.div_ceil(NR);
+        let amx = super::amx::available() && self.tiles_fit();
+        if np < 2 || m * self.n_in * self.n_out < super::sgemm::SPLIT_MIN || crate::parallel::threads() < 2 {
+            self.product(y, self.n_out, accumulate, x, self.n_in, m, amx);
+            return;
+        }
+        let q = self.pairs;
+        // Whole blocks of the tile unit's rows (zeros past m) where it runs.
+        let mut xq = vec![0u32; if amx { m.next_multiple_of(super::amx::MB) } else { m } * q];
+        for r in 0..m {
+            convert_row(&x[r * self.n_in..(r + 1) * self.n_in], &mut xq[r * q..(r + 1) * q]);
+        }
+        let half = np / 2;
+        let out = super::sgemm::SharedOut(y.as_mut_ptr());
+        let xq = &xq;
+        // `out` points at y, which holds m·n_out values (asserted above); the
+        // halves write the disjoint columns of panels 0..half and half..np of
+        // every row, and `join` returns only after both are done, while `y`
+        // is still borrowed mutably here.
+        crate::parallel::join(
+            // SAFETY: see above (panels 0..half).
+            || unsafe { self.panel_range(out.get(), accumulate, xq, m, 0..half) },
+            // SAFETY: see above (panels half..np).
+            || unsafe { self.panel_range(out.get(), accumulate, xq, m, half..np) },
+        );
+    }
+
+    /// Rows of bf16 pairs `xq` (m rows of q; for the tile path padded to
+    /// whole blocks) times the panels `panels`, into y (m rows of n_out).
+    ///
+    /// # Safety
+    /// `y` points at m·n_out writable f32s of which no other thread touches
+    /// the columns of `panels` meanwhile; `xq` holds m·q pairs.
+    unsafe fn panel_range(&self, y: *mut f32, accumulate: bool, xq: &[u32], m: usize, panels: std::ops::Range<usize>) {
+        let q = self.pairs;
+        assert!(xq.len() >= m * q && panels.end <= self.n_out.div_ceil(NR));
+        #[cfg(target_arch = "x86_64")]
+        if super::amx::available() && self.tiles_fit() {
+            use super::amx::MB;
+            assert!(xq.len() >= m.next_multiple_of(MB) * q, "bf16 panel_range: tile rows not padded");
+            let (c0, c1) = (panels.start * NR, (panels.end * NR).min(self.n_out));
+            let w = &self.panels[panels.start * q * 2 * NR..panels.end * q * 2 * NR];
+            for r0 in (0..m).step_by(MB) {
+                // SAFETY: the tile unit is there (checked); xq holds whole
+                // blocks of MB rows (asserted); `w` is the range's panels;
+                // y's rows r0..r0+rows from column c0 hold c1 − c0 columns
+                // of the m·n_out values of `# Safety`, which no other thread
+                // writes meanwhile.
+                unsafe { super::amx::block(&xq[r0 * q..(r0 + MB) * q], q, w, c1 - c0, y.add(r0 * self.n_out + c0), self.n_out, (m - r0).min(MB), accumulate) };
+            }
+            return;
+        }
+        for r0 in (0..m).step_by(MR) {
+            let r = (m - r0).min(MR);
+            for p in panels.clone() {
+                let cols = (self.n_out - p * NR).min(NR);
+                let panel = &self.panels[p * q * 2 * NR..(p + 1) * q * 2 * NR];
+                #[cfg(target_arch = "x86_64")]
+                // SAFETY: available() was asserted by the caller; rows r0..r0+r
+                // of xq exist (asserted), the panel holds q·64 values, and y's
+                // rows r0..r0+r at stride n_out from column p·32 are inside the
+                // m·n_out values of `# Safety`, `cols` of them through masks.
+                unsafe {
+                    let (xp, wp, yp) = (xq.as_ptr().add(r0 * q), panel.as_ptr(), y.add(r0 * self.n_out + p * NR));
+                    super::sgemm::by_rows!(r, avx512::tile(xp, q, wp, q, yp, self.n_out, cols, accumulate));
+                }
+                #[cfg(not(target_arch = "x86_64"))]
+                {
+                    let _ = (panel, cols, y, accumulate);
+                    unreachable!("bf16 kernel needs AVX512_BF16");
+                }
+            }
+        }
+    }
+
     /// Whether the tile path can take this map's products: depths in steps
     /// of 32 (the tile unit's depth).
     pub fn tiles_fit(&self) -> bool {
         self.pairs.is_multiple_of(16) && self.pairs > 0
     }
 
-    /// `apply_strided` with the AMX tile path for whole 32-row blocks when
-    /// `amx` (and the shape fits it); the vector kernel takes the rest.
+    /// `apply_strided` with the AMX tile path when `amx` (and the depth fits
+    /// it: blocks of 32 rows, a short last one padded with zero rows), else
+    /// the vector kernel.
     #[allow(clippy::too_many_arguments)]
     fn product(&self, y: &mut [f32], ldy: usize, accumulate: bool, x: &[f32], ldx: usize, m: usize, amx: bool) {
         assert!(ldx > 0, "bf16 apply: ldx 0");
@@ -145,20 +229,24 @@ impl PackedBf16 {
         let q = self.pairs;
         let mut r0 = 0;
         #[cfg(target_arch = "x86_64")]
-        if amx && self.tiles_fit() && m >= super::amx::MB {
+        if amx && self.tiles_fit() {
             use super::amx::MB;
             let mut xq = vec![0u32; MB * q];
-            while m - r0 >= MB {
-                for rr in 0..MB {
+            while r0 < m {
+                let rows = (m - r0).min(MB);
+                for rr in 0..rows {
                     fill(r0 + rr, &mut xq[rr * q..(rr + 1) * q]);
                 }
+                // A short last block: its missing rows are zeros (their
+                // results are dropped).
+                xq[rows * q..].fill(0);
                 // SAFETY: amx is only passed true from amx::available() (or
                 // by tests after checking it); xq holds MB rows of q pairs, q
                 // a multiple of 16 (tiles_fit); the panels are ⌈n_out/32⌉
-                // panels of q·64 values (asserted above); y rows r0..r0+MB
+                // panels of q·64 values (asserted above); y rows r0..r0+rows
                 // (stride ldy ≥ n_out) exist by the length assert.
-                unsafe { super::amx::block(&xq, q, &self.panels, self.n_out, y[r0 * ldy..].as_mut_ptr(), ldy, accumulate) };
-                r0 += MB;
+                unsafe { super::amx::block(&xq, q, &self.panels, self.n_out, y[r0 * ldy..].as_mut_ptr(), ldy, rows, accumulate) };
+                r0 += rows;
             }
         }
         // One micro-tile's rows in bf16 pairs, converted once and used for
@@ -344,7 +432,7 @@ mod tests {
             let p = PackedBf16::new(&w, n_out, n_in);
             // The tile path where this CPU has it, and the vector kernel alone.
             for amx in [false, true] {
-                if amx && !(crate::model::amx::available() && p.tiles_fit() && m >= crate::model::amx::MB) {
+                if amx && !(crate::model::amx::available() && p.tiles_fit()) {
                     continue;
                 }
                 let mut y = vec![f32::NAN; m * n_out];
@@ -369,6 +457,13 @@ mod tests {
             p.apply(&mut y, false, &x, m);
             let d = y.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
             assert!(d < 1e-4, "{m}×{n_in}·{n_in}×{n_out}: max error {d} against the rounded product");
+            // Few rows (columns split over two threads, or the tile path):
+            // the same sums as `apply`.
+            let mut ys = vec![f32::NAN; m * n_out];
+            p.apply_small(&mut ys, false, &x, m);
+            let mut yv = vec![f32::NAN; m * n_out];
+            p.product(&mut yv, n_out, false, &x, n_in, m, crate::model::amx::available() && p.tiles_fit());
+            assert!(ys.iter().zip(&yv).all(|(a, b)| a.to_bits() == b.to_bits()), "{m}×{n_in}·{n_in}×{n_out}: apply_small differs");
             // And how far that is from the f32 product: bf16's 8 bits.
             let e = y.iter().zip(&plain).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
             assert!(e < 0.02 * (n_in as f32).sqrt() * 0.25, "{m}×{n_in}: {e} from the f32 product");
@@ -459,5 +554,18 @@ mod tests {
             }
             eprintln!("tiles {amx}: {:.2} ms, {:.1} GFLOP/s", best * 1e3, 2.0 * (m * n * k) as f64 / best / 1e9);
         }
+        // 7 rows through 16 different weights (an optimisation step's
+        // products at the keys), streamed from memory as there.
+        let ps: Vec<PackedBf16> = (0..16).map(|i| PackedBf16::new(&vec![0.01f32 * i as f32; n * k], n, k)).collect();
+        let (x7, mut y7) = (vec![0.5f32; 7 * k], vec![0f32; 7 * n]);
+        let mut best = f64::INFINITY;
+        for _ in 0..20 {
+            let t = std::time::Instant::now();
+            for p in &ps {
+                p.apply(&mut y7, false, &x7, 7);
+            }
+            best = best.min(t.elapsed().as_secs_f64());
+        }
+        eprintln!("7 rows, 16 weights streamed: {:.3} ms for 16 products, {:.1} GFLOP/s", best * 1e3, 16.0 * 2.0 * (7 * n * k) as f64 / best / 1e9);
     }
 }

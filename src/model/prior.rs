@@ -207,12 +207,12 @@ impl Prior {
     /// Decodes one code at normalised times, differentiable in z:
     /// (local (K, J, 6), orient (K, 6)).
     pub fn decode_for_optimisation(&self, t: &[f32], z_l: &Tensor, z_g: &Tensor) -> candle_core::Result<(Tensor, Tensor)> {
-        super::fastdec::decode(&self.fast, t, z_l, z_g)
+        super::fastdec::decode(&self.fast, t, z_l, z_g, self.precision)
     }
 
     /// [`Prior::decode_for_optimisation`] as one (K, J·6 + 6) tensor (local 6D, then orientation 6D).
     pub fn decode_rows_for_optimisation(&self, t: &[f32], z_l: &Tensor, z_g: &Tensor) -> candle_core::Result<Tensor> {
-        super::fastdec::decode_rows(&self.fast, t, z_l, z_g)
+        super::fastdec::decode_rows(&self.fast, t, z_l, z_g, self.precision)
     }
 
     pub fn window(&self) -> usize {

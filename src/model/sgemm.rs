@@ -11,15 +11,15 @@ const NR: usize = 32;
 const MR: usize = 12;
 
 /// Multiply-adds below which [`Packed::apply_small`] stays on one thread.
-const SPLIT_MIN: usize = 1 << 18;
+pub(crate) const SPLIT_MIN: usize = 1 << 18;
 
 /// The output pointer shared by the two halves of a split product, which
 /// write disjoint columns.
 #[derive(Clone, Copy)]
-struct SharedOut(*mut f32);
+pub(crate) struct SharedOut(pub(crate) *mut f32);
 
 impl SharedOut {
-    fn get(self) -> *mut f32 {
+    pub(crate) fn get(self) -> *mut f32 {
         self.0
     }
 }

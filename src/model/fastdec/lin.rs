@@ -31,6 +31,8 @@ pub(super) struct Lin {
     packed: Option<(Packed, Packed)>,
     /// W in bf16 for [`Precision::Fast`] decodes, where the CPU has it.
     bf16: Option<PackedBf16>,
+    /// Wᵀ in bf16, for the backward of [`Precision::Fast`] optimisation steps.
+    bf16_t: Option<PackedBf16>,
 }
 
 /// Threads for a product of this size: one below ~4 MFLOP.
@@ -50,6 +52,23 @@ fn packed_product(p: &Packed, y: &mut [f32], x: &[f32], k: usize) {
     } else {
         p.apply(y, false, x, k, threads);
     }
+}
+
+/// y = x·Wᵀ in bf16 as [`packed_product`] splits it: the few rows of an
+/// optimisation step by columns over two cores, long decodes by rows.
+fn bf16_product(p: &PackedBf16, x: &[f32], k: usize) -> Vec<f32> {
+    let (n_in, n_out) = (p.n_in, p.n_out);
+    let mut y = vec![0f32; k * n_out];
+    let threads = threads_for(k, n_out, n_in);
+    if threads == 1 && k < 64 {
+        p.apply_small(&mut y, false, x, k);
+    } else {
+        crate::parallel::for_row_blocks(&mut y, n_out, threads, |block, r0| {
+            let n = block.len() / n_out;
+            p.apply(block, false, &x[r0 * n_in..(r0 + n) * n_in], n);
+        });
+    }
+    y
 }
 
 /// dst (m × n, row-major) = lhs (m × k) · rhs, or dst += lhs · rhs when
@@ -107,9 +126,12 @@ impl Lin {
     pub(super) fn new(w: &Tensor, b: Option<&Tensor>, packed: bool, bf16: bool) -> Result<Self> {
         let (n_out, n_in) = w.dims2()?;
         let w: Vec<f32> = w.flatten_all()?.to_vec1()?;
-        let bf16 = (packed && bf16 && bf16gemm::available()).then(|| PackedBf16::new(&w, n_out, n_in));
+        let bf16 = packed && bf16 && bf16gemm::available();
+        let wt = || -> Vec<f32> { (0..n_in).flat_map(|i| (0..n_out).map(move |o| (o, i))).map(|(o, i)| w[o * n_in + i]).collect() };
+        let bf16_t = bf16.then(|| PackedBf16::new(&wt(), n_in, n_out));
+        let bf16 = bf16.then(|| PackedBf16::new(&w, n_out, n_in));
         let packed = (packed && sgemm::available()).then(|| (Packed::new(&w, n_out, n_in), Packed::transposed(&w, n_out, n_in)));
-        Ok(Lin { w, n_out, n_in, b: b.map(|b| b.to_vec1()).transpose()?, packed, bf16 })
+        Ok(Lin { w, n_out, n_in, b: b.map(|b| b.to_vec1()).transpose()?, packed, bf16, bf16_t })
     }
     /// x (k, in) → x·Wᵀ + b (k, out).
     pub(super) fn apply(&self, x: &[f32], k: usize) -> Result<Vec<f32>> {
@@ -136,20 +158,24 @@ impl Lin {
         let Some(b16) = self.bf16.as_ref().filter(|_| precision == Precision::Fast) else {
             return self.apply(x, k);
         };
-        let (n_in, n_out) = (self.n_in, self.n_out);
-        let mut y = vec![0f32; k * n_out];
-        crate::parallel::for_row_blocks(&mut y, n_out, threads_for(k, n_out, n_in), |block, r0| {
-            let n = block.len() / n_out;
-            b16.apply(block, false, &x[r0 * n_in..(r0 + n) * n_in], n);
-            if let Some(b) = &self.b {
-                for r in block.chunks_exact_mut(n_out) {
-                    for (v, bb) in r.iter_mut().zip(b) {
-                        *v += bb;
-                    }
+        let mut y = bf16_product(b16, x, k);
+        if let Some(b) = &self.b {
+            for r in y.chunks_exact_mut(self.n_out) {
+                for (v, bb) in r.iter_mut().zip(b) {
+                    *v += bb;
                 }
             }
-        });
+        }
         Ok(y)
+    }
+
+    /// [`Lin::back`] with bf16 products for [`Precision::Fast`] where this
+    /// map has them.
+    pub(super) fn back_with(&self, dy: &[f32], k: usize, precision: Precision) -> Result<Vec<f32>> {
+        match self.bf16_t.as_ref().filter(|_| precision == Precision::Fast) {
+            Some(b16) => Ok(bf16_product(b16, dy, k)),
+            None => self.back(dy, k),
+        }
     }
 
     /// dy (k, out) → dy·W (k, in).

@@ -93,7 +93,7 @@ impl FastDecoder {
                 wh: wh.map(|w| Lin::new(w.weight(), None, packed, true)).transpose()?,
                 wpe: Lin::new(wpe.weight(), None, packed, false)?,
                 fused,
-                wz: Lin::new(wz.weight(), wz.bias(), packed, false)?,
+                wz: Lin::new(wz.weight(), wz.bias(), packed, true)?,
                 gamma: g.to_vec1()?,
                 beta: b.to_vec1()?,
             })
@@ -121,15 +121,15 @@ impl FastDecoder {
         })
     }
 
-    fn layer_fwd(&self, l: &Layer, h: Option<&[f32]>, pe: &[f32], z: &[f32], k: usize) -> Result<Saved> {
+    fn layer_fwd(&self, l: &Layer, h: Option<&[f32]>, pe: &[f32], z: &[f32], k: usize, precision: Precision) -> Result<Saved> {
         let w = self.cfg.width;
         let mut a = l.wpe.apply(pe, k)?;
         if let (Some(wh), Some(h)) = (&l.wh, h) {
-            for (x, y) in a.iter_mut().zip(wh.apply(h, k)?) {
+            for (x, y) in a.iter_mut().zip(wh.apply_with(h, k, precision)?) {
                 *x += y;
             }
         }
-        let zt = l.wz.apply(z, 1)?;
+        let zt = l.wz.apply_with(z, 1, precision)?;
         let mut xhat = vec![0f32; k * w];
         let mut inv = vec![0f32; k];
         let mut out = vec![0f32; k * w];
@@ -258,22 +258,22 @@ impl FastDecoder {
     }
 
     /// Outputs (k, J·6 + 6): local 6D rotations then root orientation.
-    fn forward(&self, t: &[f32], zl: &[f32], zg: &[f32], keep: bool) -> Result<(Vec<f32>, Vec<Saved>)> {
+    fn forward(&self, t: &[f32], zl: &[f32], zg: &[f32], keep: bool, precision: Precision) -> Result<(Vec<f32>, Vec<Saved>)> {
         let k = t.len();
         let p = pe(t, self.cfg.pe_freqs);
         let zlg: Vec<f32> = zl.iter().chain(zg).copied().collect();
         let mut saved = Vec::new();
         let mut h: Option<Vec<f32>> = None;
         for l in &self.local {
-            let s = self.layer_fwd(l, h.as_deref(), &p, zl, k)?;
+            let s = self.layer_fwd(l, h.as_deref(), &p, zl, k, precision)?;
             h = Some(s.out.clone());
             saved.push(s);
         }
         let h = h.expect("local layers");
-        let local = self.local_out.apply(&h, k)?;
+        let local = self.local_out.apply_with(&h, k, precision)?;
         let mut g = h;
         for l in &self.global {
-            let s = self.layer_fwd(l, Some(&g), &p, &zlg, k)?;
+            let s = self.layer_fwd(l, Some(&g), &p, &zlg, k, precision)?;
             g = s.out.clone();
             saved.push(s);
         }
@@ -290,7 +290,7 @@ impl FastDecoder {
         Ok((out, saved))
     }
 
-    fn backward(&self, saved: &[Saved], grad: &[f32], k: usize) -> Result<(Vec<f32>, Vec<f32>)> {
+    fn backward(&self, saved: &[Saved], grad: &[f32], k: usize, precision: Precision) -> Result<(Vec<f32>, Vec<f32>)> {
         let (j6, w) = (self.cfg.joints * 6, self.cfg.width);
         let (zl_n, zg_n) = (self.cfg.z_local, self.cfg.z_global);
         let mut d_local = Vec::with_capacity(k * j6);
@@ -306,27 +306,27 @@ impl FastDecoder {
         for (i, l) in self.global.iter().enumerate().rev() {
             self.layer_bwd(l, &saved[nl + i], &mut dg, k);
             let sum = column_sums(&dg, w);
-            let dz = l.wz.back(&sum, 1)?;
+            let dz = l.wz.back_with(&sum, 1, precision)?;
             for (a, b) in dzl.iter_mut().zip(&dz[..zl_n]) {
                 *a += b;
             }
             for (a, b) in dzg.iter_mut().zip(&dz[zl_n..]) {
                 *a += b;
             }
-            dg = l.wh.as_ref().expect("global layers read the trunk").back(&dg, k)?;
+            dg = l.wh.as_ref().expect("global layers read the trunk").back_with(&dg, k, precision)?;
         }
-        let mut dh = self.local_out.back(&d_local, k)?;
+        let mut dh = self.local_out.back_with(&d_local, k, precision)?;
         for (a, b) in dh.iter_mut().zip(&dg) {
             *a += b;
         }
         for (i, l) in self.local.iter().enumerate().rev() {
             self.layer_bwd(l, &saved[i], &mut dh, k);
             let sum = column_sums(&dh, w);
-            for (a, b) in dzl.iter_mut().zip(l.wz.back(&sum, 1)?) {
+            for (a, b) in dzl.iter_mut().zip(l.wz.back_with(&sum, 1, precision)?) {
                 *a += b;
             }
             if let Some(wh) = &l.wh {
-                dh = wh.back(&dh, k)?;
+                dh = wh.back_with(&dh, k, precision)?;
             }
         }
         Ok((dzl, dzg))
@@ -375,7 +375,7 @@ mod tests {
         let cat = Tensor::cat(&[out.local.reshape((4, 24)).unwrap(), out.orient.reshape((4, 6)).unwrap()], 1).unwrap();
         let g1 = (cat.clone() * &weights).unwrap().sum_all().unwrap().backward().unwrap();
         // Fast path.
-        let (l, o) = decode(&fast, &t, zl.as_tensor(), zg.as_tensor()).unwrap();
+        let (l, o) = decode(&fast, &t, zl.as_tensor(), zg.as_tensor(), Precision::Exact).unwrap();
         let cat2 = Tensor::cat(&[l.reshape((4, 24)).unwrap(), o.clone()], 1).unwrap();
         let d = (&cat - &cat2).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
         assert!(d < 1e-4, "values differ by {d}");
@@ -408,7 +408,7 @@ mod tests {
         let om = dec.forward(&tm, &dec.z_terms(zl.as_tensor(), zg.as_tensor()).unwrap()).unwrap();
         let cm = Tensor::cat(&[om.local.reshape((150, 24)).unwrap(), om.orient.reshape((150, 6)).unwrap()], 1).unwrap();
         let ga = (cm * &wm).unwrap().sum_all().unwrap().backward().unwrap();
-        let gb = (decode_rows(&fast, &many, zl.as_tensor(), zg.as_tensor()).unwrap() * &wm).unwrap().sum_all().unwrap().backward().unwrap();
+        let gb = (decode_rows(&fast, &many, zl.as_tensor(), zg.as_tensor(), Precision::Exact).unwrap() * &wm).unwrap().sum_all().unwrap().backward().unwrap();
         for v in [&zl, &zg] {
             let (a, b) = (ga.get(v.as_tensor()).unwrap(), gb.get(v.as_tensor()).unwrap());
             let d = (a - b).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
@@ -428,6 +428,7 @@ mod tests {
 
 #[cfg(test)]
 mod timing {
+    use super::Precision;
 
     /// The pieces `screenshots/jax_decoder_bench.py` times in JAX, here:
     /// `cargo test --release --lib fastdec::timing -- --ignored --nocapture`.
@@ -448,36 +449,39 @@ mod timing {
         };
         let keys: Vec<f32> = (0..=120).step_by(20).map(|f| f as f32 / 127.0).collect();
         let out = dec.cfg.joints * 6 + 6;
-        let ms_keys = best(3, &mut || {
-            for _ in 0..600 {
-                let (y, saved) = dec.forward(&keys, &zl, &zg, true).unwrap();
-                std::hint::black_box(dec.backward(&saved, &vec![1e-3; y.len()], keys.len()).unwrap());
-            }
-        });
-        let t128: Vec<f32> = (0..128).map(|f| f as f32 / 127.0).collect();
-        let ms_128 = best(10, &mut || {
-            let (_, saved) = dec.forward(&t128, &zl, &zg, true).unwrap();
-            std::hint::black_box(dec.backward(&saved, &vec![1e-3; 128 * out], 128).unwrap());
-        });
-        let t64: Vec<f32> = (0..64).map(|f| f as f32 / 127.0).collect();
-        let ms_64 = best(10, &mut || {
-            let (_, saved) = dec.forward(&t64, &zl, &zg, true).unwrap();
-            std::hint::black_box(dec.backward(&saved, &vec![1e-3; 64 * out], 64).unwrap());
-        });
-        let zlt = candle_core::Tensor::from_vec(zl.clone(), (1, zl.len()), &candle_core::Device::Cpu).unwrap();
-        let zgt = candle_core::Tensor::from_vec(zg.clone(), (1, zg.len()), &candle_core::Device::Cpu).unwrap();
-        let (vl, vg) = (candle_core::Var::from_tensor(&zlt).unwrap(), candle_core::Var::from_tensor(&zgt).unwrap());
-        let ms_op = best(10, &mut || {
-            let y = super::decode_rows(dec, &t128, vl.as_tensor(), vg.as_tensor()).unwrap();
-            std::hint::black_box(y.sum_all().unwrap().backward().unwrap());
-        });
-        eprintln!("64 rows one thread fwd+bwd {ms_64:.2} ms; 128 rows through the op {ms_op:.2} ms");
-        let t2400: Vec<f32> = (0..2400).map(|f| f as f32 / 2399.0).collect();
-        let ms_2400 = best(5, &mut || {
-            std::hint::black_box(dec.decode(&t2400, &zl, &zg).unwrap());
-        });
-        eprintln!(
-            "{{\"decoder_fwd_bwd_7_keys_x600_ms\": {ms_keys:.1}, \"fwd_bwd_128_frames_ms\": {ms_128:.2}, \"decode_2400_frames_field_ms\": {ms_2400:.1}}}"
-        );
+        for precision in [Precision::Exact, Precision::Fast] {
+            eprintln!("{precision:?}:");
+            let ms_keys = best(3, &mut || {
+                for _ in 0..600 {
+                    let (y, saved) = dec.forward(&keys, &zl, &zg, true, precision).unwrap();
+                    std::hint::black_box(dec.backward(&saved, &vec![1e-3; y.len()], keys.len(), precision).unwrap());
+                }
+            });
+            let t128: Vec<f32> = (0..128).map(|f| f as f32 / 127.0).collect();
+            let ms_128 = best(10, &mut || {
+                let (_, saved) = dec.forward(&t128, &zl, &zg, true, precision).unwrap();
+                std::hint::black_box(dec.backward(&saved, &vec![1e-3; 128 * out], 128, precision).unwrap());
+            });
+            let t64: Vec<f32> = (0..64).map(|f| f as f32 / 127.0).collect();
+            let ms_64 = best(10, &mut || {
+                let (_, saved) = dec.forward(&t64, &zl, &zg, true, precision).unwrap();
+                std::hint::black_box(dec.backward(&saved, &vec![1e-3; 64 * out], 64, precision).unwrap());
+            });
+            let zlt = candle_core::Tensor::from_vec(zl.clone(), (1, zl.len()), &candle_core::Device::Cpu).unwrap();
+            let zgt = candle_core::Tensor::from_vec(zg.clone(), (1, zg.len()), &candle_core::Device::Cpu).unwrap();
+            let (vl, vg) = (candle_core::Var::from_tensor(&zlt).unwrap(), candle_core::Var::from_tensor(&zgt).unwrap());
+            let ms_op = best(10, &mut || {
+                let y = super::decode_rows(dec, &t128, vl.as_tensor(), vg.as_tensor(), precision).unwrap();
+                std::hint::black_box(y.sum_all().unwrap().backward().unwrap());
+            });
+            eprintln!("64 rows one thread fwd+bwd {ms_64:.2} ms; 128 rows through the op {ms_op:.2} ms");
+            let t2400: Vec<f32> = (0..2400).map(|f| f as f32 / 2399.0).collect();
+            let ms_2400 = best(5, &mut || {
+                std::hint::black_box(dec.decode_with(&t2400, &zl, &zg, precision).unwrap());
+            });
+            eprintln!(
+                "{{\"decoder_fwd_bwd_7_keys_x600_ms\": {ms_keys:.1}, \"fwd_bwd_128_frames_ms\": {ms_128:.2}, \"decode_2400_frames_field_ms\": {ms_2400:.1}}}"
+            );
+        }
     }
 }

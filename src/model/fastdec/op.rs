@@ -6,11 +6,13 @@ use std::sync::Arc;
 
 use candle_core::{CpuStorage, CustomOp2, Layout, Result, Shape, Tensor};
 
-use super::{FastDecoder, Saved};
+use super::{FastDecoder, Precision, Saved};
 
 struct DecodeOp {
     dec: Arc<FastDecoder>,
     t: Vec<f32>,
+    /// The arithmetic of the products (forward and backward alike).
+    precision: Precision,
     /// The forward's activations, for the backward that follows it in every
     /// optimisation step (candle calls them separately): (z_l, z_g, saved).
     saved: std::sync::Mutex<Option<SavedForward>>,
@@ -36,11 +38,11 @@ impl DecodeOp {
     fn forward(&self, zl: &[f32], zg: &[f32]) -> Result<(Vec<f32>, Blocks)> {
         let blocks = row_blocks(self.t.len());
         if blocks.len() == 1 {
-            let (out, saved) = self.dec.forward(&self.t, zl, zg, true)?;
+            let (out, saved) = self.dec.forward(&self.t, zl, zg, true, self.precision)?;
             return Ok((out, vec![(0..self.t.len(), saved)]));
         }
         let todo: Vec<usize> = (0..blocks.len()).collect();
-        let solve = |i: usize, _: &mut dyn FnMut(&crate::edit::tto::Progress)| self.dec.forward(&self.t[blocks[i].clone()], zl, zg, true);
+        let solve = |i: usize, _: &mut dyn FnMut(&crate::edit::tto::Progress)| self.dec.forward(&self.t[blocks[i].clone()], zl, zg, true, self.precision);
         let mut done = crate::parallel::run_pieces(&todo, &std::sync::atomic::AtomicBool::new(false), &mut |_| {}, &solve);
         done.sort_by_key(|d| d.0);
         let (mut out, mut saved) = (Vec::new(), Vec::new());
@@ -56,12 +58,12 @@ impl DecodeOp {
     fn backward(&self, saved: &Blocks, grad: &[f32]) -> Result<(Vec<f32>, Vec<f32>)> {
         let row = self.dec.cfg.joints * 6 + 6;
         if let [(b, s)] = saved.as_slice() {
-            return self.dec.backward(s, &grad[b.start * row..b.end * row], b.len());
+            return self.dec.backward(s, &grad[b.start * row..b.end * row], b.len(), self.precision);
         }
         let todo: Vec<usize> = (0..saved.len()).collect();
         let solve = |i: usize, _: &mut dyn FnMut(&crate::edit::tto::Progress)| {
             let (b, s) = &saved[i];
-            self.dec.backward(s, &grad[b.start * row..b.end * row], b.len())
+            self.dec.backward(s, &grad[b.start * row..b.end * row], b.len(), self.precision)
         };
         let (mut dl, mut dg) = (vec![0f32; self.dec.cfg.z_local], vec![0f32; self.dec.cfg.z_global]);
         for (_, r) in crate::parallel::run_pieces(&todo, &std::sync::atomic::AtomicBool::new(false), &mut |_| {}, &solve) {
@@ -100,9 +102,10 @@ impl CustomOp2 for DecodeOp {
 }
 
 /// Decodes one clip's code at normalised times `t`: (local (K, J, 6), orient (K, 6)),
-/// differentiable with respect to z_l (1, Z_l) and z_g (1, Z_g).
-pub fn decode(dec: &Arc<FastDecoder>, t: &[f32], z_l: &Tensor, z_g: &Tensor) -> Result<(Tensor, Tensor)> {
-    let out = decode_rows(dec, t, z_l, z_g)?;
+/// differentiable with respect to z_l (1, Z_l) and z_g (1, Z_g), with the
+/// products in `precision` (forward and backward).
+pub fn decode(dec: &Arc<FastDecoder>, t: &[f32], z_l: &Tensor, z_g: &Tensor, precision: Precision) -> Result<(Tensor, Tensor)> {
+    let out = decode_rows(dec, t, z_l, z_g, precision)?;
     let (k, j6) = (t.len(), dec.cfg.joints * 6);
     let local = out.narrow(1, 0, j6)?.reshape((k, dec.cfg.joints, 6))?;
     let orient = out.narrow(1, j6, 6)?;
@@ -110,6 +113,6 @@ pub fn decode(dec: &Arc<FastDecoder>, t: &[f32], z_l: &Tensor, z_g: &Tensor) -> 
 }
 
 /// The same as one (K, J·6 + 6) tensor: each row the local 6D rotations, then the orientation's.
-pub fn decode_rows(dec: &Arc<FastDecoder>, t: &[f32], z_l: &Tensor, z_g: &Tensor) -> Result<Tensor> {
-    z_l.contiguous()?.apply_op2(&z_g.contiguous()?, DecodeOp { dec: dec.clone(), t: t.to_vec(), saved: Default::default() })
+pub fn decode_rows(dec: &Arc<FastDecoder>, t: &[f32], z_l: &Tensor, z_g: &Tensor, precision: Precision) -> Result<Tensor> {
+    z_l.contiguous()?.apply_op2(&z_g.contiguous()?, DecodeOp { dec: dec.clone(), t: t.to_vec(), precision, saved: Default::default() })
 }
