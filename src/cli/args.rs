@@ -190,6 +190,18 @@ pub enum EvalCmd {
     Sample(EvalSampleArgs),
     /// Retargeting round trips and in-betweening on foreign rigs made from DIR's clips (one per style).
     Retarget(EvalRetargetArgs),
+    /// Root-path and rotation differences between the default (bf16) and the f32 decode of DIR's windows.
+    Precision {
+        #[arg(long)]
+        data: PathBuf,
+        #[arg(long)]
+        model: Option<PathBuf>,
+        /// Decode at this rate.
+        #[arg(long, default_value_t = 30.0)]
+        fps: f32,
+        #[arg(long)]
+        json: bool,
+    },
     /// Encode and decode every 128-frame window of every clip in DIR.
     Recon {
         #[arg(long)]

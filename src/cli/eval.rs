@@ -20,6 +20,21 @@ pub fn recon(data: &Path, model: Option<&Path>, json: bool) -> Result<()> {
     ))
 }
 
+pub fn precision(data: &Path, model: Option<&Path>, fps: f32, json: bool) -> Result<()> {
+    if !(fps.is_finite() && (1.0..=1000.0).contains(&fps)) {
+        bail!("--fps {fps}: expected a rate between 1 and 1000");
+    }
+    let mut prior = load_prior(model)?;
+    let r = nemf::eval::precision::run(&mut prior, data, fps)?;
+    if json {
+        return say_json(&r);
+    }
+    say(format_args!(
+        "{} windows at {} fps, default against f32: root {:.3} cm mean, {:.2} cm max ({:.2} cm 95th percentile of windows); rotations {:.4}° mean, {:.3}° max",
+        r.windows, r.fps, r.root_mean_cm, r.root_max_cm, r.root_window_p95_cm, r.rot_mean_deg, r.rot_max_deg
+    ))
+}
+
 /// `--gaps 5,10` (frames), or the mode's defaults.
 fn parse_gaps(gaps: Option<&str>, mode: Mode) -> Result<Vec<usize>> {
     let Some(g) = gaps else {

@@ -36,6 +36,7 @@ pub fn run(cmd: Option<Cmd>) -> Result<()> {
         Cmd::FitLatent(a) => train::fit_latent(a),
         Cmd::Export(a) => train::export(a),
         Cmd::Eval { what: EvalCmd::Recon { data, model, json } } => eval::recon(&data, model.as_deref(), json),
+        Cmd::Eval { what: EvalCmd::Precision { data, model, fps, json } } => eval::precision(&data, model.as_deref(), fps, json),
         Cmd::Eval { what: EvalCmd::Inbetween(a) } => eval::inbetween(a),
         Cmd::Eval { what: EvalCmd::Sample(a) } => eval::sample(a),
         Cmd::Eval { what: EvalCmd::Retarget(a) } => eval::retarget(a),

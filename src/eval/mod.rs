@@ -4,6 +4,7 @@ pub mod bench;
 pub mod fid;
 pub mod latent;
 pub mod metrics;
+pub mod precision;
 pub mod recon;
 pub mod retarget;
 pub mod tasks;

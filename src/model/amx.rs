@@ -1,8 +1,10 @@
-//! Intel AMX tile products for the bf16 display decode ([`super::bf16gemm`]).
+//! Intel AMX tile products for the bf16 decodes and optimisation steps
+//! ([`super::bf16gemm`]).
 //! Where a CPU has AMX-BF16 (Sapphire Rapids and later), one `tdpbf16ps`
 //! multiplies a 16 × 32 bf16 tile by a 32 × 16 one into 16 × 16 f32 sums:
-//! 8192 multiply-adds per instruction against `vdpbf16ps`'s 32, which is
-//! where most of a 240 fps decode's time went. The operands are the same
+//! 8192 multiply-adds per instruction against `vdpbf16ps`'s 32 (measured
+//! here: ~500 GFLOP/s a core against ~90 for the vector kernel, its tile
+//! loads being the limit; the instruction alone runs at 2.5 TFLOP/s). The operands are the same
 //! bf16 values as the vector kernel's and the sums are f32, so the two differ
 //! only in the order of their additions (tested in `bf16gemm`).
 //!

@@ -1,17 +1,22 @@
-//! y = x·Wᵀ with bf16 products and f32 sums, for the long inference decodes
-//! (the motion shown and written at the playback rate). AVX512_BF16's
-//! `vdpbf16ps` does twice the multiply-adds of an f32 FMA per instruction,
-//! and on these cores the f32 kernel ([`super::sgemm`]) already runs at its
-//! peak, so this is the only way to halve the display decode's arithmetic.
-//! Weights and activations are rounded to 8 mantissa bits (round to nearest
-//! even) and every sum is kept in f32; what that does to a decoded motion is
-//! measured against the f32 decode (README, "Decoding precision") and
-//! tested in `fastdec`. Test-time optimisation never uses it.
+//! y = x·Wᵀ with bf16 products and f32 sums, for [`super::fastdec::Precision::Fast`]
+//! decodes and optimisation steps. Where the CPU has AMX-BF16 the products
+//! of 16 rows and more run on the tile unit ([`super::amx`], ~4× the vector
+//! kernel); otherwise, and for the few rows of an optimisation step at the
+//! keys, AVX512_BF16's `vdpbf16ps` (twice the multiply-adds of an f32 FMA per
+//! instruction; on some cores, as Sapphire Rapids', no faster than the f32
+//! kernel, so there the gain is halved weight traffic). Weights and
+//! activations are rounded to 8 mantissa bits (round to nearest even) and
+//! every sum is kept in f32; what that does to a decoded motion and to an
+//! in-between is measured against f32 (README, "Decoding precision") and
+//! tested in `fastdec` and `tests/shipped_model.rs`.
 
 /// Columns per panel: two 16-lane accumulators per row.
 const NR: usize = 32;
 /// Rows per micro-tile (24 accumulators + 2 weight registers + 1 broadcast).
 const MR: usize = 12;
+/// Below this many rows a product stays on the vector kernel even where the
+/// tile unit is: a tile block of 32 rows costs as much for 7 rows as for 32.
+const FEW_ROWS: usize = 16;
 
 /// Whether this CPU has the instructions (AVX-512F and AVX512_BF16).
 pub fn available() -> bool {
@@ -97,7 +102,9 @@ impl PackedBf16 {
         assert!(x.len() >= m * self.n_in && y.len() >= m * self.n_out, "bf16 apply_small: short buffers");
         assert!(available(), "bf16 kernel needs AVX512_BF16");
         let np = self.n_out.div_ceil(NR);
-        let amx = super::amx::available() && self.tiles_fit();
+        // A tile block costs the same for 7 rows as for 32 (measured: the
+        // 7 keys' products are faster on the vector kernel over both cores).
+        let amx = super::amx::available() && self.tiles_fit() && m >= FEW_ROWS;
         if np < 2 || m * self.n_in * self.n_out < super::sgemm::SPLIT_MIN || crate::parallel::threads() < 2 {
             self.product(y, self.n_out, accumulate, x, self.n_in, m, amx);
             return;
@@ -133,7 +140,7 @@ impl PackedBf16 {
         let q = self.pairs;
         assert!(xq.len() >= m * q && panels.end <= self.n_out.div_ceil(NR));
         #[cfg(target_arch = "x86_64")]
-        if super::amx::available() && self.tiles_fit() {
+        if super::amx::available() && self.tiles_fit() && m >= FEW_ROWS {
             use super::amx::MB;
             assert!(xq.len() >= m.next_multiple_of(MB) * q, "bf16 panel_range: tile rows not padded");
             let (c0, c1) = (panels.start * NR, (panels.end * NR).min(self.n_out));
@@ -229,7 +236,7 @@ impl PackedBf16 {
         let q = self.pairs;
         let mut r0 = 0;
         #[cfg(target_arch = "x86_64")]
-        if amx && self.tiles_fit() {
+        if amx && self.tiles_fit() && m >= FEW_ROWS {
             use super::amx::MB;
             let mut xq = vec![0u32; MB * q];
             while r0 < m {
@@ -432,7 +439,7 @@ mod tests {
             let p = PackedBf16::new(&w, n_out, n_in);
             // The tile path where this CPU has it, and the vector kernel alone.
             for amx in [false, true] {
-                if amx && !(crate::model::amx::available() && p.tiles_fit()) {
+                if amx && !(crate::model::amx::available() && p.tiles_fit() && m >= FEW_ROWS) {
                     continue;
                 }
                 let mut y = vec![f32::NAN; m * n_out];
@@ -462,7 +469,7 @@ mod tests {
             let mut ys = vec![f32::NAN; m * n_out];
             p.apply_small(&mut ys, false, &x, m);
             let mut yv = vec![f32::NAN; m * n_out];
-            p.product(&mut yv, n_out, false, &x, n_in, m, crate::model::amx::available() && p.tiles_fit());
+            p.product(&mut yv, n_out, false, &x, n_in, m, crate::model::amx::available());
             assert!(ys.iter().zip(&yv).all(|(a, b)| a.to_bits() == b.to_bits()), "{m}×{n_in}·{n_in}×{n_out}: apply_small differs");
             // And how far that is from the f32 product: bf16's 8 bits.
             let e = y.iter().zip(&plain).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);

@@ -95,7 +95,7 @@ pub struct Prior {
     /// The distribution of real motions' codes, for sampling (None: N(0, I)).
     pub latent: Option<super::latent_prior::LatentPrior>,
     pub path: PathBuf,
-    /// Arithmetic of [`Prior::decode`] (optimisation is always f32).
+    /// Arithmetic of the decoder's products, in decodes and optimisation steps alike.
     pub precision: super::fastdec::Precision,
 }
 
@@ -110,8 +110,9 @@ fn build<T>(path: &Path, r: candle_core::Result<T>) -> Result<T, WeightsError> {
     r.map_err(|e| WeightsError::Build { path: path.display().to_string(), msg: e.to_string() })
 }
 
-/// `NEMF_DECODE=exact` decodes in f32 throughout (bit-stable across CPUs
-/// with and without AVX512_BF16); unset or `fast`: [`Precision::Fast`].
+/// `NEMF_DECODE=exact` decodes and optimises in f32 throughout (bit-stable
+/// across CPUs with and without AVX512_BF16 / AMX); unset or `fast`:
+/// [`Precision::Fast`].
 fn precision_from_env() -> super::fastdec::Precision {
     use super::fastdec::Precision;
     match std::env::var("NEMF_DECODE").as_deref() {

@@ -7,14 +7,17 @@ use candle_core::{Result, Tensor};
 use crate::model::bf16gemm::{self, PackedBf16};
 use crate::model::sgemm::{self, Packed};
 
-/// The arithmetic of an inference decode's hidden-layer products.
+/// The arithmetic of the decoder's products, in decodes and optimisation
+/// steps alike.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum Precision {
-    /// f32 throughout (optimisation always; evaluation and exports by choice).
+    /// f32 throughout (`NEMF_DECODE=exact`: bit-stable across CPUs).
     Exact,
-    /// Hidden 512×512 products with bf16 operands and f32 sums where the CPU
-    /// has AVX512_BF16 (twice the arithmetic rate), f32 elsewhere. The input
-    /// (positional encoding, code) and output layers stay f32.
+    /// The hidden, code and joint-rotation products with bf16 operands and
+    /// f32 sums where the CPU has AVX512_BF16 (on the tile unit where it has
+    /// AMX), f32 elsewhere; the first layer's encoding product and the root
+    /// orientation's output (6 values) stay f32. The root predictor always
+    /// runs in f32.
     #[default]
     Fast,
 }
