@@ -82,13 +82,96 @@ struct Config([u8; 64]);
 
 impl Config {
     fn new() -> Self {
+        Self::with_rows(16)
+    }
+
+    /// The sums (tmm0–3) and row tiles (tmm4–5) `rows` ≤ 16 rows high; the
+    /// weight tiles (tmm6–7) 16 pair rows.
+    fn with_rows(rows: u8) -> Self {
         let mut c = [0u8; 64];
         c[0] = 1;
         for t in 0..8 {
             c[16 + 2 * t..18 + 2 * t].copy_from_slice(&64u16.to_le_bytes());
-            c[48 + t] = 16;
+            c[48 + t] = if t >= 6 { 16 } else { rows };
         }
         Config(c)
+    }
+}
+
+/// y (+)= x · Wᵀ for `rows` ≤ 16 rows (an optimisation step's keys): tiles
+/// configured `rows` high, so nothing is padded, and one row tile against
+/// both halves of each panel (two sums, three loads a depth step). Layout
+/// and rules as [`block`]; a partial last panel goes through a scratch tile.
+///
+/// # Safety
+/// As [`block`], with `xq` holding `rows · q` pairs and `y` `rows` rows;
+/// 1 ≤ rows ≤ 16.
+#[cfg(target_arch = "x86_64")]
+#[allow(clippy::too_many_arguments)]
+pub unsafe fn few(xq: &[u32], q: usize, panels: &[u16], n_out: usize, y: *mut f32, ldy: usize, rows: usize, accumulate: bool) {
+    let np = n_out.div_ceil(32);
+    debug_assert!((1..=16).contains(&rows) && q > 0 && q.is_multiple_of(16) && xq.len() >= rows * q && panels.len() >= np * q * 64);
+    let cfg = Config::with_rows(rows as u8);
+    let (sa, sb) = (q * 4, 128usize);
+    // SAFETY: as in `block`: the grant is there (`# Safety`); x tile loads
+    // read `rows` rows of 64 bytes at byte offset 64·k < 4q; weight tiles 16
+    // pair rows of one panel; y's tiles are `rows` rows × 16 f32 inside the
+    // panel's 32 columns, or in the scratch tile whose `cols` existing
+    // columns are copied.
+    unsafe {
+        std::arch::asm!("ldtilecfg [{0}]", in(reg) cfg.0.as_ptr(), options(nostack, readonly));
+        let mut scratch = [0f32; 16 * 32];
+        for p in 0..np {
+            let cols = (n_out - p * 32).min(32);
+            let w = panels.as_ptr().add(p * q * 64) as *const u8;
+            let (y0, sy) = if cols == 32 {
+                (y.add(p * 32) as *mut u8, ldy * 4)
+            } else {
+                if accumulate {
+                    for r in 0..rows {
+                        std::ptr::copy_nonoverlapping(y.add(r * ldy + p * 32), scratch.as_mut_ptr().add(r * 32), cols);
+                    }
+                }
+                (scratch.as_mut_ptr() as *mut u8, 128)
+            };
+            std::arch::asm!(
+                "test {acc}, {acc}",
+                "jz 3f",
+                "tileloadd tmm0, [{y0} + {sy}*1]",
+                "tileloadd tmm1, [{y0} + {sy}*1 + 64]",
+                "jmp 2f",
+                "3:",
+                "tilezero tmm0",
+                "tilezero tmm1",
+                "2:",
+                "tileloadd tmm4, [{a0} + {sa}*1]",
+                "tileloadd tmm6, [{w} + {sb}*1]",
+                "tileloadd tmm7, [{w} + {sb}*1 + 64]",
+                "tdpbf16ps tmm0, tmm4, tmm6",
+                "tdpbf16ps tmm1, tmm4, tmm7",
+                "add {a0}, 64",
+                "add {w}, 2048",
+                "dec {k}",
+                "jnz 2b",
+                "tilestored [{y0} + {sy}*1], tmm0",
+                "tilestored [{y0} + {sy}*1 + 64], tmm1",
+                acc = in(reg) accumulate as usize,
+                a0 = inout(reg) xq.as_ptr() => _,
+                w = inout(reg) w => _,
+                k = inout(reg) q / 16 => _,
+                sa = in(reg) sa,
+                sb = in(reg) sb,
+                y0 = in(reg) y0,
+                sy = in(reg) sy,
+                options(nostack),
+            );
+            if cols < 32 {
+                for r in 0..rows {
+                    std::ptr::copy_nonoverlapping(scratch.as_ptr().add(r * 32), y.add(r * ldy + p * 32), cols);
+                }
+            }
+        }
+        std::arch::asm!("tilerelease", options(nostack, nomem));
     }
 }
 

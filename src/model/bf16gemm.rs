@@ -18,6 +18,13 @@ const MR: usize = 12;
 /// tile unit is: a tile block of 32 rows costs as much for 7 rows as for 32.
 const FEW_ROWS: usize = 16;
 
+/// Whether products of up to 16 rows use row-sized tiles (`amx::few`);
+/// `NEMF_KEY_TILES=off` to time the vector kernel against them.
+fn key_tiles() -> bool {
+    static ON: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *ON.get_or_init(|| super::amx::available() && std::env::var("NEMF_KEY_TILES").map_or(true, |v| v != "off"))
+}
+
 /// Whether this CPU has the instructions (AVX-512F and AVX512_BF16).
 pub fn available() -> bool {
     #[cfg(target_arch = "x86_64")]
@@ -102,8 +109,9 @@ impl PackedBf16 {
         assert!(x.len() >= m * self.n_in && y.len() >= m * self.n_out, "bf16 apply_small: short buffers");
         assert!(available(), "bf16 kernel needs AVX512_BF16");
         let np = self.n_out.div_ceil(NR);
-        // A tile block costs the same for 7 rows as for 32 (measured: the
-        // 7 keys' products are faster on the vector kernel over both cores).
+        // Below FEW_ROWS rows the tile path is amx::few (row-sized tiles),
+        // taken inside `product` / `panel_range`; both halves of a split run
+        // it (measured: 7 keys × 600 steps 390–415 ms split, 465–475 not).
         let amx = super::amx::available() && self.tiles_fit() && m >= FEW_ROWS;
         if np < 2 || m * self.n_in * self.n_out < super::sgemm::SPLIT_MIN || crate::parallel::threads() < 2 {
             self.product(y, self.n_out, accumulate, x, self.n_in, m, amx);
@@ -139,6 +147,18 @@ impl PackedBf16 {
     unsafe fn panel_range(&self, y: *mut f32, accumulate: bool, xq: &[u32], m: usize, panels: std::ops::Range<usize>) {
         let q = self.pairs;
         assert!(xq.len() >= m * q && panels.end <= self.n_out.div_ceil(NR));
+        #[cfg(target_arch = "x86_64")]
+        if super::amx::available() && self.tiles_fit() && m <= 16 && key_tiles() {
+            let (c0, c1) = (panels.start * NR, (panels.end * NR).min(self.n_out));
+            let w = &self.panels[panels.start * q * 2 * NR..panels.end * q * 2 * NR];
+            // SAFETY: the tile unit is there (checked); xq holds m ≤ 16 rows
+            // of q pairs (asserted), q a multiple of 16 (tiles_fit); `w` is
+            // the range's panels; y's m rows from column c0 hold c1 − c0
+            // columns of the m·n_out values of `# Safety`, which no other
+            // thread writes meanwhile.
+            unsafe { super::amx::few(xq, q, w, c1 - c0, y.add(c0), self.n_out, m, accumulate) };
+            return;
+        }
         #[cfg(target_arch = "x86_64")]
         if super::amx::available() && self.tiles_fit() && m >= FEW_ROWS {
             use super::amx::MB;
@@ -235,6 +255,19 @@ impl PackedBf16 {
         assert_eq!(self.panels.len(), self.n_out.div_ceil(NR) * self.pairs * 2 * NR);
         let q = self.pairs;
         let mut r0 = 0;
+        #[cfg(target_arch = "x86_64")]
+        if self.tiles_fit() && (1..FEW_ROWS).contains(&m) && key_tiles() {
+            let mut xq = vec![0u32; m * q];
+            for r in 0..m {
+                fill(r, &mut xq[r * q..(r + 1) * q]);
+            }
+            // SAFETY: key_tiles() implies amx::available(); xq holds m < 16
+            // rows of q pairs, q a multiple of 16 (tiles_fit); the panels
+            // are ⌈n_out/32⌉ of q·64 values (asserted above); y's m rows
+            // (stride ldy ≥ n_out) exist by the length assert.
+            unsafe { super::amx::few(&xq, q, &self.panels, self.n_out, y.as_mut_ptr(), ldy, m, accumulate) };
+            return;
+        }
         #[cfg(target_arch = "x86_64")]
         if amx && self.tiles_fit() && m >= FEW_ROWS {
             use super::amx::MB;

@@ -449,7 +449,9 @@ mod timing {
         };
         let keys: Vec<f32> = (0..=120).step_by(20).map(|f| f as f32 / 127.0).collect();
         let out = dec.cfg.joints * 6 + 6;
-        for precision in [Precision::Exact, Precision::Fast] {
+        // NEMF_DECODE=exact or fast times one of them (for a profile).
+        let only = std::env::var("NEMF_DECODE").ok();
+        for precision in [Precision::Exact, Precision::Fast].into_iter().filter(|p| only.as_deref().is_none_or(|o| format!("{p:?}").eq_ignore_ascii_case(o))) {
             eprintln!("{precision:?}:");
             let ms_keys = best(3, &mut || {
                 for _ in 0..600 {
