@@ -64,10 +64,11 @@ fn fast_decoding_stays_within_millimetres_of_the_f32_decode() {
             p.precision = Precision::Fast;
             let b = p.decode(&zl, &zg, frames, fps).unwrap().remove(0);
             assert_eq!(a.frames, b.frames);
-            // The root path comes from the predictor reading bf16-decoded
-            // frames: the README measures 0.24 cm at most on validation windows.
+            // The root path comes from the predictor (its products in bf16
+            // too) reading bf16-decoded frames: `nemf eval precision` measures
+            // 0.14 cm on average and 1.3 cm at most on the validation windows.
             let path = a.root_pos.iter().zip(&b.root_pos).map(|(x, y)| (*x - *y).length() * cm).fold(0.0, f32::max);
-            assert!(path < 1.0, "seed {seed}, {fps} fps: root paths differ by up to {path} cm");
+            assert!(path < 2.0, "seed {seed}, {fps} fps: root paths differ by up to {path} cm");
             // Rotation differences, measured from the relative rotation (the
             // angle between two unit quaternions from their dot product
             // reads ~0.05° for identical ones).

@@ -220,7 +220,7 @@ impl<'a> RootPath<'a> {
         let x = crate::edit::gmp_input::features(&pos, &rot, fps, 1.0 / self.m)?.broadcast_sub(&self.x_mean)?.broadcast_div(&self.x_std)?;
         let x = x.unsqueeze(0)?;
         let g = match &self.prior.fast_gmp {
-            Some(f) => crate::model::fastgmp::forward(f, &x)?,
+            Some(f) => crate::model::fastgmp::forward(f, &x, self.prior.precision)?,
             None => gmp.forward(&x)?,
         };
         let g = g.squeeze(0)?.broadcast_mul(&self.g_std)?.broadcast_add(&self.g_mean)?;

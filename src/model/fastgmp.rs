@@ -10,6 +10,8 @@ use std::sync::{Arc, Mutex};
 
 use candle_core::{CpuStorage, CustomOp1, Layout, Result, Shape, Tensor};
 
+use super::bf16gemm::{self, PackedBf16};
+use super::fastdec::Precision;
 use super::gmp::Gmp;
 use super::sgemm::{self, Packed};
 use super::skelconv::{Conv, GroupNormT, PReluT};
@@ -45,6 +47,8 @@ struct ConvBlock {
     outs: Vec<usize>,
     /// (outs × k·ins), columns ordered [tap][input channel].
     w: Packed,
+    /// The same in bf16 for [`Precision::Fast`] (where the CPU has it).
+    wb: Option<PackedBf16>,
     /// `outs` is first_out..first_out + |outs| (written in place).
     first_out: Option<usize>,
     /// `ins` is 0..cin: the padded input is read in place.
@@ -82,16 +86,19 @@ impl FastConv {
             let w = Packed::new(&fw, outs.len(), k * ins.len());
             let back = Packed::new(&bw, ins.len(), k * outs.len());
             let consecutive = |v: &[usize]| v.windows(2).all(|p| p[1] == p[0] + 1).then_some(v[0]);
-            fwd_blocks.push(ConvBlock { first_out: consecutive(&outs), ins: ins.clone(), outs: outs.clone(), w, all_inputs });
-            bwd_blocks.push(ConvBlock { first_out: consecutive(&ins), all_inputs: outs.len() == cout, ins: outs, outs: ins, w: back });
+            let bf16 = bf16gemm::available();
+            let (wb, backb) = (bf16.then(|| PackedBf16::new(&fw, outs.len(), k * ins.len())), bf16.then(|| PackedBf16::new(&bw, ins.len(), k * outs.len())));
+            fwd_blocks.push(ConvBlock { first_out: consecutive(&outs), ins: ins.clone(), outs: outs.clone(), w, wb, all_inputs });
+            bwd_blocks.push(ConvBlock { first_out: consecutive(&ins), all_inputs: outs.len() == cout, ins: outs, outs: ins, w: back, wb: backb });
         }
         let fwd = FastConv { blocks: fwd_blocks, bias: b.to_vec1()?, cin, cout, left: k / 2, k };
         let bwd = FastConv { blocks: bwd_blocks, bias: vec![0.0; cin], cin: cout, cout: cin, left: k - 1 - k / 2, k };
         Ok((fwd, bwd))
     }
 
-    /// x (T × Cin) → (T × Cout), zero padding.
-    fn apply(&self, x: &[f32], t: usize) -> Vec<f32> {
+    /// x (T × Cin) → (T × Cout), zero padding; bf16 products for
+    /// [`Precision::Fast`] where the blocks have them.
+    fn apply(&self, x: &[f32], t: usize, precision: Precision) -> Vec<f32> {
         let k = self.k;
         let mut padded = vec![0f32; (t + k - 1) * self.cin];
         padded[self.left * self.cin..(self.left + t) * self.cin].copy_from_slice(&x[..t * self.cin]);
@@ -116,14 +123,18 @@ impl FastConv {
                     }
                     &gathered
                 };
+                let product = |y: &mut [f32], ldy: usize, acc: bool| match b.wb.as_ref().filter(|_| precision == Precision::Fast) {
+                    Some(wb) => wb.apply_strided(y, ldy, acc, src, ni, n),
+                    None => b.w.apply_strided(y, ldy, acc, src, ni, n),
+                };
                 match b.first_out {
                     // Consecutive output channels: summed into y in place.
-                    Some(o0) => b.w.apply_strided(&mut y[o0..], self.cout, true, src, ni, n),
+                    Some(o0) => product(&mut y[o0..], self.cout, true),
                     None => {
                         out.clear();
                         out.resize(n * b.outs.len(), 0.0);
                         let no = b.outs.len();
-                        b.w.apply_strided(&mut out, no, false, src, ni, n);
+                        product(&mut out, no, false);
                         for (r, o) in out.chunks_exact(no).enumerate() {
                             let yr = &mut y[r * self.cout..(r + 1) * self.cout];
                             for (&c, v) in b.outs.iter().zip(o) {
@@ -255,23 +266,23 @@ impl Block {
         Ok(Block { conv, norm: Norm::new(n, a)?, skip, conv_back, skip_back })
     }
 
-    fn apply(&self, x: &[f32], t: usize, keep: Option<&mut Vec<NormSaved>>) -> Vec<f32> {
-        let mut h = self.conv.apply(x, t);
+    fn apply(&self, x: &[f32], t: usize, keep: Option<&mut Vec<NormSaved>>, precision: Precision) -> Vec<f32> {
+        let mut h = self.conv.apply(x, t, precision);
         match keep {
             Some(k) => k.push(self.norm.apply_saving(&mut h, t)),
             None => self.norm.apply(&mut h, t),
         }
-        for (a, b) in h.iter_mut().zip(self.skip.apply(x, t)) {
+        for (a, b) in h.iter_mut().zip(self.skip.apply(x, t, precision)) {
             *a += b;
         }
         h
     }
 
     /// Gradient at the block's output → at its input.
-    fn backward(&self, mut dh: Vec<f32>, s: &NormSaved, t: usize) -> Vec<f32> {
-        let mut dx = self.skip_back.apply(&dh, t);
+    fn backward(&self, mut dh: Vec<f32>, s: &NormSaved, t: usize, precision: Precision) -> Vec<f32> {
+        let mut dx = self.skip_back.apply(&dh, t, precision);
         self.norm.backward(&mut dh, s, t);
-        for (a, b) in dx.iter_mut().zip(self.conv_back.apply(&dh, t)) {
+        for (a, b) in dx.iter_mut().zip(self.conv_back.apply(&dh, t, precision)) {
             *a += b;
         }
         dx
@@ -291,6 +302,8 @@ pub struct FastGmp {
 pub struct Saved {
     norms: Vec<NormSaved>,
     t: usize,
+    /// The forward's precision, which the backward keeps.
+    precision: Precision,
 }
 
 impl FastGmp {
@@ -322,22 +335,23 @@ impl FastGmp {
         Ok(Some(FastGmp { blocks, out: Packed::new(&w, n_out, n_hidden), out_back: Packed::transposed(&w, n_out, n_hidden), out_bias, n_in }))
     }
 
-    /// x (T × J·15), normalised → (T × 4), normalised: `Gmp::forward` for one clip.
-    pub fn forward(&self, x: &[f32], t: usize) -> Vec<f32> {
-        self.run(x, t, None)
+    /// x (T × J·15), normalised → (T × 4), normalised: `Gmp::forward` for
+    /// one clip, the convolutions' products in `precision`.
+    pub fn forward(&self, x: &[f32], t: usize, precision: Precision) -> Vec<f32> {
+        self.run(x, t, None, precision)
     }
 
     /// The forward, keeping what [`FastGmp::backward`] needs.
-    pub fn forward_saving(&self, x: &[f32], t: usize) -> (Vec<f32>, Saved) {
+    pub fn forward_saving(&self, x: &[f32], t: usize, precision: Precision) -> (Vec<f32>, Saved) {
         let mut norms = Vec::with_capacity(self.blocks.len());
-        let y = self.run(x, t, Some(&mut norms));
-        (y, Saved { norms, t })
+        let y = self.run(x, t, Some(&mut norms), precision);
+        (y, Saved { norms, t, precision })
     }
 
-    fn run(&self, x: &[f32], t: usize, mut keep: Option<&mut Vec<NormSaved>>) -> Vec<f32> {
+    fn run(&self, x: &[f32], t: usize, mut keep: Option<&mut Vec<NormSaved>>, precision: Precision) -> Vec<f32> {
         let mut h = x.to_vec();
         for b in &self.blocks {
-            h = b.apply(&h, t, keep.as_deref_mut());
+            h = b.apply(&h, t, keep.as_deref_mut(), precision);
         }
         let mut y = Vec::with_capacity(t * self.out.n_out);
         for _ in 0..t {
@@ -353,7 +367,7 @@ impl FastGmp {
         let mut dh = vec![0f32; t * self.out_back.n_out];
         self.out_back.apply(&mut dh, false, dy, t, 1);
         for (b, n) in self.blocks.iter().zip(&s.norms).rev() {
-            dh = b.backward(dh, n, t);
+            dh = b.backward(dh, n, t, s.precision);
         }
         dh
     }
@@ -363,6 +377,7 @@ impl FastGmp {
 /// input gradient written out by hand.
 struct GmpOp {
     gmp: Arc<FastGmp>,
+    precision: Precision,
     /// The forward's input and activations, for the backward that follows it.
     saved: Mutex<Option<(Vec<f32>, Saved)>>,
 }
@@ -375,7 +390,7 @@ impl CustomOp1 for GmpOp {
     fn cpu_fwd(&self, s: &CpuStorage, l: &Layout) -> Result<(CpuStorage, Shape)> {
         let x = super::ops::contiguous_f32(s, l, "fast predictor")?.to_vec();
         let t = x.len() / self.gmp.n_in.max(1);
-        let (y, saved) = self.gmp.forward_saving(&x, t);
+        let (y, saved) = self.gmp.forward_saving(&x, t, self.precision);
         *self.saved.lock().unwrap_or_else(|e| e.into_inner()) = Some((x, saved));
         Ok((CpuStorage::F32(y), Shape::from((1, t, self.gmp.out.n_out))))
     }
@@ -386,20 +401,21 @@ impl CustomOp1 for GmpOp {
         let cached = self.saved.lock().unwrap_or_else(|e| e.into_inner()).take();
         let saved = match cached {
             Some((a, s)) if a == x => s,
-            _ => self.gmp.forward_saving(&x, t).1,
+            _ => self.gmp.forward_saving(&x, t, self.precision).1,
         };
         let dy: Vec<f32> = grad.flatten_all()?.to_vec1()?;
         Ok(Some(Tensor::from_vec(self.gmp.backward(&saved, &dy), arg.shape(), arg.device())?))
     }
 }
 
-/// `Gmp::forward` of one clip's features x (1, T, J·15), differentiable in x.
-pub fn forward(gmp: &Arc<FastGmp>, x: &Tensor) -> Result<Tensor> {
+/// `Gmp::forward` of one clip's features x (1, T, J·15), differentiable in
+/// x, the products in `precision`.
+pub fn forward(gmp: &Arc<FastGmp>, x: &Tensor, precision: Precision) -> Result<Tensor> {
     let (b, _, c) = x.dims3()?;
     if b != 1 || c != gmp.n_in {
         candle_core::bail!("fast predictor: input (1, T, {}) expected, got {:?}", gmp.n_in, x.dims());
     }
-    x.contiguous()?.apply_op1(GmpOp { gmp: gmp.clone(), saved: Default::default() })
+    x.contiguous()?.apply_op1(GmpOp { gmp: gmp.clone(), precision, saved: Default::default() })
 }
 
 #[cfg(test)]
@@ -413,7 +429,7 @@ mod tests {
         let Some(f) = FastGmp::new(g)? else { return Ok(None) };
         let (_, t, _) = x.dims3()?;
         let want: Vec<f32> = g.forward(x)?.flatten_all()?.to_vec1()?;
-        let got = f.forward(&x.flatten_all()?.to_vec1()?, t);
+        let got = f.forward(&x.flatten_all()?.to_vec1()?, t, Precision::Exact);
         Ok(Some(want.iter().zip(&got).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max)))
     }
 
@@ -450,7 +466,7 @@ mod tests {
             let x = candle_core::Var::from_tensor(&Tensor::randn(0f32, 1.0, (1, t, 5 * 15), &Device::Cpu).unwrap()).unwrap();
             let w = Tensor::randn(0f32, 1.0, (1, t, 4), &Device::Cpu).unwrap();
             let a = (g.forward(x.as_tensor()).unwrap() * &w).unwrap().sum_all().unwrap().backward().unwrap();
-            let y = forward(&f, x.as_tensor()).unwrap();
+            let y = forward(&f, x.as_tensor(), Precision::Exact).unwrap();
             let dv = (&y - g.forward(x.as_tensor()).unwrap()).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
             assert!(dv < 1e-3, "T = {t}: values differ by {dv}");
             let b = (y * &w).unwrap().sum_all().unwrap().backward().unwrap();
@@ -458,6 +474,16 @@ mod tests {
             let d = (ga - gb).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
             let s = ga.abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
             assert!(s > 1e-3 && d < 1e-3 * s.max(1.0), "T = {t}: input gradients differ by {d} (scale {s})");
+            // bf16 products: values and gradients close to f32's, and taken
+            // where the CPU has them.
+            let yf = forward(&f, x.as_tensor(), Precision::Fast).unwrap();
+            let dvf = (&yf - g.forward(x.as_tensor()).unwrap()).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+            let ys = g.forward(x.as_tensor()).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+            assert!(dvf < 0.02 * ys.max(1.0), "T = {t}: bf16 values differ by {dvf} (scale {ys})");
+            assert_eq!(dvf > 1e-3 * ys, crate::model::bf16gemm::available(), "T = {t}: bf16 path taken where it exists ({dvf})");
+            let c = (yf * &w).unwrap().sum_all().unwrap().backward().unwrap();
+            let df = (ga - c.get(x.as_tensor()).unwrap()).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+            assert!(df < 0.06 * s.max(1.0), "T = {t}: bf16 input gradients differ by {df} (scale {s}): bf16 keeps ~3 digits");
         }
     }
 }

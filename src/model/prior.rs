@@ -403,7 +403,7 @@ impl Prior {
         gm.x_norm.apply(&mut x);
         let dx = self.meta.config.joints * 15;
         let mut g: Vec<f32> = match &self.fast_gmp {
-            Some(f) => f.forward(&x, d.frames),
+            Some(f) => f.forward(&x, d.frames, self.precision),
             None => gmp.forward(&Tensor::from_vec(x, (1, d.frames, dx), &Device::Cpu)?)?.flatten_all()?.to_vec1()?,
         };
         gm.g_norm.invert(&mut g);
