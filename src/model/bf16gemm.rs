@@ -25,6 +25,11 @@ fn key_tiles() -> bool {
     *ON.get_or_init(|| super::amx::available() && std::env::var("NEMF_KEY_TILES").map_or(true, |v| v != "off"))
 }
 
+/// The fewest rows worth a tile product: a one-row code projection is
+/// quicker on the vector kernel (measured: 600 steps at 7 keys 474–488 ms
+/// with one-row products on tiles, 430–475 without).
+const FEW_MIN: usize = 2;
+
 /// Whether this CPU has the instructions (AVX-512F and AVX512_BF16).
 pub fn available() -> bool {
     #[cfg(target_arch = "x86_64")]
@@ -148,7 +153,7 @@ impl PackedBf16 {
         let q = self.pairs;
         assert!(xq.len() >= m * q && panels.end <= self.n_out.div_ceil(NR));
         #[cfg(target_arch = "x86_64")]
-        if super::amx::available() && self.tiles_fit() && m <= 16 && key_tiles() {
+        if super::amx::available() && self.tiles_fit() && (FEW_MIN..=16).contains(&m) && key_tiles() {
             let (c0, c1) = (panels.start * NR, (panels.end * NR).min(self.n_out));
             let w = &self.panels[panels.start * q * 2 * NR..panels.end * q * 2 * NR];
             // SAFETY: the tile unit is there (checked); xq holds m ≤ 16 rows
@@ -256,7 +261,7 @@ impl PackedBf16 {
         let q = self.pairs;
         let mut r0 = 0;
         #[cfg(target_arch = "x86_64")]
-        if self.tiles_fit() && (1..FEW_ROWS).contains(&m) && key_tiles() {
+        if self.tiles_fit() && (FEW_MIN..FEW_ROWS).contains(&m) && key_tiles() {
             let mut xq = vec![0u32; m * q];
             for r in 0..m {
                 fill(r, &mut xq[r * q..(r + 1) * q]);
