@@ -354,12 +354,23 @@ fn autosave_recovers_work_after_a_crash_and_saves_are_atomic_projects() {
 
 #[test]
 fn main_window_snapshot() {
+    use nemf::model::fastdec::Precision;
     let dir = tempfile::tempdir().unwrap();
-    let prior = nemf::model::prior::Prior::load_default().unwrap();
+    // f32 throughout, so CPUs with and without bf16 / AMX draw the same pixels.
+    let mut prior = nemf::model::prior::Prior::load_default().unwrap();
+    prior.precision = Precision::Exact;
     let m = nemf::edit::sample::sample(&prior, 60, 30.0, 5).unwrap();
     let p = dir.path().join("snapshot_clip.bvh");
     nemf::motion::bvh::save(&m, &p, None).unwrap();
-    let result = std::panic::catch_unwind(|| harness(dir.path(), Some(p.clone()), None, true));
+    let home = dir.path().to_path_buf();
+    let file = Some(p.clone());
+    let result = std::panic::catch_unwind(|| {
+        Harness::builder()
+            .with_size(egui::vec2(1280.0, 800.0))
+            .with_max_steps(10_000)
+            .wgpu()
+            .build_eframe(move |cc| StudioApp::new(cc, StudioOptions { home, file, precision: Some(Precision::Exact), ..StudioOptions::default() }))
+    });
     let mut h = match result {
         Ok(h) => h,
         Err(_) if !gpu_required() => {

@@ -36,9 +36,16 @@ pub(super) struct Jobs {
 }
 
 impl Jobs {
-    /// Starts the worker; it loads the model in `model` on its own thread.
-    pub fn spawn(model: PathBuf) -> Jobs {
-        let worker = Worker::spawn(move || crate::model::prior::Prior::load(&model));
+    /// Starts the worker; it loads the model in `model` on its own thread
+    /// (in `precision` where given).
+    pub fn spawn(model: PathBuf, precision: Option<crate::model::fastdec::Precision>) -> Jobs {
+        let worker = Worker::spawn(move || {
+            let mut prior = crate::model::prior::Prior::load(&model)?;
+            if let Some(p) = precision {
+                prior.precision = p;
+            }
+            Ok(prior)
+        });
         Jobs { worker, pending: None, startup_sample: None, preview: None, last_live: None }
     }
 

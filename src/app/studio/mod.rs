@@ -41,12 +41,15 @@ pub struct StudioOptions {
     /// Try the system file dialog before the studio's own (off with
     /// `NEMF_FILE_DIALOG=builtin`).
     pub native_dialogs: bool,
+    /// The model's arithmetic, where not the default (`NEMF_DECODE`): tests
+    /// that compare pixels fix it to f32 so every CPU draws the same.
+    pub precision: Option<crate::model::fastdec::Precision>,
 }
 
 impl Default for StudioOptions {
     fn default() -> Self {
         let native_dialogs = std::env::var_os("NEMF_FILE_DIALOG").is_none_or(|v| v != "builtin");
-        StudioOptions { home: autosave::home(), file: None, model: crate::model::checkpoint::default_assets(), native_dialogs }
+        StudioOptions { home: autosave::home(), file: None, model: crate::model::checkpoint::default_assets(), native_dialogs, precision: None }
     }
 }
 
@@ -136,7 +139,7 @@ impl StudioApp {
             saved_generation: 0,
             quit: Quit::No,
             open_after_recovery: None,
-            jobs: jobs::Jobs::spawn(opts.model.clone()),
+            jobs: jobs::Jobs::spawn(opts.model.clone(), opts.precision),
             viewport: Viewport::new(cc.wgpu_render_state.as_ref()),
             timeline: Timeline::default(),
             trajectory: TrajectoryCanvas::default(),
