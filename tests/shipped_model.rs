@@ -69,13 +69,10 @@ fn fast_decoding_stays_within_millimetres_of_the_f32_decode() {
             // 0.14 cm on average and 1.3 cm at most on the validation windows.
             let path = a.root_pos.iter().zip(&b.root_pos).map(|(x, y)| (*x - *y).length() * cm).fold(0.0, f32::max);
             assert!(path < 2.0, "seed {seed}, {fps} fps: root paths differ by up to {path} cm");
-            // Rotation differences, measured from the relative rotation (the
-            // angle between two unit quaternions from their dot product
-            // reads ~0.05° for identical ones).
-            let angle = |x: glam::Quat, y: glam::Quat| {
-                let d = x.inverse() * y;
-                2.0 * d.xyz().length().atan2(d.w.abs()).to_degrees()
-            };
+            // Rotation differences as geodesic angles (from the relative
+            // rotation: an arc cosine of the dot product reads ~0.05° for
+            // identical ones).
+            let angle = |x: glam::Quat, y: glam::Quat| nemf::motion::rotation::geodesic(x, y).to_degrees();
             let worst = a.local.iter().zip(&b.local).chain(a.root_orient.iter().zip(&b.root_orient)).map(|(x, y)| angle(*x, *y)).fold(0.0, f32::max);
             assert!(worst < 1.0, "seed {seed}, {fps} fps: rotations differ by up to {worst}°");
             let same = a.local == b.local && a.root_orient == b.root_orient;

@@ -10,7 +10,7 @@ use crate::eval::metrics;
 use crate::eval::recon::EvalError;
 use crate::model::fastdec::Precision;
 use crate::model::prior::Prior;
-use crate::motion::{bvh, dataset};
+use crate::motion::{bvh, dataset, rotation};
 
 #[derive(Debug, Serialize)]
 pub struct PrecisionReport {
@@ -24,14 +24,6 @@ pub struct PrecisionReport {
     /// Joint and root rotation differences over every frame (degrees).
     pub rot_mean_deg: f64,
     pub rot_max_deg: f32,
-}
-
-/// The angle of the rotation between two unit quaternions (degrees), from
-/// its axis part: exact near zero, where an arc cosine of the dot product
-/// reads ~0.05° for identical rotations.
-fn angle_deg(a: glam::Quat, b: glam::Quat) -> f32 {
-    let d = a.inverse() * b;
-    2.0 * d.xyz().length().atan2(d.w.abs()).to_degrees()
 }
 
 /// Encodes every model window of DIR's clips (as `eval recon`) and decodes it
@@ -77,7 +69,7 @@ fn compare(prior: &mut Prior, files: &[std::path::PathBuf], dir: &Path, fps: f32
             root_max = root_max.max(wmax);
             per_window.push(wmax);
             for (x, y) in a.local.iter().zip(&b.local).chain(a.root_orient.iter().zip(&b.root_orient)) {
-                let d = angle_deg(*x, *y);
+                let d = rotation::geodesic(*x, *y).to_degrees();
                 rot_sum += d as f64;
                 rot_n += 1;
                 rot_max = rot_max.max(d);
