@@ -98,6 +98,46 @@ impl Config {
     }
 }
 
+/// Where a panel's sums are loaded from and stored to: y itself when the
+/// tiles cover exactly the panel's rows and 32 columns, otherwise the
+/// scratch tile (rows of 32 f32), filled from y's `rows` × `cols` values
+/// first when `accumulate`. Returns the address and row stride in bytes.
+///
+/// # Safety
+/// `y` points at `rows` rows (stride `ldy`) holding columns p·32 ..
+/// p·32 + cols; `scratch` holds `rows` · 32 values.
+#[cfg(target_arch = "x86_64")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn stage_in(y: *mut f32, ldy: usize, p: usize, rows: usize, cols: usize, direct: bool, accumulate: bool, scratch: &mut [f32]) -> (*mut u8, usize) {
+    if direct {
+        // SAFETY: column p·32 of y's first row exists (`# Safety`).
+        return (unsafe { y.add(p * 32) } as *mut u8, ldy * 4);
+    }
+    debug_assert!(scratch.len() >= rows * 32 && cols <= 32);
+    if accumulate {
+        for r in 0..rows {
+            // SAFETY: row r of y holds `cols` values from column p·32, and
+            // scratch row r 32 (`# Safety`).
+            unsafe { std::ptr::copy_nonoverlapping(y.add(r * ldy + p * 32), scratch.as_mut_ptr().add(r * 32), cols) };
+        }
+    }
+    (scratch.as_mut_ptr() as *mut u8, 128)
+}
+
+/// The scratch tile's `rows` × `cols` sums back into y (the other half of
+/// [`stage_in`] for a panel that was not direct).
+///
+/// # Safety
+/// As [`stage_in`].
+#[cfg(target_arch = "x86_64")]
+unsafe fn stage_out(y: *mut f32, ldy: usize, p: usize, rows: usize, cols: usize, scratch: &[f32]) {
+    debug_assert!(scratch.len() >= rows * 32 && cols <= 32);
+    for r in 0..rows {
+        // SAFETY: as in `stage_in`.
+        unsafe { std::ptr::copy_nonoverlapping(scratch.as_ptr().add(r * 32), y.add(r * ldy + p * 32), cols) };
+    }
+}
+
 /// y (+)= x · Wᵀ for `rows` ≤ 16 rows (an optimisation step's keys): tiles
 /// configured `rows` high, so nothing is padded, and one row tile against
 /// both halves of each panel (two sums, three loads a depth step). Layout
@@ -124,16 +164,7 @@ pub unsafe fn few(xq: &[u32], q: usize, panels: &[u16], n_out: usize, y: *mut f3
         for p in 0..np {
             let cols = (n_out - p * 32).min(32);
             let w = panels.as_ptr().add(p * q * 64) as *const u8;
-            let (y0, sy) = if cols == 32 {
-                (y.add(p * 32) as *mut u8, ldy * 4)
-            } else {
-                if accumulate {
-                    for r in 0..rows {
-                        std::ptr::copy_nonoverlapping(y.add(r * ldy + p * 32), scratch.as_mut_ptr().add(r * 32), cols);
-                    }
-                }
-                (scratch.as_mut_ptr() as *mut u8, 128)
-            };
+            let (y0, sy) = stage_in(y, ldy, p, rows, cols, cols == 32, accumulate, &mut scratch);
             std::arch::asm!(
                 "test {acc}, {acc}",
                 "jz 3f",
@@ -166,9 +197,7 @@ pub unsafe fn few(xq: &[u32], q: usize, panels: &[u16], n_out: usize, y: *mut f3
                 options(nostack),
             );
             if cols < 32 {
-                for r in 0..rows {
-                    std::ptr::copy_nonoverlapping(scratch.as_ptr().add(r * 32), y.add(r * ldy + p * 32), cols);
-                }
+                stage_out(y, ldy, p, rows, cols, &scratch);
             }
         }
         std::arch::asm!("tilerelease", options(nostack, nomem));
@@ -197,7 +226,7 @@ pub unsafe fn block(xq: &[u32], q: usize, panels: &[u16], n_out: usize, y: *mut 
     let np = n_out.div_ceil(32);
     debug_assert!(q > 0 && q.is_multiple_of(16) && xq.len() >= MB * q && panels.len() >= np * q * 64 && rows <= MB);
     let cfg = Config::new();
-    let (sa, sb, sy) = (q * 4, 128usize, ldy * 4);
+    let (sa, sb) = (q * 4, 128usize);
     // SAFETY: the tile instructions need the grant `available` obtained
     // (`# Safety`). Every tile load reads 16 rows of 64 bytes: x from rows
     // 0..16 or 16..32 at byte offset 64·k < 4q, a weight tile from pair rows
@@ -212,22 +241,13 @@ pub unsafe fn block(xq: &[u32], q: usize, panels: &[u16], n_out: usize, y: *mut 
         std::arch::asm!("ldtilecfg [{0}]", in(reg) cfg.0.as_ptr(), options(nostack, readonly));
         let a0 = xq.as_ptr() as *const u8;
         let a1 = a0.add(16 * sa);
-        // The scratch tile for a partial last panel (MB rows × 32 f32).
+        // The scratch tile for a partial last panel or a short block (MB rows × 32 f32).
         let mut scratch = [0f32; MB * 32];
         for p in 0..np {
             let cols = (n_out - p * 32).min(32);
             let w = panels.as_ptr().add(p * q * 64) as *const u8;
             let direct = cols == 32 && rows == MB;
-            let (y0, sy) = if direct {
-                (y.add(p * 32) as *mut u8, sy)
-            } else {
-                if accumulate {
-                    for r in 0..rows {
-                        std::ptr::copy_nonoverlapping(y.add(r * ldy + p * 32), scratch.as_mut_ptr().add(r * 32), cols);
-                    }
-                }
-                (scratch.as_mut_ptr() as *mut u8, 128)
-            };
+            let (y0, sy) = stage_in(y, ldy, p, rows, cols, direct, accumulate, &mut scratch);
             let y1 = y0.add(16 * sy);
             std::arch::asm!(
                 "test {acc}, {acc}",
@@ -273,9 +293,7 @@ pub unsafe fn block(xq: &[u32], q: usize, panels: &[u16], n_out: usize, y: *mut 
                 options(nostack),
             );
             if !direct {
-                for r in 0..rows {
-                    std::ptr::copy_nonoverlapping(scratch.as_ptr().add(r * 32), y.add(r * ldy + p * 32), cols);
-                }
+                stage_out(y, ldy, p, rows, cols, &scratch);
             }
         }
         std::arch::asm!("tilerelease", options(nostack, nomem));
