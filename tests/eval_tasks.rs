@@ -115,3 +115,24 @@ fn eval_sample_reports_fid_diversity_and_fs() {
     assert!(v["diversity"].as_f64().unwrap() > 0.0, "different seeds give different motions");
     assert!(v["fs"].as_f64().unwrap() >= 0.0);
 }
+
+#[test]
+fn eval_sample_against_data_measures_the_data_floor_between_clip_halves() {
+    let dir = tempfile::tempdir().unwrap();
+    clips(dir.path(), 6, 256);
+    let o = nemf(&["eval", "sample", "--n", "16", "--data", dir.path().to_str().unwrap(), "--json"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["reference"], "data (clip halves)");
+    let (fid, floor) = (v["fid"].as_f64().unwrap(), v["data_fid"].as_f64().unwrap());
+    assert!(fid.is_finite() && floor.is_finite() && floor >= 0.0, "{v}");
+    // The halves share no clip, so real motion does not score ~0 against itself.
+    assert!(floor > 0.01, "{v}");
+    assert!(v["data_diversity"].as_f64().unwrap() > 0.0);
+    // Clips shorter than a sample: a clear error naming the folder, exit 2.
+    let short = tempfile::tempdir().unwrap();
+    clips(short.path(), 2, 40);
+    let o = nemf(&["eval", "sample", "--n", "4", "--data", short.path().to_str().unwrap(), "--json"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains(short.path().to_str().unwrap()));
+}

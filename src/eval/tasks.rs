@@ -117,11 +117,11 @@ pub struct InbetweenArgs {
     pub span: Option<usize>,
 }
 
-/// Loads the clips of `dir` at the model's rate and picks the windows.
-fn windows(prior: &Prior, dir: &Path, len: usize, max: usize) -> Result<Vec<(String, Motion)>, TaskEvalError> {
+/// Every readable clip of `dir` (sorted by name) at the model's rate.
+fn clips(prior: &Prior, dir: &Path) -> Result<Vec<(String, Motion)>, TaskEvalError> {
     let mut files = dataset::list_bvh(dir)?;
     files.sort();
-    let mut per_clip: Vec<Vec<(String, Motion)>> = Vec::new();
+    let mut out = Vec::new();
     for f in &files {
         let m = match bvh::load(f) {
             Ok(m) => m,
@@ -133,8 +133,24 @@ fn windows(prior: &Prior, dir: &Path, len: usize, max: usize) -> Result<Vec<(Str
         prior.check(&m).map_err(|e| TaskEvalError::Clip(f.display().to_string(), e.to_string()))?;
         let m = if (m.fps - prior.meta.fps).abs() > 1e-3 { m.resample(prior.meta.fps) } else { m };
         let name = f.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-        per_clip.push((0..m.frames() / len).map(|k| (format!("{name}@{}", k * len), m.slice(k * len, (k + 1) * len))).collect());
+        out.push((name, m));
     }
+    Ok(out)
+}
+
+/// Loads the clips of `dir` at the model's rate and picks the windows.
+fn windows(prior: &Prior, dir: &Path, len: usize, max: usize) -> Result<Vec<(String, Motion)>, TaskEvalError> {
+    let out = pick_windows(&clips(prior, dir)?, len, max);
+    if out.is_empty() {
+        return Err(TaskEvalError::Nothing(dir.display().to_string(), len));
+    }
+    Ok(out)
+}
+
+/// Non-overlapping `len`-frame windows, up to `max`, taken round-robin over the clips.
+fn pick_windows(clips: &[(String, Motion)], len: usize, max: usize) -> Vec<(String, Motion)> {
+    let per_clip: Vec<Vec<(String, Motion)>> =
+        clips.iter().map(|(name, m)| (0..m.frames() / len).map(|k| (format!("{name}@{}", k * len), m.slice(k * len, (k + 1) * len))).collect()).collect();
     let mut out = Vec::new();
     let mut round = 0;
     while out.len() < max && per_clip.iter().any(|c| c.len() > round) {
@@ -147,10 +163,7 @@ fn windows(prior: &Prior, dir: &Path, len: usize, max: usize) -> Result<Vec<(Str
         }
         round += 1;
     }
-    if out.is_empty() {
-        return Err(TaskEvalError::Nothing(dir.display().to_string(), len));
-    }
-    Ok(out)
+    out
 }
 
 fn fid_between(ex: &Extractor, results: &[Motion], truth: &[Motion]) -> Result<f64, TaskEvalError> {
@@ -281,14 +294,14 @@ pub struct SampleReport {
     /// The same measures for the real windows the FID is taken against
     /// (the shipped training-set statistics, or `--data`).
     pub reference: &'static str,
-    /// With `--data`: the same protocol applied to real windows of DIR
-    /// (rounds of 100 against DIR's own statistics), as a floor for FID and
-    /// the data's own diversity.
+    /// With `--data`: FID between the two clip halves of DIR with the same
+    /// sample sizes as `fid` (the floor a perfect model would reach).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub data_fid: Option<f64>,
     /// With `--data`: the real windows' foot skating (same contacts as `fs`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub data_fs: Option<f64>,
+    /// With `--data`: the diversity of DIR's own 128-frame windows.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub data_diversity: Option<f64>,
 }
@@ -307,8 +320,22 @@ pub struct SampleArgs {
     pub from: crate::edit::sample::SampleFrom,
 }
 
-/// FID and Diversity as in the paper: 20 rounds of 100 random samples
-/// (fewer when `n` < 100), FID against the reference statistics; FS over all
+/// Frames between the starts of the overlapping 64-frame windows FID is taken over.
+pub const FID_STRIDE: usize = 16;
+
+/// FID, Diversity and FS of random samples.
+///
+/// FID is taken over the 64-frame windows starting every [`FID_STRIDE`]
+/// frames of every sample. With `data`, its reference is DIR's own clips,
+/// split by clip (alternately, in name order) into halves A and B, with the
+/// same number of windows on the compared side: `fid` is the mean of
+/// FID(samples, B) and FID(other samples, A), and `data_fid` is the mean of
+/// FID(A, B) and FID(B, A) — so the floor is measured between real motions
+/// that share no clip, with the same sample sizes (a finite-sample FID is
+/// biased upward, by the same amount for both). Without `data`, FID is
+/// against the shipped training-set statistics (non-overlapping windows).
+/// Diversity as in the paper: 20 rounds of 100 samples (fewer when `n` <
+/// 100), a sample's feature being the mean of its windows'; FS over all
 /// samples, with foot contacts measured from each foot's resting height in
 /// the real windows (`data`) or, without them, in the samples.
 pub fn sample(prior: &Prior, ex: &Extractor, args: &SampleArgs, data: Option<&Path>, progress: bool) -> Result<SampleReport, TaskEvalError> {
@@ -326,10 +353,17 @@ pub fn sample(prior: &Prior, ex: &Extractor, args: &SampleArgs, data: Option<&Pa
     }
     bar.finish_and_clear();
     let refs: Vec<&Motion> = motions.iter().collect();
-    let real_windows = match data {
-        Some(dir) => Some(windows(prior, dir, frames, usize::MAX)?),
+    let data_clips = match data {
+        Some(dir) => {
+            let c = clips(prior, dir)?;
+            if c.iter().all(|(_, m)| m.frames() < frames) {
+                return Err(TaskEvalError::Nothing(dir.display().to_string(), frames));
+            }
+            Some(c)
+        }
         None => None,
     };
+    let real_windows = data_clips.as_deref().map(|c| pick_windows(c, frames, usize::MAX));
     let real_motions: Vec<&Motion> = real_windows.iter().flatten().map(|(_, m)| m).collect();
     // The feet's resting heights come from real motion (the model's rest
     // template has the training rig's bind pose, not a standing one).
@@ -338,47 +372,58 @@ pub fn sample(prior: &Prior, ex: &Extractor, args: &SampleArgs, data: Option<&Pa
     let mean_fs = |ms: &[&Motion]| ms.iter().map(|m| metrics::foot_skating(m, &feet, cm) as f64).sum::<f64>() / ms.len().max(1) as f64;
     let fs = mean_fs(&refs);
     let data_fs = (!real_motions.is_empty()).then(|| mean_fs(&real_motions));
-    // Window features once per motion; a motion's feature is their mean.
-    let windows_of: Vec<Vec<Vec<f64>>> = refs.iter().map(|m| ex.features(&[*m])).collect::<Result<_, _>>()?;
-    let per_motion: Vec<Vec<f64>> = windows_of.iter().map(|w| mean(w)).collect();
-    let mut real: Vec<Vec<f64>> = Vec::new();
-    let (ref_mu, ref_cov, reference) = match &real_windows {
-        Some(wins) => {
-            let feats: Vec<Vec<f64>> = wins.iter().map(|(_, m)| ex.features(&[m]).map(|w| mean(&w))).collect::<Result<_, _>>()?;
-            let (mu, cov) = fid::stats(&feats);
-            real = feats;
-            (mu, cov, "data")
-        }
-        None => (ex.meta.reference_mean.clone(), ex.meta.reference_cov.clone(), "shipped training-set statistics (64-frame windows)"),
-    };
-    let per_round = n.min(100);
-    let rounds = 20;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    let (mut fid_sum, mut div_sum) = (0.0, 0.0);
-    for r in 0..rounds {
-        let mut idx: Vec<usize> = (0..n).collect();
-        idx.shuffle(&mut rng);
-        let pick: Vec<Vec<f64>> = idx[..per_round].iter().map(|&i| per_motion[i].clone()).collect();
-        // Against the shipped statistics, compare like with like: 64-frame window features.
-        let feats = if data.is_some() { pick.clone() } else { idx[..per_round].iter().flat_map(|&i| windows_of[i].iter().cloned()).collect() };
-        let (mu, cov) = fid::stats(&feats);
-        fid_sum += fid::frechet(&mu, &cov, &ref_mu, &ref_cov);
-        div_sum += fid::diversity(&pick, 1, seed.wrapping_add(r as u64));
-    }
-    let (mut data_fid, mut data_diversity) = (None, None);
-    if real.len() >= 4 {
-        let per = real.len().min(100);
-        let (mut f, mut d) = (0.0, 0.0);
+    // Diversity over per-motion features (the mean of a motion's windows).
+    let per_motion: Vec<Vec<f64>> = refs.iter().map(|m| ex.features(&[*m]).map(|w| mean(&w))).collect::<Result<_, _>>()?;
+    let diversity_of = |feats: &[Vec<f64>], rng: &mut rand_chacha::ChaCha8Rng, salt: u64| {
+        let per = feats.len().min(100);
+        let rounds = 20;
+        let mut d = 0.0;
         for r in 0..rounds {
-            let mut idx: Vec<usize> = (0..real.len()).collect();
-            idx.shuffle(&mut rng);
-            let pick: Vec<Vec<f64>> = idx[..per].iter().map(|&i| real[i].clone()).collect();
-            let (mu, cov) = fid::stats(&pick);
-            f += fid::frechet(&mu, &cov, &ref_mu, &ref_cov);
-            d += fid::diversity(&pick, 1, seed.wrapping_add(100 + r as u64));
+            let mut idx: Vec<usize> = (0..feats.len()).collect();
+            idx.shuffle(rng);
+            let pick: Vec<Vec<f64>> = idx[..per].iter().map(|&i| feats[i].clone()).collect();
+            d += fid::diversity(&pick, 1, seed.wrapping_add(salt + r as u64));
         }
-        data_fid = Some(f / rounds as f64);
-        data_diversity = Some(d / rounds as f64);
-    }
-    Ok(SampleReport { n, frames, fid: fid_sum / rounds as f64, diversity: div_sum / rounds as f64, fs, reference, data_fid, data_diversity, data_fs })
+        d / rounds as f64
+    };
+    let diversity = diversity_of(&per_motion, &mut rng, 0);
+    let mut sample_windows = ex.features_every(&refs, FID_STRIDE)?;
+    sample_windows.shuffle(&mut rng);
+    let fid_of = |a: &[Vec<f64>], b: &[Vec<f64>]| {
+        let (ma, ca) = fid::stats(a);
+        let (mb, cb) = fid::stats(b);
+        fid::frechet(&ma, &ca, &mb, &cb)
+    };
+    let (fid, reference, data_fid, data_diversity) = match &data_clips {
+        Some(c) => {
+            // Real motions in the samples' unit: `frames`-frame windows of
+            // the clips, each clip's windows all in one half.
+            let half = |parity: usize| -> Result<Vec<Vec<f64>>, TaskEvalError> {
+                let clips: Vec<(String, Motion)> = c.iter().enumerate().filter(|(i, _)| i % 2 == parity).map(|(_, clip)| clip.clone()).collect();
+                let wins = pick_windows(&clips, frames, usize::MAX);
+                Ok(ex.features_every(&wins.iter().map(|(_, m)| m).collect::<Vec<_>>(), FID_STRIDE)?)
+            };
+            let (mut a, mut b) = (half(0)?, half(1)?);
+            if a.len() < 2 || b.len() < 2 || sample_windows.len() < 4 {
+                return Err(TaskEvalError::Nothing(data.map(|d| d.display().to_string()).unwrap_or_default(), 2 * crate::eval::fid::WINDOW));
+            }
+            a.shuffle(&mut rng);
+            b.shuffle(&mut rng);
+            // The compared side has as many windows as the smaller of the
+            // half and half the samples, for samples and data alike.
+            let m = a.len().min(b.len()).min(sample_windows.len() / 2);
+            let (s1, s2) = sample_windows.split_at(sample_windows.len() / 2);
+            let fid = 0.5 * (fid_of(&s1[..m], &b) + fid_of(&s2[..m], &a));
+            let data_fid = 0.5 * (fid_of(&a[..m], &b) + fid_of(&b[..m], &a));
+            let real: Vec<Vec<f64>> = real_motions.iter().map(|m| ex.features(&[*m]).map(|w| mean(&w))).collect::<Result<_, _>>()?;
+            let data_div = (real.len() >= 4).then(|| diversity_of(&real, &mut rng, 100));
+            (fid, "data (clip halves)", Some(data_fid), data_div)
+        }
+        None => {
+            let (mu, cov) = fid::stats(&ex.features_every(&refs, fid::WINDOW)?);
+            (fid::frechet(&mu, &cov, &ex.meta.reference_mean, &ex.meta.reference_cov), "shipped training-set statistics (64-frame windows)", None, None)
+        }
+    };
+    Ok(SampleReport { n, frames, fid, diversity, fs, reference, data_fid, data_diversity, data_fs })
 }

@@ -284,6 +284,9 @@ pub fn local_features(local: &[Quat], frames: usize, fps: f32, skel: &Skeleton, 
     out
 }
 
+/// The smallest standard deviation a [`Normalizer`] divides by.
+pub const STD_FLOOR: f32 = 1e-3;
+
 /// Per-dimension mean and standard deviation (std floored so constant
 /// features do not blow up).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -305,7 +308,7 @@ impl Normalizer {
         }
         let nf = n.max(1) as f64;
         let mean: Vec<f32> = mean.iter().map(|m| (m / nf) as f32).collect();
-        let std = sq.iter().zip(&mean).map(|(s, &m)| ((s / nf - (m as f64) * (m as f64)).max(0.0).sqrt() as f32).max(1e-3)).collect();
+        let std = sq.iter().zip(&mean).map(|(s, &m)| ((s / nf - (m as f64) * (m as f64)).max(0.0).sqrt() as f32).max(STD_FLOOR)).collect();
         Normalizer { mean, std }
     }
     pub fn apply(&self, rows: &mut [f32]) {
