@@ -153,3 +153,76 @@ fn a_60_fps_clip_comes_back_at_60_fps_with_all_its_frames() {
     // A rate asked for wins.
     assert_eq!(nemf::io::gltf::load_with_rate(&p, Some(24.0)).unwrap().1, nemf::io::gltf::KeyRate::Given(24.0));
 }
+
+/// Wraps the scene's root nodes in one "Armature" node with this transform
+/// (as Blender exports an armature object above its bones).
+fn wrap_in_armature(v: &mut serde_json::Value, armature: serde_json::Value) -> usize {
+    let roots = v["scenes"][0]["nodes"].clone();
+    let mut node = armature;
+    node["name"] = "Armature".into();
+    node["children"] = roots;
+    let nodes = v["nodes"].as_array_mut().unwrap();
+    nodes.push(node);
+    let idx = nodes.len() - 1;
+    v["scenes"][0]["nodes"] = serde_json::json!([idx]);
+    idx
+}
+
+#[test]
+fn nodes_above_the_skeleton_place_it_in_the_scene() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = common::walk(30, 30.0);
+    let good = export(&m, dir.path(), "walk.glb");
+    let base = nemf::io::gltf::load(&good, Some(30.0)).unwrap();
+    let world = |x: &nemf::motion::Motion| x.fk();
+    // Z-up to Y-up as a scene root does it, scaled 2×, moved 1 m along x.
+    let q = glam::Quat::from_rotation_x(-std::f32::consts::FRAC_PI_2);
+    let placed = dir.path().join("placed.glb");
+    rewrite_json(&good, &placed, |v| {
+        wrap_in_armature(v, serde_json::json!({"rotation": q.to_array(), "scale": [2.0, 2.0, 2.0], "translation": [1.0, 0.0, 0.0]}));
+    });
+    let got = nemf::io::gltf::load(&placed, Some(30.0)).unwrap();
+    assert_eq!(got.skeleton.names(), base.skeleton.names());
+    let (a, b) = (world(&base), world(&got));
+    let mut worst = 0f32;
+    for (p, r) in a.positions.iter().zip(&b.positions) {
+        let want = q * (*p * 2.0) + glam::Vec3::new(100.0, 0.0, 0.0);
+        worst = worst.max((want - *r).length());
+    }
+    assert!(worst < 0.05, "{worst} cm off the placed skeleton");
+    // Bone lengths scale with it: the skeleton's offsets, not only the root path.
+    let (o0, o1) = (base.skeleton.joints[2].offset.length(), got.skeleton.joints[2].offset.length());
+    assert!((o1 - 2.0 * o0).abs() < 1e-3, "{o0} → {o1}");
+
+    // An animated armature: its rotation keyed with joint 1's rotation track.
+    let animated = dir.path().join("animated.glb");
+    rewrite_json(&good, &animated, |v| {
+        let arm = wrap_in_armature(v, serde_json::json!({}));
+        let ch =
+            v["animations"][0]["channels"].as_array().unwrap().iter().find(|c| c["target"]["node"] == 1 && c["target"]["path"] == "rotation").unwrap().clone();
+        let mut c = ch;
+        c["target"]["node"] = arm.into();
+        v["animations"][0]["channels"].as_array_mut().unwrap().push(c);
+    });
+    let got = nemf::io::gltf::load(&animated, Some(30.0)).unwrap();
+    let b = world(&got);
+    let nj = base.joints();
+    let mut worst = 0f32;
+    for f in 0..base.frames() {
+        // Joint 1's own rotation at frame f (the armature's now).
+        let r = base.rotations[f * nj + 1];
+        for j in 0..nj {
+            let want = r * a.frame_positions(f)[j];
+            worst = worst.max((want - b.frame_positions(f)[j]).length());
+        }
+    }
+    assert!(worst < 0.05, "{worst} cm off the animated armature");
+
+    // What cannot be applied is a clear error naming the node.
+    let uneven = dir.path().join("uneven.glb");
+    rewrite_json(&good, &uneven, |v| {
+        wrap_in_armature(v, serde_json::json!({"scale": [1.0, 2.0, 1.0]}));
+    });
+    let e = nemf::io::gltf::load(&uneven, Some(30.0)).expect_err("uneven scale").to_string();
+    assert!(e.contains("uneven.glb:0:") && e.contains("'Armature'") && e.contains("uniform"), "{e}");
+}

@@ -1,5 +1,7 @@
 //! glTF 2.0 import: the one skin of a .glb / .gltf becomes a skeleton, its
-//! first animation a clip sampled at a fixed rate.
+//! first animation a clip sampled at a fixed rate. Nodes above the skeleton
+//! (Blender's armature object, a Z-up→Y-up or centimetre scene root) are
+//! baked into it, so the clip stands in the scene as the file shows it.
 
 use std::path::Path;
 
@@ -200,8 +202,35 @@ pub fn parse_with_rate(bytes: &[u8], p: &str, beside: Option<&Path>, fps: Option
     enum Keys {
         Rot(Vec<Quat>),
         Pos(Vec<Vec3>),
+        Scale,
         Other,
     }
+    // Nodes above each root joint (an exporter's "Armature" object, a scene
+    // root that turns Z-up into Y-up or scales centimetres to metres): their
+    // transforms place the skeleton in the scene, so they are baked into the
+    // root joints, animated or not.
+    let mut above = vec![false; node_count];
+    let root_joints: Vec<usize> = (0..order.len()).filter(|&j| joints[j].parent.is_none()).collect();
+    let chains: Vec<Vec<usize>> = root_joints
+        .iter()
+        .map(|&j| {
+            let mut chain = Vec::new();
+            let mut at = parent_of[order[j]];
+            while let Some(a) = at {
+                // A cycle above the skeleton: the hierarchy is not a tree.
+                if chain.contains(&a) || chain.len() > node_count {
+                    break;
+                }
+                chain.push(a);
+                at = parent_of[a];
+            }
+            chain.reverse();
+            chain
+        })
+        .collect();
+    chains.iter().flatten().for_each(|&a| above[a] = true);
+    let mut above_rot: std::collections::HashMap<usize, Track<Quat>> = Default::default();
+    let mut above_pos: std::collections::HashMap<usize, Track<Vec3>> = Default::default();
     if let Some(anim) = g.animations().next() {
         for ch in anim.channels() {
             // The gltf crate's readers unwrap what its validation let
@@ -215,6 +244,7 @@ pub fn parse_with_rate(bytes: &[u8], p: &str, beside: Option<&Path>, fps: Option
                 let keys = match reader.read_outputs() {
                     Some(gltf::animation::util::ReadOutputs::Rotations(r)) => Keys::Rot(r.into_f32().map(|q| Quat::from_array(q).normalize()).collect()),
                     Some(gltf::animation::util::ReadOutputs::Translations(t)) => Keys::Pos(t.map(|x| Vec3::from(x) * to_cm).collect()),
+                    Some(gltf::animation::util::ReadOutputs::Scales(_)) => Keys::Scale,
                     _ => Keys::Other,
                 };
                 (node, interp, times, keys)
@@ -225,7 +255,10 @@ pub fn parse_with_rate(bytes: &[u8], p: &str, beside: Option<&Path>, fps: Option
                     format!("animation channel {}: the glTF reader failed: {}", ch.index(), crate::panic_message(panic.as_ref())),
                 )
             })?;
-            let Some(j) = index_of(node) else { continue };
+            let joint = index_of(node);
+            if joint.is_none() && !above[node] {
+                continue;
+            }
             if interp == gltf::animation::Interpolation::CubicSpline {
                 return Err(unsupported("CUBICSPLINE interpolation is not supported; export with LINEAR keys"));
             }
@@ -235,6 +268,21 @@ pub fn parse_with_rate(bytes: &[u8], p: &str, beside: Option<&Path>, fps: Option
                 return Err(GltfImportError::Malformed(p.clone(), "animation times must be finite and increasing".into()));
             }
             duration = duration.max(times.last().copied().unwrap_or(0.0));
+            let node_name = || nodes[node].name().map_or_else(|| format!("node {node}"), |n| format!("node '{n}'"));
+            if matches!(keys, Keys::Rot(ref v) if v.len() != times.len()) || matches!(keys, Keys::Pos(ref v) if v.len() != times.len()) {
+                return Err(GltfImportError::Malformed(p.clone(), format!("{}: keys do not match their times", node_name())));
+            }
+            let Some(j) = joint else {
+                match keys {
+                    Keys::Rot(v) => _ = above_rot.insert(node, Some((times, v, step))),
+                    Keys::Pos(v) => _ = above_pos.insert(node, Some((times, v, step))),
+                    Keys::Scale => {
+                        return Err(unsupported(&format!("{}, above the skeleton, animates its scale: apply the scale before exporting", node_name())));
+                    }
+                    Keys::Other => {}
+                }
+                continue;
+            };
             match keys {
                 Keys::Rot(v) => {
                     if v.len() != times.len() {
@@ -248,7 +296,7 @@ pub fn parse_with_rate(bytes: &[u8], p: &str, beside: Option<&Path>, fps: Option
                     }
                     pos_tracks[j] = Some((times, v, step));
                 }
-                Keys::Other => {}
+                Keys::Scale | Keys::Other => {}
             }
         }
     }
@@ -300,6 +348,80 @@ pub fn parse_with_rate(bytes: &[u8], p: &str, beside: Option<&Path>, fps: Option
                 }
                 None => joints[j].offset,
             });
+        }
+    }
+    // Bake the nodes above each root joint into its subtree.
+    let sample_rot = |tr: Option<&Track<Quat>>, rest: Quat, t: f32| match tr {
+        Some(Some((ts, v, step))) => {
+            let (a, b, w) = seek(ts, t);
+            if *step { v[a] } else { crate::motion::rotation::slerp(v[a], v[b], w) }
+        }
+        _ => rest,
+    };
+    let sample_pos = |tr: Option<&Track<Vec3>>, rest: Vec3, t: f32| match tr {
+        Some(Some((ts, v, step))) => {
+            let (a, b, w) = seek(ts, t);
+            if *step { v[a] } else { v[a].lerp(v[b], w) }
+        }
+        _ => rest,
+    };
+    let mut subtree_root = vec![0usize; nj];
+    for j in 0..nj {
+        subtree_root[j] = joints[j].parent.map_or(j, |p| subtree_root[p]);
+    }
+    for (&r, chain) in root_joints.iter().zip(&chains) {
+        if chain.is_empty() {
+            continue;
+        }
+        // Scale: the product of the chain's rest scales, which must be uniform
+        // and positive (a joint offset has no other way to scale).
+        let mut scale = Vec3::ONE;
+        for &a in chain {
+            let (_, _, sc) = nodes[a].transform().decomposed();
+            scale *= Vec3::from(sc);
+        }
+        let name = |a: usize| nodes[a].name().map_or_else(|| format!("node {a}"), |n| format!("node '{n}'"));
+        let (lo, hi) = (scale.min_element(), scale.max_element());
+        if !(lo > 0.0 && hi.is_finite()) || (hi - lo) > 1e-3 * hi {
+            return Err(unsupported(&format!(
+                "{} (above the skeleton) scales it by ({}, {}, {}): only a uniform positive scale can be applied to a skeleton",
+                name(chain[0]),
+                scale.x,
+                scale.y,
+                scale.z
+            )));
+        }
+        let s = scale.x;
+        // The chain's rotation and translation (cm) at time t; scales apply
+        // to the translations of the nodes below each one.
+        let place = |t: f32| -> (Quat, Vec3) {
+            let (mut rot, mut pos, mut sc) = (Quat::IDENTITY, Vec3::ZERO, 1f32);
+            for &a in chain {
+                let (rt, rr, rs) = nodes[a].transform().decomposed();
+                let lt = sample_pos(above_pos.get(&a), Vec3::from(rt) * to_cm, t);
+                let lr = sample_rot(above_rot.get(&a), Quat::from_array(rr).normalize(), t);
+                pos += rot * (lt * sc);
+                rot = (rot * lr).normalize();
+                sc *= rs[0];
+            }
+            (rot, pos)
+        };
+        for j in (0..nj).filter(|&j| subtree_root[j] == r) {
+            joints[j].offset *= s;
+            for f in 0..frames {
+                translations[f * nj + j] *= s;
+            }
+        }
+        for es in end_sites.iter_mut().filter(|e| subtree_root[e.parent] == r) {
+            es.offset *= s;
+        }
+        let (r0, p0) = place(0.0);
+        joints[r].offset = r0 * joints[r].offset + p0;
+        for f in 0..frames {
+            let (rot, pos) = place(f as f32 / fps);
+            let k = f * nj + r;
+            translations[k] = rot * translations[k] + pos;
+            rotations[k] = (rot * rotations[k]).normalize();
         }
     }
     for (j, joint) in joints.iter_mut().enumerate() {
