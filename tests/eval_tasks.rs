@@ -80,6 +80,12 @@ fn eval_inbetween_reports_rows_for_every_method_and_gap() {
         assert!(["nemf", "slerp"].contains(&r["method"].as_str().unwrap()));
         assert!(r["fid"].as_f64().unwrap().is_finite() && r["fid"].as_f64().unwrap() >= 0.0);
         assert!(r["fs"].as_f64().unwrap() >= 0.0);
+        let ci = |k: &str| [r[k][0].as_f64().unwrap(), r[k][1].as_f64().unwrap()];
+        let (fid_ci, fs_ci) = (ci("fid_ci"), ci("fs_ci"));
+        assert!(fid_ci[0].is_finite() && 0.0 <= fid_ci[0] && fid_ci[0] <= fid_ci[1], "{r}");
+        // The mean FS over the windows lies inside its bootstrap interval.
+        let fs = r["fs"].as_f64().unwrap();
+        assert!(fs_ci[0] <= fs + 1e-9 && fs <= fs_ci[1] + 1e-9, "{r}");
         if r["method"] == "nemf" {
             let (raw, fixed) = (r["key_err_deg_raw"].as_f64().unwrap(), r["key_err_deg"].as_f64().unwrap());
             assert!(fixed <= 0.1 && fixed <= raw + 1e-6, "keys must be hit: {raw} → {fixed}");

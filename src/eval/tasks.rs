@@ -39,6 +39,10 @@ pub struct Row {
     /// the in-between frames (cm; keys included, where every method is exact).
     pub pos_err_cm: f64,
     pub windows: usize,
+    /// 95 % bootstrap intervals of `fid` and `fs` (the windows resampled
+    /// with replacement, results and ground truth together, 200 times).
+    pub fid_ci: [f64; 2],
+    pub fs_ci: [f64; 2],
     #[serde(skip_serializing_if = "Option::is_none")]
     pub key_err_deg_raw: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -166,6 +170,36 @@ fn pick_windows(clips: &[(String, Motion)], len: usize, max: usize) -> Vec<(Stri
     out
 }
 
+/// Bootstrap replicates behind `fid_ci` / `fs_ci`.
+const BOOTSTRAP: usize = 200;
+
+/// The 2.5th and 97.5th percentiles of `values`.
+fn interval(mut values: Vec<f64>) -> [f64; 2] {
+    values.sort_by(f64::total_cmp);
+    let at = |q: f64| values.get(((values.len().saturating_sub(1)) as f64 * q).round() as usize).copied().unwrap_or(f64::NAN);
+    [at(0.025), at(0.975)]
+}
+
+/// 95 % bootstrap intervals of FID(results, truth) and of the mean of
+/// `fs_each`, resampling windows (each result with its ground truth).
+fn bootstrap(ex: &Extractor, results: &[Motion], truth: &[Motion], fs_each: &[f64], seed: u64) -> Result<([f64; 2], [f64; 2]), TaskEvalError> {
+    use rand::{Rng, SeedableRng};
+    let per = |ms: &[Motion]| -> Result<Vec<Vec<Vec<f64>>>, TaskEvalError> { ms.iter().map(|m| Ok(ex.features(&[m])?)).collect() };
+    let (fr, ft) = (per(results)?, per(truth)?);
+    let n = results.len();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let (mut fids, mut fss) = (Vec::with_capacity(BOOTSTRAP), Vec::with_capacity(BOOTSTRAP));
+    for _ in 0..BOOTSTRAP {
+        let idx: Vec<usize> = (0..n).map(|_| rng.gen_range(0..n)).collect();
+        let a: Vec<Vec<f64>> = idx.iter().flat_map(|&i| fr[i].iter().cloned()).collect();
+        let b: Vec<Vec<f64>> = idx.iter().flat_map(|&i| ft[i].iter().cloned()).collect();
+        let ((ma, ca), (mb, cb)) = (fid::stats(&a), fid::stats(&b));
+        fids.push(fid::frechet(&ma, &ca, &mb, &cb));
+        fss.push(idx.iter().map(|&i| fs_each[i]).sum::<f64>() / n.max(1) as f64);
+    }
+    Ok((interval(fids), interval(fss)))
+}
+
 fn fid_between(ex: &Extractor, results: &[Motion], truth: &[Motion]) -> Result<f64, TaskEvalError> {
     let a = ex.features(&results.iter().collect::<Vec<_>>())?;
     let b = ex.features(&truth.iter().collect::<Vec<_>>())?;
@@ -204,6 +238,7 @@ pub fn inbetween(prior: &Prior, ex: &Extractor, dir: &Path, args: &InbetweenArgs
     for &gap in &args.gaps {
         let mut results: Vec<Vec<Motion>> = vec![Vec::new(); methods.len()];
         let mut fs: Vec<f64> = vec![0.0; methods.len()];
+        let mut fs_each: Vec<Vec<f64>> = vec![Vec::new(); methods.len()];
         let mut pos: Vec<f64> = vec![0.0; methods.len()];
         let mut truth = Vec::new();
         let (mut kraw, mut kfix, mut gt_fs) = (0.0, 0.0, 0.0);
@@ -255,7 +290,9 @@ pub fn inbetween(prior: &Prior, ex: &Extractor, dir: &Path, args: &InbetweenArgs
                 outs.push(baselines::inertialize_gap(&gt, span.0, gap).map_err(|e| TaskEvalError::Clip(name.clone(), e.to_string()))?);
             }
             for (i, m) in outs.into_iter().enumerate() {
-                fs[i] += metrics::foot_skating(&m.slice(span.0, span.1 + 1), &feet, cm) as f64;
+                let f = metrics::foot_skating(&m.slice(span.0, span.1 + 1), &feet, cm) as f64;
+                fs[i] += f;
+                fs_each[i].push(f);
                 pos[i] += mean_position_error(&m.slice(span.0, span.1 + 1), &gt.slice(span.0, span.1 + 1)) as f64 * cm as f64;
                 results[i].push(m);
             }
@@ -265,8 +302,20 @@ pub fn inbetween(prior: &Prior, ex: &Extractor, dir: &Path, args: &InbetweenArgs
         let n = wins.len() as f64;
         for (i, &method) in methods.iter().enumerate() {
             let fid = fid_between(ex, &results[i], &truth)?;
+            let (fid_ci, fs_ci) = bootstrap(ex, &results[i], &truth, &fs_each[i], gap as u64)?;
             let (raw, fixed) = if method == "nemf" { (Some(kraw / n), Some(kfix / n)) } else { (None, None) };
-            rows.push(Row { method, gap, fid, fs: fs[i] / n, pos_err_cm: pos[i] / n, windows: wins.len(), key_err_deg_raw: raw, key_err_deg: fixed });
+            rows.push(Row {
+                method,
+                gap,
+                fid,
+                fs: fs[i] / n,
+                pos_err_cm: pos[i] / n,
+                windows: wins.len(),
+                fid_ci,
+                fs_ci,
+                key_err_deg_raw: raw,
+                key_err_deg: fixed,
+            });
         }
         fs_gt.push((gap, gt_fs / n));
         if !ratios.is_empty() {
