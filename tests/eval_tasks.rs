@@ -83,6 +83,8 @@ fn eval_inbetween_reports_rows_for_every_method_and_gap() {
         let ci = |k: &str| [r[k][0].as_f64().unwrap(), r[k][1].as_f64().unwrap()];
         let (fid_ci, fs_ci) = (ci("fid_ci"), ci("fs_ci"));
         assert!(fid_ci[0].is_finite() && 0.0 <= fid_ci[0] && fid_ci[0] <= fid_ci[1], "{r}");
+        let fid = r["fid"].as_f64().unwrap();
+        assert!(fid_ci[0] <= fid + 1e-9 && fid <= fid_ci[1] + 1e-9, "the FID interval holds the estimate: {r}");
         // The mean FS over the windows lies inside its bootstrap interval.
         let fs = r["fs"].as_f64().unwrap();
         assert!(fs_ci[0] <= fs + 1e-9 && fs <= fs_ci[1] + 1e-9, "{r}");

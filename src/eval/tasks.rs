@@ -173,19 +173,35 @@ fn pick_windows(clips: &[(String, Motion)], len: usize, max: usize) -> Vec<(Stri
 /// Bootstrap replicates behind `fid_ci` / `fs_ci`.
 const BOOTSTRAP: usize = 200;
 
-/// The 2.5th and 97.5th percentiles of `values`.
-fn interval(mut values: Vec<f64>) -> [f64; 2] {
+/// The 2.5th and 97.5th percentiles of `values`, moved by `shift`.
+fn interval(mut values: Vec<f64>, shift: f64) -> [f64; 2] {
     values.sort_by(f64::total_cmp);
     let at = |q: f64| values.get(((values.len().saturating_sub(1)) as f64 * q).round() as usize).copied().unwrap_or(f64::NAN);
-    [at(0.025), at(0.975)]
+    [(at(0.025) - shift).max(0.0), at(0.975) - shift]
+}
+
+/// The median of `values`.
+fn median(values: &[f64]) -> f64 {
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
 }
 
 /// 95 % bootstrap intervals of FID(results, truth) and of the mean of
-/// `fs_each`, resampling windows (each result with its ground truth).
+/// `fs_each`, resampling windows (each result with its ground truth). A
+/// resampled set repeats windows, which biases a finite-sample FID upward
+/// (the percentiles of the replicates can miss the estimate itself), so the
+/// FID interval is the replicates' spread moved to centre on the estimate:
+/// their percentiles less (their median − the estimate).
 fn bootstrap(ex: &Extractor, results: &[Motion], truth: &[Motion], fs_each: &[f64], seed: u64) -> Result<([f64; 2], [f64; 2]), TaskEvalError> {
     use rand::{Rng, SeedableRng};
     let per = |ms: &[Motion]| -> Result<Vec<Vec<Vec<f64>>>, TaskEvalError> { ms.iter().map(|m| Ok(ex.features(&[m])?)).collect() };
     let (fr, ft) = (per(results)?, per(truth)?);
+    let fid_of_all = |a: &[Vec<Vec<f64>>], b: &[Vec<Vec<f64>>]| {
+        let (a, b): (Vec<Vec<f64>>, Vec<Vec<f64>>) = (a.iter().flatten().cloned().collect(), b.iter().flatten().cloned().collect());
+        let ((ma, ca), (mb, cb)) = (fid::stats(&a), fid::stats(&b));
+        fid::frechet(&ma, &ca, &mb, &cb)
+    };
     let n = results.len();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let (mut fids, mut fss) = (Vec::with_capacity(BOOTSTRAP), Vec::with_capacity(BOOTSTRAP));
@@ -197,7 +213,8 @@ fn bootstrap(ex: &Extractor, results: &[Motion], truth: &[Motion], fs_each: &[f6
         fids.push(fid::frechet(&ma, &ca, &mb, &cb));
         fss.push(idx.iter().map(|&i| fs_each[i]).sum::<f64>() / n.max(1) as f64);
     }
-    Ok((interval(fids), interval(fss)))
+    let (a, b) = (fid_of_all(&fr, &ft), median(&fids));
+    Ok((interval(fids, b - a), interval(fss, 0.0)))
 }
 
 fn fid_between(ex: &Extractor, results: &[Motion], truth: &[Motion]) -> Result<f64, TaskEvalError> {
