@@ -29,7 +29,6 @@ struct Layer {
     /// that read the trunk: one product per block of rows instead of an f32
     /// pass for the encoding and a bf16 one for the trunk.
     fused: Option<PackedBf16>,
-    wz: Lin,
     gamma: Vec<f32>,
     beta: Vec<f32>,
 }
@@ -46,6 +45,13 @@ pub struct FastDecoder {
     local_out: Lin,
     global: Vec<Layer>,
     global_out: Lin,
+    /// Every local layer's code projection W_z stacked into one map (and
+    /// the global layers' into another): the code is the same for all of
+    /// them, so one product gives every layer's term and one backward
+    /// product sums every layer's dz — two hand-offs to the second core per
+    /// step instead of one per layer and direction.
+    local_z: Lin,
+    global_z: Lin,
     cfg: Config,
 }
 
@@ -78,7 +84,7 @@ impl FastDecoder {
     /// portable `gemm` path, which tests check against it).
     fn build(dec: &Decoder, packed: bool) -> Result<Self> {
         let conv = |l: &super::nemf::SkipLayer| -> Result<Layer> {
-            let (wh, wpe, wz, ln) = l.parts();
+            let (wh, wpe, _, ln) = l.parts();
             let (g, b) = ln.params();
             let fused = match wh {
                 Some(wh) if packed && bf16gemm::available() => {
@@ -93,7 +99,6 @@ impl FastDecoder {
                 wh: wh.map(|w| Lin::new(w.weight(), None, packed, true)).transpose()?,
                 wpe: Lin::new(wpe.weight(), None, packed, false)?,
                 fused,
-                wz: Lin::new(wz.weight(), wz.bias(), packed, true)?,
                 gamma: g.to_vec1()?,
                 beta: b.to_vec1()?,
             })
@@ -112,16 +117,26 @@ impl FastDecoder {
                 *v += i;
             }
         }
+        let stacked = |layers: &[super::nemf::SkipLayer]| -> Result<Lin> {
+            let ws: Vec<&candle_core::Tensor> = layers.iter().map(|l| l.parts().2.weight()).collect();
+            let bs: Option<Vec<&candle_core::Tensor>> = layers.iter().map(|l| l.parts().2.bias()).collect();
+            let w = candle_core::Tensor::cat(&ws, 0)?;
+            let b = bs.map(|bs| candle_core::Tensor::cat(&bs, 0)).transpose()?;
+            Lin::new(&w, b.as_ref(), packed, true)
+        };
         Ok(FastDecoder {
             local: local.iter().map(conv).collect::<Result<_>>()?,
             local_out,
             global: global.iter().map(conv).collect::<Result<_>>()?,
             global_out,
+            local_z: stacked(local)?,
+            global_z: stacked(global)?,
             cfg: cfg.clone(),
         })
     }
 
-    fn layer_fwd(&self, l: &Layer, h: Option<&[f32]>, pe: &[f32], z: &[f32], k: usize, precision: Precision) -> Result<Saved> {
+    /// `zt`: this layer's code term (its slice of the stacked projection).
+    fn layer_fwd(&self, l: &Layer, h: Option<&[f32]>, pe: &[f32], zt: &[f32], k: usize, precision: Precision) -> Result<Saved> {
         let w = self.cfg.width;
         let mut a = l.wpe.apply(pe, k)?;
         if let (Some(wh), Some(h)) = (&l.wh, h) {
@@ -129,14 +144,13 @@ impl FastDecoder {
                 *x += y;
             }
         }
-        let zt = l.wz.apply_with(z, 1, precision)?;
         let mut xhat = vec![0f32; k * w];
         let mut inv = vec![0f32; k];
         let mut out = vec![0f32; k * w];
         let norm_rows = |a: &mut [f32], xhat: &mut [f32], inv: &mut [f32], out: &mut [f32]| {
             for r in 0..inv.len() {
                 let row = &mut a[r * w..(r + 1) * w];
-                let (mean, iv) = add_and_stats(row, &zt);
+                let (mean, iv) = add_and_stats(row, zt);
                 inv[r] = iv;
                 for c in 0..w {
                     let xh = (row[c] - mean) * iv;
@@ -166,9 +180,8 @@ impl FastDecoder {
     /// core a block of rows and run the whole layer there — products,
     /// LayerNorm, ReLU — so a layer costs one thread hand-off, not three.
     #[allow(clippy::too_many_arguments)]
-    fn layer_infer(&self, l: &Layer, h: Option<&[f32]>, pe: &[f32], z: &[f32], k: usize, a: &mut [f32], precision: Precision) -> Result<()> {
+    fn layer_infer(&self, l: &Layer, h: Option<&[f32]>, pe: &[f32], zt: &[f32], k: usize, a: &mut [f32], precision: Precision) -> Result<()> {
         let w = self.cfg.width;
-        let zt = l.wz.apply(z, 1)?;
         let np = pe.len() / k.max(1);
         let nh = h.map_or(0, |h| h.len() / k.max(1));
         let a = &mut a[..k * w];
@@ -190,7 +203,7 @@ impl FastDecoder {
                     _ => l.wpe.apply_into(a, false, pe, n, Precision::Exact),
                 }
                 for row in a.chunks_exact_mut(w) {
-                    norm_relu(row, &zt, &l.gamma, &l.beta);
+                    norm_relu(row, zt, &l.gamma, &l.beta);
                 }
             }
         };
@@ -210,13 +223,14 @@ impl FastDecoder {
         // cost page faults on every call.
         let w = self.cfg.width;
         let (mut h, mut next) = (vec![0f32; k * w], vec![0f32; k * w]);
-        for (i, l) in self.local.iter().enumerate() {
-            self.layer_infer(l, (i > 0).then_some(&h[..]), &p, zl, k, &mut next, precision)?;
+        let (zt_l, zt_g) = (self.local_z.apply(zl, 1)?, self.global_z.apply(&zlg, 1)?);
+        for (i, (l, zt)) in self.local.iter().zip(zt_l.chunks_exact(w)).enumerate() {
+            self.layer_infer(l, (i > 0).then_some(&h[..]), &p, zt, k, &mut next, precision)?;
             std::mem::swap(&mut h, &mut next);
         }
         let local = self.local_out.apply_with(&h, k, precision)?;
-        for l in &self.global {
-            self.layer_infer(l, Some(&h), &p, &zlg, k, &mut next, precision)?;
+        for (l, zt) in self.global.iter().zip(zt_g.chunks_exact(w)) {
+            self.layer_infer(l, Some(&h), &p, zt, k, &mut next, precision)?;
             std::mem::swap(&mut h, &mut next);
         }
         let orient = self.global_out.apply(&h, k)?;
@@ -264,16 +278,18 @@ impl FastDecoder {
         let zlg: Vec<f32> = zl.iter().chain(zg).copied().collect();
         let mut saved = Vec::new();
         let mut h: Option<Vec<f32>> = None;
-        for l in &self.local {
-            let s = self.layer_fwd(l, h.as_deref(), &p, zl, k, precision)?;
+        let w = self.cfg.width;
+        let (zt_l, zt_g) = (self.local_z.apply_with(zl, 1, precision)?, self.global_z.apply_with(&zlg, 1, precision)?);
+        for (l, zt) in self.local.iter().zip(zt_l.chunks_exact(w)) {
+            let s = self.layer_fwd(l, h.as_deref(), &p, zt, k, precision)?;
             h = Some(s.out.clone());
             saved.push(s);
         }
         let h = h.expect("local layers");
         let local = self.local_out.apply_with(&h, k, precision)?;
         let mut g = h;
-        for l in &self.global {
-            let s = self.layer_fwd(l, Some(&g), &p, &zlg, k, precision)?;
+        for (l, zt) in self.global.iter().zip(zt_g.chunks_exact(w)) {
+            let s = self.layer_fwd(l, Some(&g), &p, zt, k, precision)?;
             g = s.out.clone();
             saved.push(s);
         }
@@ -299,20 +315,14 @@ impl FastDecoder {
             d_local.extend_from_slice(&grad[r * (j6 + 6)..r * (j6 + 6) + j6]);
             d_orient.extend_from_slice(&grad[r * (j6 + 6) + j6..(r + 1) * (j6 + 6)]);
         }
-        let mut dzl = vec![0f32; zl_n];
-        let mut dzg = vec![0f32; zg_n];
-        let nl = self.local.len();
+        let (nl, ng) = (self.local.len(), self.global.len());
+        // Each layer's Σ over rows of dA, in the stacked projections' order:
+        // dz is then one product per stack.
+        let (mut sums_l, mut sums_g) = (vec![0f32; nl * w], vec![0f32; ng * w]);
         let mut dg = self.global_out.back(&d_orient, k)?;
         for (i, l) in self.global.iter().enumerate().rev() {
             self.layer_bwd(l, &saved[nl + i], &mut dg, k);
-            let sum = column_sums(&dg, w);
-            let dz = l.wz.back_with(&sum, 1, precision)?;
-            for (a, b) in dzl.iter_mut().zip(&dz[..zl_n]) {
-                *a += b;
-            }
-            for (a, b) in dzg.iter_mut().zip(&dz[zl_n..]) {
-                *a += b;
-            }
+            sums_g[i * w..(i + 1) * w].copy_from_slice(&column_sums(&dg, w));
             dg = l.wh.as_ref().expect("global layers read the trunk").back_with(&dg, k, precision)?;
         }
         let mut dh = self.local_out.back_with(&d_local, k, precision)?;
@@ -321,15 +331,17 @@ impl FastDecoder {
         }
         for (i, l) in self.local.iter().enumerate().rev() {
             self.layer_bwd(l, &saved[i], &mut dh, k);
-            let sum = column_sums(&dh, w);
-            for (a, b) in dzl.iter_mut().zip(l.wz.back_with(&sum, 1, precision)?) {
-                *a += b;
-            }
+            sums_l[i * w..(i + 1) * w].copy_from_slice(&column_sums(&dh, w));
             if let Some(wh) = &l.wh {
                 dh = wh.back_with(&dh, k, precision)?;
             }
         }
-        Ok((dzl, dzg))
+        let mut dzl = self.local_z.back_with(&sums_l, 1, precision)?;
+        let dz = self.global_z.back_with(&sums_g, 1, precision)?;
+        for (a, b) in dzl.iter_mut().zip(&dz[..zl_n]) {
+            *a += b;
+        }
+        Ok((dzl, dz[zl_n..zl_n + zg_n].to_vec()))
     }
 }
 
