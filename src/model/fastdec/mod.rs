@@ -246,13 +246,18 @@ impl FastDecoder {
         for r in 0..k {
             let (xh, out, d) = (&s.xhat[r * w..(r + 1) * w], &s.out[r * w..(r + 1) * w], &mut dy[r * w..(r + 1) * w]);
             let (mut m1, mut m2) = ([0f32; L], [0f32; L]);
-            for c0 in (0..split).step_by(L) {
+            // Fixed-size chunks (no bounds checks) and the ReLU's gate as a
+            // bit mask rather than a branch, so the lanes vectorise: the
+            // indexed, branching loop compiled to scalar code, ~9 % of an
+            // optimisation step.
+            let lanes = d[..split].chunks_exact_mut(L).zip(out[..split].chunks_exact(L)).zip(xh[..split].chunks_exact(L)).zip(l.gamma[..split].chunks_exact(L));
+            for (((dc, oc), xc), gc) in lanes {
                 for i in 0..L {
-                    let c = c0 + i;
-                    let g = if out[c] > 0.0 { d[c] * l.gamma[c] } else { 0.0 };
-                    d[c] = g;
+                    let gate = if oc[i] > 0.0 { u32::MAX } else { 0 };
+                    let g = f32::from_bits((dc[i] * gc[i]).to_bits() & gate);
+                    dc[i] = g;
                     m1[i] += g;
-                    m2[i] += g * xh[c];
+                    m2[i] += g * xc[i];
                 }
             }
             let (mut t1, mut t2) = (0f32, 0f32);
