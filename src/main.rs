@@ -13,7 +13,27 @@ use clap::Parser;
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
+/// `mi_option_purge_delay` (the same position in the v2 and v3 headers of
+/// the mimalloc that libmimalloc-sys bundles; `MIMALLOC_PURGE_DELAY` sets
+/// the same option from the environment).
+const MI_OPTION_PURGE_DELAY: libmimalloc_sys::mi_option_t = 15;
+
+/// Keeps freed memory with the process instead of handing it back to the OS
+/// 10 ms after it is freed (mimalloc's default): an optimisation step or a
+/// long decode frees and reallocates the same megabytes of buffers every few
+/// milliseconds, and each hand-back meant the kernel zeroing fresh pages on
+/// the next touch — 9 811 page faults and 10 % of a re-navigation's CPU time
+/// (`perf`), 588 faults and 11 % less CPU time without. The process keeps
+/// its peak heap (reused for later buffers) until it exits.
+fn keep_freed_memory() {
+    // SAFETY: sets one of mimalloc's integer options before the work
+    // starts; mimalloc reads its options atomically, so setting one is safe
+    // at any time, and -1 is the documented "never purge" value.
+    unsafe { libmimalloc_sys::mi_option_set(MI_OPTION_PURGE_DELAY, -1) };
+}
+
 fn main() -> ExitCode {
+    keep_freed_memory();
     let parsed = match cli::args::Cli::try_parse() {
         Ok(c) => c,
         // --help and --version.
