@@ -270,6 +270,13 @@ pub fn frechet(mu1: &[f64], c1: &[f64], mu2: &[f64], c2: &[f64]) -> f64 {
     (d2 + tr - 2.0 * tr_sqrt).max(0.0)
 }
 
+/// FID between two sets of feature vectors: the Fréchet distance of their
+/// means and covariances.
+pub fn distance(a: &[Vec<f64>], b: &[Vec<f64>]) -> f64 {
+    let ((ma, ca), (mb, cb)) = (stats(a), stats(b));
+    frechet(&ma, &ca, &mb, &cb)
+}
+
 /// Mean distance between two random halves of the set, averaged over `rounds` splits.
 pub fn diversity(feats: &[Vec<f64>], rounds: usize, seed: u64) -> f64 {
     let half = feats.len() / 2;

@@ -152,9 +152,9 @@ fn windows(prior: &Prior, dir: &Path, len: usize, max: usize) -> Result<Vec<(Str
 }
 
 /// Non-overlapping `len`-frame windows, up to `max`, taken round-robin over the clips.
-fn pick_windows(clips: &[(String, Motion)], len: usize, max: usize) -> Vec<(String, Motion)> {
+fn pick_windows<'a>(clips: impl IntoIterator<Item = &'a (String, Motion)>, len: usize, max: usize) -> Vec<(String, Motion)> {
     let per_clip: Vec<Vec<(String, Motion)>> =
-        clips.iter().map(|(name, m)| (0..m.frames() / len).map(|k| (format!("{name}@{}", k * len), m.slice(k * len, (k + 1) * len))).collect()).collect();
+        clips.into_iter().map(|(name, m)| (0..m.frames() / len).map(|k| (format!("{name}@{}", k * len), m.slice(k * len, (k + 1) * len))).collect()).collect();
     let mut out = Vec::new();
     let mut round = 0;
     while out.len() < max && per_clip.iter().any(|c| c.len() > round) {
@@ -187,42 +187,36 @@ fn median(values: &[f64]) -> f64 {
     v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
 }
 
-/// 95 % bootstrap intervals of FID(results, truth) and of the mean of
-/// `fs_each`, resampling windows (each result with its ground truth). A
+/// FID(results, truth) with 95 % bootstrap intervals of it and of the mean
+/// of `fs_each`, resampling windows (each result with its ground truth). A
 /// resampled set repeats windows, which biases a finite-sample FID upward
 /// (the percentiles of the replicates can miss the estimate itself), so the
 /// FID interval is the replicates' spread moved to centre on the estimate:
 /// their percentiles less (their median − the estimate).
-fn bootstrap(ex: &Extractor, results: &[Motion], truth: &[Motion], fs_each: &[f64], seed: u64) -> Result<([f64; 2], [f64; 2]), TaskEvalError> {
+fn fid_with_intervals(ex: &Extractor, results: &[Motion], truth: &[Motion], fs_each: &[f64], seed: u64) -> Result<(f64, [f64; 2], [f64; 2]), TaskEvalError> {
     use rand::{Rng, SeedableRng};
+    // Each motion's window features, once: the estimate and every replicate draw from them.
     let per = |ms: &[Motion]| -> Result<Vec<Vec<Vec<f64>>>, TaskEvalError> { ms.iter().map(|m| Ok(ex.features(&[m])?)).collect() };
     let (fr, ft) = (per(results)?, per(truth)?);
-    let fid_of_all = |a: &[Vec<Vec<f64>>], b: &[Vec<Vec<f64>>]| {
-        let (a, b): (Vec<Vec<f64>>, Vec<Vec<f64>>) = (a.iter().flatten().cloned().collect(), b.iter().flatten().cloned().collect());
-        let ((ma, ca), (mb, cb)) = (fid::stats(&a), fid::stats(&b));
-        fid::frechet(&ma, &ca, &mb, &cb)
+    let fid_of = |idx: &mut dyn Iterator<Item = usize>| {
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        for i in idx {
+            a.extend(fr[i].iter().cloned());
+            b.extend(ft[i].iter().cloned());
+        }
+        fid::distance(&a, &b)
     };
     let n = results.len();
+    let fid = fid_of(&mut (0..n));
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let (mut fids, mut fss) = (Vec::with_capacity(BOOTSTRAP), Vec::with_capacity(BOOTSTRAP));
     for _ in 0..BOOTSTRAP {
         let idx: Vec<usize> = (0..n).map(|_| rng.gen_range(0..n)).collect();
-        let a: Vec<Vec<f64>> = idx.iter().flat_map(|&i| fr[i].iter().cloned()).collect();
-        let b: Vec<Vec<f64>> = idx.iter().flat_map(|&i| ft[i].iter().cloned()).collect();
-        let ((ma, ca), (mb, cb)) = (fid::stats(&a), fid::stats(&b));
-        fids.push(fid::frechet(&ma, &ca, &mb, &cb));
+        fids.push(fid_of(&mut idx.iter().copied()));
         fss.push(idx.iter().map(|&i| fs_each[i]).sum::<f64>() / n.max(1) as f64);
     }
-    let (a, b) = (fid_of_all(&fr, &ft), median(&fids));
-    Ok((interval(fids, b - a), interval(fss, 0.0)))
-}
-
-fn fid_between(ex: &Extractor, results: &[Motion], truth: &[Motion]) -> Result<f64, TaskEvalError> {
-    let a = ex.features(&results.iter().collect::<Vec<_>>())?;
-    let b = ex.features(&truth.iter().collect::<Vec<_>>())?;
-    let (ma, ca) = fid::stats(&a);
-    let (mb, cb) = fid::stats(&b);
-    Ok(fid::frechet(&ma, &ca, &mb, &cb))
+    let shift = median(&fids) - fid;
+    Ok((fid, interval(fids, shift), interval(fss, 0.0)))
 }
 
 pub fn inbetween(prior: &Prior, ex: &Extractor, dir: &Path, args: &InbetweenArgs, progress: bool) -> Result<InbetweenReport, TaskEvalError> {
@@ -318,8 +312,7 @@ pub fn inbetween(prior: &Prior, ex: &Extractor, dir: &Path, args: &InbetweenArgs
         }
         let n = wins.len() as f64;
         for (i, &method) in methods.iter().enumerate() {
-            let fid = fid_between(ex, &results[i], &truth)?;
-            let (fid_ci, fs_ci) = bootstrap(ex, &results[i], &truth, &fs_each[i], gap as u64)?;
+            let (fid, fid_ci, fs_ci) = fid_with_intervals(ex, &results[i], &truth, &fs_each[i], gap as u64)?;
             let (raw, fixed) = if method == "nemf" { (Some(kraw / n), Some(kfix / n)) } else { (None, None) };
             rows.push(Row {
                 method,
@@ -456,18 +449,12 @@ pub fn sample(prior: &Prior, ex: &Extractor, args: &SampleArgs, data: Option<&Pa
     let diversity = diversity_of(&per_motion, &mut rng, 0);
     let mut sample_windows = ex.features_every(&refs, FID_STRIDE)?;
     sample_windows.shuffle(&mut rng);
-    let fid_of = |a: &[Vec<f64>], b: &[Vec<f64>]| {
-        let (ma, ca) = fid::stats(a);
-        let (mb, cb) = fid::stats(b);
-        fid::frechet(&ma, &ca, &mb, &cb)
-    };
     let (fid, reference, data_fid, data_diversity) = match &data_clips {
         Some(c) => {
             // Real motions in the samples' unit: `frames`-frame windows of
             // the clips, each clip's windows all in one half.
             let half = |parity: usize| -> Result<Vec<Vec<f64>>, TaskEvalError> {
-                let clips: Vec<(String, Motion)> = c.iter().enumerate().filter(|(i, _)| i % 2 == parity).map(|(_, clip)| clip.clone()).collect();
-                let wins = pick_windows(&clips, frames, usize::MAX);
+                let wins = pick_windows(c.iter().skip(parity).step_by(2), frames, usize::MAX);
                 Ok(ex.features_every(&wins.iter().map(|(_, m)| m).collect::<Vec<_>>(), FID_STRIDE)?)
             };
             let (mut a, mut b) = (half(0)?, half(1)?);
@@ -480,8 +467,8 @@ pub fn sample(prior: &Prior, ex: &Extractor, args: &SampleArgs, data: Option<&Pa
             // half and half the samples, for samples and data alike.
             let m = a.len().min(b.len()).min(sample_windows.len() / 2);
             let (s1, s2) = sample_windows.split_at(sample_windows.len() / 2);
-            let fid = 0.5 * (fid_of(&s1[..m], &b) + fid_of(&s2[..m], &a));
-            let data_fid = 0.5 * (fid_of(&a[..m], &b) + fid_of(&b[..m], &a));
+            let fid = 0.5 * (fid::distance(&s1[..m], &b) + fid::distance(&s2[..m], &a));
+            let data_fid = 0.5 * (fid::distance(&a[..m], &b) + fid::distance(&b[..m], &a));
             let real: Vec<Vec<f64>> = real_motions.iter().map(|m| ex.features(&[*m]).map(|w| mean(&w))).collect::<Result<_, _>>()?;
             let data_div = (real.len() >= 4).then(|| diversity_of(&real, &mut rng, 100));
             (fid, "data (clip halves)", Some(data_fid), data_div)
