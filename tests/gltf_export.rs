@@ -174,7 +174,6 @@ fn nodes_above_the_skeleton_place_it_in_the_scene() {
     let m = common::walk(30, 30.0);
     let good = export(&m, dir.path(), "walk.glb");
     let base = nemf::io::gltf::load(&good, Some(30.0)).unwrap();
-    let world = |x: &nemf::motion::Motion| x.fk();
     // Z-up to Y-up as a scene root does it, scaled 2×, moved 1 m along x.
     let q = glam::Quat::from_rotation_x(-std::f32::consts::FRAC_PI_2);
     let placed = dir.path().join("placed.glb");
@@ -183,7 +182,7 @@ fn nodes_above_the_skeleton_place_it_in_the_scene() {
     });
     let got = nemf::io::gltf::load(&placed, Some(30.0)).unwrap();
     assert_eq!(got.skeleton.names(), base.skeleton.names());
-    let (a, b) = (world(&base), world(&got));
+    let (a, b) = (base.fk(), got.fk());
     let mut worst = 0f32;
     for (p, r) in a.positions.iter().zip(&b.positions) {
         let want = q * (*p * 2.0) + glam::Vec3::new(100.0, 0.0, 0.0);
@@ -205,7 +204,7 @@ fn nodes_above_the_skeleton_place_it_in_the_scene() {
         v["animations"][0]["channels"].as_array_mut().unwrap().push(c);
     });
     let got = nemf::io::gltf::load(&animated, Some(30.0)).unwrap();
-    let b = world(&got);
+    let b = got.fk();
     let nj = base.joints();
     let mut worst = 0f32;
     for f in 0..base.frames() {

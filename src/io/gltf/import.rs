@@ -193,7 +193,9 @@ pub fn parse_with_rate(bytes: &[u8], p: &str, beside: Option<&Path>, fps: Option
         }
     }
     // Keyframe tracks per joint.
-    type Track<T> = Option<(Vec<f32>, Vec<T>, bool)>;
+    /// Key times, values, and whether the keys are STEP (else LINEAR).
+    type Keyed<T> = (Vec<f32>, Vec<T>, bool);
+    type Track<T> = Option<Keyed<T>>;
     let nj = order.len();
     let mut rot_tracks: Vec<Track<Quat>> = vec![None; nj];
     let mut pos_tracks: Vec<Track<Vec3>> = vec![None; nj];
@@ -209,6 +211,7 @@ pub fn parse_with_rate(bytes: &[u8], p: &str, beside: Option<&Path>, fps: Option
     // root that turns Z-up into Y-up or scales centimetres to metres): their
     // transforms place the skeleton in the scene, so they are baked into the
     // root joints, animated or not.
+    let label = |i: usize| nodes[i].name().map_or_else(|| format!("node {i}"), |n| format!("node '{n}'"));
     let mut above = vec![false; node_count];
     let root_joints: Vec<usize> = (0..order.len()).filter(|&j| joints[j].parent.is_none()).collect();
     let chains: Vec<Vec<usize>> = root_joints
@@ -218,7 +221,7 @@ pub fn parse_with_rate(bytes: &[u8], p: &str, beside: Option<&Path>, fps: Option
             let mut at = parent_of[order[j]];
             while let Some(a) = at {
                 // A cycle above the skeleton: the hierarchy is not a tree.
-                if chain.contains(&a) || chain.len() > node_count {
+                if chain.contains(&a) {
                     break;
                 }
                 chain.push(a);
@@ -229,8 +232,8 @@ pub fn parse_with_rate(bytes: &[u8], p: &str, beside: Option<&Path>, fps: Option
         })
         .collect();
     chains.iter().flatten().for_each(|&a| above[a] = true);
-    let mut above_rot: std::collections::HashMap<usize, Track<Quat>> = Default::default();
-    let mut above_pos: std::collections::HashMap<usize, Track<Vec3>> = Default::default();
+    let mut above_rot: std::collections::HashMap<usize, Keyed<Quat>> = Default::default();
+    let mut above_pos: std::collections::HashMap<usize, Keyed<Vec3>> = Default::default();
     if let Some(anim) = g.animations().next() {
         for ch in anim.channels() {
             // The gltf crate's readers unwrap what its validation let
@@ -268,34 +271,23 @@ pub fn parse_with_rate(bytes: &[u8], p: &str, beside: Option<&Path>, fps: Option
                 return Err(GltfImportError::Malformed(p.clone(), "animation times must be finite and increasing".into()));
             }
             duration = duration.max(times.last().copied().unwrap_or(0.0));
-            let node_name = || nodes[node].name().map_or_else(|| format!("node {node}"), |n| format!("node '{n}'"));
             if matches!(keys, Keys::Rot(ref v) if v.len() != times.len()) || matches!(keys, Keys::Pos(ref v) if v.len() != times.len()) {
-                return Err(GltfImportError::Malformed(p.clone(), format!("{}: keys do not match their times", node_name())));
+                return Err(GltfImportError::Malformed(p.clone(), format!("{}: keys do not match their times", label(node))));
             }
             let Some(j) = joint else {
                 match keys {
-                    Keys::Rot(v) => _ = above_rot.insert(node, Some((times, v, step))),
-                    Keys::Pos(v) => _ = above_pos.insert(node, Some((times, v, step))),
+                    Keys::Rot(v) => _ = above_rot.insert(node, (times, v, step)),
+                    Keys::Pos(v) => _ = above_pos.insert(node, (times, v, step)),
                     Keys::Scale => {
-                        return Err(unsupported(&format!("{}, above the skeleton, animates its scale: apply the scale before exporting", node_name())));
+                        return Err(unsupported(&format!("{}, above the skeleton, animates its scale: apply the scale before exporting", label(node))));
                     }
                     Keys::Other => {}
                 }
                 continue;
             };
             match keys {
-                Keys::Rot(v) => {
-                    if v.len() != times.len() {
-                        return Err(GltfImportError::Malformed(p.clone(), "rotation keys do not match their times".into()));
-                    }
-                    rot_tracks[j] = Some((times, v, step));
-                }
-                Keys::Pos(v) => {
-                    if v.len() != times.len() {
-                        return Err(GltfImportError::Malformed(p.clone(), "translation keys do not match their times".into()));
-                    }
-                    pos_tracks[j] = Some((times, v, step));
-                }
+                Keys::Rot(v) => rot_tracks[j] = Some((times, v, step)),
+                Keys::Pos(v) => pos_tracks[j] = Some((times, v, step)),
                 Keys::Scale | Keys::Other => {}
             }
         }
@@ -329,42 +321,31 @@ pub fn parse_with_rate(bytes: &[u8], p: &str, beside: Option<&Path>, fps: Option
         let (a, b) = (times[k - 1], times[k]);
         (k - 1, k, if b > a { (t - a) / (b - a) } else { 0.0 })
     }
+    // A track's value at time t (SLERP / LERP between keys), or `rest` without one.
+    let sample_rot = |tr: Option<&Keyed<Quat>>, rest: Quat, t: f32| match tr {
+        Some((ts, v, step)) => {
+            let (a, b, w) = seek(ts, t);
+            if *step { v[a] } else { crate::motion::rotation::slerp(v[a], v[b], w) }
+        }
+        None => rest,
+    };
+    let sample_pos = |tr: Option<&Keyed<Vec3>>, rest: Vec3, t: f32| match tr {
+        Some((ts, v, step)) => {
+            let (a, b, w) = seek(ts, t);
+            if *step { v[a] } else { v[a].lerp(v[b], w) }
+        }
+        None => rest,
+    };
     let mut rotations = Vec::with_capacity(frames * nj);
     let mut translations = Vec::with_capacity(frames * nj);
     for f in 0..frames {
         let t = f as f32 / fps;
         for j in 0..nj {
-            rotations.push(match &rot_tracks[j] {
-                Some((ts, v, step)) => {
-                    let (a, b, w) = seek(ts, t);
-                    if *step { v[a] } else { crate::motion::rotation::slerp(v[a], v[b], w) }
-                }
-                None => rest_rot[j],
-            });
-            translations.push(match &pos_tracks[j] {
-                Some((ts, v, step)) => {
-                    let (a, b, w) = seek(ts, t);
-                    if *step { v[a] } else { v[a].lerp(v[b], w) }
-                }
-                None => joints[j].offset,
-            });
+            rotations.push(sample_rot(rot_tracks[j].as_ref(), rest_rot[j], t));
+            translations.push(sample_pos(pos_tracks[j].as_ref(), joints[j].offset, t));
         }
     }
     // Bake the nodes above each root joint into its subtree.
-    let sample_rot = |tr: Option<&Track<Quat>>, rest: Quat, t: f32| match tr {
-        Some(Some((ts, v, step))) => {
-            let (a, b, w) = seek(ts, t);
-            if *step { v[a] } else { crate::motion::rotation::slerp(v[a], v[b], w) }
-        }
-        _ => rest,
-    };
-    let sample_pos = |tr: Option<&Track<Vec3>>, rest: Vec3, t: f32| match tr {
-        Some(Some((ts, v, step))) => {
-            let (a, b, w) = seek(ts, t);
-            if *step { v[a] } else { v[a].lerp(v[b], w) }
-        }
-        _ => rest,
-    };
     let mut subtree_root = vec![0usize; nj];
     for j in 0..nj {
         subtree_root[j] = joints[j].parent.map_or(j, |p| subtree_root[p]);
@@ -373,19 +354,22 @@ pub fn parse_with_rate(bytes: &[u8], p: &str, beside: Option<&Path>, fps: Option
         if chain.is_empty() {
             continue;
         }
+        // Each chain node's rest translation (cm), rotation and scale.
+        let rest: Vec<(Vec3, Quat, Vec3)> = chain
+            .iter()
+            .map(|&a| {
+                let (t, r, sc) = nodes[a].transform().decomposed();
+                (Vec3::from(t) * to_cm, Quat::from_array(r).normalize(), Vec3::from(sc))
+            })
+            .collect();
         // Scale: the product of the chain's rest scales, which must be uniform
         // and positive (a joint offset has no other way to scale).
-        let mut scale = Vec3::ONE;
-        for &a in chain {
-            let (_, _, sc) = nodes[a].transform().decomposed();
-            scale *= Vec3::from(sc);
-        }
-        let name = |a: usize| nodes[a].name().map_or_else(|| format!("node {a}"), |n| format!("node '{n}'"));
+        let scale = rest.iter().fold(Vec3::ONE, |acc, r| acc * r.2);
         let (lo, hi) = (scale.min_element(), scale.max_element());
         if !(lo > 0.0 && hi.is_finite()) || (hi - lo) > 1e-3 * hi {
             return Err(unsupported(&format!(
                 "{} (above the skeleton) scales it by ({}, {}, {}): only a uniform positive scale can be applied to a skeleton",
-                name(chain[0]),
+                label(chain[0]),
                 scale.x,
                 scale.y,
                 scale.z
@@ -396,13 +380,12 @@ pub fn parse_with_rate(bytes: &[u8], p: &str, beside: Option<&Path>, fps: Option
         // to the translations of the nodes below each one.
         let place = |t: f32| -> (Quat, Vec3) {
             let (mut rot, mut pos, mut sc) = (Quat::IDENTITY, Vec3::ZERO, 1f32);
-            for &a in chain {
-                let (rt, rr, rs) = nodes[a].transform().decomposed();
-                let lt = sample_pos(above_pos.get(&a), Vec3::from(rt) * to_cm, t);
-                let lr = sample_rot(above_rot.get(&a), Quat::from_array(rr).normalize(), t);
+            for (&a, &(rt, rr, rs)) in chain.iter().zip(&rest) {
+                let lt = sample_pos(above_pos.get(&a), rt, t);
+                let lr = sample_rot(above_rot.get(&a), rr, t);
                 pos += rot * (lt * sc);
                 rot = (rot * lr).normalize();
-                sc *= rs[0];
+                sc *= rs.x;
             }
             (rot, pos)
         };
