@@ -225,3 +225,98 @@ fn nodes_above_the_skeleton_place_it_in_the_scene() {
     let e = nemf::io::gltf::load(&uneven, Some(30.0)).expect_err("uneven scale").to_string();
     assert!(e.contains("uneven.glb:0:") && e.contains("'Armature'") && e.contains("uniform"), "{e}");
 }
+
+/// World joint positions of two clips, the largest distance (cm).
+fn worst_gap(a: &nemf::motion::Motion, b: &nemf::motion::Motion) -> f32 {
+    let (wa, wb) = (a.fk(), b.fk());
+    wa.positions.iter().zip(&wb.positions).map(|(p, q)| (*p - *q).length()).fold(0.0, f32::max)
+}
+
+fn glb_json(p: &Path) -> serde_json::Value {
+    let bytes = std::fs::read(p).unwrap();
+    serde_json::from_slice(&gltf::binary::Glb::from_slice(&bytes).unwrap().json).unwrap()
+}
+
+#[test]
+fn export_onto_the_users_character_keeps_its_file_and_plays_the_clip() {
+    use nemf::io::{Saved, save_motion_on};
+    let dir = tempfile::tempdir().unwrap();
+    let plain = export(&common::walk(30, 30.0), dir.path(), "walk.glb");
+    // A character as Blender writes one: an armature node above the bones
+    // (Z-up turned Y-up, scaled, moved), a material, and data in `extras`
+    // that typed glTF structs would drop.
+    let q = glam::Quat::from_rotation_x(std::f32::consts::FRAC_PI_2);
+    let character = dir.path().join("character.glb");
+    rewrite_json(&plain, &character, |v| {
+        wrap_in_armature(v, serde_json::json!({"rotation": q.to_array(), "scale": [0.5, 0.5, 0.5], "translation": [0.0, 0.2, 1.0]}));
+        v["materials"] = serde_json::json!([{"name": "skin", "extras": {"studio": "keep me"}}]);
+        v["meshes"][0]["primitives"][0]["material"] = 0.into();
+    });
+    let base = nemf::io::gltf::load(&character, Some(30.0)).unwrap();
+    // An edit: joint 3 turned 30° and the root moved 10 cm along x.
+    let mut edited = base.clone();
+    let nj = edited.joints();
+    for f in 0..edited.frames() {
+        edited.rotations[f * nj + 3] *= glam::Quat::from_rotation_z(0.5);
+        edited.translations[f * nj].x += 10.0;
+    }
+    let out = dir.path().join("out.glb");
+    assert_eq!(save_motion_on(&edited, &out, None, Some(&character)).unwrap(), Saved::OnCharacter);
+    let back = nemf::io::gltf::load(&out, Some(30.0)).unwrap();
+    assert_eq!(back.skeleton.names(), base.skeleton.names());
+    assert_eq!(back.frames(), edited.frames());
+    let gap = worst_gap(&edited, &back);
+    assert!(gap < 0.01, "{gap} cm between the edit and the character's file read back");
+    assert!(worst_gap(&base, &back) > 5.0, "the file plays the edit, not its old animation");
+    // The user's file is still theirs: armature, mesh, material and extras as they were.
+    let (src, got) = (glb_json(&character), glb_json(&out));
+    let arm = |v: &serde_json::Value| v["nodes"].as_array().unwrap().iter().find(|n| n["name"] == "Armature").cloned().unwrap();
+    assert_eq!(arm(&src), arm(&got));
+    assert_eq!(src["meshes"], got["meshes"]);
+    assert_eq!(got["materials"][0]["extras"]["studio"], "keep me");
+    assert_eq!(got["scenes"], src["scenes"]);
+    assert_eq!(got["animations"].as_array().unwrap().len(), 1);
+    if let (Some(a), Some(b)) = (validate(&character), validate(&out)) {
+        assert_eq!(b["errors"], 0, "{b}");
+        assert_eq!(b["warnings"], a["warnings"], "no warning the character's own file does not have: {b}");
+    }
+
+    // A .gltf with its buffer and a texture in files beside it: one .glb with both inside.
+    let split = dir.path().join("split");
+    std::fs::create_dir(&split).unwrap();
+    let bytes = std::fs::read(&character).unwrap();
+    let glb = gltf::binary::Glb::from_slice(&bytes).unwrap();
+    let mut v: serde_json::Value = serde_json::from_slice(&glb.json).unwrap();
+    v["buffers"][0]["uri"] = "character data.bin".into();
+    v["images"] = serde_json::json!([{"uri": "skin%20tex.png"}]);
+    let png: &[u8] = b"\x89PNG\r\n\x1a\n not really an image";
+    std::fs::write(split.join("character data.bin"), glb.bin.as_deref().unwrap()).unwrap();
+    std::fs::write(split.join("skin tex.png"), png).unwrap();
+    let gltf_file = split.join("character.gltf");
+    std::fs::write(&gltf_file, serde_json::to_vec(&v).unwrap()).unwrap();
+    let out2 = dir.path().join("out2.glb");
+    assert_eq!(save_motion_on(&edited, &out2, None, Some(&gltf_file)).unwrap(), Saved::OnCharacter);
+    assert!(worst_gap(&edited, &nemf::io::gltf::load(&out2, Some(30.0)).unwrap()) < 0.01);
+    let j = glb_json(&out2);
+    assert!(j["images"][0].get("uri").is_none() && j["images"][0]["mimeType"] == "image/png", "{}", j["images"]);
+    let view = &j["bufferViews"][j["images"][0]["bufferView"].as_u64().unwrap() as usize];
+    let out2_bytes = std::fs::read(&out2).unwrap();
+    let bin = gltf::binary::Glb::from_slice(&out2_bytes).unwrap().bin.unwrap();
+    let start = view["byteOffset"].as_u64().unwrap() as usize;
+    assert_eq!(&bin[start..start + png.len()], png);
+
+    // A clip on another skeleton cannot go into this file: the plain export, and why.
+    let mut other = edited.clone();
+    other.skeleton.joints[2].name = "Elsewhere".into();
+    match save_motion_on(&other, &out, None, Some(&character)).unwrap() {
+        Saved::PlainBecause(why) => assert!(why.contains("character.glb:0:") && why.contains("Elsewhere"), "{why}"),
+        s => panic!("{s:?}"),
+    }
+    assert!(nemf::io::gltf::load(&out, Some(30.0)).unwrap().skeleton.find("Elsewhere").is_some());
+    // Other units or proportions are another rig too.
+    let mut scaled = edited.clone();
+    scaled.skeleton.joints[4].offset *= 2.0;
+    assert!(matches!(save_motion_on(&scaled, &out, None, Some(&character)).unwrap(), Saved::PlainBecause(_)));
+    // A BVH character, or none: plain.
+    assert_eq!(save_motion_on(&edited, &out, None, None).unwrap(), Saved::Plain);
+}

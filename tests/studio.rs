@@ -844,6 +844,70 @@ fn a_clip_on_another_rig_is_keyed_solved_and_exported_on_that_rig() {
 }
 
 #[test]
+fn a_gltf_character_is_solved_and_exported_back_onto_its_own_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let prior = nemf::model::prior::Prior::load_default().expect("shipped model");
+    let m = nemf::edit::sample::sample(&prior, 90, 30.0, 11).unwrap();
+    let mixamo = nemf::rig::synth::foreign(&m, nemf::rig::synth::Style::Mixamo);
+    // The user's character, as Blender writes a Mixamo rig: the bones under
+    // a Z-up "Armature" node, and a material of theirs.
+    let plain = dir.path().join("plain.glb");
+    nemf::io::save_motion(&mixamo, &plain, None).unwrap();
+    let bytes = std::fs::read(&plain).unwrap();
+    let glb = gltf::binary::Glb::from_slice(&bytes).unwrap();
+    let mut v: serde_json::Value = serde_json::from_slice(&glb.json).unwrap();
+    let roots = v["scenes"][0]["nodes"].clone();
+    let q = glam::Quat::from_rotation_x(std::f32::consts::FRAC_PI_2);
+    v["nodes"].as_array_mut().unwrap().push(serde_json::json!({"name": "Armature", "rotation": q.to_array(), "children": roots}));
+    let arm = v["nodes"].as_array().unwrap().len() - 1;
+    v["scenes"][0]["nodes"] = serde_json::json!([arm]);
+    v["materials"] = serde_json::json!([{"name": "their skin"}]);
+    v["meshes"][0]["primitives"][0]["material"] = 0.into();
+    let mut json = serde_json::to_vec(&v).unwrap();
+    while !json.len().is_multiple_of(4) {
+        json.push(b' ');
+    }
+    let bin = glb.bin.clone().unwrap();
+    let header = gltf::binary::Header { magic: *b"glTF", version: 2, length: (28 + json.len() + bin.len()) as u32 };
+    let character = dir.path().join("character.glb");
+    std::fs::write(&character, gltf::binary::Glb { header, json: json.into(), bin: Some(bin) }.to_vec().unwrap()).unwrap();
+    let clip = nemf::io::load_motion(&character, Some(30.0)).unwrap();
+
+    let opts = StudioOptions { home: dir.path().to_path_buf(), native_dialogs: false, ..StudioOptions::default() };
+    let mut h = harness_with(opts);
+    drop_file(&mut h, &character);
+    h.state_mut().doc.settings.iterations = 60;
+    h.state_mut().doc.settings.alternatives = 1;
+    h.state_mut().timeline.playing = false;
+    h.step();
+    for f in [0, 40, 80] {
+        seek(&mut h, f);
+        h.key_press(egui::Key::I);
+        h.step();
+    }
+    wait_for(&mut h, "the in-between on the character", |s| s.doc.result.as_ref().is_some_and(|r| r.kind == "in-between") && !s.busy());
+    let r = h.state().doc.result.clone().unwrap().motion;
+    assert_eq!(r.skeleton.names(), clip.skeleton.names());
+    // File → Export glTF, through the studio's own dialog: the character's file comes back with the new motion.
+    h.state_mut().apply(nemf::app::studio::AppAction::Export("glb"));
+    h.step();
+    h.step();
+    h.get_by_label("Save here").click();
+    h.step();
+    let out = dir.path().join("motion.glb");
+    assert!(out.exists(), "nothing exported; error: {:?}", h.state().error);
+    assert!(h.state().notice.as_deref().is_some_and(|n| n.contains("character.glb's character")), "{:?}", h.state().notice);
+    let back = nemf::io::load_motion(&out, Some(r.fps)).unwrap();
+    assert_eq!(back.frames(), r.frames());
+    let d = (0..r.frames()).map(|f| max_diff(&pose(&back, f), &pose(&r, f))).fold(0.0, f32::max);
+    assert!(d < 0.01, "the exported file plays the result within {d} cm");
+    let out_bytes = std::fs::read(&out).unwrap();
+    let j: serde_json::Value = serde_json::from_slice(&gltf::binary::Glb::from_slice(&out_bytes).unwrap().json).unwrap();
+    assert!(j["nodes"].as_array().unwrap().iter().any(|n| n["name"] == "Armature"), "the armature is kept");
+    assert_eq!(j["materials"][0]["name"], "their skin");
+}
+
+#[test]
 fn a_30_second_shot_plays_and_in_betweens_keys_across_several_windows() {
     let dir = tempfile::tempdir().unwrap();
     let prior = nemf::model::prior::Prior::load_default().expect("shipped model");

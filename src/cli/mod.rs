@@ -67,6 +67,15 @@ fn load(path: &Path) -> Result<Motion> {
 }
 
 /// An optional joint map file.
+/// Saves by `out`'s extension; a .glb goes onto `character` (the glTF the
+/// clip came from) when it can, and says on stderr when it could not.
+fn save(m: &Motion, out: &Path, character: Option<&Path>) -> Result<()> {
+    if let nemf::io::Saved::PlainBecause(why) = nemf::io::save_motion_on(m, out, None, character)? {
+        eprintln!("note: {} has the skeleton only (not the character's file: {why})", out.display());
+    }
+    Ok(())
+}
+
 fn load_map(path: Option<&Path>) -> Result<Option<nemf::rig::MapFile>> {
     match path {
         Some(p) => Ok(Some(nemf::rig::read_map_file(p).map_err(anyhow::Error::msg)?)),

@@ -33,7 +33,7 @@ pub fn retarget(a: RetargetArgs) -> Result<()> {
     let prior = load_prior(a.model.as_deref())?;
     let (on_prior, _) = foreign::onto_prior(&prior, &m, map_in.as_ref()).with_context(|| format!("{}:0", a.input.display()))?;
     let out = foreign::onto(&prior, &on_prior, &target, map_onto.as_ref()).with_context(|| format!("{}:0", a.onto.display()))?;
-    nemf::io::save_motion(&out, &a.out, None)?;
+    super::save(&out, &a.out, Some(&a.onto))?;
     eprintln!("wrote {} ({} frames on {}'s {} joints)", a.out.display(), out.frames(), a.onto.display(), out.joints());
     Ok(())
 }

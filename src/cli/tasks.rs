@@ -7,7 +7,7 @@ use anyhow::{Context as _, Result, bail};
 use serde::Serialize;
 
 use super::args::{BlendArgs, FitArgs, InbetweenArgs, RenavigateArgs, SampleArgs, SwapArgs};
-use super::{check_fps, load, load_map, load_prior, say, say_json};
+use super::{check_fps, load, load_map, load_prior, save, say, say_json};
 use nemf::edit::inbetween::{InbetweenConfig, Key};
 use nemf::edit::tto::TtoConfig;
 use nemf::eval::metrics;
@@ -53,7 +53,8 @@ pub fn inbetween(a: InbetweenArgs) -> Result<()> {
     let feet = metrics::FootConfig::detect(&[&m], glam::Vec3::Y);
     let mut rows = vec![];
     for (i, s) in r.solutions.iter().enumerate() {
-        let path = if i == 0 { a.out.clone() } else { a.out.with_extension(format!("alt{i}.bvh")) };
+        let ext = a.out.extension().map_or_else(|| "bvh".into(), |e| e.to_string_lossy().into_owned());
+        let path = if i == 0 { a.out.clone() } else { a.out.with_extension(format!("alt{i}.{ext}")) };
         let spliced = r.splice(&m, i);
         let fs_raw = metrics::foot_skating(&s.span, &feet, cm);
         let (result, fs_cleaned) = if a.foot_cleanup {
@@ -67,7 +68,7 @@ pub fn inbetween(a: InbetweenArgs) -> Result<()> {
         } else {
             (spliced, None)
         };
-        nemf::io::save_motion(&result, &path, None)?;
+        save(&result, &path, Some(&a.input))?;
         rows.push(SolutionJson {
             file: path.display().to_string(),
             energy: s.energy,
@@ -107,7 +108,7 @@ pub fn renavigate(a: RenavigateArgs) -> Result<()> {
     let cfg = nemf::edit::renav::RenavConfig { fps: a.fps, tto: nemf::edit::renav::tto_schedule(a.iters), ..Default::default() };
     let r = nemf::edit::foreign::renavigate(&prior, &m, map.as_ref(), &pts, &cfg, &AtomicBool::new(false), &mut |_| {})
         .with_context(|| format!("{}:0", a.path.display()))?;
-    nemf::io::save_motion(&r.motion, &a.out, None)?;
+    save(&r.motion, &a.out, Some(&a.input))?;
     say_json(&RenavJson { file: a.out.display().to_string(), energy: r.energy, iters: r.iters, path_err: r.path_err })
 }
 
@@ -118,7 +119,7 @@ pub fn blend(a: BlendArgs) -> Result<()> {
     let prior = load_prior(a.model.as_deref())?;
     let m = nemf::edit::foreign::blend(&prior, &ma, &mb, [map_a.as_ref(), map_b.as_ref()], a.alpha, a.alpha_g.unwrap_or(a.alpha), a.fps)
         .with_context(|| format!("{}:0", a.b.display()))?;
-    Ok(nemf::io::save_motion(&m, &a.out, None)?)
+    save(&m, &a.out, Some(&a.a))
 }
 
 pub fn swap(a: SwapArgs) -> Result<()> {
@@ -127,7 +128,7 @@ pub fn swap(a: SwapArgs) -> Result<()> {
     let (map_a, map_b) = (load_map(a.map.as_deref())?, load_map(a.map_b.as_deref())?);
     let prior = load_prior(a.model.as_deref())?;
     let m = nemf::edit::foreign::swap(&prior, &ma, &mb, [map_a.as_ref(), map_b.as_ref()], a.fps).with_context(|| format!("{}:0", a.b.display()))?;
-    Ok(nemf::io::save_motion(&m, &a.out, None)?)
+    save(&m, &a.out, Some(&a.a))
 }
 
 pub fn sample(a: SampleArgs) -> Result<()> {
@@ -144,7 +145,7 @@ pub fn sample(a: SampleArgs) -> Result<()> {
         (Some(t), Some(p)) => nemf::edit::foreign::onto(&prior, &m, t, onto_map.as_ref()).with_context(|| format!("{}:0", p.display()))?,
         _ => m,
     };
-    nemf::io::save_motion(&m, &a.out, None)?;
+    save(&m, &a.out, a.onto.as_deref())?;
     eprintln!("wrote {} ({} frames at {} fps)", a.out.display(), m.frames(), m.fps);
     Ok(())
 }

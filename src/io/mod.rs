@@ -67,6 +67,38 @@ pub enum SaveMotionError {
     Gltf { path: String, source: gltf::GltfError },
     #[error("{path}:0: unsupported output format '.{ext}' (use .bvh or .glb)")]
     Unsupported { path: String, ext: String },
+    /// Writing the character's copy failed (names the file itself).
+    #[error(transparent)]
+    Onto(gltf::OntoError),
+}
+
+/// How [`save_motion_on`] wrote a .glb.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Saved {
+    /// BVH, or a .glb with no character file to go onto.
+    Plain,
+    /// Into the character file's copy: its meshes, skin and armature kept.
+    OnCharacter,
+    /// A plain .glb (skeleton and box figure), because the character file
+    /// could not take the clip: why.
+    PlainBecause(String),
+}
+
+/// [`save_motion`], where a .glb goes onto `character` (the skinned glTF
+/// the clip came from) when the clip is on that file's skeleton: the user's
+/// character with the new animation ([`gltf::save_onto`]). A clip on another
+/// skeleton, or a character file that cannot be read any more, gives the
+/// plain export and says why.
+pub fn save_motion_on(m: &Motion, path: &Path, order: Option<EulerOrder>, character: Option<&Path>) -> Result<Saved, SaveMotionError> {
+    let gltf_source = character.filter(|c| matches!(extension(c).as_str(), "glb" | "gltf"));
+    match (extension(path).as_str(), gltf_source) {
+        ("glb", Some(c)) => match gltf::save_onto(c, m, path) {
+            Ok(()) => Ok(Saved::OnCharacter),
+            Err(e @ gltf::OntoError::Io(..)) => Err(SaveMotionError::Onto(e)),
+            Err(why) => save_motion(m, path, order).map(|()| Saved::PlainBecause(why.to_string())),
+        },
+        _ => save_motion(m, path, order).map(|()| Saved::Plain),
+    }
 }
 
 /// The one save of a motion, by the extension of `path`: BVH (optionally

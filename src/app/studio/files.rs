@@ -273,8 +273,15 @@ impl StudioApp {
             self.error = Some("nothing to export: open a clip first".into());
             return;
         };
-        match crate::io::save_motion(&m, path, None) {
-            Ok(()) => self.notice = Some(format!("exported {}", path.display())),
+        // A clip opened from the user's glTF character goes back onto it.
+        let character = self.doc.active_clip().and_then(|c| c.source.clone());
+        match crate::io::save_motion_on(&m, path, None, character.as_deref()) {
+            Ok(crate::io::Saved::OnCharacter) => {
+                let from = character.as_deref().and_then(Path::file_name).map(|f| f.to_string_lossy().into_owned()).unwrap_or_default();
+                self.notice = Some(format!("exported {} (on {from}'s character)", path.display()));
+            }
+            Ok(crate::io::Saved::PlainBecause(why)) => self.notice = Some(format!("exported {} with the skeleton only: {why}", path.display())),
+            Ok(crate::io::Saved::Plain) => self.notice = Some(format!("exported {}", path.display())),
             Err(e) => self.error = Some(e.to_string()),
         }
     }

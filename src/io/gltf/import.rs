@@ -86,7 +86,6 @@ pub fn load_with_rate(path: &Path, fps: Option<f32>) -> Result<(Motion, KeyRate)
 /// Not guarded against panics: the callers that take user files go through
 /// [`crate::io::load_motion`].
 pub fn parse_with_rate(bytes: &[u8], p: &str, beside: Option<&Path>, fps: Option<f32>) -> Result<(Motion, KeyRate), GltfImportError> {
-    use base64::Engine as _;
     let p = p.to_string();
     // The gltf crate's validation has panicked on malformed indices
     // (gltf-json 1.4.1, mesh.rs:151): its panics are this file's error, ours
@@ -95,27 +94,7 @@ pub fn parse_with_rate(bytes: &[u8], p: &str, beside: Option<&Path>, fps: Option
         .unwrap_or_else(|panic| Err(gltf::Error::Io(std::io::Error::other(format!("the glTF reader failed: {}", crate::panic_message(panic.as_ref()))))))
         .map_err(|e| GltfImportError::Malformed(p.clone(), e.to_string()))?;
     let unsupported = |m: &str| GltfImportError::Unsupported(p.clone(), m.to_string());
-    let mut buffers: Vec<Vec<u8>> = Vec::new();
-    for b in g.buffers() {
-        let data = match b.source() {
-            gltf::buffer::Source::Bin => g.blob.clone().ok_or_else(|| GltfImportError::Malformed(p.clone(), "missing BIN chunk".into()))?,
-            gltf::buffer::Source::Uri(uri) if uri.starts_with("data:") => {
-                let b64 = uri.split_once(',').map(|x| x.1).unwrap_or("");
-                base64::engine::general_purpose::STANDARD.decode(b64).map_err(|e| GltfImportError::Malformed(p.clone(), format!("buffer data URI: {e}")))?
-            }
-            gltf::buffer::Source::Uri(uri) => {
-                let Some(dir) = beside else {
-                    return Err(GltfImportError::Unsupported(p.clone(), format!("buffer {} is in another file ('{uri}')", b.index())));
-                };
-                let f = dir.join(uri);
-                std::fs::read(&f).map_err(|e| GltfImportError::Io(f.display().to_string(), e.to_string()))?
-            }
-        };
-        if data.len() < b.length() {
-            return Err(GltfImportError::Malformed(p.clone(), format!("buffer {} holds {} bytes, needs {}", b.index(), data.len(), b.length())));
-        }
-        buffers.push(data);
-    }
+    let buffers = read_buffers(&g, &p, beside)?;
     let skins: Vec<_> = g.skins().collect();
     match skins.len() {
         0 => {
@@ -419,6 +398,35 @@ pub fn parse_with_rate(bytes: &[u8], p: &str, beside: Option<&Path>, fps: Option
         }
     }
     Ok((Motion { skeleton: crate::motion::Skeleton { joints, end_sites }, fps, rotations, translations }, rate))
+}
+
+/// Every buffer of `g`: the BIN chunk, data URIs, or files beside the
+/// `.gltf` (`beside`: its folder). Errors name the file `p`.
+pub(super) fn read_buffers(g: &gltf::Gltf, p: &str, beside: Option<&Path>) -> Result<Vec<Vec<u8>>, GltfImportError> {
+    use base64::Engine as _;
+    let p = p.to_string();
+    let mut buffers: Vec<Vec<u8>> = Vec::new();
+    for b in g.buffers() {
+        let data = match b.source() {
+            gltf::buffer::Source::Bin => g.blob.clone().ok_or_else(|| GltfImportError::Malformed(p.clone(), "missing BIN chunk".into()))?,
+            gltf::buffer::Source::Uri(uri) if uri.starts_with("data:") => {
+                let b64 = uri.split_once(',').map(|x| x.1).unwrap_or("");
+                base64::engine::general_purpose::STANDARD.decode(b64).map_err(|e| GltfImportError::Malformed(p.clone(), format!("buffer data URI: {e}")))?
+            }
+            gltf::buffer::Source::Uri(uri) => {
+                let Some(dir) = beside else {
+                    return Err(GltfImportError::Unsupported(p.clone(), format!("buffer {} is in another file ('{uri}')", b.index())));
+                };
+                let f = dir.join(uri);
+                std::fs::read(&f).map_err(|e| GltfImportError::Io(f.display().to_string(), e.to_string()))?
+            }
+        };
+        if data.len() < b.length() {
+            return Err(GltfImportError::Malformed(p.clone(), format!("buffer {} holds {} bytes, needs {}", b.index(), data.len(), b.length())));
+        }
+        buffers.push(data);
+    }
+    Ok(buffers)
 }
 
 #[cfg(test)]

@@ -1,8 +1,11 @@
 //! glTF 2.0: binary export of a clip (skeleton, skin, a box per bone, one
-//! animation) and import of a skinned file back into a clip.
+//! animation), export back onto the user's own character file, and import
+//! of a skinned file into a clip.
 
 mod export;
 mod import;
+mod onto;
 
 pub use export::{GltfError, save_glb, to_glb};
 pub use import::{DEFAULT_FPS, GltfImportError, KeyRate, MAX_SAMPLES, load, load_with_rate, parse_with_rate};
+pub use onto::{OntoError, reanimated_glb, save_onto};
