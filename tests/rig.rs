@@ -241,3 +241,29 @@ fn write_foreign_examples() {
         nemf::io::save_motion(&synth::foreign(&m, style), &dir.join(format!("{}.bvh", style.name())), None).unwrap();
     }
 }
+
+#[test]
+fn eval_retarget_adds_a_row_per_character_given() {
+    let p = prior();
+    let dir = tempfile::tempdir().unwrap();
+    let clip = sample_from(&p, 130, 30.0, 4, SampleFrom::Data).unwrap();
+    let file = dir.path().join("clip.bvh");
+    nemf::io::save_motion(&clip, &file, None).unwrap();
+    // A character of another size on a Mixamo rig, as a user's file would give it.
+    let mut hero = synth::foreign(&motion(&p), Style::Mixamo);
+    hero.skeleton.joints.iter_mut().for_each(|j| j.offset *= 1.2);
+    let cfg = InbetweenConfig { tto: nemf::edit::tto::TtoConfig { iters: 60, ..Default::default() }, root_iters: 0, ..Default::default() };
+    let rows = nemf::eval::retarget::evaluate(&p, &[file], &[("hero".into(), hero.clone())], true, false, &cfg).unwrap();
+    assert_eq!(rows.len(), 1 + Style::ALL.len() + 1, "native, every style, the character");
+    let row = rows.last().unwrap();
+    assert_eq!((row.style.as_str(), row.preset.as_deref(), row.clips), ("hero", Some("mixamo"), 1));
+    assert!(row.roundtrip_cm_max < 0.01, "{row:?}");
+    let ib = row.inbetween.as_ref().unwrap();
+    assert!(ib.key_err_cm_max < 0.5 && ib.fs_nemf > 0.0 && ib.pos_err_slerp_cm > 0.0, "{ib:?}");
+    // A character the prior's roles cannot be found on is an error naming the clip.
+    let mut blob = hero;
+    blob.skeleton.joints.iter_mut().enumerate().for_each(|(i, j)| j.name = format!("bone{i}"));
+    blob.skeleton.joints.iter_mut().skip(1).for_each(|j| j.parent = Some(0));
+    let e = nemf::eval::retarget::evaluate(&p, &[dir.path().join("clip.bvh")], &[("blob".into(), blob)], false, false, &cfg);
+    assert!(e.as_ref().is_err_and(|e| e.to_string().contains("clip.bvh") && e.to_string().contains("blob")), "{:?}", e.map(|r| r.len()));
+}

@@ -226,6 +226,9 @@ pub struct EvalRetargetArgs {
     /// Pin planted feet in the in-betweens before measuring (`inbetween --foot-cleanup`).
     #[arg(long)]
     pub foot_cleanup: bool,
+    /// Also put the clips onto this character's skeleton (a BVH or glTF of any mapped rig; repeatable): one more row each
+    #[arg(long)]
+    pub onto: Vec<PathBuf>,
     #[arg(long)]
     pub model: Option<PathBuf>,
     #[arg(long)]

@@ -5,7 +5,7 @@ use std::path::Path;
 use anyhow::{Result, bail};
 
 use super::args::{EvalInbetweenArgs, EvalSampleArgs, Mode};
-use super::{load_fid, load_prior, say, say_json};
+use super::{load, load_fid, load_prior, say, say_json};
 use nemf::eval::tasks;
 
 pub fn recon(data: &Path, model: Option<&Path>, json: bool) -> Result<()> {
@@ -109,7 +109,12 @@ pub fn retarget(a: super::args::EvalRetargetArgs) -> Result<()> {
     let step = (files.len() / a.clips).max(1);
     let picked: Vec<_> = files.into_iter().step_by(step).take(a.clips).collect();
     let cfg = nemf::edit::inbetween::InbetweenConfig::default();
-    let rows = nemf::eval::retarget::evaluate(&prior, &picked, a.inbetween, a.foot_cleanup, &cfg)?;
+    let characters = a
+        .onto
+        .iter()
+        .map(|p| Ok((p.file_stem().map_or_else(|| p.display().to_string(), |s| s.to_string_lossy().into_owned()), load(p)?)))
+        .collect::<Result<Vec<_>>>()?;
+    let rows = nemf::eval::retarget::evaluate(&prior, &picked, &characters, a.inbetween, a.foot_cleanup, &cfg)?;
     if a.json {
         return say_json(&rows);
     }

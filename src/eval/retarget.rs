@@ -1,6 +1,8 @@
 //! How well motion survives the trip onto the prior's skeleton and back, and
 //! how in-betweening does on foreign rigs: real clips rebuilt as Mixamo-, CMU-,
-//! SMPL-like and unlabelled rigs ([`crate::rig::synth`]), measured per style.
+//! SMPL-like and unlabelled rigs ([`crate::rig::synth`]), and put onto the
+//! skeletons of characters the caller gives (a Mixamo character's glTF),
+//! measured per style or character.
 
 use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
@@ -64,9 +66,27 @@ fn pos_err(a: &Motion, b: &Motion, cm: f32) -> f32 {
     (0..n).map(|i| (wa.positions[i] - wb.positions[i]).length()).sum::<f32>() / n.max(1) as f32 * cm
 }
 
+/// Where the clips are put for one row.
+enum Target<'a> {
+    /// The training rig itself.
+    Native,
+    Synth(Style),
+    /// A character's skeleton (its name, a clip on it): the clips are
+    /// retargeted onto it ([`crate::edit::foreign::onto`]).
+    Character(String, &'a Motion),
+}
+
 /// `foot_cleanup`: the in-betweens get `edit::footlock::clean` (as
 /// `nemf inbetween --foot-cleanup` does) before they are measured.
-pub fn evaluate(prior: &Prior, files: &[PathBuf], with_inbetween: bool, foot_cleanup: bool, cfg: &InbetweenConfig) -> Result<Vec<StyleRow>, RetargetEvalError> {
+/// `characters`: more rows, one per (name, clip on that character's rig).
+pub fn evaluate(
+    prior: &Prior,
+    files: &[PathBuf],
+    characters: &[(String, Motion)],
+    with_inbetween: bool,
+    foot_cleanup: bool,
+    cfg: &InbetweenConfig,
+) -> Result<Vec<StyleRow>, RetargetEvalError> {
     let mut clips = vec![];
     for f in files {
         let m = crate::io::load_motion(f, None).map_err(|e| RetargetEvalError::Clip(f.display().to_string(), e.to_string()))?;
@@ -80,16 +100,24 @@ pub fn evaluate(prior: &Prior, files: &[PathBuf], with_inbetween: bool, foot_cle
     let mut rows = vec![];
     // The training rig itself first (no retargeting): the in-between numbers
     // of the other rows are to be read against it.
-    let styles: Vec<Option<Style>> = std::iter::once(None).chain(Style::ALL.map(Some)).collect();
-    for style in styles {
-        let label = style.map_or("native", Style::name);
-        let mut row = StyleRow { style: label.into(), ..Default::default() };
+    let targets = std::iter::once(Target::Native).chain(Style::ALL.map(Target::Synth)).chain(characters.iter().map(|(n, c)| Target::Character(n.clone(), c)));
+    for target in targets {
+        let label = match &target {
+            Target::Native => "native".to_string(),
+            Target::Synth(s) => s.name().to_string(),
+            Target::Character(n, _) => n.clone(),
+        };
+        let mut row = StyleRow { style: label.clone(), ..Default::default() };
         let mut ib = InbetweenRow::default();
         let (mut rt_sum, mut rt_n, mut op_sum) = (0f64, 0usize, 0f64);
         for (name, m) in &clips {
             let m = m.slice(0, 121);
-            let f = style.map_or_else(|| m.clone(), |s| synth::foreign(&m, s));
             let err = |e: String| RetargetEvalError::Clip(name.clone(), format!("{label}: {e}"));
+            let f = match &target {
+                Target::Native => m.clone(),
+                Target::Synth(s) => synth::foreign(&m, *s),
+                Target::Character(_, c) => crate::edit::foreign::onto(prior, &m, c, None).map_err(|e| err(e.to_string()))?,
+            };
             let map = JointMap::resolve(&f.skeleton, None).map_err(|e| err(e.to_string()))?;
             row.preset = map.preset.clone();
             let rig = Rig::new(&f, map.clone(), &prior.meta.skeleton).map_err(|e| err(e.to_string()))?;
