@@ -147,3 +147,28 @@ fn predictor_training_with_input_noise_is_reproducible() {
     assert_ne!(plain, noisy, "the noise changed nothing");
     assert_eq!(noisy, again, "noisy training is not reproducible");
 }
+
+/// `gmp_reversed`: every training clip is also played backwards (twice the
+/// training windows, the validation windows as they were), and a run with it
+/// trains on them.
+#[test]
+fn predictor_training_can_add_every_clip_played_backwards() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    make_data(&data);
+    let wcfg = tiny_config().window;
+    let plain = nemf::model::data::prepare(&data, &wcfg, None).unwrap();
+    let both = nemf::model::data::prepare_with(&data, &wcfg, None, true).unwrap();
+    assert_eq!(both.train.count(), 2 * plain.train.count());
+    assert_eq!(both.val.count(), plain.val.count());
+    assert_eq!(both.train_clips, plain.train_clips);
+    let n = plain.train.x.len();
+    assert_eq!(&both.train.x[..n], &plain.train.x[..], "the clips as they were come first");
+    assert_ne!(&both.train.x[n..], &plain.train.x[..], "the added windows are other motion");
+    let skel = common::humanoid();
+    let gmp = nemf::model::gmp::GmpConfig { joints: skel.len(), parents: skel.parents(), skel_channels: vec![2], conv_channels: vec![8], kernel: 5 };
+    let out = tmp.path().join("rev");
+    let config = TrainConfig { gmp: Some(gmp), gmp_reversed: true, ..tiny_config() };
+    train::train_gmp(TrainArgs { data, out: out.clone(), config, resume: false, init: None, run_epochs: Some(1) }).unwrap();
+    assert_eq!(log_rows(&out).len(), 1);
+}

@@ -49,6 +49,16 @@ pub struct InbetweenRow {
     /// Files where NeMF skates less than SLERP, and where its position error is no worse.
     pub fs_wins: usize,
     pub pos_wins: usize,
+    /// The files where NeMF skates more than SLERP, with both numbers and the data's.
+    pub fs_losses: Vec<FsLoss>,
+}
+
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct FsLoss {
+    pub file: String,
+    pub fs_nemf: f32,
+    pub fs_slerp: f32,
+    pub fs_gt: f32,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -163,7 +173,11 @@ pub fn evaluate(
                 let (pe_n, pe_s) = (pos_err(&out, &f, cm), pos_err(&slerp, &f, cm));
                 ib.fs_nemf += fs_n;
                 ib.fs_slerp += fs_s;
-                ib.fs_gt += foot_skating(&f, &feet, cm);
+                let fs_gt = foot_skating(&f, &feet, cm);
+                ib.fs_gt += fs_gt;
+                if fs_n >= fs_s {
+                    ib.fs_losses.push(FsLoss { file: name.clone(), fs_nemf: fs_n, fs_slerp: fs_s, fs_gt });
+                }
                 ib.pos_err_nemf_cm += pe_n;
                 ib.pos_err_slerp_cm += pe_s;
                 ib.fs_wins += usize::from(fs_n < fs_s);

@@ -23,7 +23,15 @@ pub struct Prepared {
 }
 
 pub fn prepare(dir: &Path, wcfg: &WindowConfig, features: Option<FeatureConfig>) -> Result<Prepared, TrainError> {
-    let set = dataset::load_dir(dir, true)?;
+    prepare_with(dir, wcfg, features, false)
+}
+
+/// [`prepare`], with every training clip also played backwards when
+/// `reversed_too` (the global motion predictor's augmentation: the data is
+/// mostly forward walking, and backward walks drifted; validation clips
+/// stay as they are).
+pub fn prepare_with(dir: &Path, wcfg: &WindowConfig, features: Option<FeatureConfig>, reversed_too: bool) -> Result<Prepared, TrainError> {
+    let mut set = dataset::load_dir(dir, true)?;
     for f in &set.failed {
         eprintln!("warning: skipped {f}");
     }
@@ -33,14 +41,23 @@ pub fn prepare(dir: &Path, wcfg: &WindowConfig, features: Option<FeatureConfig>)
     };
     let features = features.unwrap_or_else(|| FeatureConfig::detect(first, Vec3::Y));
     let cm_per_unit = units_to_cm(first);
+    let skeleton = first.skeleton.clone();
     let (mut tr, mut va) = (vec![], vec![]);
     for (i, n) in set.names.iter().enumerate() {
         if dataset::is_validation(n) { va.push(i) } else { tr.push(i) }
     }
+    let train_clips = tr.len();
+    if reversed_too {
+        for i in tr.clone() {
+            let back = set.motions[i].reversed();
+            set.motions.push(back);
+            tr.push(set.motions.len() - 1);
+        }
+    }
     let train = dataset::build_windows(&set.motions, &tr, &features, wcfg);
     let vcfg = WindowConfig { stride: wcfg.len, ..wcfg.clone() };
     let val = dataset::build_windows(&set.motions, &va, &features, &vcfg);
-    Ok(Prepared { train, val, features, skeleton: first.skeleton.clone(), cm_per_unit, train_clips: tr.len(), val_clips: va.len() })
+    Ok(Prepared { train, val, features, skeleton, cm_per_unit, train_clips, val_clips: va.len() })
 }
 
 /// Statistics over the real (unpadded) frames only.

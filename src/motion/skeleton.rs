@@ -230,6 +230,15 @@ impl Motion {
         }
     }
 
+    /// The clip played backwards (frame order reversed; a forward walk
+    /// becomes a plausible backward one, feet planted as before).
+    pub fn reversed(&self) -> Motion {
+        let j = self.joints().max(1);
+        let rev = |v: &[Quat]| v.chunks_exact(j).rev().flatten().copied().collect::<Vec<_>>();
+        let tr = self.translations.chunks_exact(j).rev().flatten().copied().collect();
+        Motion { skeleton: self.skeleton.clone(), fps: self.fps, rotations: rev(&self.rotations), translations: tr }
+    }
+
     /// Resample to another frame rate: SLERP rotations, lerp translations.
     /// The duration `(frames - 1) / fps` is kept.
     pub fn resample(&self, fps: f32) -> Motion {
@@ -298,6 +307,28 @@ mod tests {
         for j in 0..3 {
             assert_eq!(m.world_rotation(0, j).to_array().map(f32::to_bits), w.frame_rotations(0)[j].to_array().map(f32::to_bits), "joint {j}");
         }
+    }
+
+    #[test]
+    fn reversed_plays_the_frames_backwards() {
+        let mut m = chain();
+        // Three frames: the root moves along x, joint a turns.
+        let f = |k: usize| (Vec3::new(k as f32, 2.0, 0.0), Quat::from_rotation_z(0.2 * k as f32));
+        m.rotations.clear();
+        m.translations.clear();
+        for k in 0..3 {
+            let (t, r) = f(k);
+            m.rotations.extend([Quat::IDENTITY, r, Quat::IDENTITY]);
+            m.translations.extend([t, m.skeleton.joints[1].offset, m.skeleton.joints[2].offset]);
+        }
+        let r = m.reversed();
+        assert_eq!(r.frames(), 3);
+        for k in 0..3 {
+            assert_eq!(r.trans(k, 0), f(2 - k).0);
+            assert_eq!(r.rot(k, 1), f(2 - k).1);
+        }
+        assert_eq!(r.reversed().rotations, m.rotations);
+        assert_eq!(r.reversed().translations, m.translations);
     }
 
     #[test]

@@ -195,7 +195,7 @@ impl Trainee for Predictor {
 pub fn train_gmp(args: TrainArgs) -> Result<(), TrainError> {
     let cfg = &args.config;
     let (resume_dir, init_meta) = starting_point::<GmpMeta>(&args, "gmp")?;
-    let mut prep = data::prepare(&args.data, &cfg.window, init_meta.as_ref().map(|m| m.features.clone()))?;
+    let mut prep = data::prepare_with(&args.data, &cfg.window, init_meta.as_ref().map(|m| m.features.clone()), cfg.gmp_reversed)?;
     let dx = prep.train.x_dim();
     let (x_norm, g_norm) = match &init_meta {
         Some(m) => (m.x_norm.clone(), m.g_norm.clone()),

@@ -91,6 +91,9 @@ pub struct TrainConfig {
     /// the predictor does not turn tiny changes of the local motion (bf16
     /// decodes, a small edit) into centimetres of root path. 0: none.
     pub gmp_input_noise: f32,
+    /// Global motion predictor only: also train on every training clip
+    /// played backwards (see [`crate::model::data::prepare_with`]).
+    pub gmp_reversed: bool,
 }
 
 impl Default for TrainConfig {
@@ -112,6 +115,7 @@ impl Default for TrainConfig {
             max_windows: None,
             gmp_decoded_from: None,
             gmp_input_noise: 0.0,
+            gmp_reversed: false,
         }
     }
 }
