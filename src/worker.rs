@@ -271,6 +271,9 @@ fn run(load: Loader, rx: Receiver<Request>, tx: Sender<Event>, latest: Latest) {
     // should not wait for it (~1 s). A failure is reported with the first
     // job, which tries again.
     let mut prior: Option<Prior> = load().ok();
+    if let Some(p) = &prior {
+        crate::edit::warm::warm_up(p);
+    }
     // Windows of long in-betweens already solved: an edit re-solves only those it touches.
     let cache = Arc::new(Mutex::new(crate::edit::long::WindowCache::default()));
     while let Ok(req) = rx.recv() {

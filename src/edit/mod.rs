@@ -16,3 +16,4 @@ pub mod renav;
 pub mod sample;
 pub mod softdtw;
 pub mod tto;
+pub mod warm;

@@ -251,6 +251,8 @@ fn long_clip(prior: &crate::model::prior::Prior, frames: usize) -> Result<crate:
 /// evaluation).
 pub fn tto(prior: &crate::model::prior::Prior, frames: usize) -> Result<TtoBench, crate::edit::inbetween::InbetweenError> {
     use crate::edit::inbetween::{InbetweenConfig, Key, inbetween};
+    // An edit in a running studio: its worker warmed up after loading the model.
+    crate::edit::warm::warm_up(prior);
     let clip = long_clip(prior, frames.max(2))?;
     let keys: Vec<Key> = (0..clip.frames()).step_by(20).map(Key::full).collect();
     // The 600-iteration loop the editor streams; the optional root stage
@@ -313,6 +315,8 @@ pub struct RenavBench {
 /// circle as long as its own root path, with the studio's settings.
 pub fn renav(prior: &crate::model::prior::Prior) -> Result<RenavBench, crate::edit::renav::RenavError> {
     use crate::edit::renav::{RenavConfig, renavigate};
+    // An edit in a running studio: its worker warmed up after loading the model.
+    crate::edit::warm::warm_up(prior);
     let clip = crate::edit::sample::sample(prior, 128, prior.meta.fps, 11)?;
     let w = clip.fk();
     let root = prior.meta.features.root;
