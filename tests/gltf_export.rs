@@ -317,6 +317,13 @@ fn export_onto_the_users_character_keeps_its_file_and_plays_the_clip() {
     let mut scaled = edited.clone();
     scaled.skeleton.joints[4].offset *= 2.0;
     assert!(matches!(save_motion_on(&scaled, &out, None, Some(&character)).unwrap(), Saved::PlainBecause(_)));
+    // Buffers this export cannot merge: the plain export, and why.
+    let packed = dir.path().join("packed.glb");
+    rewrite_json(&character, &packed, |v| v["extensionsUsed"] = serde_json::json!(["EXT_meshopt_compression"]));
+    match save_motion_on(&edited, &out, None, Some(&packed)).unwrap() {
+        Saved::PlainBecause(why) => assert!(why.contains("meshopt"), "{why}"),
+        s => panic!("{s:?}"),
+    }
     // A BVH character, or none: plain.
     assert_eq!(save_motion_on(&edited, &out, None, None).unwrap(), Saved::Plain);
 }

@@ -189,6 +189,12 @@ fn reanimate(bytes: &[u8], p: &str, beside: &Path, m: &Motion) -> Result<Vec<u8>
         return Err(OntoError::Empty);
     }
     let (mut doc, g) = split(bytes, p)?;
+    // Buffer views of this extension name a buffer of their own (and the
+    // merge below renumbers buffers): not re-animated, the plain export is.
+    let used = |name: &str| doc.get("extensionsUsed").and_then(Value::as_array).is_some_and(|a| a.iter().any(|e| e == name));
+    if used("EXT_meshopt_compression") || used("KHR_meshopt_compression") {
+        return Err(OntoError::Unsupported(p.to_string(), "its buffers are meshopt-compressed".into()));
+    }
     let (src, _) = super::parse_with_rate(bytes, p, Some(beside), Some(m.fps))?;
     let rig = rig(&g, &src, m, p)?;
     // One buffer: the file's buffers back to back.
