@@ -62,6 +62,13 @@ pub enum Job {
         fps: f32,
         seed: u64,
     },
+    /// `clip` put onto `target`'s skeleton (a user's character).
+    Retarget {
+        clip: Arc<Motion>,
+        map: Option<MapFile>,
+        target: Arc<Motion>,
+        target_map: Option<MapFile>,
+    },
     /// Fault injection for tests and diagnostics: panics inside the worker.
     Crash,
 }
@@ -81,6 +88,8 @@ pub enum JobKind {
     Swap,
     #[serde(rename = "sample")]
     Sample,
+    #[serde(rename = "retarget")]
+    Retarget,
     #[serde(rename = "crash")]
     Crash,
 }
@@ -94,6 +103,7 @@ impl JobKind {
             JobKind::Blend => "blend",
             JobKind::Swap => "swap",
             JobKind::Sample => "sample",
+            JobKind::Retarget => "retarget",
             JobKind::Crash => "crash",
         }
     }
@@ -120,6 +130,7 @@ impl Job {
             Job::Blend { .. } => JobKind::Blend,
             Job::Swap { .. } => JobKind::Swap,
             Job::Sample { .. } => JobKind::Sample,
+            Job::Retarget { .. } => JobKind::Retarget,
             Job::Crash => JobKind::Crash,
         }
     }
@@ -364,6 +375,10 @@ fn execute(p: &Prior, req: &Request, tx: &Sender<Event>, cache: &Arc<Mutex<crate
             Ok(Output::plain(crate::edit::foreign::blend(p, a, b, [maps[0].as_ref(), maps[1].as_ref()], *alpha_l, *alpha_g, *fps)?))
         }
         Job::Swap { a, b, fps, maps } => Ok(Output::plain(crate::edit::foreign::swap(p, a, b, [maps[0].as_ref(), maps[1].as_ref()], *fps)?)),
+        Job::Retarget { clip, map, target, target_map } => {
+            let (on_prior, _) = crate::edit::foreign::onto_prior(p, clip, map.as_ref()).map_err(PriorError::from)?;
+            Ok(Output::plain(crate::edit::foreign::onto(p, &on_prior, target, target_map.as_ref())?))
+        }
         Job::Inbetween { clip, keys, cfg, map } => {
             let first = keys.iter().map(|k| k.frame).min().unwrap_or(0);
             let last = keys.iter().map(|k| k.frame).max().unwrap_or(0);

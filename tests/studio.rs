@@ -843,16 +843,11 @@ fn a_clip_on_another_rig_is_keyed_solved_and_exported_on_that_rig() {
     assert!(h.state().monitor.last_error.is_none(), "{:?}", h.state().monitor.last_error);
 }
 
-#[test]
-fn a_gltf_character_is_solved_and_exported_back_onto_its_own_file() {
-    let dir = tempfile::tempdir().unwrap();
-    let prior = nemf::model::prior::Prior::load_default().expect("shipped model");
-    let m = nemf::edit::sample::sample(&prior, 90, 30.0, 11).unwrap();
-    let mixamo = nemf::rig::synth::foreign(&m, nemf::rig::synth::Style::Mixamo);
-    // The user's character, as Blender writes a Mixamo rig: the bones under
-    // a Z-up "Armature" node, and a material of theirs.
-    let plain = dir.path().join("plain.glb");
-    nemf::io::save_motion(&mixamo, &plain, None).unwrap();
+/// The user's character, as Blender writes a Mixamo rig: `m` exported,
+/// its bones put under a Z-up "Armature" node, and a material of theirs.
+fn character_glb(dir: &Path, m: &Motion) -> PathBuf {
+    let plain = dir.join("plain.glb");
+    nemf::io::save_motion(m, &plain, None).unwrap();
     let bytes = std::fs::read(&plain).unwrap();
     let glb = gltf::binary::Glb::from_slice(&bytes).unwrap();
     let mut v: serde_json::Value = serde_json::from_slice(&glb.json).unwrap();
@@ -869,8 +864,78 @@ fn a_gltf_character_is_solved_and_exported_back_onto_its_own_file() {
     }
     let bin = glb.bin.clone().unwrap();
     let header = gltf::binary::Header { magic: *b"glTF", version: 2, length: (28 + json.len() + bin.len()) as u32 };
-    let character = dir.path().join("character.glb");
+    let character = dir.join("character.glb");
     std::fs::write(&character, gltf::binary::Glb { header, json: json.into(), bin: Some(bin) }.to_vec().unwrap()).unwrap();
+    character
+}
+
+#[test]
+fn a_motion_is_put_onto_a_t_posed_character_keyed_and_exported_into_its_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let prior = nemf::model::prior::Prior::load_default().expect("shipped model");
+    let walk = nemf::edit::sample::sample(&prior, 90, 30.0, 11).unwrap();
+    // The user's character has no motion of its own: a three-frame T-pose.
+    let t_pose = nemf::rig::synth::foreign(&walk, nemf::rig::synth::Style::Mixamo).slice(0, 3);
+    let character = character_glb(dir.path(), &t_pose);
+    let motion = dir.path().join("walk.bvh");
+    nemf::io::save_motion(&walk, &motion, None).unwrap();
+    let opts = StudioOptions { home: dir.path().to_path_buf(), native_dialogs: false, ..StudioOptions::default() };
+    let mut h = harness_with(opts);
+    drop_file(&mut h, &character);
+    drop_file(&mut h, &motion);
+    h.state_mut().timeline.playing = false;
+    h.step();
+    assert_eq!(h.state().doc.active_clip().unwrap().motion.frames(), 90, "the walk is the active clip");
+    // Rig tab → Retarget (onto the other clip, the character).
+    h.get_by_label("Rig").click();
+    h.step();
+    h.step();
+    h.get_by_label("Retarget").click();
+    h.step();
+    wait_for(&mut h, "the retarget", |s| s.doc.result.as_ref().is_some_and(|r| r.kind == "retarget") && !s.busy());
+    let on = h.state().doc.result.clone().unwrap().motion;
+    let char_clip = nemf::io::load_motion(&character, Some(30.0)).unwrap();
+    assert_eq!(on.skeleton.names(), char_clip.skeleton.names(), "the motion is on the character's skeleton");
+    assert_eq!(on.frames(), 90);
+    assert!(h.state().monitor.status.contains("retarget of 'walk' onto 'character'"), "{}", h.state().monitor.status);
+    // Keep it as a clip, key it, solve, and export: into the character's file.
+    h.get_by_label("Latent").click();
+    h.step();
+    h.step();
+    h.get_by_label("Keep the retarget result as a clip").click();
+    h.step();
+    assert_eq!(h.state().doc.active_clip().unwrap().motion.skeleton.names(), char_clip.skeleton.names());
+    h.state_mut().doc.settings.iterations = 60;
+    h.state_mut().doc.settings.alternatives = 1;
+    for f in [0, 40, 80] {
+        seek(&mut h, f);
+        h.key_press(egui::Key::I);
+        h.step();
+    }
+    wait_for(&mut h, "the in-between", |s| s.doc.result.as_ref().is_some_and(|r| r.kind == "in-between") && !s.busy());
+    let r = h.state().doc.result.clone().unwrap().motion;
+    h.state_mut().apply(nemf::app::studio::AppAction::Export("glb"));
+    h.step();
+    h.step();
+    h.get_by_label("Save here").click();
+    h.step();
+    let out = dir.path().join("motion.glb");
+    assert!(h.state().notice.as_deref().is_some_and(|n| n.contains("character.glb's character")), "{:?} / {:?}", h.state().notice, h.state().error);
+    let back = nemf::io::load_motion(&out, Some(r.fps)).unwrap();
+    let d = (0..r.frames()).map(|f| max_diff(&pose(&back, f), &pose(&r, f))).fold(0.0, f32::max);
+    assert!(d < 0.01, "{d} cm");
+    let out_bytes = std::fs::read(&out).unwrap();
+    let j: serde_json::Value = serde_json::from_slice(&gltf::binary::Glb::from_slice(&out_bytes).unwrap().json).unwrap();
+    assert_eq!(j["materials"][0]["name"], "their skin");
+}
+
+#[test]
+fn a_gltf_character_is_solved_and_exported_back_onto_its_own_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let prior = nemf::model::prior::Prior::load_default().expect("shipped model");
+    let m = nemf::edit::sample::sample(&prior, 90, 30.0, 11).unwrap();
+    let mixamo = nemf::rig::synth::foreign(&m, nemf::rig::synth::Style::Mixamo);
+    let character = character_glb(dir.path(), &mixamo);
     let clip = nemf::io::load_motion(&character, Some(30.0)).unwrap();
 
     let opts = StudioOptions { home: dir.path().to_path_buf(), native_dialogs: false, ..StudioOptions::default() };

@@ -11,13 +11,21 @@ use crate::rig::{JointMap, MapFile, Role};
 pub enum RigAction {
     /// Replace the clip's joint map (None: back to the detected roles).
     SetMap(Option<MapFile>),
+    /// Put the clip's motion onto the skeleton of the project's clip with
+    /// this index (the user's character, e.g. a Mixamo glTF in T-pose).
+    Onto(usize),
 }
 
 #[derive(Default)]
-pub struct RigPanel;
+pub struct RigPanel {
+    /// The clip chosen to put this motion onto.
+    onto: Option<usize>,
+}
 
 impl RigPanel {
-    pub fn ui(&mut self, ui: &mut egui::Ui, clip: Option<&Clip>) -> Vec<RigAction> {
+    /// `others`: the project's other clips (index, name), targets for
+    /// putting this clip's motion onto their skeleton.
+    pub fn ui(&mut self, ui: &mut egui::Ui, clip: Option<&Clip>, others: &[(usize, String)]) -> Vec<RigAction> {
         let mut out = Vec::new();
         let Some(clip) = clip else {
             ui.label("Open a clip to see its joint map.");
@@ -44,6 +52,29 @@ impl RigPanel {
         }
         if clip.map.is_some() && ui.button("Use the detected roles").clicked() {
             out.push(RigAction::SetMap(None));
+        }
+        if !others.is_empty() {
+            ui.horizontal(|ui| {
+                ui.label("Put this motion onto");
+                let shown = others.iter().find(|(i, _)| Some(*i) == self.onto).or(others.first());
+                let mut pick = shown.map(|(i, _)| *i);
+                egui::ComboBox::from_id_salt("rig-onto").selected_text(shown.map_or("", |(_, n)| n.as_str())).width(140.0).show_ui(ui, |ui| {
+                    for (i, n) in others {
+                        ui.selectable_value(&mut pick, Some(*i), n);
+                    }
+                });
+                self.onto = pick;
+                if let Some(i) = pick
+                    && ui
+                        .button("Retarget")
+                        .on_hover_text(
+                            "A new result on that clip's skeleton (your character); export it as glTF to get that character's file back with the motion",
+                        )
+                        .clicked()
+                {
+                    out.push(RigAction::Onto(i));
+                }
+            });
         }
         egui::ScrollArea::vertical().show(ui, |ui| {
             egui::Grid::new("rig-roles").striped(true).show(ui, |ui| {

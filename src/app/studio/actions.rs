@@ -50,7 +50,10 @@ impl StudioApp {
     /// missing joint or two roles on one joint changes nothing and says
     /// why), then stored with the clip as an undo step, then solved again.
     pub fn apply_rig(&mut self, a: crate::app::rig_panel::RigAction) {
-        let crate::app::rig_panel::RigAction::SetMap(map) = a;
+        let map = match a {
+            crate::app::rig_panel::RigAction::SetMap(map) => map,
+            crate::app::rig_panel::RigAction::Onto(target) => return self.solve_retarget(target),
+        };
         let Some(clip) = self.doc.active_clip() else { return };
         if let Err(e) = crate::rig::JointMap::resolve(&clip.motion.skeleton, map.as_ref()) {
             self.error = Some(format!("joint map of '{}': {e}", clip.name));

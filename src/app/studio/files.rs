@@ -273,8 +273,22 @@ impl StudioApp {
             self.error = Some("nothing to export: open a clip first".into());
             return;
         };
-        // A clip opened from the user's glTF character goes back onto it.
-        let character = self.doc.active_clip().and_then(|c| c.source.clone());
+        // A motion on the skeleton of a clip opened from the user's glTF
+        // character goes back into that file (the active clip's first).
+        let same_rig = |c: &&document::Clip| {
+            let (a, b) = (&c.motion.skeleton, &m.skeleton);
+            a.names() == b.names() && a.parents() == b.parents()
+        };
+        let gltf = |c: &&document::Clip| {
+            c.source.as_deref().is_some_and(|p| p.extension().is_some_and(|e| e.eq_ignore_ascii_case("glb") || e.eq_ignore_ascii_case("gltf")))
+        };
+        let character = self
+            .doc
+            .active_clip()
+            .filter(gltf)
+            .filter(same_rig)
+            .or_else(|| self.doc.clips.iter().find(|c| gltf(c) && same_rig(c)))
+            .and_then(|c| c.source.clone());
         match crate::io::save_motion_on(&m, path, None, character.as_deref()) {
             Ok(crate::io::Saved::OnCharacter) => {
                 let from = character.as_deref().and_then(Path::file_name).map(|f| f.to_string_lossy().into_owned()).unwrap_or_default();

@@ -183,6 +183,19 @@ impl StudioApp {
         }
     }
 
+    /// The active clip's motion onto clip `target`'s skeleton, as a result
+    /// (keep it as a clip to key and solve on it; its glTF export goes into
+    /// the character's file).
+    pub(super) fn solve_retarget(&mut self, target: usize) {
+        let (Some(a), Some(t)) = (self.doc.active_clip(), self.doc.clips.get(target)) else { return };
+        if target == self.doc.active {
+            return;
+        }
+        let what = format!("retarget of '{}' onto '{}'", a.name, t.name);
+        let job = Job::Retarget { clip: a.motion.clone(), map: a.map.clone(), target: t.motion.clone(), target_map: t.map.clone() };
+        self.submit(job, what);
+    }
+
     /// Model results are decoded again at a new playback rate, not resampled.
     pub(super) fn resolve_at_rate(&mut self) {
         match self.doc.result.as_ref().map(|r| r.kind) {

@@ -144,7 +144,7 @@ impl StudioApp {
             timeline: Timeline::default(),
             trajectory: TrajectoryCanvas::default(),
             latent: LatentPanel::default(),
-            rig: crate::app::rig_panel::RigPanel,
+            rig: crate::app::rig_panel::RigPanel::default(),
             monitor: JobMonitor::new("ready"),
             side: SidePanel::Latent,
             autosave: Autosave::new(&opts.home),

@@ -35,7 +35,11 @@ impl StudioApp {
                     ui.label(format!("viewport draw: {:.1} ms", self.viewport.frame_time_ms()));
                     (Vec::new(), Vec::new(), Vec::new())
                 }
-                SidePanel::Rig => (Vec::new(), Vec::new(), self.rig.ui(ui, self.doc.active_clip())),
+                SidePanel::Rig => {
+                    let others: Vec<(usize, String)> =
+                        self.doc.clips.iter().enumerate().filter(|(i, _)| *i != self.doc.active).map(|(i, c)| (i, c.name.clone())).collect();
+                    (Vec::new(), Vec::new(), self.rig.ui(ui, self.doc.active_clip(), &others))
+                }
             }
         });
         let (latent_actions, path_actions, rig_actions) = side.inner;
