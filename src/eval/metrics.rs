@@ -10,7 +10,10 @@ use crate::motion::features::{Decomposed, FeatureConfig, Normalizer, ancestors};
 use crate::motion::rotation::geodesic;
 use crate::motion::skeleton::{Motion, WorldPose};
 
-/// Guesses the unit of a clip from the body's height at frame 0.
+/// Guesses the unit of a clip from the body's height at frame 0: metres,
+/// millimetres, centimetres, or inches (CMU-style rigs) when a body 40–90
+/// units tall also has a skeleton 45–95 units across — a person in inches,
+/// where a centimetre rig crouching at frame 0 still measures ~170 across.
 pub fn units_to_cm(m: &Motion) -> f32 {
     if m.frames() == 0 {
         return 1.0;
@@ -22,9 +25,43 @@ pub fn units_to_cm(m: &Motion) -> f32 {
         100.0
     } else if h > 500.0 {
         0.1
+    } else if (40.0..90.0).contains(&h) && (45.0..95.0).contains(&span(&m.skeleton)) {
+        2.54
     } else {
         1.0
     }
+}
+
+/// The longest path between two ends of the skeleton along its bones
+/// (offsets and end sites): about a person's height or arm span, whatever
+/// the pose and rest convention.
+fn span(s: &crate::motion::Skeleton) -> f32 {
+    let n = s.len();
+    // Longest path from each joint down to an end, and the best through it.
+    let mut down = vec![0f32; n];
+    let mut best = 0f32;
+    let mut top2 = vec![(0f32, 0f32); n];
+    let mut push = |t: &mut (f32, f32), v: f32| {
+        if v > t.0 {
+            *t = (v, t.0);
+        } else if v > t.1 {
+            t.1 = v;
+        }
+    };
+    for e in &s.end_sites {
+        if e.parent < n {
+            push(&mut top2[e.parent], e.offset.length());
+        }
+    }
+    // Children come after their parents (BVH order): children first here.
+    for j in (0..n).rev() {
+        down[j] = top2[j].0;
+        best = best.max(top2[j].0 + top2[j].1);
+        if let Some(p) = s.joints[j].parent.filter(|&p| p < j) {
+            push(&mut top2[p], down[j] + s.joints[j].offset.length());
+        }
+    }
+    best
 }
 
 /// Reconstruction errors of one clip.
@@ -292,6 +329,44 @@ mod tests {
             ],
             end_sites: vec![],
         }
+    }
+
+    /// A standing person of `k` units per cm (head 170 cm up, arms out).
+    fn person(k: f32, root: Quat) -> Motion {
+        let j = |name: &str, parent: Option<usize>, off: Vec3| Joint { name: name.into(), parent, offset: off * k, channels: vec![] };
+        let skeleton = Skeleton {
+            joints: vec![
+                j("Hips", None, Vec3::new(0.0, 95.0, 0.0)),
+                j("Spine", Some(0), Vec3::new(0.0, 50.0, 0.0)),
+                j("Head", Some(1), Vec3::new(0.0, 25.0, 0.0)),
+                j("Arm_L", Some(1), Vec3::new(70.0, 0.0, 0.0)),
+                j("Arm_R", Some(1), Vec3::new(-70.0, 0.0, 0.0)),
+                j("Leg_L", Some(0), Vec3::new(10.0, -50.0, 0.0)),
+                j("Foot_L", Some(5), Vec3::new(0.0, -45.0, 0.0)),
+                j("Leg_R", Some(0), Vec3::new(-10.0, -50.0, 0.0)),
+                j("Foot_R", Some(7), Vec3::new(0.0, -45.0, 0.0)),
+            ],
+            end_sites: vec![],
+        };
+        let n = skeleton.len();
+        let mut rotations = vec![Quat::IDENTITY; n];
+        rotations[0] = root;
+        let translations = skeleton.joints.iter().map(|j| j.offset).collect();
+        Motion { skeleton, fps: 30.0, rotations, translations }
+    }
+
+    #[test]
+    fn units_are_guessed_from_height_and_size() {
+        assert_eq!(units_to_cm(&person(1.0, Quat::IDENTITY)), 1.0);
+        assert_eq!(units_to_cm(&person(0.01, Quat::IDENTITY)), 100.0);
+        assert_eq!(units_to_cm(&person(10.0, Quat::IDENTITY)), 0.1);
+        assert_eq!(units_to_cm(&person(1.0 / 2.54, Quat::IDENTITY)), 2.54, "a person in inches");
+        // Leaning far over at frame 0, in centimetres: ~62 cm "tall", still 170+ across.
+        let leaning = person(1.0, Quat::from_rotation_x(1.2));
+        assert_eq!(units_to_cm(&leaning), 1.0);
+        // Under 40 units tall: centimetres, as before (a small rig, or a
+        // scaled export whose unit cannot be told).
+        assert_eq!(units_to_cm(&person(0.2, Quat::IDENTITY)), 1.0);
     }
 
     fn clip(frames: usize, f: impl Fn(usize, usize) -> (Quat, Vec3)) -> Motion {
