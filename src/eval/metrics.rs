@@ -41,7 +41,7 @@ fn span(s: &crate::motion::Skeleton) -> f32 {
     let mut down = vec![0f32; n];
     let mut best = 0f32;
     let mut top2 = vec![(0f32, 0f32); n];
-    let mut push = |t: &mut (f32, f32), v: f32| {
+    let push = |t: &mut (f32, f32), v: f32| {
         if v > t.0 {
             *t = (v, t.0);
         } else if v > t.1 {
