@@ -80,6 +80,22 @@ fn max_diff(a: &[glam::Vec3], b: &[glam::Vec3]) -> f32 {
     a.iter().zip(b).map(|(x, y)| (*x - *y).length()).fold(0.0, f32::max)
 }
 
+/// Quick solves (60 iterations, one answer), playback stopped, a key at each
+/// of `frames` (I pressed there), then the in-between's result once it is done.
+fn key_and_solve(h: &mut Harness<'static, StudioApp>, frames: &[usize], what: &str) -> Arc<Motion> {
+    h.state_mut().doc.settings.iterations = 60;
+    h.state_mut().doc.settings.alternatives = 1;
+    h.state_mut().timeline.playing = false;
+    h.step();
+    for &f in frames {
+        seek(h, f);
+        h.key_press(egui::Key::I);
+        h.step();
+    }
+    wait_for(h, what, |s| s.doc.result.as_ref().is_some_and(|r| r.kind == "in-between") && !s.busy());
+    h.state().doc.result.clone().unwrap().motion
+}
+
 fn seek(h: &mut Harness<'static, StudioApp>, frame: usize) {
     // → steps one frame at a time, like a user would.
     h.key_press(egui::Key::Home);
@@ -786,18 +802,8 @@ fn a_clip_on_another_rig_is_keyed_solved_and_exported_on_that_rig() {
     let clip = nemf::io::load_motion(&path, None).unwrap();
     let mut h = harness(dir.path(), None, None, false);
     drop_file(&mut h, &path);
-    h.state_mut().doc.settings.iterations = 60;
-    h.state_mut().doc.settings.alternatives = 1;
-    h.state_mut().timeline.playing = false;
-    h.step();
-    for f in [0, 40, 80] {
-        seek(&mut h, f);
-        h.key_press(egui::Key::I);
-        h.step();
-    }
-    wait_for(&mut h, "the in-between on the Mixamo rig", |s| s.doc.result.as_ref().is_some_and(|r| r.kind == "in-between") && !s.busy());
+    let r = key_and_solve(&mut h, &[0, 40, 80], "the in-between on the Mixamo rig");
     assert!(h.state().monitor.last_error.is_none(), "{:?}", h.state().monitor.last_error);
-    let r = h.state().doc.result.clone().unwrap().motion;
     assert_eq!(r.skeleton.names(), clip.skeleton.names(), "the result is on the user's own skeleton");
     for f in [0, 40, 80] {
         let d = max_diff(&pose(&r, f), &pose(&clip, f));
@@ -905,15 +911,7 @@ fn a_motion_is_put_onto_a_t_posed_character_keyed_and_exported_into_its_file() {
     h.get_by_label("Keep the retarget result as a clip").click();
     h.step();
     assert_eq!(h.state().doc.active_clip().unwrap().motion.skeleton.names(), char_clip.skeleton.names());
-    h.state_mut().doc.settings.iterations = 60;
-    h.state_mut().doc.settings.alternatives = 1;
-    for f in [0, 40, 80] {
-        seek(&mut h, f);
-        h.key_press(egui::Key::I);
-        h.step();
-    }
-    wait_for(&mut h, "the in-between", |s| s.doc.result.as_ref().is_some_and(|r| r.kind == "in-between") && !s.busy());
-    let r = h.state().doc.result.clone().unwrap().motion;
+    let r = key_and_solve(&mut h, &[0, 40, 80], "the in-between");
     h.state_mut().apply(nemf::app::studio::AppAction::Export("glb"));
     h.step();
     h.step();
@@ -941,17 +939,7 @@ fn a_gltf_character_is_solved_and_exported_back_onto_its_own_file() {
     let opts = StudioOptions { home: dir.path().to_path_buf(), native_dialogs: false, ..StudioOptions::default() };
     let mut h = harness_with(opts);
     drop_file(&mut h, &character);
-    h.state_mut().doc.settings.iterations = 60;
-    h.state_mut().doc.settings.alternatives = 1;
-    h.state_mut().timeline.playing = false;
-    h.step();
-    for f in [0, 40, 80] {
-        seek(&mut h, f);
-        h.key_press(egui::Key::I);
-        h.step();
-    }
-    wait_for(&mut h, "the in-between on the character", |s| s.doc.result.as_ref().is_some_and(|r| r.kind == "in-between") && !s.busy());
-    let r = h.state().doc.result.clone().unwrap().motion;
+    let r = key_and_solve(&mut h, &[0, 40, 80], "the in-between on the character");
     assert_eq!(r.skeleton.names(), clip.skeleton.names());
     // File → Export glTF, through the studio's own dialog: the character's file comes back with the new motion.
     h.state_mut().apply(nemf::app::studio::AppAction::Export("glb"));

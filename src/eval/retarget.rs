@@ -83,7 +83,7 @@ enum Target<'a> {
     Synth(Style),
     /// A character's skeleton (its name, a clip on it): the clips are
     /// retargeted onto it ([`crate::edit::foreign::onto`]).
-    Character(String, &'a Motion),
+    Character(&'a str, &'a Motion),
 }
 
 /// `foot_cleanup`: the in-betweens get `edit::footlock::clean` (as
@@ -110,12 +110,12 @@ pub fn evaluate(
     let mut rows = vec![];
     // The training rig itself first (no retargeting): the in-between numbers
     // of the other rows are to be read against it.
-    let targets = std::iter::once(Target::Native).chain(Style::ALL.map(Target::Synth)).chain(characters.iter().map(|(n, c)| Target::Character(n.clone(), c)));
+    let targets = std::iter::once(Target::Native).chain(Style::ALL.map(Target::Synth)).chain(characters.iter().map(|(n, c)| Target::Character(n, c)));
     for target in targets {
         let label = match &target {
             Target::Native => "native".to_string(),
             Target::Synth(s) => s.name().to_string(),
-            Target::Character(n, _) => n.clone(),
+            Target::Character(n, _) => n.to_string(),
         };
         let mut row = StyleRow { style: label.clone(), ..Default::default() };
         let mut ib = InbetweenRow::default();

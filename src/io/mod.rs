@@ -43,6 +43,11 @@ pub fn load_motion_with_rate(path: &Path, gltf_fps: Option<f32>) -> Result<(Moti
     })
 }
 
+/// Whether `path` names a glTF file (.glb or .gltf).
+pub fn is_gltf(path: &Path) -> bool {
+    matches!(extension(path).as_str(), "glb" | "gltf")
+}
+
 fn extension(path: &Path) -> String {
     path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default()
 }
@@ -90,7 +95,7 @@ pub enum Saved {
 /// skeleton, or a character file that cannot be read any more, gives the
 /// plain export and says why.
 pub fn save_motion_on(m: &Motion, path: &Path, order: Option<EulerOrder>, character: Option<&Path>) -> Result<Saved, SaveMotionError> {
-    let gltf_source = character.filter(|c| matches!(extension(c).as_str(), "glb" | "gltf"));
+    let gltf_source = character.filter(|c| is_gltf(c));
     match (extension(path).as_str(), gltf_source) {
         ("glb", Some(c)) => match gltf::save_onto(c, m, path) {
             Ok(()) => Ok(Saved::OnCharacter),

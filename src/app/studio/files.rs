@@ -275,13 +275,8 @@ impl StudioApp {
         };
         // A motion on the skeleton of a clip opened from the user's glTF
         // character goes back into that file (the active clip's first).
-        let same_rig = |c: &&document::Clip| {
-            let (a, b) = (&c.motion.skeleton, &m.skeleton);
-            a.names() == b.names() && a.parents() == b.parents()
-        };
-        let gltf = |c: &&document::Clip| {
-            c.source.as_deref().is_some_and(|p| p.extension().is_some_and(|e| e.eq_ignore_ascii_case("glb") || e.eq_ignore_ascii_case("gltf")))
-        };
+        let same_rig = |c: &&document::Clip| c.motion.skeleton.same_topology(&m.skeleton);
+        let gltf = |c: &&document::Clip| c.source.as_deref().is_some_and(crate::io::is_gltf);
         let character = self
             .doc
             .active_clip()

@@ -86,15 +86,24 @@ pub fn load_with_rate(path: &Path, fps: Option<f32>) -> Result<(Motion, KeyRate)
 /// Not guarded against panics: the callers that take user files go through
 /// [`crate::io::load_motion`].
 pub fn parse_with_rate(bytes: &[u8], p: &str, beside: Option<&Path>, fps: Option<f32>) -> Result<(Motion, KeyRate), GltfImportError> {
-    let p = p.to_string();
-    // The gltf crate's validation has panicked on malformed indices
-    // (gltf-json 1.4.1, mesh.rs:151): its panics are this file's error, ours
-    // below stay visible to the fuzzer.
-    let g = crate::catch_quietly(|| gltf::Gltf::from_slice(bytes))
+    let g = parse_document(bytes, p)?;
+    let buffers = read_buffers(&g, p, beside)?;
+    motion_of(&g, &buffers, p, fps)
+}
+
+/// The gltf crate's reading of a file's bytes. Its validation has panicked
+/// on malformed indices (gltf-json 1.4.1, mesh.rs:151): its panics are this
+/// file's error, ours after it stay visible to the fuzzer.
+pub(super) fn parse_document(bytes: &[u8], p: &str) -> Result<gltf::Gltf, GltfImportError> {
+    crate::catch_quietly(|| gltf::Gltf::from_slice(bytes))
         .unwrap_or_else(|panic| Err(gltf::Error::Io(std::io::Error::other(format!("the glTF reader failed: {}", crate::panic_message(panic.as_ref()))))))
-        .map_err(|e| GltfImportError::Malformed(p.clone(), e.to_string()))?;
+        .map_err(|e| GltfImportError::Malformed(p.to_string(), e.to_string()))
+}
+
+/// The clip in a parsed document whose buffers are `buffers` ([`parse_with_rate`]).
+pub(super) fn motion_of(g: &gltf::Gltf, buffers: &[Vec<u8>], p: &str, fps: Option<f32>) -> Result<(Motion, KeyRate), GltfImportError> {
+    let p = p.to_string();
     let unsupported = |m: &str| GltfImportError::Unsupported(p.clone(), m.to_string());
-    let buffers = read_buffers(&g, &p, beside)?;
     let skins: Vec<_> = g.skins().collect();
     match skins.len() {
         0 => {

@@ -19,7 +19,7 @@ use base64::Engine as _;
 use glam::{Quat, Vec3};
 use serde_json::{Value, json};
 
-use super::import::{GltfImportError, read_buffers};
+use super::import::{GltfImportError, motion_of, parse_document, read_buffers};
 use crate::motion::skeleton::Motion;
 
 #[derive(Debug, thiserror::Error)]
@@ -157,9 +157,7 @@ impl Appender<'_> {
 
 /// The JSON and the buffers of a .glb or .gltf file's bytes.
 fn split(bytes: &[u8], p: &str) -> Result<(Value, gltf::Gltf), OntoError> {
-    let g = crate::catch_quietly(|| gltf::Gltf::from_slice(bytes))
-        .unwrap_or_else(|panic| Err(gltf::Error::Io(std::io::Error::other(format!("the glTF reader failed: {}", crate::panic_message(panic.as_ref()))))))
-        .map_err(|e| GltfImportError::Malformed(p.to_string(), e.to_string()))?;
+    let g = parse_document(bytes, p)?;
     let malformed = |e: String| OntoError::from(GltfImportError::Malformed(p.to_string(), e));
     let doc = if bytes.starts_with(b"glTF") {
         let glb = gltf::binary::Glb::from_slice(bytes).map_err(|e| malformed(e.to_string()))?;
@@ -195,10 +193,10 @@ fn reanimate(bytes: &[u8], p: &str, beside: &Path, m: &Motion) -> Result<Vec<u8>
     if used("EXT_meshopt_compression") || used("KHR_meshopt_compression") {
         return Err(OntoError::Unsupported(p.to_string(), "its buffers are meshopt-compressed".into()));
     }
-    let (src, _) = super::parse_with_rate(bytes, p, Some(beside), Some(m.fps))?;
+    let buffers = read_buffers(&g, p, Some(beside))?;
+    let (src, _) = motion_of(&g, &buffers, p, Some(m.fps))?;
     let rig = rig(&g, &src, m, p)?;
     // One buffer: the file's buffers back to back.
-    let buffers = read_buffers(&g, p, Some(beside))?;
     let mut bin = Vec::new();
     let mut base = Vec::new();
     for b in &buffers {
