@@ -226,6 +226,10 @@ pub struct EvalRetargetArgs {
     /// Pin planted feet in the in-betweens before measuring (`inbetween --foot-cleanup`).
     #[arg(long)]
     pub foot_cleanup: bool,
+    /// Leave the root path as the predictor and the key correction make it
+    /// (no re-timing by the stance foot; for comparison).
+    #[arg(long)]
+    pub no_plant_root: bool,
     /// Also put the clips onto this character's skeleton (a BVH or glTF of any mapped rig; repeatable): one more row each
     #[arg(long)]
     pub onto: Vec<PathBuf>,
@@ -252,6 +256,10 @@ pub struct EvalInbetweenArgs {
     pub iters: usize,
     #[arg(long, default_value_t = nemf::edit::inbetween::ROOT_ITERS)]
     pub root_iters: usize,
+    /// Leave the root path as the predictor and the key correction make it
+    /// (no re-timing by the stance foot; for comparison).
+    #[arg(long)]
+    pub no_plant_root: bool,
     /// Long mode: in-between spans of this many frames (at the model's rate)
     /// instead of one 128-frame window, and report the seams between windows.
     #[arg(long)]
@@ -334,9 +342,14 @@ pub struct InbetweenArgs {
     /// through the global motion predictor (0: off).
     #[arg(long, default_value_t = nemf::edit::inbetween::ROOT_ITERS)]
     pub root_iters: usize,
-    /// Pin planted feet with two-bone IK after solving.
+    /// Pin planted feet with two-bone IK after solving: reports the foot
+    /// skating before (`fs_cm`) and after (`fs_cm_cleaned`); the file is the cleaned one.
     #[arg(long)]
     pub foot_cleanup: bool,
+    /// Leave the root path as the predictor and the key correction make it
+    /// (no re-timing by the stance foot; for comparison).
+    #[arg(long)]
+    pub no_plant_root: bool,
     /// Joint map of IN when its skeleton is not the prior's (see `nemf map`).
     #[arg(long)]
     pub map: Option<PathBuf>,

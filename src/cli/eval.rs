@@ -58,7 +58,15 @@ pub fn inbetween(a: EvalInbetweenArgs) -> Result<()> {
     }
     let prior = load_prior(a.model.as_deref())?;
     let ex = load_fid(a.fid.as_deref())?;
-    let args = tasks::InbetweenArgs { mode: a.mode, gaps, max_windows: a.max_windows, iters: a.iters, root_iters: a.root_iters, span: a.span };
+    let args = tasks::InbetweenArgs {
+        mode: a.mode,
+        gaps,
+        max_windows: a.max_windows,
+        iters: a.iters,
+        root_iters: a.root_iters,
+        span: a.span,
+        plant_root: !a.no_plant_root,
+    };
     let r = tasks::inbetween(&prior, &ex, &a.data, &args, !a.json)?;
     if a.json {
         return say_json(&r);
@@ -108,7 +116,7 @@ pub fn retarget(a: super::args::EvalRetargetArgs) -> Result<()> {
     }
     let step = (files.len() / a.clips).max(1);
     let picked: Vec<_> = files.into_iter().step_by(step).take(a.clips).collect();
-    let cfg = nemf::edit::inbetween::InbetweenConfig::default();
+    let cfg = nemf::edit::inbetween::InbetweenConfig { plant_root: !a.no_plant_root, ..Default::default() };
     let characters = a
         .onto
         .iter()

@@ -46,7 +46,8 @@ pub fn inbetween(a: InbetweenArgs) -> Result<()> {
     let map = load_map(a.map.as_deref())?;
     let prior = load_prior(a.model.as_deref())?;
     let tto = TtoConfig { iters: a.iters, ..Default::default() };
-    let cfg = InbetweenConfig { fps: a.fps, alternatives: a.alternatives.max(1), tto, root_iters: a.root_iters, ..Default::default() };
+    let cfg =
+        InbetweenConfig { fps: a.fps, alternatives: a.alternatives.max(1), tto, root_iters: a.root_iters, plant_root: !a.no_plant_root, ..Default::default() };
     let r = nemf::edit::foreign::inbetween(&prior, &m, map.as_ref(), &keys, &cfg, &AtomicBool::new(false), &mut |_| {})
         .with_context(|| format!("{}:0", a.input.display()))?;
     let cm = metrics::units_to_cm(&m);

@@ -14,11 +14,19 @@ pub struct FootLockConfig {
     pub max_speed_cm_s: f32,
     /// Frames over which the pin fades in and out.
     pub blend_frames: usize,
+    /// A foot this close to the floor (fraction of its contact height) is
+    /// on it even when it slides faster than `max_speed_cm_s`, up to
+    /// `max_slide_cm_s`: the skating this cleanup exists for.
+    pub flat_fraction: f32,
+    pub max_slide_cm_s: f32,
+    /// A pin is dropped when it makes the knee accelerate more than this
+    /// many times the fastest the clip's own knee ever does (a snap, not a step).
+    pub max_snap: f32,
 }
 
 impl Default for FootLockConfig {
     fn default() -> Self {
-        FootLockConfig { max_speed_cm_s: 40.0, blend_frames: 3 }
+        FootLockConfig { max_speed_cm_s: 40.0, blend_frames: 3, flat_fraction: 0.75, max_slide_cm_s: 200.0, max_snap: 1.25 }
     }
 }
 
@@ -45,7 +53,8 @@ fn legs(m: &Motion, feet: &FootConfig) -> Vec<Leg> {
     out
 }
 
-/// Contact frames per leg: low and slow.
+/// Contact frames per leg: low and slow, or flat on the floor and sliding
+/// along it.
 fn contacts(m: &Motion, leg: &Leg, up: Vec3, cm: f32, cfg: &FootLockConfig) -> Vec<bool> {
     let w = m.fk();
     let n = m.frames();
@@ -56,7 +65,7 @@ fn contacts(m: &Motion, leg: &Leg, up: Vec3, cm: f32, cfg: &FootLockConfig) -> V
             let (a, b) = if f + 1 < n { (f, f + 1) } else { (f.saturating_sub(1), f) };
             let d = w.frame_positions(b)[leg.ankle] - w.frame_positions(a)[leg.ankle];
             let v = (d - up * up.dot(d)).length() * cm * m.fps;
-            h < leg.threshold_cm && v < cfg.max_speed_cm_s
+            (h < leg.threshold_cm && v < cfg.max_speed_cm_s) || (h < leg.threshold_cm * cfg.flat_fraction && v < cfg.max_slide_cm_s)
         })
         .collect()
 }
@@ -65,6 +74,23 @@ fn contacts(m: &Motion, leg: &Leg, up: Vec3, cm: f32, cfg: &FootLockConfig) -> V
 fn two_bone(m: &mut Motion, f: usize, leg: &Leg, target: Vec3) {
     crate::motion::ik::two_bone(m, f, leg.hip, leg.knee, leg.ankle, target);
 }
+
+/// Largest acceleration (units/frame²) of the knee over frames [a, b).
+fn knee_snap(m: &Motion, leg: &Leg, a: usize, b: usize) -> f32 {
+    let p: Vec<Vec3> = (a..b).map(|f| m.frame_world_positions(f)[leg.knee]).collect();
+    p.windows(3).map(|w| (w[2] - 2.0 * w[1] + w[0]).length()).fold(0.0, f32::max)
+}
+
+/// Knee acceleration (cm/frame²) any pin may cause (a clip whose own knees
+/// move uniformly has no snap to compare with).
+const SNAP_FLOOR_CM: f32 = 1.0;
+
+/// How fast (cm/frame) a released foot catches up with where the decoded
+/// motion has it.
+const CATCH_UP_CM_PER_FRAME: f32 = 3.0;
+const MAX_RELEASE_FRAMES: usize = 12;
+/// A pinned leg reaches at most this fraction of its length (knee ~170°).
+const REACH_FRACTION: f32 = 0.995;
 
 /// Pins planted feet; returns the cleaned clip. `keys`: frames that must
 /// stay as they are (an in-between's keys): they are not touched, the pin
@@ -82,6 +108,7 @@ pub fn clean(m: &Motion, feet: &FootConfig, cm: f32, cfg: &FootLockConfig, keys:
     };
     for leg in legs(m, feet) {
         let contact = contacts(m, &leg, up, cm, cfg);
+        let own_snap = knee_snap(m, &leg, 0, n);
         let w = m.fk();
         // Contact segments [s, e).
         let mut f = 0;
@@ -95,24 +122,69 @@ pub fn clean(m: &Motion, feet: &FootConfig, cm: f32, cfg: &FootLockConfig, keys:
                 f += 1;
             }
             let e = f;
-            let held = keys.iter().copied().find(|k| (s..e).contains(k)).unwrap_or(s);
-            let pin = w.frame_positions(held)[leg.ankle];
-            for g in s.saturating_sub(bl)..(e + bl).min(n) {
+            // The pin: where the contact starts, or where the keys inside it
+            // have the foot (from one to the next between them).
+            let held: Vec<usize> = keys.iter().copied().filter(|k| (s..e).contains(k)).collect();
+            let pin_at = |g: usize| -> Vec3 {
+                let p = |k: usize| w.frame_positions(k)[leg.ankle];
+                match (held.first(), held.last()) {
+                    (None, _) | (_, None) => p(s),
+                    (Some(&a), _) if g <= a => p(a),
+                    (_, Some(&b)) if g >= b => p(b),
+                    _ => {
+                        let i = held.iter().rposition(|&k| k <= g).unwrap_or(0);
+                        let (a, b) = (held[i], held[(i + 1).min(held.len() - 1)]);
+                        p(a).lerp(p(b), if b > a { (g - a) as f32 / (b - a) as f32 } else { 0.0 })
+                    }
+                }
+            };
+            let flat = |v: Vec3| v - up * up.dot(v);
+            // Fade in only where the pin is not where the foot arrives (a key
+            // holds it elsewhere), fade out after; each over as many frames
+            // as the foot needs to cover the difference at a walking pace, in
+            // the air, so it never snaps.
+            let gap_at = |g: usize| flat(pin_at(g) - w.frame_positions(g)[leg.ankle]).length() * cm;
+            let fade = |gap: f32| bl.max((gap / CATCH_UP_CM_PER_FRAME).ceil() as usize).min(MAX_RELEASE_FRAMES);
+            let before = if gap_at(s) > 0.5 { fade(gap_at(s)) } else { 0 };
+            let after = fade(gap_at(e - 1));
+            let (lo, hi) = (s.saturating_sub(before), (e + after).min(n));
+            let mut trial = out.clone();
+            for g in lo..hi {
                 let weight = if g < s {
-                    1.0 - (s - g) as f32 / (bl + 1) as f32
+                    1.0 - (s - g) as f32 / (before + 1) as f32
                 } else if g >= e {
-                    1.0 - (g + 1 - e) as f32 / (bl + 1) as f32
+                    1.0 - (g + 1 - e) as f32 / (after + 1) as f32
                 } else {
                     1.0
                 } * key_weight(g);
                 if weight <= 0.0 {
                     continue;
                 }
-                let now = out.fk().frame_positions(g)[leg.ankle];
+                let world = trial.frame_world_positions(g);
+                let now = world[leg.ankle];
+                let pin = pin_at(g);
                 // Keep the current height; pin only the floor position.
                 let flat_pin = pin - up * up.dot(pin) + up * up.dot(now);
-                let target = now.lerp(flat_pin, weight);
-                two_bone(&mut out, g, &leg, target);
+                let mut target = now.lerp(flat_pin, weight);
+                // Never past the leg's reach: a pin the hips have moved away
+                // from would snap the knee straight. Go from the foot toward
+                // the pin only as far as the leg reaches.
+                let hip = world[leg.hip];
+                let reach = REACH_FRACTION * ((world[leg.knee] - hip).length() + (now - world[leg.knee]).length());
+                if (target - hip).length() > reach && (now - hip).length() < reach {
+                    let (d, o) = (target - now, now - hip);
+                    // |o + t d| = reach, the root in (0, 1).
+                    let (a, b, c) = (d.length_squared(), 2.0 * o.dot(d), o.length_squared() - reach * reach);
+                    let t = (-b + (b * b - 4.0 * a * c).max(0.0).sqrt()) / (2.0 * a).max(1e-12);
+                    target = now + d * t.clamp(0.0, 1.0);
+                } else if (target - hip).length() > reach {
+                    target = now;
+                }
+                two_bone(&mut trial, g, &leg, target);
+            }
+            // Keep the pin only if the leg does not snap for it.
+            if knee_snap(&trial, &leg, lo.saturating_sub(2), (hi + 2).min(n)) <= cfg.max_snap * own_snap + SNAP_FLOOR_CM / cm {
+                out = trial;
             }
         }
     }
@@ -258,22 +330,52 @@ mod tests {
         }
     }
 
+    /// A foot flat on the floor sliding at 45 cm/s (faster than a planted
+    /// foot's 40) is still on the floor: pinned.
+    #[test]
+    fn pins_a_foot_sliding_fast_along_the_floor() {
+        let mut m = leg_clip(7);
+        for f in 0..7 {
+            m.translations[f * 4].x = 1.5 * f as f32;
+        }
+        let feet = FootConfig::detect(&[&m], Vec3::Y);
+        let out = clean(&m, &feet, 1.0, &FootLockConfig::default(), &[]);
+        let (w0, w) = (m.fk(), out.fk());
+        let pin = w0.frame_positions(0)[3];
+        for f in 1..7 {
+            let off = w.frame_positions(f)[3] - pin;
+            assert!(Vec3::new(off.x, 0.0, off.z).length() < 0.05, "frame {f}: {off}");
+        }
+    }
+
     #[test]
     fn cleanup_leaves_key_frames_as_they_are() {
         let m = leg_clip(20);
         let feet = FootConfig::detect(&[&m], Vec3::Y);
+        let flat = |v: Vec3| Vec3::new(v.x, 0.0, v.z);
+        // One key in the contact: away from it the sliding foot is pinned
+        // where the key has it.
+        let out = clean(&m, &feet, 1.0, &FootLockConfig::default(), &[0]);
+        assert_eq!(out.frame_rotations(0), m.frame_rotations(0), "the key moved");
+        let (w0, w) = (m.fk(), out.fk());
+        let pin = w0.frame_positions(0)[3];
+        for f in 5..14 {
+            let (was, now) = (flat(w0.frame_positions(f)[3] - pin).length(), flat(w.frame_positions(f)[3] - pin).length());
+            assert!(now < 0.05 && was > 1.0, "frame {f}: {was} → {now}");
+        }
+        // Two keys in one contact with the foot 5.7 cm apart: the foot goes
+        // from one key's spot to the other's, and both keys stay as they are
+        // (pinned at the first, it would have to snap to the second).
         let keys = [0, 19];
         let out = clean(&m, &feet, 1.0, &FootLockConfig::default(), &keys);
         for &k in &keys {
             assert_eq!(out.frame_rotations(k), m.frame_rotations(k), "key {k} moved");
         }
-        // Away from the keys the sliding foot is pinned where the first key has it.
-        let (w0, w) = (m.fk(), out.fk());
-        let pin = w0.frame_positions(0)[3];
-        let flat = |v: Vec3| Vec3::new(v.x, 0.0, v.z);
-        for f in 5..14 {
-            let (was, now) = (flat(w0.frame_positions(f)[3] - pin).length(), flat(w.frame_positions(f)[3] - pin).length());
-            assert!(now < 0.05 && was > 1.0, "frame {f}: {was} → {now}");
+        let w = out.fk();
+        let (a, b) = (w0.frame_positions(0)[3], w0.frame_positions(19)[3]);
+        for f in 1..19 {
+            let want = a.lerp(b, f as f32 / 19.0);
+            assert!(flat(w.frame_positions(f)[3] - want).length() < 0.05, "frame {f}");
         }
     }
 

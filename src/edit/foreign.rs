@@ -161,8 +161,15 @@ pub fn inbetween(
                 .filter(|k| k.joints.is_none())
                 .map(|k| (((k.frame - first) as f32 * scale).round() as usize).min(span.frames().saturating_sub(1)))
                 .collect();
-            crate::edit::footlock::lock_between_keys(&mut span, &at, &feet, crate::eval::metrics::units_to_cm(clip));
+            let rooted: Vec<usize> =
+                keys.iter().filter(|k| k.root).map(|k| (((k.frame - first) as f32 * scale).round() as usize).min(span.frames().saturating_sub(1))).collect();
+            let cm = crate::eval::metrics::units_to_cm(clip);
+            if cfg.plant_root {
+                crate::edit::plant::plant_root(&mut span, &rooted, &feet, cm);
+            }
+            crate::edit::footlock::lock_between_keys(&mut span, &at, &feet, cm);
         }
+
         let (deg, pos) = key_errors(&span, clip, &keys, first);
         s.span = span;
         (s.key_err_deg_raw, s.key_err_root_raw, s.key_err_deg, s.key_err_root) = (deg_raw, pos_raw, deg, pos);

@@ -89,7 +89,18 @@ fn window_hash(prior: &Prior, clip: &Motion, keys: &[Key], cfg: &InbetweenConfig
             t.to_array().map(f32::to_bits).hash(&mut h);
         }
     }
-    (cfg.fps.to_bits(), cfg.alternatives, cfg.tto.iters, cfg.root_iters, cfg.sigma.to_bits(), cfg.seed, cfg.first_answer, cfg.lock_planted_feet).hash(&mut h);
+    (
+        cfg.fps.to_bits(),
+        cfg.alternatives,
+        cfg.tto.iters,
+        cfg.root_iters,
+        cfg.sigma.to_bits(),
+        cfg.seed,
+        cfg.first_answer,
+        cfg.lock_planted_feet,
+        cfg.plant_root,
+    )
+        .hash(&mut h);
     // Placement in the clip matters for the splice only, not the solve.
     h.finish()
 }

@@ -12,6 +12,7 @@ pub mod foreign;
 pub mod gmp_input;
 pub mod inbetween;
 pub mod long;
+pub mod plant;
 pub mod renav;
 pub mod sample;
 pub mod softdtw;

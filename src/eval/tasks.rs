@@ -117,6 +117,8 @@ pub struct InbetweenArgs {
     pub max_windows: usize,
     pub iters: usize,
     pub root_iters: usize,
+    /// Re-time the root path by the stance foot (`edit::plant`).
+    pub plant_root: bool,
     /// Long spans of this many frames (keyframe mode), else one window.
     pub span: Option<usize>,
 }
@@ -275,6 +277,7 @@ pub fn inbetween(prior: &Prior, ex: &Extractor, dir: &Path, args: &InbetweenArgs
                 alternatives: 1,
                 tto: TtoConfig { iters: args.iters, ..TtoConfig::default() },
                 root_iters: args.root_iters,
+                plant_root: args.plant_root,
                 ..InbetweenConfig::default()
             };
             let kk: Vec<Key> = keys.iter().map(|&f| Key::full(f)).collect();

@@ -97,6 +97,9 @@ pub struct InbetweenConfig {
     /// Keep a foot that two neighbouring full keys show planted on one spot
     /// planted between them (`edit::footlock::lock_between_keys`).
     pub lock_planted_feet: bool,
+    /// Re-time the root path between root keys by the stance foot
+    /// (`edit::plant::plant_root`), so the body moves at the pace its feet step.
+    pub plant_root: bool,
     /// Windows of long spans solved before (the studio's worker keeps one, so
     /// an edit re-solves only the windows it touches); None: none kept.
     pub cache: Option<std::sync::Arc<std::sync::Mutex<crate::edit::long::WindowCache>>>,
@@ -113,6 +116,7 @@ impl Default for InbetweenConfig {
             seed: 0,
             first_answer: 0,
             lock_planted_feet: true,
+            plant_root: true,
             cache: None,
         }
     }
@@ -406,6 +410,10 @@ pub(crate) fn inbetween_window(
             d.root_pos[f] = h0 * d.root_pos[f] + p0;
         }
         let mut span = d.to_motion(&seg, fcfg);
+        if cfg.plant_root {
+            let rooted: Vec<usize> = keys.iter().zip(&key_t).filter(|(k, _)| k.root).map(|(_, &t)| correct::frame_at(t, cfg.fps, span.frames())).collect();
+            crate::edit::plant::plant_root(&mut span, &rooted, &feet, cm);
+        }
         if cfg.lock_planted_feet {
             let at: Vec<usize> =
                 keys.iter().zip(&key_t).filter(|(k, _)| k.joints.is_none()).map(|(_, &t)| correct::frame_at(t, cfg.fps, span.frames())).collect();
