@@ -30,6 +30,8 @@ const LAMBDA: f32 = 1.0;
 /// Speed (cm/s) by which a low joint may be faster than the slowest one and
 /// still count as standing.
 const STANCE_SPREAD_CM_S: f32 = 30.0;
+/// Passes of [1 2 1] / 4 over the re-timed displacements.
+const SMOOTH_PASSES: usize = 2;
 /// Corrections beyond this speed (cm/s) fade out: not a slide to fix.
 const MAX_CORRECTION_CM_S: f32 = 150.0;
 
@@ -91,9 +93,22 @@ pub fn plant_root(m: &mut Motion, fixed: &[usize], feet: &FootConfig, cm: f32) {
             inv.push(1.0 / (wsum + LAMBDA));
         }
         let mu = (total - s.iter().copied().sum::<Vec3>()) / inv.iter().sum::<f32>();
+        let mut d: Vec<Vec3> = s.iter().zip(&inv).map(|(&s, &i)| s + mu * i).collect();
+        // The stance foot's pace changes from frame to frame more than a
+        // body's does: smooth the displacements ([1 2 1] / 4, SMOOTH_PASSES
+        // times, ends held), then give back what smoothing moved of the sum.
+        for _ in 0..SMOOTH_PASSES {
+            let prev = d.clone();
+            for i in 0..d.len() {
+                let (l, r) = (prev[i.saturating_sub(1)], prev[(i + 1).min(prev.len() - 1)]);
+                d[i] = (l + 2.0 * prev[i] + r) * 0.25;
+            }
+            let fix = (total - d.iter().copied().sum::<Vec3>()) / d.len() as f32;
+            d.iter_mut().for_each(|x| *x += fix);
+        }
         let mut now = root(a);
         for (i, f) in (a + 1..b).enumerate() {
-            now += s[i] + mu * inv[i];
+            now += d[i];
             shift[f] = now - root(f);
         }
     }
