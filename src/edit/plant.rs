@@ -41,7 +41,8 @@ pub fn plant_root(m: &mut Motion, fixed: &[usize], feet: &FootConfig, cm: f32) {
     let n = m.frames();
     let nj = m.joints();
     let Some(top) = m.skeleton.joints.iter().position(|j| j.parent.is_none()) else { return };
-    if feet.joints.is_empty() || n < 3 || !(cm > 0.0) || !(m.fps > 0.0) {
+    let positive = |x: f32| x.is_finite() && x > 0.0;
+    if feet.joints.is_empty() || n < 3 || !positive(cm) || !positive(m.fps) {
         return;
     }
     let up = feet.up;
