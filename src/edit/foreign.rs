@@ -165,7 +165,7 @@ pub fn inbetween(
                 keys.iter().filter(|k| k.root).map(|k| (((k.frame - first) as f32 * scale).round() as usize).min(span.frames().saturating_sub(1))).collect();
             let cm = crate::eval::metrics::units_to_cm(clip);
             if cfg.plant_root {
-                crate::edit::plant::plant_root(&mut span, &rooted, &feet, cm);
+                crate::edit::plant::plant_root(&mut span, crate::motion::features::FeatureConfig::detect(clip, Vec3::Y).root, &rooted, &feet, cm);
             }
             crate::edit::footlock::lock_between_keys(&mut span, &at, &feet, cm);
         }

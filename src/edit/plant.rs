@@ -35,12 +35,16 @@ const SMOOTH_PASSES: usize = 2;
 /// Corrections beyond this speed (cm/s) fade out: not a slide to fix.
 const MAX_CORRECTION_CM_S: f32 = 150.0;
 
-/// Re-times the horizontal root path of `m` between consecutive frames of
-/// `fixed` (sorted root-keyed frames, left exactly where they are).
-pub fn plant_root(m: &mut Motion, fixed: &[usize], feet: &FootConfig, cm: f32) {
+/// Re-times the horizontal path of `root` (the joint that carries the
+/// body's position; a static reference node above it stays as it is) between
+/// consecutive frames of `fixed` (root-keyed frames, left exactly where they are).
+pub fn plant_root(m: &mut Motion, root: usize, fixed: &[usize], feet: &FootConfig, cm: f32) {
     let n = m.frames();
     let nj = m.joints();
-    let Some(top) = m.skeleton.joints.iter().position(|j| j.parent.is_none()) else { return };
+    let top = root;
+    if top >= nj {
+        return;
+    }
     let positive = |x: f32| x.is_finite() && x > 0.0;
     if feet.joints.is_empty() || n < 3 || !positive(cm) || !positive(m.fps) {
         return;
@@ -113,9 +117,12 @@ pub fn plant_root(m: &mut Motion, fixed: &[usize], feet: &FootConfig, cm: f32) {
             shift[f] = now - root(f);
         }
     }
+    let parent = m.skeleton.joints[top].parent;
     for (f, d) in shift.iter().enumerate() {
-        if d.is_finite() {
-            m.translations[f * nj + top] += *d;
+        if d.is_finite() && *d != Vec3::ZERO {
+            // The shift is in world space; the root's translation in its parent's.
+            let to_local = parent.map_or(glam::Quat::IDENTITY, |p| m.world_rotation(f, p).inverse());
+            m.translations[f * nj + top] += to_local * *d;
         }
     }
 }
@@ -169,7 +176,7 @@ mod tests {
         let feet = feet();
         let before = crate::eval::metrics::foot_skating(&m, &feet, 1.0);
         let mut out = m.clone();
-        plant_root(&mut out, &[0, n - 1], &feet, 1.0);
+        plant_root(&mut out, 0, &[0, n - 1], &feet, 1.0);
         let after = crate::eval::metrics::foot_skating(&out, &feet, 1.0);
         // One standing joint of weight 1 against λ: the drift keeps λ / (1 + λ).
         let keep = LAMBDA / (1.0 + LAMBDA);
@@ -185,6 +192,45 @@ mod tests {
         }
     }
 
+    /// The same clip under a static reference node turned 90° (Bandai's
+    /// joint_Root): the body moves the same way in the world, and the
+    /// reference node keeps its own transform (the studio finds the root by
+    /// which joint moves).
+    #[test]
+    fn a_reference_node_above_the_root_stays_as_it_is() {
+        let n = 21;
+        let m = legs(n, |f| 0.5 * f.min(n - 1 - f) as f32, |f| [0.0, 1.0 + 0.1 * (f as f32 * 0.3).sin()]);
+        let turn = Quat::from_rotation_y(std::f32::consts::FRAC_PI_2);
+        let mut skel = m.skeleton.clone();
+        for j in &mut skel.joints {
+            j.parent = Some(j.parent.map_or(0, |p| p + 1));
+        }
+        skel.joints.insert(0, Joint { name: "joint_Root".into(), parent: None, offset: Vec3::ZERO, channels: vec![] });
+        let (mut rotations, mut translations) = (vec![], vec![]);
+        for f in 0..n {
+            rotations.push(turn);
+            translations.push(Vec3::new(3.0, 0.0, 0.0));
+            for k in 0..5 {
+                rotations.push(if k == 0 { turn.inverse() * m.rotations[f * 5] } else { m.rotations[f * 5 + k] });
+                let t = m.translations[f * 5 + k];
+                translations.push(if k == 0 { turn.inverse() * (t - Vec3::new(3.0, 0.0, 0.0)) } else { t });
+            }
+        }
+        let nested = Motion { skeleton: skel, fps: m.fps, rotations, translations };
+        let feet_nested = FootConfig { joints: vec![3, 5], ..feet() };
+        let (mut a, mut b) = (m.clone(), nested.clone());
+        plant_root(&mut a, 0, &[0, n - 1], &feet(), 1.0);
+        plant_root(&mut b, 1, &[0, n - 1], &feet_nested, 1.0);
+        let (wa, wb) = (a.fk(), b.fk());
+        for f in 0..n {
+            assert_eq!(b.translations[f * 6], Vec3::new(3.0, 0.0, 0.0), "frame {f}: the reference node moved");
+            for k in 0..5 {
+                assert!((wa.frame_positions(f)[k] - wb.frame_positions(f)[k + 1]).length() < 1e-3, "frame {f} joint {k}");
+            }
+        }
+        assert!((wb.frame_positions(10)[1] - nested.fk().frame_positions(10)[1]).length() > 1.0, "nothing was re-timed");
+    }
+
     #[test]
     fn the_keys_distance_goes_into_the_frames_without_a_foot_down() {
         // The keys are 20 cm apart; the left foot stands (slipping) for the
@@ -194,7 +240,7 @@ mod tests {
         let mut m = legs(n, |f| f as f32, |f| if f < 10 { [0.0, 1.0] } else { [1.0, 1.0] });
         let feet = feet();
         let mut out = m.clone();
-        plant_root(&mut out, &[0, n - 1], &feet, 1.0);
+        plant_root(&mut out, 0, &[0, n - 1], &feet, 1.0);
         let (w0, w) = (m.fk(), out.fk());
         assert_eq!(w.frame_positions(n - 1), w0.frame_positions(n - 1));
         let x = |f: usize| w.frame_positions(f)[0].x;
@@ -207,7 +253,7 @@ mod tests {
             m.translations[f * 5].y = 100.0;
         }
         let mut out = m.clone();
-        plant_root(&mut out, &[0, n - 1], &feet, 1.0);
+        plant_root(&mut out, 0, &[0, n - 1], &feet, 1.0);
         for (a, b) in out.translations.iter().zip(&m.translations) {
             assert!((*a - *b).length() < 1e-4);
         }

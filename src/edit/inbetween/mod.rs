@@ -412,7 +412,7 @@ pub(crate) fn inbetween_window(
         let mut span = d.to_motion(&seg, fcfg);
         if cfg.plant_root {
             let rooted: Vec<usize> = keys.iter().zip(&key_t).filter(|(k, _)| k.root).map(|(_, &t)| correct::frame_at(t, cfg.fps, span.frames())).collect();
-            crate::edit::plant::plant_root(&mut span, &rooted, &feet, cm);
+            crate::edit::plant::plant_root(&mut span, fcfg.root, &rooted, &feet, cm);
         }
         if cfg.lock_planted_feet {
             let at: Vec<usize> =
