@@ -96,6 +96,27 @@ fn key_and_solve(h: &mut Harness<'static, StudioApp>, frames: &[usize], what: &s
     h.state().doc.result.clone().unwrap().motion
 }
 
+/// File → Export glTF through the studio's own dialog ("Save here", into
+/// `dir`) of a result `r` on a character opened from `character.glb`: the
+/// status names that character, the file plays `r` within 0.01 cm; returns
+/// the exported file's glTF JSON.
+fn export_onto_character(h: &mut Harness<'static, StudioApp>, dir: &std::path::Path, r: &Motion) -> serde_json::Value {
+    h.state_mut().apply(nemf::app::studio::AppAction::Export("glb"));
+    h.step();
+    h.step();
+    h.get_by_label("Save here").click();
+    h.step();
+    let out = dir.join("motion.glb");
+    assert!(out.exists(), "nothing exported; error: {:?}", h.state().error);
+    assert!(h.state().notice.as_deref().is_some_and(|n| n.contains("character.glb's character")), "{:?} / {:?}", h.state().notice, h.state().error);
+    let back = nemf::io::load_motion(&out, Some(r.fps)).unwrap();
+    assert_eq!(back.frames(), r.frames());
+    let d = (0..r.frames()).map(|f| max_diff(&pose(&back, f), &pose(r, f))).fold(0.0, f32::max);
+    assert!(d < 0.01, "the exported file plays the result within {d} cm");
+    let out_bytes = std::fs::read(&out).unwrap();
+    serde_json::from_slice(&gltf::binary::Glb::from_slice(&out_bytes).unwrap().json).unwrap()
+}
+
 fn seek(h: &mut Harness<'static, StudioApp>, frame: usize) {
     // → steps one frame at a time, like a user would.
     h.key_press(egui::Key::Home);
@@ -912,18 +933,7 @@ fn a_motion_is_put_onto_a_t_posed_character_keyed_and_exported_into_its_file() {
     h.step();
     assert_eq!(h.state().doc.active_clip().unwrap().motion.skeleton.names(), char_clip.skeleton.names());
     let r = key_and_solve(&mut h, &[0, 40, 80], "the in-between");
-    h.state_mut().apply(nemf::app::studio::AppAction::Export("glb"));
-    h.step();
-    h.step();
-    h.get_by_label("Save here").click();
-    h.step();
-    let out = dir.path().join("motion.glb");
-    assert!(h.state().notice.as_deref().is_some_and(|n| n.contains("character.glb's character")), "{:?} / {:?}", h.state().notice, h.state().error);
-    let back = nemf::io::load_motion(&out, Some(r.fps)).unwrap();
-    let d = (0..r.frames()).map(|f| max_diff(&pose(&back, f), &pose(&r, f))).fold(0.0, f32::max);
-    assert!(d < 0.01, "{d} cm");
-    let out_bytes = std::fs::read(&out).unwrap();
-    let j: serde_json::Value = serde_json::from_slice(&gltf::binary::Glb::from_slice(&out_bytes).unwrap().json).unwrap();
+    let j = export_onto_character(&mut h, dir.path(), &r);
     assert_eq!(j["materials"][0]["name"], "their skin");
 }
 
@@ -942,20 +952,7 @@ fn a_gltf_character_is_solved_and_exported_back_onto_its_own_file() {
     let r = key_and_solve(&mut h, &[0, 40, 80], "the in-between on the character");
     assert_eq!(r.skeleton.names(), clip.skeleton.names());
     // File → Export glTF, through the studio's own dialog: the character's file comes back with the new motion.
-    h.state_mut().apply(nemf::app::studio::AppAction::Export("glb"));
-    h.step();
-    h.step();
-    h.get_by_label("Save here").click();
-    h.step();
-    let out = dir.path().join("motion.glb");
-    assert!(out.exists(), "nothing exported; error: {:?}", h.state().error);
-    assert!(h.state().notice.as_deref().is_some_and(|n| n.contains("character.glb's character")), "{:?}", h.state().notice);
-    let back = nemf::io::load_motion(&out, Some(r.fps)).unwrap();
-    assert_eq!(back.frames(), r.frames());
-    let d = (0..r.frames()).map(|f| max_diff(&pose(&back, f), &pose(&r, f))).fold(0.0, f32::max);
-    assert!(d < 0.01, "the exported file plays the result within {d} cm");
-    let out_bytes = std::fs::read(&out).unwrap();
-    let j: serde_json::Value = serde_json::from_slice(&gltf::binary::Glb::from_slice(&out_bytes).unwrap().json).unwrap();
+    let j = export_onto_character(&mut h, dir.path(), &r);
     assert!(j["nodes"].as_array().unwrap().iter().any(|n| n["name"] == "Armature"), "the armature is kept");
     assert_eq!(j["materials"][0]["name"], "their skin");
 }

@@ -145,31 +145,30 @@ pub fn inbetween(
     let frames: Vec<usize> = keys.iter().map(|k| k.frame).collect();
     let (first, last) = (r.first, r.last);
     let base = slerp_inbetween(clip, &frames)?.slice(first, last + 1).resample(cfg.fps);
+    // Again on the user's own legs (the same for every answer): joints the
+    // prior does not have (a hip joint between pelvis and thigh) keep the
+    // user's motion interpolated between keys, which moves the leg under a
+    // foot the prior's side had pinned or re-timed.
+    let feet = FootConfig::detect(&[clip], Vec3::Y);
+    let cm = crate::eval::metrics::units_to_cm(clip);
+    let body_root = crate::motion::features::FeatureConfig::detect(clip, Vec3::Y).root;
+    let scale = cfg.fps / clip.fps;
+    // Every answer spans the same frames (`to_user` keeps the count).
+    let span_frames = r.solutions.first().map_or(0, |s| s.span.frames());
+    let frames_of = |pick: fn(&Key) -> bool| -> Vec<usize> {
+        keys.iter().filter(|k| pick(k)).map(|k| (((k.frame - first) as f32 * scale).round() as usize).min(span_frames.saturating_sub(1))).collect()
+    };
+    let (full, rooted) = (frames_of(|k| k.joints.is_none()), frames_of(|k| k.root));
     for s in &mut r.solutions {
         let mut span = rig.to_user(&s.span, &base);
         let (deg_raw, pos_raw) = key_errors(&span, clip, &keys, first);
         exact_keys(&mut span, clip, &keys, first);
-        if cfg.lock_planted_feet {
-            // Again on the user's own legs: joints the prior does not have
-            // (a hip joint between pelvis and thigh) keep the user's motion
-            // interpolated between keys, which moves the leg under a foot
-            // the prior's side had pinned.
-            let feet = FootConfig::detect(&[clip], Vec3::Y);
-            let scale = cfg.fps / clip.fps;
-            let at: Vec<usize> = keys
-                .iter()
-                .filter(|k| k.joints.is_none())
-                .map(|k| (((k.frame - first) as f32 * scale).round() as usize).min(span.frames().saturating_sub(1)))
-                .collect();
-            let rooted: Vec<usize> =
-                keys.iter().filter(|k| k.root).map(|k| (((k.frame - first) as f32 * scale).round() as usize).min(span.frames().saturating_sub(1))).collect();
-            let cm = crate::eval::metrics::units_to_cm(clip);
-            if cfg.plant_root {
-                crate::edit::plant::plant_root(&mut span, crate::motion::features::FeatureConfig::detect(clip, Vec3::Y).root, &rooted, &feet, cm);
-            }
-            crate::edit::footlock::lock_between_keys(&mut span, &at, &feet, cm);
+        if cfg.plant_root {
+            crate::edit::plant::plant_root(&mut span, body_root, &rooted, &feet, cm);
         }
-
+        if cfg.lock_planted_feet {
+            crate::edit::footlock::lock_between_keys(&mut span, &full, &feet, cm);
+        }
         let (deg, pos) = key_errors(&span, clip, &keys, first);
         s.span = span;
         (s.key_err_deg_raw, s.key_err_root_raw, s.key_err_deg, s.key_err_root) = (deg_raw, pos_raw, deg, pos);

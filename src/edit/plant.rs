@@ -41,8 +41,7 @@ const MAX_CORRECTION_CM_S: f32 = 150.0;
 pub fn plant_root(m: &mut Motion, root: usize, fixed: &[usize], feet: &FootConfig, cm: f32) {
     let n = m.frames();
     let nj = m.joints();
-    let top = root;
-    if top >= nj {
+    if root >= nj {
         return;
     }
     let positive = |x: f32| x.is_finite() && x > 0.0;
@@ -52,9 +51,9 @@ pub fn plant_root(m: &mut Motion, root: usize, fixed: &[usize], feet: &FootConfi
     let up = feet.up;
     let flat = |v: Vec3| v - up * up.dot(v);
     let w = m.fk();
-    let root = |f: usize| flat(w.frame_positions(f)[top]);
+    let root_at = |f: usize| flat(w.frame_positions(f)[root]);
     // Horizontal offset of each foot joint from the root, and its height.
-    let offset = |f: usize, k: usize| flat(w.frame_positions(f)[feet.joints[k]] - w.frame_positions(f)[top]);
+    let offset = |f: usize, k: usize| flat(w.frame_positions(f)[feet.joints[k]] - w.frame_positions(f)[root]);
     let height = |f: usize, k: usize| ((up.dot(w.frame_positions(f)[feet.joints[k]]) - feet.rest_height[k]) * cm).max(0.0);
     let spread = STANCE_SPREAD_CM_S / m.fps;
     let cap = MAX_CORRECTION_CM_S / m.fps;
@@ -71,7 +70,7 @@ pub fn plant_root(m: &mut Motion, root: usize, fixed: &[usize], feet: &FootConfi
         let mut inv = Vec::with_capacity(b - a);
         let mut total = Vec3::ZERO;
         for f in a..b {
-            let u = root(f + 1) - root(f);
+            let u = root_at(f + 1) - root_at(f);
             total += u;
             // (target, height weight, current speed cm/frame) of each low joint.
             let low: Vec<(Vec3, f32, f32)> = (0..feet.joints.len())
@@ -111,18 +110,18 @@ pub fn plant_root(m: &mut Motion, root: usize, fixed: &[usize], feet: &FootConfi
             let fix = (total - d.iter().copied().sum::<Vec3>()) / d.len() as f32;
             d.iter_mut().for_each(|x| *x += fix);
         }
-        let mut now = root(a);
+        let mut now = root_at(a);
         for (i, f) in (a + 1..b).enumerate() {
             now += d[i];
-            shift[f] = now - root(f);
+            shift[f] = now - root_at(f);
         }
     }
-    let parent = m.skeleton.joints[top].parent;
+    let parent = m.skeleton.joints[root].parent;
     for (f, d) in shift.iter().enumerate() {
         if d.is_finite() && *d != Vec3::ZERO {
             // The shift is in world space; the root's translation in its parent's.
             let to_local = parent.map_or(glam::Quat::IDENTITY, |p| m.world_rotation(f, p).inverse());
-            m.translations[f * nj + top] += to_local * *d;
+            m.translations[f * nj + root] += to_local * *d;
         }
     }
 }
