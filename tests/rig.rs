@@ -253,7 +253,7 @@ fn eval_retarget_adds_a_row_per_character_given() {
     let mut hero = synth::foreign(&motion(&p), Style::Mixamo);
     hero.skeleton.joints.iter_mut().for_each(|j| j.offset *= 1.2);
     let cfg = InbetweenConfig { tto: nemf::edit::tto::TtoConfig { iters: 60, ..Default::default() }, root_iters: 0, ..Default::default() };
-    let rows = nemf::eval::retarget::evaluate(&p, &[file], &[("hero".into(), hero.clone())], true, false, &cfg).unwrap();
+    let rows = nemf::eval::retarget::evaluate(&p, &[file], &[("hero".into(), hero.clone())], true, &cfg).unwrap();
     assert_eq!(rows.len(), 1 + Style::ALL.len() + 1, "native, every style, the character");
     let row = rows.last().unwrap();
     assert_eq!((row.style.as_str(), row.preset.as_deref(), row.clips), ("hero", Some("mixamo"), 1));
@@ -264,6 +264,6 @@ fn eval_retarget_adds_a_row_per_character_given() {
     let mut blob = hero;
     blob.skeleton.joints.iter_mut().enumerate().for_each(|(i, j)| j.name = format!("bone{i}"));
     blob.skeleton.joints.iter_mut().skip(1).for_each(|j| j.parent = Some(0));
-    let e = nemf::eval::retarget::evaluate(&p, &[dir.path().join("clip.bvh")], &[("blob".into(), blob)], false, false, &cfg);
+    let e = nemf::eval::retarget::evaluate(&p, &[dir.path().join("clip.bvh")], &[("blob".into(), blob)], false, &cfg);
     assert!(e.as_ref().is_err_and(|e| e.to_string().contains("clip.bvh") && e.to_string().contains("blob")), "{:?}", e.map(|r| r.len()));
 }

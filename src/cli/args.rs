@@ -223,9 +223,9 @@ pub struct EvalRetargetArgs {
     /// Also in-between each foreign clip with keys every 20 frames over 121 frames, against SLERP.
     #[arg(long)]
     pub inbetween: bool,
-    /// Pin planted feet in the in-betweens before measuring (`inbetween --foot-cleanup`).
+    /// Measure the in-betweens without the foot cleanup (`inbetween --no-foot-cleanup`; for comparison).
     #[arg(long)]
-    pub foot_cleanup: bool,
+    pub no_foot_cleanup: bool,
     /// Leave the root path as the predictor and the key correction make it
     /// (no re-timing by the stance foot; for comparison).
     #[arg(long)]
@@ -260,6 +260,9 @@ pub struct EvalInbetweenArgs {
     /// (no re-timing by the stance foot; for comparison).
     #[arg(long)]
     pub no_plant_root: bool,
+    /// NeMF's in-betweens without the foot cleanup (for comparison).
+    #[arg(long)]
+    pub no_foot_cleanup: bool,
     /// Long mode: in-between spans of this many frames (at the model's rate)
     /// instead of one 128-frame window, and report the seams between windows.
     #[arg(long)]
@@ -342,10 +345,10 @@ pub struct InbetweenArgs {
     /// through the global motion predictor (0: off).
     #[arg(long, default_value_t = nemf::edit::inbetween::ROOT_ITERS)]
     pub root_iters: usize,
-    /// Pin planted feet with two-bone IK after solving: reports the foot
-    /// skating before (`fs_cm`) and after (`fs_cm_cleaned`); the file is the cleaned one.
+    /// Leave the feet as the prior decodes them: no stance-foot pins, no
+    /// lift of a foot dragged along the floor (for comparison).
     #[arg(long)]
-    pub foot_cleanup: bool,
+    pub no_foot_cleanup: bool,
     /// Leave the root path as the predictor and the key correction make it
     /// (no re-timing by the stance foot; for comparison).
     #[arg(long)]

@@ -66,6 +66,7 @@ pub fn inbetween(a: EvalInbetweenArgs) -> Result<()> {
         root_iters: a.root_iters,
         span: a.span,
         plant_root: !a.no_plant_root,
+        foot_cleanup: !a.no_foot_cleanup,
     };
     let r = tasks::inbetween(&prior, &ex, &a.data, &args, !a.json)?;
     if a.json {
@@ -116,13 +117,13 @@ pub fn retarget(a: super::args::EvalRetargetArgs) -> Result<()> {
     }
     let step = (files.len() / a.clips).max(1);
     let picked: Vec<_> = files.into_iter().step_by(step).take(a.clips).collect();
-    let cfg = nemf::edit::inbetween::InbetweenConfig { plant_root: !a.no_plant_root, ..Default::default() };
+    let cfg = nemf::edit::inbetween::InbetweenConfig { plant_root: !a.no_plant_root, foot_cleanup: !a.no_foot_cleanup, ..Default::default() };
     let characters = a
         .onto
         .iter()
         .map(|p| Ok((p.file_stem().map_or_else(|| p.display().to_string(), |s| s.to_string_lossy().into_owned()), load(p)?)))
         .collect::<Result<Vec<_>>>()?;
-    let rows = nemf::eval::retarget::evaluate(&prior, &picked, &characters, a.inbetween, a.foot_cleanup, &cfg)?;
+    let rows = nemf::eval::retarget::evaluate(&prior, &picked, &characters, a.inbetween, &cfg)?;
     if a.json {
         return say_json(&rows);
     }

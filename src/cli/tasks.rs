@@ -21,8 +21,8 @@ struct SolutionJson {
     key_err_deg: f32,
     key_err_root_raw: f32,
     key_err_root: f32,
+    /// Foot skating of the written span (cm/frame).
     fs_cm: f32,
-    fs_cm_cleaned: Option<f32>,
 }
 
 #[derive(Serialize)]
@@ -46,8 +46,15 @@ pub fn inbetween(a: InbetweenArgs) -> Result<()> {
     let map = load_map(a.map.as_deref())?;
     let prior = load_prior(a.model.as_deref())?;
     let tto = TtoConfig { iters: a.iters, ..Default::default() };
-    let cfg =
-        InbetweenConfig { fps: a.fps, alternatives: a.alternatives.max(1), tto, root_iters: a.root_iters, plant_root: !a.no_plant_root, ..Default::default() };
+    let cfg = InbetweenConfig {
+        fps: a.fps,
+        alternatives: a.alternatives.max(1),
+        tto,
+        root_iters: a.root_iters,
+        plant_root: !a.no_plant_root,
+        foot_cleanup: !a.no_foot_cleanup,
+        ..Default::default()
+    };
     let r = nemf::edit::foreign::inbetween(&prior, &m, map.as_ref(), &keys, &cfg, &AtomicBool::new(false), &mut |_| {})
         .with_context(|| format!("{}:0", a.input.display()))?;
     let cm = metrics::units_to_cm(&m);
@@ -57,19 +64,8 @@ pub fn inbetween(a: InbetweenArgs) -> Result<()> {
         let ext = a.out.extension().map_or_else(|| "bvh".into(), |e| e.to_string_lossy().into_owned());
         let path = if i == 0 { a.out.clone() } else { a.out.with_extension(format!("alt{i}.{ext}")) };
         let spliced = r.splice(&m, i);
-        let fs_raw = metrics::foot_skating(&s.span, &feet, cm);
-        let (result, fs_cleaned) = if a.foot_cleanup {
-            // The keys, as frames of the spliced result (at --fps): the cleanup leaves them exact.
-            let scale = spliced.fps / m.fps;
-            let key_frames: Vec<usize> = keys.iter().map(|k| ((k.frame as f32 * scale).round() as usize).min(spliced.frames().saturating_sub(1))).collect();
-            let cleaned = nemf::edit::footlock::clean(&spliced, &feet, cm, &Default::default(), &key_frames);
-            let span = r.spliced_range(m.frames(), cleaned.frames());
-            let fs = metrics::foot_skating(&cleaned.slice(span.start, span.end), &feet, cm);
-            (cleaned, Some(fs))
-        } else {
-            (spliced, None)
-        };
-        save(&result, &path, Some(&a.input))?;
+        let fs = metrics::foot_skating(&s.span, &feet, cm);
+        save(&spliced, &path, Some(&a.input))?;
         rows.push(SolutionJson {
             file: path.display().to_string(),
             energy: s.energy,
@@ -77,8 +73,7 @@ pub fn inbetween(a: InbetweenArgs) -> Result<()> {
             key_err_deg: s.key_err_deg,
             key_err_root_raw: s.key_err_root_raw,
             key_err_root: s.key_err_root,
-            fs_cm: fs_raw,
-            fs_cm_cleaned: fs_cleaned,
+            fs_cm: fs,
         });
     }
     if a.json {

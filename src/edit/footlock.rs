@@ -22,11 +22,15 @@ pub struct FootLockConfig {
     /// A pin is dropped when it makes the knee accelerate more than this
     /// many times the fastest the clip's own knee ever does (a snap, not a step).
     pub max_snap: f32,
+    /// A foot dragged along the floor while the other stands (flat, not in
+    /// contact, faster than `max_speed_cm_s`) is lifted in an arc peaking at
+    /// this fraction of its contact height: the slide becomes a step (0: off).
+    pub swing_lift: f32,
 }
 
 impl Default for FootLockConfig {
     fn default() -> Self {
-        FootLockConfig { max_speed_cm_s: 40.0, blend_frames: 3, flat_fraction: 0.75, max_slide_cm_s: 200.0, max_snap: 1.25 }
+        FootLockConfig { max_speed_cm_s: 40.0, blend_frames: 3, flat_fraction: 0.75, max_slide_cm_s: 200.0, max_snap: 1.25, swing_lift: 0.5 }
     }
 }
 
@@ -53,9 +57,8 @@ fn legs(m: &Motion, feet: &FootConfig) -> Vec<Leg> {
     out
 }
 
-/// Contact frames per leg: low and slow, or flat on the floor and sliding
-/// along it.
-fn contacts(m: &Motion, leg: &Leg, up: Vec3, cm: f32, cfg: &FootLockConfig) -> Vec<bool> {
+/// Height above rest (cm) and horizontal speed (cm/s) of a leg's ankle per frame.
+fn ankle_track(m: &Motion, leg: &Leg, up: Vec3, cm: f32) -> Vec<(f32, f32)> {
     let w = m.fk();
     let n = m.frames();
     (0..n)
@@ -64,8 +67,24 @@ fn contacts(m: &Motion, leg: &Leg, up: Vec3, cm: f32, cfg: &FootLockConfig) -> V
             let h = (up.dot(p) - leg.rest) * cm;
             let (a, b) = if f + 1 < n { (f, f + 1) } else { (f.saturating_sub(1), f) };
             let d = w.frame_positions(b)[leg.ankle] - w.frame_positions(a)[leg.ankle];
-            let v = (d - up * up.dot(d)).length() * cm * m.fps;
-            (h < leg.threshold_cm && v < cfg.max_speed_cm_s) || (h < leg.threshold_cm * cfg.flat_fraction && v < cfg.max_slide_cm_s)
+            (h, (d - up * up.dot(d)).length() * cm * m.fps)
+        })
+        .collect()
+}
+
+/// Contact frames of leg `i`: low and slow, or flat on the floor and sliding
+/// along it no faster than every other flat foot (the stance foot of a
+/// shuffle; the other one, sliding faster, is stepping). Without that second
+/// condition a walk whose feet never leave the floor is one long contact per
+/// foot, and its pin can only follow the keys.
+fn contacts(tracks: &[Vec<(f32, f32)>], legs: &[Leg], i: usize, cfg: &FootLockConfig) -> Vec<bool> {
+    let leg = &legs[i];
+    let flat = |l: &Leg, (h, _): (f32, f32)| h < l.threshold_cm * cfg.flat_fraction;
+    (0..tracks[i].len())
+        .map(|f| {
+            let (h, v) = tracks[i][f];
+            let slower_than_others = (0..legs.len()).filter(|&k| k != i && flat(&legs[k], tracks[k][f])).all(|k| v <= tracks[k][f].1);
+            (h < leg.threshold_cm && v < cfg.max_speed_cm_s) || (flat(leg, (h, v)) && v < cfg.max_slide_cm_s && slower_than_others)
         })
         .collect()
 }
@@ -106,9 +125,11 @@ pub fn clean(m: &Motion, feet: &FootConfig, cm: f32, cfg: &FootLockConfig, keys:
         let d = keys.iter().map(|&k| k.abs_diff(g)).min().unwrap_or(usize::MAX);
         (d as f32 / (bl + 1) as f32).min(1.0)
     };
-    for leg in legs(m, feet) {
-        let contact = contacts(m, &leg, up, cm, cfg);
-        let own_snap = knee_snap(m, &leg, 0, n);
+    let all = legs(m, feet);
+    let tracks: Vec<Vec<(f32, f32)>> = all.iter().map(|l| ankle_track(m, l, up, cm)).collect();
+    for (i, leg) in all.iter().enumerate() {
+        let contact = contacts(&tracks, &all, i, cfg);
+        let own_snap = knee_snap(m, leg, 0, n);
         let w = m.fk();
         // Contact segments [s, e).
         let mut f = 0;
@@ -180,12 +201,66 @@ pub fn clean(m: &Motion, feet: &FootConfig, cm: f32, cfg: &FootLockConfig, keys:
                 } else if (target - hip).length() > reach {
                     target = now;
                 }
-                two_bone(&mut trial, g, &leg, target);
+                two_bone(&mut trial, g, leg, target);
             }
             // Keep the pin only if the leg does not snap for it.
-            if knee_snap(&trial, &leg, lo.saturating_sub(2), (hi + 2).min(n)) <= cfg.max_snap * own_snap + SNAP_FLOOR_CM / cm {
+            let ks = knee_snap(&trial, leg, lo.saturating_sub(2), (hi + 2).min(n));
+            if ks <= cfg.max_snap * own_snap + SNAP_FLOOR_CM / cm {
                 out = trial;
             }
+        }
+        if cfg.swing_lift > 0.0 {
+            out = lift_swings(out, leg, &tracks[i], &contact, up, cm, cfg, own_snap, &key_weight);
+        }
+    }
+    out
+}
+
+/// Lifts the runs of frames where `leg` drags along the floor without being
+/// the stance foot: an arc up to `cfg.swing_lift` of its contact height above
+/// rest, through two-bone IK, never lowering a foot that is higher already,
+/// faded out at the keys, and dropped if the knee would snap for it.
+#[allow(clippy::too_many_arguments)]
+fn lift_swings(
+    mut out: Motion,
+    leg: &Leg,
+    track: &[(f32, f32)],
+    contact: &[bool],
+    up: Vec3,
+    cm: f32,
+    cfg: &FootLockConfig,
+    own_snap: f32,
+    key_weight: &dyn Fn(usize) -> f32,
+) -> Motion {
+    let n = track.len();
+    let dragging = |f: usize| !contact[f] && track[f].0 < leg.threshold_cm * cfg.flat_fraction && track[f].1 > cfg.max_speed_cm_s;
+    let peak = cfg.swing_lift * leg.threshold_cm;
+    let mut f = 0;
+    while f < n {
+        if !dragging(f) {
+            f += 1;
+            continue;
+        }
+        let s = f;
+        while f < n && dragging(f) {
+            f += 1;
+        }
+        let e = f;
+        if e - s < 2 {
+            continue;
+        }
+        let mut trial = out.clone();
+        for g in s..e {
+            let arc = peak * (std::f32::consts::PI * (g - s + 1) as f32 / (e - s + 1) as f32).sin();
+            let now = trial.frame_world_positions(g)[leg.ankle];
+            let h = (up.dot(now) - leg.rest) * cm;
+            let dh = (arc - h).max(0.0) * key_weight(g);
+            if dh > 0.0 {
+                two_bone(&mut trial, g, leg, now + up * (dh / cm));
+            }
+        }
+        if knee_snap(&trial, leg, s.saturating_sub(2), (e + 2).min(n)) <= cfg.max_snap * own_snap + SNAP_FLOOR_CM / cm {
+            out = trial;
         }
     }
     out
@@ -310,6 +385,77 @@ mod tests {
             }
         }
         Motion { skeleton: skel, fps: 30.0, rotations, translations }
+    }
+
+    /// Hips sliding 0.6 cm/frame on two 90 cm legs, knees slightly bent; the right leg swings
+    /// about the hip from −0.15 to 0.15 rad over 24 frames, its foot dragged
+    /// along the floor at ~50 cm/s (it rises under 1 cm).
+    fn shuffle_clip() -> Motion {
+        let j = |name: &str, parent: Option<usize>, off: Vec3| Joint { name: name.into(), parent, offset: off, channels: vec![] };
+        let skel = Skeleton {
+            joints: vec![
+                j("Hips", None, Vec3::ZERO),
+                j("UpperLeg_L", Some(0), Vec3::new(10.0, 0.0, 0.0)),
+                j("LowerLeg_L", Some(1), Vec3::new(0.0, -45.0, 0.0)),
+                j("Foot_L", Some(2), Vec3::new(0.0, -45.0, 0.0)),
+                j("UpperLeg_R", Some(0), Vec3::new(-10.0, 0.0, 0.0)),
+                j("LowerLeg_R", Some(4), Vec3::new(0.0, -45.0, 0.0)),
+                j("Foot_R", Some(5), Vec3::new(0.0, -45.0, 0.0)),
+            ],
+            end_sites: vec![],
+        };
+        let frames = 25;
+        let mut rotations = vec![];
+        let mut translations = vec![];
+        for f in 0..frames {
+            let swing = -0.15 + 0.3 * f as f32 / 24.0;
+            for k in 0..7 {
+                // Knees bent a little (a straight knee has no bending plane).
+                rotations.push(match k {
+                    4 => Quat::from_rotation_z(swing),
+                    2 | 5 => Quat::from_rotation_x(0.3),
+                    _ => Quat::IDENTITY,
+                });
+                translations.push(if k == 0 { Vec3::new(0.6 * f as f32, 89.0, 0.0) } else { skel.joints[k].offset });
+            }
+        }
+        Motion { skeleton: skel, fps: 30.0, rotations, translations }
+    }
+
+    /// The stance foot of a shuffle is pinned; the foot dragged along the
+    /// floor beside it is lifted in an arc, only upward, keys untouched.
+    #[test]
+    fn a_dragged_foot_is_lifted_and_the_stance_foot_pinned() {
+        let m = shuffle_clip();
+        let feet = FootConfig::detect(&[&m], Vec3::Y);
+        let keys = [0, 24];
+        let out = clean(&m, &feet, 1.0, &FootLockConfig::default(), &keys);
+        for &k in &keys {
+            assert_eq!(out.frame_rotations(k), m.frame_rotations(k), "key {k} moved");
+        }
+        let (w0, w) = (m.fk(), out.fk());
+        let rest = feet.rest_height[feet.joints.iter().position(|&j| j == 6).unwrap()];
+        let mut highest = 0f32;
+        for f in 0..25 {
+            let (a, b) = (w0.frame_positions(f)[6], w.frame_positions(f)[6]);
+            assert!(b.y >= a.y - 1e-3, "frame {f}: the dragged foot went down");
+            assert!(Vec3::new(b.x - a.x, 0.0, b.z - a.z).length() < 1e-2, "frame {f}: the dragged foot moved sideways");
+            highest = highest.max(b.y - rest);
+        }
+        assert!(highest > 3.0, "the dragged foot rose {highest} cm");
+        // The left foot (the slower) goes from one key's spot to the other's.
+        let (a, b) = (w0.frame_positions(0)[3], w0.frame_positions(24)[3]);
+        for f in 5..20 {
+            let off = w.frame_positions(f)[3] - a.lerp(b, f as f32 / 24.0);
+            assert!(Vec3::new(off.x, 0.0, off.z).length() < 0.05, "frame {f}: {off}");
+        }
+        let k = feet.joints.iter().position(|&j| j == 6).unwrap();
+        let right = FootConfig { joints: vec![6], threshold_cm: vec![feet.threshold_cm[k]], rest_height: vec![rest], up: Vec3::Y };
+        let fs = |x: &Motion| crate::eval::metrics::foot_skating(x, &right, 1.0);
+        assert!(fs(&out) < 0.8 * fs(&m), "{} → {}", fs(&m), fs(&out));
+        // With the lift off the dragged foot stays on the floor.
+        let flat = clean(&m, &feet, 1.0, &FootLockConfig { swing_lift: 0.0, ..Default::default() }, &keys);
+        assert!((0..25).all(|f| (flat.fk().frame_positions(f)[6].y - w0.frame_positions(f)[6].y).abs() < 1e-3));
     }
 
     #[test]

@@ -141,7 +141,10 @@ pub fn inbetween(
         .iter()
         .map(|k| Key { frame: k.frame, root: k.root, joints: k.joints.as_ref().map(|js| js.iter().filter_map(|&j| rig.prior_joint(j)).collect()) })
         .collect();
-    let mut r = inbetween::inbetween(prior, &on_prior, &pkeys, cfg, cancel, on_progress)?;
+    // The foot cleanup runs once, on the user's legs below (on the prior's
+    // side its pins would be moved again by the joints only the user has).
+    let inner = InbetweenConfig { foot_cleanup: false, ..cfg.clone() };
+    let mut r = inbetween::inbetween(prior, &on_prior, &pkeys, &inner, cancel, on_progress)?;
     let frames: Vec<usize> = keys.iter().map(|k| k.frame).collect();
     let (first, last) = (r.first, r.last);
     let base = slerp_inbetween(clip, &frames)?.slice(first, last + 1).resample(cfg.fps);
@@ -158,7 +161,7 @@ pub fn inbetween(
     let frames_of = |pick: fn(&Key) -> bool| -> Vec<usize> {
         keys.iter().filter(|k| pick(k)).map(|k| (((k.frame - first) as f32 * scale).round() as usize).min(span_frames.saturating_sub(1))).collect()
     };
-    let (full, rooted) = (frames_of(|k| k.joints.is_none()), frames_of(|k| k.root));
+    let (full, rooted, every) = (frames_of(|k| k.joints.is_none()), frames_of(|k| k.root), frames_of(|_| true));
     for s in &mut r.solutions {
         let mut span = rig.to_user(&s.span, &base);
         let (deg_raw, pos_raw) = key_errors(&span, clip, &keys, first);
@@ -168,6 +171,9 @@ pub fn inbetween(
         }
         if cfg.lock_planted_feet {
             crate::edit::footlock::lock_between_keys(&mut span, &full, &feet, cm);
+        }
+        if cfg.foot_cleanup {
+            span = crate::edit::footlock::clean(&span, &feet, cm, &Default::default(), &every);
         }
         let (deg, pos) = key_errors(&span, clip, &keys, first);
         s.span = span;

@@ -99,6 +99,7 @@ fn window_hash(prior: &Prior, clip: &Motion, keys: &[Key], cfg: &InbetweenConfig
         cfg.first_answer,
         cfg.lock_planted_feet,
         cfg.plant_root,
+        cfg.foot_cleanup,
     )
         .hash(&mut h);
     // Placement in the clip matters for the splice only, not the solve.

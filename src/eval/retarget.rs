@@ -86,15 +86,12 @@ enum Target<'a> {
     Character(&'a str, &'a Motion),
 }
 
-/// `foot_cleanup`: the in-betweens get `edit::footlock::clean` (as
-/// `nemf inbetween --foot-cleanup` does) before they are measured.
 /// `characters`: more rows, one per (name, clip on that character's rig).
 pub fn evaluate(
     prior: &Prior,
     files: &[PathBuf],
     characters: &[(String, Motion)],
     with_inbetween: bool,
-    foot_cleanup: bool,
     cfg: &InbetweenConfig,
 ) -> Result<Vec<StyleRow>, RetargetEvalError> {
     let mut clips = vec![];
@@ -159,8 +156,6 @@ pub fn evaluate(
                 let r = crate::edit::foreign::inbetween(prior, &f, None, &keys, cfg, &AtomicBool::new(false), &mut |_| {}).map_err(|e| err(e.to_string()))?;
                 let feet = FootConfig::detect(&[&f], glam::Vec3::Y);
                 let out = r.splice(&f, 0);
-                let key_frames: Vec<usize> = (0..=120).step_by(20).collect();
-                let out = if foot_cleanup { crate::edit::footlock::clean(&out, &feet, cm, &Default::default(), &key_frames) } else { out };
                 let slerp = slerp_inbetween(&f, &(0..=120).step_by(20).collect::<Vec<_>>()).map_err(|e| err(e.to_string()))?;
                 let w = out.fk();
                 let wf = f.fk();

@@ -119,6 +119,8 @@ pub struct InbetweenArgs {
     pub root_iters: usize,
     /// Re-time the root path by the stance foot (`edit::plant`).
     pub plant_root: bool,
+    /// [`crate::edit::inbetween::InbetweenConfig::foot_cleanup`].
+    pub foot_cleanup: bool,
     /// Long spans of this many frames (keyframe mode), else one window.
     pub span: Option<usize>,
 }
@@ -278,6 +280,7 @@ pub fn inbetween(prior: &Prior, ex: &Extractor, dir: &Path, args: &InbetweenArgs
                 tto: TtoConfig { iters: args.iters, ..TtoConfig::default() },
                 root_iters: args.root_iters,
                 plant_root: args.plant_root,
+                foot_cleanup: args.foot_cleanup,
                 ..InbetweenConfig::default()
             };
             let kk: Vec<Key> = keys.iter().map(|&f| Key::full(f)).collect();

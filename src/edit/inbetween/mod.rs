@@ -100,6 +100,9 @@ pub struct InbetweenConfig {
     /// Re-time the root path between root keys by the stance foot
     /// (`edit::plant::plant_root`), so the body moves at the pace its feet step.
     pub plant_root: bool,
+    /// Pin the stance foot and lift a foot dragged along the floor
+    /// (`edit::footlock::clean`, the key frames untouched), last.
+    pub foot_cleanup: bool,
     /// Windows of long spans solved before (the studio's worker keeps one, so
     /// an edit re-solves only the windows it touches); None: none kept.
     pub cache: Option<std::sync::Arc<std::sync::Mutex<crate::edit::long::WindowCache>>>,
@@ -117,6 +120,7 @@ impl Default for InbetweenConfig {
             first_answer: 0,
             lock_planted_feet: true,
             plant_root: true,
+            foot_cleanup: true,
             cache: None,
         }
     }
@@ -418,6 +422,10 @@ pub(crate) fn inbetween_window(
             let at: Vec<usize> =
                 keys.iter().zip(&key_t).filter(|(k, _)| k.joints.is_none()).map(|(_, &t)| correct::frame_at(t, cfg.fps, span.frames())).collect();
             crate::edit::footlock::lock_between_keys(&mut span, &at, &feet, cm);
+        }
+        if cfg.foot_cleanup {
+            let at: Vec<usize> = key_t.iter().map(|&t| correct::frame_at(t, cfg.fps, span.frames())).collect();
+            span = crate::edit::footlock::clean(&span, &feet, cm, &Default::default(), &at);
         }
         Ok(Solution {
             span,
