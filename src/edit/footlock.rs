@@ -22,6 +22,9 @@ pub struct FootLockConfig {
     /// A pin is dropped when it makes the knee accelerate more than this
     /// many times the fastest the clip's own knee ever does (a snap, not a step).
     pub max_snap: f32,
+    /// ... or turns the knee faster than this many times the fastest the
+    /// clip's own knee does (+1°/frame).
+    pub max_rate: f32,
     /// A foot dragged along the floor while the other stands (flat, not in
     /// contact, faster than `max_speed_cm_s`) is lifted in an arc peaking at
     /// this fraction of its contact height: the slide becomes a step (0: off).
@@ -30,7 +33,7 @@ pub struct FootLockConfig {
 
 impl Default for FootLockConfig {
     fn default() -> Self {
-        FootLockConfig { max_speed_cm_s: 40.0, blend_frames: 3, flat_fraction: 0.75, max_slide_cm_s: 200.0, max_snap: 1.25, swing_lift: 0.5 }
+        FootLockConfig { max_speed_cm_s: 40.0, blend_frames: 3, flat_fraction: 0.75, max_slide_cm_s: 200.0, max_snap: 1.25, max_rate: 1.1, swing_lift: 0.5 }
     }
 }
 
@@ -94,11 +97,42 @@ fn two_bone(m: &mut Motion, f: usize, leg: &Leg, target: Vec3) {
     crate::motion::ik::two_bone(m, f, leg.hip, leg.knee, leg.ankle, target);
 }
 
-/// Largest acceleration (units/frame²) of the knee over frames [a, b).
-fn knee_snap(m: &Motion, leg: &Leg, a: usize, b: usize) -> f32 {
-    let p: Vec<Vec3> = (a..b).map(|f| m.frame_world_positions(f)[leg.knee]).collect();
-    p.windows(3).map(|w| (w[2] - 2.0 * w[1] + w[0]).length()).fold(0.0, f32::max)
+/// How hard the knee moves over frames [a, b): its largest acceleration
+/// (units/frame²) and its largest change of flexion angle (rad/frame).
+#[derive(Clone, Copy, Debug)]
+struct KneeMotion {
+    accel: f32,
+    rate: f32,
 }
+
+fn knee_motion(m: &Motion, leg: &Leg, a: usize, b: usize) -> KneeMotion {
+    let w: Vec<[Vec3; 3]> = (a..b)
+        .map(|f| {
+            let p = m.frame_world_positions(f);
+            [p[leg.hip], p[leg.knee], p[leg.ankle]]
+        })
+        .collect();
+    let accel = w.windows(3).map(|w| (w[2][1] - 2.0 * w[1][1] + w[0][1]).length()).fold(0.0, f32::max);
+    let flexion = |p: &[Vec3; 3]| (p[0] - p[1]).normalize_or_zero().dot((p[2] - p[1]).normalize_or_zero()).clamp(-1.0, 1.0).acos();
+    let rate = w.windows(2).map(|w| (flexion(&w[1]) - flexion(&w[0])).abs()).fold(0.0, f32::max);
+    KneeMotion { accel, rate }
+}
+
+impl KneeMotion {
+    /// Whether `self` (a leg after a pin or a lift) stays within what the
+    /// clip's own knee does (`own`), by `cfg`'s factors and the floors.
+    fn within(self, own: KneeMotion, cfg: &FootLockConfig, cm: f32, fps: f32) -> bool {
+        self.accel <= cfg.max_snap * own.accel + SNAP_FLOOR_CM / cm && self.rate <= (cfg.max_rate * own.rate).max(KNEE_RATE_OK_RAD_S / fps)
+    }
+}
+
+/// The most a lift arc accelerates the foot (cm/s²; 1 cm/frame² at 30 fps,
+/// about what the decoded swing feet do already).
+const LIFT_ACCEL_CM_S2: f32 = 900.0;
+
+/// A knee flexing at up to this rate (rad/s; 450°/s, a brisk walk's swing)
+/// is never a snap, however still the clip's own knees are.
+const KNEE_RATE_OK_RAD_S: f32 = 7.85;
 
 /// Knee acceleration (cm/frame²) any pin may cause (a clip whose own knees
 /// move uniformly has no snap to compare with).
@@ -129,7 +163,7 @@ pub fn clean(m: &Motion, feet: &FootConfig, cm: f32, cfg: &FootLockConfig, keys:
     let tracks: Vec<Vec<(f32, f32)>> = all.iter().map(|l| ankle_track(m, l, up, cm)).collect();
     for (i, leg) in all.iter().enumerate() {
         let contact = contacts(&tracks, &all, i, cfg);
-        let own_snap = knee_snap(m, leg, 0, n);
+        let own = knee_motion(m, leg, 0, n);
         let w = m.fk();
         // Contact segments [s, e).
         let mut f = 0;
@@ -204,13 +238,12 @@ pub fn clean(m: &Motion, feet: &FootConfig, cm: f32, cfg: &FootLockConfig, keys:
                 two_bone(&mut trial, g, leg, target);
             }
             // Keep the pin only if the leg does not snap for it.
-            let ks = knee_snap(&trial, leg, lo.saturating_sub(2), (hi + 2).min(n));
-            if ks <= cfg.max_snap * own_snap + SNAP_FLOOR_CM / cm {
+            if knee_motion(&trial, leg, lo.saturating_sub(2), (hi + 2).min(n)).within(own, cfg, cm, m.fps) {
                 out = trial;
             }
         }
         if cfg.swing_lift > 0.0 {
-            out = lift_swings(out, leg, &tracks[i], &contact, up, cm, cfg, own_snap, &key_weight);
+            out = lift_swings(out, leg, &tracks[i], &contact, up, cm, cfg, own, &key_weight);
         }
     }
     out
@@ -229,7 +262,7 @@ fn lift_swings(
     up: Vec3,
     cm: f32,
     cfg: &FootLockConfig,
-    own_snap: f32,
+    own: KneeMotion,
     key_weight: &dyn Fn(usize) -> f32,
 ) -> Motion {
     let n = track.len();
@@ -249,6 +282,10 @@ fn lift_swings(
         if e - s < 2 {
             continue;
         }
+        // An arc of height P over L + 1 frames accelerates the foot by up
+        // to P (π / (L + 1))²: a short run gets a lower arc.
+        let accel = LIFT_ACCEL_CM_S2 / (out.fps * out.fps);
+        let peak = peak.min(accel * ((e - s + 1) as f32 / std::f32::consts::PI).powi(2));
         let mut trial = out.clone();
         for g in s..e {
             let arc = peak * (std::f32::consts::PI * (g - s + 1) as f32 / (e - s + 1) as f32).sin();
@@ -259,7 +296,7 @@ fn lift_swings(
                 two_bone(&mut trial, g, leg, now + up * (dh / cm));
             }
         }
-        if knee_snap(&trial, leg, s.saturating_sub(2), (e + 2).min(n)) <= cfg.max_snap * own_snap + SNAP_FLOOR_CM / cm {
+        if knee_motion(&trial, leg, s.saturating_sub(2), (e + 2).min(n)).within(own, cfg, cm, out.fps) {
             out = trial;
         }
     }
