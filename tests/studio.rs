@@ -997,3 +997,15 @@ fn a_30_second_shot_plays_and_in_betweens_keys_across_several_windows() {
     }
     assert!(h.state().timeline.frame < 900);
 }
+
+#[test]
+fn the_foot_cleanup_is_a_checkbox_in_the_edit_menu() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut h = harness(dir.path(), None, None, false);
+    assert!(h.state().doc.settings.foot_cleanup, "on by default");
+    h.get_by_label("Edit").click();
+    h.run();
+    h.get_by_label("Clean up feet").click();
+    h.run();
+    assert!(!h.state().doc.settings.foot_cleanup, "the checkbox turns it off");
+}

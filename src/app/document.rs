@@ -71,11 +71,19 @@ pub struct Settings {
     pub looping: bool,
     pub iterations: usize,
     pub alternatives: usize,
+    /// In-betweens pin the stance foot and lift a dragged one
+    /// (`edit::footlock::clean`); projects from before it was a setting: on.
+    #[serde(default = "on")]
+    pub foot_cleanup: bool,
+}
+
+fn on() -> bool {
+    true
 }
 
 impl Default for Settings {
     fn default() -> Self {
-        Settings { rate: 30.0, looping: true, iterations: 600, alternatives: 3 }
+        Settings { rate: 30.0, looping: true, iterations: 600, alternatives: 3, foot_cleanup: true }
     }
 }
 
@@ -311,5 +319,17 @@ mod tests {
         }
         let bad = old.replace(r#""kind":"in-between""#, r#""kind":"teleport""#);
         assert!(matches!(from_json(&bad, "bad.json"), Err(ProjectError::Json(..))));
+    }
+
+    #[test]
+    fn the_foot_cleanup_setting_is_saved_and_on_in_older_projects() {
+        let mut doc = Document::default();
+        doc.add_clip("walk".into(), None, clip());
+        doc.settings.foot_cleanup = false;
+        let text = to_json(&doc);
+        assert!(!from_json(&text, "p.json").unwrap().settings.foot_cleanup);
+        let old = text.replace(r#","foot_cleanup":false"#, "");
+        assert_ne!(old, text, "{text}");
+        assert!(from_json(&old, "old.json").unwrap().settings.foot_cleanup);
     }
 }

@@ -124,7 +124,7 @@ impl StudioApp {
         // once, on all cores, which converges all of them sooner than the
         // main answer alone followed by its alternatives (`nemf bench tto`);
         // the viewport streams the main answer meanwhile.
-        let cfg = InbetweenConfig { fps: s.rate, alternatives, tto, ..InbetweenConfig::default() };
+        let cfg = InbetweenConfig { fps: s.rate, alternatives, tto, foot_cleanup: s.foot_cleanup, ..InbetweenConfig::default() };
         let what = format!("in-between of {} keys", self.doc.keys.len());
         let job = Job::Inbetween { clip: clip.motion.clone(), keys, cfg, map: clip.map.clone() };
         self.submit(job, what);

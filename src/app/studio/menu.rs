@@ -14,6 +14,7 @@ pub(super) struct MenuState<'a> {
     pub can_redo: bool,
     pub iterations: usize,
     pub alternatives: usize,
+    pub foot_cleanup: bool,
     pub follow: bool,
     pub tool: Tool,
 }
@@ -26,6 +27,7 @@ impl StudioApp {
             can_redo: self.history.can_redo(),
             iterations: self.doc.settings.iterations,
             alternatives: self.doc.settings.alternatives,
+            foot_cleanup: self.doc.settings.foot_cleanup,
             follow: self.viewport.follow,
             tool: self.viewport.tool,
         }
@@ -109,6 +111,14 @@ fn edit_menu(ui: &mut egui::Ui, s: &MenuState<'_>, out: &mut Vec<AppAction>) {
             out.push(AppAction::SetAlternatives(k));
         }
     });
+    let mut clean = s.foot_cleanup;
+    if ui
+        .checkbox(&mut clean, "Clean up feet")
+        .on_hover_text("In-betweens keep the standing foot planted and lift a foot that would slide along the floor")
+        .changed()
+    {
+        out.push(AppAction::SetFootCleanup(clean));
+    }
 }
 
 /// The studio's own lines in the status bar, beside the worker's.
