@@ -25,8 +25,11 @@ use crate::eval::metrics::FootConfig;
 use crate::motion::skeleton::Motion;
 
 /// Weight of keeping each frame's displacement as it was, against a stance
-/// joint's weight of 1 (a stance foot's ankle and toes: 2).
-const LAMBDA: f32 = 1.0;
+/// joint's weight of 1 (a stance foot's ankle and toes: 2). Chosen on the
+/// training split with the foot cleanup after it (`nemf eval retarget --data
+/// data/train --clips 60 --inbetween`: λ 1 / 0.25 / 0.1 → FS 0.587 / 0.560 /
+/// 0.550, position error 2.21 / 2.42 / 2.53 cm on the native rig).
+const LAMBDA: f32 = 0.25;
 /// Speed (cm/s) by which a low joint may be faster than the slowest one and
 /// still count as standing.
 const STANCE_SPREAD_CM_S: f32 = 30.0;
