@@ -110,6 +110,18 @@ fn renavigation_follows_the_drawn_path() {
     };
     let (before, after) = (run(0), run(60));
     assert!(after.path_err < 0.5 * before.path_err, "{} → {}", before.path_err, after.path_err);
+    // The foot cleanup moves only the legs: the same path (each chained
+    // window starts from the cleaned one before it, so nearly), and feet
+    // that skate no more.
+    let raw = {
+        let cfg = RenavConfig { tto: TtoConfig { iters: 60, ..Default::default() }, foot_cleanup: false, ..Default::default() };
+        renavigate(&prior, &clip, &path, &cfg, &AtomicBool::new(false), &mut |_| {}).unwrap()
+    };
+    assert!((raw.path_err - after.path_err).abs() < 0.02 * raw.path_err, "{} → {}", raw.path_err, after.path_err);
+    let feet = nemf::eval::metrics::FootConfig::detect(&[&clip], glam::Vec3::Y);
+    let fs = |m: &nemf::motion::skeleton::Motion| nemf::eval::metrics::foot_skating(m, &feet, 1.0);
+    assert!(fs(&after.motion) <= fs(&raw.motion), "{} → {}", fs(&raw.motion), fs(&after.motion));
+    assert_ne!(after.motion.rotations, raw.motion.rotations, "the cleanup changed nothing");
     // A path longer than the clip walks in its 90 frames gives a longer motion.
     assert!(after.motion.frames() >= 90, "{}", after.motion.frames());
     // It starts on the path's first point.

@@ -374,6 +374,9 @@ pub struct RenavigateArgs {
     /// Adam iterations (lr halved at half and three quarters, as the studio).
     #[arg(long, default_value_t = nemf::edit::renav::RENAV_ITERS)]
     pub iters: usize,
+    /// Leave the feet as the prior decodes them (no stance pins, no lifts).
+    #[arg(long)]
+    pub no_foot_cleanup: bool,
     /// Joint map of IN when its skeleton is not the prior's.
     #[arg(long)]
     pub map: Option<PathBuf>,

@@ -101,7 +101,8 @@ pub fn renavigate(a: RenavigateArgs) -> Result<()> {
     let m = load(&a.input)?;
     let map = load_map(a.map.as_deref())?;
     let prior = load_prior(a.model.as_deref())?;
-    let cfg = nemf::edit::renav::RenavConfig { fps: a.fps, tto: nemf::edit::renav::tto_schedule(a.iters), ..Default::default() };
+    let cfg =
+        nemf::edit::renav::RenavConfig { fps: a.fps, tto: nemf::edit::renav::tto_schedule(a.iters), foot_cleanup: !a.no_foot_cleanup, ..Default::default() };
     let r = nemf::edit::foreign::renavigate(&prior, &m, map.as_ref(), &pts, &cfg, &AtomicBool::new(false), &mut |_| {})
         .with_context(|| format!("{}:0", a.path.display()))?;
     save(&r.motion, &a.out, Some(&a.input))?;

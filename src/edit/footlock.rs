@@ -1,7 +1,10 @@
-//! Foot-contact cleanup (optional post-process): detect contacts from height
-//! and speed, pin the ankle where each contact starts, and reach the pin with
-//! analytic two-bone IK on hip–knee–ankle, blended in and out over a few
-//! frames so the correction never pops. The foot keeps its world orientation.
+//! Foot-contact cleanup (the last step of every in-between): detect
+//! contacts from height and speed, pin the ankle where each contact starts
+//! (or along the keys it holds), and reach the pin with analytic two-bone IK
+//! on hip–knee–ankle, blended in and out so the correction never pops; a
+//! foot dragged along the floor beside the stance foot is lifted in a low
+//! arc instead, so a shuffle steps. The foot keeps its world orientation;
+//! a pin or lift that would snap the knee is dropped.
 
 use glam::Vec3;
 
@@ -22,8 +25,8 @@ pub struct FootLockConfig {
     /// A pin is dropped when it makes the knee accelerate more than this
     /// many times the fastest the clip's own knee ever does (a snap, not a step).
     pub max_snap: f32,
-    /// ... or turns the knee faster than this many times the fastest the
-    /// clip's own knee does (+1°/frame).
+    /// ... or flexes the knee faster than this many times the fastest the
+    /// clip's own knee does (or 450°/s, whichever is more).
     pub max_rate: f32,
     /// A foot dragged along the floor while the other stands (flat, not in
     /// contact, faster than `max_speed_cm_s`) is lifted in an arc peaking at

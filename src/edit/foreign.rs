@@ -200,8 +200,14 @@ pub fn renavigate(
     };
     let s = rig.scale();
     let scaled: Vec<[f32; 2]> = path.iter().map(|p| [p[0] * s, p[1] * s]).collect();
-    let mut r = renav::renavigate(prior, &on_prior, &scaled, cfg, cancel, on_progress)?;
+    // The cleanup once, on the user's own legs (as for in-betweens).
+    let inner = RenavConfig { foot_cleanup: false, ..cfg.clone() };
+    let mut r = renav::renavigate(prior, &on_prior, &scaled, &inner, cancel, on_progress)?;
     r.motion = rig.to_user(&r.motion, &clip.resample(cfg.fps));
+    if cfg.foot_cleanup {
+        let feet = FootConfig::detect(&[clip], Vec3::Y);
+        r.motion = crate::edit::footlock::clean(&r.motion, &feet, crate::eval::metrics::units_to_cm(clip), &Default::default(), &[]);
+    }
     r.path_err /= s;
     Ok(r)
 }

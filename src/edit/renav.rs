@@ -106,11 +106,14 @@ pub struct RenavConfig {
     pub lambda_sim: f64,
     pub lambda_traj: f64,
     pub lambda_angle: f64,
+    /// Pin the stance foot and lift a dragged one in the result
+    /// (`edit::footlock::clean`; the root path, and so `path_err`, untouched).
+    pub foot_cleanup: bool,
 }
 
 impl Default for RenavConfig {
     fn default() -> Self {
-        RenavConfig { fps: 30.0, tto: tto_schedule(RENAV_ITERS), gamma: 0.1, lambda_sim: 0.5, lambda_traj: 1.0, lambda_angle: 1.0 }
+        RenavConfig { fps: 30.0, tto: tto_schedule(RENAV_ITERS), gamma: 0.1, lambda_sim: 0.5, lambda_traj: 1.0, lambda_angle: 1.0, foot_cleanup: true }
     }
 }
 
@@ -458,7 +461,11 @@ fn renavigate_window(
         let p = pts[((f as f32 / cfg.fps * rate).round() as usize).min(t - 1)];
         err += glam::Vec2::new(d.root_pos[f].x - p[0], d.root_pos[f].z - p[1]).length();
     }
-    let motion = d.to_motion(&r30.slice(0, 1), fcfg);
+    let mut motion = d.to_motion(&r30.slice(0, 1), fcfg);
+    if cfg.foot_cleanup {
+        let feet = crate::eval::metrics::FootConfig::detect(&[reference], Vec3::Y);
+        motion = crate::edit::footlock::clean(&motion, &feet, crate::eval::metrics::units_to_cm(reference), &Default::default(), &[]);
+    }
     Ok(Renav { motion, energy: r.loss, iters: r.iters, path_err: err / d.frames as f32, non_finite_at: r.outcome.non_finite_at() })
 }
 

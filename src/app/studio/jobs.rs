@@ -149,7 +149,7 @@ impl StudioApp {
             return;
         }
         let tto = crate::edit::renav::tto_schedule(self.doc.settings.iterations.min(crate::edit::renav::RENAV_ITERS));
-        let cfg = RenavConfig { fps: self.doc.settings.rate, tto, ..RenavConfig::default() };
+        let cfg = RenavConfig { fps: self.doc.settings.rate, tto, foot_cleanup: self.doc.settings.foot_cleanup, ..RenavConfig::default() };
         let what = format!("re-navigation of '{}'", clip.name);
         let job = Job::Renavigate { reference: clip.motion.clone(), path: self.doc.path.clone(), cfg, map: clip.map.clone() };
         // The walk along the path is new motion: the clip's keys do not
