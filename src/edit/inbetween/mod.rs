@@ -414,18 +414,19 @@ pub(crate) fn inbetween_window(
             d.root_pos[f] = h0 * d.root_pos[f] + p0;
         }
         let mut span = d.to_motion(&seg, fcfg);
+        // The frames of the keys `pick` chooses (the span's length never changes below).
+        let nf = span.frames();
+        let frames_of = |pick: fn(&Key) -> bool| -> Vec<usize> {
+            keys.iter().zip(&key_t).filter(|(k, _)| pick(k)).map(|(_, &t)| correct::frame_at(t, cfg.fps, nf)).collect()
+        };
         if cfg.plant_root {
-            let rooted: Vec<usize> = keys.iter().zip(&key_t).filter(|(k, _)| k.root).map(|(_, &t)| correct::frame_at(t, cfg.fps, span.frames())).collect();
-            crate::edit::plant::plant_root(&mut span, fcfg.root, &rooted, &feet, cm);
+            crate::edit::plant::plant_root(&mut span, fcfg.root, &frames_of(|k| k.root), &feet, cm);
         }
         if cfg.lock_planted_feet {
-            let at: Vec<usize> =
-                keys.iter().zip(&key_t).filter(|(k, _)| k.joints.is_none()).map(|(_, &t)| correct::frame_at(t, cfg.fps, span.frames())).collect();
-            crate::edit::footlock::lock_between_keys(&mut span, &at, &feet, cm);
+            crate::edit::footlock::lock_between_keys(&mut span, &frames_of(|k| k.joints.is_none()), &feet, cm);
         }
         if cfg.foot_cleanup {
-            let at: Vec<usize> = key_t.iter().map(|&t| correct::frame_at(t, cfg.fps, span.frames())).collect();
-            span = crate::edit::footlock::clean(&span, &feet, cm, &Default::default(), &at);
+            span = crate::edit::footlock::clean(&span, &feet, cm, &Default::default(), &frames_of(|_| true));
         }
         Ok(Solution {
             span,
