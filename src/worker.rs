@@ -353,6 +353,10 @@ fn preview(p: &Prior, clip: &Motion, first: usize, last: usize, pr: &crate::edit
     let frames = ((span_s * fps).round() as usize + 1).max(2);
     let decoded = p.decode(&pr.z_l, &pr.z_g, frames, fps).ok()?.remove(0);
     let mut span = decoded.to_motion(&p.rest_template(), &p.meta.features);
+    // A span solved played backwards decodes last frame first.
+    if pr.stage.reversed {
+        span = span.reversed();
+    }
     let cfg = &p.meta.features;
     let root = clip.fk().frame_positions(first)[cfg.root];
     crate::edit::compose::place(&mut span, cfg, 0, root, crate::edit::compose::root_heading(clip, cfg, first));

@@ -169,6 +169,15 @@ fn predictor_training_can_add_every_clip_played_backwards() {
     let gmp = nemf::model::gmp::GmpConfig { joints: skel.len(), parents: skel.parents(), skel_channels: vec![2], conv_channels: vec![8], kernel: 5 };
     let out = tmp.path().join("rev");
     let config = TrainConfig { gmp: Some(gmp), gmp_reversed: true, ..tiny_config() };
-    train::train_gmp(TrainArgs { data, out: out.clone(), config, resume: false, init: None, run_epochs: Some(1) }).unwrap();
+    train::train_gmp(TrainArgs { data: data.clone(), out: out.clone(), config, resume: false, init: None, run_epochs: Some(1) }).unwrap();
     assert_eq!(log_rows(&out).len(), 1);
+    // The VAE's `reversed` takes the same clips: twice the steps per epoch.
+    let steps = |name: &str, reversed: bool| {
+        let out = tmp.path().join(name);
+        let config = TrainConfig { reversed, ..tiny_config() };
+        train::train(TrainArgs { data: data.clone(), out: out.clone(), config, resume: false, init: None, run_epochs: Some(1) }).unwrap();
+        log_rows(&out)[0][1].parse::<usize>().unwrap()
+    };
+    let (rev, plain) = (steps("vae_rev", true), steps("vae_plain", false));
+    assert!(rev + 1 >= 2 * plain && rev <= 2 * plain, "{rev} steps with the clips played backwards too, {plain} without");
 }

@@ -161,3 +161,80 @@ fn alternatives_asked_for_after_the_main_answer_are_the_same_answers() {
         assert!((a - b).abs() <= 1e-4 * a.abs().max(1e-3), "{whole:?} vs {split:?}");
     }
 }
+
+/// Keys whose root walks backwards are solved played backwards (where they
+/// are a forward walk) and come back in the clip's own time, keys exact;
+/// keys walking forwards, sideways or on the spot are solved as they are.
+#[test]
+fn keys_that_walk_backwards_are_solved_played_backwards() {
+    use nemf::edit::inbetween::reverse::travels_backward;
+    use nemf::motion::features::FeatureConfig;
+    let fwd = common::walk(121, 30.0);
+    let cfg = FeatureConfig::detect(&fwd, glam::Vec3::Y);
+    let frames: Vec<usize> = (0..=120).step_by(20).collect();
+    assert!(!travels_backward(&fwd, &cfg, &frames), "a forward walk");
+    let back = fwd.reversed();
+    assert!(travels_backward(&back, &cfg, &frames), "a forward walk played backwards");
+    // The same steps with the root carried sideways or kept on the spot.
+    let moved = |f: &dyn Fn(glam::Vec3) -> glam::Vec3| {
+        let mut m = back.clone();
+        let nj = m.joints();
+        for fr in 0..m.frames() {
+            m.translations[fr * nj] = f(m.translations[fr * nj]);
+        }
+        m
+    };
+    assert!(!travels_backward(&moved(&|t| glam::Vec3::new(-t.z, t.y, 0.0)), &cfg, &frames), "sideways");
+    assert!(!travels_backward(&moved(&|t| glam::Vec3::new(t.x, t.y, 0.0)), &cfg, &frames), "on the spot");
+    assert!(!travels_backward(&back, &cfg, &frames[..1]), "one key");
+
+    // On the prior's skeleton: a sample carried along (or against) the way
+    // it faces at 1 m/s.
+    let prior = Prior::load_default().unwrap();
+    let pcfg = &prior.meta.features;
+    let sample = nemf::edit::sample::sample(&prior, 121, 30.0, 21).unwrap();
+    let cm = nemf::eval::metrics::units_to_cm(&sample);
+    let carried = |sign: f32| {
+        let mut m = sample.clone();
+        let (nj, root) = (m.joints(), pcfg.root);
+        let w = m.fk();
+        let start = w.frame_positions(0)[root];
+        let mut at = glam::Vec3::new(start.x, 0.0, start.z);
+        for f in 0..m.frames() {
+            let p = w.frame_positions(f)[root];
+            let delta = at - glam::Vec3::new(p.x, 0.0, p.z);
+            let to_local = m.skeleton.joints[root].parent.map_or(glam::Quat::IDENTITY, |q| m.world_rotation(f, q).inverse());
+            m.translations[f * nj + root] += to_local * delta;
+            let facing = nemf::edit::compose::root_heading(&m, pcfg, f) * pcfg.forward;
+            at += glam::Vec3::new(facing.x, 0.0, facing.z).normalize() * sign * 100.0 / cm / m.fps;
+        }
+        m
+    };
+    let (ahead, back) = (carried(1.0), carried(-1.0));
+    assert!(travels_backward(&back, pcfg, &frames) && !travels_backward(&ahead, pcfg, &frames));
+    let keys: Vec<Key> = frames.iter().map(|&f| Key::full(f)).collect();
+    let solve = |clip: &nemf::motion::Motion, reverse_backward: bool| {
+        let mut reversed = false;
+        let cfg = InbetweenConfig { reverse_backward, alternatives: 1, ..quick() };
+        let r = inbetween(&prior, clip, &keys, &cfg, &AtomicBool::new(false), &mut |p| reversed |= p.stage.reversed).unwrap();
+        (r, reversed)
+    };
+    let (r, reversed) = solve(&back, true);
+    assert!(reversed, "the progress reports do not say the span was solved backwards");
+    assert_eq!((r.first, r.last), (0, 120));
+    let s = &r.solutions[0];
+    assert!(s.key_err_deg <= 0.1 && s.key_err_root <= 0.1, "keys off by {}° / {}", s.key_err_deg, s.key_err_root);
+    let (out, wc) = (r.splice(&back, 0).fk(), back.fk());
+    for &f in &frames {
+        for (a, b) in out.frame_positions(f).iter().zip(wc.frame_positions(f)) {
+            assert!((*a - *b).length() < 0.1, "key frame {f}: {a} vs {b}");
+        }
+    }
+    let (plain, was) = solve(&back, false);
+    assert!(!was);
+    assert_ne!(plain.solutions[0].span.rotations, s.span.rotations, "played backwards or not, the same answer");
+    // A forward walk is solved as it is: the same answer with the switch on or off.
+    let ((a, ra), (b, _)) = (solve(&ahead, true), solve(&ahead, false));
+    assert!(!ra);
+    assert_eq!(a.solutions[0].span.rotations, b.solutions[0].span.rotations);
+}

@@ -83,7 +83,7 @@ mod tests {
     #[test]
     fn progress_runs_over_all_stages_and_answers() {
         let mut m = JobMonitor::new("ready");
-        let main = Stage { name: "main solve", iters: 600, answer: 0, answers: 2, done_before: 0, total: 1400, window: None, done_all: None };
+        let main = Stage { name: "main solve", iters: 600, answer: 0, answers: 2, done_before: 0, total: 1400, window: None, done_all: None, reversed: false };
         m.push(300, 1.0, &main);
         assert!((m.progress.unwrap() - 300.0 / 1400.0).abs() < 1e-6);
         let root = Stage { name: "root path", iters: 100, done_before: 600, ..main };

@@ -230,6 +230,10 @@ pub struct EvalRetargetArgs {
     /// (no re-timing by the stance foot; for comparison).
     #[arg(long)]
     pub no_plant_root: bool,
+    /// Solve keys that walk backwards as they are (not played backwards,
+    /// where they are a forward walk; for comparison).
+    #[arg(long)]
+    pub no_reverse_backward: bool,
     /// Also put the clips onto this character's skeleton (a BVH or glTF of any mapped rig; repeatable): one more row each
     #[arg(long)]
     pub onto: Vec<PathBuf>,
@@ -260,6 +264,10 @@ pub struct EvalInbetweenArgs {
     /// (no re-timing by the stance foot; for comparison).
     #[arg(long)]
     pub no_plant_root: bool,
+    /// Solve keys that walk backwards as they are (not played backwards,
+    /// where they are a forward walk; for comparison).
+    #[arg(long)]
+    pub no_reverse_backward: bool,
     /// NeMF's in-betweens without the foot cleanup (for comparison).
     #[arg(long)]
     pub no_foot_cleanup: bool,
@@ -353,6 +361,10 @@ pub struct InbetweenArgs {
     /// (no re-timing by the stance foot; for comparison).
     #[arg(long)]
     pub no_plant_root: bool,
+    /// Solve keys that walk backwards as they are (not played backwards,
+    /// where they are a forward walk; for comparison).
+    #[arg(long)]
+    pub no_reverse_backward: bool,
     /// Joint map of IN when its skeleton is not the prior's (see `nemf map`).
     #[arg(long)]
     pub map: Option<PathBuf>,

@@ -67,6 +67,7 @@ pub fn inbetween(a: EvalInbetweenArgs) -> Result<()> {
         span: a.span,
         plant_root: !a.no_plant_root,
         foot_cleanup: !a.no_foot_cleanup,
+        reverse_backward: !a.no_reverse_backward,
     };
     let r = tasks::inbetween(&prior, &ex, &a.data, &args, !a.json)?;
     if a.json {
@@ -117,7 +118,12 @@ pub fn retarget(a: super::args::EvalRetargetArgs) -> Result<()> {
     }
     let step = (files.len() / a.clips).max(1);
     let picked: Vec<_> = files.into_iter().step_by(step).take(a.clips).collect();
-    let cfg = nemf::edit::inbetween::InbetweenConfig { plant_root: !a.no_plant_root, foot_cleanup: !a.no_foot_cleanup, ..Default::default() };
+    let cfg = nemf::edit::inbetween::InbetweenConfig {
+        plant_root: !a.no_plant_root,
+        foot_cleanup: !a.no_foot_cleanup,
+        reverse_backward: !a.no_reverse_backward,
+        ..Default::default()
+    };
     let characters = a
         .onto
         .iter()

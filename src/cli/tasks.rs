@@ -53,6 +53,7 @@ pub fn inbetween(a: InbetweenArgs) -> Result<()> {
         root_iters: a.root_iters,
         plant_root: !a.no_plant_root,
         foot_cleanup: !a.no_foot_cleanup,
+        reverse_backward: !a.no_reverse_backward,
         ..Default::default()
     };
     let r = nemf::edit::foreign::inbetween(&prior, &m, map.as_ref(), &keys, &cfg, &AtomicBool::new(false), &mut |_| {})

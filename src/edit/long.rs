@@ -100,6 +100,7 @@ fn window_hash(prior: &Prior, clip: &Motion, keys: &[Key], cfg: &InbetweenConfig
         cfg.lock_planted_feet,
         cfg.plant_root,
         cfg.foot_cleanup,
+        cfg.reverse_backward,
     )
         .hash(&mut h);
     // Placement in the clip matters for the splice only, not the solve.

@@ -61,6 +61,9 @@ pub struct Stage {
     /// run at once (the answers of an in-between); None: those before this
     /// stage plus this stage's.
     pub done_all: Option<usize>,
+    /// The clip is being solved played backwards
+    /// (`edit::inbetween::reverse`): a code decodes to the span reversed.
+    pub reversed: bool,
 }
 
 /// One model window of a long span: which of how many, and the clip frames it covers.

@@ -404,7 +404,7 @@ mod stage_clock_tests {
 
     #[test]
     fn stages_follow_each_other_and_name_their_answer() {
-        let main = Stage { name: "main solve", iters: 600, answer: 0, answers: 2, done_before: 0, total: 1400, window: None, done_all: None };
+        let main = Stage { name: "main solve", iters: 600, answer: 0, answers: 2, done_before: 0, total: 1400, window: None, done_all: None, reversed: false };
         let root = Stage { name: "root path", iters: 100, done_before: 600, ..main };
         let second = Stage { answer: 1, done_before: 700, ..main };
         let mut c = StageClock::new();

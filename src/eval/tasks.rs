@@ -121,6 +121,8 @@ pub struct InbetweenArgs {
     pub plant_root: bool,
     /// [`crate::edit::inbetween::InbetweenConfig::foot_cleanup`].
     pub foot_cleanup: bool,
+    /// [`crate::edit::inbetween::InbetweenConfig::reverse_backward`].
+    pub reverse_backward: bool,
     /// Long spans of this many frames (keyframe mode), else one window.
     pub span: Option<usize>,
 }
@@ -281,6 +283,7 @@ pub fn inbetween(prior: &Prior, ex: &Extractor, dir: &Path, args: &InbetweenArgs
                 root_iters: args.root_iters,
                 plant_root: args.plant_root,
                 foot_cleanup: args.foot_cleanup,
+                reverse_backward: args.reverse_backward,
                 ..InbetweenConfig::default()
             };
             let kk: Vec<Key> = keys.iter().map(|&f| Key::full(f)).collect();

@@ -16,6 +16,7 @@ use rand_distr::{Distribution, StandardNormal};
 
 mod correct;
 mod key_energy;
+pub mod reverse;
 
 use correct::{correct, key_errors};
 
@@ -103,6 +104,9 @@ pub struct InbetweenConfig {
     /// Pin the stance foot and lift a foot dragged along the floor
     /// (`edit::footlock::clean`, the key frames untouched), last.
     pub foot_cleanup: bool,
+    /// Solve keys that walk backwards played backwards
+    /// ([`reverse::travels_backward`]), where they are a forward walk.
+    pub reverse_backward: bool,
     /// Windows of long spans solved before (the studio's worker keeps one, so
     /// an edit re-solves only the windows it touches); None: none kept.
     pub cache: Option<std::sync::Arc<std::sync::Mutex<crate::edit::long::WindowCache>>>,
@@ -121,6 +125,7 @@ impl Default for InbetweenConfig {
             lock_planted_feet: true,
             plant_root: true,
             foot_cleanup: true,
+            reverse_backward: true,
             cache: None,
         }
     }
@@ -210,6 +215,17 @@ pub fn inbetween(
 
 /// One model window: the keys span at most 4.23 s.
 pub(crate) fn inbetween_window(
+    prior: &Prior,
+    clip: &Motion,
+    keys: &[Key],
+    cfg: &InbetweenConfig,
+    cancel: &AtomicBool,
+    on_progress: &mut dyn FnMut(&Progress),
+) -> Result<Inbetween, InbetweenError> {
+    reverse::solve_either_way(prior, clip, keys, cfg, cancel, on_progress, solve_window)
+}
+
+fn solve_window(
     prior: &Prior,
     clip: &Motion,
     keys: &[Key],
@@ -380,8 +396,7 @@ pub(crate) fn inbetween_window(
             answers,
             done_before: (a - first) * per_answer,
             total: (answers - first) * per_answer,
-            window: None,
-            done_all: None,
+            ..Stage::default()
         };
         let mut r = tto::optimise(zl, zg, &cfg.tto, &energy, cancel, &mut tto::in_stage(main, on_progress))?;
         let mut non_finite_at = r.outcome.non_finite_at();

@@ -94,6 +94,11 @@ pub struct TrainConfig {
     /// Global motion predictor only: also train on every training clip
     /// played backwards (see [`crate::model::data::prepare_with`]).
     pub gmp_reversed: bool,
+    /// VAE only: also train on every training clip played backwards. The
+    /// data holds 13 backward walks among 2785 clips; a forward walk played
+    /// backwards keeps its contacts (a planted foot stays planted) and
+    /// teaches the prior the backward step it otherwise barely knows.
+    pub reversed: bool,
 }
 
 impl Default for TrainConfig {
@@ -116,6 +121,7 @@ impl Default for TrainConfig {
             gmp_decoded_from: None,
             gmp_input_noise: 0.0,
             gmp_reversed: false,
+            reversed: false,
         }
     }
 }
