@@ -192,24 +192,7 @@ fn keys_that_walk_backwards_are_solved_played_backwards() {
     // it faces at 1 m/s.
     let prior = Prior::load_default().unwrap();
     let pcfg = &prior.meta.features;
-    let sample = nemf::edit::sample::sample(&prior, 121, 30.0, 21).unwrap();
-    let cm = nemf::eval::metrics::units_to_cm(&sample);
-    let carried = |sign: f32| {
-        let mut m = sample.clone();
-        let (nj, root) = (m.joints(), pcfg.root);
-        let w = m.fk();
-        let start = w.frame_positions(0)[root];
-        let mut at = glam::Vec3::new(start.x, 0.0, start.z);
-        for f in 0..m.frames() {
-            let p = w.frame_positions(f)[root];
-            let delta = at - glam::Vec3::new(p.x, 0.0, p.z);
-            let to_local = m.skeleton.joints[root].parent.map_or(glam::Quat::IDENTITY, |q| m.world_rotation(f, q).inverse());
-            m.translations[f * nj + root] += to_local * delta;
-            let facing = nemf::edit::compose::root_heading(&m, pcfg, f) * pcfg.forward;
-            at += glam::Vec3::new(facing.x, 0.0, facing.z).normalize() * sign * 100.0 / cm / m.fps;
-        }
-        m
-    };
+    let carried = |sign: f32| common::carried(&prior, 121, 21, sign * 100.0);
     let (ahead, back) = (carried(1.0), carried(-1.0));
     assert!(travels_backward(&back, pcfg, &frames) && !travels_backward(&ahead, pcfg, &frames));
     let keys: Vec<Key> = frames.iter().map(|&f| Key::full(f)).collect();

@@ -8,6 +8,8 @@ use nemf::edit::tto::TtoConfig;
 use nemf::model::prior::Prior;
 use nemf::worker::{Event, Job, Worker};
 
+mod common;
+
 fn worker() -> Worker {
     Worker::spawn(Prior::load_default)
 }
@@ -131,4 +133,35 @@ fn failures(ev: &[Event]) -> Vec<String> {
             _ => None,
         })
         .collect()
+}
+
+/// A span solved played backwards (keys walking backwards) previews in the
+/// clip's own time: the preview walks from the first key to the last like
+/// the final answer, not away from it.
+#[test]
+fn a_span_solved_backwards_previews_forwards_in_time() {
+    let w = worker();
+    let prior = Prior::load_default().unwrap();
+    let clip = Arc::new(common::carried(&prior, 121, 21, -100.0));
+    let keys: Vec<Key> = (0..=120).step_by(20).map(Key::full).collect();
+    let cfg = InbetweenConfig { tto: TtoConfig { iters: 60, report_every: 10, ..Default::default() }, root_iters: 0, alternatives: 1, ..Default::default() };
+    let id = w.submit("clip", Job::Inbetween { clip: clip.clone(), keys, cfg, map: None });
+    let events = until(&w, |e| matches!(e, Event::Done { id: d, .. } if *d == id));
+    let preview = events
+        .iter()
+        .filter_map(|e| match e {
+            Event::Progress { stage, motion: Some(m), .. } => Some((stage.reversed, m.clone())),
+            _ => None,
+        })
+        .last()
+        .expect("a preview");
+    assert!(preview.0, "the span was not solved backwards");
+    let root = prior.meta.features.root;
+    let (p, c) = (preview.1.fk(), clip.fk());
+    // The keys travel 4 m backwards; the preview (the raw code, before the
+    // keys are made exact) travels the same way from the first key.
+    let flat = |v: glam::Vec3| glam::Vec3::new(v.x, 0.0, v.z);
+    let (dp, dc) = (flat(p.frame_positions(120)[root] - p.frame_positions(0)[root]), flat(c.frame_positions(120)[root] - c.frame_positions(0)[root]));
+    let cos = dp.normalize_or_zero().dot(dc.normalize_or_zero());
+    assert!(cos > 0.7 && dp.length() > 50.0, "the preview travels {dp} against the keys' {dc}");
 }

@@ -71,3 +71,25 @@ pub fn max_position_error(a: &Motion, b: &Motion) -> f32 {
     assert_eq!(wa.positions.len(), wb.positions.len());
     wa.positions.iter().zip(&wb.positions).map(|(p, q)| (*p - *q).length()).fold(0.0, f32::max)
 }
+
+/// A sample of the shipped prior whose root is carried along the way it
+/// faces at `cm_s` cm/s (backwards when negative), its own travel removed:
+/// on the prior's skeleton, walking forwards or backwards by construction.
+pub fn carried(prior: &nemf::model::prior::Prior, frames: usize, seed: u64, cm_s: f32) -> Motion {
+    let cfg = &prior.meta.features;
+    let mut m = nemf::edit::sample::sample(prior, frames, 30.0, seed).unwrap();
+    let cm = nemf::eval::metrics::units_to_cm(&m);
+    let (nj, root) = (m.joints(), cfg.root);
+    let w = m.fk();
+    let start = w.frame_positions(0)[root];
+    let mut at = Vec3::new(start.x, 0.0, start.z);
+    for f in 0..m.frames() {
+        let p = w.frame_positions(f)[root];
+        let delta = at - Vec3::new(p.x, 0.0, p.z);
+        let to_local = m.skeleton.joints[root].parent.map_or(Quat::IDENTITY, |q| m.world_rotation(f, q).inverse());
+        m.translations[f * nj + root] += to_local * delta;
+        let facing = nemf::edit::compose::root_heading(&m, cfg, f) * cfg.forward;
+        at += Vec3::new(facing.x, 0.0, facing.z).normalize() * cm_s / cm / m.fps;
+    }
+    m
+}
