@@ -149,11 +149,11 @@ fn a_span_solved_backwards_previews_forwards_in_time() {
     let events = until(&w, |e| matches!(e, Event::Done { id: d, .. } if *d == id));
     let preview = events
         .iter()
-        .filter_map(|e| match e {
+        .rev()
+        .find_map(|e| match e {
             Event::Progress { stage, motion: Some(m), .. } => Some((stage.reversed, m.clone())),
             _ => None,
         })
-        .last()
         .expect("a preview");
     assert!(preview.0, "the span was not solved backwards");
     let root = prior.meta.features.root;
