@@ -458,6 +458,10 @@ fn quitting_with_unsaved_changes_asks_first() {
     h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Q);
     h.step();
     assert_eq!(h.state().quit_state(), Quit::Confirmed, "nothing unsaved: no question");
+    // The window closes as on a confirmed quit (its autosave, written while
+    // the key was unsaved, is marked clean), so the next start offers no restore.
+    h.state_mut().shutdown();
+    drop(h);
     // A new change, then Discard.
     let mut h = harness(dir.path(), Some(project), None, false);
     h.step();
