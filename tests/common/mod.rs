@@ -88,7 +88,8 @@ pub fn carried(prior: &nemf::model::prior::Prior, frames: usize, seed: u64, cm_s
         let delta = at - Vec3::new(p.x, 0.0, p.z);
         let to_local = m.skeleton.joints[root].parent.map_or(Quat::IDENTITY, |q| m.world_rotation(f, q).inverse());
         m.translations[f * nj + root] += to_local * delta;
-        let facing = nemf::edit::compose::root_heading(&m, cfg, f) * cfg.forward;
+        // Moving the root leaves the rotations, so the heading, as `w` has them.
+        let facing = cfg.heading(w.frame_rotations(f)[root], Quat::IDENTITY) * cfg.forward;
         at += Vec3::new(facing.x, 0.0, facing.z).normalize() * cm_s / cm / m.fps;
     }
     m

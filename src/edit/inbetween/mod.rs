@@ -222,7 +222,12 @@ pub(crate) fn inbetween_window(
     cancel: &AtomicBool,
     on_progress: &mut dyn FnMut(&Progress),
 ) -> Result<Inbetween, InbetweenError> {
-    reverse::solve_either_way(prior, clip, keys, cfg, cancel, on_progress, solve_window)
+    if let Some((back, back_keys)) = reverse::played_backwards(prior, clip, keys, cfg) {
+        let mut r = solve_window(prior, &back, &back_keys, cfg, cancel, &mut |p| on_progress(&reverse::marked(p)))?;
+        reverse::forwards_again(&mut r, clip.frames());
+        return Ok(r);
+    }
+    solve_window(prior, clip, keys, cfg, cancel, on_progress)
 }
 
 fn solve_window(

@@ -11,11 +11,9 @@
 //! way the body faces, the clip and its keys are reversed in time, solved,
 //! and the answers reversed back; the keys stay exact either way.
 
-use std::sync::atomic::AtomicBool;
+use glam::{Quat, Vec3};
 
-use glam::Vec3;
-
-use super::{InbetweenConfig, InbetweenError, Key};
+use super::{Inbetween, InbetweenConfig, Key};
 use crate::edit::tto::Progress;
 use crate::model::prior::Prior;
 use crate::motion::features::FeatureConfig;
@@ -49,10 +47,9 @@ pub fn travels_backward(clip: &Motion, cfg: &FeatureConfig, frames: &[usize]) ->
     let up = cfg.up;
     let w = clip.fk();
     let flat = |v: Vec3| v - up * up.dot(v);
-    let facing = |f: usize| {
-        let h = crate::edit::compose::root_heading(clip, cfg, f);
-        flat(h * cfg.forward)
-    };
+    // The heading from the FK above (`compose::root_heading` would run the
+    // clip's FK again for every key).
+    let facing = |f: usize| flat(cfg.heading(w.frame_rotations(f)[cfg.root], Quat::IDENTITY) * cfg.forward);
     let (mut along, mut travelled) = (0f32, 0f32);
     for pair in frames.windows(2) {
         let (p, q) = (pair[0], pair[1]);
@@ -66,33 +63,34 @@ pub fn travels_backward(clip: &Motion, cfg: &FeatureConfig, frames: &[usize]) ->
     speed < -MIN_BACKWARD_CM_S && travelled > 0.0 && along < -MIN_BACKWARD_COS * travelled
 }
 
-/// `solve` on `clip`, or on `clip` played backwards when its keys travel
-/// backwards (and `cfg.reverse_backward`); the answers come back in the
-/// clip's own time, and the progress reports say which way was solved.
-pub fn solve_either_way(
-    prior: &Prior,
-    clip: &Motion,
-    keys: &[Key],
-    cfg: &InbetweenConfig,
-    cancel: &AtomicBool,
-    on_progress: &mut dyn FnMut(&Progress),
-    solve: impl Fn(&Prior, &Motion, &[Key], &InbetweenConfig, &AtomicBool, &mut dyn FnMut(&Progress)) -> Result<super::Inbetween, InbetweenError>,
-) -> Result<super::Inbetween, InbetweenError> {
+/// The request played backwards — the clip reversed in time and each key
+/// on its mirrored frame — when its root keys travel backwards and
+/// `cfg.reverse_backward`; None: solve it as it is.
+pub fn played_backwards(prior: &Prior, clip: &Motion, keys: &[Key], cfg: &InbetweenConfig) -> Option<(Motion, Vec<Key>)> {
     let n = clip.frames();
+    if !cfg.reverse_backward || keys.iter().any(|k| k.frame >= n) {
+        return None;
+    }
     let mut frames: Vec<usize> = keys.iter().filter(|k| k.root).map(|k| k.frame).collect();
     frames.sort_unstable();
     frames.dedup();
-    let inside = keys.iter().all(|k| k.frame < n);
-    if !cfg.reverse_backward || !inside || !travels_backward(clip, &prior.meta.features, &frames) {
-        return solve(prior, clip, keys, cfg, cancel, on_progress);
+    if !travels_backward(clip, &prior.meta.features, &frames) {
+        return None;
     }
-    let back = clip.reversed();
-    let back_keys: Vec<Key> = keys.iter().map(|k| Key { frame: n - 1 - k.frame, ..k.clone() }).collect();
-    let mut report = |p: &Progress| on_progress(&Progress { stage: crate::edit::tto::Stage { reversed: true, ..p.stage }, ..p.clone() });
-    let mut r = solve(prior, &back, &back_keys, cfg, cancel, &mut report)?;
+    Some((clip.reversed(), keys.iter().map(|k| Key { frame: n - 1 - k.frame, ..k.clone() }).collect()))
+}
+
+/// A progress report of a solve played backwards, marked so (a preview
+/// decodes its code to the span reversed).
+pub fn marked(p: &Progress) -> Progress {
+    Progress { stage: crate::edit::tto::Stage { reversed: true, ..p.stage }, ..p.clone() }
+}
+
+/// The answers of a solve played backwards, back in the time of the clip
+/// of `frames` frames.
+pub fn forwards_again(r: &mut Inbetween, frames: usize) {
     for s in &mut r.solutions {
         s.span = s.span.reversed();
     }
-    (r.first, r.last) = (n - 1 - r.last, n - 1 - r.first);
-    Ok(r)
+    (r.first, r.last) = (frames - 1 - r.last, frames - 1 - r.first);
 }
