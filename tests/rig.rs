@@ -267,3 +267,40 @@ fn eval_retarget_adds_a_row_per_character_given() {
     let e = nemf::eval::retarget::evaluate(&p, &[dir.path().join("clip.bvh")], &[("blob".into(), blob)], false, &cfg);
     assert!(e.as_ref().is_err_and(|e| e.to_string().contains("clip.bvh") && e.to_string().contains("blob")), "{:?}", e.map(|r| r.len()));
 }
+
+/// Twist about a bone is invisible in joint positions, so the user's upright
+/// pose cannot say how far a limb is turned about itself; the reference is
+/// re-chosen so the clip on the prior moves like the prior's data. A clip of
+/// the prior's own rig, rebuilt as a foreign rig, must then reach the prior
+/// with its limbs turned close to how they were.
+#[test]
+fn a_foreign_clip_reaches_the_prior_with_its_limbs_turned_as_they_were() {
+    let p = prior();
+    let limbs = [Role::UpperLegL, Role::LowerLegL, Role::UpperLegR, Role::LowerLegR, Role::UpperArmL, Role::LowerArmL, Role::UpperArmR, Role::LowerArmR];
+    let pm = JointMap::detect(&p.meta.skeleton);
+    let (mut total, mut count) = (0f32, 0);
+    for seed in [3, 11, 29] {
+        let m = sample_from(&p, 120, 30.0, seed, SampleFrom::Data).unwrap();
+        for style in Style::ALL {
+            let f = synth::foreign(&m, style);
+            let rig = Rig::new(&f, JointMap::detect(&f.skeleton), &p.meta.skeleton).unwrap();
+            let on = rig.to_prior(&f);
+            let mut sum = 0f32;
+            for r in limbs {
+                let j = pm.roles[&r];
+                for fr in 0..m.frames() {
+                    sum += geodesic(on.rot(fr, j), m.rot(fr, j)).to_degrees();
+                }
+            }
+            let mean = sum / (limbs.len() * m.frames()) as f32;
+            println!("seed {seed} {style:?}: limbs {mean:.2}°");
+            total += mean;
+            count += 1;
+        }
+    }
+    // With the twist of the upright pose alone: 25.3°, 13.2° and 5.5° on the
+    // three clips (14.6° on average); chosen against the data: 11.6°, 10.3°
+    // and 4.3° (8.8°).
+    let mean = total / count as f32;
+    assert!(mean < 10.0, "limbs reach the prior turned by {mean:.2}° on average");
+}
