@@ -11,6 +11,7 @@ pub mod map;
 pub mod retarget;
 pub mod roles;
 pub mod synth;
+pub mod twist;
 
 pub use map::{JointMap, MapFile, MapJson};
 pub use retarget::Rig;
