@@ -4,7 +4,10 @@
 //! on hip–knee–ankle, blended in and out so the correction never pops; a
 //! foot dragged along the floor beside the stance foot is lifted in a low
 //! arc instead, so a shuffle steps. The foot keeps its world orientation;
-//! a pin or lift that would snap the knee is dropped.
+//! a pin or lift that would snap the knee is dropped. Then a toe still on
+//! the floor is held there by turning the ankle alone (`toes`). All of it
+//! runs twice: the second pass finds the contacts the first one's changes
+//! made.
 
 use std::ops::Range;
 
@@ -17,6 +20,7 @@ mod between_keys;
 mod lift;
 #[cfg(test)]
 mod test_rigs;
+mod toes;
 
 pub use between_keys::{KEY_PLANT_CM, lock_between_keys};
 
@@ -41,11 +45,25 @@ pub struct FootLockConfig {
     /// contact, faster than `max_speed_cm_s`) is lifted in an arc peaking at
     /// this fraction of its contact height: the slide becomes a step (0: off).
     pub swing_lift: f32,
+    /// Times the pins and lifts are applied, each detecting contacts anew
+    /// on the last one's result (a lift or a pin moves the feet that the
+    /// first pass classified), every pass judged against the knees of the
+    /// clip given to [`clean`].
+    pub passes: usize,
 }
 
 impl Default for FootLockConfig {
     fn default() -> Self {
-        FootLockConfig { max_speed_cm_s: 40.0, blend_frames: 3, flat_fraction: 0.75, max_slide_cm_s: 200.0, max_snap: 1.25, max_rate: 1.1, swing_lift: 0.5 }
+        FootLockConfig {
+            max_speed_cm_s: 40.0,
+            blend_frames: 3,
+            flat_fraction: 0.75,
+            max_slide_cm_s: 200.0,
+            max_snap: 1.25,
+            max_rate: 1.1,
+            swing_lift: 0.5,
+            passes: 2,
+        }
     }
 }
 
@@ -58,11 +76,15 @@ struct Leg {
     rest: f32,
 }
 
+/// The legs of `feet`'s ankles. A foot joint below another one is a toe
+/// whatever its name (SMPL calls its toes `L_Foot`): bending "knee" and
+/// "hip" there would pin the toe by turning the ankle and the shin.
 fn legs(m: &Motion, feet: &FootConfig) -> Vec<Leg> {
     let mut out = Vec::new();
     for (k, &j) in feet.joints.iter().enumerate() {
         let n = m.skeleton.joints[j].name.to_ascii_lowercase();
-        if n.contains("toe") {
+        let below_a_foot = m.skeleton.joints[j].parent.is_some_and(|p| feet.joints.contains(&p));
+        if n.contains("toe") || below_a_foot {
             continue;
         }
         let Some(knee) = m.skeleton.joints[j].parent else { continue };
@@ -122,6 +144,27 @@ fn contacts(tracks: &[Vec<(f32, f32)>], legs: &[Leg], i: usize, cfg: &FootLockCo
         .collect()
 }
 
+/// The keys inside the contact [s, e).
+fn held_keys(keys: &[usize], s: usize, e: usize) -> Vec<usize> {
+    keys.iter().copied().filter(|k| (s..e).contains(k)).collect()
+}
+
+/// Where a contact starting at `s` holds a joint (at `pos(frame)`) on
+/// frame `g`: where the contact starts, or where the keys inside it
+/// (`held`, sorted) have the joint, from one to the next between them.
+fn pin_along(pos: &dyn Fn(usize) -> Vec3, s: usize, held: &[usize], g: usize) -> Vec3 {
+    match (held.first(), held.last()) {
+        (None, _) | (_, None) => pos(s),
+        (Some(&a), _) if g <= a => pos(a),
+        (_, Some(&b)) if g >= b => pos(b),
+        _ => {
+            let i = held.iter().rposition(|&k| k <= g).unwrap_or(0);
+            let (a, b) = (held[i], held[(i + 1).min(held.len() - 1)]);
+            pos(a).lerp(pos(b), if b > a { (g - a) as f32 / (b - a) as f32 } else { 0.0 })
+        }
+    }
+}
+
 /// Rotates the leg so the ankle reaches `target` (clamped to the leg's reach).
 fn two_bone(m: &mut Motion, f: usize, leg: &Leg, target: Vec3) {
     crate::motion::ik::two_bone(m, f, leg.hip, leg.knee, leg.ankle, target);
@@ -176,39 +219,38 @@ const REACH_FRACTION: f32 = 0.995;
 /// fades out over `blend_frames` before and after each, and a contact that
 /// holds a key is pinned where the key has the foot.
 pub fn clean(m: &Motion, feet: &FootConfig, cm: f32, cfg: &FootLockConfig, keys: &[usize]) -> Motion {
+    let all = legs(m, feet);
+    let own: Vec<KneeMotion> = all.iter().map(|l| knee_motion(m, l, 0, m.frames())).collect();
+    let toes = toes::toes(m, feet, &all);
+    let mut out = m.clone();
+    for _ in 0..cfg.passes.max(1) {
+        out = pass(&out, &all, &toes, &own, feet.up, cm, cfg, keys);
+    }
+    out
+}
+
+/// One pass of [`clean`] over `m`: contacts detected on `m` itself, every
+/// pin and lift checked against the knees of the clip given to `clean`
+/// (`own`, per leg), then the toes pinned.
+#[allow(clippy::too_many_arguments)]
+fn pass(m: &Motion, all: &[Leg], toes: &[toes::Toe], own: &[KneeMotion], up: Vec3, cm: f32, cfg: &FootLockConfig, keys: &[usize]) -> Motion {
     let mut out = m.clone();
     let n = m.frames();
-    let up = feet.up;
     let bl = cfg.blend_frames;
     // 0 at a key, rising to 1 at blend_frames + 1 frames from it.
     let key_weight = |g: usize| -> f32 {
         let d = keys.iter().map(|&k| k.abs_diff(g)).min().unwrap_or(usize::MAX);
         (d as f32 / (bl + 1) as f32).min(1.0)
     };
-    let all = legs(m, feet);
     let w = m.fk();
     let tracks: Vec<Vec<(f32, f32)>> = all.iter().map(|l| ankle_track(&w, m.fps, l, up, cm)).collect();
     for (i, leg) in all.iter().enumerate() {
-        let contact = contacts(&tracks, &all, i, cfg);
-        let own = knee_motion(m, leg, 0, n);
+        let contact = contacts(&tracks, all, i, cfg);
+        let own = own[i];
         // Contact segments [s, e).
         for Range { start: s, end: e } in runs(n, |f| contact[f]) {
-            // The pin: where the contact starts, or where the keys inside it
-            // have the foot (from one to the next between them).
-            let held: Vec<usize> = keys.iter().copied().filter(|k| (s..e).contains(k)).collect();
-            let pin_at = |g: usize| -> Vec3 {
-                let p = |k: usize| w.frame_positions(k)[leg.ankle];
-                match (held.first(), held.last()) {
-                    (None, _) | (_, None) => p(s),
-                    (Some(&a), _) if g <= a => p(a),
-                    (_, Some(&b)) if g >= b => p(b),
-                    _ => {
-                        let i = held.iter().rposition(|&k| k <= g).unwrap_or(0);
-                        let (a, b) = (held[i], held[(i + 1).min(held.len() - 1)]);
-                        p(a).lerp(p(b), if b > a { (g - a) as f32 / (b - a) as f32 } else { 0.0 })
-                    }
-                }
-            };
+            let held = held_keys(keys, s, e);
+            let pin_at = |g: usize| pin_along(&|k| w.frame_positions(k)[leg.ankle], s, &held, g);
             let flat = |v: Vec3| v - up * up.dot(v);
             // Fade in only where the pin is not where the foot arrives (a key
             // holds it elsewhere), fade out after; each over as many frames
@@ -261,6 +303,9 @@ pub fn clean(m: &Motion, feet: &FootConfig, cm: f32, cfg: &FootLockConfig, keys:
         if cfg.swing_lift > 0.0 {
             out = lift::lift_swings(out, leg, &tracks[i], &contact, up, cm, cfg, own, &key_weight);
         }
+    }
+    for toe in toes {
+        out = toes::pin_toe(out, toe, up, cm, cfg, keys, &key_weight);
     }
     out
 }

@@ -56,3 +56,27 @@ pub(super) fn shuffle_clip() -> Motion {
     }
     Motion { skeleton: skel, fps: 30.0, rotations, translations }
 }
+
+/// One still left leg whose foot (with a 12 cm toe) turns about the
+/// vertical 0.02 rad a frame: the ankle stays, the toe sweeps along the
+/// floor at ~7 cm/s.
+pub(super) fn toe_sweep_clip(frames: usize) -> Motion {
+    let mut joints = vec![hips()];
+    joints.extend(leg("L", 10.0, 1));
+    joints.push(Joint { name: "Toes_L".into(), parent: Some(3), offset: Vec3::new(0.0, -3.0, 12.0), channels: vec![] });
+    let skel = Skeleton { joints, end_sites: vec![] };
+    let mut rotations = vec![];
+    let mut translations = vec![];
+    for f in 0..frames {
+        for k in 0..5 {
+            rotations.push(match k {
+                2 => Quat::from_rotation_x(0.3),
+                // Undo the shin's tilt, then turn about the vertical.
+                3 => Quat::from_rotation_x(-0.3) * Quat::from_rotation_y(0.02 * f as f32),
+                _ => Quat::IDENTITY,
+            });
+            translations.push(if k == 0 { Vec3::new(0.0, 89.0, 0.0) } else { skel.joints[k].offset });
+        }
+    }
+    Motion { skeleton: skel, fps: 30.0, rotations, translations }
+}
