@@ -94,16 +94,16 @@ fn legs(m: &Motion, feet: &FootConfig) -> Vec<Leg> {
     out
 }
 
-/// Height above rest (cm) and horizontal speed (cm/s) of a leg's ankle per
+/// Height above `rest` (cm) and horizontal speed (cm/s) of joint `j` per
 /// frame, from the clip's world pose `w` at `fps`.
-fn ankle_track(w: &WorldPose, fps: f32, leg: &Leg, up: Vec3, cm: f32) -> Vec<(f32, f32)> {
+fn joint_track(w: &WorldPose, fps: f32, j: usize, rest: f32, up: Vec3, cm: f32) -> Vec<(f32, f32)> {
     let n = w.frames();
     (0..n)
         .map(|f| {
-            let p = w.frame_positions(f)[leg.ankle];
-            let h = (up.dot(p) - leg.rest) * cm;
+            let p = w.frame_positions(f)[j];
+            let h = (up.dot(p) - rest) * cm;
             let (a, b) = if f + 1 < n { (f, f + 1) } else { (f.saturating_sub(1), f) };
-            let d = w.frame_positions(b)[leg.ankle] - w.frame_positions(a)[leg.ankle];
+            let d = w.frame_positions(b)[j] - w.frame_positions(a)[j];
             (h, (d - up * up.dot(d)).length() * cm * fps)
         })
         .collect()
@@ -243,7 +243,7 @@ fn pass(m: &Motion, all: &[Leg], toes: &[toes::Toe], own: &[KneeMotion], up: Vec
         (d as f32 / (bl + 1) as f32).min(1.0)
     };
     let w = m.fk();
-    let tracks: Vec<Vec<(f32, f32)>> = all.iter().map(|l| ankle_track(&w, m.fps, l, up, cm)).collect();
+    let tracks: Vec<Vec<(f32, f32)>> = all.iter().map(|l| joint_track(&w, m.fps, l.ankle, l.rest, up, cm)).collect();
     for (i, leg) in all.iter().enumerate() {
         let contact = contacts(&tracks, all, i, cfg);
         let own = own[i];

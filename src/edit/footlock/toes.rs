@@ -8,7 +8,7 @@ use std::ops::Range;
 
 use glam::{Quat, Vec3};
 
-use super::{FootLockConfig, Leg, held_keys, pin_along, runs};
+use super::{FootLockConfig, Leg, held_keys, joint_track, pin_along, runs};
 use crate::eval::metrics::FootConfig;
 use crate::motion::skeleton::Motion;
 
@@ -73,14 +73,7 @@ pub(super) fn pin_toe(mut out: Motion, toe: &Toe, up: Vec3, cm: f32, cfg: &FootL
     let n = out.frames();
     let bl = cfg.blend_frames;
     let w = out.fk();
-    let track: Vec<(f32, f32)> = (0..n)
-        .map(|f| {
-            let p = w.frame_positions(f)[toe.joint];
-            let (a, b) = if f + 1 < n { (f, f + 1) } else { (f.saturating_sub(1), f) };
-            let d = w.frame_positions(b)[toe.joint] - w.frame_positions(a)[toe.joint];
-            ((up.dot(p) - toe.rest) * cm, (d - up * up.dot(d)).length() * cm * out.fps)
-        })
-        .collect();
+    let track = joint_track(&w, out.fps, toe.joint, toe.rest, up, cm);
     let contact = |f: usize| track[f].0 < toe.threshold_cm && track[f].1 < cfg.max_speed_cm_s;
     for Range { start: s, end: e } in runs(n, contact) {
         let held = held_keys(keys, s, e);
