@@ -15,7 +15,8 @@ const LIFT_ACCEL_CM_S2: f32 = 900.0;
 /// Lifts the runs of frames where `leg` drags along the floor without being
 /// the stance foot: an arc up to `cfg.swing_lift` of its contact height above
 /// rest, through two-bone IK, never lowering a foot that is higher already,
-/// faded out at the keys, and dropped if the knee would snap for it.
+/// faded out at the keys; an arc the knee would snap for is tried at half
+/// its height, then dropped.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn lift_swings(
     mut out: Motion,
@@ -39,18 +40,22 @@ pub(super) fn lift_swings(
         // to P (π / (L + 1))²: a short run gets a lower arc.
         let accel = LIFT_ACCEL_CM_S2 / (out.fps * out.fps);
         let peak = peak.min(accel * ((e - s + 1) as f32 / std::f32::consts::PI).powi(2));
-        let mut trial = out.clone();
-        for g in s..e {
-            let arc = peak * (std::f32::consts::PI * (g - s + 1) as f32 / (e - s + 1) as f32).sin();
-            let now = trial.frame_world_positions(g)[leg.ankle];
-            let h = (up.dot(now) - leg.rest) * cm;
-            let dh = (arc - h).max(0.0) * key_weight(g);
-            if dh > 0.0 {
-                two_bone(&mut trial, g, leg, now + up * (dh / cm));
+        // The whole arc, else half of it, else none.
+        for peak in [peak, 0.5 * peak, 0.25 * peak] {
+            let mut trial = out.clone();
+            for g in s..e {
+                let arc = peak * (std::f32::consts::PI * (g - s + 1) as f32 / (e - s + 1) as f32).sin();
+                let now = trial.frame_world_positions(g)[leg.ankle];
+                let h = (up.dot(now) - leg.rest) * cm;
+                let dh = (arc - h).max(0.0) * key_weight(g);
+                if dh > 0.0 {
+                    two_bone(&mut trial, g, leg, now + up * (dh / cm));
+                }
             }
-        }
-        if knee_motion(&trial, leg, s.saturating_sub(2), (e + 2).min(n)).within(own, cfg, cm, out.fps) {
-            out = trial;
+            if knee_motion(&trial, leg, s.saturating_sub(2), (e + 2).min(n)).within(own, cfg, cm, out.fps) {
+                out = trial;
+                break;
+            }
         }
     }
     out
