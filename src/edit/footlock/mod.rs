@@ -261,43 +261,48 @@ fn pass(m: &Motion, all: &[Leg], toes: &[toes::Toe], own: &[KneeMotion], up: Vec
             let before = if gap_at(s) > 0.5 { fade(gap_at(s)) } else { 0 };
             let after = fade(gap_at(e - 1));
             let (lo, hi) = (s.saturating_sub(before), (e + after).min(n));
-            let mut trial = out.clone();
-            for g in lo..hi {
-                let weight = if g < s {
-                    1.0 - (s - g) as f32 / (before + 1) as f32
-                } else if g >= e {
-                    1.0 - (g + 1 - e) as f32 / (after + 1) as f32
-                } else {
-                    1.0
-                } * key_weight(g);
-                if weight <= 0.0 {
-                    continue;
+            // The whole pin, else half of it (half the slide), else none.
+            for strength in [1.0, 0.5] {
+                let mut trial = out.clone();
+                for g in lo..hi {
+                    let weight = if g < s {
+                        1.0 - (s - g) as f32 / (before + 1) as f32
+                    } else if g >= e {
+                        1.0 - (g + 1 - e) as f32 / (after + 1) as f32
+                    } else {
+                        1.0
+                    } * key_weight(g)
+                        * strength;
+                    if weight <= 0.0 {
+                        continue;
+                    }
+                    let world = trial.frame_world_positions(g);
+                    let now = world[leg.ankle];
+                    let pin = pin_at(g);
+                    // Keep the current height; pin only the floor position.
+                    let flat_pin = pin - up * up.dot(pin) + up * up.dot(now);
+                    let mut target = now.lerp(flat_pin, weight);
+                    // Never past the leg's reach: a pin the hips have moved away
+                    // from would snap the knee straight. Go from the foot toward
+                    // the pin only as far as the leg reaches.
+                    let hip = world[leg.hip];
+                    let reach = REACH_FRACTION * ((world[leg.knee] - hip).length() + (now - world[leg.knee]).length());
+                    if (target - hip).length() > reach && (now - hip).length() < reach {
+                        let (d, o) = (target - now, now - hip);
+                        // |o + t d| = reach, the root in (0, 1).
+                        let (a, b, c) = (d.length_squared(), 2.0 * o.dot(d), o.length_squared() - reach * reach);
+                        let t = (-b + (b * b - 4.0 * a * c).max(0.0).sqrt()) / (2.0 * a).max(1e-12);
+                        target = now + d * t.clamp(0.0, 1.0);
+                    } else if (target - hip).length() > reach {
+                        target = now;
+                    }
+                    two_bone(&mut trial, g, leg, target);
                 }
-                let world = trial.frame_world_positions(g);
-                let now = world[leg.ankle];
-                let pin = pin_at(g);
-                // Keep the current height; pin only the floor position.
-                let flat_pin = pin - up * up.dot(pin) + up * up.dot(now);
-                let mut target = now.lerp(flat_pin, weight);
-                // Never past the leg's reach: a pin the hips have moved away
-                // from would snap the knee straight. Go from the foot toward
-                // the pin only as far as the leg reaches.
-                let hip = world[leg.hip];
-                let reach = REACH_FRACTION * ((world[leg.knee] - hip).length() + (now - world[leg.knee]).length());
-                if (target - hip).length() > reach && (now - hip).length() < reach {
-                    let (d, o) = (target - now, now - hip);
-                    // |o + t d| = reach, the root in (0, 1).
-                    let (a, b, c) = (d.length_squared(), 2.0 * o.dot(d), o.length_squared() - reach * reach);
-                    let t = (-b + (b * b - 4.0 * a * c).max(0.0).sqrt()) / (2.0 * a).max(1e-12);
-                    target = now + d * t.clamp(0.0, 1.0);
-                } else if (target - hip).length() > reach {
-                    target = now;
+                // Keep the pin only if the leg does not snap for it.
+                if knee_motion(&trial, leg, lo.saturating_sub(2), (hi + 2).min(n)).within(own, cfg, cm, m.fps) {
+                    out = trial;
+                    break;
                 }
-                two_bone(&mut trial, g, leg, target);
-            }
-            // Keep the pin only if the leg does not snap for it.
-            if knee_motion(&trial, leg, lo.saturating_sub(2), (hi + 2).min(n)).within(own, cfg, cm, m.fps) {
-                out = trial;
             }
         }
         if cfg.swing_lift > 0.0 {
