@@ -16,7 +16,7 @@ const LIFT_ACCEL_CM_S2: f32 = 900.0;
 /// the stance foot: an arc up to `cfg.swing_lift` of its contact height above
 /// rest, through two-bone IK, never lowering a foot that is higher already,
 /// faded out at the keys; an arc the knee would snap for is tried at half
-/// its height, then dropped.
+/// and a quarter of its height, then dropped.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn lift_swings(
     mut out: Motion,
@@ -40,7 +40,7 @@ pub(super) fn lift_swings(
         // to P (π / (L + 1))²: a short run gets a lower arc.
         let accel = LIFT_ACCEL_CM_S2 / (out.fps * out.fps);
         let peak = peak.min(accel * ((e - s + 1) as f32 / std::f32::consts::PI).powi(2));
-        // The whole arc, else half of it, else none.
+        // The whole arc, else half or a quarter of it, else none.
         for peak in [peak, 0.5 * peak, 0.25 * peak] {
             let mut trial = out.clone();
             for g in s..e {

@@ -165,6 +165,18 @@ fn pin_along(pos: &dyn Fn(usize) -> Vec3, s: usize, held: &[usize], g: usize) ->
     }
 }
 
+/// A pin's weight on frame `g` for the contact `c`: rising over `before`
+/// frames up to its start, 1 inside it, falling over `after` frames after.
+fn fade_weight(g: usize, c: Range<usize>, before: usize, after: usize) -> f32 {
+    if g < c.start {
+        1.0 - (c.start - g) as f32 / (before + 1) as f32
+    } else if g >= c.end {
+        1.0 - (g + 1 - c.end) as f32 / (after + 1) as f32
+    } else {
+        1.0
+    }
+}
+
 /// Rotates the leg so the ankle reaches `target` (clamped to the leg's reach).
 fn two_bone(m: &mut Motion, f: usize, leg: &Leg, target: Vec3) {
     crate::motion::ik::two_bone(m, f, leg.hip, leg.knee, leg.ankle, target);
@@ -265,14 +277,7 @@ fn pass(m: &Motion, all: &[Leg], toes: &[toes::Toe], own: &[KneeMotion], up: Vec
             for strength in [1.0, 0.5] {
                 let mut trial = out.clone();
                 for g in lo..hi {
-                    let weight = if g < s {
-                        1.0 - (s - g) as f32 / (before + 1) as f32
-                    } else if g >= e {
-                        1.0 - (g + 1 - e) as f32 / (after + 1) as f32
-                    } else {
-                        1.0
-                    } * key_weight(g)
-                        * strength;
+                    let weight = fade_weight(g, s..e, before, after) * key_weight(g) * strength;
                     if weight <= 0.0 {
                         continue;
                     }

@@ -8,7 +8,7 @@ use std::ops::Range;
 
 use glam::{Quat, Vec3};
 
-use super::{FootLockConfig, Leg, held_keys, joint_track, pin_along, runs};
+use super::{FootLockConfig, Leg, fade_weight, held_keys, joint_track, pin_along, runs};
 use crate::eval::metrics::FootConfig;
 use crate::motion::skeleton::Motion;
 
@@ -86,13 +86,7 @@ pub(super) fn pin_toe(mut out: Motion, toe: &Toe, up: Vec3, cm: f32, cfg: &FootL
         let mut trial = out.clone();
         let (mut ok, mut last) = (true, 0f32);
         for g in lo..hi {
-            let weight = if g < s {
-                1.0 - (s - g) as f32 / (before + 1) as f32
-            } else if g >= e {
-                1.0 - (g + 1 - e) as f32 / (bl + 1) as f32
-            } else {
-                1.0
-            } * key_weight(g);
+            let weight = fade_weight(g, s..e, before, bl) * key_weight(g);
             let p = trial.frame_world_positions(g);
             let turn = if weight > 0.0 { turn_to(p[toe.ankle], p[toe.joint], pin_at(g), up) } else { Some(Quat::IDENTITY) };
             let Some(turn) = turn else {
