@@ -119,3 +119,31 @@ fn a_gltf_that_panics_its_reader_is_one_error_line() {
         assert!(err.starts_with(&format!("error: {p}:0:")), "{err}");
     }
 }
+
+#[test]
+fn mirror_swaps_sides_and_refuses_what_it_cannot_read() {
+    let dir = tempfile::tempdir().unwrap();
+    let good = dir.path().join("sample.bvh").display().to_string();
+    assert_eq!(nemf(&["sample", "--out", &good, "--frames", "30", "--seed", "3"]).status.code(), Some(0));
+    let once = dir.path().join("once.bvh").display().to_string();
+    let twice = dir.path().join("twice.bvh").display().to_string();
+    for (from, to) in [(&good, &once), (&once, &twice)] {
+        let out = nemf(&["mirror", from, "--out", to]);
+        assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    }
+    let (a, b) = (nemf::io::load_motion(std::path::Path::new(&good), None).unwrap(), nemf::io::load_motion(std::path::Path::new(&once), None).unwrap());
+    assert_eq!(a.skeleton.joints.iter().map(|j| &j.name).collect::<Vec<_>>(), b.skeleton.joints.iter().map(|j| &j.name).collect::<Vec<_>>());
+    assert!(common::max_position_error(&a, &b) > 1.0, "the mirror changed nothing");
+    let c = nemf::io::load_motion(std::path::Path::new(&twice), None).unwrap();
+    assert!(common::max_position_error(&a, &c) < 1e-2, "mirrored twice, {} off", common::max_position_error(&a, &c));
+    // A rig without legs: one error line naming the file and what is missing, no output.
+    let chain = "HIERARCHY\nROOT a\n{\n  OFFSET 0 0 0\n  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n  JOINT b\n  {\n    OFFSET 0 10 0\n    CHANNELS 3 Zrotation Xrotation Yrotation\n    End Site\n    {\n      OFFSET 0 10 0\n    }\n  }\n}\nMOTION\nFrames: 2\nFrame Time: 0.033333\n0 0 0 0 0 0 0 0 0\n0 0 0 0 0 0 0 0 0\n";
+    let bad = write(dir.path(), "chain.bvh", chain);
+    let never = dir.path().join("never.bvh");
+    let out = nemf(&["mirror", &bad, "--out", &never.display().to_string()]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(err.starts_with(&format!("error: {bad}:0:")) && err.contains("leg"), "{err}");
+    assert!(!never.exists());
+}

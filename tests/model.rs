@@ -158,7 +158,12 @@ fn predictor_training_can_add_every_clip_played_backwards() {
     make_data(&data);
     let wcfg = tiny_config().window;
     let plain = nemf::model::data::prepare(&data, &wcfg, None).unwrap();
-    let both = nemf::model::data::prepare_with(&data, &wcfg, None, true).unwrap();
+    let reversed = nemf::model::data::Augment { reversed: true, mirrored: false };
+    let both = nemf::model::data::prepare_with(&data, &wcfg, None, reversed).unwrap();
+    // These clips' figure has no arms: mirroring them is refused, naming a clip.
+    let mirrored = nemf::model::data::Augment { reversed: false, mirrored: true };
+    let err = nemf::model::data::prepare_with(&data, &wcfg, None, mirrored).err().expect("an armless figure cannot be mirrored").to_string();
+    assert!(err.starts_with("cannot mirror the training clips: ") && err.contains(".bvh") && err.contains("arm"), "{err}");
     assert_eq!(both.train.count(), 2 * plain.train.count());
     assert_eq!(both.val.count(), plain.val.count());
     assert_eq!(both.train_clips, plain.train_clips);

@@ -9,6 +9,7 @@ use nemf::edit::sample::{SampleFrom, sample_from};
 use nemf::model::prior::Prior;
 use nemf::motion::rotation::geodesic;
 use nemf::motion::{Joint, Motion, Skeleton};
+use nemf::rig::mirror::Mirror;
 use nemf::rig::synth::{self, Style};
 use nemf::rig::{JointMap, MapFile, Rig, RigError, Role};
 
@@ -303,4 +304,36 @@ fn a_foreign_clip_reaches_the_prior_with_its_limbs_turned_as_they_were() {
     // and 4.3° (8.8°).
     let mean = total / count as f32;
     assert!(mean < 10.0, "limbs reach the prior turned by {mean:.2}° on average");
+}
+
+#[test]
+fn every_rig_mirrors_left_for_right_and_back() {
+    let p = prior();
+    let m = motion(&p);
+    for style in Style::ALL {
+        let f = synth::foreign(&m, style);
+        let map = JointMap::detect(&f.skeleton);
+        let mirror = Mirror::for_clip(&f, &map, &p.meta.skeleton).unwrap_or_else(|e| panic!("{style:?}: {e}"));
+        for j in 0..f.joints() {
+            assert_eq!(mirror.swap[mirror.swap[j]], j, "{style:?}: {} is not its partner's partner", f.skeleton.joints[j].name);
+        }
+        let side = |r: Role| map.roles[&r];
+        assert_eq!(mirror.swap[side(Role::HandL)], side(Role::HandR), "{style:?}");
+        let out = mirror.apply(&f);
+        assert_eq!(out.skeleton, f.skeleton, "{style:?}: skeleton changed");
+        // The rigs are built from the symmetric training rig: the mirrored
+        // clip's mapped joints are where the reflected ones were.
+        let off = mirror.asymmetry(&f, &out, &map) * cm(style);
+        assert!(off < 0.1, "{style:?}: mirrored joints {off} cm from the reflection");
+        let a = f.fk();
+        // Twice is the clip again, fingers and all.
+        let w = mirror.apply(&out).fk();
+        let mut e = 0f32;
+        for fr in 0..f.frames() {
+            for j in 0..f.joints() {
+                e = e.max((w.frame_positions(fr)[j] - a.frame_positions(fr)[j]).length() * cm(style));
+            }
+        }
+        assert!(e < 0.01, "{style:?}: mirrored twice, {e} cm off");
+    }
 }

@@ -44,6 +44,8 @@ pub enum Cmd {
     Map(MapArgs),
     /// Put IN's motion onto TARGET's skeleton (any two mapped humanoid rigs).
     Retarget(RetargetArgs),
+    /// Mirror IN left for right on its own skeleton (any mapped humanoid rig).
+    Mirror(MirrorArgs),
     /// Fill the frames between keys with the prior (keys are frames of IN).
     Inbetween(InbetweenArgs),
     /// Walk IN's motion along a new floor path (PATH.json: [[x, z], ...] in IN's units).
@@ -314,6 +316,19 @@ pub struct MapArgs {
     pub map: Option<PathBuf>,
     #[arg(long)]
     pub json: bool,
+}
+
+#[derive(Args)]
+pub struct MirrorArgs {
+    pub input: PathBuf,
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Joint map of IN (see `nemf map`).
+    #[arg(long)]
+    pub map: Option<PathBuf>,
+    /// The model whose skeleton gives a foreign rig its symmetric reference pose.
+    #[arg(long)]
+    pub model: Option<PathBuf>,
 }
 
 #[derive(Args)]

@@ -42,6 +42,7 @@ pub fn run(cmd: Option<Cmd>) -> Result<()> {
         Cmd::Eval { what: EvalCmd::Retarget(a) } => eval::retarget(a),
         Cmd::Map(a) => rig::map(a),
         Cmd::Retarget(a) => rig::retarget(a),
+        Cmd::Mirror(a) => rig::mirror(a),
         Cmd::Inbetween(a) => tasks::inbetween(a),
         Cmd::Renavigate(a) => tasks::renavigate(a),
         Cmd::Blend(a) => tasks::blend(a),

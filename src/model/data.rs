@@ -23,14 +23,23 @@ pub struct Prepared {
 }
 
 pub fn prepare(dir: &Path, wcfg: &WindowConfig, features: Option<FeatureConfig>) -> Result<Prepared, TrainError> {
-    prepare_with(dir, wcfg, features, false)
+    prepare_with(dir, wcfg, features, Augment::default())
 }
 
-/// [`prepare`], with every training clip also played backwards when
-/// `reversed_too` (the global motion predictor's augmentation: the data is
-/// mostly forward walking, and backward walks drifted; validation clips
-/// stay as they are).
-pub fn prepare_with(dir: &Path, wcfg: &WindowConfig, features: Option<FeatureConfig>, reversed_too: bool) -> Result<Prepared, TrainError> {
+/// Extra training clips made from the real ones; validation clips stay as
+/// they are.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Augment {
+    /// Every training clip also played backwards (the data is mostly
+    /// forward walking, and backward walks drifted).
+    pub reversed: bool,
+    /// Every training clip (and its reversal) also mirrored left for right
+    /// ([`crate::rig::mirror`]).
+    pub mirrored: bool,
+}
+
+/// [`prepare`] with the training clips augmented by `aug`.
+pub fn prepare_with(dir: &Path, wcfg: &WindowConfig, features: Option<FeatureConfig>, aug: Augment) -> Result<Prepared, TrainError> {
     let mut set = dataset::load_dir(dir, true)?;
     for f in &set.failed {
         eprintln!("warning: skipped {f}");
@@ -47,10 +56,19 @@ pub fn prepare_with(dir: &Path, wcfg: &WindowConfig, features: Option<FeatureCon
         if dataset::is_validation(n) { va.push(i) } else { tr.push(i) }
     }
     let train_clips = tr.len();
-    if reversed_too {
+    if aug.reversed {
         for i in tr.clone() {
             let back = set.motions[i].reversed();
             set.motions.push(back);
+            tr.push(set.motions.len() - 1);
+        }
+    }
+    if aug.mirrored {
+        let mirror = crate::rig::mirror::Mirror::for_clip(&set.motions[0], &crate::rig::JointMap::detect(&skeleton), &skeleton)
+            .map_err(|e| TrainError::Mirror(format!("{}: {e}", set.names[0])))?;
+        for i in tr.clone() {
+            let m = mirror.apply(&set.motions[i]);
+            set.motions.push(m);
             tr.push(set.motions.len() - 1);
         }
     }

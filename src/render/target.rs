@@ -39,9 +39,18 @@ impl RenderTarget {
         let msaa = tex("viewport msaa", COLOR_FORMAT, SAMPLES, wgpu::TextureUsages::RENDER_ATTACHMENT, &[]).create_view(&Default::default());
         let depth = tex("viewport depth", DEPTH_FORMAT, SAMPLES, wgpu::TextureUsages::RENDER_ATTACHMENT, &[]).create_view(&Default::default());
         let usage = wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_SRC;
-        let resolved = tex("viewport colour", COLOR_FORMAT, 1, usage, &[wgpu::TextureFormat::Rgba8Unorm]);
+        // A second view format is a downlevel feature some GL drivers lack:
+        // there the plain view stands in (egui then shows the colours
+        // gamma-encoded twice, lighter) rather than the driver's validation
+        // error ending the program.
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let two_views = tex("viewport colour", COLOR_FORMAT, 1, usage, &[wgpu::TextureFormat::Rgba8Unorm]);
+        let (resolved, gamma) = match pollster::block_on(scope.pop()) {
+            None => (two_views, Some(wgpu::TextureFormat::Rgba8Unorm)),
+            Some(_) => (tex("viewport colour", COLOR_FORMAT, 1, usage, &[]), None),
+        };
         let resolved_view = resolved.create_view(&Default::default());
-        let gamma_view = resolved.create_view(&wgpu::TextureViewDescriptor { format: Some(wgpu::TextureFormat::Rgba8Unorm), ..Default::default() });
+        let gamma_view = resolved.create_view(&wgpu::TextureViewDescriptor { format: gamma, ..Default::default() });
         Ok(RenderTarget { width, height, msaa, depth, resolved, resolved_view, gamma_view })
     }
 

@@ -8,6 +8,7 @@
 //! no role for keeping the user's own motion.
 
 pub mod map;
+pub mod mirror;
 pub mod retarget;
 pub mod roles;
 pub mod synth;

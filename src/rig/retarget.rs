@@ -139,7 +139,7 @@ fn chain_point(s: &Skeleton, j: usize, c: usize, wj: Quat, pj: Vec3, local: &dyn
 
 /// The rotation taking direction `d` (and, when given, the plane of `d` and
 /// `l`) onto `d2` (and `l2`).
-fn align(d: Vec3, l: Option<Vec3>, d2: Vec3, l2: Option<Vec3>) -> Quat {
+pub(super) fn align(d: Vec3, l: Option<Vec3>, d2: Vec3, l2: Option<Vec3>) -> Quat {
     let (a, b) = (d.normalize_or_zero(), d2.normalize_or_zero());
     if a == Vec3::ZERO || b == Vec3::ZERO {
         return Quat::IDENTITY;
@@ -315,6 +315,19 @@ impl Rig {
             floor_user,
             floor_prior: PRIOR_FLOOR,
         })
+    }
+
+    /// Local rotations of the user's reference pose: its mapped bones point
+    /// as the prior's symmetric reference pose's do (what
+    /// [`super::mirror::Mirror`] reflects about).
+    pub fn user_reference(&self) -> Vec<Quat> {
+        let w = &self.ref_user;
+        (0..self.user.len())
+            .map(|k| match self.user.joints[k].parent {
+                Some(q) => (w[q].inverse() * w[k]).normalize(),
+                None => w[k],
+            })
+            .collect()
     }
 
     /// Prior units per user unit.

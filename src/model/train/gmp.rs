@@ -195,7 +195,8 @@ impl Trainee for Predictor {
 pub fn train_gmp(args: TrainArgs) -> Result<(), TrainError> {
     let cfg = &args.config;
     let (resume_dir, init_meta) = starting_point::<GmpMeta>(&args, "gmp")?;
-    let mut prep = data::prepare_with(&args.data, &cfg.window, init_meta.as_ref().map(|m| m.features.clone()), cfg.gmp_reversed)?;
+    let aug = data::Augment { reversed: cfg.gmp_reversed, mirrored: cfg.gmp_mirrored };
+    let mut prep = data::prepare_with(&args.data, &cfg.window, init_meta.as_ref().map(|m| m.features.clone()), aug)?;
     let dx = prep.train.x_dim();
     let (x_norm, g_norm) = match &init_meta {
         Some(m) => (m.x_norm.clone(), m.g_norm.clone()),
@@ -209,12 +210,16 @@ pub fn train_gmp(args: TrainArgs) -> Result<(), TrainError> {
         eprintln!("reconstructing the windows through {} for the predictor's inputs", p.display());
         let w = &mut prep.train;
         let rec = prior.reconstructed_features(&w.x, &w.root_orient, w.count())?;
-        // Ground truth and reconstruction side by side: same targets twice.
-        w.x.extend(rec);
-        w.root_orient.extend(w.root_orient.clone());
-        w.global.extend(w.global.clone());
-        w.valid.extend(w.valid.clone());
-        w.clip.extend(w.clip.clone());
+        if cfg.gmp_decoded_only {
+            w.x = rec;
+        } else {
+            // Ground truth and reconstruction side by side: same targets twice.
+            w.x.extend(rec);
+            w.root_orient.extend(w.root_orient.clone());
+            w.global.extend(w.global.clone());
+            w.valid.extend(w.valid.clone());
+            w.clip.extend(w.clip.clone());
+        }
         let v = &mut prep.val;
         v.x = prior.reconstructed_features(&v.x, &v.root_orient, v.count())?;
     }

@@ -46,6 +46,8 @@ pub enum TrainError {
     NoClips(String),
     #[error("the loss diverged: {skipped} non-finite steps in epoch {epoch}; the last good checkpoint is kept")]
     Diverged { epoch: usize, skipped: usize },
+    #[error("cannot mirror the training clips: {0}")]
+    Mirror(String),
 }
 
 /// `map_err` helper: an I/O failure on `path` while trying to `what`.
@@ -94,6 +96,12 @@ pub struct TrainConfig {
     /// Global motion predictor only: also train on every training clip
     /// played backwards (see [`crate::model::data::prepare_with`]).
     pub gmp_reversed: bool,
+    /// Global motion predictor only: also train on every training clip
+    /// mirrored left for right (see [`crate::model::data::Augment`]).
+    pub gmp_mirrored: bool,
+    /// Global motion predictor with `gmp_decoded_from` only: train on the
+    /// reconstructions alone, not beside the ground truth (half the windows).
+    pub gmp_decoded_only: bool,
     /// VAE only: also train on every training clip played backwards. The
     /// data holds 13 backward walks among 2785 clips; a forward walk played
     /// backwards keeps its contacts (a planted foot stays planted) and
@@ -121,6 +129,8 @@ impl Default for TrainConfig {
             gmp_decoded_from: None,
             gmp_input_noise: 0.0,
             gmp_reversed: false,
+            gmp_mirrored: false,
+            gmp_decoded_only: false,
             reversed: false,
         }
     }

@@ -202,7 +202,8 @@ impl Trainee for Vae<'_> {
 pub fn train(args: TrainArgs) -> Result<(), TrainError> {
     let cfg = &args.config;
     let (resume_dir, init_meta) = starting_point::<ModelMeta>(&args, "nemf")?;
-    let prep = data::prepare_with(&args.data, &cfg.window, init_meta.as_ref().map(|m| m.features.clone()), cfg.reversed)?;
+    let prep =
+        data::prepare_with(&args.data, &cfg.window, init_meta.as_ref().map(|m| m.features.clone()), data::Augment { reversed: cfg.reversed, mirrored: false })?;
     let dx = prep.train.x_dim();
     let x_norm = match &init_meta {
         Some(m) => m.x_norm.clone(),
