@@ -195,6 +195,12 @@ fn bad_rigs_and_maps_get_clear_errors() {
     z.skeleton.joints[toe].offset = Vec3::ZERO;
     let e = JointMap::resolve(&z.skeleton, None).unwrap_err();
     assert!(e.to_string().contains("mixamorig:LeftFoot"), "{e}");
+    // The training rig needs no map, but a wrong one given for it is not
+    // silently ignored.
+    let native = motion(&p);
+    let e = nemf::edit::foreign::onto_prior(&p, &native, Some(&file(&[("hips", Some("Nope"))]))).unwrap_err();
+    assert!(e.to_string().contains("'Nope'"), "{e}");
+    assert!(nemf::edit::foreign::onto_prior(&p, &native, None).unwrap().1.is_none());
     // A manual override moves a role and is used.
     let m = JointMap::resolve(&f.skeleton, Some(&file(&[("chest", Some("mixamorig:Spine1"))]))).unwrap();
     assert_eq!(f.skeleton.joints[m.roles[&Role::Chest]].name, "mixamorig:Spine1");

@@ -38,6 +38,11 @@ pub fn rig_for(prior: &Prior, clip: &Motion, map: Option<&MapFile>) -> Result<Ri
 /// when it already was).
 pub fn onto_prior(prior: &Prior, clip: &Motion, map: Option<&MapFile>) -> Result<(Motion, Option<Rig>), RigError> {
     if !is_foreign(prior, clip) {
+        // The training rig needs no map, but one given is still checked: a
+        // map naming joints the clip lacks is a mistake the user should hear of.
+        if map.is_some() {
+            JointMap::resolve(&clip.skeleton, map)?;
+        }
         return Ok((clip.clone(), None));
     }
     let rig = rig_for(prior, clip, map)?;
