@@ -69,6 +69,11 @@ pub enum Job {
         target: Arc<Motion>,
         target_map: Option<MapFile>,
     },
+    /// `clip` mirrored left for right on its own skeleton.
+    Mirror {
+        clip: Arc<Motion>,
+        map: Option<MapFile>,
+    },
     /// Fault injection for tests and diagnostics: panics inside the worker.
     Crash,
 }
@@ -90,6 +95,8 @@ pub enum JobKind {
     Sample,
     #[serde(rename = "retarget")]
     Retarget,
+    #[serde(rename = "mirror")]
+    Mirror,
     #[serde(rename = "crash")]
     Crash,
 }
@@ -104,6 +111,7 @@ impl JobKind {
             JobKind::Swap => "swap",
             JobKind::Sample => "sample",
             JobKind::Retarget => "retarget",
+            JobKind::Mirror => "mirror",
             JobKind::Crash => "crash",
         }
     }
@@ -131,6 +139,7 @@ impl Job {
             Job::Swap { .. } => JobKind::Swap,
             Job::Sample { .. } => JobKind::Sample,
             Job::Retarget { .. } => JobKind::Retarget,
+            Job::Mirror { .. } => JobKind::Mirror,
             Job::Crash => JobKind::Crash,
         }
     }
@@ -382,6 +391,13 @@ fn execute(p: &Prior, req: &Request, tx: &Sender<Event>, cache: &Arc<Mutex<crate
         Job::Retarget { clip, map, target, target_map } => {
             let (on_prior, _) = crate::edit::foreign::onto_prior(p, clip, map.as_ref()).map_err(PriorError::from)?;
             Ok(Output::plain(crate::edit::foreign::onto(p, &on_prior, target, target_map.as_ref())?))
+        }
+        Job::Mirror { clip, map } => {
+            let mirrored = crate::rig::JointMap::resolve(&clip.skeleton, map.as_ref())
+                .and_then(|jm| crate::rig::mirror::Mirror::for_clip(clip, &jm, &p.meta.skeleton))
+                .map_err(PriorError::from)?
+                .apply(clip);
+            Ok(Output::plain(mirrored))
         }
         Job::Inbetween { clip, keys, cfg, map } => {
             let first = keys.iter().map(|k| k.frame).min().unwrap_or(0);

@@ -1013,3 +1013,45 @@ fn the_foot_cleanup_is_a_checkbox_in_the_edit_menu() {
     h.run();
     assert!(!h.state().doc.settings.foot_cleanup, "the checkbox turns it off");
 }
+
+#[test]
+fn a_foreign_clip_is_mirrored_from_the_rig_tab_and_kept_as_a_clip() {
+    let dir = tempfile::tempdir().unwrap();
+    let prior = nemf::model::prior::Prior::load_default().expect("shipped model");
+    let walk = nemf::edit::sample::sample(&prior, 60, 30.0, 5).unwrap();
+    let cmu = nemf::rig::synth::foreign(&walk, nemf::rig::synth::Style::Cmu);
+    let file = dir.path().join("walk.bvh");
+    nemf::io::save_motion(&cmu, &file, None).unwrap();
+    let opts = StudioOptions { home: dir.path().to_path_buf(), native_dialogs: false, ..StudioOptions::default() };
+    let mut h = harness_with(opts);
+    drop_file(&mut h, &file);
+    h.state_mut().timeline.playing = false;
+    h.step();
+    h.get_by_label("Rig").click();
+    h.step();
+    h.step();
+    h.get_by_label("Mirror left/right").click();
+    h.step();
+    wait_for(&mut h, "the mirror", |s| s.doc.result.as_ref().is_some_and(|r| r.kind == "mirror") && !s.busy());
+    let clip = h.state().doc.active_clip().unwrap().motion.clone();
+    let mirrored = h.state().doc.result.clone().unwrap().motion;
+    assert_eq!(mirrored.skeleton, clip.skeleton, "the mirror stays on the clip's own skeleton");
+    assert_eq!(mirrored.frames(), clip.frames());
+    // The left hand now does what the right hand did, reflected.
+    let (a, b) = (clip.fk(), mirrored.fk());
+    let (l, r) = (clip.skeleton.find("LeftHand").unwrap(), clip.skeleton.find("RightHand").unwrap());
+    let hips = clip.skeleton.find("Hips").unwrap();
+    for f in [0, 30, 59] {
+        let (pa, pb) = (a.frame_positions(f), b.frame_positions(f));
+        let (ra, lb) = (pa[r] - pa[hips], pb[l] - pb[hips]);
+        assert!((ra.y - lb.y).abs() < 0.05 && (ra.length() - lb.length()).abs() < 0.05, "frame {f}: {ra} vs {lb}");
+    }
+    assert!(h.state().monitor.status.contains("mirror of 'walk'"), "{}", h.state().monitor.status);
+    h.get_by_label("Latent").click();
+    h.step();
+    h.step();
+    h.get_by_label("Keep the mirror result as a clip").click();
+    h.step();
+    assert_eq!(h.state().doc.clips.len(), 2);
+    assert_eq!(h.state().doc.active_clip().unwrap().motion.skeleton, clip.skeleton);
+}

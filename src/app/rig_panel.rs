@@ -14,6 +14,8 @@ pub enum RigAction {
     /// Put the clip's motion onto the skeleton of the project's clip with
     /// this index (the user's character, e.g. a Mixamo glTF in T-pose).
     Onto(usize),
+    /// A new result: the clip mirrored left for right on its own skeleton.
+    Mirror,
 }
 
 #[derive(Default)]
@@ -52,6 +54,13 @@ impl RigPanel {
         }
         if clip.map.is_some() && ui.button("Use the detected roles").clicked() {
             out.push(RigAction::SetMap(None));
+        }
+        if ui
+            .button("Mirror left/right")
+            .on_hover_text("A new result: this clip with its left and right swapped (a turn to the left becomes one to the right), on its own skeleton")
+            .clicked()
+        {
+            out.push(RigAction::Mirror);
         }
         if !others.is_empty() {
             ui.horizontal(|ui| {

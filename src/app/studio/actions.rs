@@ -54,6 +54,7 @@ impl StudioApp {
         let map = match a {
             crate::app::rig_panel::RigAction::SetMap(map) => map,
             crate::app::rig_panel::RigAction::Onto(target) => return self.solve_retarget(target),
+            crate::app::rig_panel::RigAction::Mirror => return self.solve_mirror(),
         };
         let Some(clip) = self.doc.active_clip() else { return };
         if let Err(e) = crate::rig::JointMap::resolve(&clip.motion.skeleton, map.as_ref()) {

@@ -196,6 +196,15 @@ impl StudioApp {
         self.submit(job, what);
     }
 
+    /// The active clip mirrored left for right, as a result to look at and
+    /// keep as a clip.
+    pub(super) fn solve_mirror(&mut self) {
+        let Some(a) = self.doc.active_clip() else { return };
+        let what = format!("mirror of '{}'", a.name);
+        let job = Job::Mirror { clip: a.motion.clone(), map: a.map.clone() };
+        self.submit(job, what);
+    }
+
     /// Model results are decoded again at a new playback rate, not resampled.
     pub(super) fn resolve_at_rate(&mut self) {
         match self.doc.result.as_ref().map(|r| r.kind) {
