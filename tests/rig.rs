@@ -343,3 +343,20 @@ fn every_rig_mirrors_left_for_right_and_back() {
         assert!(e < 0.01, "{style:?}: mirrored twice, {e} cm off");
     }
 }
+
+/// On the training rig a mirrored limb bends as its partner did: left and
+/// right bones run along ±X and elbows and knees bend about the same local
+/// axis on both sides, so the half-turn convention hands each joint its
+/// partner's own local rotation (within the rig's sub-millimetre asymmetry).
+#[test]
+fn on_the_training_rig_a_mirrored_limb_turns_as_its_partner_did() {
+    let p = prior();
+    let m = motion(&p);
+    let map = JointMap::detect(&m.skeleton);
+    let out = Mirror::for_clip(&m, &map, &p.meta.skeleton).unwrap().apply(&m);
+    for (a, b) in [("LowerArm_L", "LowerArm_R"), ("Hand_R", "Hand_L"), ("LowerLeg_L", "LowerLeg_R"), ("Foot_R", "Foot_L"), ("Toes_L", "Toes_R")] {
+        let (ja, jb) = (m.skeleton.find(a).unwrap(), m.skeleton.find(b).unwrap());
+        let worst = (0..m.frames()).map(|f| geodesic(out.rot(f, ja), m.rot(f, jb))).fold(0.0, f32::max).to_degrees();
+        assert!(worst < 0.5, "{a} mirrored is {worst}° from {b}");
+    }
+}
