@@ -29,6 +29,8 @@ pub enum Cmd {
     Train(TrainArgs),
     /// Train the global motion predictor (resumable; checkpoints in OUT).
     TrainGmp(TrainArgs),
+    /// Train the key encoder that starts in-betweening near the answer (resumable; checkpoints in OUT).
+    TrainKeys(TrainArgs),
     /// Train the motion feature extractor used by FID and Diversity.
     TrainFid(TrainFidArgs),
     /// Fit the distribution random codes are drawn from to a model's codes of real motions.
@@ -258,8 +260,12 @@ pub struct EvalInbetweenArgs {
     /// At most this many 128-frame windows, taken round-robin over the clips.
     #[arg(long, default_value_t = 32)]
     pub max_windows: usize,
-    #[arg(long, default_value_t = 600)]
-    pub iters: usize,
+    /// Iterations of each solve (default: 100 from the key encoder's start, 600 from SLERP's).
+    #[arg(long)]
+    pub iters: Option<usize>,
+    /// Where each solve starts (see `nemf inbetween --start`).
+    #[arg(long, value_enum, default_value_t = nemf::edit::inbetween::Start::Learned)]
+    pub start: nemf::edit::inbetween::Start,
     #[arg(long, default_value_t = nemf::edit::inbetween::ROOT_ITERS)]
     pub root_iters: usize,
     /// Leave the root path as the predictor and the key correction make it
@@ -362,8 +368,13 @@ pub struct InbetweenArgs {
     /// Also write K−1 alternatives (OUT.alt1.bvh, ...), ranked by energy.
     #[arg(long, default_value_t = 1)]
     pub alternatives: usize,
-    #[arg(long, default_value_t = 600)]
-    pub iters: usize,
+    /// Iterations of the solve (default: 100 from the key encoder's start, 600 from SLERP's).
+    #[arg(long)]
+    pub iters: Option<usize>,
+    /// Where the solve starts: the learned key encoder (`learned`; the full
+    /// schedule from SLERP where the model has none) or the SLERP's code (`slerp`).
+    #[arg(long, value_enum, default_value_t = nemf::edit::inbetween::Start::Learned)]
+    pub start: nemf::edit::inbetween::Start,
     /// Iterations of the second stage that fits the keyed root positions
     /// through the global motion predictor (0: off).
     #[arg(long, default_value_t = nemf::edit::inbetween::ROOT_ITERS)]

@@ -63,6 +63,7 @@ pub fn inbetween(a: EvalInbetweenArgs) -> Result<()> {
         gaps,
         max_windows: a.max_windows,
         iters: a.iters,
+        start: a.start,
         root_iters: a.root_iters,
         span: a.span,
         plant_root: !a.no_plant_root,

@@ -32,6 +32,7 @@ pub fn run(cmd: Option<Cmd>) -> Result<()> {
         Cmd::Convert(a) => clip::convert(a),
         Cmd::Train(a) => train::train(a),
         Cmd::TrainGmp(a) => train::train_gmp(a),
+        Cmd::TrainKeys(a) => train::train_keys(a),
         Cmd::TrainFid(a) => train::train_fid(a),
         Cmd::FitLatent(a) => train::fit_latent(a),
         Cmd::Export(a) => train::export(a),

@@ -9,7 +9,6 @@ use serde::Serialize;
 use super::args::{BlendArgs, FitArgs, InbetweenArgs, RenavigateArgs, SampleArgs, SwapArgs};
 use super::{check_fps, load, load_map, load_prior, save, say, say_json};
 use nemf::edit::inbetween::{InbetweenConfig, Key};
-use nemf::edit::tto::TtoConfig;
 use nemf::eval::metrics;
 
 /// One written in-between (the `--json` contract of `nemf inbetween`).
@@ -45,17 +44,17 @@ pub fn inbetween(a: InbetweenArgs) -> Result<()> {
     let m = load(&a.input)?;
     let map = load_map(a.map.as_deref())?;
     let prior = load_prior(a.model.as_deref())?;
-    let tto = TtoConfig { iters: a.iters, ..Default::default() };
     let cfg = InbetweenConfig {
         fps: a.fps,
         alternatives: a.alternatives.max(1),
-        tto,
+        start: a.start,
         root_iters: a.root_iters,
         plant_root: !a.no_plant_root,
         foot_cleanup: !a.no_foot_cleanup,
         reverse_backward: !a.no_reverse_backward,
         ..Default::default()
-    };
+    }
+    .iterations(a.iters);
     let r = nemf::edit::foreign::inbetween(&prior, &m, map.as_ref(), &keys, &cfg, &AtomicBool::new(false), &mut |_| {})
         .with_context(|| format!("{}:0", a.input.display()))?;
     let cm = metrics::units_to_cm(&m);

@@ -25,6 +25,10 @@ pub fn train_gmp(a: TrainArgs) -> Result<()> {
     Ok(t::train_gmp(train_args(a)?)?)
 }
 
+pub fn train_keys(a: TrainArgs) -> Result<()> {
+    Ok(t::train_keys(train_args(a)?)?)
+}
+
 pub fn train_fid(a: TrainFidArgs) -> Result<()> {
     let args = nemf::eval::fid::FidTrainArgs { data: a.data, out: a.out.clone(), epochs: a.epochs, seed: 0, max_windows: a.max_windows };
     let m = nemf::eval::fid::train(&args)?;

@@ -92,7 +92,7 @@ fn window_hash(prior: &Prior, clip: &Motion, keys: &[Key], cfg: &InbetweenConfig
     (
         cfg.fps.to_bits(),
         cfg.alternatives,
-        cfg.tto.iters,
+        (cfg.tto.iters, cfg.polish.iters, cfg.start == crate::edit::inbetween::Start::Learned),
         cfg.root_iters,
         cfg.sigma.to_bits(),
         cfg.seed,

@@ -28,7 +28,16 @@ impl Default for TtoConfig {
     }
 }
 
+/// Iterations of the polish that follows the learned key encoder's start.
+pub const POLISH_ITERS: usize = 100;
+
 impl TtoConfig {
+    /// The short schedule after the key encoder's start: the codes are near
+    /// the answer already, so a smaller step that halves twice mostly fits the keys.
+    pub fn polish(iters: usize) -> Self {
+        TtoConfig { iters, lr: 0.05, decay: 0.5, milestones: vec![iters / 2, iters * 3 / 4], report_every: 10 }
+    }
+
     pub fn lr_at(&self, it: usize) -> f64 {
         self.lr * self.decay.powi(self.milestones.iter().filter(|&&m| it >= m).count() as i32)
     }

@@ -19,7 +19,6 @@ use super::fid::{self, Extractor};
 use super::metrics::{self, FootConfig};
 use crate::edit::baselines;
 use crate::edit::inbetween::{self, InbetweenConfig, Key};
-use crate::edit::tto::TtoConfig;
 use crate::model::prior::Prior;
 use crate::motion::{Motion, bvh, dataset};
 
@@ -115,7 +114,9 @@ pub struct InbetweenArgs {
     pub mode: Mode,
     pub gaps: Vec<usize>,
     pub max_windows: usize,
-    pub iters: usize,
+    /// None: each start's own schedule.
+    pub iters: Option<usize>,
+    pub start: crate::edit::inbetween::Start,
     pub root_iters: usize,
     /// Re-time the root path by the stance foot (`edit::plant`).
     pub plant_root: bool,
@@ -279,13 +280,14 @@ pub fn inbetween(prior: &Prior, ex: &Extractor, dir: &Path, args: &InbetweenArgs
             let cfg = InbetweenConfig {
                 fps: prior.meta.fps,
                 alternatives: 1,
-                tto: TtoConfig { iters: args.iters, ..TtoConfig::default() },
+                start: args.start,
                 root_iters: args.root_iters,
                 plant_root: args.plant_root,
                 foot_cleanup: args.foot_cleanup,
                 reverse_backward: args.reverse_backward,
                 ..InbetweenConfig::default()
-            };
+            }
+            .iterations(args.iters);
             let kk: Vec<Key> = keys.iter().map(|&f| Key::full(f)).collect();
             let r = inbetween::inbetween(prior, &gt, &kk, &cfg, &cancel, &mut |_| {}).map_err(|e| TaskEvalError::Clip(name.clone(), e.to_string()))?;
             kraw += r.solutions[0].key_err_deg_raw as f64;

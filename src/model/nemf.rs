@@ -121,8 +121,14 @@ pub struct LocalEncoder {
 
 impl LocalEncoder {
     pub fn load(vb: VarBuilder, cfg: &Config) -> Result<Self> {
+        Self::load_with(vb, cfg, crate::motion::features::JOINT_FEATURES)
+    }
+
+    /// The encoder over `per_joint` input channels a joint (the key encoder
+    /// adds a key-mask channel to the 15 motion features).
+    pub fn load_with(vb: VarBuilder, cfg: &Config, per_joint: usize) -> Result<Self> {
         let mut topo = Topology { parents: cfg.parents.clone() };
-        let mut cin = crate::motion::features::JOINT_FEATURES;
+        let mut cin = per_joint;
         let mut blocks = Vec::new();
         let mut t = cfg.window;
         for (i, &c) in cfg.enc_channels.iter().enumerate() {
@@ -171,7 +177,12 @@ pub struct RootEncoder {
 
 impl RootEncoder {
     pub fn load(vb: VarBuilder, cfg: &Config) -> Result<Self> {
-        let mut cin = 6;
+        Self::load_with(vb, cfg, 6)
+    }
+
+    /// The encoder over `channels` input channels a frame.
+    pub fn load_with(vb: VarBuilder, cfg: &Config, channels: usize) -> Result<Self> {
+        let mut cin = channels;
         let mut t = cfg.window;
         let mut blocks = Vec::new();
         for (i, &c) in cfg.root_channels.iter().enumerate() {

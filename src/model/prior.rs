@@ -97,6 +97,54 @@ pub struct Prior {
     pub path: PathBuf,
     /// Arithmetic of the decoder's products, in decodes and optimisation steps alike.
     pub precision: super::fastdec::Precision,
+    /// The learned key encoder beside the weights, or why there is none.
+    pub keys: KeyEncoderState,
+}
+
+/// Whether in-betweening can start from the learned key encoder
+/// ([`super::keyenc`]); without it the solve starts from the VAE's code of
+/// the SLERP and runs the full schedule.
+pub enum KeyEncoderState {
+    Ready(std::sync::Arc<super::keyenc::KeyEncoder>),
+    /// No `keys.json` / `keys.safetensors` beside the prior.
+    Missing(PathBuf),
+    /// There, but damaged or made for another model: the message names the file.
+    Unusable(String),
+}
+
+impl KeyEncoderState {
+    /// What the user should be told when the encoder cannot be used.
+    pub fn warning(&self) -> Option<String> {
+        match self {
+            KeyEncoderState::Ready(_) => None,
+            KeyEncoderState::Missing(p) => Some(format!("{}: no key encoder; in-betweening runs the full schedule", p.display())),
+            KeyEncoderState::Unusable(m) => Some(format!("{m}; in-betweening runs the full schedule")),
+        }
+    }
+}
+
+/// The key encoder in `dir`, checked against the prior it must serve.
+fn load_key_encoder(dir: &Path, meta: &ModelMeta) -> KeyEncoderState {
+    use super::keyenc::{KeyEncMeta, KeyEncoder, STEM};
+    let (weights, json) = checkpoint::pair(&dir.join(format!("{STEM}.json")), STEM);
+    if !json.exists() && !weights.exists() {
+        return KeyEncoderState::Missing(json);
+    }
+    let load = || -> Result<KeyEncoder, WeightsError> {
+        let km: KeyEncMeta = checkpoint::read_meta(&json)?;
+        if let Some(why) = km.mismatch(&meta.config, meta.epoch) {
+            return Err(WeightsError::Meta { path: json.display().to_string(), msg: why });
+        }
+        let varmap = VarMap::new();
+        build(&json, KeyEncoder::load(VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu), &km.config))?;
+        checkpoint::load_into(&varmap, &weights)?;
+        build(&json, KeyEncoder::load(frozen(&varmap), &km.config))
+    };
+    match crate::catch_quietly(load) {
+        Ok(Ok(e)) => KeyEncoderState::Ready(std::sync::Arc::new(e)),
+        Ok(Err(e)) => KeyEncoderState::Unusable(e.to_string()),
+        Err(panic) => KeyEncoderState::Unusable(format!("{}:0: cannot build the key encoder: {}", json.display(), crate::panic_message(panic.as_ref()))),
+    }
 }
 
 /// The checked weights as plain tensors: optimising z then computes no
@@ -173,7 +221,8 @@ impl Prior {
             }
             fits
         });
-        Ok(Prior { model, fast, meta, gmp, fast_gmp, latent, path: weights, precision: precision_from_env() })
+        let keys = load_key_encoder(&dir, &meta);
+        Ok(Prior { model, fast, meta, gmp, fast_gmp, latent, path: weights, precision: precision_from_env(), keys })
     }
 
     /// A one-frame rest pose on the model's skeleton, the template for
@@ -249,6 +298,14 @@ impl Prior {
         let r = Tensor::from_vec(r, (b, t, 6), &Device::Cpu)?;
         let (ml, _, mg, _) = self.model.encode(&x, &r)?;
         Ok((ml, mg))
+    }
+
+    /// The learned key encoder's codes of a canonical SLERP window of the keys
+    /// (`mask` says which joints each frame keys); None without an encoder.
+    pub fn encode_keys(&self, slerp: &Decomposed, mask: &super::keyenc::KeyMask) -> Option<Result<(Tensor, Tensor), PriorError>> {
+        let KeyEncoderState::Ready(enc) = &self.keys else { return None };
+        let input = super::keyenc::input(slerp, mask, &self.meta.skeleton, &self.meta.features, &self.meta.x_norm);
+        Some(super::keyenc::encode(enc, &[input], self.window(), self.meta.config.joints).map_err(PriorError::from))
     }
 
     /// Decodes `frames` frames at `fps` for each code (rows of z_l, z_g),

@@ -1,14 +1,20 @@
 //! y = x·Wᵀ for the decoder's fixed weights, with W packed once into
-//! 32-column panels so an AVX-512 micro-kernel streams it contiguously.
-//! The `gemm` crate only uses AVX-512 behind a nightly feature; on these
-//! cores that halves the arithmetic width of the display decode (the 2400
-//! frame decode is ~10 GFLOP). Elsewhere the caller keeps the plain path.
+//! 32-column panels that a micro-kernel streams contiguously: AVX-512
+//! (12 rows × 32 columns a tile), AVX2 + FMA and NEON (6 rows × 16 columns,
+//! twice a panel), whichever [`crate::model::simd::level`] picks. The `gemm`
+//! crate repacks W on every call — most of the cost of the few-row products
+//! of an optimisation step — and only uses AVX-512 behind a nightly
+//! feature. On the portable path the caller keeps the `gemm` products.
 
 /// Columns per panel: two 16-lane registers.
 const NR: usize = 32;
 /// Rows per micro-tile: 2·MR accumulators plus the panel and broadcast
 /// registers stay within the 32 vector registers.
 const MR: usize = 12;
+/// Rows per micro-tile of the 16-register (AVX2) and 128-bit (NEON)
+/// kernels, which cover a panel as two 16-column halves: 2·6 (AVX2) or 4·6
+/// (NEON) accumulators plus the panel and broadcast registers fit.
+const MR_NARROW: usize = 6;
 
 /// Multiply-adds below which [`Packed::apply_small`] stays on one thread.
 pub(crate) const SPLIT_MIN: usize = 1 << 18;
@@ -53,16 +59,23 @@ macro_rules! by_rows {
 }
 pub(crate) use by_rows;
 
-/// Whether this CPU runs the packed kernel.
+/// [`by_rows!`] for the narrow kernels' 1..=6 rows.
+macro_rules! by_rows_narrow {
+    ($r:expr, $($kernel:ident)::+ ($($arg:expr),* $(,)?)) => {
+        match $r {
+            6 => $($kernel)::+::<6>($($arg),*),
+            5 => $($kernel)::+::<5>($($arg),*),
+            4 => $($kernel)::+::<4>($($arg),*),
+            3 => $($kernel)::+::<3>($($arg),*),
+            2 => $($kernel)::+::<2>($($arg),*),
+            _ => $($kernel)::+::<1>($($arg),*),
+        }
+    };
+}
+
+/// Whether this process runs the packed kernel (a vector path was chosen).
 pub fn available() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::arch::is_x86_feature_detected!("avx512f")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
+    crate::model::simd::level() != crate::model::simd::Simd::Portable
 }
 
 /// W (n_out × n_in, row-major) as ⌈n_out/32⌉ panels of n_in × 32, the
@@ -102,7 +115,7 @@ impl Packed {
     /// Rows are split across `threads` scoped threads.
     pub fn apply(&self, y: &mut [f32], accumulate: bool, x: &[f32], m: usize, threads: usize) {
         assert!(x.len() >= m * self.n_in && y.len() >= m * self.n_out);
-        assert!(available(), "packed kernel needs AVX-512");
+        assert!(available(), "packed kernel needs a vector path (NEMF_SIMD)");
         let threads = threads.clamp(1, m.div_ceil(MR).max(1));
         if threads == 1 {
             self.rows(&mut y[..m * self.n_out], accumulate, &x[..m * self.n_in], m);
@@ -126,7 +139,7 @@ impl Packed {
     /// the same sum in the same order).
     pub fn apply_small(&self, y: &mut [f32], accumulate: bool, x: &[f32], m: usize) {
         assert!(x.len() >= m * self.n_in && y.len() >= m * self.n_out);
-        assert!(available(), "packed kernel needs AVX-512");
+        assert!(available(), "packed kernel needs a vector path (NEMF_SIMD)");
         let np = self.n_out.div_ceil(NR);
         if np < 2 || m * self.n_in * self.n_out < SPLIT_MIN || crate::parallel::threads() < 2 {
             self.rows(&mut y[..m * self.n_out], accumulate, &x[..m * self.n_in], m);
@@ -162,7 +175,7 @@ impl Packed {
     /// Row r of y is `y[r·ldy .. r·ldy + n_out]` (ldy ≥ n_out: a block of
     /// columns of a wider output, written in place).
     pub fn apply_strided(&self, y: &mut [f32], ldy: usize, accumulate: bool, x: &[f32], ldx: usize, m: usize) {
-        assert!(available(), "packed kernel needs AVX-512");
+        assert!(available(), "packed kernel needs a vector path (NEMF_SIMD)");
         assert!(ldx > 0 && ldy >= self.n_out, "apply_strided: ldx 0 or ldy below n_out");
         assert!(m == 0 || y.len() >= (m - 1) * ldy + self.n_out, "apply_strided: y shorter than its last row");
         assert!(m == 0 || x.len() >= (m - 1) * ldx + self.n_in, "apply_strided: x shorter than its last row");
@@ -183,33 +196,148 @@ impl Packed {
         assert!(m == 0 || x.len() >= (m - 1) * ldx + self.n_in, "rows: x shorter than m rows");
         assert_eq!(self.panels.len(), self.n_out.div_ceil(NR) * self.n_in * NR, "rows: panels do not match the shape");
         assert!(panels.end <= self.n_out.div_ceil(NR));
-        #[cfg(target_arch = "x86_64")]
-        {
-            let mut r0 = 0;
-            while r0 < m {
-                let r = (m - r0).min(MR);
-                for p in panels.clone() {
-                    let cols = (self.n_out - p * NR).min(NR);
-                    let panel = &self.panels[p * self.n_in * NR..(p + 1) * self.n_in * NR];
-                    // SAFETY: available() was checked by the callers; rows
-                    // r0..r0+r of x (n_in values from r·ldx each, asserted
-                    // above) and of y (from r·ldy, this panel's cols ≤ 32
-                    // from column p·32; the caller's contract) are in
-                    // bounds, and the panel slice holds n_in·32 values.
-                    unsafe {
-                        let xp = x.as_ptr().add(r0 * ldx);
-                        let yp = y.add(r0 * ldy + p * NR);
-                        let k = self.n_in;
-                        by_rows!(r, avx512::tile(xp, ldx, panel.as_ptr(), k, yp, ldy, cols, accumulate));
+        use crate::model::simd::Simd;
+        let simd = crate::model::simd::level();
+        let mr = if simd == Simd::Avx512 { MR } else { MR_NARROW };
+        let mut r0 = 0;
+        while r0 < m {
+            let r = (m - r0).min(mr);
+            for p in panels.clone() {
+                let cols = (self.n_out - p * NR).min(NR);
+                let panel = &self.panels[p * self.n_in * NR..(p + 1) * self.n_in * NR];
+                let k = self.n_in;
+                // SAFETY: the chosen path is supported (`simd::level` only
+                // picks those) and available() was checked by the callers;
+                // rows r0..r0+r of x (n_in values from r·ldx each, asserted
+                // above) and of y (from r·ldy, this panel's cols ≤ 32 from
+                // column p·32; the caller's contract) are in bounds, and the
+                // panel slice holds n_in·32 values.
+                unsafe {
+                    let xp = x.as_ptr().add(r0 * ldx);
+                    let yp = y.add(r0 * ldy + p * NR);
+                    match simd {
+                        #[cfg(target_arch = "x86_64")]
+                        Simd::Avx512 => by_rows!(r, avx512::tile(xp, ldx, panel.as_ptr(), k, yp, ldy, cols, accumulate)),
+                        #[cfg(target_arch = "x86_64")]
+                        Simd::Avx2 => by_rows_narrow!(r, avx2::tile(xp, ldx, panel.as_ptr(), k, yp, ldy, cols, accumulate)),
+                        #[cfg(target_arch = "aarch64")]
+                        Simd::Neon => by_rows_narrow!(r, neon::tile(xp, ldx, panel.as_ptr(), k, yp, ldy, cols, accumulate)),
+                        _ => {
+                            let _ = (xp, yp, k, cols, accumulate);
+                            unreachable!("packed kernel without a vector path")
+                        }
                     }
                 }
-                r0 += r;
+            }
+            r0 += r;
+        }
+    }
+}
+
+/// Adds (or writes) the first `n` values of `buf` to the `n` floats at `row`.
+///
+/// # Safety
+/// `row` points at `n` ≤ 16 writable `f32`s.
+#[inline(always)]
+unsafe fn store_row(row: *mut f32, buf: &[f32; 16], n: usize, accumulate: bool) {
+    for (c, &v) in buf.iter().enumerate().take(n) {
+        // SAFETY: c < n and `row` holds n values (the caller's contract).
+        unsafe {
+            let p = row.add(c);
+            *p = if accumulate { *p + v } else { v };
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+pub(crate) mod avx2 {
+    use std::arch::x86_64::*;
+
+    /// R (≤ 6) rows × up to 32 columns over the full depth k, as two
+    /// 16-column halves: y[r, c] (+)= Σ_kk x[r, kk] · panel[kk, c] for
+    /// r < R, c < `cols`. The same sums in the same order as the plain
+    /// product, in f32 with fused multiply-adds.
+    ///
+    /// # Safety
+    /// * The CPU supports AVX2 and FMA.
+    /// * `x` points at R rows of at least `k` readable `f32`s, row r starting
+    ///   at `x + r·ldx`.
+    /// * `panel` points at `k · 32` readable `f32`s (one packed panel).
+    /// * `y` points at R rows of at least `cols` writable `f32`s, row r
+    ///   starting at `y + r·ldy`, not aliasing `x` or `panel`; `cols ≤ 32`.
+    #[target_feature(enable = "avx2,fma")]
+    #[allow(clippy::too_many_arguments)]
+    pub unsafe fn tile<const R: usize>(x: *const f32, ldx: usize, panel: *const f32, k: usize, y: *mut f32, ldy: usize, cols: usize, accumulate: bool) {
+        for c0 in [0, 16] {
+            if c0 >= cols {
+                break;
+            }
+            let mut a0 = [_mm256_setzero_ps(); R];
+            let mut a1 = [_mm256_setzero_ps(); R];
+            // SAFETY: the loads read x rows up to k and the panel up to k·32
+            // (`# Safety`); the stores write `cols − c0` ≤ 16 values of each
+            // row from column c0, inside the rows' `cols`.
+            unsafe {
+                for kk in 0..k {
+                    let w = panel.add(kk * 32 + c0);
+                    let w0 = _mm256_loadu_ps(w);
+                    let w1 = _mm256_loadu_ps(w.add(8));
+                    for r in 0..R {
+                        let a = _mm256_set1_ps(*x.add(r * ldx + kk));
+                        a0[r] = _mm256_fmadd_ps(a, w0, a0[r]);
+                        a1[r] = _mm256_fmadd_ps(a, w1, a1[r]);
+                    }
+                }
+                let n = (cols - c0).min(16);
+                for r in 0..R {
+                    let mut buf = [0f32; 16];
+                    _mm256_storeu_ps(buf.as_mut_ptr(), a0[r]);
+                    _mm256_storeu_ps(buf.as_mut_ptr().add(8), a1[r]);
+                    super::store_row(y.add(r * ldy + c0), &buf, n, accumulate);
+                }
             }
         }
-        #[cfg(not(target_arch = "x86_64"))]
-        {
-            let _ = (y, accumulate, x, m, panels);
-            unreachable!("packed kernel needs AVX-512");
+    }
+}
+
+#[cfg(target_arch = "aarch64")]
+pub(crate) mod neon {
+    use std::arch::aarch64::*;
+
+    /// [`super::avx2::tile`] with four 4-lane NEON accumulators a row-half.
+    ///
+    /// # Safety
+    /// As [`super::avx2::tile`], with NEON in place of AVX2 and FMA.
+    #[target_feature(enable = "neon")]
+    #[allow(clippy::too_many_arguments)]
+    pub unsafe fn tile<const R: usize>(x: *const f32, ldx: usize, panel: *const f32, k: usize, y: *mut f32, ldy: usize, cols: usize, accumulate: bool) {
+        for c0 in [0, 16] {
+            if c0 >= cols {
+                break;
+            }
+            let mut acc = [[vdupq_n_f32(0.0); 4]; R];
+            // SAFETY: as in the AVX2 kernel: reads inside x's rows and the
+            // panel, writes `cols − c0` ≤ 16 values of each row from c0.
+            unsafe {
+                for kk in 0..k {
+                    let w = panel.add(kk * 32 + c0);
+                    let wv = [vld1q_f32(w), vld1q_f32(w.add(4)), vld1q_f32(w.add(8)), vld1q_f32(w.add(12))];
+                    for r in 0..R {
+                        let a = vdupq_n_f32(*x.add(r * ldx + kk));
+                        for q in 0..4 {
+                            acc[r][q] = vfmaq_f32(acc[r][q], wv[q], a);
+                        }
+                    }
+                }
+                let n = (cols - c0).min(16);
+                for r in 0..R {
+                    let mut buf = [0f32; 16];
+                    for q in 0..4 {
+                        vst1q_f32(buf.as_mut_ptr().add(4 * q), acc[r][q]);
+                    }
+                    super::store_row(y.add(r * ldy + c0), &buf, n, accumulate);
+                }
+            }
         }
     }
 }
@@ -303,7 +431,7 @@ mod tests {
     #[test]
     fn matches_a_plain_product_at_ragged_sizes() {
         if !available() {
-            eprintln!("no AVX-512 here: the packed kernel is not used");
+            eprintln!("no vector path here: the packed kernel is not used");
             return;
         }
         let mut s = 1u32;

@@ -79,11 +79,27 @@ impl Key {
 /// of the cost.
 pub const ROOT_ITERS: usize = 20;
 
+/// Where the optimisation of an in-between starts.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Start {
+    /// The learned key encoder's codes, then [`InbetweenConfig::polish`];
+    /// a prior without a usable encoder runs [`InbetweenConfig::tto`] from the SLERP.
+    #[default]
+    Learned,
+    /// The VAE's code of the SLERP in-between, then [`InbetweenConfig::tto`].
+    Slerp,
+}
+
 #[derive(Clone, Debug)]
 pub struct InbetweenConfig {
     pub fps: f32,
     pub alternatives: usize,
+    /// The full schedule, from the SLERP's code.
     pub tto: TtoConfig,
+    /// The short schedule, from the key encoder's codes.
+    pub polish: TtoConfig,
+    pub start: Start,
     /// Iterations of a second stage that adds λ_trans L_trans on the keyed
     /// root positions, with the global motion predictor in the loop (about
     /// 10× the cost of a first-stage iteration; 0 turns it off).
@@ -118,6 +134,8 @@ impl Default for InbetweenConfig {
             fps: 30.0,
             alternatives: 1,
             tto: TtoConfig::default(),
+            polish: TtoConfig::polish(tto::POLISH_ITERS),
+            start: Start::Learned,
             root_iters: ROOT_ITERS,
             sigma: 0.5,
             seed: 0,
@@ -128,6 +146,17 @@ impl Default for InbetweenConfig {
             reverse_backward: true,
             cache: None,
         }
+    }
+}
+
+impl InbetweenConfig {
+    /// `iters` iterations whichever start runs (None: each schedule's own).
+    pub fn iterations(mut self, iters: Option<usize>) -> Self {
+        if let Some(n) = iters {
+            self.tto.iters = n;
+            self.polish = TtoConfig { report_every: self.polish.report_every, ..TtoConfig::polish(n) };
+        }
+        self
     }
 }
 
@@ -274,11 +303,22 @@ fn solve_window(
     let anc = ancestors(&clip.skeleton, fcfg.root);
     let body: Vec<usize> = (0..nj).filter(|j| !anc.contains(j)).collect();
 
-    // Initialisation: encode the SLERP in-between of the keys.
+    // Initialisation: the key encoder's codes of the SLERP in-between of the
+    // keys and where they are, or the VAE's code of that SLERP.
     let slerp = slerp_inbetween(&seg, &key_idx)?;
     let slerp30 = slerp.resample(prior.meta.fps);
     let (w, _) = crate::motion::dataset::window(&slerp30, 0, slerp30.frames(), prior.window(), fcfg);
-    let (zl0, zg0) = prior.encode(std::slice::from_ref(&w))?;
+    let learned = match cfg.start {
+        Start::Learned => prior.encode_keys(&w, &key_mask(prior, &keys, &key_t)).transpose()?,
+        Start::Slerp => None,
+    };
+    let (zl0, zg0, schedule) = match learned {
+        Some((zl, zg)) => (zl, zg, &cfg.polish),
+        None => {
+            let (zl, zg) = prior.encode(std::slice::from_ref(&w))?;
+            (zl, zg, &cfg.tto)
+        }
+    };
 
     // A key deep inside a run of keys (the given context of a clip
     // in-between) says little about the frames being filled: weight each
@@ -389,34 +429,34 @@ fn solve_window(
             (noise(&zl0)?, noise(&zg0)?)
         });
     }
-    let per_answer = cfg.tto.iters + if root_stage.is_some() { cfg.root_iters } else { 0 };
+    let per_answer = schedule.iters + if root_stage.is_some() { cfg.root_iters } else { 0 };
     // One answer: main solve, root stage, decode at the requested rate, the
     // correction that makes the keys exact, back to the clip's world frame.
     let solve = |a: usize, on_progress: &mut dyn FnMut(&Progress)| -> Result<Solution, InbetweenError> {
         let (zl, zg) = &starts[a];
         let main = Stage {
             name: "main solve",
-            iters: cfg.tto.iters,
+            iters: schedule.iters,
             answer: a,
             answers,
             done_before: (a - first) * per_answer,
             total: (answers - first) * per_answer,
             ..Stage::default()
         };
-        let mut r = tto::optimise(zl, zg, &cfg.tto, &energy, cancel, &mut tto::in_stage(main, on_progress))?;
+        let mut r = tto::optimise(zl, zg, schedule, &energy, cancel, &mut tto::in_stage(main, on_progress))?;
         let mut non_finite_at = r.outcome.non_finite_at();
         if let Some(stage2) = root_stage.as_ref().filter(|_| non_finite_at.is_none()) {
-            let two = TtoConfig { iters: cfg.root_iters, lr: 0.02, milestones: vec![], ..cfg.tto.clone() };
+            let two = TtoConfig { iters: cfg.root_iters, lr: 0.02, milestones: vec![], ..schedule.clone() };
             let energy2 = |zl: &Tensor, zg: &Tensor| -> candle_core::Result<Vec<Term>> {
                 let mut t = energy(zl, zg)?;
                 t.push(stage2.term(zl, zg)?);
                 Ok(t)
             };
-            let root = Stage { name: "root path", iters: cfg.root_iters, done_before: main.done_before + cfg.tto.iters, ..main };
+            let root = Stage { name: "root path", iters: cfg.root_iters, done_before: main.done_before + schedule.iters, ..main };
             let r2 = tto::optimise(&r.z_l, &r.z_g, &two, &energy2, cancel, &mut tto::in_stage(root, on_progress))?;
             r.history.extend(r2.history);
             if let Some(i) = r2.outcome.non_finite_at() {
-                non_finite_at = Some(cfg.tto.iters + i);
+                non_finite_at = Some(schedule.iters + i);
             }
             r = tto::TtoResult { history: r.history, iters: r.iters + r2.iters, ..r2 };
         }
@@ -531,6 +571,18 @@ impl<'a> RootStage<'a> {
         let height = (d.height.index_select(&self.frames, 0)? - &self.target_height)?.abs()?.mean_all()?;
         Ok(Term { name: "trans", weight: crate::edit::tto::LAMBDA_TRANS, value: (floor + height)? })
     }
+}
+
+/// Which joints each model-rate frame of the window keys (the key encoder's mask).
+fn key_mask(prior: &Prior, keys: &[Key], key_t: &[f32]) -> crate::model::keyenc::KeyMask {
+    let root = prior.meta.features.root;
+    let mut m = crate::model::keyenc::KeyMask::new(prior.window(), prior.meta.config.joints);
+    for (k, &t) in keys.iter().zip(key_t) {
+        let f = (t * prior.meta.fps).round() as usize;
+        let orient = k.joints.as_ref().is_none_or(|js| js.contains(&root));
+        m.key(f, k.joints.as_deref(), orient);
+    }
+    m
 }
 
 /// Frames over which a key's weight falls by e, counted from the gap.

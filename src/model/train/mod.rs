@@ -10,6 +10,7 @@
 mod checkpoints;
 mod epoch;
 mod gmp;
+mod keys;
 mod profile;
 mod vae;
 
@@ -24,6 +25,7 @@ use super::prior::PriorError;
 use crate::motion::dataset::{DatasetError, WindowConfig};
 
 pub use gmp::{integrate, train_gmp};
+pub use keys::{Pattern, draw_pattern, train_keys};
 pub use profile::profile_step;
 pub use vae::train;
 
@@ -107,6 +109,9 @@ pub struct TrainConfig {
     /// backwards keeps its contacts (a planted foot stays planted) and
     /// teaches the prior the backward step it otherwise barely knows.
     pub reversed: bool,
+    /// Key encoder only: the prior whose codes it learns to produce (its
+    /// decoder is frozen in the loss); default `--init`, else `assets/`.
+    pub keys_prior: Option<PathBuf>,
 }
 
 impl Default for TrainConfig {
@@ -132,6 +137,7 @@ impl Default for TrainConfig {
             gmp_mirrored: false,
             gmp_decoded_only: false,
             reversed: false,
+            keys_prior: None,
         }
     }
 }
@@ -173,6 +179,8 @@ pub enum Stem {
     Nemf,
     /// The global motion predictor (`gmp.*`).
     Gmp,
+    /// The key encoder (`keys.*`).
+    Keys,
 }
 
 impl Stem {
@@ -180,6 +188,7 @@ impl Stem {
         match self {
             Stem::Nemf => "nemf",
             Stem::Gmp => "gmp",
+            Stem::Keys => "keys",
         }
     }
 }
