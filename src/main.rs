@@ -46,6 +46,11 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
+    // A forced vector path this CPU lacks is refused before any kernel runs.
+    if let Err(e) = nemf::model::simd::select() {
+        eprintln!("error: {e}");
+        return ExitCode::from(2);
+    }
     match cli::run(parsed.cmd) {
         Ok(()) => ExitCode::SUCCESS,
         // A reader that closed the pipe (`nemf fk F | head`) is not an error.

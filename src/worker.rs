@@ -197,6 +197,11 @@ pub enum Event {
     ModelUnavailable {
         error: String,
     },
+    /// The model loaded without a part it can do without (the key
+    /// encoder): what the user should know.
+    ModelWarning {
+        warning: String,
+    },
 }
 
 struct Request {
@@ -292,10 +297,14 @@ fn run(load: Loader, rx: Receiver<Request>, tx: Sender<Event>, latest: Latest) {
     // job, which tries again.
     let mut prior: Option<Prior> = load().ok();
     if let Some(p) = &prior {
+        if let Some(warning) = p.keys.warning() {
+            let _ = tx.send(Event::ModelWarning { warning });
+        }
         crate::edit::warm::warm_up(p);
     }
     // Windows of long in-betweens already solved: an edit re-solves only those it touches.
     let cache = Arc::new(Mutex::new(crate::edit::long::WindowCache::default()));
+    let mut warm = WarmStarts::new();
     while let Ok(req) = rx.recv() {
         let current = latest.lock().unwrap_or_else(|e| e.into_inner()).get(&req.target).map(|(id, _)| *id);
         if current != Some(req.id) || req.cancel.load(Ordering::Relaxed) {
@@ -304,7 +313,12 @@ fn run(load: Loader, rx: Receiver<Request>, tx: Sender<Event>, latest: Latest) {
         }
         if prior.is_none() {
             match load() {
-                Ok(p) => prior = Some(p),
+                Ok(p) => {
+                    if let Some(warning) = p.keys.warning() {
+                        let _ = tx.send(Event::ModelWarning { warning });
+                    }
+                    prior = Some(p)
+                }
                 Err(e) => {
                     let _ = tx.send(Event::ModelUnavailable { error: e.to_string() });
                     let _ = tx.send(Event::Failed { id: req.id, target: req.target, error: e.to_string() });
@@ -314,7 +328,7 @@ fn run(load: Loader, rx: Receiver<Request>, tx: Sender<Event>, latest: Latest) {
         }
         let p = prior.as_ref().expect("loaded above");
         let _ = tx.send(Event::Started { id: req.id, target: req.target.clone(), what: req.job.kind() });
-        let outcome = catch_unwind(AssertUnwindSafe(|| execute(p, &req, &tx, &cache)));
+        let outcome = catch_unwind(AssertUnwindSafe(|| execute(p, &req, &tx, &cache, &mut warm)));
         match outcome {
             Ok(Ok(Some(Output { motion, loss, alternatives, note }))) => {
                 let alternatives = alternatives.into_iter().map(Arc::new).collect();
@@ -331,6 +345,7 @@ fn run(load: Loader, rx: Receiver<Request>, tx: Sender<Event>, latest: Latest) {
                 let _ = tx.send(Event::Failed { id: req.id, target: req.target, error: format!("the worker crashed ({msg}); it restarted") });
                 // The model may hold half-updated state: rebuild it for the next job.
                 prior = None;
+                warm.clear();
             }
         }
     }
@@ -378,7 +393,16 @@ fn preview(p: &Prior, clip: &Motion, first: usize, last: usize, pr: &crate::edit
 const PREVIEW_INTERVAL: std::time::Duration = std::time::Duration::from_millis(40);
 
 /// Runs one job; `Ok(None)` when it was cancelled.
-fn execute(p: &Prior, req: &Request, tx: &Sender<Event>, cache: &Arc<Mutex<crate::edit::long::WindowCache>>) -> Result<Option<Output>, JobError> {
+/// The codes of each target's last in-between, the warm start of its next.
+type WarmStarts = std::collections::HashMap<String, crate::edit::inbetween::WarmStart>;
+
+fn execute(
+    p: &Prior,
+    req: &Request,
+    tx: &Sender<Event>,
+    cache: &Arc<Mutex<crate::edit::long::WindowCache>>,
+    warm: &mut WarmStarts,
+) -> Result<Option<Output>, JobError> {
     let cancel = &req.cancel;
     let (id, target) = (req.id, req.target.clone());
     match &req.job {
@@ -407,7 +431,10 @@ fn execute(p: &Prior, req: &Request, tx: &Sender<Event>, cache: &Arc<Mutex<crate
             let (on_prior, rig) = crate::edit::foreign::onto_prior(p, clip, map.as_ref()).map_err(crate::model::prior::PriorError::from)?;
             let base = rig.as_ref().map(|_| clip.resample(cfg.fps));
             let mut last_preview: Option<std::time::Instant> = None;
+            // The latest stage reported, for the main answer's own report.
+            let last_stage = std::cell::Cell::new(crate::edit::tto::Stage::default());
             let mut on = |pr: &crate::edit::tto::Progress| {
+                last_stage.set(pr.stage);
                 // On a long span the code being solved covers its own window only.
                 let (first, last) = pr.stage.window.map_or((first, last), |w| (w.first, w.last));
                 // Previews of the main answer only (the viewport shows no
@@ -425,11 +452,21 @@ fn execute(p: &Prior, req: &Request, tx: &Sender<Event>, cache: &Arc<Mutex<crate
                 };
                 let _ = tx.send(Event::Progress { id, target: target.clone(), iter: pr.iter, loss: pr.loss, stage: pr.stage, motion });
             };
-            let cfg = &InbetweenConfig { cache: Some(cache.clone()), ..cfg.clone() };
-            let r = crate::edit::foreign::inbetween(p, clip, map.as_ref(), keys, cfg, cancel, &mut on)?;
+            // An edit re-solves from the codes of the result it changes
+            // (where they fit the new keys better than a fresh start).
+            let cfg = &InbetweenConfig { cache: Some(cache.clone()), warm: cfg.warm.clone().or_else(|| warm.get(&target).cloned()), ..cfg.clone() };
+            // The main answer is shown as soon as it is solved; its
+            // alternatives follow in the same job.
+            let mut main_done = |r: &crate::edit::inbetween::Inbetween| {
+                let stage = crate::edit::tto::Stage { name: "main answer", answers: cfg.alternatives.max(1), ..last_stage.get() };
+                let motion = Some(Arc::new(r.splice(clip, 0)));
+                let _ = tx.send(Event::Progress { id, target: target.clone(), iter: stage.iters, loss: r.solutions[0].energy, stage, motion });
+            };
+            let r = crate::edit::foreign::inbetween_main_first(p, clip, map.as_ref(), keys, cfg, cancel, &mut on, &mut main_done)?;
             if cancel.load(Ordering::Relaxed) {
                 return Ok(None);
             }
+            warm.insert(target.clone(), r.solutions[0].codes.clone());
             let loss = r.solutions[0].energy;
             let alternatives = (1..r.solutions.len()).map(|i| r.splice(clip, i)).collect();
             let note = non_finite_note(r.solutions[0].non_finite_at);

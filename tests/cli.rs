@@ -147,3 +147,65 @@ fn mirror_swaps_sides_and_refuses_what_it_cannot_read() {
     assert!(err.starts_with(&format!("error: {bad}:0:")) && err.contains("leg"), "{err}");
     assert!(!never.exists());
 }
+
+#[test]
+fn a_forced_vector_path_the_cpu_lacks_is_refused_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = write(dir.path(), "walk.bvh", &nemf::motion::bvh::write(&common::walk(5, 30.0), None));
+    let run = |v: &str| Command::new(env!("CARGO_BIN_EXE_nemf")).args(["info", &p]).env("NEMF_SIMD", v).output().unwrap();
+    let out = run("sse9");
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("NEMF_SIMD=sse9"), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(run("portable").status.success(), "the plain path runs everywhere");
+    for path in [nemf::model::simd::Simd::Avx512, nemf::model::simd::Simd::Avx2, nemf::model::simd::Simd::Neon] {
+        let out = run(path.name());
+        if path.supported() {
+            assert!(out.status.success(), "{}: {}", path.name(), String::from_utf8_lossy(&out.stderr));
+        } else {
+            assert_eq!(out.status.code(), Some(2), "{}", path.name());
+            let err = String::from_utf8_lossy(&out.stderr);
+            assert!(err.starts_with("error: ") && err.contains(path.name()) && err.lines().count() == 1, "{err}");
+        }
+    }
+}
+
+/// Each subcommand's help says what it takes: the formats and the
+/// subcommands of its own.
+#[test]
+fn help_names_the_formats_and_subcommands() {
+    let help = |args: &[&str]| {
+        let out = nemf(args);
+        assert!(out.status.success(), "{args:?}");
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    };
+    let top = help(&["--help"]);
+    for line in ["info", "convert", "fk"] {
+        let l = top.lines().find(|l| l.trim_start().starts_with(line)).unwrap_or_else(|| panic!("no `{line}` in --help"));
+        assert!(l.contains("BVH") && l.contains("glTF"), "{l}");
+    }
+    let bench = top.lines().find(|l| l.trim_start().starts_with("bench")).unwrap();
+    let eval = top.lines().find(|l| l.trim_start().starts_with("eval")).unwrap();
+    for (line, sub) in [(bench, "bench"), (eval, "eval")] {
+        let own = help(&[sub, "--help"]);
+        let listed: Vec<&str> = own
+            .lines()
+            .skip_while(|l| !l.starts_with("Commands:"))
+            .skip(1)
+            .take_while(|l| l.starts_with("  "))
+            .filter_map(|l| l.split_whitespace().next())
+            .filter(|c| *c != "help")
+            .collect();
+        assert!(!listed.is_empty(), "{sub} lists its subcommands");
+        for c in listed {
+            assert!(line.contains(&format!("`{c}`")), "`nemf --help` line for {sub} names `{c}`: {line}");
+        }
+    }
+    for (cmd, words) in
+        [("info", &["BVH", "glTF"][..]), ("convert", &["BVH", "glTF"]), ("train-keys", &["key encoder"]), ("inbetween", &["--start", "learned", "slerp"])]
+    {
+        let h = help(&[cmd, "--help"]);
+        for w in words {
+            assert!(h.contains(w), "`nemf {cmd} --help` names {w}");
+        }
+    }
+}

@@ -581,6 +581,8 @@ fn undo_ends_a_running_job_and_blend_says_what_it_did() {
     drop_file(&mut h, &b);
     h.state_mut().timeline.playing = false;
     h.state_mut().doc.settings.iterations = 2000;
+    // The full schedule (a long job to cancel), not the key encoder's polish.
+    h.state_mut().doc.settings.learned_start = false;
     seek(&mut h, 0);
     h.key_press(egui::Key::I);
     h.step();

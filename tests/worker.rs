@@ -36,7 +36,12 @@ fn newer_job_cancels_older_and_progress_streams() {
     let prior = Prior::load_default().unwrap();
     let clip = Arc::new(nemf::edit::sample::sample(&prior, 80, 30.0, 4).unwrap());
     let keys: Vec<Key> = [0, 40, 79].into_iter().map(Key::full).collect();
-    let slow = InbetweenConfig { tto: TtoConfig { iters: 5000, report_every: 5, ..Default::default() }, root_iters: 0, ..Default::default() };
+    let slow = InbetweenConfig {
+        tto: TtoConfig { iters: 5000, report_every: 5, ..Default::default() },
+        start: nemf::edit::inbetween::Start::Slerp,
+        root_iters: 0,
+        ..Default::default()
+    };
     let first = w.submit("clip", Job::Inbetween { clip: clip.clone(), keys: keys.clone(), cfg: slow, map: None });
     // Let the first job start and stream, then replace it.
     let early = until(&w, |e| matches!(e, Event::Progress { .. }));

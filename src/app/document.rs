@@ -75,6 +75,11 @@ pub struct Settings {
     /// (`edit::footlock::clean`); projects from before it was a setting: on.
     #[serde(default = "on")]
     pub foot_cleanup: bool,
+    /// In-betweens start from the learned key encoder and polish briefly
+    /// (off: the full schedule of `iterations` from SLERP); projects from
+    /// before it was a setting: on.
+    #[serde(default = "on")]
+    pub learned_start: bool,
 }
 
 fn on() -> bool {
@@ -83,7 +88,7 @@ fn on() -> bool {
 
 impl Default for Settings {
     fn default() -> Self {
-        Settings { rate: 30.0, looping: true, iterations: 600, alternatives: 3, foot_cleanup: true }
+        Settings { rate: 30.0, looping: true, iterations: 600, alternatives: 3, foot_cleanup: true, learned_start: true }
     }
 }
 
@@ -331,5 +336,17 @@ mod tests {
         let old = text.replace(r#","foot_cleanup":false"#, "");
         assert_ne!(old, text, "{text}");
         assert!(from_json(&old, "old.json").unwrap().settings.foot_cleanup);
+    }
+
+    #[test]
+    fn the_learned_start_setting_is_saved_and_on_in_older_projects() {
+        let mut doc = Document::default();
+        doc.add_clip("walk".into(), None, clip());
+        doc.settings.learned_start = false;
+        let text = to_json(&doc);
+        assert!(!from_json(&text, "p.json").unwrap().settings.learned_start);
+        let old = text.replace(r#","learned_start":false"#, "");
+        assert_ne!(old, text, "{text}");
+        assert!(from_json(&old, "old.json").unwrap().settings.learned_start);
     }
 }

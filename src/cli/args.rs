@@ -19,11 +19,11 @@ pub struct Cli {
 
 #[derive(Subcommand)]
 pub enum Cmd {
-    /// Joint count, frame count, frame rate and joint names of a BVH file.
+    /// Joint count, frame count, frame rate and joint names of a motion file (BVH, glTF .gltf/.glb).
     Info(FileArgs),
-    /// World joint positions of every frame, in the file's units.
+    /// World joint positions of every frame of a motion file (BVH, glTF), in the file's units.
     Fk(FileArgs),
-    /// Rewrite a BVH file, optionally resampled or with another Euler order.
+    /// Rewrite a motion file as BVH or glTF (by OUTPUT's extension), optionally resampled or with another Euler order.
     Convert(ConvertArgs),
     /// Train the generative NeMF (resumable; checkpoints in OUT).
     Train(TrainArgs),
@@ -37,7 +37,7 @@ pub enum Cmd {
     FitLatent(FitLatentArgs),
     /// Copy a checkpoint's weights (as f16) into the shipped assets folder.
     Export(ExportArgs),
-    /// Evaluate the prior: `recon --data DIR`.
+    /// Evaluate the prior: `recon`, `inbetween`, `sample`, `retarget`, `precision` (each `--data DIR`).
     Eval {
         #[command(subcommand)]
         what: EvalCmd,
@@ -67,7 +67,7 @@ pub enum Cmd {
         /// A BVH, glTF or project (.nemf.json) file to open.
         file: Option<PathBuf>,
     },
-    /// Benchmarks: `load --data DIR` or `fk`.
+    /// Benchmarks: `tto` and `renav` (the editing loop), `load`, `train-step`, `roundtrip`, `render`, `fk`.
     Bench {
         #[command(subcommand)]
         what: BenchCmd,
@@ -266,8 +266,9 @@ pub struct EvalInbetweenArgs {
     /// Where each solve starts (see `nemf inbetween --start`).
     #[arg(long, value_enum, default_value_t = nemf::edit::inbetween::Start::Learned)]
     pub start: nemf::edit::inbetween::Start,
-    #[arg(long, default_value_t = nemf::edit::inbetween::ROOT_ITERS)]
-    pub root_iters: usize,
+    /// Root-stage iterations (default: 5 after the key encoder's start, 20 after SLERP's).
+    #[arg(long)]
+    pub root_iters: Option<usize>,
     /// Leave the root path as the predictor and the key correction make it
     /// (no re-timing by the stance foot; for comparison).
     #[arg(long)]
@@ -377,8 +378,9 @@ pub struct InbetweenArgs {
     pub start: nemf::edit::inbetween::Start,
     /// Iterations of the second stage that fits the keyed root positions
     /// through the global motion predictor (0: off).
-    #[arg(long, default_value_t = nemf::edit::inbetween::ROOT_ITERS)]
-    pub root_iters: usize,
+    /// Root-stage iterations (default: 5 after the key encoder's start, 20 after SLERP's).
+    #[arg(long)]
+    pub root_iters: Option<usize>,
     /// Leave the feet as the prior decodes them: no stance-foot pins, no
     /// lift of a foot dragged along the floor (for comparison).
     #[arg(long)]

@@ -98,6 +98,16 @@ fn load_prior(path: Option<&Path>) -> Result<nemf::model::prior::Prior> {
     })
 }
 
+/// Says on stderr when in-betweening cannot start from the key encoder
+/// (missing, damaged or another model's: the message names the file).
+fn warn_without_key_encoder(prior: &nemf::model::prior::Prior, start: nemf::edit::inbetween::Start) {
+    if start == nemf::edit::inbetween::Start::Learned
+        && let Some(w) = prior.keys.warning()
+    {
+        eprintln!("warning: {w}");
+    }
+}
+
 /// Says on stderr when `--from data` falls back to N(0, I).
 fn warn_if_unfitted(prior: &nemf::model::prior::Prior, from: nemf::edit::sample::SampleFrom) {
     if from == nemf::edit::sample::SampleFrom::Data && prior.latent.is_none() {

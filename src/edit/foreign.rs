@@ -119,6 +119,31 @@ fn key_errors(span: &Motion, clip: &Motion, keys: &[Key], first: usize) -> (f32,
 
 /// In-betweening of a clip on any mapped skeleton; the result's spans are on
 /// the clip's own skeleton, every key exact on every joint.
+/// [`inbetween`] as the studio runs it: the main answer alone first (on
+/// every core), handed to `on_main` with the clip spliced, then its
+/// alternatives — the same ones as in one run — all in the result.
+#[allow(clippy::too_many_arguments)]
+pub fn inbetween_main_first(
+    prior: &Prior,
+    clip: &Motion,
+    map: Option<&MapFile>,
+    keys: &[Key],
+    cfg: &InbetweenConfig,
+    cancel: &AtomicBool,
+    on_progress: &mut dyn FnMut(&Progress),
+    on_main: &mut dyn FnMut(&Inbetween),
+) -> Result<Inbetween, InbetweenError> {
+    let main_cfg = InbetweenConfig { alternatives: 1, first_answer: 0, ..cfg.clone() };
+    let mut r = inbetween(prior, clip, map, keys, &main_cfg, cancel, on_progress)?;
+    on_main(&r);
+    if cfg.alternatives > 1 && !cancel.load(std::sync::atomic::Ordering::Relaxed) {
+        let alt_cfg = InbetweenConfig { first_answer: 1, ..cfg.clone() };
+        let alts = inbetween(prior, clip, map, keys, &alt_cfg, cancel, on_progress)?;
+        r.solutions.extend(alts.solutions);
+    }
+    Ok(r)
+}
+
 pub fn inbetween(
     prior: &Prior,
     clip: &Motion,

@@ -198,7 +198,8 @@ pub fn inbetween(
     let solve = |index: usize, report: &mut dyn FnMut(&Progress)| {
         let (s, e) = plan[index];
         let mark = WindowMark { index, count, first: frames[s], last: frames[e] };
-        let one = InbetweenConfig { cache: None, ..cfg.clone() };
+        // A warm start is one window's codes: none for the windows of a long span.
+        let one = InbetweenConfig { cache: None, warm: None, ..cfg.clone() };
         super::inbetween::inbetween_window(prior, clip, &keys[s..=e], &one, cancel, &mut |p| report(&in_window(p, mark))).map(|r| r.solutions)
     };
     for (index, r) in crate::parallel::run_pieces(&todo, cancel, on_progress, &solve) {

@@ -113,6 +113,13 @@ pub fn roundtrip(dir: &Path) -> Result<RoundtripBench, dataset::DatasetError> {
 
 #[derive(Debug, serde::Serialize)]
 pub struct TtoBench {
+    /// The kernels' vector path that ran (`NEMF_SIMD`).
+    pub simd: crate::model::simd::Simd,
+    /// Where the studio's solves started: the key encoder or SLERP (no encoder).
+    pub start: &'static str,
+    /// From the key release to the main answer solved, corrected and
+    /// spliced (the studio shows it then; its alternatives follow).
+    pub first_answer_ms: f64,
     /// Length of the shot (`--frames`).
     pub frames: usize,
     pub first_result_ms: f64,
@@ -120,7 +127,7 @@ pub struct TtoBench {
     pub ms_per_iter: f64,
     pub decode_2400_frames_ms: f64,
     /// What the studio runs when a key is released, start to finish: the
-    /// main answer and its two alternatives (one job, solved at once), every
+    /// main answer and then its two alternatives (one job), every
     /// stage, each answer decoded, corrected and spliced at the playback rate (30 fps).
     pub converged_ms: f64,
     /// Its stages in order; a stage lasts from its first report to the
@@ -129,7 +136,8 @@ pub struct TtoBench {
     /// Model windows covering the keys.
     pub windows: usize,
     /// The same solve after one key in the middle changes its pose: only the
-    /// windows holding that key are solved again.
+    /// windows holding that key are solved again, a one-window shot from the
+    /// codes of the answer it changes (the worker's warm start).
     pub edit_converged_ms: f64,
     pub edit_windows_solved: usize,
 }
@@ -214,20 +222,27 @@ fn converged(
     clip: &crate::motion::Motion,
     keys: &[crate::edit::inbetween::Key],
     cache: Option<std::sync::Arc<std::sync::Mutex<crate::edit::long::WindowCache>>>,
-) -> Result<(f64, Vec<StageTime>), crate::edit::inbetween::InbetweenError> {
-    use crate::edit::inbetween::{InbetweenConfig, inbetween};
+    warm: Option<crate::edit::inbetween::WarmStart>,
+) -> Result<(f64, Vec<StageTime>, f64, crate::edit::inbetween::WarmStart), crate::edit::inbetween::InbetweenError> {
+    use crate::edit::inbetween::InbetweenConfig;
     use crate::edit::tto::TtoConfig;
     let iters = 600;
     let tto = TtoConfig { iters, report_every: 10, milestones: vec![iters / 3, 2 * iters / 3], ..TtoConfig::default() };
-    // As the studio: the main answer and its two alternatives in one job, solved at once.
-    let cfg = InbetweenConfig { fps: 30.0, alternatives: 3, tto, cache, ..InbetweenConfig::default() };
+    // As the studio: the main answer, shown when solved, then its two
+    // alternatives, in one job.
+    let cfg = InbetweenConfig { fps: 30.0, alternatives: 3, tto, cache, warm, ..InbetweenConfig::default() };
     let cancel = std::sync::atomic::AtomicBool::new(false);
     let mut clock = StageClock::new();
-    let r = inbetween(prior, clip, keys, &cfg, &cancel, &mut |p| clock.report(&p.stage))?;
-    let spliced: Vec<_> = (0..r.solutions.len()).map(|i| r.splice(clip, i)).collect();
+    let t0 = Instant::now();
+    let mut first_answer = 0.0;
+    let r = crate::edit::foreign::inbetween_main_first(prior, clip, None, keys, &cfg, &cancel, &mut |p| clock.report(&p.stage), &mut |r| {
+        std::hint::black_box(r.splice(clip, 0));
+        first_answer = t0.elapsed().as_secs_f64() * 1e3;
+    })?;
+    let spliced: Vec<_> = (1..r.solutions.len()).map(|i| r.splice(clip, i)).collect();
     std::hint::black_box(&spliced);
     let (total, stages) = clock.finish();
-    Ok((total, stages))
+    Ok((total, stages, first_answer, r.solutions[0].codes.clone()))
 }
 
 /// A clip of `frames` frames from the prior: 128-frame samples end to end
@@ -255,9 +270,9 @@ pub fn tto(prior: &crate::model::prior::Prior, frames: usize) -> Result<TtoBench
     crate::edit::warm::warm_up(prior);
     let clip = long_clip(prior, frames.max(2))?;
     let keys: Vec<Key> = (0..clip.frames()).step_by(20).map(Key::full).collect();
-    // The 600-iteration loop the editor streams; the optional root stage
-    // (predictor in the loop) is timed separately in the README.
-    let cfg = InbetweenConfig { root_iters: 0, ..Default::default() };
+    // The full 600-iteration schedule from SLERP's code (without the root
+    // stage): the loop's speed, comparable across models.
+    let cfg = InbetweenConfig { root_iters: 0, start: crate::edit::inbetween::Start::Slerp, ..Default::default() };
     let cancel = std::sync::atomic::AtomicBool::new(false);
     let t = Instant::now();
     let mut first = None;
@@ -277,15 +292,19 @@ pub fn tto(prior: &crate::model::prior::Prior, frames: usize) -> Result<TtoBench
         best = best.min(t.elapsed().as_secs_f64() * 1e3);
     }
     let cache = std::sync::Arc::new(std::sync::Mutex::new(crate::edit::long::WindowCache::default()));
-    let (converged_ms, stages) = converged(prior, &clip, &keys, Some(cache.clone()))?;
+    let (converged_ms, stages, first_answer_ms, codes) = converged(prior, &clip, &keys, Some(cache.clone()), None)?;
     // An edit in the middle: one key takes another frame's pose; only the
     // windows holding it are solved again (the others come from the cache).
     let mut edited = clip.clone();
     let mid = keys[keys.len() / 2].frame;
     edited.copy_frame_from(mid, &clip, (mid + 7).min(clip.frames() - 1));
     let windows = stage_windows(&stages);
-    let (edit_ms, edit_stages) = converged(prior, &edited, &keys, Some(cache))?;
+    // As the studio's worker: the edit starts warm from the answer it changes.
+    let (edit_ms, edit_stages, _, _) = converged(prior, &edited, &keys, Some(cache), (frames <= prior.window()).then_some(codes))?;
     Ok(TtoBench {
+        simd: crate::model::simd::level(),
+        start: if matches!(prior.keys, crate::model::prior::KeyEncoderState::Ready(_)) { "learned" } else { "slerp" },
+        first_answer_ms,
         frames: clip.frames(),
         first_result_ms: first.unwrap_or(total),
         iters_600_ms: total,
@@ -301,6 +320,8 @@ pub fn tto(prior: &crate::model::prior::Prior, frames: usize) -> Result<TtoBench
 
 #[derive(Debug, serde::Serialize)]
 pub struct RenavBench {
+    /// The kernels' vector path that ran (`NEMF_SIMD`).
+    pub simd: crate::model::simd::Simd,
     /// From the request to the first streamed report.
     pub first_result_ms: f64,
     /// The whole re-navigation the studio runs when a path is drawn (300
@@ -333,7 +354,13 @@ pub fn renav(prior: &crate::model::prior::Prior) -> Result<RenavBench, crate::ed
     let first = clock.first_report_ms();
     let (total, stages) = clock.finish();
     let first = first.unwrap_or(total);
-    Ok(RenavBench { first_result_ms: first, converged_ms: total, stages, path_err_cm: (out.path_err * prior.meta.cm_per_unit) as f64 })
+    Ok(RenavBench {
+        simd: crate::model::simd::level(),
+        first_result_ms: first,
+        converged_ms: total,
+        stages,
+        path_err_cm: (out.path_err * prior.meta.cm_per_unit) as f64,
+    })
 }
 
 #[derive(Debug, serde::Serialize)]

@@ -117,7 +117,8 @@ pub struct InbetweenArgs {
     /// None: each start's own schedule.
     pub iters: Option<usize>,
     pub start: crate::edit::inbetween::Start,
-    pub root_iters: usize,
+    /// None: each start's own.
+    pub root_iters: Option<usize>,
     /// Re-time the root path by the stance foot (`edit::plant`).
     pub plant_root: bool,
     /// [`crate::edit::inbetween::InbetweenConfig::foot_cleanup`].
@@ -281,13 +282,13 @@ pub fn inbetween(prior: &Prior, ex: &Extractor, dir: &Path, args: &InbetweenArgs
                 fps: prior.meta.fps,
                 alternatives: 1,
                 start: args.start,
-                root_iters: args.root_iters,
                 plant_root: args.plant_root,
                 foot_cleanup: args.foot_cleanup,
                 reverse_backward: args.reverse_backward,
                 ..InbetweenConfig::default()
             }
-            .iterations(args.iters);
+            .iterations(args.iters)
+            .root_iterations(args.root_iters);
             let kk: Vec<Key> = keys.iter().map(|&f| Key::full(f)).collect();
             let r = inbetween::inbetween(prior, &gt, &kk, &cfg, &cancel, &mut |_| {}).map_err(|e| TaskEvalError::Clip(name.clone(), e.to_string()))?;
             kraw += r.solutions[0].key_err_deg_raw as f64;

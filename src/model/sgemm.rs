@@ -84,10 +84,19 @@ pub struct Packed {
     pub n_out: usize,
     pub n_in: usize,
     panels: Vec<f32>,
+    /// The vector path its products take (the process's, unless a test chose).
+    simd: crate::model::simd::Simd,
 }
 
 impl Packed {
     pub fn new(w: &[f32], n_out: usize, n_in: usize) -> Self {
+        Self::for_path(w, n_out, n_in, crate::model::simd::level())
+    }
+
+    /// Packed for a given vector path (the reference tests run each one the
+    /// CPU supports); panics on a path without a kernel or unsupported here.
+    pub fn for_path(w: &[f32], n_out: usize, n_in: usize, simd: crate::model::simd::Simd) -> Self {
+        assert!(simd != crate::model::simd::Simd::Portable && simd.supported(), "no packed kernel for {simd:?} on this CPU");
         assert_eq!(w.len(), n_out * n_in);
         let np = n_out.div_ceil(NR);
         let mut panels = vec![0f32; np * n_in * NR];
@@ -97,18 +106,23 @@ impl Packed {
                 panels[(p * n_in + i) * NR + c] = w[o * n_in + i];
             }
         }
-        Packed { n_out, n_in, panels }
+        Packed { n_out, n_in, panels, simd }
     }
 
     /// Packs Wᵀ, for products with W itself (dy·W in a backward pass).
     pub fn transposed(w: &[f32], n_out: usize, n_in: usize) -> Self {
+        Self::transposed_for(w, n_out, n_in, crate::model::simd::level())
+    }
+
+    /// [`Packed::transposed`] for a given vector path.
+    pub fn transposed_for(w: &[f32], n_out: usize, n_in: usize, simd: crate::model::simd::Simd) -> Self {
         let mut t = vec![0f32; w.len()];
         for o in 0..n_out {
             for i in 0..n_in {
                 t[i * n_out + o] = w[o * n_in + i];
             }
         }
-        Packed::new(&t, n_in, n_out)
+        Packed::for_path(&t, n_in, n_out, simd)
     }
 
     /// y (m × n_out) = x (m × n_in) · Wᵀ, or y += … when `accumulate`.
@@ -197,7 +211,7 @@ impl Packed {
         assert_eq!(self.panels.len(), self.n_out.div_ceil(NR) * self.n_in * NR, "rows: panels do not match the shape");
         assert!(panels.end <= self.n_out.div_ceil(NR));
         use crate::model::simd::Simd;
-        let simd = crate::model::simd::level();
+        let simd = self.simd;
         let mr = if simd == Simd::Avx512 { MR } else { MR_NARROW };
         let mut r0 = 0;
         while r0 < m {
@@ -206,8 +220,7 @@ impl Packed {
                 let cols = (self.n_out - p * NR).min(NR);
                 let panel = &self.panels[p * self.n_in * NR..(p + 1) * self.n_in * NR];
                 let k = self.n_in;
-                // SAFETY: the chosen path is supported (`simd::level` only
-                // picks those) and available() was checked by the callers;
+                // SAFETY: the path is supported (checked in `for_path`);
                 // rows r0..r0+r of x (n_in values from r·ldx each, asserted
                 // above) and of y (from r·ldy, this panel's cols ≤ 32 from
                 // column p·32; the caller's contract) are in bounds, and the
@@ -428,12 +441,21 @@ mod tests {
         y
     }
 
+    /// Every vector path this CPU supports (AVX-512, AVX2, NEON), each
+    /// against the plain product.
     #[test]
     fn matches_a_plain_product_at_ragged_sizes() {
-        if !available() {
+        use crate::model::simd::Simd;
+        let paths: Vec<Simd> = [Simd::Avx512, Simd::Avx2, Simd::Neon].into_iter().filter(|p| p.supported()).collect();
+        if paths.is_empty() {
             eprintln!("no vector path here: the packed kernel is not used");
-            return;
         }
+        for path in paths {
+            matches_a_plain_product_on(path);
+        }
+    }
+
+    fn matches_a_plain_product_on(path: crate::model::simd::Simd) {
         let mut s = 1u32;
         let mut rnd = || {
             s = s.wrapping_mul(1664525).wrapping_add(1013904223);
@@ -443,11 +465,11 @@ mod tests {
             let w: Vec<f32> = (0..n_out * n_in).map(|_| rnd()).collect();
             let x: Vec<f32> = (0..m * n_in).map(|_| rnd()).collect();
             let want = reference(&w, n_out, n_in, &x, m);
-            let p = Packed::new(&w, n_out, n_in);
+            let p = Packed::for_path(&w, n_out, n_in, path);
             let mut y = vec![f32::NAN; m * n_out];
             p.apply(&mut y, false, &x, m, threads);
             let d = y.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
-            assert!(d < 1e-4, "{m}×{n_in}·{n_in}×{n_out}: max error {d}");
+            assert!(d < 1e-4, "{path:?} {m}×{n_in}·{n_in}×{n_out}: max error {d}");
             // Accumulating adds onto what is there.
             let mut y2 = vec![1f32; m * n_out];
             p.apply(&mut y2, true, &x, m, threads);
@@ -484,7 +506,7 @@ mod tests {
             }
             let want = reference(&wt, n_in, n_out, &dy, m);
             let mut y3 = vec![0f32; m * n_in];
-            Packed::transposed(&w, n_out, n_in).apply(&mut y3, false, &dy, m, threads);
+            Packed::transposed_for(&w, n_out, n_in, path).apply(&mut y3, false, &dy, m, threads);
             let d = y3.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
             assert!(d < 1e-4, "transposed: max error {d}");
         }

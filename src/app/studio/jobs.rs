@@ -22,6 +22,9 @@ const RESULT: &str = "result";
 const STARTUP: &str = "startup";
 /// Minimum time between live re-submissions while the mouse drags.
 const LIVE_INTERVAL: Duration = Duration::from_millis(120);
+/// Polish iterations of a live re-solve while a key is dragged (the key
+/// encoder's start is close already; the release polishes fully).
+const LIVE_POLISH_ITERS: usize = 30;
 
 /// The worker and the jobs the studio waits for.
 pub(super) struct Jobs {
@@ -119,12 +122,16 @@ impl StudioApp {
         let keys: Vec<_> = self.doc.keys.iter().map(KeyMark::to_key).collect();
         let s = &self.doc.settings;
         let (alternatives, iters) = if live { (1, s.iterations.min(200)) } else { (s.alternatives.max(1), s.iterations) };
+        // `iterations` is the full schedule's (from SLERP, where the model
+        // has no key encoder); from the encoder's start the polish runs, a
+        // shorter one while dragging.
         let tto = TtoConfig { iters, report_every: 10, milestones: vec![iters / 3, 2 * iters / 3], ..TtoConfig::default() };
-        // The main answer and its alternatives in one job: they are solved at
-        // once, on all cores, which converges all of them sooner than the
-        // main answer alone followed by its alternatives (`nemf bench tto`);
-        // the viewport streams the main answer meanwhile.
-        let cfg = InbetweenConfig { fps: s.rate, alternatives, tto, foot_cleanup: s.foot_cleanup, ..InbetweenConfig::default() };
+        let polish = TtoConfig::polish(if live { LIVE_POLISH_ITERS } else { crate::edit::tto::POLISH_ITERS });
+        // The main answer first, shown when solved, then its alternatives,
+        // in one job (`edit::foreign::inbetween_main_first`); the viewport
+        // streams the main answer meanwhile.
+        let start = if s.learned_start { crate::edit::inbetween::Start::Learned } else { crate::edit::inbetween::Start::Slerp };
+        let cfg = InbetweenConfig { fps: s.rate, alternatives, tto, polish, start, foot_cleanup: s.foot_cleanup, ..InbetweenConfig::default() };
         let what = format!("in-between of {} keys", self.doc.keys.len());
         let job = Job::Inbetween { clip: clip.motion.clone(), keys, cfg, map: clip.map.clone() };
         self.submit(job, what);
@@ -288,6 +295,9 @@ impl StudioApp {
                 }
                 Event::ModelUnavailable { error } => {
                     self.monitor.last_error = Some(format!("model unavailable: {error}"));
+                }
+                Event::ModelWarning { warning } => {
+                    self.monitor.last_error = Some(warning);
                 }
             }
         }

@@ -15,6 +15,7 @@ pub(super) struct MenuState<'a> {
     pub iterations: usize,
     pub alternatives: usize,
     pub foot_cleanup: bool,
+    pub learned_start: bool,
     pub follow: bool,
     pub tool: Tool,
 }
@@ -28,6 +29,7 @@ impl StudioApp {
             iterations: self.doc.settings.iterations,
             alternatives: self.doc.settings.alternatives,
             foot_cleanup: self.doc.settings.foot_cleanup,
+            learned_start: self.doc.settings.learned_start,
             follow: self.viewport.follow,
             tool: self.viewport.tool,
         }
@@ -97,8 +99,16 @@ fn edit_menu(ui: &mut egui::Ui, s: &MenuState<'_>, out: &mut Vec<AppAction>) {
     if ui.button("Solve in-between now").clicked() {
         out.push(AppAction::SolveNow);
     }
+    let mut learned = s.learned_start;
+    if ui
+        .checkbox(&mut learned, "Start from the key encoder")
+        .on_hover_text("In-betweens start near the answer and polish briefly; off: the full schedule (Iterations) from SLERP")
+        .changed()
+    {
+        out.push(AppAction::SetLearnedStart(learned));
+    }
     ui.horizontal(|ui| {
-        let l = ui.label("Iterations");
+        let l = ui.label("Iterations (full schedule)");
         let mut it = s.iterations;
         if ui.add(egui::DragValue::new(&mut it).range(10..=2000)).labelled_by(l.id).changed() {
             out.push(AppAction::SetIterations(it));

@@ -79,6 +79,13 @@ impl Key {
 /// of the cost.
 pub const ROOT_ITERS: usize = 20;
 
+/// Root-stage iterations after the key encoder's start. Measured on 24
+/// validation windows (`nemf eval inbetween --data data/val --gaps 10,20
+/// --max-windows 24 --root-iters N`): position error at gap 20 2.33 / 2.27
+/// / 2.22 cm with 0 / 5 / 20 (SLERP 5.00); 5 keep the main answer within
+/// a third of a second on two AVX2 cores.
+pub const POLISH_ROOT_ITERS: usize = 5;
+
 /// Where the optimisation of an in-between starts.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
@@ -104,6 +111,10 @@ pub struct InbetweenConfig {
     /// root positions, with the global motion predictor in the loop (about
     /// 10× the cost of a first-stage iteration; 0 turns it off).
     pub root_iters: usize,
+    /// The root stage's iterations after the key encoder's start (the main
+    /// answer only; its codes are close, and the stage costs ~10 polish
+    /// iterations each).
+    pub polish_root_iters: usize,
     /// Spread of the perturbed starts for alternatives.
     pub sigma: f32,
     pub seed: u64,
@@ -123,6 +134,12 @@ pub struct InbetweenConfig {
     /// Solve keys that walk backwards played backwards
     /// ([`reverse::travels_backward`]), where they are a forward walk.
     pub reverse_backward: bool,
+    /// The codes of the result this solve replaces (an edited key): tried
+    /// beside the fresh start, and used with [`InbetweenConfig::warm_polish`]
+    /// where they fit the new keys better. One model window only.
+    pub warm: Option<WarmStart>,
+    /// The schedule from a warm start.
+    pub warm_polish: TtoConfig,
     /// Windows of long spans solved before (the studio's worker keeps one, so
     /// an edit re-solves only the windows it touches); None: none kept.
     pub cache: Option<std::sync::Arc<std::sync::Mutex<crate::edit::long::WindowCache>>>,
@@ -137,6 +154,7 @@ impl Default for InbetweenConfig {
             polish: TtoConfig::polish(tto::POLISH_ITERS),
             start: Start::Learned,
             root_iters: ROOT_ITERS,
+            polish_root_iters: POLISH_ROOT_ITERS,
             sigma: 0.5,
             seed: 0,
             first_answer: 0,
@@ -144,12 +162,37 @@ impl Default for InbetweenConfig {
             plant_root: true,
             foot_cleanup: true,
             reverse_backward: true,
+            warm: None,
+            warm_polish: TtoConfig::polish(WARM_ITERS),
             cache: None,
         }
     }
 }
 
+/// Polish iterations from a warm start: the previous answer differs from
+/// the new one by the edit alone.
+pub const WARM_ITERS: usize = 40;
+
+/// A previous answer's codes and the span they decode (clip frames between
+/// its first and last key, and the rate of those frames).
+#[derive(Clone, Debug)]
+pub struct WarmStart {
+    pub span_frames: usize,
+    pub fps: f32,
+    pub z_l: Tensor,
+    pub z_g: Tensor,
+}
+
 impl InbetweenConfig {
+    /// `iters` root-stage iterations whichever start runs (None: each's own).
+    pub fn root_iterations(mut self, iters: Option<usize>) -> Self {
+        if let Some(n) = iters {
+            self.root_iters = n;
+            self.polish_root_iters = n;
+        }
+        self
+    }
+
     /// `iters` iterations whichever start runs (None: each schedule's own).
     pub fn iterations(mut self, iters: Option<usize>) -> Self {
         if let Some(n) = iters {
@@ -177,6 +220,10 @@ pub struct Solution {
     /// The energy became NaN/inf at this iteration (counted over both
     /// stages): the solution is the last good code's.
     pub non_finite_at: Option<usize>,
+    /// The codes it decodes from (a later edit's warm start).
+    pub codes: WarmStart,
+    /// Whether it started from [`InbetweenConfig::warm`].
+    pub warm_started: bool,
 }
 
 /// Solutions sorted by energy (best first).
@@ -312,6 +359,7 @@ fn solve_window(
         Start::Learned => prior.encode_keys(&w, &key_mask(prior, &keys, &key_t)).transpose()?,
         Start::Slerp => None,
     };
+    let from_encoder = learned.is_some();
     let (zl0, zg0, schedule) = match learned {
         Some((zl, zg)) => (zl, zg, &cfg.polish),
         None => {
@@ -403,11 +451,30 @@ fn solve_window(
         Ok(terms)
     };
 
-    let root_stage = if cfg.root_iters > 0 && prior.gmp.is_some() && keys.iter().any(|k| k.root) {
-        Some(RootStage::new(prior, &gt, &keys, &key_idx, &key_t)?)
-    } else {
-        None
+    // A warm start (the codes of the answer this one replaces) where it fits
+    // the new keys better than the fresh start.
+    let total = |zl: &Tensor, zg: &Tensor| -> candle_core::Result<f32> {
+        let mut e = 0f32;
+        for t in energy(zl, zg)? {
+            e += t.weight as f32 * t.value.to_scalar::<f32>()?;
+        }
+        Ok(e)
     };
+    let warm = match &cfg.warm {
+        Some(w) if w.span_frames == k1 - k0 && (w.fps - clip.fps).abs() < 1e-3 && w.z_l.dims() == zl0.dims() && w.z_g.dims() == zg0.dims() => {
+            let (ew, e0) = (total(&w.z_l, &w.z_g)?, total(&zl0, &zg0)?);
+            (ew.is_finite() && ew < e0).then(|| (w.z_l.clone(), w.z_g.clone()))
+        }
+        _ => None,
+    };
+    let warm_started = warm.is_some();
+    let (zl0, zg0, schedule) = match warm {
+        Some((zl, zg)) => (zl, zg, &cfg.warm_polish),
+        None => (zl0, zg0, schedule),
+    };
+    let root_iters = if from_encoder || warm_started { cfg.polish_root_iters } else { cfg.root_iters };
+    let root_stage =
+        if root_iters > 0 && prior.gmp.is_some() && keys.iter().any(|k| k.root) { Some(RootStage::new(prior, &gt, &keys, &key_idx, &key_t)?) } else { None };
     // Feet planted on one spot at two neighbouring keys stay planted between them.
     let feet = crate::eval::metrics::FootConfig::detect(&[&seg], up);
     let cm = crate::eval::metrics::units_to_cm(&seg);
@@ -429,30 +496,29 @@ fn solve_window(
             (noise(&zl0)?, noise(&zg0)?)
         });
     }
-    let per_answer = schedule.iters + if root_stage.is_some() { cfg.root_iters } else { 0 };
+    // From the key encoder's start the alternatives are refined briefly:
+    // the polish alone, without the (ten times dearer) root stage; the key
+    // correction still puts the root on its keys.
+    let root_for = |a: usize| root_stage.as_ref().filter(|_| a == 0 || !(from_encoder || warm_started));
+    let root_iters_of = |a: usize| if root_for(a).is_some() { root_iters } else { 0 };
+    let per_answer = |a: usize| schedule.iters + root_iters_of(a);
+    let before = |a: usize| (first..a).map(per_answer).sum::<usize>();
+    let all_iters = before(answers);
     // One answer: main solve, root stage, decode at the requested rate, the
     // correction that makes the keys exact, back to the clip's world frame.
     let solve = |a: usize, on_progress: &mut dyn FnMut(&Progress)| -> Result<Solution, InbetweenError> {
         let (zl, zg) = &starts[a];
-        let main = Stage {
-            name: "main solve",
-            iters: schedule.iters,
-            answer: a,
-            answers,
-            done_before: (a - first) * per_answer,
-            total: (answers - first) * per_answer,
-            ..Stage::default()
-        };
+        let main = Stage { name: "main solve", iters: schedule.iters, answer: a, answers, done_before: before(a), total: all_iters, ..Stage::default() };
         let mut r = tto::optimise(zl, zg, schedule, &energy, cancel, &mut tto::in_stage(main, on_progress))?;
         let mut non_finite_at = r.outcome.non_finite_at();
-        if let Some(stage2) = root_stage.as_ref().filter(|_| non_finite_at.is_none()) {
-            let two = TtoConfig { iters: cfg.root_iters, lr: 0.02, milestones: vec![], ..schedule.clone() };
+        if let Some(stage2) = root_for(a).filter(|_| non_finite_at.is_none()) {
+            let two = TtoConfig { iters: root_iters, lr: 0.02, milestones: vec![], ..schedule.clone() };
             let energy2 = |zl: &Tensor, zg: &Tensor| -> candle_core::Result<Vec<Term>> {
                 let mut t = energy(zl, zg)?;
                 t.push(stage2.term(zl, zg)?);
                 Ok(t)
             };
-            let root = Stage { name: "root path", iters: cfg.root_iters, done_before: main.done_before + schedule.iters, ..main };
+            let root = Stage { name: "root path", iters: root_iters, done_before: main.done_before + schedule.iters, ..main };
             let r2 = tto::optimise(&r.z_l, &r.z_g, &two, &energy2, cancel, &mut tto::in_stage(root, on_progress))?;
             r.history.extend(r2.history);
             if let Some(i) = r2.outcome.non_finite_at() {
@@ -498,6 +564,8 @@ fn solve_window(
             key_err_root: root,
             history: r.history,
             non_finite_at,
+            codes: WarmStart { span_frames: k1 - k0, fps: clip.fps, z_l: r.z_l.clone(), z_g: r.z_g.clone() },
+            warm_started,
         })
     };
     // The answers are independent: on all cores at once, with one progress
@@ -506,7 +574,7 @@ fn solve_window(
     let mut progress = vec![0usize; answers];
     let mut merged = |p: &Progress| {
         let a = p.stage.answer.min(answers - 1);
-        let base = (a - first) * per_answer;
+        let base = before(a);
         progress[a] = p.stage.done_before.saturating_sub(base) + p.iter;
         let stage = Stage { done_all: Some(progress.iter().sum()), ..p.stage };
         on_progress(&Progress { stage, ..p.clone() });

@@ -1,0 +1,134 @@
+//! The shipped key encoder: its start is closer to real motion than the
+//! VAE's code of a SLERP, and a missing, damaged or foreign encoder file is
+//! a warning naming the file while in-betweening falls back to the full
+//! schedule.
+
+use std::path::Path;
+use std::sync::atomic::AtomicBool;
+
+use nemf::edit::inbetween::{InbetweenConfig, Key, Start, inbetween};
+use nemf::edit::tto::TtoConfig;
+use nemf::model::prior::{KeyEncoderState, Prior};
+use nemf::motion::Motion;
+
+fn mean_error_cm(a: &Motion, b: &Motion) -> f32 {
+    let (wa, wb) = (a.fk(), b.fk());
+    wa.positions.iter().zip(&wb.positions).map(|(p, q)| (*p - *q).length()).sum::<f32>() / wa.positions.len() as f32
+}
+
+/// The in-between of keys every 20 frames of a motion the prior made, with
+/// no optimisation at all: what each start gives by itself.
+fn start_error(p: &Prior, clip: &Motion, start: Start) -> f32 {
+    let keys: Vec<Key> = (0..clip.frames()).step_by(20).map(Key::full).collect();
+    let cfg = InbetweenConfig {
+        start,
+        tto: TtoConfig { iters: 0, ..Default::default() },
+        polish: TtoConfig::polish(0),
+        root_iters: 0,
+        polish_root_iters: 0,
+        ..Default::default()
+    };
+    let r = inbetween(p, clip, &keys, &cfg, &AtomicBool::new(false), &mut |_| {}).unwrap();
+    mean_error_cm(&r.splice(clip, 0), clip)
+}
+
+#[test]
+fn the_learned_start_is_closer_to_the_motion_than_the_slerp_code() {
+    let p = Prior::load_default().unwrap();
+    assert!(matches!(p.keys, KeyEncoderState::Ready(_)), "assets/keys.* ship beside the model: {:?}", p.keys.warning());
+    let (mut learned, mut slerp) = (0.0, 0.0);
+    for seed in [21, 22, 23] {
+        let clip = nemf::edit::sample::sample(&p, 121, 30.0, seed).unwrap();
+        learned += start_error(&p, &clip, Start::Learned);
+        slerp += start_error(&p, &clip, Start::Slerp);
+    }
+    assert!(learned < 0.9 * slerp, "learned start {learned:.2} cm vs the SLERP's code {slerp:.2} cm (3 clips)");
+}
+
+/// A copy of the shipped assets in a temporary folder, `edit` applied to its key encoder files.
+fn assets_with(edit: impl FnOnce(&Path)) -> tempfile::TempDir {
+    let dir = tempfile::tempdir().unwrap();
+    for f in std::fs::read_dir("assets").unwrap().flatten() {
+        std::fs::copy(f.path(), dir.path().join(f.file_name())).unwrap();
+    }
+    edit(dir.path());
+    dir
+}
+
+/// Iterations the main answer ran, with a 7-iteration full schedule and a 3-iteration polish.
+fn iterations_run(p: &Prior) -> usize {
+    let clip = nemf::edit::sample::sample(p, 61, 30.0, 5).unwrap();
+    let keys = [Key::full(0), Key::full(30), Key::full(60)];
+    let cfg = InbetweenConfig {
+        tto: TtoConfig { iters: 7, ..Default::default() },
+        polish: TtoConfig::polish(3),
+        root_iters: 0,
+        polish_root_iters: 0,
+        ..Default::default()
+    };
+    let r = inbetween(p, &clip, &keys, &cfg, &AtomicBool::new(false), &mut |_| {}).unwrap();
+    assert!(r.solutions[0].key_err_deg < 1e-3, "keys exact on the fallback too");
+    r.solutions[0].iters
+}
+
+#[test]
+fn the_shipped_encoder_runs_the_polish() {
+    assert_eq!(iterations_run(&Prior::load_default().unwrap()), 3);
+}
+
+#[test]
+fn a_missing_damaged_or_foreign_encoder_falls_back_to_the_full_schedule() {
+    let missing = assets_with(|d| {
+        std::fs::remove_file(d.join("keys.json")).unwrap();
+        std::fs::remove_file(d.join("keys.safetensors")).unwrap();
+    });
+    let damaged = assets_with(|d| {
+        let f = d.join("keys.safetensors");
+        let bytes = std::fs::read(&f).unwrap();
+        std::fs::write(&f, &bytes[..bytes.len() / 3]).unwrap();
+    });
+    let foreign = assets_with(|d| {
+        let f = d.join("keys.json");
+        let mut meta: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&f).unwrap()).unwrap();
+        meta["prior_epoch"] = serde_json::json!(9999);
+        std::fs::write(&f, meta.to_string()).unwrap();
+    });
+    let bad_json = assets_with(|d| std::fs::write(d.join("keys.json"), "{ not json").unwrap());
+    for (dir, missing_file, says) in
+        [(&missing, true, "keys.json"), (&damaged, false, "keys.safetensors"), (&foreign, false, "prior epoch 9999"), (&bad_json, false, "keys.json")]
+    {
+        let p = Prior::load(&dir.path().join("nemf.json")).expect("the prior itself loads");
+        match (&p.keys, missing_file) {
+            (KeyEncoderState::Missing(_), true) | (KeyEncoderState::Unusable(_), false) => {}
+            _ => panic!("{says}: unexpected state {:?}", p.keys.warning()),
+        }
+        let w = p.keys.warning().expect("a warning for the user");
+        assert!(w.contains(says), "warning names the problem: {w}");
+        assert!(w.contains("full schedule"), "{w}");
+        assert_eq!(iterations_run(&p), 7, "{says}: the full schedule from SLERP");
+    }
+}
+
+#[test]
+fn an_edited_key_resolves_warm_from_the_answer_it_changes() {
+    let p = Prior::load_default().unwrap();
+    let clip = nemf::edit::sample::sample(&p, 121, 30.0, 8).unwrap();
+    let keys: Vec<Key> = (0..=120).step_by(20).map(Key::full).collect();
+    let cfg = InbetweenConfig { alternatives: 1, ..Default::default() };
+    let cancel = AtomicBool::new(false);
+    let first = inbetween(&p, &clip, &keys, &cfg, &cancel, &mut |_| {}).unwrap();
+    assert!(!first.solutions[0].warm_started);
+    // The middle key takes a nearby frame's pose: the previous answer is close.
+    let mut edited = clip.clone();
+    edited.copy_frame_from(60, &clip, 63);
+    let warm = InbetweenConfig { warm: Some(first.solutions[0].codes.clone()), ..cfg.clone() };
+    let r = inbetween(&p, &edited, &keys, &warm, &cancel, &mut |_| {}).unwrap();
+    let s = &r.solutions[0];
+    assert!(s.warm_started, "the previous answer fits the edited keys better than a fresh start");
+    assert_eq!(s.iters, warm.warm_polish.iters + warm.polish_root_iters);
+    assert!(s.key_err_deg < 1e-3 && s.key_err_root < 1e-3, "keys exact from a warm start");
+    // Codes of another span are not a start for this one.
+    let shorter: Vec<Key> = (0..=100).step_by(20).map(Key::full).collect();
+    let r = inbetween(&p, &edited, &shorter, &warm, &cancel, &mut |_| {}).unwrap();
+    assert!(!r.solutions[0].warm_started);
+}
