@@ -1,15 +1,17 @@
 //! NeMF Studio: an animation editor built around a neural motion prior.
 //!
-//! Layers, each depending only on those above it in this list:
-//! `atomic_file` (the one way files are replaced on disk); `motion`, the core
-//! every other module reads (skeletons, rotations, BVH, features, datasets);
-//! `model`, the candle networks and their training; `edit`, the editing
-//! tasks (baselines and test-time optimisation); `eval`, metrics and
-//! benchmarks; `io`, file formats above the core (glTF); `rig`, joint maps
-//! and retargeting between the user's skeleton and the prior's; `render`, the wgpu
-//! renderer (no UI code); `parallel`, how many threads a computation may use; `worker`, the thread that runs model jobs for the
-//! UI; `app`, the egui studio; `readers`, every reader of user bytes by
-//! kind of file (what the fuzz targets call).
+//! Layers, each depending only on those before it in this list:
+//! `atomic_file` (the one way files are replaced on disk) and `parallel`
+//! (how many threads a computation may use, pieces of work on them);
+//! `motion`, the core every other module reads (skeletons, rotations, BVH,
+//! features, datasets, units, SLERP between keys); `io` (glTF), `rig`
+//! (joint maps, retargeting, mirroring) and `render` (the wgpu renderer, no
+//! UI code); `model`, the candle networks, their hand-written kernels and
+//! training; `edit`, the editing tasks (baselines and test-time
+//! optimisation); `eval`, metrics and benchmarks, and `worker`, the thread
+//! that runs model jobs for the UI; `app`, the egui studio; `readers`,
+//! every reader of user bytes by kind of file (what the fuzz targets call).
+//! One import runs back up: `edit` measures feet with `eval::metrics::FootConfig`.
 
 pub mod app;
 pub mod atomic_file;

@@ -7,8 +7,6 @@
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 
-use crate::edit::tto::Progress;
-
 thread_local! {
     /// On the threads of [`run_pieces`]: how many of its pieces are running.
     static RUNNING: std::cell::RefCell<Option<Arc<AtomicUsize>>> = const { std::cell::RefCell::new(None) };
@@ -32,8 +30,8 @@ pub fn threads() -> usize {
     })
 }
 
-/// A piece of work: `solve(i, report)`.
-pub type PieceSolve<'a, R> = &'a (dyn Fn(usize, &mut dyn FnMut(&Progress)) -> R + Sync);
+/// A piece of work: `solve(i, report)`, reporting progress of type `P`.
+pub type PieceSolve<'a, R, P> = &'a (dyn Fn(usize, &mut dyn FnMut(&P)) -> R + Sync);
 
 /// Runs `solve(i, report)` for every `i` in `todo`, on [`threads`]
 /// threads (all pieces at once when there are at most twice as many), passing each thread's progress reports on to `on_progress` from
@@ -41,7 +39,7 @@ pub type PieceSolve<'a, R> = &'a (dyn Fn(usize, &mut dyn FnMut(&Progress)) -> R 
 /// started when `cancel` is set are skipped. Results come back by index, in
 /// the order they finished. One piece, or a caller that is itself a piece,
 /// runs on this thread.
-pub fn run_pieces<R: Send>(todo: &[usize], cancel: &AtomicBool, on_progress: &mut dyn FnMut(&Progress), solve: PieceSolve<R>) -> Vec<(usize, R)> {
+pub fn run_pieces<R: Send, P: Clone + Send>(todo: &[usize], cancel: &AtomicBool, on_progress: &mut dyn FnMut(&P), solve: PieceSolve<R, P>) -> Vec<(usize, R)> {
     // A few more pieces than cores all start at once, sharing the cores:
     // in rounds of one piece per core the last round would leave cores idle
     // (three answers on two cores: 2 rounds, 1.5 would do).
@@ -60,7 +58,7 @@ pub fn run_pieces<R: Send>(todo: &[usize], cancel: &AtomicBool, on_progress: &mu
     let next = AtomicUsize::new(0);
     let running = Arc::new(AtomicUsize::new(0));
     let done: Mutex<Vec<(usize, R)>> = Mutex::new(Vec::new());
-    let (tx, rx) = std::sync::mpsc::channel::<Progress>();
+    let (tx, rx) = std::sync::mpsc::channel::<P>();
     std::thread::scope(|scope| {
         for _ in 0..threads {
             let tx = tx.clone();
@@ -74,7 +72,7 @@ pub fn run_pieces<R: Send>(todo: &[usize], cancel: &AtomicBool, on_progress: &mu
                         break;
                     }
                     running.fetch_add(1, Ordering::Relaxed);
-                    let r = solve(i, &mut |p: &Progress| {
+                    let r = solve(i, &mut |p: &P| {
                         let _ = tx.send(p.clone());
                     });
                     running.fetch_sub(1, Ordering::Relaxed);
@@ -291,7 +289,7 @@ mod tests {
     fn pieces_run_once_each_and_share_the_cores() {
         let cancel = AtomicBool::new(false);
         let todo = [3, 1, 4, 0, 2];
-        let solve = |i: usize, report: &mut dyn FnMut(&Progress)| {
+        let solve = |i: usize, report: &mut dyn FnMut(&u32)| {
             let _ = report;
             i * 10
         };
@@ -316,7 +314,7 @@ mod tests {
                 std::thread::yield_now();
             }
         };
-        let solve = |i: usize, _: &mut dyn FnMut(&Progress)| {
+        let solve = |i: usize, _: &mut dyn FnMut(&u32)| {
             started.fetch_add(1, Ordering::SeqCst);
             wait(&started, 2);
             let together = threads();

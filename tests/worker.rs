@@ -96,6 +96,7 @@ fn an_energy_that_becomes_nan_keeps_the_last_good_result_and_says_so() {
     // A NaN step size: the first step makes the code NaN, so the energy is.
     let mut cfg = InbetweenConfig { alternatives: 1, ..InbetweenConfig::default() };
     cfg.tto.lr = f64::NAN;
+    cfg.polish.lr = f64::NAN;
     let id = w.submit("a", Job::Inbetween { clip: clip.clone(), keys: vec![Key::full(0), Key::full(30)], cfg, map: None });
     let ev = until(&w, |e| matches!(e, Event::Done { .. } | Event::Failed { .. }));
     let (motion, note, loss) = ev

@@ -2,7 +2,7 @@
 
 use glam::Vec3;
 
-use crate::motion::rotation::{quat_to_rotvec, rotvec_to_quat, slerp};
+use crate::motion::rotation::{quat_to_rotvec, rotvec_to_quat};
 use crate::motion::skeleton::Motion;
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -31,21 +31,7 @@ pub fn slerp_inbetween(m: &Motion, keys: &[usize]) -> Result<Motion, BaselineErr
     if let Some(&k) = keys.iter().find(|&&k| k >= n) {
         return Err(BaselineError::KeyOutside(k, n));
     }
-    let nj = m.joints();
-    let mut out = m.clone();
-    for f in 0..n {
-        let seg = keys.windows(2).find(|w| f >= w[0] && f <= w[1]);
-        let (a, b, t) = match seg {
-            Some(w) => (w[0], w[1], (f - w[0]) as f32 / (w[1] - w[0]) as f32),
-            None if f < keys[0] => (keys[0], keys[0], 0.0),
-            None => (keys[keys.len() - 1], keys[keys.len() - 1], 0.0),
-        };
-        for j in 0..nj {
-            out.rotations[f * nj + j] = slerp(m.rot(a, j), m.rot(b, j), t);
-            out.translations[f * nj + j] = m.trans(a, j).lerp(m.trans(b, j), t);
-        }
-    }
-    Ok(out)
+    Ok(crate::motion::interp::slerp_keys(m, &keys))
 }
 
 /// Bollo's (GDC 2016) quintic: decays offset `x0` with velocity `v0` to zero

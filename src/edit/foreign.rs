@@ -183,7 +183,7 @@ pub fn inbetween(
     // user's motion interpolated between keys, which moves the leg under a
     // foot the prior's side had pinned or re-timed.
     let feet = FootConfig::detect(&[clip], Vec3::Y);
-    let cm = crate::eval::metrics::units_to_cm(clip);
+    let cm = crate::motion::units::units_to_cm(clip);
     let body_root = crate::motion::features::FeatureConfig::detect(clip, Vec3::Y).root;
     let scale = cfg.fps / clip.fps;
     // Every answer spans the same frames (`to_user` keeps the count).
@@ -236,7 +236,7 @@ pub fn renavigate(
     r.motion = rig.to_user(&r.motion, &clip.resample(cfg.fps));
     if cfg.foot_cleanup {
         let feet = FootConfig::detect(&[clip], Vec3::Y);
-        r.motion = crate::edit::footlock::clean(&r.motion, &feet, crate::eval::metrics::units_to_cm(clip), &Default::default(), &[]);
+        r.motion = crate::edit::footlock::clean(&r.motion, &feet, crate::motion::units::units_to_cm(clip), &Default::default(), &[]);
     }
     r.path_err /= s;
     Ok(r)

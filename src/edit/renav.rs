@@ -464,7 +464,7 @@ fn renavigate_window(
     let mut motion = d.to_motion(&r30.slice(0, 1), fcfg);
     if cfg.foot_cleanup {
         let feet = crate::eval::metrics::FootConfig::detect(&[reference], Vec3::Y);
-        motion = crate::edit::footlock::clean(&motion, &feet, crate::eval::metrics::units_to_cm(reference), &Default::default(), &[]);
+        motion = crate::edit::footlock::clean(&motion, &feet, crate::motion::units::units_to_cm(reference), &Default::default(), &[]);
     }
     Ok(Renav { motion, energy: r.loss, iters: r.iters, path_err: err / d.frames as f32, non_finite_at: r.outcome.non_finite_at() })
 }

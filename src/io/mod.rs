@@ -112,7 +112,7 @@ pub fn save_motion(m: &Motion, path: &Path, order: Option<EulerOrder>) -> Result
     let name = || path.display().to_string();
     match extension(path).as_str() {
         "bvh" => crate::motion::bvh::save(m, path, order).map_err(|source| SaveMotionError::Bvh { path: name(), source }),
-        "glb" => gltf::save_glb(m, crate::eval::metrics::units_to_cm(m), path).map_err(|e| match e {
+        "glb" => gltf::save_glb(m, crate::motion::units::units_to_cm(m), path).map_err(|e| match e {
             gltf::GltfError::Io(..) => SaveMotionError::GltfWrite(e),
             source => SaveMotionError::Gltf { path: name(), source },
         }),

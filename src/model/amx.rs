@@ -38,7 +38,7 @@ fn detect() -> bool {
     }
     let edx = __cpuid_count(7, 0).edx;
     let (bf16, tile) = (edx >> 22 & 1 == 1, edx >> 24 & 1 == 1);
-    bf16 && tile && super::bf16gemm::available() && request_tile_state()
+    bf16 && tile && super::simd::bf16() && request_tile_state()
 }
 
 #[cfg(not(all(target_arch = "x86_64", target_os = "linux")))]

@@ -7,10 +7,10 @@ use candle_core::{Device, Tensor};
 use glam::Vec3;
 
 use super::train::TrainError;
-use crate::eval::metrics::units_to_cm;
 use crate::motion::dataset::{self, WindowConfig, Windows};
 use crate::motion::features::{FeatureConfig, JOINT_FEATURES, Normalizer};
 use crate::motion::skeleton::Skeleton;
+use crate::motion::units::units_to_cm;
 
 pub struct Prepared {
     pub train: Windows,

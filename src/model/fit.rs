@@ -11,10 +11,10 @@ use serde::Serialize;
 use super::adam::Adam;
 use super::loss::{self, Kinematics};
 use super::nemf::{Config, Decoder};
-use crate::eval::metrics::units_to_cm;
 use crate::motion::features::{Decomposed, FeatureConfig, ancestors, local_positions};
 use crate::motion::rotation::{geodesic, quat_to_6d, sixd_to_quat};
 use crate::motion::skeleton::Motion;
+use crate::motion::units::units_to_cm;
 
 #[derive(Clone, Debug)]
 pub struct FitConfig {

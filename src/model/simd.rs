@@ -78,6 +78,18 @@ pub fn select() -> Result<Simd, SimdError> {
     choose(std::env::var("NEMF_SIMD").ok().as_deref())
 }
 
+/// Whether the bf16 kernels run: on the AVX-512 path of a CPU with AVX512_BF16.
+pub fn bf16() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        level() == Simd::Avx512 && std::arch::is_x86_feature_detected!("avx512bf16")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
 /// The path every kernel of this process takes (chosen once).
 pub fn level() -> Simd {
     static LEVEL: OnceLock<Simd> = OnceLock::new();

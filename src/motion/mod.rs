@@ -4,7 +4,9 @@ pub mod bvh;
 pub mod dataset;
 pub mod features;
 pub mod ik;
+pub mod interp;
 pub mod rotation;
 pub mod skeleton;
+pub mod units;
 
 pub use skeleton::{Channel, EndSite, Joint, Motion, Skeleton, WorldPose};

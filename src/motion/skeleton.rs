@@ -64,6 +64,26 @@ impl Skeleton {
     pub fn names(&self) -> Vec<String> {
         self.joints.iter().map(|j| j.name.clone()).collect()
     }
+    /// World rotations and positions of one pose (local rotations and
+    /// translations a joint, parents before children).
+    pub fn pose_fk(&self, local: &[Quat], trans: &[Vec3]) -> (Vec<Quat>, Vec<Vec3>) {
+        let n = self.len();
+        let (mut w, mut p) = (vec![Quat::IDENTITY; n], vec![Vec3::ZERO; n]);
+        for (k, j) in self.joints.iter().enumerate() {
+            match j.parent {
+                Some(q) => {
+                    p[k] = p[q] + w[q] * trans[k];
+                    w[k] = w[q] * local[k];
+                }
+                None => {
+                    p[k] = trans[k];
+                    w[k] = local[k];
+                }
+            }
+        }
+        (w, p)
+    }
+
     pub fn find(&self, name: &str) -> Option<usize> {
         self.joints.iter().position(|j| j.name == name)
     }

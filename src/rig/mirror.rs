@@ -23,7 +23,7 @@ use glam::{Mat3, Quat, Vec3};
 
 use super::RigError;
 use super::map::{self, JointMap};
-use super::retarget::{PRIOR_REFERENCE, Rig, align, fk};
+use super::retarget::{PRIOR_REFERENCE, Rig, align};
 use super::roles::{Role, Side};
 use crate::motion::skeleton::{Motion, Skeleton};
 
@@ -200,7 +200,7 @@ impl Mirror {
             return Err(RigError::Empty);
         }
         let offsets: Vec<Vec3> = s.joints.iter().map(|j| j.offset).collect();
-        let (w, p) = fk(s, reference, &offsets);
+        let (w, p) = s.pose_fk(reference, &offsets);
         let lat = p[map.roles[&Role::UpperLegL]] - p[map.roles[&Role::UpperLegR]];
         let normal = Vec3::new(lat.x, 0.0, lat.z).try_normalize().unwrap_or(Vec3::X);
         let swap = partners(s, map);
@@ -261,7 +261,7 @@ impl Mirror {
         let mut translations = Vec::with_capacity(m.translations.len());
         let (mut world, mut pos) = (vec![Quat::IDENTITY; n], vec![Vec3::ZERO; n]);
         for f in 0..m.frames() {
-            let (w, p) = fk(s, m.frame_rotations(f), m.frame_translations(f));
+            let (w, p) = s.pose_fk(m.frame_rotations(f), m.frame_translations(f));
             for ((wj, &k), c) in w.iter().zip(&self.swap).zip(&self.convention) {
                 world[k] = (reflect_rotation(*wj, self.normal) * *c).normalize();
             }

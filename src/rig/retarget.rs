@@ -96,25 +96,6 @@ pub struct Rig {
     floor_prior: f32,
 }
 
-/// World rotations and positions of one pose.
-pub(super) fn fk(s: &Skeleton, local: &[Quat], trans: &[Vec3]) -> (Vec<Quat>, Vec<Vec3>) {
-    let n = s.len();
-    let (mut w, mut p) = (vec![Quat::IDENTITY; n], vec![Vec3::ZERO; n]);
-    for (k, j) in s.joints.iter().enumerate() {
-        match j.parent {
-            Some(q) => {
-                p[k] = p[q] + w[q] * trans[k];
-                w[k] = w[q] * local[k];
-            }
-            None => {
-                p[k] = trans[k];
-                w[k] = local[k];
-            }
-        }
-    }
-    (w, p)
-}
-
 /// Position of joint `c` below `j`, given `j`'s world transform and the local
 /// transforms of the joints in between.
 fn chain_point(s: &Skeleton, j: usize, c: usize, wj: Quat, pj: Vec3, local: &dyn Fn(usize) -> Quat, trans: &dyn Fn(usize) -> Vec3) -> Vec3 {
@@ -250,17 +231,17 @@ impl Rig {
         // The prior's reference pose.
         let ref_prior_local: Vec<Quat> = PRIOR_REFERENCE.iter().map(|q| Quat::from_array(*q).normalize()).collect();
         let prior_offsets: Vec<Vec3> = prior.joints.iter().map(|j| j.offset).collect();
-        let (ref_prior, pos_prior) = fk(prior, &ref_prior_local, &prior_offsets);
+        let (ref_prior, pos_prior) = prior.pose_fk(&ref_prior_local, &prior_offsets);
 
         // The user's most upright pose: the rest or a frame of the clip.
         let rest_rot = vec![Quat::IDENTITY; user.len()];
         let rest_trans: Vec<Vec3> = user.joints.iter().map(|j| j.offset).collect();
-        let (_, rest_pos) = fk(&user, &rest_rot, &rest_trans);
+        let (_, rest_pos) = user.pose_fk(&rest_rot, &rest_trans);
         let (mut local, mut trans) = (rest_rot.clone(), rest_trans.clone());
         let mut best = upright_score(&rest_pos, &map.roles);
         let step = (clip.frames() / 200).max(1);
         for f in (0..clip.frames()).step_by(step) {
-            let (_, p) = fk(&user, clip.frame_rotations(f), clip.frame_translations(f));
+            let (_, p) = user.pose_fk(clip.frame_rotations(f), clip.frame_translations(f));
             let s = upright_score(&p, &map.roles);
             if s > best + 1e-3 {
                 best = s;
@@ -269,7 +250,7 @@ impl Rig {
             }
         }
         // Face the prior's way, then point every mapped bone like the prior's.
-        let (_, p) = fk(&user, &local, &trans);
+        let (_, p) = user.pose_fk(&local, &trans);
         let yaw = Quat::from_rotation_arc(facing(&p, &map.roles), facing(&pos_prior, &prior_roles));
         for k in 0..user.len() {
             if user.joints[k].parent.is_none() {
@@ -280,7 +261,7 @@ impl Rig {
         for k in 0..user.len() {
             let Some(r) = role_user[k] else { continue };
             let Some(&a) = aim.get(&r) else { continue };
-            let (w, p) = fk(&user, &local, &trans);
+            let (w, p) = user.pose_fk(&local, &trans);
             let lat = lateral.get(&r);
             let d = p[map.roles[&a]] - p[k];
             let l = lat.map(|(x, y)| p[map.roles[x]] - p[map.roles[y]]);
@@ -290,7 +271,7 @@ impl Rig {
             let wp = user.joints[k].parent.map(|q| w[q]).unwrap_or(Quat::IDENTITY);
             local[k] = (wp.inverse() * wk).normalize();
         }
-        let (mut ref_user, ref_pos) = fk(&user, &local, &trans);
+        let (mut ref_user, ref_pos) = user.pose_fk(&local, &trans);
         let sides = Recentre { user: &user, roles: &map.roles, aim: &aim, lateral: &lateral, prior, role_prior: &role_prior };
         sides.recentre(clip, &mut ref_user, &ref_pos, &ref_prior, &ref_prior_local);
 
@@ -407,7 +388,7 @@ impl Rig {
         let mut rotations = Vec::with_capacity(m.frames() * np);
         let mut translations = Vec::with_capacity(m.frames() * np);
         for f in 0..m.frames() {
-            let (wu, pu) = fk(&m.skeleton, m.frame_rotations(f), m.frame_translations(f));
+            let (wu, pu) = m.skeleton.pose_fk(m.frame_rotations(f), m.frame_translations(f));
             let mut local = self.ref_prior_local.clone();
             let mut trans = offsets.clone();
             self.carry_frame(&src, &wu, &pu, &dst, &mut local, &mut trans, self.point_to_prior(pu[hips_u]));
@@ -428,7 +409,7 @@ impl Rig {
         let mut rotations = Vec::with_capacity(p.frames() * nu);
         let mut translations = Vec::with_capacity(p.frames() * nu);
         for f in 0..p.frames() {
-            let (wp, pp) = fk(&p.skeleton, p.frame_rotations(f), p.frame_translations(f));
+            let (wp, pp) = p.skeleton.pose_fk(p.frame_rotations(f), p.frame_translations(f));
             let (mut local, mut trans) = if base.frames() > 0 && base.joints() == nu {
                 let b = f.min(base.frames() - 1);
                 (base.frame_rotations(b).to_vec(), base.frame_translations(b).to_vec())

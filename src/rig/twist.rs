@@ -12,7 +12,6 @@ use std::collections::BTreeMap;
 
 use glam::{Quat, Vec3};
 
-use super::retarget::fk;
 use super::roles::Role;
 use crate::motion::rotation::geodesic;
 use crate::motion::skeleton::{Motion, Skeleton};
@@ -101,7 +100,7 @@ impl Recentre<'_> {
         }
         let count = RECENTRE_FRAMES.min(n);
         let wu: Vec<Vec<Quat>> =
-            (0..count).map(|i| i * (n - 1) / (count - 1)).map(|f| fk(self.user, clip.frame_rotations(f), clip.frame_translations(f)).0).collect();
+            (0..count).map(|i| i * (n - 1) / (count - 1)).map(|f| self.user.pose_fk(clip.frame_rotations(f), clip.frame_translations(f)).0).collect();
         let mean: Vec<Quat> = PRIOR_MEAN_POSE.iter().map(|q| Quat::from_array(*q).normalize()).collect();
         for _sweep in 0..2 {
             for j in 0..self.prior.len() {

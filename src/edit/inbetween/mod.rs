@@ -477,7 +477,7 @@ fn solve_window(
         if root_iters > 0 && prior.gmp.is_some() && keys.iter().any(|k| k.root) { Some(RootStage::new(prior, &gt, &keys, &key_idx, &key_t)?) } else { None };
     // Feet planted on one spot at two neighbouring keys stay planted between them.
     let feet = crate::eval::metrics::FootConfig::detect(&[&seg], up);
-    let cm = crate::eval::metrics::units_to_cm(&seg);
+    let cm = crate::motion::units::units_to_cm(&seg);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(cfg.seed);
     let answers = cfg.alternatives.max(1);
     // At least the last answer runs.

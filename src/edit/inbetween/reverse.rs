@@ -36,7 +36,7 @@ pub fn travels_backward(clip: &Motion, cfg: &FeatureConfig, frames: &[usize]) ->
     let (Some(&a), Some(&b)) = (frames.first(), frames.last()) else {
         return false;
     };
-    let cm = crate::eval::metrics::units_to_cm(clip);
+    let cm = crate::motion::units::units_to_cm(clip);
     let positive = |x: f32| x.is_finite() && x > 0.0;
     if b <= a || !positive(clip.fps) || !positive(cm) {
         return false;

@@ -23,16 +23,9 @@ const FEW_ROWS: usize = 16;
 /// with one-row products on tiles, 430–475 without).
 const FEW_MIN: usize = 2;
 
-/// Whether this CPU has the instructions (AVX-512F and AVX512_BF16).
+/// Whether the bf16 kernels run here ([`crate::model::simd::bf16`]).
 pub fn available() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        crate::model::simd::level() == crate::model::simd::Simd::Avx512 && std::arch::is_x86_feature_detected!("avx512bf16")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
+    crate::model::simd::bf16()
 }
 
 /// f32 → bf16 bits, rounded to nearest even; NaN stays a (quiet) NaN.

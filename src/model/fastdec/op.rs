@@ -42,7 +42,7 @@ impl DecodeOp {
             return Ok((out, vec![(0..self.t.len(), saved)]));
         }
         let todo: Vec<usize> = (0..blocks.len()).collect();
-        let solve = |i: usize, _: &mut dyn FnMut(&crate::edit::tto::Progress)| self.dec.forward(&self.t[blocks[i].clone()], zl, zg, true, self.precision);
+        let solve = |i: usize, _: &mut dyn FnMut(&())| self.dec.forward(&self.t[blocks[i].clone()], zl, zg, true, self.precision);
         let mut done = crate::parallel::run_pieces(&todo, &std::sync::atomic::AtomicBool::new(false), &mut |_| {}, &solve);
         done.sort_by_key(|d| d.0);
         let (mut out, mut saved) = (Vec::new(), Vec::new());
@@ -61,7 +61,7 @@ impl DecodeOp {
             return self.dec.backward(s, &grad[b.start * row..b.end * row], b.len(), self.precision);
         }
         let todo: Vec<usize> = (0..saved.len()).collect();
-        let solve = |i: usize, _: &mut dyn FnMut(&crate::edit::tto::Progress)| {
+        let solve = |i: usize, _: &mut dyn FnMut(&())| {
             let (b, s) = &saved[i];
             self.dec.backward(s, &grad[b.start * row..b.end * row], b.len(), self.precision)
         };

@@ -17,7 +17,6 @@ use rand_chacha::ChaCha8Rng;
 use super::checkpoints::{State, restore, starting_point};
 use super::epoch::{self, Terms, Trainee, Validation};
 use super::{TrainArgs, TrainError};
-use crate::edit::baselines::slerp_inbetween;
 use crate::model::adam::Adam;
 use crate::model::checkpoint::{self, ValMetrics};
 use crate::model::init;
@@ -119,7 +118,7 @@ impl KeyData<'_> {
         let avail = (m.frames() - s).min(t);
         let pattern = draw_pattern(avail, m.joints(), rng);
         let seg = m.slice(s, s + pattern.len);
-        let slerp_m = slerp_inbetween(&seg, &pattern.frames()).map_err(|e| TrainError::Candle(candle_core::Error::Msg(e.to_string())))?;
+        let slerp_m = crate::motion::interp::slerp_keys(&seg, &pattern.frames());
         let (gt, _) = dataset::window(&seg, 0, pattern.len, t, fcfg);
         let (slerp, _) = dataset::window(&slerp_m, 0, pattern.len, t, fcfg);
         let mut mask = KeyMask::new(t, m.joints());
