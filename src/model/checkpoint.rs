@@ -293,3 +293,14 @@ pub fn varmap_tensors(varmap: &VarMap) -> HashMap<String, Tensor> {
     let data = varmap.data().lock().unwrap_or_else(|e| e.into_inner());
     data.iter().map(|(k, v)| (k.clone(), v.as_tensor().clone())).collect()
 }
+
+/// The checked weights as plain tensors: optimising z then computes no
+/// gradients for the ~8 M weights (the backward pass was 7× the forward).
+pub fn frozen(varmap: &VarMap) -> candle_nn::VarBuilder<'static> {
+    let t = varmap_tensors(varmap).into_iter().map(|(k, v)| (k, v.detach())).collect();
+    candle_nn::VarBuilder::from_tensors(t, DType::F32, &Device::Cpu)
+}
+
+pub fn build<T>(path: &Path, r: candle_core::Result<T>) -> Result<T, WeightsError> {
+    r.map_err(|e| WeightsError::Build { path: path.display().to_string(), msg: e.to_string() })
+}

@@ -19,7 +19,12 @@ use candle_core::{D, Device, Result, Tensor};
 use candle_nn::VarBuilder;
 use serde::{Deserialize, Serialize};
 
-use super::checkpoint::CheckedMeta;
+use std::path::{Path, PathBuf};
+
+use candle_core::DType;
+use candle_nn::VarMap;
+
+use super::checkpoint::{self, CheckedMeta, ModelMeta, WeightsError};
 use super::nemf::{Config, LocalEncoder, RootEncoder};
 use crate::motion::features::{Decomposed, FeatureConfig, JOINT_FEATURES, Normalizer};
 use crate::motion::skeleton::Skeleton;
@@ -92,6 +97,51 @@ impl KeyEncMeta {
             return Some("made for another network configuration than the prior's".into());
         }
         (self.prior_epoch != epoch).then(|| format!("trained for prior epoch {}, the prior is epoch {epoch}", self.prior_epoch))
+    }
+}
+
+/// Whether in-betweening can start from the learned key encoder
+/// ([`super::keyenc`]); without it the solve starts from the VAE's code of
+/// the SLERP and runs the full schedule.
+pub enum KeyEncoderState {
+    Ready(std::sync::Arc<KeyEncoder>),
+    /// No `keys.json` / `keys.safetensors` beside the prior.
+    Missing(PathBuf),
+    /// There, but damaged or made for another model: the message names the file.
+    Unusable(String),
+}
+
+impl KeyEncoderState {
+    /// What the user should be told when the encoder cannot be used.
+    pub fn warning(&self) -> Option<String> {
+        match self {
+            KeyEncoderState::Ready(_) => None,
+            KeyEncoderState::Missing(p) => Some(format!("{}: no key encoder; in-betweening runs the full schedule", p.display())),
+            KeyEncoderState::Unusable(m) => Some(format!("{m}; in-betweening runs the full schedule")),
+        }
+    }
+}
+
+/// The key encoder in `dir`, checked against the prior it must serve.
+pub fn load_beside(dir: &Path, meta: &ModelMeta) -> KeyEncoderState {
+    let (weights, json) = checkpoint::pair(&dir.join(format!("{STEM}.json")), STEM);
+    if !json.exists() && !weights.exists() {
+        return KeyEncoderState::Missing(json);
+    }
+    let load = || -> std::result::Result<KeyEncoder, WeightsError> {
+        let km: KeyEncMeta = checkpoint::read_meta(&json)?;
+        if let Some(why) = km.mismatch(&meta.config, meta.epoch) {
+            return Err(WeightsError::Meta { path: json.display().to_string(), msg: why });
+        }
+        let varmap = VarMap::new();
+        checkpoint::build(&json, KeyEncoder::load(VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu), &km.config))?;
+        checkpoint::load_into(&varmap, &weights)?;
+        checkpoint::build(&json, KeyEncoder::load(checkpoint::frozen(&varmap), &km.config))
+    };
+    match crate::catch_quietly(load) {
+        Ok(Ok(e)) => KeyEncoderState::Ready(std::sync::Arc::new(e)),
+        Ok(Err(e)) => KeyEncoderState::Unusable(e.to_string()),
+        Err(panic) => KeyEncoderState::Unusable(format!("{}:0: cannot build the key encoder: {}", json.display(), crate::panic_message(panic.as_ref()))),
     }
 }
 

@@ -101,62 +101,7 @@ pub struct Prior {
     pub keys: KeyEncoderState,
 }
 
-/// Whether in-betweening can start from the learned key encoder
-/// ([`super::keyenc`]); without it the solve starts from the VAE's code of
-/// the SLERP and runs the full schedule.
-pub enum KeyEncoderState {
-    Ready(std::sync::Arc<super::keyenc::KeyEncoder>),
-    /// No `keys.json` / `keys.safetensors` beside the prior.
-    Missing(PathBuf),
-    /// There, but damaged or made for another model: the message names the file.
-    Unusable(String),
-}
-
-impl KeyEncoderState {
-    /// What the user should be told when the encoder cannot be used.
-    pub fn warning(&self) -> Option<String> {
-        match self {
-            KeyEncoderState::Ready(_) => None,
-            KeyEncoderState::Missing(p) => Some(format!("{}: no key encoder; in-betweening runs the full schedule", p.display())),
-            KeyEncoderState::Unusable(m) => Some(format!("{m}; in-betweening runs the full schedule")),
-        }
-    }
-}
-
-/// The key encoder in `dir`, checked against the prior it must serve.
-fn load_key_encoder(dir: &Path, meta: &ModelMeta) -> KeyEncoderState {
-    use super::keyenc::{KeyEncMeta, KeyEncoder, STEM};
-    let (weights, json) = checkpoint::pair(&dir.join(format!("{STEM}.json")), STEM);
-    if !json.exists() && !weights.exists() {
-        return KeyEncoderState::Missing(json);
-    }
-    let load = || -> Result<KeyEncoder, WeightsError> {
-        let km: KeyEncMeta = checkpoint::read_meta(&json)?;
-        if let Some(why) = km.mismatch(&meta.config, meta.epoch) {
-            return Err(WeightsError::Meta { path: json.display().to_string(), msg: why });
-        }
-        let varmap = VarMap::new();
-        build(&json, KeyEncoder::load(VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu), &km.config))?;
-        checkpoint::load_into(&varmap, &weights)?;
-        build(&json, KeyEncoder::load(frozen(&varmap), &km.config))
-    };
-    match crate::catch_quietly(load) {
-        Ok(Ok(e)) => KeyEncoderState::Ready(std::sync::Arc::new(e)),
-        Ok(Err(e)) => KeyEncoderState::Unusable(e.to_string()),
-        Err(panic) => KeyEncoderState::Unusable(format!("{}:0: cannot build the key encoder: {}", json.display(), crate::panic_message(panic.as_ref()))),
-    }
-}
-
-/// The checked weights as plain tensors: optimising z then computes no
-/// gradients for the ~8 M weights (the backward pass was 7× the forward).
-fn frozen(varmap: &VarMap) -> VarBuilder<'static> {
-    let t = checkpoint::varmap_tensors(varmap).into_iter().map(|(k, v)| (k, v.detach())).collect();
-    VarBuilder::from_tensors(t, DType::F32, &Device::Cpu)
-}
-
-fn build<T>(path: &Path, r: candle_core::Result<T>) -> Result<T, WeightsError> {
-    r.map_err(|e| WeightsError::Build { path: path.display().to_string(), msg: e.to_string() })
-}
+pub use super::keyenc::KeyEncoderState;
 
 /// `NEMF_DECODE=exact` decodes and optimises in f32 throughout (bit-stable
 /// across CPUs with and without AVX512_BF16 / AMX); unset or `fast`:
@@ -188,24 +133,24 @@ impl Prior {
         let meta: ModelMeta = checkpoint::read_meta(&json)?;
         let varmap = VarMap::new();
         let vb = VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu);
-        build(&json, Nemf::load(vb, &meta.config))?;
+        checkpoint::build(&json, Nemf::load(vb, &meta.config))?;
         checkpoint::load_into(&varmap, &weights)?;
-        let model = build(&json, Nemf::load(frozen(&varmap), &meta.config))?;
+        let model = checkpoint::build(&json, Nemf::load(checkpoint::frozen(&varmap), &meta.config))?;
         let dir = weights.parent().map(Path::to_path_buf).unwrap_or_default();
         let (gw, gj) = checkpoint::pair(&dir.join("gmp.json"), "gmp");
         let gmp = if gj.exists() {
             let gmeta: GmpMeta = checkpoint::read_meta(&gj)?;
             let gvm = VarMap::new();
-            build(&gj, Gmp::load(VarBuilder::from_varmap(&gvm, DType::F32, &Device::Cpu), &gmeta.config))?;
+            checkpoint::build(&gj, Gmp::load(VarBuilder::from_varmap(&gvm, DType::F32, &Device::Cpu), &gmeta.config))?;
             checkpoint::load_into(&gvm, &gw)?;
-            let g = build(&gj, Gmp::load(frozen(&gvm), &gmeta.config))?;
+            let g = checkpoint::build(&gj, Gmp::load(checkpoint::frozen(&gvm), &gmeta.config))?;
             Some((g, gmeta))
         } else {
             None
         };
-        let fast = std::sync::Arc::new(build(&json, super::fastdec::FastDecoder::new(&model.decoder))?);
+        let fast = std::sync::Arc::new(checkpoint::build(&json, super::fastdec::FastDecoder::new(&model.decoder))?);
         let fast_gmp = match &gmp {
-            Some((g, _)) => build(&gj, super::fastgmp::FastGmp::new(g))?.map(std::sync::Arc::new),
+            Some((g, _)) => checkpoint::build(&gj, super::fastgmp::FastGmp::new(g))?.map(std::sync::Arc::new),
             None => None,
         };
         // Fitted to this model's codes only: one from another epoch is ignored.
@@ -221,7 +166,7 @@ impl Prior {
             }
             fits
         });
-        let keys = load_key_encoder(&dir, &meta);
+        let keys = super::keyenc::load_beside(&dir, &meta);
         Ok(Prior { model, fast, meta, gmp, fast_gmp, latent, path: weights, precision: precision_from_env(), keys })
     }
 

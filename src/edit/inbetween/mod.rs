@@ -14,11 +14,17 @@ use candle_core::{Device, Tensor};
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 
+mod config;
 mod correct;
 mod key_energy;
 pub mod reverse;
+mod root_stage;
+mod weights;
 
+pub use config::{InbetweenConfig, POLISH_ROOT_ITERS, ROOT_ITERS, Start, WARM_ITERS, WarmStart};
 use correct::{correct, key_errors};
+use root_stage::RootStage;
+use weights::{key_mask, key_weights};
 
 use crate::edit::baselines::slerp_inbetween;
 use crate::edit::tto::{self, Progress, Stage, Term, TtoConfig};
@@ -69,137 +75,6 @@ pub struct Key {
 impl Key {
     pub fn full(frame: usize) -> Self {
         Key { frame, joints: None, root: true }
-    }
-}
-
-/// Iterations of the root stage by default. Measured on the validation
-/// clips (keys every 20 frames, `nemf eval inbetween --gaps 20 --root-iters
-/// N`): 20 iterations gave the foot skating and position error of 100
-/// (FS 1.15 vs 1.16 cm/frame, 2.53 vs 2.48 cm; none: 1.22, 2.93) at a fifth
-/// of the cost.
-pub const ROOT_ITERS: usize = 20;
-
-/// Root-stage iterations after the key encoder's start. Measured on 24
-/// validation windows (`nemf eval inbetween --data data/val --gaps 10,20
-/// --max-windows 24 --root-iters N`): position error at gap 20 2.33 / 2.27
-/// / 2.22 cm with 0 / 5 / 20 (SLERP 5.00); 5 keep the main answer within
-/// a third of a second on two AVX2 cores.
-pub const POLISH_ROOT_ITERS: usize = 5;
-
-/// Where the optimisation of an in-between starts.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "lowercase")]
-pub enum Start {
-    /// The learned key encoder's codes, then [`InbetweenConfig::polish`];
-    /// a prior without a usable encoder runs [`InbetweenConfig::tto`] from the SLERP.
-    #[default]
-    Learned,
-    /// The VAE's code of the SLERP in-between, then [`InbetweenConfig::tto`].
-    Slerp,
-}
-
-#[derive(Clone, Debug)]
-pub struct InbetweenConfig {
-    pub fps: f32,
-    pub alternatives: usize,
-    /// The full schedule, from the SLERP's code.
-    pub tto: TtoConfig,
-    /// The short schedule, from the key encoder's codes.
-    pub polish: TtoConfig,
-    pub start: Start,
-    /// Iterations of a second stage that adds λ_trans L_trans on the keyed
-    /// root positions, with the global motion predictor in the loop (about
-    /// 10× the cost of a first-stage iteration; 0 turns it off).
-    pub root_iters: usize,
-    /// The root stage's iterations after the key encoder's start (the main
-    /// answer only; its codes are close, and the stage costs ~10 polish
-    /// iterations each).
-    pub polish_root_iters: usize,
-    /// Spread of the perturbed starts for alternatives.
-    pub sigma: f32,
-    pub seed: u64,
-    /// Skip the answers before this one (the studio shows answer 0 first and
-    /// asks for the alternatives 1.. in a second job; they come out the same
-    /// as in one run, the perturbations being drawn in answer order).
-    pub first_answer: usize,
-    /// Keep a foot that two neighbouring full keys show planted on one spot
-    /// planted between them (`edit::footlock::lock_between_keys`).
-    pub lock_planted_feet: bool,
-    /// Re-time the root path between root keys by the stance foot
-    /// (`edit::plant::plant_root`), so the body moves at the pace its feet step.
-    pub plant_root: bool,
-    /// Pin the stance foot and lift a foot dragged along the floor
-    /// (`edit::footlock::clean`, the key frames untouched), last.
-    pub foot_cleanup: bool,
-    /// Solve keys that walk backwards played backwards
-    /// ([`reverse::travels_backward`]), where they are a forward walk.
-    pub reverse_backward: bool,
-    /// The codes of the result this solve replaces (an edited key): tried
-    /// beside the fresh start, and used with [`InbetweenConfig::warm_polish`]
-    /// where they fit the new keys better. One model window only.
-    pub warm: Option<WarmStart>,
-    /// The schedule from a warm start.
-    pub warm_polish: TtoConfig,
-    /// Windows of long spans solved before (the studio's worker keeps one, so
-    /// an edit re-solves only the windows it touches); None: none kept.
-    pub cache: Option<std::sync::Arc<std::sync::Mutex<crate::edit::long::WindowCache>>>,
-}
-
-impl Default for InbetweenConfig {
-    fn default() -> Self {
-        InbetweenConfig {
-            fps: 30.0,
-            alternatives: 1,
-            tto: TtoConfig::default(),
-            polish: TtoConfig::polish(tto::POLISH_ITERS),
-            start: Start::Learned,
-            root_iters: ROOT_ITERS,
-            polish_root_iters: POLISH_ROOT_ITERS,
-            sigma: 0.5,
-            seed: 0,
-            first_answer: 0,
-            lock_planted_feet: true,
-            plant_root: true,
-            foot_cleanup: true,
-            reverse_backward: true,
-            warm: None,
-            warm_polish: TtoConfig::polish(WARM_ITERS),
-            cache: None,
-        }
-    }
-}
-
-/// Polish iterations from a warm start: the previous answer differs from
-/// the new one by the edit alone.
-pub const WARM_ITERS: usize = 40;
-
-/// A previous answer's codes and the span they decode (clip frames between
-/// its first and last key, and the rate of those frames).
-#[derive(Clone, Debug)]
-pub struct WarmStart {
-    pub span_frames: usize,
-    pub fps: f32,
-    pub z_l: Tensor,
-    pub z_g: Tensor,
-}
-
-impl InbetweenConfig {
-    /// `iters` root-stage iterations whichever start runs (None: each's own).
-    pub fn root_iterations(mut self, iters: Option<usize>) -> Self {
-        if let Some(n) = iters {
-            self.root_iters = n;
-            self.polish_root_iters = n;
-        }
-        self
-    }
-
-    /// `iters` iterations whichever start runs (None: each schedule's own).
-    pub fn iterations(mut self, iters: Option<usize>) -> Self {
-        if let Some(n) = iters {
-            self.tto.iters = n;
-            self.polish = TtoConfig { report_every: self.polish.report_every, ..TtoConfig::polish(n) };
-        }
-        self
     }
 }
 
@@ -591,101 +466,4 @@ fn solve_window(
     }
     solutions.sort_by(|a, b| a.energy.total_cmp(&b.energy));
     Ok(Inbetween { solutions, first: k0, last: k1 })
-}
-
-/// L_trans: the predictor's root path (floor and height) at the keyed frames
-/// against the keyed root positions, metres.
-struct RootStage<'a> {
-    path: crate::edit::renav::RootPath<'a>,
-    times: Vec<f32>,
-    frames: Tensor,
-    target_floor: Tensor,
-    target_height: Tensor,
-}
-
-impl<'a> RootStage<'a> {
-    fn new(prior: &'a Prior, gt: &Decomposed, keys: &[Key], idx: &[usize], key_t: &[f32]) -> Result<Self, InbetweenError> {
-        let path = crate::edit::renav::RootPath::new(prior).map_err(|e| InbetweenError::RootStage(Box::new(e)))?;
-        let rate = prior.meta.fps;
-        let last = key_t.last().copied().unwrap_or(0.0);
-        let n = (last * rate).round() as usize + 1;
-        let times: Vec<f32> = (0..n).map(|f| prior.t_of(f as f32 / rate)).collect();
-        let up = prior.meta.features.up;
-        let (mut fr, mut fl, mut ht) = (vec![], vec![], vec![]);
-        for (k, key) in keys.iter().enumerate() {
-            if !key.root {
-                continue;
-            }
-            fr.push(((key_t[k] * rate).round() as usize).min(n - 1) as u32);
-            let p = gt.root_pos[idx[k]];
-            let flat = p - up * up.dot(p);
-            fl.extend_from_slice(&[(flat.x as f64 * path.m) as f32, (flat.z as f64 * path.m) as f32]);
-            ht.push((up.dot(p) as f64 * path.m) as f32);
-        }
-        let dev = Device::Cpu;
-        let k = fr.len();
-        Ok(RootStage {
-            times,
-            frames: Tensor::from_vec(fr, k, &dev)?,
-            target_floor: Tensor::from_vec(fl, (k, 2), &dev)?,
-            target_height: Tensor::from_vec(ht, (k, 1), &dev)?,
-            path,
-        })
-    }
-
-    fn term(&self, zl: &Tensor, zg: &Tensor) -> candle_core::Result<Term> {
-        let d = self.path.decode(&self.times, zl, zg)?;
-        let floor = (d.floor.index_select(&self.frames, 0)? - &self.target_floor)?.abs()?.mean_all()?;
-        let height = (d.height.index_select(&self.frames, 0)? - &self.target_height)?.abs()?.mean_all()?;
-        Ok(Term { name: "trans", weight: crate::edit::tto::LAMBDA_TRANS, value: (floor + height)? })
-    }
-}
-
-/// Which joints each model-rate frame of the window keys (the key encoder's mask).
-fn key_mask(prior: &Prior, keys: &[Key], key_t: &[f32]) -> crate::model::keyenc::KeyMask {
-    let root = prior.meta.features.root;
-    let mut m = crate::model::keyenc::KeyMask::new(prior.window(), prior.meta.config.joints);
-    for (k, &t) in keys.iter().zip(key_t) {
-        let f = (t * prior.meta.fps).round() as usize;
-        let orient = k.joints.as_ref().is_none_or(|js| js.contains(&root));
-        m.key(f, k.joints.as_deref(), orient);
-    }
-    m
-}
-
-/// Frames over which a key's weight falls by e, counted from the gap.
-const KEY_FALLOFF: f32 = 2.0;
-
-/// exp(−(d − 1)/falloff) for a key d frames from the nearest unkeyed frame
-/// of the span (1 when every frame is keyed).
-fn key_weights(idx: &[usize], frames: usize) -> Vec<f32> {
-    let keyed: std::collections::HashSet<usize> = idx.iter().copied().collect();
-    let free: Vec<usize> = (0..frames).filter(|f| !keyed.contains(f)).collect();
-    idx.iter()
-        .map(|&k| match free.iter().map(|&f| f.abs_diff(k)).min() {
-            Some(d) => (-((d as f32 - 1.0) / KEY_FALLOFF)).exp(),
-            None => 1.0,
-        })
-        .collect()
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn keys_next_to_the_gap_weigh_most() {
-        // Sparse keys: every key borders unkeyed frames.
-        assert!(key_weights(&[0, 10, 20], 21).iter().all(|&w| w == 1.0));
-        // A clip in-between: context 0..=9 and 20..=29 around a 10-frame gap.
-        let idx: Vec<usize> = (0..10).chain(20..30).collect();
-        let w = key_weights(&idx, 30);
-        assert_eq!(w[9], 1.0);
-        assert_eq!(w[10], 1.0);
-        assert!(w[0] < w[5] && w[5] < w[9], "{w:?}");
-        assert!(w[19] < w[15] && w[15] < w[10], "{w:?}");
-        assert!((w[8] - (-1.0 / KEY_FALLOFF).exp()).abs() < 1e-6);
-        // Every frame keyed: nothing to favour.
-        assert!(key_weights(&[0, 1, 2], 3).iter().all(|&w| w == 1.0));
-    }
 }
