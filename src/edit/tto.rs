@@ -29,6 +29,15 @@ impl Default for TtoConfig {
 }
 
 /// Iterations of the polish that follows the learned key encoder's start.
+/// Chosen on 24 windows of 40 training-split clips (`nemf eval inbetween
+/// --data DIR --gaps 10,20 --max-windows 24 --iters N`): position error at
+/// gaps 10 / 20 1.22 / 2.13 cm at 25, 1.26 / 2.14 at 50, 1.34 / 2.22 at 100
+/// (FID 8.69 / 14.53, 8.72 / 15.01, 8.77 / 15.30): past a few dozen the
+/// keys are fitted more closely and the frames between drift. But the
+/// fewer iterations, the more of a far key the correction must add near it:
+/// a right arm raised 60° at a key (`tests/no_pops.rs`, six validation
+/// walks) reaches the key at up to 1.55× the larger of the clip's and
+/// SLERP's peak hand speed with 50, 1.42× with 100.
 pub const POLISH_ITERS: usize = 100;
 
 impl TtoConfig {
