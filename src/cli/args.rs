@@ -260,15 +260,8 @@ pub struct EvalInbetweenArgs {
     /// At most this many 128-frame windows, taken round-robin over the clips.
     #[arg(long, default_value_t = 32)]
     pub max_windows: usize,
-    /// Iterations of each solve (default: 100 from the key encoder's start, 600 from SLERP's).
-    #[arg(long)]
-    pub iters: Option<usize>,
-    /// Where each solve starts (see `nemf inbetween --start`).
-    #[arg(long, value_enum, default_value_t = nemf::edit::inbetween::Start::Learned)]
-    pub start: nemf::edit::inbetween::Start,
-    /// Root-stage iterations (default: 5 after the key encoder's start, 20 after SLERP's).
-    #[arg(long)]
-    pub root_iters: Option<usize>,
+    #[command(flatten)]
+    pub solve: SolveArgs,
     /// Leave the root path as the predictor and the key correction make it
     /// (no re-timing by the stance foot; for comparison).
     #[arg(long)]
@@ -356,6 +349,24 @@ pub struct RetargetArgs {
     pub model: Option<PathBuf>,
 }
 
+/// Where an in-between's solve starts and how long it runs (`inbetween`
+/// and `eval inbetween`).
+#[derive(Args, Clone, Copy)]
+pub struct SolveArgs {
+    /// Iterations of the solve (default: 100 from the key encoder's start, 600 from SLERP's).
+    #[arg(long)]
+    pub iters: Option<usize>,
+    /// Where the solve starts: the learned key encoder (`learned`; the full
+    /// schedule from SLERP where the model has none) or the SLERP's code (`slerp`).
+    #[arg(long, value_enum, default_value_t = nemf::edit::inbetween::Start::Learned)]
+    pub start: nemf::edit::inbetween::Start,
+    /// Iterations of the second stage that fits the keyed root positions
+    /// through the global motion predictor (0: off; default 5 after the key
+    /// encoder's start, 20 after SLERP's).
+    #[arg(long)]
+    pub root_iters: Option<usize>,
+}
+
 #[derive(Args)]
 pub struct InbetweenArgs {
     pub input: PathBuf,
@@ -369,18 +380,8 @@ pub struct InbetweenArgs {
     /// Also write K−1 alternatives (OUT.alt1.bvh, ...), ranked by energy.
     #[arg(long, default_value_t = 1)]
     pub alternatives: usize,
-    /// Iterations of the solve (default: 100 from the key encoder's start, 600 from SLERP's).
-    #[arg(long)]
-    pub iters: Option<usize>,
-    /// Where the solve starts: the learned key encoder (`learned`; the full
-    /// schedule from SLERP where the model has none) or the SLERP's code (`slerp`).
-    #[arg(long, value_enum, default_value_t = nemf::edit::inbetween::Start::Learned)]
-    pub start: nemf::edit::inbetween::Start,
-    /// Iterations of the second stage that fits the keyed root positions
-    /// through the global motion predictor (0: off).
-    /// Root-stage iterations (default: 5 after the key encoder's start, 20 after SLERP's).
-    #[arg(long)]
-    pub root_iters: Option<usize>,
+    #[command(flatten)]
+    pub solve: SolveArgs,
     /// Leave the feet as the prior decodes them: no stance-foot pins, no
     /// lift of a foot dragged along the floor (for comparison).
     #[arg(long)]

@@ -44,18 +44,18 @@ pub fn inbetween(a: InbetweenArgs) -> Result<()> {
     let m = load(&a.input)?;
     let map = load_map(a.map.as_deref())?;
     let prior = load_prior(a.model.as_deref())?;
-    super::warn_without_key_encoder(&prior, a.start);
+    super::warn_without_key_encoder(&prior, a.solve.start);
     let cfg = InbetweenConfig {
         fps: a.fps,
         alternatives: a.alternatives.max(1),
-        start: a.start,
+        start: a.solve.start,
         plant_root: !a.no_plant_root,
         foot_cleanup: !a.no_foot_cleanup,
         reverse_backward: !a.no_reverse_backward,
         ..Default::default()
     }
-    .iterations(a.iters)
-    .root_iterations(a.root_iters);
+    .iterations(a.solve.iters)
+    .root_iterations(a.solve.root_iters);
     let r = nemf::edit::foreign::inbetween(&prior, &m, map.as_ref(), &keys, &cfg, &AtomicBool::new(false), &mut |_| {})
         .with_context(|| format!("{}:0", a.input.display()))?;
     let cm = metrics::units_to_cm(&m);

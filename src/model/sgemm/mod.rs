@@ -50,18 +50,13 @@ macro_rules! by_rows {
             9 => $($kernel)::+::<9>($($arg),*),
             8 => $($kernel)::+::<8>($($arg),*),
             7 => $($kernel)::+::<7>($($arg),*),
-            6 => $($kernel)::+::<6>($($arg),*),
-            5 => $($kernel)::+::<5>($($arg),*),
-            4 => $($kernel)::+::<4>($($arg),*),
-            3 => $($kernel)::+::<3>($($arg),*),
-            2 => $($kernel)::+::<2>($($arg),*),
-            _ => $($kernel)::+::<1>($($arg),*),
+            r => $crate::model::sgemm::by_rows_narrow!(r, $($kernel)::+($($arg),*)),
         }
     };
 }
 pub(crate) use by_rows;
 
-/// [`by_rows!`] for the narrow kernels' 1..=6 rows.
+/// [`by_rows!`] for the narrow kernels' 1..=6 rows (and its own 1..=6).
 macro_rules! by_rows_narrow {
     ($r:expr, $($kernel:ident)::+ ($($arg:expr),* $(,)?)) => {
         match $r {
@@ -74,6 +69,7 @@ macro_rules! by_rows_narrow {
         }
     };
 }
+pub(crate) use by_rows_narrow;
 
 /// Whether this process runs the packed kernel (a vector path was chosen).
 pub fn available() -> bool {
