@@ -101,7 +101,7 @@ fn key_and_solve(h: &mut Harness<'static, StudioApp>, frames: &[usize], what: &s
 /// status names that character, the file plays `r` within 0.01 cm; returns
 /// the exported file's glTF JSON.
 fn export_onto_character(h: &mut Harness<'static, StudioApp>, dir: &std::path::Path, r: &Motion) -> serde_json::Value {
-    h.state_mut().apply(nemf::app::studio::AppAction::Export("glb"));
+    h.state_mut().apply(nemf::app::studio::AppAction::Export(nemf::io::ExportFormat::Glb));
     h.step();
     h.step();
     h.get_by_label("Save here").click();
@@ -496,7 +496,7 @@ fn saving_without_a_system_dialog_uses_the_studio_dialog() {
     h.step();
     assert!(h.query_by_label("Save here").is_none(), "the dialog closed");
     // Export and Open go the same way; Cancel closes without a change.
-    h.state_mut().apply(nemf::app::studio::AppAction::Export("bvh"));
+    h.state_mut().apply(nemf::app::studio::AppAction::Export(nemf::io::ExportFormat::Bvh));
     h.step();
     h.step();
     h.get_by_label("Cancel").click();
@@ -518,7 +518,7 @@ fn a_missing_desktop_portal_falls_back_to_the_studio_dialog() {
     let opts = StudioOptions { home: dir.path().to_path_buf(), file: Some(a), native_dialogs: true, ..StudioOptions::default() };
     let mut h = harness_with(opts);
     h.step();
-    h.state_mut().apply(nemf::app::studio::AppAction::Export("glb"));
+    h.state_mut().apply(nemf::app::studio::AppAction::Export(nemf::io::ExportFormat::Glb));
     h.step();
     h.step();
     let _ = h.get_by_label_contains("could not open");

@@ -16,8 +16,8 @@ const NO_DIALOG: Duration = Duration::from_millis(250);
 pub enum Purpose {
     Open,
     SaveProject,
-    /// Export the shown motion as `glb` or `bvh`.
-    Export(&'static str),
+    /// Export the shown motion.
+    Export(crate::io::ExportFormat),
 }
 
 impl Purpose {
@@ -25,8 +25,7 @@ impl Purpose {
         match self {
             Purpose::Open => "Open BVH / glTF / project",
             Purpose::SaveProject => "Save project",
-            Purpose::Export("glb") => "Export glTF (.glb)",
-            Purpose::Export(_) => "Export BVH",
+            Purpose::Export(f) => f.label(),
         }
     }
 
@@ -34,8 +33,8 @@ impl Purpose {
         match self {
             Purpose::Open => &["bvh", "glb", "gltf", "json"],
             Purpose::SaveProject => &["json"],
-            Purpose::Export("glb") => &["glb"],
-            Purpose::Export(_) => &["bvh"],
+            Purpose::Export(crate::io::ExportFormat::Glb) => &["glb"],
+            Purpose::Export(crate::io::ExportFormat::Bvh) => &["bvh"],
         }
     }
 
@@ -43,7 +42,7 @@ impl Purpose {
         match self {
             Purpose::Open => String::new(),
             Purpose::SaveProject => "project.nemf.json".into(),
-            Purpose::Export(ext) => format!("motion.{ext}"),
+            Purpose::Export(f) => format!("motion.{}", f.extension()),
         }
     }
 
@@ -197,7 +196,7 @@ mod tests {
         std::fs::create_dir(dir.path().join("takes")).unwrap();
         let names: Vec<String> = PathDialog::new(Purpose::Open, dir.path(), None).entries().into_iter().map(|e| e.0).collect();
         assert_eq!(names, ["takes", "scene.glb", "walk.bvh"]);
-        let names: Vec<String> = PathDialog::new(Purpose::Export("bvh"), dir.path(), None).entries().into_iter().map(|e| e.0).collect();
+        let names: Vec<String> = PathDialog::new(Purpose::Export(crate::io::ExportFormat::Bvh), dir.path(), None).entries().into_iter().map(|e| e.0).collect();
         assert_eq!(names, ["takes", "walk.bvh"]);
     }
 }

@@ -78,7 +78,7 @@ pub fn inbetween(a: EvalInbetweenArgs) -> Result<()> {
     say(format_args!("{:<16} {:>4} {:>9} {:>9} {:>9} {:>10}", "method", "gap", "FID", "FS cm/f", "pos cm", "key err °"))?;
     for row in &r.rows {
         let k = row.key_err_deg.map_or(String::new(), |k| format!("{k:.2e}"));
-        say(format_args!("{:<16} {:>4} {:>9.4} {:>9.4} {:>9.3} {:>10}", row.method, row.gap, row.fid, row.fs, row.pos_err_cm, k))?;
+        say(format_args!("{:<16} {:>4} {:>9.4} {:>9.4} {:>9.3} {:>10}", row.method.name(), row.gap, row.fid, row.fs, row.pos_err_cm, k))?;
     }
     for (g, fs) in &r.fs_ground_truth {
         say(format_args!("{:<16} {:>4} {:>9} {:>9.4}", "ground truth", g, "-", fs))?;

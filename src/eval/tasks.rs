@@ -28,9 +28,29 @@ pub enum Mode {
     Clip,
 }
 
+/// Who made an in-between: the prior, or a baseline it is measured against.
+/// JSON: `"nemf"`, `"slerp"`, `"inertialization"`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Method {
+    Nemf,
+    Slerp,
+    Inertialization,
+}
+
+impl Method {
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Nemf => "nemf",
+            Method::Slerp => "slerp",
+            Method::Inertialization => "inertialization",
+        }
+    }
+}
+
 #[derive(Debug, Serialize, Clone)]
 pub struct Row {
-    pub method: &'static str,
+    pub method: Method,
     pub gap: usize,
     pub fid: f64,
     pub fs: f64,
@@ -250,9 +270,9 @@ pub fn inbetween(prior: &Prior, ex: &Extractor, dir: &Path, args: &InbetweenArgs
     let mut rows = Vec::new();
     let mut fs_gt = Vec::new();
     let mut seams = Vec::new();
-    let methods: &[&'static str] = match args.mode {
-        Mode::Keyframe => &["nemf", "slerp"],
-        Mode::Clip => &["nemf", "slerp", "inertialization"],
+    let methods: &[Method] = match args.mode {
+        Mode::Keyframe => &[Method::Nemf, Method::Slerp],
+        Mode::Clip => &[Method::Nemf, Method::Slerp, Method::Inertialization],
     };
     for &gap in &args.gaps {
         let mut results: Vec<Vec<Motion>> = vec![Vec::new(); methods.len()];
@@ -325,7 +345,7 @@ pub fn inbetween(prior: &Prior, ex: &Extractor, dir: &Path, args: &InbetweenArgs
         let n = wins.len() as f64;
         for (i, &method) in methods.iter().enumerate() {
             let (fid, fid_ci, fs_ci) = fid_with_intervals(ex, &results[i], &truth, &fs_each[i], gap as u64)?;
-            let (raw, fixed) = if method == "nemf" { (Some(kraw / n), Some(kfix / n)) } else { (None, None) };
+            let (raw, fixed) = if method == Method::Nemf { (Some(kraw / n), Some(kfix / n)) } else { (None, None) };
             rows.push(Row {
                 method,
                 gap,

@@ -60,6 +60,32 @@ fn load_unguarded(path: &Path, gltf_fps: Option<f32>) -> Result<(Motion, Option<
     }
 }
 
+/// A file format a motion can be exported to (the studio's Export menu).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ExportFormat {
+    /// Binary glTF 2.0 (onto the character a clip came from, where it has one).
+    Glb,
+    Bvh,
+}
+
+impl ExportFormat {
+    /// The file extension, without the dot.
+    pub fn extension(self) -> &'static str {
+        match self {
+            ExportFormat::Glb => "glb",
+            ExportFormat::Bvh => "bvh",
+        }
+    }
+
+    /// The menu's and the dialog's words for it.
+    pub fn label(self) -> &'static str {
+        match self {
+            ExportFormat::Glb => "Export glTF (.glb)",
+            ExportFormat::Bvh => "Export BVH",
+        }
+    }
+}
+
 /// Why a motion could not be saved; every variant names the file.
 #[derive(Debug, thiserror::Error)]
 pub enum SaveMotionError {

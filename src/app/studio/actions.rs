@@ -21,7 +21,7 @@ pub enum AppAction {
     Save,
     SaveAs,
     /// Export what is shown, as `glb` or `bvh`.
-    Export(&'static str),
+    Export(crate::io::ExportFormat),
     Undo,
     Redo,
     SolveNow,
@@ -82,7 +82,7 @@ impl StudioApp {
             AppAction::OpenRecent(p) => self.open_path(&p),
             AppAction::Save => self.save(),
             AppAction::SaveAs => self.save_as(),
-            AppAction::Export(ext) => self.choose_file(crate::app::file_dialog::Purpose::Export(ext)),
+            AppAction::Export(f) => self.choose_file(crate::app::file_dialog::Purpose::Export(f)),
             AppAction::Undo => self.undo(),
             AppAction::Redo => self.redo(),
             AppAction::SolveNow => self.solve_inbetween(),

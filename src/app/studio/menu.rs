@@ -84,8 +84,9 @@ fn file_menu(ui: &mut egui::Ui, s: &MenuState<'_>, out: &mut Vec<AppAction>) {
     item(ui, "Save project  (Ctrl+S)", AppAction::Save);
     item(ui, "Save project as…", AppAction::SaveAs);
     ui.separator();
-    item(ui, "Export glTF (.glb)…", AppAction::Export("glb"));
-    item(ui, "Export BVH…", AppAction::Export("bvh"));
+    for f in [crate::io::ExportFormat::Glb, crate::io::ExportFormat::Bvh] {
+        item(ui, &format!("{}…", f.label()), AppAction::Export(f));
+    }
 }
 
 fn edit_menu(ui: &mut egui::Ui, s: &MenuState<'_>, out: &mut Vec<AppAction>) {
