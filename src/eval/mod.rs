@@ -3,6 +3,7 @@
 pub mod bench;
 pub mod fid;
 pub mod latent;
+pub mod method;
 pub mod metrics;
 pub mod precision;
 pub mod recon;

@@ -28,25 +28,7 @@ pub enum Mode {
     Clip,
 }
 
-/// Who made an in-between: the prior, or a baseline it is measured against.
-/// JSON: `"nemf"`, `"slerp"`, `"inertialization"`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Method {
-    Nemf,
-    Slerp,
-    Inertialization,
-}
-
-impl Method {
-    pub fn name(self) -> &'static str {
-        match self {
-            Method::Nemf => "nemf",
-            Method::Slerp => "slerp",
-            Method::Inertialization => "inertialization",
-        }
-    }
-}
+pub use super::method::Method;
 
 #[derive(Debug, Serialize, Clone)]
 pub struct Row {
