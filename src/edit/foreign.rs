@@ -117,8 +117,6 @@ fn key_errors(span: &Motion, clip: &Motion, keys: &[Key], first: usize) -> (f32,
     (deg, pos)
 }
 
-/// In-betweening of a clip on any mapped skeleton; the result's spans are on
-/// the clip's own skeleton, every key exact on every joint.
 /// [`inbetween`] as the studio runs it: the main answer alone first (on
 /// every core), handed to `on_main` with the clip spliced, then its
 /// alternatives — the same ones as in one run — all in the result.
@@ -144,6 +142,8 @@ pub fn inbetween_main_first(
     Ok(r)
 }
 
+/// In-betweening of a clip on any mapped skeleton; the result's spans are on
+/// the clip's own skeleton, every key exact on every joint.
 pub fn inbetween(
     prior: &Prior,
     clip: &Motion,

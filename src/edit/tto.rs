@@ -161,6 +161,15 @@ fn finite(t: &Tensor) -> Result<bool> {
     Ok(t.flatten_all()?.to_vec1::<f32>()?.iter().all(|x| x.is_finite()))
 }
 
+/// The weighted sum of `energy`'s terms at (z_l, z_g), on the host.
+pub fn value(energy: &dyn Fn(&Tensor, &Tensor) -> Result<Vec<Term>>, z_l: &Tensor, z_g: &Tensor) -> Result<f32> {
+    let mut total = 0f32;
+    for t in energy(z_l, z_g)? {
+        total += (t.value.to_scalar::<f32>()? as f64 * t.weight) as f32;
+    }
+    Ok(total)
+}
+
 /// Minimises `energy(z_l, z_g)` from the warm start (z_l0, z_g0).
 pub fn optimise(
     z_l0: &Tensor,
@@ -205,11 +214,7 @@ pub fn optimise(
         opt.apply(&total.backward()?)?;
     }
     // Score the final step too.
-    let terms = energy(zl.as_tensor(), zg.as_tensor())?;
-    let mut total = 0f32;
-    for t in &terms {
-        total += (t.value.to_scalar::<f32>()? as f64 * t.weight) as f32;
-    }
+    let total = value(energy, zl.as_tensor(), zg.as_tensor())?;
     if total.is_finite() && total <= last && finite(zl.as_tensor())? && finite(zg.as_tensor())? {
         best_l = zl.as_tensor().detach().copy()?;
         best_g = zg.as_tensor().detach().copy()?;

@@ -328,16 +328,9 @@ fn solve_window(
 
     // A warm start (the codes of the answer this one replaces) where it fits
     // the new keys better than the fresh start.
-    let total = |zl: &Tensor, zg: &Tensor| -> candle_core::Result<f32> {
-        let mut e = 0f32;
-        for t in energy(zl, zg)? {
-            e += t.weight as f32 * t.value.to_scalar::<f32>()?;
-        }
-        Ok(e)
-    };
     let warm = match &cfg.warm {
         Some(w) if w.span_frames == k1 - k0 && (w.fps - clip.fps).abs() < 1e-3 && w.z_l.dims() == zl0.dims() && w.z_g.dims() == zg0.dims() => {
-            let (ew, e0) = (total(&w.z_l, &w.z_g)?, total(&zl0, &zg0)?);
+            let (ew, e0) = (tto::value(&energy, &w.z_l, &w.z_g)?, tto::value(&energy, &zl0, &zg0)?);
             (ew.is_finite() && ew < e0).then(|| (w.z_l.clone(), w.z_g.clone()))
         }
         _ => None,
