@@ -86,24 +86,50 @@ fn an_edit_solves_again_only_the_windows_holding_the_changed_key() {
 }
 
 #[test]
-fn gaps_and_spans_beyond_the_limits_are_refused_clearly() {
+fn keys_ten_seconds_apart_are_crossed_by_a_chain_of_windows_without_pops() {
     let p = prior();
     let clip = long_clip(&p, 400);
     let keys = [Key::full(0), Key::full(50), Key::full(350)];
-    let e = inbetween(&p, &clip, &keys, &quick(), &AtomicBool::new(false), &mut |_| {}).err().unwrap();
-    assert!(matches!(e, InbetweenError::GapTooLong(50, 350, ..)), "{e}");
-    assert!(e.to_string().contains("frames 50 and 350"), "{e}");
-    // Longer than the 10-minute limit.
+    let r = inbetween(&p, &clip, &keys, &quick(), &AtomicBool::new(false), &mut |_| {}).unwrap();
+    let span = &r.solutions[0].span;
+    assert_eq!(span.frames(), 351);
+    assert!(span.rotations.iter().all(|q| q.is_finite()) && span.translations.iter().all(|t| t.is_finite()));
+    let (ws, wc) = (span.fk(), clip.fk());
+    for k in [0, 50, 350] {
+        for j in 0..clip.joints() {
+            let d = (ws.frame_positions(k)[j] - wc.frame_positions(k)[j]).length();
+            assert!(d < 0.5, "key {k} joint {j} missed by {d} cm");
+        }
+    }
+    // The joins (where a window keyed on the one before takes over) are
+    // no faster than the windows' own motion: no pop, no teleport.
+    let links = nemf::edit::gaps::plan(&[0, 50, 350], 127, 5);
+    assert!(links.len() >= 3, "{links:?}");
+    let speed = |f: usize| (0..clip.joints()).map(|j| (ws.frame_positions(f)[j] - ws.frame_positions(f - 1)[j]).length()).fold(0.0, f32::max);
+    let join = |f: usize| links.iter().skip(1).any(|l| f + 3 >= l.start && f <= l.start + 3);
+    let (mut at, mut inside) = (0f32, 0f32);
+    for f in 1..351 {
+        if join(f) { at = at.max(speed(f)) } else { inside = inside.max(speed(f)) }
+    }
+    assert!(at <= inside, "joins {at} vs inside {inside} per frame");
+}
+
+#[test]
+fn spans_beyond_ten_minutes_are_refused_clearly() {
+    let p = prior();
+    let clip = long_clip(&p, 128);
+    // Longer than the 10-minute limit, with keys close and far apart.
     let mut huge = clip.slice(0, 1);
     let one = huge.clone();
     for _ in 0..18_100 {
         huge.rotations.extend_from_slice(&one.rotations);
         huge.translations.extend_from_slice(&one.translations);
     }
-    let keys: Vec<Key> = (0..huge.frames()).step_by(100).map(Key::full).collect();
-    let e = inbetween(&p, &huge, &keys, &quick(), &AtomicBool::new(false), &mut |_| {}).err().unwrap();
-    assert!(matches!(e, InbetweenError::SpanTooLong(..)), "{e}");
-    assert!(e.to_string().contains("600 s"), "{e}");
+    for keys in [(0..huge.frames()).step_by(100).map(Key::full).collect::<Vec<_>>(), vec![Key::full(0), Key::full(18_100)]] {
+        let e = inbetween(&p, &huge, &keys, &quick(), &AtomicBool::new(false), &mut |_| {}).err().unwrap();
+        assert!(matches!(e, InbetweenError::SpanTooLong(..)), "{e}");
+        assert!(e.to_string().contains("600 s"), "{e}");
+    }
 }
 
 /// Largest joint acceleration (per frame²) in frames `inside` against the rest.
@@ -184,4 +210,43 @@ fn a_path_three_times_the_clips_stride_gives_a_longer_motion_along_it() {
     assert!(miss < 0.25 * len, "ends {miss} cm from the path's end (path {len} cm, mean path error {}, {} frames)", r.path_err, r.motion.frames());
     let step = (1..r.motion.frames()).map(|f| (wr.frame_positions(f)[1] - wr.frame_positions(f - 1)[1]).length()).fold(0f32, f32::max);
     assert!(step < 15.0, "root jumps {step} cm in one frame");
+}
+
+/// Keys 0, 180 and 0, 150, 300 on up to 8 validation clips of at least 301
+/// frames, where `data/val` has been made (README, *Data and licence*):
+/// keys exact, no joint faster than 1.5× the clip's own fastest.
+#[test]
+fn long_gaps_on_real_clips_when_available() {
+    let dir = std::path::Path::new("data/val");
+    if !dir.is_dir() {
+        eprintln!("data/val not present: skipped");
+        return;
+    }
+    let p = prior();
+    let mut files: Vec<_> = std::fs::read_dir(dir).unwrap().flatten().map(|e| e.path()).collect();
+    files.sort();
+    let clips: Vec<Motion> = files.iter().filter_map(|f| nemf::motion::bvh::load(f).ok()).filter(|m| m.frames() >= 301 && m.fps == 30.0).take(8).collect();
+    assert!(!clips.is_empty());
+    let fastest = |w: &nemf::motion::skeleton::WorldPose, n: usize, joints: usize| {
+        (1..n).map(|f| (0..joints).map(|j| (w.frame_positions(f)[j] - w.frame_positions(f - 1)[j]).length()).fold(0.0, f32::max)).fold(0.0, f32::max)
+    };
+    let mut worst = 0f32;
+    for clip in &clips {
+        for frames in [vec![0, 180], vec![0, 150, 300]] {
+            let keys: Vec<Key> = frames.iter().copied().map(Key::full).collect();
+            let r = inbetween(&p, clip, &keys, &InbetweenConfig::default(), &AtomicBool::new(false), &mut |_| {}).unwrap();
+            let span = &r.solutions[0].span;
+            let (ws, wc) = (span.fk(), clip.fk());
+            for &k in &frames {
+                for j in 0..clip.joints() {
+                    let d = (ws.frame_positions(k)[j] - wc.frame_positions(k)[j]).length();
+                    assert!(d < 0.5, "key {k} joint {j} missed by {d}");
+                }
+            }
+            let ratio = fastest(&ws, span.frames(), clip.joints()) / fastest(&wc, clip.frames(), clip.joints());
+            worst = worst.max(ratio);
+            assert!(ratio <= 1.5, "keys {frames:?}: fastest joint {ratio:.2}× the clip's");
+        }
+    }
+    eprintln!("{} clips: fastest joint at most {worst:.2}× the clip's own", clips.len());
 }

@@ -41,6 +41,21 @@ impl std::fmt::Debug for WindowCache {
     }
 }
 
+impl WindowCache {
+    /// The solutions of the window with this hash, if solved before.
+    pub(crate) fn get(&self, hash: u64) -> Option<Vec<Solution>> {
+        self.map.get(&hash).cloned()
+    }
+
+    /// Remembers a window's solutions (the whole cache is cleared when full).
+    pub(crate) fn put(&mut self, hash: u64, solutions: Vec<Solution>) {
+        if self.map.len() >= CACHE_WINDOWS {
+            self.map.clear();
+        }
+        self.map.insert(hash, solutions);
+    }
+}
+
 /// Windows remembered at most (the oldest are dropped first is not needed:
 /// the whole cache is cleared when it fills).
 const CACHE_WINDOWS: usize = 256;
@@ -70,7 +85,7 @@ pub fn plan(k: &[usize], max_span: usize, min_overlap: usize) -> Result<Vec<(usi
     }
 }
 
-fn window_hash(prior: &Prior, clip: &Motion, keys: &[Key], cfg: &InbetweenConfig) -> u64 {
+pub(crate) fn window_hash(prior: &Prior, clip: &Motion, keys: &[Key], cfg: &InbetweenConfig) -> u64 {
     let mut h = std::collections::hash_map::DefaultHasher::new();
     prior.path.hash(&mut h);
     prior.meta.epoch.hash(&mut h);

@@ -9,6 +9,7 @@ pub mod blend;
 pub mod compose;
 pub mod footlock;
 pub mod foreign;
+pub mod gaps;
 pub mod gmp_input;
 pub mod inbetween;
 pub mod long;

@@ -159,6 +159,10 @@ pub fn inbetween(
         && (b.frame - a.frame) as f32 / clip.fps > prior.window_seconds() + 1e-4
     {
         prior.check(clip)?;
+        let frames: Vec<usize> = sorted.iter().map(|k| k.frame).collect();
+        if crate::edit::gaps::needs_chain(&frames, (prior.window_seconds() * clip.fps + 1e-3).floor() as usize) {
+            return crate::edit::gaps::inbetween(prior, clip, &sorted, cfg, cancel, on_progress);
+        }
         return crate::edit::long::inbetween(prior, clip, &sorted, cfg, cancel, on_progress);
     }
     inbetween_window(prior, clip, keys, cfg, cancel, on_progress)
