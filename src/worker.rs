@@ -74,6 +74,13 @@ pub enum Job {
         clip: Arc<Motion>,
         map: Option<MapFile>,
     },
+    /// The fewest keys of `clip` from which in-betweening gives it back
+    /// within the tolerance (`edit::reduce`).
+    ReduceKeys {
+        clip: Arc<Motion>,
+        map: Option<MapFile>,
+        cfg: crate::edit::reduce::ReduceConfig,
+    },
     /// Fault injection for tests and diagnostics: panics inside the worker.
     Crash,
 }
@@ -97,6 +104,8 @@ pub enum JobKind {
     Retarget,
     #[serde(rename = "mirror")]
     Mirror,
+    #[serde(rename = "reduce to keys")]
+    ReduceKeys,
     #[serde(rename = "crash")]
     Crash,
 }
@@ -112,6 +121,7 @@ impl JobKind {
             JobKind::Sample => "sample",
             JobKind::Retarget => "retarget",
             JobKind::Mirror => "mirror",
+            JobKind::ReduceKeys => "reduce to keys",
             JobKind::Crash => "crash",
         }
     }
@@ -140,6 +150,7 @@ impl Job {
             Job::Sample { .. } => JobKind::Sample,
             Job::Retarget { .. } => JobKind::Retarget,
             Job::Mirror { .. } => JobKind::Mirror,
+            Job::ReduceKeys { .. } => JobKind::ReduceKeys,
             Job::Crash => JobKind::Crash,
         }
     }
@@ -154,6 +165,8 @@ pub enum JobError {
     Inbetween(#[from] InbetweenError),
     #[error(transparent)]
     Renavigate(#[from] RenavError),
+    #[error(transparent)]
+    Reduce(#[from] crate::edit::reduce::ReduceError),
 }
 
 /// What the worker reports. `target` is the UI element the job belongs to.
@@ -192,6 +205,12 @@ pub enum Event {
         id: u64,
         target: String,
         error: String,
+    },
+    /// The keys a [`Job::ReduceKeys`] found.
+    KeysFound {
+        id: u64,
+        target: String,
+        reduction: crate::edit::reduce::Reduction,
     },
     /// The model could not be (re)loaded; jobs fail until it can.
     ModelUnavailable {
@@ -330,7 +349,10 @@ fn run(load: Loader, rx: Receiver<Request>, tx: Sender<Event>, latest: Latest) {
         let _ = tx.send(Event::Started { id: req.id, target: req.target.clone(), what: req.job.kind() });
         let outcome = catch_unwind(AssertUnwindSafe(|| execute(p, &req, &tx, &cache, &mut warm)));
         match outcome {
-            Ok(Ok(Some(Output { motion, loss, alternatives, note }))) => {
+            Ok(Ok(Some(Output { reduction: Some(reduction), .. }))) => {
+                let _ = tx.send(Event::KeysFound { id: req.id, target: req.target, reduction });
+            }
+            Ok(Ok(Some(Output { motion, loss, alternatives, note, .. }))) => {
                 let alternatives = alternatives.into_iter().map(Arc::new).collect();
                 let _ = tx.send(Event::Done { id: req.id, target: req.target, motion: Arc::new(motion), loss, alternatives, note });
             }
@@ -356,6 +378,8 @@ struct Output {
     loss: f32,
     alternatives: Vec<Motion>,
     note: Option<String>,
+    /// Keys found instead of a motion.
+    reduction: Option<crate::edit::reduce::Reduction>,
 }
 
 /// What the user is told when an optimisation's energy stopped being finite.
@@ -365,7 +389,7 @@ fn non_finite_note(at: Option<usize>) -> Option<String> {
 
 impl Output {
     fn plain(motion: Motion) -> Option<Output> {
-        Some(Output { motion, loss: 0.0, alternatives: Vec::new(), note: None })
+        Some(Output { motion, loss: 0.0, alternatives: Vec::new(), note: None, reduction: None })
     }
 }
 
@@ -407,6 +431,20 @@ fn execute(
     let (id, target) = (req.id, req.target.clone());
     match &req.job {
         Job::Crash => panic!("fault injection"),
+        Job::ReduceKeys { clip, map, cfg } => {
+            let mut last = std::time::Instant::now();
+            let r = crate::edit::reduce::reduce(p, clip, map.as_ref(), cfg, cancel, &mut |f, n| {
+                if last.elapsed() >= PREVIEW_INTERVAL || f == n {
+                    last = std::time::Instant::now();
+                    let stage = crate::edit::tto::Stage { name: "reduce to keys", iters: n, total: n, answers: 1, ..Default::default() };
+                    let _ = tx.send(Event::Progress { id, target: target.clone(), iter: f, loss: 0.0, stage, motion: None });
+                }
+            });
+            match r {
+                Err(crate::edit::reduce::ReduceError::Cancelled) => Ok(None),
+                r => Ok(Some(Output { motion: Motion::clone(clip), loss: 0.0, alternatives: Vec::new(), note: None, reduction: Some(r?) })),
+            }
+        }
         Job::Sample { frames, fps, seed } => Ok(Output::plain(crate::edit::sample::sample(p, *frames, *fps, *seed)?)),
         Job::Blend { a, b, alpha_l, alpha_g, fps, maps } => {
             Ok(Output::plain(crate::edit::foreign::blend(p, a, b, [maps[0].as_ref(), maps[1].as_ref()], *alpha_l, *alpha_g, *fps)?))
@@ -470,7 +508,7 @@ fn execute(
             let loss = r.solutions[0].energy;
             let alternatives = (1..r.solutions.len()).map(|i| r.splice(clip, i)).collect();
             let note = non_finite_note(r.solutions[0].non_finite_at);
-            Ok(Some(Output { motion: r.splice(clip, 0), loss, alternatives, note }))
+            Ok(Some(Output { motion: r.splice(clip, 0), loss, alternatives, note, reduction: None }))
         }
         Job::Renavigate { reference, path, cfg, map } => {
             let mut on = |pr: &crate::edit::tto::Progress| {
@@ -480,7 +518,7 @@ fn execute(
             if cancel.load(Ordering::Relaxed) {
                 return Ok(None);
             }
-            Ok(Some(Output { motion: r.motion, loss: r.energy, alternatives: Vec::new(), note: non_finite_note(r.non_finite_at) }))
+            Ok(Some(Output { motion: r.motion, loss: r.energy, alternatives: Vec::new(), note: non_finite_note(r.non_finite_at), reduction: None }))
         }
     }
 }

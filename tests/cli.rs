@@ -209,3 +209,26 @@ fn help_names_the_formats_and_subcommands() {
         }
     }
 }
+
+#[test]
+fn keys_reduces_a_clip_and_refuses_bad_requests_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let good = dir.path().join("sample.bvh").display().to_string();
+    assert_eq!(nemf(&["sample", "--out", &good, "--frames", "60", "--seed", "4"]).status.code(), Some(0));
+    let out = nemf(&["keys", &good, "--tolerance", "3", "--json"]);
+    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let keys: Vec<u64> = v["keys"].as_array().unwrap().iter().map(|k| k.as_u64().unwrap()).collect();
+    assert_eq!((keys[0], *keys.last().unwrap()), (0, 59), "{v}");
+    assert!(v["mean_err_cm"].as_f64().unwrap() <= 3.0 && v["max_err_cm"].as_f64().is_some(), "{v}");
+    for t in ["0", "nan"] {
+        let out = nemf(&["keys", &good, "--tolerance", t]);
+        assert_eq!(out.status.code(), Some(2), "--tolerance {t}");
+        assert!(String::from_utf8_lossy(&out.stderr).contains("--tolerance"), "{}", String::from_utf8_lossy(&out.stderr));
+    }
+    let one = write(dir.path(), "one.bvh", &nemf::motion::bvh::write(&common::walk(1, 30.0), None));
+    let out = nemf(&["keys", &one]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("one.bvh:0:") && err.contains("1 frame"), "{err}");
+}

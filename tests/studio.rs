@@ -1057,3 +1057,45 @@ fn a_foreign_clip_is_mirrored_from_the_rig_tab_and_kept_as_a_clip() {
     assert_eq!(h.state().doc.clips.len(), 2);
     assert_eq!(h.state().doc.active_clip().unwrap().motion.skeleton, clip.skeleton);
 }
+
+#[test]
+fn reduce_to_keys_from_the_edit_menu_keys_the_clip_and_undo_restores() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, _) = model_clips(dir.path());
+    let mut h = harness(dir.path(), Some(a), None, false);
+    wait_for(&mut h, "the clip", |s| s.doc.active_clip().is_some() && !s.busy());
+    h.state_mut().timeline.playing = false;
+    let frames = h.state().doc.active_clip().unwrap().motion.frames();
+    let before = h.state().doc.keys.clone();
+    h.get_by_label("Edit").click();
+    h.run();
+    h.get_by_label("Reduce to keys").click();
+    h.run();
+    wait_for(&mut h, "the keys", |s| s.doc.keys.len() >= 2 && s.doc.keys != before);
+    let keys: Vec<usize> = h.state().doc.keys.iter().map(|k| k.frame).collect();
+    assert_eq!(keys[0], 0);
+    assert_eq!(*keys.last().unwrap(), frames - 1);
+    assert!(keys.len() < frames / 2, "{keys:?}");
+    assert!(h.state().notice.as_deref().is_some_and(|n| n.contains("frames per key")), "{:?}", h.state().notice);
+    // The in-between from them follows; undo gives the old keys back.
+    wait_for(&mut h, "the in-between", |s| s.doc.result.as_ref().is_some_and(|r| r.kind == "in-between") && !s.busy());
+    h.state_mut().undo();
+    assert_eq!(h.state().doc.keys, before);
+}
+
+#[test]
+fn key_ghosts_can_be_turned_off_in_the_view_menu() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut h = harness(dir.path(), None, None, false);
+    assert_eq!(h.state().doc.settings.ghosts, nemf::app::document::Ghosts::All);
+    h.get_by_label("View").click();
+    h.run();
+    h.get_by_label("Key ghosts").hover();
+    h.run();
+    h.get_by_label("None").click();
+    h.run();
+    assert_eq!(h.state().doc.settings.ghosts, nemf::app::document::Ghosts::None);
+    // Stored with the project.
+    let text = nemf::app::document::to_json(&h.state().doc);
+    assert!(text.contains("\"ghosts\": \"none\"") || text.contains("\"ghosts\":\"none\""), "{text}");
+}

@@ -80,15 +80,44 @@ pub struct Settings {
     /// before it was a setting: on.
     #[serde(default = "on")]
     pub learned_start: bool,
+    /// Mean joint position error Edit → Reduce to keys allows (cm).
+    #[serde(default = "two_cm")]
+    pub key_tolerance_cm: f32,
+    /// Which keys the viewport draws as ghosts.
+    #[serde(default)]
+    pub ghosts: Ghosts,
+}
+
+/// Which keys the viewport draws as ghosts (View → Ghosts).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Ghosts {
+    #[default]
+    All,
+    Selected,
+    None,
 }
 
 fn on() -> bool {
     true
 }
 
+fn two_cm() -> f32 {
+    2.0
+}
+
 impl Default for Settings {
     fn default() -> Self {
-        Settings { rate: 30.0, looping: true, iterations: 600, alternatives: 3, foot_cleanup: true, learned_start: true }
+        Settings {
+            rate: 30.0,
+            looping: true,
+            iterations: 600,
+            alternatives: 3,
+            foot_cleanup: true,
+            learned_start: true,
+            key_tolerance_cm: 2.0,
+            ghosts: Ghosts::All,
+        }
     }
 }
 

@@ -45,6 +45,7 @@ pub fn run(cmd: Option<Cmd>) -> Result<()> {
         Cmd::Retarget(a) => rig::retarget(a),
         Cmd::Mirror(a) => rig::mirror(a),
         Cmd::Inbetween(a) => tasks::inbetween(a),
+        Cmd::Keys(a) => tasks::keys(a),
         Cmd::Renavigate(a) => tasks::renavigate(a),
         Cmd::Blend(a) => tasks::blend(a),
         Cmd::Swap(a) => tasks::swap(a),

@@ -6,7 +6,7 @@ use std::sync::atomic::AtomicBool;
 use anyhow::{Context as _, Result, bail};
 use serde::Serialize;
 
-use super::args::{BlendArgs, FitArgs, InbetweenArgs, RenavigateArgs, SampleArgs, SwapArgs};
+use super::args::{BlendArgs, FitArgs, InbetweenArgs, KeysArgs, RenavigateArgs, SampleArgs, SwapArgs};
 use super::{check_fps, load, load_map, load_prior, save, say, say_json};
 use nemf::edit::inbetween::{InbetweenConfig, Key};
 use nemf::eval::metrics;
@@ -84,6 +84,40 @@ pub fn inbetween(a: InbetweenArgs) -> Result<()> {
         say(serde_json::to_string(row)?)?;
     }
     Ok(())
+}
+
+pub fn keys(a: KeysArgs) -> Result<()> {
+    if !(a.tolerance.is_finite() && a.tolerance > 0.0) {
+        bail!("--tolerance: {} is not a positive number of centimetres", a.tolerance);
+    }
+    let m = load(&a.input)?;
+    let map = load_map(a.map.as_deref())?;
+    let prior = load_prior(a.model.as_deref())?;
+    super::warn_without_key_encoder(&prior, nemf::edit::inbetween::Start::Learned);
+    let cfg = nemf::edit::reduce::ReduceConfig { tolerance_cm: a.tolerance, max_gap: a.max_gap, ..Default::default() };
+    let bar = (!a.json).then(|| indicatif::ProgressBar::new(m.frames() as u64));
+    let r = nemf::edit::reduce::reduce(&prior, &m, map.as_ref(), &cfg, &AtomicBool::new(false), &mut |f, _| {
+        if let Some(b) = &bar {
+            b.set_position(f as u64);
+        }
+    })
+    .with_context(|| format!("{}:0", a.input.display()))?;
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    if a.json {
+        return say_json(&r);
+    }
+    let frames: Vec<String> = r.keys.iter().map(usize::to_string).collect();
+    say(format!(
+        "{} keys for {} frames ({:.1} frames per key): {}\nmean error {:.2} cm, largest {:.2} cm",
+        r.keys.len(),
+        m.frames(),
+        m.frames() as f32 / r.keys.len() as f32,
+        frames.join(","),
+        r.mean_err_cm,
+        r.max_err_cm
+    ))
 }
 
 /// The `--json` line of `nemf renavigate`.

@@ -14,6 +14,7 @@ pub mod gmp_input;
 pub mod inbetween;
 pub mod long;
 pub mod plant;
+pub mod reduce;
 pub mod renav;
 pub mod sample;
 pub mod softdtw;

@@ -212,6 +212,20 @@ impl StudioApp {
         self.submit(job, what);
     }
 
+    /// Edit → Reduce to keys: the active clip's fewest keys, found in the
+    /// worker with the studio's in-between settings; they replace the keys
+    /// (one undo step) when found.
+    pub(super) fn solve_reduce(&mut self) {
+        let Some(clip) = self.doc.active_clip() else { return };
+        let s = &self.doc.settings;
+        let start = if s.learned_start { crate::edit::inbetween::Start::Learned } else { crate::edit::inbetween::Start::Slerp };
+        let inbetween = InbetweenConfig { start, foot_cleanup: s.foot_cleanup, ..InbetweenConfig::default() };
+        let cfg = crate::edit::reduce::ReduceConfig { tolerance_cm: s.key_tolerance_cm, max_gap: None, inbetween };
+        let what = format!("reduce '{}' to keys", clip.name);
+        let job = Job::ReduceKeys { clip: clip.motion.clone(), map: clip.map.clone(), cfg };
+        self.submit(job, what);
+    }
+
     /// Model results are decoded again at a new playback rate, not resampled.
     pub(super) fn resolve_at_rate(&mut self) {
         match self.doc.result.as_ref().map(|r| r.kind) {
@@ -291,6 +305,23 @@ impl StudioApp {
                         self.monitor.finish("the last job failed; the previous result is kept".into());
                         self.monitor.last_error = Some(error.clone());
                         self.error = Some(format!("model job failed: {error}"));
+                    }
+                }
+                Event::KeysFound { id, reduction, .. } => {
+                    if let Some((_, _, what)) = self.jobs.pending.take_if(|p| p.0 == id) {
+                        let frames = self.doc.active_clip().map_or(0, |c| c.motion.frames());
+                        self.edit(|doc| doc.keys = reduction.keys.iter().map(|&f| KeyMark::full(f)).collect());
+                        self.timeline.selected.clear();
+                        let summary = format!(
+                            "{what}: {} keys ({:.1} frames per key), mean error {:.2} cm",
+                            reduction.keys.len(),
+                            frames as f32 / reduction.keys.len().max(1) as f32,
+                            reduction.mean_err_cm
+                        );
+                        self.monitor.finish(summary.clone());
+                        // The in-between from the new keys, then what was found.
+                        self.solve_inbetween();
+                        self.notice = Some(summary);
                     }
                 }
                 Event::ModelUnavailable { error } => {

@@ -16,6 +16,9 @@ pub(super) struct MenuState<'a> {
     pub alternatives: usize,
     pub foot_cleanup: bool,
     pub learned_start: bool,
+    pub key_tolerance_cm: f32,
+    pub ghosts: crate::app::document::Ghosts,
+    pub has_clip: bool,
     pub follow: bool,
     pub tool: Tool,
 }
@@ -30,6 +33,9 @@ impl StudioApp {
             alternatives: self.doc.settings.alternatives,
             foot_cleanup: self.doc.settings.foot_cleanup,
             learned_start: self.doc.settings.learned_start,
+            key_tolerance_cm: self.doc.settings.key_tolerance_cm,
+            ghosts: self.doc.settings.ghosts,
+            has_clip: self.doc.active_clip().is_some(),
             follow: self.viewport.follow,
             tool: self.viewport.tool,
         }
@@ -49,6 +55,16 @@ pub(super) fn menu_bar(ui: &mut egui::Ui, s: &MenuState<'_>) -> Vec<AppAction> {
             if ui.button("Frame (F)").clicked() {
                 out.push(AppAction::FrameSelected);
             }
+            ui.menu_button("Key ghosts", |ui| {
+                use crate::app::document::Ghosts;
+                let mut g = s.ghosts;
+                let a = ui.radio_value(&mut g, Ghosts::All, "All keys").changed();
+                let b = ui.radio_value(&mut g, Ghosts::Selected, "Selected keys").changed();
+                let c = ui.radio_value(&mut g, Ghosts::None, "None").changed();
+                if a || b || c {
+                    out.push(AppAction::SetGhosts(g));
+                }
+            });
             let mut tool = s.tool;
             let grab = ui.radio_value(&mut tool, Tool::Grab, "Grab / IK tool (G)").changed();
             let rotate = ui.radio_value(&mut tool, Tool::Rotate, "Rotate tool (R)").changed();
@@ -100,6 +116,20 @@ fn edit_menu(ui: &mut egui::Ui, s: &MenuState<'_>, out: &mut Vec<AppAction>) {
     if ui.button("Solve in-between now").clicked() {
         out.push(AppAction::SolveNow);
     }
+    if ui
+        .add_enabled(s.has_clip, egui::Button::new("Reduce to keys"))
+        .on_hover_text("Replace the keys by the fewest key frames from which the in-between gives the clip back within the key tolerance")
+        .clicked()
+    {
+        out.push(AppAction::ReduceToKeys);
+    }
+    ui.horizontal(|ui| {
+        let l = ui.label("Key tolerance (cm)");
+        let mut cm = s.key_tolerance_cm;
+        if ui.add(egui::DragValue::new(&mut cm).range(0.1..=50.0).speed(0.1)).labelled_by(l.id).changed() {
+            out.push(AppAction::SetKeyTolerance(cm));
+        }
+    });
     let mut learned = s.learned_start;
     if ui
         .checkbox(&mut learned, "Start from the key encoder")

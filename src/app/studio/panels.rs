@@ -80,8 +80,13 @@ impl StudioApp {
                     let frame = self.display_frame(&m);
                     let mut ghosts = Vec::new();
                     if let (Some(c), Some(w)) = (clip.as_deref(), clip_world.as_deref()) {
+                        let shown = |f: usize| match self.doc.settings.ghosts {
+                            crate::app::document::Ghosts::All => true,
+                            crate::app::document::Ghosts::Selected => self.timeline.selected.contains(&f),
+                            crate::app::document::Ghosts::None => false,
+                        };
                         for k in &self.doc.keys {
-                            if k.frame != self.timeline.frame && k.frame < c.frames() {
+                            if k.frame != self.timeline.frame && k.frame < c.frames() && shown(k.frame) {
                                 ghosts.push((c, w, k.frame));
                             }
                         }

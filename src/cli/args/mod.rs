@@ -53,6 +53,8 @@ pub enum Cmd {
     Mirror(MirrorArgs),
     /// Fill the frames between keys with the prior (keys are frames of IN).
     Inbetween(InbetweenArgs),
+    /// The fewest key frames of IN from which in-betweening gives IN back within a tolerance (mocap to keys).
+    Keys(KeysArgs),
     /// Walk IN's motion along a new floor path (PATH.json: [[x, z], ...] in IN's units).
     Renavigate(RenavigateArgs),
     /// Blend two clips in latent space (α for z_l, --alpha-g for z_g).
@@ -280,6 +282,25 @@ pub struct InbetweenArgs {
     pub map: Option<PathBuf>,
     #[arg(long)]
     pub model: Option<PathBuf>,
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Args)]
+pub struct KeysArgs {
+    pub input: PathBuf,
+    /// Mean joint position error allowed, in centimetres (the clip's units converted).
+    #[arg(long, default_value_t = 2.0)]
+    pub tolerance: f32,
+    /// Longest gap between two keys, in frames (default and at most: one model window).
+    #[arg(long)]
+    pub max_gap: Option<usize>,
+    /// Joint map of IN when its skeleton is not the prior's (see `nemf map`).
+    #[arg(long)]
+    pub map: Option<PathBuf>,
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// Print `{"keys": [frames], "mean_err_cm", "max_err_cm"}`.
     #[arg(long)]
     pub json: bool,
 }
