@@ -1099,3 +1099,37 @@ fn key_ghosts_can_be_turned_off_in_the_view_menu() {
     let text = nemf::app::document::to_json(&h.state().doc);
     assert!(text.contains("\"ghosts\": \"none\"") || text.contains("\"ghosts\":\"none\""), "{text}");
 }
+
+#[test]
+fn switching_clips_keeps_each_clips_keys_and_result_also_through_a_save() {
+    use nemf::app::studio::AppAction;
+    use nemf::app::timeline::TimelineAction;
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = model_clips(dir.path());
+    let mut h = harness(dir.path(), Some(a), None, false);
+    wait_for(&mut h, "clip A", |s| s.doc.active_clip().is_some() && !s.busy());
+    let ra = key_and_solve(&mut h, &[0, 40], "A's in-between");
+    drop_file(&mut h, &b);
+    wait_for(&mut h, "clip B", |s| s.doc.clips.len() == 2 && s.doc.active == 1 && !s.busy());
+    assert!(h.state().doc.keys.is_empty(), "B starts with no keys");
+    let rb = key_and_solve(&mut h, &[10, 50, 80], "B's in-between");
+    h.state_mut().apply(AppAction::Timeline(TimelineAction::ActivateClip(0)));
+    h.step();
+    let frames = |s: &StudioApp| s.doc.keys.iter().map(|k| k.frame).collect::<Vec<_>>();
+    assert_eq!(frames(h.state()), [0, 40]);
+    assert!(Arc::ptr_eq(&h.state().doc.result.as_ref().unwrap().motion, &ra), "A's result is back");
+    // Saved and reopened: both clips' keys and results.
+    let project = dir.path().join("two.nemf.json");
+    nemf::app::document::save(&h.state().doc, &project).unwrap();
+    drop(h);
+    let home = tempfile::tempdir().unwrap();
+    let mut h2 = harness(home.path(), Some(project), None, false);
+    wait_for(&mut h2, "the project", |s| s.doc.clips.len() == 2 && !s.busy() || s.error.is_some());
+    assert!(h2.state().error.is_none(), "{:?}", h2.state().error);
+    assert_eq!(frames(h2.state()), [0, 40]);
+    h2.state_mut().apply(AppAction::Timeline(TimelineAction::ActivateClip(1)));
+    h2.step();
+    assert_eq!(frames(h2.state()), [10, 50, 80]);
+    let back = &h2.state().doc.result.as_ref().expect("B's result").motion;
+    assert_eq!(back.frames(), rb.frames());
+}

@@ -21,6 +21,17 @@ pub struct Clip {
     pub motion: Arc<Motion>,
     /// Roles the user set for a clip on another rig (None: detected).
     pub map: Option<crate::rig::MapFile>,
+    /// Its keys, path and result while another clip is active.
+    pub shelved: Shelved,
+}
+
+/// What belongs to a clip that is not the active one (the active clip's
+/// live in [`Document`] itself): switching clips shelves them and back.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Shelved {
+    pub keys: Vec<KeyMark>,
+    pub path: Vec<[f32; 2]>,
+    pub result: Option<ModelResult>,
 }
 
 /// A key on the active clip: the clip's pose at `frame` is the constraint.
@@ -161,6 +172,22 @@ impl Document {
         self.clips.get_mut(i).map(|c| Arc::make_mut(&mut c.motion))
     }
 
+    /// Makes clip `i` active: the active clip's keys, path and result are
+    /// shelved with it, clip `i`'s taken off its shelf.
+    pub fn switch_to(&mut self, i: usize) {
+        if i >= self.clips.len() || i == self.active {
+            self.active = i.min(self.clips.len().saturating_sub(1));
+            return;
+        }
+        let current = Shelved { keys: std::mem::take(&mut self.keys), path: std::mem::take(&mut self.path), result: self.result.take() };
+        if let Some(c) = self.clips.get_mut(self.active) {
+            c.shelved = current;
+        }
+        self.active = i;
+        let next = std::mem::take(&mut self.clips[i].shelved);
+        (self.keys, self.path, self.result) = (next.keys, next.path, next.result);
+    }
+
     pub fn key_at(&self, frame: usize) -> Option<usize> {
         self.keys.iter().position(|k| k.frame == frame)
     }
@@ -180,7 +207,7 @@ impl Document {
     pub fn add_clip(&mut self, name: String, source: Option<PathBuf>, motion: Motion) -> usize {
         let taken = |n: &str| self.clips.iter().any(|c| c.name == n);
         let name = if taken(&name) { (2..).map(|k| format!("{name} ({k})")).find(|n| !taken(n)).expect("some number is free") } else { name };
-        self.clips.push(Clip { name, source, motion: Arc::new(motion), map: None });
+        self.clips.push(Clip { name, source, motion: Arc::new(motion), map: None, shelved: Shelved::default() });
         self.clips.len() - 1
     }
 }
@@ -209,6 +236,15 @@ struct ClipFile {
     /// The user's joint map for a clip on another rig.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     map: Option<crate::rig::MapFile>,
+    /// A clip that is not the active one: its keys, path and result (the
+    /// active clip's are the project's own `keys`, `path`, `result`, as in
+    /// files from before clips kept theirs).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    keys: Vec<KeyMark>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    path: Vec<[f32; 2]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    result: Option<ResultFile>,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -232,20 +268,47 @@ struct ProjectFile {
     model: String,
 }
 
+fn result_file(r: &ModelResult) -> ResultFile {
+    ResultFile { kind: r.kind, bvh: bvh::write(&r.motion, None) }
+}
+
+fn read_result(r: ResultFile, name: &str, what: &str) -> Result<ModelResult, ProjectError> {
+    let m = bvh::parse_bytes(r.bvh.as_bytes()).map_err(|e| ProjectError::Clip(name.into(), what.into(), e.to_string()))?;
+    Ok(ModelResult { kind: r.kind, motion: Arc::new(m), alternatives: Vec::new() })
+}
+
+/// Keys sorted, one per frame, every one inside a clip of `frames` frames.
+fn check_keys(keys: &mut Vec<KeyMark>, frames: usize, name: &str, clip: &str) -> Result<(), ProjectError> {
+    if let Some(k) = keys.iter().find(|k| k.frame >= frames.max(1)) {
+        return Err(ProjectError::Invalid(name.into(), format!("key at frame {} is outside {clip} ({frames} frames)", k.frame)));
+    }
+    keys.sort_by_key(|k| k.frame);
+    keys.dedup_by_key(|k| k.frame);
+    Ok(())
+}
+
 pub fn to_json(doc: &Document) -> String {
     let file = ProjectFile {
         version: PROJECT_VERSION,
         clips: doc
             .clips
             .iter()
-            .map(|c| ClipFile { name: c.name.clone(), source: c.source.clone(), bvh: bvh::write(&c.motion, None), map: c.map.clone() })
+            .map(|c| ClipFile {
+                name: c.name.clone(),
+                source: c.source.clone(),
+                bvh: bvh::write(&c.motion, None),
+                map: c.map.clone(),
+                keys: c.shelved.keys.clone(),
+                path: c.shelved.path.clone(),
+                result: c.shelved.result.as_ref().map(result_file),
+            })
             .collect(),
         active: doc.active,
         keys: doc.keys.clone(),
         path: doc.path.clone(),
         latent: doc.latent.clone(),
         settings: doc.settings.clone(),
-        result: doc.result.as_ref().map(|r| ResultFile { kind: r.kind, bvh: bvh::write(&r.motion, None) }),
+        result: doc.result.as_ref().map(result_file),
         model: doc.model.clone(),
     };
     serde_json::to_string(&file).expect("project serialises")
@@ -273,19 +336,28 @@ pub fn from_json(text: &str, name: &str) -> Result<Document, ProjectError> {
             crate::rig::JointMap::resolve(&m.skeleton, Some(map))
                 .map_err(|e| ProjectError::Clip(name.into(), c.name.escape_debug().to_string(), e.to_string()))?;
         }
+        let clip = format!("clip '{}'", c.name.escape_debug());
+        let mut keys = c.keys;
+        check_keys(&mut keys, m.frames(), name, &clip)?;
+        if c.path.iter().flatten().any(|v| !v.is_finite()) {
+            return Err(ProjectError::Invalid(name.into(), format!("the path of {clip} has a non-finite point")));
+        }
+        let result = c.result.map(|r| read_result(r, name, &format!("result of {clip}"))).transpose()?;
         let i = doc.add_clip(c.name, c.source, m);
         doc.clips[i].map = c.map;
+        doc.clips[i].shelved = Shelved { keys, path: c.path, result };
     }
     if let Some(r) = file.result {
-        let m = bvh::parse_bytes(r.bvh.as_bytes()).map_err(|e| ProjectError::Clip(name.into(), "result".into(), e.to_string()))?;
-        doc.result = Some(ModelResult { kind: r.kind, motion: Arc::new(m), alternatives: Vec::new() });
+        doc.result = Some(read_result(r, name, "result")?);
     }
     if !doc.clips.is_empty() && doc.active >= doc.clips.len() {
         return Err(ProjectError::Invalid(name.into(), format!("active clip {} of {}", doc.active, doc.clips.len())));
     }
     let frames = doc.active_clip().map_or(0, |c| c.motion.frames());
-    if let Some(k) = doc.keys.iter().find(|k| k.frame >= frames.max(1)) {
-        return Err(ProjectError::Invalid(name.into(), format!("key at frame {} is outside the active clip ({frames} frames)", k.frame)));
+    check_keys(&mut doc.keys, frames, name, "the active clip")?;
+    // The active clip's own are the project's.
+    if let Some(c) = doc.clips.get_mut(doc.active) {
+        c.shelved = Shelved::default();
     }
     if doc.path.iter().flatten().any(|v| !v.is_finite()) {
         return Err(ProjectError::Invalid(name.into(), "the path has a non-finite point".into()));
@@ -293,8 +365,6 @@ pub fn from_json(text: &str, name: &str) -> Result<Document, ProjectError> {
     if !(doc.settings.rate.is_finite() && doc.settings.rate > 0.0 && doc.settings.rate <= 1000.0) {
         return Err(ProjectError::Invalid(name.into(), format!("settings.rate {} is not a frame rate", doc.settings.rate)));
     }
-    doc.keys.sort_by_key(|k| k.frame);
-    doc.keys.dedup_by_key(|k| k.frame);
     Ok(doc)
 }
 
@@ -377,5 +447,52 @@ mod tests {
         let old = text.replace(r#","learned_start":false"#, "");
         assert_ne!(old, text, "{text}");
         assert!(from_json(&old, "old.json").unwrap().settings.learned_start);
+    }
+
+    #[test]
+    fn each_clip_keeps_its_keys_path_and_result_across_switches_and_saves() {
+        let mut doc = Document::default();
+        doc.add_clip("a".into(), None, clip());
+        doc.keys = vec![KeyMark::full(0), KeyMark::full(1)];
+        doc.path = vec![[0.0, 0.0], [1.0, 2.0]];
+        doc.result = Some(ModelResult { kind: JobKind::Inbetween, motion: doc.clips[0].motion.clone(), alternatives: vec![] });
+        let b = doc.add_clip("b".into(), None, clip());
+        doc.switch_to(b);
+        assert!(doc.keys.is_empty() && doc.path.is_empty() && doc.result.is_none(), "b starts with its own (none)");
+        doc.keys = vec![KeyMark::full(1)];
+        // Saved and opened again with b active: a's are on its shelf.
+        let back = from_json(&to_json(&doc), "p.json").unwrap();
+        assert_eq!(back.keys, doc.keys);
+        assert_eq!(back.clips[0].shelved.keys, vec![KeyMark::full(0), KeyMark::full(1)]);
+        assert_eq!(back.clips[0].shelved.path, vec![[0.0, 0.0], [1.0, 2.0]]);
+        assert_eq!(back.clips[0].shelved.result.as_ref().map(|r| r.kind), Some(JobKind::Inbetween));
+        let mut back = back;
+        back.switch_to(0);
+        assert_eq!(back.keys, vec![KeyMark::full(0), KeyMark::full(1)]);
+        assert!(back.result.is_some());
+        assert_eq!(back.clips[1].shelved.keys, vec![KeyMark::full(1)]);
+        // A shelved key outside its clip is refused, naming the clip.
+        let mut bad = back.clone();
+        bad.clips[1].shelved.keys = vec![KeyMark::full(7)];
+        let e = from_json(&to_json(&bad), "p.json").unwrap_err().to_string();
+        assert!(e.contains("clip 'b'") && e.contains("frame 7"), "{e}");
+    }
+
+    #[test]
+    fn a_project_from_before_clips_kept_their_keys_gives_its_keys_to_the_active_clip() {
+        let mut doc = Document::default();
+        doc.add_clip("a".into(), None, clip());
+        doc.add_clip("b".into(), None, clip());
+        doc.active = 1;
+        doc.keys = vec![KeyMark::full(0), KeyMark::full(1)];
+        // The old layout: no per-clip fields at all.
+        let text = to_json(&doc);
+        assert!(!text.contains(r#""keys":[],"#) && text.matches(r#""keys""#).count() == 1, "{text}");
+        let mut old = from_json(&text, "old.json").unwrap();
+        assert_eq!((old.active, old.keys.len()), (1, 2));
+        old.switch_to(0);
+        assert!(old.keys.is_empty());
+        old.switch_to(1);
+        assert_eq!(old.keys.len(), 2);
     }
 }

@@ -207,12 +207,14 @@ impl StudioApp {
                 self.solve_inbetween();
             }
             TimelineAction::ActivateClip(i) => {
-                self.edit(|d| {
-                    d.active = i;
-                    d.keys.clear();
-                    d.result = None;
-                });
-                self.notice = Some("switched clip (its keys start empty; Ctrl+Z goes back)".into());
+                if i == self.doc.active {
+                    return;
+                }
+                self.cancel_job();
+                self.edit(|d| d.switch_to(i));
+                let name = self.doc.active_clip().map_or_else(String::new, |c| c.name.clone());
+                self.notice = Some(format!("switched to '{name}' (its keys and result come with it)"));
+                self.timeline.selected.clear();
                 self.after_load();
             }
             TimelineAction::ToggleRoot(f) => {
@@ -262,9 +264,7 @@ impl StudioApp {
                     self.edit(|d| {
                         let n = d.clips.len();
                         let i = d.add_clip(format!("{} {n}", r.kind), None, (*r.motion).clone());
-                        d.active = i;
-                        d.keys.clear();
-                        d.result = None;
+                        d.switch_to(i);
                     });
                     self.after_load();
                 }
@@ -289,7 +289,7 @@ impl StudioApp {
         let last = (span.end + ctx - 1).min(joined.frames() - 1);
         self.edit(|d| {
             let i = d.add_clip(format!("{} + {}", a.name, b.name), None, joined);
-            d.active = i;
+            d.switch_to(i);
             d.keys = (first..span.start).chain(span.end..=last).map(KeyMark::full).collect();
             d.result = None;
         });

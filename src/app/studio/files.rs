@@ -137,9 +137,7 @@ impl StudioApp {
                 let stem = path.file_stem().map(|n| n.to_string_lossy().into_owned()).unwrap_or(name);
                 self.edit(|d| {
                     let i = d.add_clip(stem, Some(path.to_path_buf()), m);
-                    d.active = i;
-                    d.keys.clear();
-                    d.result = None;
+                    d.switch_to(i);
                     if d.clips.len() >= 2 {
                         d.latent.b = i;
                     }
