@@ -69,8 +69,9 @@ fn bad_requests_are_errors() {
     let e = run(vec![Key::full(0), Key { frame: 9, joints: Some(vec![40]), root: false }]);
     assert!(matches!(e, InbetweenError::BadJoint(9, 40, 22)), "{e}");
     let long = nemf::edit::sample::sample(&prior, 300, 30.0, 1).unwrap();
-    let e = inbetween(&prior, &long, &[Key::full(0), Key::full(200)], &quick(), &AtomicBool::new(false), &mut |_| {}).err().unwrap();
-    assert!(e.to_string().contains("6.67 s"), "{e}");
+    // Keys 6.67 s apart (more than a window) are solved, not refused.
+    let r = inbetween(&prior, &long, &[Key::full(0), Key::full(200)], &quick(), &AtomicBool::new(false), &mut |_| {}).unwrap();
+    assert_eq!(r.solutions[0].span.frames(), 201);
     let other = common::walk(60, 30.0);
     let e = inbetween(&prior, &other, &[Key::full(0), Key::full(20)], &quick(), &AtomicBool::new(false), &mut |_| {}).err().unwrap();
     assert!(e.to_string().contains("skeleton"), "{e}");
