@@ -74,7 +74,7 @@ pub fn plan(k: &[usize], max_span: usize, context: usize) -> Vec<Link> {
 }
 
 /// In-betweening of keys some of which are more than a window apart (called
-/// by `long::inbetween`): one chain per answer asked for.
+/// by `inbetween::inbetween`): one chain per answer asked for.
 pub fn inbetween(
     prior: &Prior,
     clip: &Motion,
@@ -84,12 +84,7 @@ pub fn inbetween(
     on_progress: &mut dyn FnMut(&Progress),
 ) -> Result<Inbetween, InbetweenError> {
     let frames: Vec<usize> = keys.iter().map(|k| k.frame).collect();
-    let (k0, k1) = (frames[0], frames[frames.len() - 1]);
-    let span_s = (k1 - k0) as f32 / clip.fps;
-    if span_s > super::long::MAX_SPAN_S {
-        return Err(InbetweenError::SpanTooLong(span_s, super::long::MAX_SPAN_S));
-    }
-    let max_span = (prior.window_seconds() * clip.fps + 1e-3).floor() as usize;
+    let (k0, k1, max_span) = super::long::checked_span(prior, clip, &frames)?;
     let context = ((CONTEXT_S * clip.fps).round() as usize).max(2);
     let links = plan(&frames, max_span, context);
     let cache = cfg.cache.clone().unwrap_or_else(|| Arc::new(Mutex::new(WindowCache::default())));
@@ -163,14 +158,7 @@ fn chain(
         total = Some(match total {
             None => sol,
             Some(mut t) => {
-                t.energy += sol.energy;
-                t.iters += sol.iters;
-                t.key_err_deg_raw = t.key_err_deg_raw.max(sol.key_err_deg_raw);
-                t.key_err_deg = t.key_err_deg.max(sol.key_err_deg);
-                t.key_err_root_raw = t.key_err_root_raw.max(sol.key_err_root_raw);
-                t.key_err_root = t.key_err_root.max(sol.key_err_root);
-                t.history.extend_from_slice(&sol.history);
-                t.non_finite_at = t.non_finite_at.or(sol.non_finite_at);
+                t.absorb(&sol);
                 t
             }
         });

@@ -183,6 +183,31 @@ pub(crate) fn crossfade(out: &mut Motion, next: &Motion, start: usize) {
     }
 }
 
+/// First and last key frame of sorted `frames` and the most clip frames one
+/// window covers; spans over [`MAX_SPAN_S`] are refused.
+pub(crate) fn checked_span(prior: &Prior, clip: &Motion, frames: &[usize]) -> Result<(usize, usize, usize), InbetweenError> {
+    let (k0, k1) = (frames[0], frames[frames.len() - 1]);
+    let span_s = (k1 - k0) as f32 / clip.fps;
+    if span_s > MAX_SPAN_S {
+        return Err(InbetweenError::SpanTooLong(span_s, MAX_SPAN_S));
+    }
+    Ok((k0, k1, (prior.window_seconds() * clip.fps + 1e-3).floor() as usize))
+}
+
+impl Solution {
+    /// Adds the next window's cost and keeps the worst of both key errors.
+    pub(crate) fn absorb(&mut self, next: &Solution) {
+        self.energy += next.energy;
+        self.iters += next.iters;
+        self.key_err_deg_raw = self.key_err_deg_raw.max(next.key_err_deg_raw);
+        self.key_err_deg = self.key_err_deg.max(next.key_err_deg);
+        self.key_err_root_raw = self.key_err_root_raw.max(next.key_err_root_raw);
+        self.key_err_root = self.key_err_root.max(next.key_err_root);
+        self.history.extend_from_slice(&next.history);
+        self.non_finite_at = self.non_finite_at.or(next.non_finite_at);
+    }
+}
+
 /// In-betweening over windows (called by `inbetween::inbetween` when the
 /// keys span more than one window).
 pub fn inbetween(
@@ -194,13 +219,8 @@ pub fn inbetween(
     on_progress: &mut dyn FnMut(&Progress),
 ) -> Result<Inbetween, InbetweenError> {
     let frames: Vec<usize> = keys.iter().map(|k| k.frame).collect();
-    let (k0, k1) = (frames[0], frames[frames.len() - 1]);
-    let span_s = (k1 - k0) as f32 / clip.fps;
-    if span_s > MAX_SPAN_S {
-        return Err(InbetweenError::SpanTooLong(span_s, MAX_SPAN_S));
-    }
+    let (k0, k1, max_span) = checked_span(prior, clip, &frames)?;
     let max_s = prior.window_seconds();
-    let max_span = (max_s * clip.fps + 1e-3).floor() as usize;
     let overlap = (MIN_OVERLAP_S * clip.fps).round() as usize;
     let plan = plan(&frames, max_span, overlap).map_err(|(a, b)| InbetweenError::GapTooLong(a, b, (b - a) as f32 / clip.fps, max_s))?;
     let cache = cfg.cache.clone().unwrap_or_else(|| Arc::new(Mutex::new(WindowCache::default())));
@@ -244,14 +264,7 @@ pub fn inbetween(
             let start = ((frames[s] - k0) as f32 * scale).round() as usize;
             let next = &sols[r];
             crossfade(&mut out, &next.span, start);
-            sol.energy += next.energy;
-            sol.iters += next.iters;
-            sol.key_err_deg_raw = sol.key_err_deg_raw.max(next.key_err_deg_raw);
-            sol.key_err_deg = sol.key_err_deg.max(next.key_err_deg);
-            sol.key_err_root_raw = sol.key_err_root_raw.max(next.key_err_root_raw);
-            sol.key_err_root = sol.key_err_root.max(next.key_err_root);
-            sol.history.extend_from_slice(&next.history);
-            sol.non_finite_at = sol.non_finite_at.or(next.non_finite_at);
+            sol.absorb(next);
         }
         sol.span = out;
         solutions.push(sol);
