@@ -250,8 +250,12 @@ impl StudioApp {
                     }
                 }
                 Event::Progress { id, iter, loss, stage, motion, .. } => {
-                    if let Some((_, _, what)) = self.jobs.pending.as_ref().filter(|p| p.0 == id) {
-                        self.monitor.status = format!("{what}: {}, energy {loss:.4}", stage.describe(iter));
+                    if let Some((_, kind, what)) = self.jobs.pending.as_ref().filter(|p| p.0 == id) {
+                        // A key search has no energy: how far along the clip it is.
+                        self.monitor.status = match kind {
+                            JobKind::ReduceKeys => format!("{what}: frame {iter} of {}", stage.total),
+                            _ => format!("{what}: {}, energy {loss:.4}", stage.describe(iter)),
+                        };
                         self.monitor.push(iter, loss, &stage);
                         // The viewport streams the main answer (the worker previews no other).
                         if let (Some(m), 0) = (motion, stage.answer) {
