@@ -1133,3 +1133,24 @@ fn switching_clips_keeps_each_clips_keys_and_result_also_through_a_save() {
     let back = &h2.state().doc.result.as_ref().expect("B's result").motion;
     assert_eq!(back.frames(), rb.frames());
 }
+
+#[test]
+fn a_result_longer_than_its_clip_plays_and_scrubs_to_its_end() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, _) = model_clips(dir.path());
+    let mut h = harness(dir.path(), Some(a), None, false);
+    wait_for(&mut h, "the clip", |s| s.doc.active_clip().is_some() && !s.busy());
+    h.state_mut().timeline.playing = false;
+    assert_eq!(h.state().timeline_frames(), 90);
+    // An 8 s sample on a 3 s clip.
+    h.get_by_label("Sample a motion").click();
+    h.run();
+    wait_for(&mut h, "the sample", |s| s.doc.result.as_ref().is_some_and(|r| r.kind == "sample") && !s.busy());
+    let m = h.state().doc.result.clone().unwrap().motion;
+    assert!(m.frames() > 200, "{}", m.frames());
+    assert_eq!(h.state().timeline_frames(), m.frames());
+    h.state_mut().timeline.playing = false;
+    h.key_press(egui::Key::End);
+    h.step();
+    assert_eq!(h.state().timeline.frame, m.frames() - 1, "the playhead reaches the result's last frame");
+}

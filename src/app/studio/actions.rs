@@ -146,13 +146,15 @@ impl StudioApp {
     }
 
     pub(super) fn apply_timeline(&mut self, a: TimelineAction) {
+        // Keys stay on the clip's frames; the playhead goes wherever the shown result does.
         let frames = self.clip_frames();
+        let span = self.timeline_frames();
         let fps = self.clip_fps();
         match a {
-            TimelineAction::Seek(f) => self.seek(f.min(frames.saturating_sub(1))),
+            TimelineAction::Seek(f) => self.seek(f.min(span.saturating_sub(1))),
             TimelineAction::Step(d) => {
                 self.timeline.playing = false;
-                self.seek((self.timeline.frame as i64 + d).clamp(0, frames.saturating_sub(1) as i64) as usize);
+                self.seek((self.timeline.frame as i64 + d).clamp(0, span.saturating_sub(1) as i64) as usize);
             }
             TimelineAction::TogglePlay => self.timeline.playing = !self.timeline.playing,
             TimelineAction::SetRate(r) => {

@@ -287,6 +287,14 @@ impl StudioApp {
         self.doc.active_clip().map_or(0, |c| c.motion.frames())
     }
 
+    /// Frames (at the clip's rate) the timeline spans: the clip's, or more
+    /// where the shown result is longer (a re-navigation along a longer
+    /// path, a longer blend or sample), so it plays and scrubs to its end.
+    pub fn timeline_frames(&self) -> usize {
+        let clip = self.clip_frames();
+        self.shown_motion().map_or(clip, |m| clip.max((m.frames().saturating_sub(1) as f32 / m.fps * self.clip_fps()).round() as usize + 1))
+    }
+
     /// The motion drawn now: a streaming preview, else the document's.
     pub fn shown_motion(&self) -> Option<Arc<Motion>> {
         self.jobs.preview.clone().or_else(|| self.doc.shown().cloned())
@@ -316,7 +324,7 @@ impl StudioApp {
                 let (t, playing) = advance_time(self.time, dt, duration, self.doc.settings.looping);
                 self.time = t;
                 self.timeline.playing = playing;
-                self.timeline.frame = ((t * self.clip_fps()).round() as usize).min(self.clip_frames().saturating_sub(1));
+                self.timeline.frame = ((t * self.clip_fps()).round() as usize).min(self.timeline_frames().saturating_sub(1));
             }
             ctx.request_repaint();
         }

@@ -7,7 +7,7 @@ use crate::app::viewport::ViewInput;
 
 impl StudioApp {
     pub(super) fn timeline_panel(&mut self, root: &mut egui::Ui) {
-        let frames = self.clip_frames();
+        let frames = self.timeline_frames();
         let actions = egui::Panel::bottom("timeline").resizable(true).min_size(90.0).show(root, |ui| self.timeline.ui(ui, &self.doc, frames)).inner;
         for a in actions {
             self.apply_timeline(a);
