@@ -2,13 +2,13 @@
 //! settings, the latest model result and playback settings. Everything an
 //! undo step or a project file holds; no UI state, no GPU, no model.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
 use crate::edit::inbetween::Key;
-use crate::motion::{Motion, bvh};
+use crate::motion::Motion;
 use crate::worker::JobKind;
 
 pub const PROJECT_VERSION: u32 = 1;
@@ -18,7 +18,12 @@ pub const RATES: [f32; 5] = [24.0, 30.0, 60.0, 120.0, 240.0];
 pub struct Clip {
     pub name: String,
     pub source: Option<PathBuf>,
+    /// The clip as keyed: `original` with the posed keys' frames over it
+    /// (what keys, solves and the viewport read).
     pub motion: Arc<Motion>,
+    /// The clip as it came (from its file, a join, a kept result): poses are
+    /// a layer over it, never written into it, until the user bakes them.
+    pub original: Arc<Motion>,
     /// Roles the user set for a clip on another rig (None: detected).
     pub map: Option<crate::rig::MapFile>,
     /// Its keys, path and result while another clip is active.
@@ -188,6 +193,36 @@ impl Document {
         (self.keys, self.path, self.result) = (next.keys, next.path, next.result);
     }
 
+    /// Frames `frames` of the active clip back to the original where no key
+    /// stands on them now (a deleted or moved key takes its pose along).
+    pub fn unpose(&mut self, frames: &[usize]) {
+        let free: Vec<usize> = frames.iter().copied().filter(|&f| self.key_at(f).is_none()).collect();
+        let Some(c) = self.clips.get_mut(self.active) else { return };
+        if free.iter().all(|&f| f >= c.motion.frames() || frame_equal(&c.motion, &c.original, f)) {
+            return;
+        }
+        let original = c.original.clone();
+        let m = Arc::make_mut(&mut c.motion);
+        for f in free {
+            m.copy_frame_from(f, &original, f);
+        }
+    }
+
+    /// Bakes the active clip's posed keys into it: what it is now becomes its original.
+    pub fn bake(&mut self) {
+        if let Some(c) = self.clips.get_mut(self.active) {
+            c.original = c.motion.clone();
+        }
+    }
+
+    /// Clip `i` as tasks that read it see it: its in-between (the keys solved
+    /// into it) where it has one, else the clip as keyed.
+    pub fn take_of(&self, i: usize) -> Option<Arc<Motion>> {
+        let c = self.clips.get(i)?;
+        let result = if i == self.active { self.result.as_ref() } else { c.shelved.result.as_ref() };
+        Some(result.filter(|r| r.kind == JobKind::Inbetween).map_or_else(|| c.motion.clone(), |r| r.motion.clone()))
+    }
+
     pub fn key_at(&self, frame: usize) -> Option<usize> {
         self.keys.iter().position(|k| k.frame == frame)
     }
@@ -207,182 +242,23 @@ impl Document {
     pub fn add_clip(&mut self, name: String, source: Option<PathBuf>, motion: Motion) -> usize {
         let taken = |n: &str| self.clips.iter().any(|c| c.name == n);
         let name = if taken(&name) { (2..).map(|k| format!("{name} ({k})")).find(|n| !taken(n)).expect("some number is free") } else { name };
-        self.clips.push(Clip { name, source, motion: Arc::new(motion), map: None, shelved: Shelved::default() });
+        let motion = Arc::new(motion);
+        self.clips.push(Clip { name, source, original: motion.clone(), motion, map: None, shelved: Shelved::default() });
         self.clips.len() - 1
     }
 }
 
-#[derive(Debug, thiserror::Error)]
-pub enum ProjectError {
-    #[error("{0}:0: {1}")]
-    Io(String, std::io::Error),
-    #[error("{0}:{1}: {2}")]
-    Json(String, usize, String),
-    #[error("{0}:0: clip '{1}': {2}")]
-    Clip(String, String, String),
-    #[error("{0}:0: {1}")]
-    Invalid(String, String),
-    /// A reader (ours or a dependency's) panicked on this file.
-    #[error("{0}:0: the project could not be read (the reader failed: {1})")]
-    ReaderFailed(String, String),
+/// Whether frame `f` of `a` and `b` (same skeleton) hold the same pose.
+pub(crate) fn frame_equal(a: &Motion, b: &Motion, f: usize) -> bool {
+    f < b.frames() && a.frame_rotations(f) == b.frame_rotations(f) && a.frame_translations(f) == b.frame_translations(f)
 }
 
-#[derive(Serialize, Deserialize)]
-struct ClipFile {
-    name: String,
-    source: Option<PathBuf>,
-    /// The clip as BVH text, so a project opens even when the source moved.
-    bvh: String,
-    /// The user's joint map for a clip on another rig.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    map: Option<crate::rig::MapFile>,
-    /// A clip that is not the active one: its keys, path and result (the
-    /// active clip's are the project's own `keys`, `path`, `result`, as in
-    /// files from before clips kept theirs).
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    keys: Vec<KeyMark>,
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    path: Vec<[f32; 2]>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    result: Option<ResultFile>,
-}
-
-#[derive(Serialize, Deserialize)]
-struct ResultFile {
-    kind: JobKind,
-    bvh: String,
-}
-
-#[derive(Serialize, Deserialize)]
-struct ProjectFile {
-    version: u32,
-    clips: Vec<ClipFile>,
-    active: usize,
-    keys: Vec<KeyMark>,
-    path: Vec<[f32; 2]>,
-    latent: LatentSettings,
-    settings: Settings,
-    #[serde(default)]
-    result: Option<ResultFile>,
-    #[serde(default)]
-    model: String,
-}
-
-fn result_file(r: &ModelResult) -> ResultFile {
-    ResultFile { kind: r.kind, bvh: bvh::write(&r.motion, None) }
-}
-
-fn read_result(r: ResultFile, name: &str, what: &str) -> Result<ModelResult, ProjectError> {
-    let m = bvh::parse_bytes(r.bvh.as_bytes()).map_err(|e| ProjectError::Clip(name.into(), what.into(), e.to_string()))?;
-    Ok(ModelResult { kind: r.kind, motion: Arc::new(m), alternatives: Vec::new() })
-}
-
-/// Keys sorted, one per frame, every one inside a clip of `frames` frames.
-fn check_keys(keys: &mut Vec<KeyMark>, frames: usize, name: &str, clip: &str) -> Result<(), ProjectError> {
-    if let Some(k) = keys.iter().find(|k| k.frame >= frames.max(1)) {
-        return Err(ProjectError::Invalid(name.into(), format!("key at frame {} is outside {clip} ({frames} frames)", k.frame)));
-    }
-    keys.sort_by_key(|k| k.frame);
-    keys.dedup_by_key(|k| k.frame);
-    Ok(())
-}
-
-pub fn to_json(doc: &Document) -> String {
-    let file = ProjectFile {
-        version: PROJECT_VERSION,
-        clips: doc
-            .clips
-            .iter()
-            .map(|c| ClipFile {
-                name: c.name.clone(),
-                source: c.source.clone(),
-                bvh: bvh::write(&c.motion, None),
-                map: c.map.clone(),
-                keys: c.shelved.keys.clone(),
-                path: c.shelved.path.clone(),
-                result: c.shelved.result.as_ref().map(result_file),
-            })
-            .collect(),
-        active: doc.active,
-        keys: doc.keys.clone(),
-        path: doc.path.clone(),
-        latent: doc.latent.clone(),
-        settings: doc.settings.clone(),
-        result: doc.result.as_ref().map(result_file),
-        model: doc.model.clone(),
-    };
-    serde_json::to_string(&file).expect("project serialises")
-}
-
-/// Parses a project; `name` is used in error messages. Every field is
-/// checked so that a bad file never reaches the editor.
-pub fn from_json(text: &str, name: &str) -> Result<Document, ProjectError> {
-    let file: ProjectFile = serde_json::from_str(text).map_err(|e| ProjectError::Json(name.into(), e.line(), e.to_string()))?;
-    if file.version != PROJECT_VERSION {
-        return Err(ProjectError::Invalid(name.into(), format!("project version {} (this build reads {PROJECT_VERSION})", file.version)));
-    }
-    let mut doc = Document {
-        active: file.active,
-        keys: file.keys,
-        path: file.path,
-        latent: file.latent,
-        settings: file.settings,
-        model: file.model,
-        ..Document::default()
-    };
-    for c in file.clips {
-        let m = bvh::parse_bytes(c.bvh.as_bytes()).map_err(|e| ProjectError::Clip(name.into(), c.name.escape_debug().to_string(), e.to_string()))?;
-        if let Some(map) = &c.map {
-            crate::rig::JointMap::resolve(&m.skeleton, Some(map))
-                .map_err(|e| ProjectError::Clip(name.into(), c.name.escape_debug().to_string(), e.to_string()))?;
-        }
-        let clip = format!("clip '{}'", c.name.escape_debug());
-        let mut keys = c.keys;
-        check_keys(&mut keys, m.frames(), name, &clip)?;
-        if c.path.iter().flatten().any(|v| !v.is_finite()) {
-            return Err(ProjectError::Invalid(name.into(), format!("the path of {clip} has a non-finite point")));
-        }
-        let result = c.result.map(|r| read_result(r, name, &format!("result of {clip}"))).transpose()?;
-        let i = doc.add_clip(c.name, c.source, m);
-        doc.clips[i].map = c.map;
-        doc.clips[i].shelved = Shelved { keys, path: c.path, result };
-    }
-    if let Some(r) = file.result {
-        doc.result = Some(read_result(r, name, "result")?);
-    }
-    if !doc.clips.is_empty() && doc.active >= doc.clips.len() {
-        return Err(ProjectError::Invalid(name.into(), format!("active clip {} of {}", doc.active, doc.clips.len())));
-    }
-    let frames = doc.active_clip().map_or(0, |c| c.motion.frames());
-    check_keys(&mut doc.keys, frames, name, "the active clip")?;
-    // The active clip's own are the project's.
-    if let Some(c) = doc.clips.get_mut(doc.active) {
-        c.shelved = Shelved::default();
-    }
-    if doc.path.iter().flatten().any(|v| !v.is_finite()) {
-        return Err(ProjectError::Invalid(name.into(), "the path has a non-finite point".into()));
-    }
-    if !(doc.settings.rate.is_finite() && doc.settings.rate > 0.0 && doc.settings.rate <= 1000.0) {
-        return Err(ProjectError::Invalid(name.into(), format!("settings.rate {} is not a frame rate", doc.settings.rate)));
-    }
-    Ok(doc)
-}
-
-pub fn save(doc: &Document, path: &Path) -> Result<(), ProjectError> {
-    crate::atomic_file::write(path, to_json(doc).as_bytes()).map_err(|e| ProjectError::Io(path.display().to_string(), e))
-}
-
-/// Reads a project file; a panic while parsing it becomes
-/// [`ProjectError::ReaderFailed`], as [`crate::io::load_motion`] does for clips.
-pub fn load(path: &Path) -> Result<Document, ProjectError> {
-    let name = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|e| ProjectError::Io(name.clone(), e))?;
-    crate::catch_quietly(|| from_json(&text, &name)).unwrap_or_else(|panic| Err(ProjectError::ReaderFailed(name.clone(), crate::panic_message(panic.as_ref()))))
-}
+pub use super::project::{ProjectError, from_json, load, save, to_json};
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::motion::bvh;
 
     fn clip() -> Motion {
         let text = "HIERARCHY\nROOT hips\n{\n  OFFSET 0 0 0\n  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n  End Site\n  {\n    OFFSET 0 10 0\n  }\n}\nMOTION\nFrames: 2\nFrame Time: 0.0333333\n0 90 0 0 0 0\n1 90 0 0 10 0\n";

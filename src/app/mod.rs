@@ -9,6 +9,7 @@ pub mod help;
 pub mod history;
 pub mod latent;
 pub mod monitor;
+pub mod project;
 pub mod rig_panel;
 pub mod studio;
 pub mod timeline;

@@ -31,6 +31,8 @@ pub enum AppAction {
     SetLearnedStart(bool),
     /// Edit → Reduce to keys: the active clip's fewest keys (a worker job).
     ReduceToKeys,
+    /// Edit → Bake poses into the clip: the posed keys become the clip's original.
+    BakePoses,
     SetKeyTolerance(f32),
     SetGhosts(crate::app::document::Ghosts),
     SetFollow(bool),
@@ -94,6 +96,10 @@ impl StudioApp {
             AppAction::SetAlternatives(k) => self.doc.settings.alternatives = k,
             AppAction::SetFootCleanup(on) => self.doc.settings.foot_cleanup = on,
             AppAction::ReduceToKeys => self.solve_reduce(),
+            AppAction::BakePoses => {
+                self.edit(crate::app::document::Document::bake);
+                self.notice = Some("the posed keys are baked into the clip".into());
+            }
             AppAction::SetKeyTolerance(cm) => self.doc.settings.key_tolerance_cm = cm,
             AppAction::SetGhosts(g) => self.doc.settings.ghosts = g,
             AppAction::SetLearnedStart(on) => self.doc.settings.learned_start = on,
@@ -179,7 +185,10 @@ impl StudioApp {
             }
             TimelineAction::DeleteKeys(fs) => {
                 if !fs.is_empty() {
-                    self.edit(|d| d.keys.retain(|k| !fs.contains(&k.frame)));
+                    self.edit(|d| {
+                        d.keys.retain(|k| !fs.contains(&k.frame));
+                        d.unpose(&fs);
+                    });
                     self.timeline.selected.clear();
                     if self.doc.keys.len() >= 2 {
                         self.solve_inbetween();
@@ -205,6 +214,8 @@ impl StudioApp {
                     d.keys = keys;
                     d.keys.sort_by_key(|k| k.frame);
                     d.keys.dedup_by_key(|k| k.frame);
+                    // The frames left behind show the original again.
+                    d.unpose(&fs);
                 });
                 self.solve_inbetween();
             }

@@ -174,18 +174,19 @@ impl StudioApp {
     pub(super) fn solve_blend(&mut self) {
         let l = &self.doc.latent;
         let (Some(a), Some(b)) = (self.doc.clips.get(l.a), self.doc.clips.get(l.b)) else { return };
+        let (Some(ta), Some(tb)) = (self.doc.take_of(l.a), self.doc.take_of(l.b)) else { return };
         let what = format!("blend of '{}' and '{}' (α_l {:.2}, α_g {:.2})", a.name, b.name, l.alpha_l, l.alpha_g);
         let maps = [a.map.clone(), b.map.clone()];
-        let job = Job::Blend { a: a.motion.clone(), b: b.motion.clone(), alpha_l: l.alpha_l, alpha_g: l.alpha_g, fps: self.doc.settings.rate, maps };
+        let job = Job::Blend { a: ta, b: tb, alpha_l: l.alpha_l, alpha_g: l.alpha_g, fps: self.doc.settings.rate, maps };
         self.submit(job, what);
     }
 
     pub(super) fn solve_swap(&mut self) {
         let l = &self.doc.latent;
-        if let (Some(a), Some(b)) = (self.doc.clips.get(l.a), self.doc.clips.get(l.b)) {
+        if let (Some(a), Some(b), Some(ta), Some(tb)) = (self.doc.clips.get(l.a), self.doc.clips.get(l.b), self.doc.take_of(l.a), self.doc.take_of(l.b)) {
             let what = format!("swap: local motion of '{}' with the root orientation of '{}'", self.clip_name(l.a), self.clip_name(l.b));
             let maps = [a.map.clone(), b.map.clone()];
-            let job = Job::Swap { a: a.motion.clone(), b: b.motion.clone(), fps: self.doc.settings.rate, maps };
+            let job = Job::Swap { a: ta, b: tb, fps: self.doc.settings.rate, maps };
             self.submit(job, what);
         }
     }
@@ -199,7 +200,8 @@ impl StudioApp {
             return;
         }
         let what = format!("retarget of '{}' onto '{}'", a.name, t.name);
-        let job = Job::Retarget { clip: a.motion.clone(), map: a.map.clone(), target: t.motion.clone(), target_map: t.map.clone() };
+        let Some(take) = self.doc.take_of(self.doc.active) else { return };
+        let job = Job::Retarget { clip: take, map: a.map.clone(), target: t.motion.clone(), target_map: t.map.clone() };
         self.submit(job, what);
     }
 
@@ -208,7 +210,8 @@ impl StudioApp {
     pub(super) fn solve_mirror(&mut self) {
         let Some(a) = self.doc.active_clip() else { return };
         let what = format!("mirror of '{}'", a.name);
-        let job = Job::Mirror { clip: a.motion.clone(), map: a.map.clone() };
+        let Some(take) = self.doc.take_of(self.doc.active) else { return };
+        let job = Job::Mirror { clip: take, map: a.map.clone() };
         self.submit(job, what);
     }
 

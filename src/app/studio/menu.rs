@@ -123,6 +123,13 @@ fn edit_menu(ui: &mut egui::Ui, s: &MenuState<'_>, out: &mut Vec<AppAction>) {
     {
         out.push(AppAction::ReduceToKeys);
     }
+    if ui
+        .add_enabled(s.has_clip, egui::Button::new("Bake poses into the clip"))
+        .on_hover_text("Posed keys are a layer over the clip; baking writes them into it (saved and exported as the clip)")
+        .clicked()
+    {
+        out.push(AppAction::BakePoses);
+    }
     ui.horizontal(|ui| {
         let l = ui.label("Key tolerance (cm)");
         let mut cm = s.key_tolerance_cm;

@@ -1,0 +1,72 @@
+//! The pose layer in the document and the project file: posing a key never
+//! writes into the clip's original, the project keeps both, deleting a key
+//! takes its pose away, baking makes the poses the original.
+
+use nemf::app::document::{self, Document, KeyMark};
+use nemf::motion::Motion;
+
+mod common;
+
+fn posed(doc: &mut Document, f: usize) {
+    doc.insert_key(f);
+    let m = doc.active_motion_mut().unwrap();
+    let mut rot = m.frame_rotations(f).to_vec();
+    rot[7] = glam::Quat::from_rotation_z(1.0) * rot[7];
+    let trans = m.frame_translations(f).to_vec();
+    m.set_frame(f, &rot, &trans);
+}
+
+fn same(a: &Motion, b: &Motion) -> bool {
+    common::max_position_error(a, b) < 1e-3
+}
+
+#[test]
+fn a_posed_key_leaves_the_original_as_it_came_through_a_save() {
+    let clip = common::walk(30, 30.0);
+    let mut doc = Document::default();
+    doc.add_clip("walk".into(), None, clip.clone());
+    doc.insert_key(0);
+    posed(&mut doc, 12);
+    assert!(!same(&doc.clips[0].motion, &clip), "the keyed clip shows the pose");
+    assert!(same(&doc.clips[0].original, &clip), "the original is untouched");
+    let back = document::from_json(&document::to_json(&doc), "p.json").unwrap();
+    assert!(same(&back.clips[0].original, &clip));
+    assert!(same(&back.clips[0].motion, &doc.clips[0].motion), "the pose comes back over it");
+    // The project embeds the original as it came: the BVH the file had.
+    let text = document::to_json(&doc);
+    assert!(text.contains(&serde_json::to_string(&nemf::motion::bvh::write(&clip, None)).unwrap()), "original embedded unchanged");
+}
+
+#[test]
+fn deleting_a_posed_key_takes_its_pose_away_and_baking_keeps_it() {
+    let clip = common::walk(30, 30.0);
+    let mut doc = Document::default();
+    doc.add_clip("walk".into(), None, clip.clone());
+    posed(&mut doc, 12);
+    doc.keys.retain(|k| k.frame != 12);
+    doc.unpose(&[12]);
+    assert!(same(&doc.clips[0].motion, &clip));
+    posed(&mut doc, 20);
+    doc.bake();
+    assert!(same(&doc.clips[0].original, &doc.clips[0].motion));
+    doc.keys.retain(|k| k.frame != 20);
+    doc.unpose(&[20]);
+    assert!(!same(&doc.clips[0].motion, &clip), "baked: the pose is the clip's own now");
+}
+
+#[test]
+fn bad_posed_frames_in_a_project_are_refused_by_field() {
+    let clip = common::walk(30, 30.0);
+    let mut doc = Document::default();
+    doc.add_clip("walk".into(), None, clip);
+    posed(&mut doc, 12);
+    let text = document::to_json(&doc);
+    assert!(text.contains(r#""poses":[{"frame":12"#), "{}", &text[..200.min(text.len())]);
+    let e = document::from_json(&text.replace(r#""poses":[{"frame":12"#, r#""poses":[{"frame":99"#), "p.json").unwrap_err().to_string();
+    assert!(e.starts_with("p.json:0:") && e.contains("posed frame 99") && e.contains("walk"), "{e}");
+    // Files from before the layer (no poses): the clip is its own original.
+    let old = text.replace(&text[text.find(r#","poses":"#).unwrap()..text.find(r#"}],"active""#).unwrap()], "");
+    let back = document::from_json(&old, "old.json").unwrap();
+    assert!(same(&back.clips[0].motion, &back.clips[0].original));
+    assert_eq!(back.keys, vec![KeyMark::full(12)]);
+}
