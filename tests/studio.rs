@@ -935,7 +935,7 @@ fn a_motion_is_put_onto_a_t_posed_character_keyed_and_exported_into_its_file() {
     h.get_by_label("Latent").click();
     h.step();
     h.step();
-    h.get_by_label("Keep the retarget result as a clip").click();
+    h.get_by_label("Duplicate the retarget take as a clip").click();
     h.step();
     assert_eq!(h.state().doc.active_clip().unwrap().motion.skeleton.names(), char_clip.skeleton.names());
     let r = key_and_solve(&mut h, &[0, 40, 80], "the in-between");
@@ -1052,7 +1052,7 @@ fn a_foreign_clip_is_mirrored_from_the_rig_tab_and_kept_as_a_clip() {
     h.get_by_label("Latent").click();
     h.step();
     h.step();
-    h.get_by_label("Keep the mirror result as a clip").click();
+    h.get_by_label("Duplicate the mirror take as a clip").click();
     h.step();
     assert_eq!(h.state().doc.clips.len(), 2);
     assert_eq!(h.state().doc.active_clip().unwrap().motion.skeleton, clip.skeleton);
@@ -1153,4 +1153,21 @@ fn a_result_longer_than_its_clip_plays_and_scrubs_to_its_end() {
     h.key_press(egui::Key::End);
     h.step();
     assert_eq!(h.state().timeline.frame, m.frames() - 1, "the playhead reaches the result's last frame");
+}
+
+#[test]
+fn every_finished_solve_is_a_take_of_its_clip_and_takes_can_be_picked_and_undone() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, _) = model_clips(dir.path());
+    let mut h = harness(dir.path(), Some(a), None, false);
+    wait_for(&mut h, "the clip", |s| s.doc.active_clip().is_some() && !s.busy());
+    let first = key_and_solve(&mut h, &[0, 40], "the first in-between");
+    assert_eq!(h.state().doc.takes.len(), 1);
+    h.state_mut().apply(nemf::app::studio::AppAction::SolveNow);
+    wait_for(&mut h, "the second in-between", |s| !s.busy() && s.doc.takes.len() == 2);
+    // Back to the first take from the list, then undo.
+    h.state_mut().apply_latent(nemf::app::latent::LatentAction::PickTake(0));
+    assert!(Arc::ptr_eq(&h.state().doc.result.as_ref().unwrap().motion, &first));
+    h.state_mut().undo();
+    assert!(!Arc::ptr_eq(&h.state().doc.result.as_ref().unwrap().motion, &first), "undo gives the later take back");
 }

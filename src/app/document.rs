@@ -37,7 +37,11 @@ pub struct Shelved {
     pub keys: Vec<KeyMark>,
     pub path: Vec<[f32; 2]>,
     pub result: Option<ModelResult>,
+    pub takes: Vec<ModelResult>,
 }
+
+/// Takes a clip remembers at most (the oldest go first).
+pub const MAX_TAKES: usize = 16;
 
 /// A key on the active clip: the clip's pose at `frame` is the constraint.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -157,6 +161,8 @@ pub struct Document {
     pub latent: LatentSettings,
     pub settings: Settings,
     pub result: Option<ModelResult>,
+    /// The active clip's finished solves, oldest first; `result` is the one shown.
+    pub takes: Vec<ModelResult>,
     /// Where the model came from (shown, saved, checked on load).
     pub model: String,
 }
@@ -184,13 +190,27 @@ impl Document {
             self.active = i.min(self.clips.len().saturating_sub(1));
             return;
         }
-        let current = Shelved { keys: std::mem::take(&mut self.keys), path: std::mem::take(&mut self.path), result: self.result.take() };
+        let current = Shelved {
+            keys: std::mem::take(&mut self.keys),
+            path: std::mem::take(&mut self.path),
+            result: self.result.take(),
+            takes: std::mem::take(&mut self.takes),
+        };
         if let Some(c) = self.clips.get_mut(self.active) {
             c.shelved = current;
         }
         self.active = i;
         let next = std::mem::take(&mut self.clips[i].shelved);
-        (self.keys, self.path, self.result) = (next.keys, next.path, next.result);
+        (self.keys, self.path, self.result, self.takes) = (next.keys, next.path, next.result, next.takes);
+    }
+
+    /// A finished solve: shown, and remembered as the active clip's newest take.
+    pub fn add_take(&mut self, r: ModelResult) {
+        if self.takes.len() >= MAX_TAKES {
+            self.takes.remove(0);
+        }
+        self.takes.push(r.clone());
+        self.result = Some(r);
     }
 
     /// Frames `frames` of the active clip back to the original where no key

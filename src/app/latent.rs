@@ -17,6 +17,8 @@ pub enum LatentAction {
     Swap,
     Sample(u64),
     PickAlternative(usize),
+    /// Show take `i` of the active clip.
+    PickTake(usize),
     /// Clip in-betweening: A, then `gap` frames for the prior to fill, then B.
     JoinClips(usize),
     KeepResultAsClip,
@@ -141,8 +143,23 @@ impl LatentPanel {
                 out.push(LatentAction::JoinClips(self.join_gap));
             }
         });
+        if !doc.takes.is_empty() {
+            ui.separator();
+            ui.label("Takes of this clip (newest last) — click to show");
+            ui.horizontal_wrapped(|ui| {
+                for (i, t) in doc.takes.iter().enumerate() {
+                    let shown = doc
+                        .result
+                        .as_ref()
+                        .is_some_and(|r| Arc::ptr_eq(&r.motion, &t.motion) || r.alternatives.first().is_some_and(|a| Arc::ptr_eq(a, &t.motion)));
+                    if ui.selectable_label(shown, format!("{} {}", i + 1, t.kind)).on_hover_text(format!("{} frames", t.motion.frames())).clicked() {
+                        out.push(LatentAction::PickTake(i));
+                    }
+                }
+            });
+        }
         if let Some(r) = &doc.result
-            && ui.button(format!("Keep the {} result as a clip", r.kind)).clicked()
+            && ui.button(format!("Duplicate the {} take as a clip", r.kind)).clicked()
         {
             out.push(LatentAction::KeepResultAsClip);
         }

@@ -176,10 +176,11 @@ pub fn from_json(text: &str, name: &str) -> Result<Document, ProjectError> {
         let i = doc.add_clip(c.name, c.source, m);
         doc.clips[i].original = original;
         doc.clips[i].map = c.map;
-        doc.clips[i].shelved = Shelved { keys, path: c.path, result };
+        doc.clips[i].shelved = Shelved { keys, path: c.path, takes: result.iter().cloned().collect(), result };
     }
     if let Some(r) = file.result {
-        doc.result = Some(read_result(r, name, "result")?);
+        // The saved result is the clip's one take (earlier takes are not saved).
+        doc.add_take(read_result(r, name, "result")?);
     }
     if !doc.clips.is_empty() && doc.active >= doc.clips.len() {
         return Err(ProjectError::Invalid(name.into(), format!("active clip {} of {}", doc.active, doc.clips.len())));

@@ -241,7 +241,7 @@ impl StudioApp {
         }
     }
 
-    pub(super) fn apply_latent(&mut self, a: LatentAction) {
+    pub fn apply_latent(&mut self, a: LatentAction) {
         match a {
             LatentAction::Blend(s) => {
                 self.record_once();
@@ -261,6 +261,12 @@ impl StudioApp {
                 self.edit(|d| d.latent.seed = seed.wrapping_add(1));
                 let fps = self.doc.settings.rate;
                 self.submit(crate::worker::Job::Sample { frames: (8.0 * fps) as usize, fps, seed }, format!("sample (seed {seed})"));
+            }
+            LatentAction::PickTake(i) => {
+                if let Some(t) = self.doc.takes.get(i).cloned() {
+                    self.cancel_job();
+                    self.edit(|d| d.result = Some(t));
+                }
             }
             LatentAction::PickAlternative(i) => {
                 self.edit(|d| {

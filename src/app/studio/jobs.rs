@@ -282,7 +282,13 @@ impl StudioApp {
                         let mut alts = vec![motion.clone()];
                         alts.extend(alternatives);
                         let frames = motion.frames();
-                        self.doc.result = Some(ModelResult { kind, motion, alternatives: alts });
+                        let result = ModelResult { kind, motion, alternatives: alts };
+                        // A solve while a gesture runs is shown; the one after it is a take.
+                        if self.edit_recorded || self.pose.dragging {
+                            self.doc.result = Some(result);
+                        } else {
+                            self.doc.add_take(result);
+                        }
                         self.jobs.preview = None;
                         // Optimisations end at an energy; the others just did what they say.
                         self.monitor.finish(match kind {
