@@ -67,22 +67,24 @@ fn an_edit_solves_again_only_the_windows_holding_the_changed_key() {
     let keys: Vec<Key> = (0..=240).step_by(20).map(Key::full).collect();
     let cache = Arc::new(Mutex::new(WindowCache::default()));
     let cfg = InbetweenConfig { cache: Some(cache), ..quick() };
-    let solved = |clip: &Motion| {
+    let solve = |clip: &Motion| {
         let mut w = std::collections::BTreeSet::new();
-        inbetween(&p, clip, &keys, &cfg, &AtomicBool::new(false), &mut |pr| {
+        let r = inbetween(&p, clip, &keys, &cfg, &AtomicBool::new(false), &mut |pr| {
             if let Some(m) = pr.stage.window {
                 w.insert(m.index);
             }
         })
         .unwrap();
-        w
+        (w, r.solutions[0].warm_started)
     };
-    assert_eq!(solved(&clip).len(), 3);
+    let solved = |clip: &Motion| solve(clip).0;
+    assert_eq!(solve(&clip), ([0, 1, 2].into_iter().collect(), false));
     assert!(solved(&clip).is_empty(), "nothing changed: every window from the cache");
-    // Key 20 lies in the first window only.
+    // Key 20 lies in the first window only, which starts from the codes it
+    // was solved from before (its pose barely moved).
     let mut edited = clip.clone();
-    edited.copy_frame_from(20, &clip, 27);
-    assert_eq!(solved(&edited), [0].into_iter().collect());
+    edited.copy_frame_from(20, &clip, 21);
+    assert_eq!(solve(&edited), ([0].into_iter().collect(), true));
 }
 
 #[test]

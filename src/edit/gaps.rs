@@ -116,7 +116,7 @@ fn chain(
     // The clip with the chain's frames written in as they are made (its
     // frames between keys are never read as constraints otherwise).
     let mut work = clip.clone();
-    let one = InbetweenConfig { cache: None, warm: None, fps: clip.fps, alternatives: rank + 1, first_answer: rank, ..cfg.clone() };
+    let one = InbetweenConfig { cache: None, fps: clip.fps, alternatives: rank + 1, first_answer: rank, ..cfg.clone() };
     let mut total: Option<Solution> = None;
     for (index, link) in links.iter().enumerate() {
         if link.guide {
@@ -142,12 +142,15 @@ fn chain(
             Some(mut s) => s.remove(0),
             None => {
                 let mark = WindowMark { index, count: links.len(), first: link.from, last: link.end };
+                // The codes this window was last solved from (the main answer's).
+                let warm = if rank == 0 { cache.lock().ok().and_then(|c| c.warm_for(link.from, link.end)) } else { None };
+                let one = InbetweenConfig { warm, ..one.clone() };
                 let mut r = super::inbetween::inbetween_window(prior, &work, &window, &one, cancel, &mut |p| on_progress(&in_window(p, mark)))?;
                 if cancel.load(Ordering::Relaxed) || r.solutions.is_empty() {
                     return Ok(None);
                 }
                 if let Ok(mut c) = cache.lock() {
-                    c.put(hash, vec![r.solutions[0].clone()]);
+                    c.put(hash, (rank == 0).then_some(link.from), vec![r.solutions[0].clone()]);
                 }
                 r.solutions.remove(0)
             }

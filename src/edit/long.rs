@@ -17,7 +17,7 @@ use std::hash::{Hash, Hasher};
 use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex};
 
-use super::inbetween::{Inbetween, InbetweenConfig, InbetweenError, Key, Solution};
+use super::inbetween::{Inbetween, InbetweenConfig, InbetweenError, Key, Solution, WarmStart};
 use super::tto::{Progress, WindowMark};
 use crate::model::prior::Prior;
 use crate::motion::rotation::slerp;
@@ -33,6 +33,9 @@ pub const MAX_SPAN_S: f32 = 600.0;
 #[derive(Default)]
 pub struct WindowCache {
     map: HashMap<u64, Vec<Solution>>,
+    /// The main answer's codes of the window last solved at each (first key
+    /// frame, span): the warm start of that window when an edit changes it.
+    warm: HashMap<(usize, usize), WarmStart>,
 }
 
 impl std::fmt::Debug for WindowCache {
@@ -47,12 +50,24 @@ impl WindowCache {
         self.map.get(&hash).cloned()
     }
 
-    /// Remembers a window's solutions (the whole cache is cleared when full).
-    pub(crate) fn put(&mut self, hash: u64, solutions: Vec<Solution>) {
+    /// Remembers a window's solutions (the whole cache is cleared when full)
+    /// and, given the window's first key frame, its first answer's codes as
+    /// that window's warm start.
+    pub(crate) fn put(&mut self, hash: u64, warm_at: Option<usize>, solutions: Vec<Solution>) {
         if self.map.len() >= CACHE_WINDOWS {
             self.map.clear();
+            self.warm.clear();
+        }
+        if let (Some(first), Some(s)) = (warm_at, solutions.first()) {
+            self.warm.insert((first, s.codes.span_frames), s.codes.clone());
         }
         self.map.insert(hash, solutions);
+    }
+
+    /// The codes the window of clip frames `first..=last` was last solved
+    /// from, if one was.
+    pub(crate) fn warm_for(&self, first: usize, last: usize) -> Option<WarmStart> {
+        self.warm.get(&(first, last - first)).cloned()
     }
 }
 
@@ -205,6 +220,7 @@ impl Solution {
         self.key_err_root = self.key_err_root.max(next.key_err_root);
         self.history.extend_from_slice(&next.history);
         self.non_finite_at = self.non_finite_at.or(next.non_finite_at);
+        self.warm_started |= next.warm_started;
     }
 }
 
@@ -233,8 +249,11 @@ pub fn inbetween(
     let solve = |index: usize, report: &mut dyn FnMut(&Progress)| {
         let (s, e) = plan[index];
         let mark = WindowMark { index, count, first: frames[s], last: frames[e] };
-        // A warm start is one window's codes: none for the windows of a long span.
-        let one = InbetweenConfig { cache: None, warm: None, ..cfg.clone() };
+        // The warm start of a window is the codes it was last solved from
+        // (for the main answer's solve; a job of alternatives alone starts
+        // fresh, as one window's does).
+        let warm = if cfg.first_answer == 0 { cache.lock().ok().and_then(|c| c.warm_for(frames[s], frames[e])) } else { None };
+        let one = InbetweenConfig { cache: None, warm, ..cfg.clone() };
         super::inbetween::inbetween_window(prior, clip, &keys[s..=e], &one, cancel, &mut |p| report(&in_window(p, mark))).map(|r| r.solutions)
     };
     for (index, r) in crate::parallel::run_pieces(&todo, cancel, on_progress, &solve) {
@@ -245,11 +264,8 @@ pub fn inbetween(
         return Ok(Inbetween { solutions: first, first: k0, last: k0 });
     }
     if let Ok(mut c) = cache.lock() {
-        if c.map.len() + count > CACHE_WINDOWS {
-            c.map.clear();
-        }
-        for (h, sols) in hashes.iter().zip(&per_window) {
-            c.map.insert(*h, sols.clone().unwrap_or_default());
+        for ((h, sols), &(s, _)) in hashes.iter().zip(&per_window).zip(&plan) {
+            c.put(*h, (cfg.first_answer == 0).then_some(frames[s]), sols.clone().unwrap_or_default());
         }
     }
     let per_window: Vec<Vec<Solution>> = per_window.into_iter().flatten().collect();
