@@ -72,6 +72,9 @@ pub enum SidePanel {
     Rig,
 }
 
+/// How often the window looks for a running job's news.
+const BUSY_POLL: std::time::Duration = std::time::Duration::from_millis(100);
+
 pub struct StudioApp {
     pub doc: Document,
     history: History,
@@ -329,7 +332,10 @@ impl StudioApp {
             ctx.request_repaint();
         }
         if self.busy() {
-            ctx.request_repaint_after(std::time::Duration::from_millis(16));
+            // A running job is polled ten times a second: its progress and
+            // streamed previews need no more, and each redraw takes CPU from
+            // the solve on machines that render in software.
+            ctx.request_repaint_after(BUSY_POLL);
         }
     }
 
