@@ -205,9 +205,14 @@ impl Document {
     }
 
     /// A finished solve: shown, and remembered as the active clip's newest take.
+    /// Older takes keep their main answer only (a 10-minute shot's motion is
+    /// ~11 MB; all its alternatives in every take would be too many).
     pub fn add_take(&mut self, r: ModelResult) {
         if self.takes.len() >= MAX_TAKES {
             self.takes.remove(0);
+        }
+        for t in &mut self.takes {
+            t.alternatives.truncate(1);
         }
         self.takes.push(r.clone());
         self.result = Some(r);
