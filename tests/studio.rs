@@ -1171,3 +1171,32 @@ fn every_finished_solve_is_a_take_of_its_clip_and_takes_can_be_picked_and_undone
     h.state_mut().undo();
     assert!(!Arc::ptr_eq(&h.state().doc.result.as_ref().unwrap().motion, &first), "undo gives the later take back");
 }
+
+#[test]
+fn a_posed_key_leaves_the_clip_as_its_file_has_it() {
+    use nemf::app::studio::AppAction;
+    let dir = tempfile::tempdir().unwrap();
+    let (a, _) = model_clips(dir.path());
+    let file = nemf::motion::bvh::load(&a).unwrap();
+    let mut h = harness(dir.path(), Some(a), None, false);
+    wait_for(&mut h, "the clip", |s| s.doc.active_clip().is_some() && !s.busy());
+    h.state_mut().timeline.playing = false;
+    // Copy frame 60's pose, paste it onto frame 30 (a key there).
+    seek(&mut h, 60);
+    h.state_mut().apply(AppAction::CopyPose);
+    seek(&mut h, 30);
+    h.state_mut().apply(AppAction::PastePose);
+    h.step();
+    let doc = &h.state().doc;
+    assert_eq!(doc.keys.iter().map(|k| k.frame).collect::<Vec<_>>(), [30]);
+    let clip = &doc.clips[0];
+    assert!(max_diff(&pose(&clip.motion, 30), &pose(&file, 30)) > 1.0, "the key shows the pasted pose");
+    assert!(max_diff(&pose(&clip.original, 30), &pose(&file, 30)) < 1e-3, "the clip itself is as its file has it");
+    // Saved and opened again: the embedded clip is the file's, the pose is the key's.
+    let project = dir.path().join("posed.nemf.json");
+    nemf::app::document::save(doc, &project).unwrap();
+    let text = std::fs::read_to_string(&project).unwrap();
+    assert!(text.contains(&serde_json::to_string(&nemf::motion::bvh::write(&file, None)).unwrap()), "the saved clip is the file's BVH");
+    let back = nemf::app::document::load(&project).unwrap();
+    assert!(max_diff(&pose(&back.clips[0].motion, 30), &pose(&clip.motion, 30)) < 1e-3);
+}
