@@ -132,3 +132,24 @@ fn an_edited_key_resolves_warm_from_the_answer_it_changes() {
     let r = inbetween(&p, &edited, &shorter, &warm, &cancel, &mut |_| {}).unwrap();
     assert!(!r.solutions[0].warm_started);
 }
+
+#[test]
+fn training_keys_include_root_only_keys_marked_as_the_solve_marks_them() {
+    use rand::SeedableRng;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let (mut root_only, mut partial) = (0, 0);
+    for _ in 0..3000 {
+        let p = nemf::model::train::draw_pattern(128, 22, 1, &mut rng);
+        let frames = p.frames();
+        assert!(frames.windows(2).all(|w| w[0] < w[1]) && *frames.last().unwrap() < p.len && p.len <= 128, "{frames:?}");
+        for (_, joints, orient) in &p.keys {
+            if let Some(js) = joints {
+                partial += 1;
+                // The root orientation is keyed exactly when the root joint is, as in the solve.
+                assert_eq!(*orient, js.contains(&1), "{js:?}");
+                root_only += usize::from(js.as_slice() == [1]);
+            }
+        }
+    }
+    assert!(partial > 100 && root_only * 5 > partial && root_only * 2 < partial, "{root_only} root-only of {partial} partial keys");
+}

@@ -1,6 +1,7 @@
 //! The key encoder's side of training (`nemf train-keys`): every step draws a
 //! fresh set of keys inside each training window — regular keys 5–120 frames
-//! apart, irregular keys, clip contexts around a gap, some keys partial —
+//! apart, irregular keys, clip contexts around a gap, some keys partial or
+//! on the root alone —
 //! builds the SLERP window the in-between starts from exactly as the solve
 //! does, and trains the encoder so that the frozen prior's decoder, given its
 //! codes, reproduces the real window (the VAE's reconstruction terms on
@@ -46,8 +47,9 @@ impl Pattern {
     }
 }
 
-/// Keys inside the first `avail` (≥ 2) frames of a window.
-pub fn draw_pattern(avail: usize, joints: usize, rng: &mut impl Rng) -> Pattern {
+/// Keys inside the first `avail` (≥ 2) frames of a window; `root` is the
+/// root joint (a key on it keys the root orientation, as in the solve).
+pub fn draw_pattern(avail: usize, joints: usize, root: usize, rng: &mut impl Rng) -> Pattern {
     let avail = avail.max(2);
     let full = |f: usize| (f, None, true);
     let kind = rng.gen_range(0..10);
@@ -80,12 +82,14 @@ pub fn draw_pattern(avail: usize, joints: usize, rng: &mut impl Rng) -> Pattern 
             (0..c0).chain(c0 + gap..c0 + gap + c1).map(full).collect()
         }
     };
-    // Some keys between the ends key a few joints only.
+    // Some keys between the ends key a few joints only; a third of those
+    // the root alone (its position and orientation: the guides that carry
+    // a long gap, root constraints).
     let last = keys.len() - 1;
     for k in keys.iter_mut().take(last).skip(1) {
         if rng.gen_bool(0.15) {
-            let js: Vec<usize> = (0..joints).filter(|_| rng.gen_bool(0.4)).collect();
-            k.2 = js.contains(&0) || rng.gen_bool(0.2);
+            let js: Vec<usize> = if rng.gen_bool(1.0 / 3.0) { vec![root] } else { (0..joints).filter(|_| rng.gen_bool(0.4)).collect() };
+            k.2 = js.contains(&root);
             k.1 = Some(js);
         }
     }
@@ -116,7 +120,7 @@ impl KeyData<'_> {
         let t = self.prior.window();
         let fcfg = &self.prior.meta.features;
         let avail = (m.frames() - s).min(t);
-        let pattern = draw_pattern(avail, m.joints(), rng);
+        let pattern = draw_pattern(avail, m.joints(), fcfg.root, rng);
         let seg = m.slice(s, s + pattern.len);
         let slerp_m = crate::motion::interp::slerp_keys(&seg, &pattern.frames());
         let (gt, _) = dataset::window(&seg, 0, pattern.len, t, fcfg);
