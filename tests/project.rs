@@ -70,3 +70,25 @@ fn bad_posed_frames_in_a_project_are_refused_by_field() {
     assert!(same(&back.clips[0].motion, &back.clips[0].original));
     assert_eq!(back.keys, vec![KeyMark::full(12)]);
 }
+
+#[test]
+fn each_clip_keeps_its_own_solve_settings() {
+    let mut doc = Document::default();
+    doc.add_clip("a".into(), None, common::walk(10, 30.0));
+    doc.settings.alternatives = 1;
+    let b = doc.add_clip("b".into(), None, common::walk(10, 30.0));
+    doc.switch_to(b);
+    assert_eq!(doc.settings.alternatives, 1, "a new clip starts with the settings in use");
+    doc.settings.alternatives = 5;
+    doc.settings.foot_cleanup = false;
+    let mut back = document::from_json(&document::to_json(&doc), "p.json").unwrap();
+    back.switch_to(0);
+    assert_eq!((back.settings.alternatives, back.settings.foot_cleanup), (1, true));
+    back.switch_to(1);
+    assert_eq!((back.settings.alternatives, back.settings.foot_cleanup), (5, false));
+    // A clip's settings are checked like the project's.
+    back.switch_to(0);
+    back.clips[1].shelved.settings.as_mut().unwrap().rate = -3.0;
+    let e = document::from_json(&document::to_json(&back), "p.json").unwrap_err().to_string();
+    assert!(e.contains("settings of clip 'b'") && e.contains("rate -3"), "{e}");
+}

@@ -38,6 +38,9 @@ pub struct Shelved {
     pub path: Vec<[f32; 2]>,
     pub result: Option<ModelResult>,
     pub takes: Vec<ModelResult>,
+    /// Its solve and playback settings (None: it takes the ones in use when
+    /// it first becomes active).
+    pub settings: Option<Settings>,
 }
 
 /// Takes a clip remembers at most (the oldest go first).
@@ -195,6 +198,7 @@ impl Document {
             path: std::mem::take(&mut self.path),
             result: self.result.take(),
             takes: std::mem::take(&mut self.takes),
+            settings: Some(self.settings.clone()),
         };
         if let Some(c) = self.clips.get_mut(self.active) {
             c.shelved = current;
@@ -202,6 +206,9 @@ impl Document {
         self.active = i;
         let next = std::mem::take(&mut self.clips[i].shelved);
         (self.keys, self.path, self.result, self.takes) = (next.keys, next.path, next.result, next.takes);
+        if let Some(s) = next.settings {
+            self.settings = s;
+        }
     }
 
     /// A finished solve: shown, and remembered as the active clip's newest take.

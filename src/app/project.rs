@@ -52,6 +52,8 @@ struct ClipFile {
     path: Vec<[f32; 2]>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     result: Option<ResultFile>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    settings: Option<Settings>,
     /// The posed frames over `bvh` (the original); files from before the
     /// pose layer have none (their poses are in `bvh`).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
@@ -88,6 +90,17 @@ fn read_result(r: ResultFile, name: &str, what: &str) -> Result<ModelResult, Pro
     Ok(ModelResult { kind: r.kind, motion: Arc::new(m), alternatives: Vec::new() })
 }
 
+/// Settings the editor can run with; `what` names them in the error.
+fn check_settings(s: &Settings, name: &str, what: &str) -> Result<(), ProjectError> {
+    if !(s.rate.is_finite() && s.rate > 0.0 && s.rate <= 1000.0) {
+        return Err(ProjectError::Invalid(name.into(), format!("{what}: rate {} is not a frame rate", s.rate)));
+    }
+    if !(s.key_tolerance_cm.is_finite() && s.key_tolerance_cm > 0.0) {
+        return Err(ProjectError::Invalid(name.into(), format!("{what}: key_tolerance_cm {} is not a positive distance", s.key_tolerance_cm)));
+    }
+    Ok(())
+}
+
 /// Keys sorted, one per frame, every one inside a clip of `frames` frames.
 fn check_keys(keys: &mut Vec<KeyMark>, frames: usize, name: &str, clip: &str) -> Result<(), ProjectError> {
     if let Some(k) = keys.iter().find(|k| k.frame >= frames.max(1)) {
@@ -116,6 +129,7 @@ pub fn to_json(doc: &Document) -> String {
                 keys: c.shelved.keys.clone(),
                 path: c.shelved.path.clone(),
                 result: c.shelved.result.as_ref().map(result_file),
+                settings: c.shelved.settings.clone(),
             })
             .collect(),
         active: doc.active,
@@ -176,7 +190,10 @@ pub fn from_json(text: &str, name: &str) -> Result<Document, ProjectError> {
         let i = doc.add_clip(c.name, c.source, m);
         doc.clips[i].original = original;
         doc.clips[i].map = c.map;
-        doc.clips[i].shelved = Shelved { keys, path: c.path, takes: result.iter().cloned().collect(), result };
+        if let Some(st) = &c.settings {
+            check_settings(st, name, &format!("the settings of {clip}"))?;
+        }
+        doc.clips[i].shelved = Shelved { keys, path: c.path, takes: result.iter().cloned().collect(), result, settings: c.settings };
     }
     if let Some(r) = file.result {
         // The saved result is the clip's one take (earlier takes are not saved).
@@ -194,9 +211,7 @@ pub fn from_json(text: &str, name: &str) -> Result<Document, ProjectError> {
     if doc.path.iter().flatten().any(|v| !v.is_finite()) {
         return Err(ProjectError::Invalid(name.into(), "the path has a non-finite point".into()));
     }
-    if !(doc.settings.rate.is_finite() && doc.settings.rate > 0.0 && doc.settings.rate <= 1000.0) {
-        return Err(ProjectError::Invalid(name.into(), format!("settings.rate {} is not a frame rate", doc.settings.rate)));
-    }
+    check_settings(&doc.settings, name, "settings")?;
     Ok(doc)
 }
 
