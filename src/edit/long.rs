@@ -206,7 +206,7 @@ pub(crate) fn checked_span(prior: &Prior, clip: &Motion, frames: &[usize]) -> Re
     if span_s > MAX_SPAN_S {
         return Err(InbetweenError::SpanTooLong(span_s, MAX_SPAN_S));
     }
-    Ok((k0, k1, (prior.window_seconds() * clip.fps + 1e-3).floor() as usize))
+    Ok((k0, k1, prior.window_frames(clip.fps)))
 }
 
 impl Solution {
@@ -264,6 +264,12 @@ pub fn inbetween(
         return Ok(Inbetween { solutions: first, first: k0, last: k0 });
     }
     if let Ok(mut c) = cache.lock() {
+        // Room for all of this solve's windows at once, so none of them is
+        // dropped by the others.
+        if c.map.len() + count > CACHE_WINDOWS {
+            c.map.clear();
+            c.warm.clear();
+        }
         for ((h, sols), &(s, _)) in hashes.iter().zip(&per_window).zip(&plan) {
             c.put(*h, (cfg.first_answer == 0).then_some(frames[s]), sols.clone().unwrap_or_default());
         }

@@ -90,7 +90,7 @@ pub fn reduce(
     if n < 2 {
         return Err(ReduceError::TooShort(n));
     }
-    let window = (prior.window_seconds() * clip.fps + 1e-3).floor() as usize;
+    let window = prior.window_frames(clip.fps);
     let max_gap = cfg.max_gap.unwrap_or(window).min(window);
     if max_gap < 2 {
         return Err(ReduceError::MaxGap(cfg.max_gap.unwrap_or(0)));

@@ -42,7 +42,7 @@ pub fn random_codes(prior: &Prior, n: usize, seed: u64) -> candle_core::Result<(
 /// each, every window starting where the previous one stands, cross-faded
 /// over a second.
 pub fn sample_from(prior: &Prior, frames: usize, fps: f32, seed: u64, from: SampleFrom) -> Result<Motion, PriorError> {
-    let per = (prior.window_seconds() * fps + 1e-3).floor() as usize + 1;
+    let per = prior.window_frames(fps) + 1;
     if frames <= per {
         let (zl, zg) = codes_from(prior, 1, seed, from)?;
         let d = prior.decode(&zl, &zg, frames, fps)?.remove(0);

@@ -219,6 +219,12 @@ impl Prior {
         (self.window() - 1) as f32 / self.meta.fps
     }
 
+    /// The most frames at `fps` one model window spans from first to last
+    /// (4.23 s: 127 at 30 fps).
+    pub fn window_frames(&self, fps: f32) -> usize {
+        (self.window_seconds() * fps + 1e-3).floor() as usize
+    }
+
     /// Normalised time of frame `i` at `fps` (the decoder's t = 1 is the last
     /// frame of a training window at the training rate).
     pub fn t_of(&self, seconds: f32) -> f32 {

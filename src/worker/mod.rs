@@ -352,10 +352,10 @@ fn run(load: Loader, rx: Receiver<Request>, tx: Sender<Event>, latest: Latest) {
         let _ = tx.send(Event::Started { id: req.id, target: req.target.clone(), what: req.job.kind() });
         let outcome = catch_unwind(AssertUnwindSafe(|| execute(p, &req, &tx, &cache, &mut warm)));
         match outcome {
-            Ok(Ok(Some(Output { reduction: Some(reduction), .. }))) => {
+            Ok(Ok(Some(Output::Keys(reduction)))) => {
                 let _ = tx.send(Event::KeysFound { id: req.id, target: req.target, reduction });
             }
-            Ok(Ok(Some(Output { motion, loss, alternatives, note, .. }))) => {
+            Ok(Ok(Some(Output::Motion { motion, loss, alternatives, note }))) => {
                 let alternatives = alternatives.into_iter().map(Arc::new).collect();
                 let _ = tx.send(Event::Done { id: req.id, target: req.target, motion: Arc::new(motion), loss, alternatives, note });
             }
@@ -407,7 +407,7 @@ fn execute(
             });
             match r {
                 Err(crate::edit::reduce::ReduceError::Cancelled) => Ok(None),
-                r => Ok(Some(Output { motion: Motion::clone(clip), loss: 0.0, alternatives: Vec::new(), note: None, reduction: Some(r?) })),
+                r => Ok(Some(Output::Keys(r?))),
             }
         }
         Job::Sample { frames, fps, seed } => Ok(Output::plain(crate::edit::sample::sample(p, *frames, *fps, *seed)?)),
@@ -473,7 +473,7 @@ fn execute(
             let loss = r.solutions[0].energy;
             let alternatives = (1..r.solutions.len()).map(|i| r.splice(clip, i)).collect();
             let note = non_finite_note(r.solutions[0].non_finite_at);
-            Ok(Some(Output { motion: r.splice(clip, 0), loss, alternatives, note, reduction: None }))
+            Ok(Some(Output::Motion { motion: r.splice(clip, 0), loss, alternatives, note }))
         }
         Job::Renavigate { reference, path, cfg, map } => {
             let mut on = |pr: &crate::edit::tto::Progress| {
@@ -483,7 +483,7 @@ fn execute(
             if cancel.load(Ordering::Relaxed) {
                 return Ok(None);
             }
-            Ok(Some(Output { motion: r.motion, loss: r.energy, alternatives: Vec::new(), note: non_finite_note(r.non_finite_at), reduction: None }))
+            Ok(Some(Output::Motion { motion: r.motion, loss: r.energy, alternatives: Vec::new(), note: non_finite_note(r.non_finite_at) }))
         }
     }
 }

@@ -4,13 +4,11 @@
 use crate::model::prior::Prior;
 use crate::motion::skeleton::Motion;
 
-pub(super) struct Output {
-    pub motion: Motion,
-    pub loss: f32,
-    pub alternatives: Vec<Motion>,
-    pub note: Option<String>,
-    /// Keys found instead of a motion.
-    pub reduction: Option<crate::edit::reduce::Reduction>,
+/// What a finished job made: a motion (with its energy, alternatives and a
+/// note for the user), or the keys a key search found.
+pub(super) enum Output {
+    Motion { motion: Motion, loss: f32, alternatives: Vec<Motion>, note: Option<String> },
+    Keys(crate::edit::reduce::Reduction),
 }
 
 /// What the user is told when an optimisation's energy stopped being finite.
@@ -20,7 +18,7 @@ pub(super) fn non_finite_note(at: Option<usize>) -> Option<String> {
 
 impl Output {
     pub(super) fn plain(motion: Motion) -> Option<Output> {
-        Some(Output { motion, loss: 0.0, alternatives: Vec::new(), note: None, reduction: None })
+        Some(Output::Motion { motion, loss: 0.0, alternatives: Vec::new(), note: None })
     }
 }
 

@@ -160,7 +160,7 @@ pub fn inbetween(
     {
         prior.check(clip)?;
         let frames: Vec<usize> = sorted.iter().map(|k| k.frame).collect();
-        if crate::edit::gaps::needs_chain(&frames, (prior.window_seconds() * clip.fps + 1e-3).floor() as usize) {
+        if crate::edit::gaps::needs_chain(&frames, prior.window_frames(clip.fps)) {
             return crate::edit::gaps::inbetween(prior, clip, &sorted, cfg, cancel, on_progress);
         }
         return crate::edit::long::inbetween(prior, clip, &sorted, cfg, cancel, on_progress);
