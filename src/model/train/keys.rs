@@ -301,8 +301,17 @@ fn windows_of(clips: &[Motion], t: usize, stride: usize, min_len: usize) -> Vec<
     clips.iter().enumerate().flat_map(|(c, m)| dataset::window_starts(m.frames(), &cfg).into_iter().map(move |s| (c, s))).collect()
 }
 
+/// The key encoder shipped beside the prior, when there is one: a fresh run
+/// continues it (on a new machine the checkpoints are gone, the shipped
+/// weights are not). `"keys_from_vae": true` in the config starts over.
+fn shipped_encoder(prior: &std::path::Path) -> Option<PathBuf> {
+    let (weights, meta) = checkpoint::pair(prior, keyenc::STEM);
+    (weights.is_file() && meta.is_file()).then_some(weights)
+}
+
 /// Trains the key encoder of the prior at `config.keys_prior` (default: the
-/// shipped one). A fresh run starts from that prior's VAE encoders, widened.
+/// shipped one). A fresh run continues the key encoder shipped beside that
+/// prior, or, without one, starts from the prior's VAE encoders, widened.
 pub fn train_keys(args: TrainArgs) -> Result<(), TrainError> {
     let cfg = &args.config;
     let prior_path: PathBuf = cfg.keys_prior.clone().or_else(|| args.init.clone()).unwrap_or_else(checkpoint::default_assets);
@@ -338,6 +347,9 @@ pub fn train_keys(args: TrainArgs) -> Result<(), TrainError> {
     let mut state = State { epoch: 0, step: 0, best: None };
     if resume_dir.is_some() {
         restore(&args, &resume_dir, keyenc::STEM, &varmap, &mut opt, &mut state)?;
+    } else if let Some(shipped) = shipped_encoder(&prior_path).filter(|_| !cfg.keys_from_vae) {
+        checkpoint::load_into(&varmap, &shipped)?;
+        eprintln!("key encoder continued from {} (new optimiser state)", shipped.display());
     } else {
         let (weights, _) = checkpoint::pair(&prior_path, "nemf");
         let wide = keyenc::widen_from_vae(&checkpoint::read_tensors(&weights)?, &prior.meta.config)?;

@@ -112,6 +112,9 @@ pub struct TrainConfig {
     /// Key encoder only: the prior whose codes it learns to produce (its
     /// decoder is frozen in the loss); default `--init`, else `assets/`.
     pub keys_prior: Option<PathBuf>,
+    /// Key encoder only: a fresh run starts from the prior's VAE encoders
+    /// even when a key encoder is shipped beside the prior.
+    pub keys_from_vae: bool,
 }
 
 impl Default for TrainConfig {
@@ -138,6 +141,7 @@ impl Default for TrainConfig {
             gmp_decoded_only: false,
             reversed: false,
             keys_prior: None,
+            keys_from_vae: false,
         }
     }
 }
