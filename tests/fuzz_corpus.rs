@@ -70,7 +70,8 @@ fn the_170_byte_gltf_is_refused_without_a_panic() {
 #[test]
 #[ignore]
 fn write_seeds() {
-    use nemf::app::document::{self, Document, KeyMark};
+    use nemf::app::document::{self, Document};
+    use nemf::edit::inbetween::Key;
     let dir = fuzz_dir();
     let put = |kind: &str, name: &str, bytes: &[u8]| {
         let d = dir.join("corpus").join(kind);
@@ -90,7 +91,7 @@ fn write_seeds() {
     put("gltf", "seed-mixamo.glb", &nemf::io::gltf::to_glb(&nemf::rig::synth::foreign(&common::walk(2, 30.0), nemf::rig::synth::Style::Plain), 1.0).unwrap());
     let mut doc = Document::default();
     doc.add_clip("walk".into(), None, walk.clone());
-    doc.keys = vec![KeyMark::full(0), KeyMark::full(3)];
+    doc.keys = vec![Key::full(0), Key::full(3)];
     doc.path = vec![[0.0, 0.0], [50.0, 20.0]];
     put("project", "seed-walk.nemf.json", document::to_json(&doc).as_bytes());
     let assets = nemf::model::checkpoint::default_assets();

@@ -6,7 +6,8 @@
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
 
-use nemf::edit::inbetween::{InbetweenConfig, Key, Start, inbetween};
+use nemf::edit::inbetween::{InbetweenConfig, Key, Start};
+use nemf::edit::tasks::inbetween;
 use nemf::edit::tto::TtoConfig;
 use nemf::model::prior::{KeyEncoderState, Prior};
 use nemf::motion::Motion;
@@ -28,7 +29,7 @@ fn start_error(p: &Prior, clip: &Motion, start: Start) -> f32 {
         polish_root_iters: 0,
         ..Default::default()
     };
-    let r = inbetween(p, clip, &keys, &cfg, &AtomicBool::new(false), &mut |_| {}).unwrap();
+    let r = inbetween(p, clip, None, &keys, &cfg, &AtomicBool::new(false), &mut |_| {}).unwrap();
     mean_error_cm(&r.splice(clip, 0), clip)
 }
 
@@ -66,7 +67,7 @@ fn iterations_run(p: &Prior) -> usize {
         polish_root_iters: 0,
         ..Default::default()
     };
-    let r = inbetween(p, &clip, &keys, &cfg, &AtomicBool::new(false), &mut |_| {}).unwrap();
+    let r = inbetween(p, &clip, None, &keys, &cfg, &AtomicBool::new(false), &mut |_| {}).unwrap();
     assert!(r.solutions[0].key_err_deg < 1e-3, "keys exact on the fallback too");
     r.solutions[0].iters
 }
@@ -116,20 +117,20 @@ fn an_edited_key_resolves_warm_from_the_answer_it_changes() {
     let keys: Vec<Key> = (0..=120).step_by(20).map(Key::full).collect();
     let cfg = InbetweenConfig { alternatives: 1, ..Default::default() };
     let cancel = AtomicBool::new(false);
-    let first = inbetween(&p, &clip, &keys, &cfg, &cancel, &mut |_| {}).unwrap();
+    let first = inbetween(&p, &clip, None, &keys, &cfg, &cancel, &mut |_| {}).unwrap();
     assert!(!first.solutions[0].warm_started);
     // The middle key takes a nearby frame's pose: the previous answer is close.
     let mut edited = clip.clone();
     edited.copy_frame_from(60, &clip, 63);
     let warm = InbetweenConfig { warm: Some(first.solutions[0].codes.clone()), ..cfg.clone() };
-    let r = inbetween(&p, &edited, &keys, &warm, &cancel, &mut |_| {}).unwrap();
+    let r = inbetween(&p, &edited, None, &keys, &warm, &cancel, &mut |_| {}).unwrap();
     let s = &r.solutions[0];
     assert!(s.warm_started, "the previous answer fits the edited keys better than a fresh start");
     assert_eq!(s.iters, warm.warm_polish.iters + warm.polish_root_iters);
     assert!(s.key_err_deg < 1e-3 && s.key_err_root < 1e-3, "keys exact from a warm start");
     // Codes of another span are not a start for this one.
     let shorter: Vec<Key> = (0..=100).step_by(20).map(Key::full).collect();
-    let r = inbetween(&p, &edited, &shorter, &warm, &cancel, &mut |_| {}).unwrap();
+    let r = inbetween(&p, &edited, None, &shorter, &warm, &cancel, &mut |_| {}).unwrap();
     assert!(!r.solutions[0].warm_started);
 }
 

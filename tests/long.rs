@@ -4,8 +4,9 @@
 use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex};
 
-use nemf::edit::inbetween::{InbetweenConfig, InbetweenError, Key, inbetween};
-use nemf::edit::long::WindowCache;
+use nemf::edit::inbetween::WindowCache;
+use nemf::edit::inbetween::{InbetweenConfig, InbetweenError, Key};
+use nemf::edit::tasks::inbetween;
 use nemf::edit::tto::TtoConfig;
 use nemf::model::prior::Prior;
 use nemf::motion::Motion;
@@ -38,7 +39,7 @@ fn a_241_frame_span_is_solved_over_windows_with_every_key_exact() {
     let clip = long_clip(&p, 250);
     let keys: Vec<Key> = (0..=240).step_by(20).map(Key::full).collect();
     let mut windows = std::collections::BTreeSet::new();
-    let r = inbetween(&p, &clip, &keys, &quick(), &AtomicBool::new(false), &mut |pr| {
+    let r = inbetween(&p, &clip, None, &keys, &quick(), &AtomicBool::new(false), &mut |pr| {
         if let Some(w) = pr.stage.window {
             windows.insert((w.index, w.count, w.first, w.last));
         }
@@ -69,7 +70,7 @@ fn an_edit_solves_again_only_the_windows_holding_the_changed_key() {
     let cfg = InbetweenConfig { cache: Some(cache), ..quick() };
     let solve = |clip: &Motion| {
         let mut w = std::collections::BTreeSet::new();
-        let r = inbetween(&p, clip, &keys, &cfg, &AtomicBool::new(false), &mut |pr| {
+        let r = inbetween(&p, clip, None, &keys, &cfg, &AtomicBool::new(false), &mut |pr| {
             if let Some(m) = pr.stage.window {
                 w.insert(m.index);
             }
@@ -92,7 +93,7 @@ fn keys_ten_seconds_apart_are_crossed_by_a_chain_of_windows_without_pops() {
     let p = prior();
     let clip = long_clip(&p, 400);
     let keys = [Key::full(0), Key::full(50), Key::full(350)];
-    let r = inbetween(&p, &clip, &keys, &quick(), &AtomicBool::new(false), &mut |_| {}).unwrap();
+    let r = inbetween(&p, &clip, None, &keys, &quick(), &AtomicBool::new(false), &mut |_| {}).unwrap();
     let span = &r.solutions[0].span;
     assert_eq!(span.frames(), 351);
     assert!(span.rotations.iter().all(|q| q.is_finite()) && span.translations.iter().all(|t| t.is_finite()));
@@ -128,7 +129,7 @@ fn spans_beyond_ten_minutes_are_refused_clearly() {
         huge.translations.extend_from_slice(&one.translations);
     }
     for keys in [(0..huge.frames()).step_by(100).map(Key::full).collect::<Vec<_>>(), vec![Key::full(0), Key::full(18_100)]] {
-        let e = inbetween(&p, &huge, &keys, &quick(), &AtomicBool::new(false), &mut |_| {}).err().unwrap();
+        let e = inbetween(&p, &huge, None, &keys, &quick(), &AtomicBool::new(false), &mut |_| {}).err().unwrap();
         assert!(matches!(e, InbetweenError::SpanTooLong(..)), "{e}");
         assert!(e.to_string().contains("600 s"), "{e}");
     }
@@ -146,7 +147,7 @@ fn a_900_frame_sample_is_a_chain_of_windows_without_pops() {
     let m = nemf::edit::sample::sample(&p, 900, 30.0, 3).unwrap();
     assert_eq!(m.frames(), 900);
     assert!(m.rotations.iter().all(|q| q.is_finite()) && m.translations.iter().all(|t| t.is_finite()));
-    let starts = nemf::edit::long::chain_starts(900, 128, 30);
+    let starts = nemf::edit::chain::chain_starts(900, 128, 30);
     assert!(starts.len() >= 8, "{starts:?}");
     let join = |f: usize| starts.iter().skip(1).any(|&s| f >= s && f <= s + 30);
     let (mut at, mut inside) = (0f32, 0f32);
@@ -236,7 +237,7 @@ fn long_gaps_on_real_clips_when_available() {
     for clip in &clips {
         for frames in [vec![0, 180], vec![0, 150, 300]] {
             let keys: Vec<Key> = frames.iter().copied().map(Key::full).collect();
-            let r = inbetween(&p, clip, &keys, &InbetweenConfig::default(), &AtomicBool::new(false), &mut |_| {}).unwrap();
+            let r = inbetween(&p, clip, None, &keys, &InbetweenConfig::default(), &AtomicBool::new(false), &mut |_| {}).unwrap();
             let span = &r.solutions[0].span;
             let (ws, wc) = (span.fk(), clip.fk());
             for &k in &frames {

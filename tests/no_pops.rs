@@ -6,7 +6,8 @@
 use std::sync::atomic::AtomicBool;
 
 use glam::{Quat, Vec3};
-use nemf::edit::inbetween::{InbetweenConfig, Key, inbetween};
+use nemf::edit::inbetween::{InbetweenConfig, Key};
+use nemf::edit::tasks::inbetween;
 use nemf::model::prior::Prior;
 use nemf::motion::Motion;
 
@@ -44,7 +45,7 @@ fn pop_ratios(p: &Prior, clips: &[Motion]) -> Vec<f32> {
         let frames: Vec<usize> = (0..=180).step_by(30).collect();
         let keys: Vec<Key> = frames.iter().map(|&f| Key::full(f)).collect();
         let cfg = InbetweenConfig { alternatives: 1, ..Default::default() };
-        let r = inbetween(p, &edited, &keys, &cfg, &AtomicBool::new(false), &mut |_| {}).unwrap();
+        let r = inbetween(p, &edited, None, &keys, &cfg, &AtomicBool::new(false), &mut |_| {}).unwrap();
         let out = r.splice(&edited, 0);
         let slerp = nemf::edit::baselines::slerp_inbetween(&edited, &frames).unwrap();
         let near = 60..120;

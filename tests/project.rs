@@ -2,7 +2,8 @@
 //! writes into the clip's original, the project keeps both, deleting a key
 //! takes its pose away, baking makes the poses the original.
 
-use nemf::app::document::{self, Document, KeyMark};
+use nemf::app::document::{self, Document};
+use nemf::edit::inbetween::Key;
 use nemf::motion::Motion;
 
 mod common;
@@ -68,7 +69,7 @@ fn bad_posed_frames_in_a_project_are_refused_by_field() {
     let old = text.replace(&text[text.find(r#","poses":"#).unwrap()..text.find(r#"}],"active""#).unwrap()], "");
     let back = document::from_json(&old, "old.json").unwrap();
     assert!(same(&back.clips[0].motion, &back.clips[0].original));
-    assert_eq!(back.keys, vec![KeyMark::full(12)]);
+    assert_eq!(back.keys, vec![Key::full(12)]);
 }
 
 #[test]

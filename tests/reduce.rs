@@ -3,8 +3,9 @@
 
 use std::sync::atomic::AtomicBool;
 
-use nemf::edit::inbetween::{InbetweenConfig, Key, inbetween};
+use nemf::edit::inbetween::{InbetweenConfig, Key};
 use nemf::edit::reduce::{ReduceConfig, ReduceError, reduce};
+use nemf::edit::tasks::inbetween;
 use nemf::model::prior::Prior;
 
 #[test]
@@ -23,7 +24,7 @@ fn keys_found_reproduce_the_clip_within_the_tolerance() {
     assert!(r.keys.len() * 4 <= clip.frames(), "{} keys for {} frames", r.keys.len(), clip.frames());
     // In-betweening from exactly these keys gives the same error back.
     let keys: Vec<Key> = r.keys.iter().copied().map(Key::full).collect();
-    let s = inbetween(&p, &clip, &keys, &InbetweenConfig::default(), &AtomicBool::new(false), &mut |_| {}).unwrap();
+    let s = inbetween(&p, &clip, None, &keys, &InbetweenConfig::default(), &AtomicBool::new(false), &mut |_| {}).unwrap();
     let (a, b) = (clip.fk(), s.solutions[0].span.fk());
     let cm = nemf::motion::units::units_to_cm(&clip);
     let mut sum = 0.0;

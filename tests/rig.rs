@@ -146,7 +146,7 @@ fn inbetween_on_a_foreign_rig_returns_its_skeleton_with_exact_keys() {
     let f = synth::foreign(&m, Style::Cmu);
     let keys: Vec<Key> = [0, 30, 60, 89].iter().map(|&k| Key::full(k)).collect();
     let cfg = InbetweenConfig { tto: nemf::edit::tto::TtoConfig { iters: 60, ..Default::default() }, root_iters: 10, ..Default::default() };
-    let r = nemf::edit::inbetween::inbetween(&p, &f, &keys, &cfg, &AtomicBool::new(false), &mut |_| {}).unwrap();
+    let r = nemf::edit::tasks::inbetween(&p, &f, None, &keys, &cfg, &AtomicBool::new(false), &mut |_| {}).unwrap();
     let s = &r.solutions[0];
     assert_eq!(s.span.skeleton, f.skeleton);
     assert_eq!(s.span.frames(), 90);

@@ -5,7 +5,8 @@ mod common;
 
 use std::sync::atomic::AtomicBool;
 
-use nemf::edit::inbetween::{InbetweenConfig, InbetweenError, Key, inbetween};
+use nemf::edit::inbetween::{InbetweenConfig, InbetweenError, Key};
+use nemf::edit::tasks::inbetween;
 use nemf::edit::tto::TtoConfig;
 use nemf::model::prior::Prior;
 
@@ -19,7 +20,7 @@ fn inbetween_hits_every_key_and_splices() {
     let clip = nemf::edit::sample::sample(&prior, 100, 30.0, 21).unwrap();
     let keys: Vec<Key> = [10, 30, 55, 90].into_iter().map(Key::full).collect();
     let mut reports = 0;
-    let r = inbetween(&prior, &clip, &keys, &quick(), &AtomicBool::new(false), &mut |_| reports += 1).unwrap();
+    let r = inbetween(&prior, &clip, None, &keys, &quick(), &AtomicBool::new(false), &mut |_| reports += 1).unwrap();
     assert!(reports >= 2);
     assert_eq!(r.solutions.len(), 2);
     assert!(r.solutions[0].energy <= r.solutions[1].energy, "ranked by energy");
@@ -44,7 +45,7 @@ fn inbetween_hits_every_key_and_splices() {
 
     // Same request at 60 fps: twice the frames, keys still exact.
     let cfg = InbetweenConfig { fps: 60.0, alternatives: 1, ..quick() };
-    let r60 = inbetween(&prior, &clip, &keys, &cfg, &AtomicBool::new(false), &mut |_| {}).unwrap();
+    let r60 = inbetween(&prior, &clip, None, &keys, &cfg, &AtomicBool::new(false), &mut |_| {}).unwrap();
     assert_eq!(r60.solutions[0].span.frames(), 161);
     assert!(r60.solutions[0].key_err_deg <= 0.1);
 }
@@ -54,7 +55,7 @@ fn partial_keys_constrain_only_their_joints() {
     let prior = Prior::load_default().unwrap();
     let clip = nemf::edit::sample::sample(&prior, 60, 30.0, 5).unwrap();
     let keys = vec![Key::full(0), Key { frame: 30, joints: Some(vec![16, 20]), root: false }, Key::full(59)];
-    let r = inbetween(&prior, &clip, &keys, &quick(), &AtomicBool::new(false), &mut |_| {}).unwrap();
+    let r = inbetween(&prior, &clip, None, &keys, &quick(), &AtomicBool::new(false), &mut |_| {}).unwrap();
     assert!(r.solutions[0].key_err_deg <= 0.1);
 }
 
@@ -62,7 +63,7 @@ fn partial_keys_constrain_only_their_joints() {
 fn bad_requests_are_errors() {
     let prior = Prior::load_default().unwrap();
     let clip = nemf::edit::sample::sample(&prior, 60, 30.0, 1).unwrap();
-    let run = |keys: Vec<Key>| inbetween(&prior, &clip, &keys, &quick(), &AtomicBool::new(false), &mut |_| {}).err().expect("error");
+    let run = |keys: Vec<Key>| inbetween(&prior, &clip, None, &keys, &quick(), &AtomicBool::new(false), &mut |_| {}).err().expect("error");
     assert!(matches!(run(vec![Key::full(3)]), InbetweenError::TooFewKeys(1)));
     assert!(matches!(run(vec![Key::full(3), Key::full(3)]), InbetweenError::TooFewKeys(1)));
     assert!(matches!(run(vec![Key::full(0), Key::full(60)]), InbetweenError::KeyOutside(60, 60)));
@@ -70,13 +71,13 @@ fn bad_requests_are_errors() {
     assert!(matches!(e, InbetweenError::BadJoint(9, 40, 22)), "{e}");
     let long = nemf::edit::sample::sample(&prior, 300, 30.0, 1).unwrap();
     // Keys 6.67 s apart (more than a window) are solved, not refused.
-    let r = inbetween(&prior, &long, &[Key::full(0), Key::full(200)], &quick(), &AtomicBool::new(false), &mut |_| {}).unwrap();
+    let r = inbetween(&prior, &long, None, &[Key::full(0), Key::full(200)], &quick(), &AtomicBool::new(false), &mut |_| {}).unwrap();
     assert_eq!(r.solutions[0].span.frames(), 201);
     let other = common::walk(60, 30.0);
-    let e = inbetween(&prior, &other, &[Key::full(0), Key::full(20)], &quick(), &AtomicBool::new(false), &mut |_| {}).err().unwrap();
+    let e = inbetween(&prior, &other, None, &[Key::full(0), Key::full(20)], &quick(), &AtomicBool::new(false), &mut |_| {}).err().unwrap();
     assert!(e.to_string().contains("skeleton"), "{e}");
     // A cancelled job stops at once with the start code's result.
-    let r = inbetween(&prior, &clip, &[Key::full(0), Key::full(40)], &quick(), &AtomicBool::new(true), &mut |_| {}).unwrap();
+    let r = inbetween(&prior, &clip, None, &[Key::full(0), Key::full(40)], &quick(), &AtomicBool::new(true), &mut |_| {}).unwrap();
     assert_eq!(r.solutions[0].iters, 0);
 }
 
@@ -147,7 +148,7 @@ fn alternatives_asked_for_after_the_main_answer_are_the_same_answers() {
     let clip = nemf::edit::sample::sample(&prior, 70, 30.0, 31).unwrap();
     let keys: Vec<Key> = [0, 30, 60].into_iter().map(Key::full).collect();
     let run = |cfg: InbetweenConfig| {
-        let r = inbetween(&prior, &clip, &keys, &cfg, &AtomicBool::new(false), &mut |_| {}).unwrap();
+        let r = inbetween(&prior, &clip, None, &keys, &cfg, &AtomicBool::new(false), &mut |_| {}).unwrap();
         r.solutions.iter().map(|s| s.energy).collect::<Vec<f32>>()
     };
     let all = InbetweenConfig { alternatives: 3, ..quick() };
@@ -200,7 +201,7 @@ fn keys_that_walk_backwards_are_solved_played_backwards() {
     let solve = |clip: &nemf::motion::Motion, reverse_backward: bool| {
         let mut reversed = false;
         let cfg = InbetweenConfig { reverse_backward, alternatives: 1, ..quick() };
-        let r = inbetween(&prior, clip, &keys, &cfg, &AtomicBool::new(false), &mut |p| reversed |= p.stage.reversed).unwrap();
+        let r = inbetween(&prior, clip, None, &keys, &cfg, &AtomicBool::new(false), &mut |p| reversed |= p.stage.reversed).unwrap();
         (r, reversed)
     };
     let (r, reversed) = solve(&back, true);

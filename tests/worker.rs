@@ -61,21 +61,20 @@ fn newer_job_cancels_older_and_progress_streams() {
     assert!(early.iter().chain(&events).any(|e| matches!(e, Event::Progress { motion: Some(_), .. })));
 }
 
+// The crash of a job inside the worker is tested in `src/worker/tests.rs`
+// (fault injection exists in test builds only).
+
 #[test]
-fn a_crash_is_reported_and_the_worker_keeps_serving() {
+fn a_bad_request_fails_with_a_message_and_the_worker_keeps_serving() {
     let w = worker();
-    let bad = w.submit("a", Job::Crash);
-    let ev = until(&w, |e| matches!(e, Event::Failed { .. }));
-    assert!(ev.iter().any(|e| matches!(e, Event::Failed { id, error, .. } if *id == bad && error.contains("crashed"))));
-    let ok = w.submit("a", Job::Sample { frames: 30, fps: 30.0, seed: 1 });
-    let ev = until(&w, |e| matches!(e, Event::Done { .. } | Event::Failed { .. }));
-    assert!(ev.iter().any(|e| matches!(e, Event::Done { id, motion, .. } if *id == ok && motion.frames() == 30)));
-    // Bad requests fail with a message, not a crash.
     let prior = Prior::load_default().unwrap();
     let clip = Arc::new(nemf::edit::sample::sample(&prior, 20, 30.0, 4).unwrap());
     let e = w.submit("b", Job::Inbetween { clip, keys: vec![Key::full(3)], cfg: InbetweenConfig::default(), map: None });
     let ev = until(&w, |x| matches!(x, Event::Failed { .. } | Event::Done { .. }));
     assert!(ev.iter().any(|x| matches!(x, Event::Failed { id, error, .. } if *id == e && error.contains("two keys"))));
+    let ok = w.submit("a", Job::Sample { frames: 30, fps: 30.0, seed: 1 });
+    let ev = until(&w, |e| matches!(e, Event::Done { .. } | Event::Failed { .. }));
+    assert!(ev.iter().any(|e| matches!(e, Event::Done { id, motion, .. } if *id == ok && motion.frames() == 30)));
 }
 
 #[test]

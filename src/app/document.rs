@@ -34,7 +34,7 @@ pub struct Clip {
 /// live in [`Document`] itself): switching clips shelves them and back.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Shelved {
-    pub keys: Vec<KeyMark>,
+    pub keys: Vec<Key>,
     pub path: Vec<[f32; 2]>,
     pub result: Option<ModelResult>,
     pub takes: Vec<ModelResult>,
@@ -45,32 +45,6 @@ pub struct Shelved {
 
 /// Takes a clip remembers at most (the oldest go first).
 pub const MAX_TAKES: usize = 16;
-
-/// A key on the active clip: the clip's pose at `frame` is the constraint.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct KeyMark {
-    pub frame: usize,
-    /// Only these joints are constrained (None: all).
-    #[serde(default)]
-    pub joints: Option<Vec<usize>>,
-    /// The root position is constrained too (lane "root").
-    #[serde(default = "yes")]
-    pub root: bool,
-}
-
-fn yes() -> bool {
-    true
-}
-
-impl KeyMark {
-    pub fn full(frame: usize) -> KeyMark {
-        KeyMark { frame, joints: None, root: true }
-    }
-
-    pub fn to_key(&self) -> Key {
-        Key { frame: self.frame, joints: self.joints.clone(), root: self.root }
-    }
-}
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct LatentSettings {
@@ -158,7 +132,7 @@ pub struct ModelResult {
 pub struct Document {
     pub clips: Vec<Clip>,
     pub active: usize,
-    pub keys: Vec<KeyMark>,
+    pub keys: Vec<Key>,
     /// Floor path for re-navigation, (x, z) in the clip's units.
     pub path: Vec<[f32; 2]>,
     pub latent: LatentSettings,
@@ -264,7 +238,7 @@ impl Document {
         if let Some(i) = self.key_at(frame) {
             return i;
         }
-        self.keys.push(KeyMark::full(frame));
+        self.keys.push(Key::full(frame));
         self.keys.sort_by_key(|k| k.frame);
         self.key_at(frame).expect("just inserted")
     }
@@ -361,27 +335,27 @@ mod tests {
     fn each_clip_keeps_its_keys_path_and_result_across_switches_and_saves() {
         let mut doc = Document::default();
         doc.add_clip("a".into(), None, clip());
-        doc.keys = vec![KeyMark::full(0), KeyMark::full(1)];
+        doc.keys = vec![Key::full(0), Key::full(1)];
         doc.path = vec![[0.0, 0.0], [1.0, 2.0]];
         doc.result = Some(ModelResult { kind: JobKind::Inbetween, motion: doc.clips[0].motion.clone(), alternatives: vec![] });
         let b = doc.add_clip("b".into(), None, clip());
         doc.switch_to(b);
         assert!(doc.keys.is_empty() && doc.path.is_empty() && doc.result.is_none(), "b starts with its own (none)");
-        doc.keys = vec![KeyMark::full(1)];
+        doc.keys = vec![Key::full(1)];
         // Saved and opened again with b active: a's are on its shelf.
         let back = from_json(&to_json(&doc), "p.json").unwrap();
         assert_eq!(back.keys, doc.keys);
-        assert_eq!(back.clips[0].shelved.keys, vec![KeyMark::full(0), KeyMark::full(1)]);
+        assert_eq!(back.clips[0].shelved.keys, vec![Key::full(0), Key::full(1)]);
         assert_eq!(back.clips[0].shelved.path, vec![[0.0, 0.0], [1.0, 2.0]]);
         assert_eq!(back.clips[0].shelved.result.as_ref().map(|r| r.kind), Some(JobKind::Inbetween));
         let mut back = back;
         back.switch_to(0);
-        assert_eq!(back.keys, vec![KeyMark::full(0), KeyMark::full(1)]);
+        assert_eq!(back.keys, vec![Key::full(0), Key::full(1)]);
         assert!(back.result.is_some());
-        assert_eq!(back.clips[1].shelved.keys, vec![KeyMark::full(1)]);
+        assert_eq!(back.clips[1].shelved.keys, vec![Key::full(1)]);
         // A shelved key outside its clip is refused, naming the clip.
         let mut bad = back.clone();
-        bad.clips[1].shelved.keys = vec![KeyMark::full(7)];
+        bad.clips[1].shelved.keys = vec![Key::full(7)];
         let e = from_json(&to_json(&bad), "p.json").unwrap_err().to_string();
         assert!(e.contains("clip 'b'") && e.contains("frame 7"), "{e}");
     }
@@ -392,7 +366,7 @@ mod tests {
         doc.add_clip("a".into(), None, clip());
         doc.add_clip("b".into(), None, clip());
         doc.active = 1;
-        doc.keys = vec![KeyMark::full(0), KeyMark::full(1)];
+        doc.keys = vec![Key::full(0), Key::full(1)];
         // The old layout: no per-clip fields at all.
         let text = to_json(&doc);
         assert!(!text.contains(r#""keys":[],"#) && text.matches(r#""keys""#).count() == 1, "{text}");

@@ -7,7 +7,8 @@ use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
-use super::document::{Document, KeyMark, LatentSettings, ModelResult, PROJECT_VERSION, Settings, Shelved, frame_equal};
+use super::document::{Document, LatentSettings, ModelResult, PROJECT_VERSION, Settings, Shelved, frame_equal};
+use crate::edit::inbetween::Key;
 use crate::motion::bvh;
 use crate::worker::JobKind;
 
@@ -47,7 +48,7 @@ struct ClipFile {
     /// active clip's are the project's own `keys`, `path`, `result`, as in
     /// files from before clips kept theirs).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    keys: Vec<KeyMark>,
+    keys: Vec<Key>,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     path: Vec<[f32; 2]>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -71,7 +72,7 @@ struct ProjectFile {
     version: u32,
     clips: Vec<ClipFile>,
     active: usize,
-    keys: Vec<KeyMark>,
+    keys: Vec<Key>,
     path: Vec<[f32; 2]>,
     latent: LatentSettings,
     settings: Settings,
@@ -102,7 +103,7 @@ fn check_settings(s: &Settings, name: &str, what: &str) -> Result<(), ProjectErr
 }
 
 /// Keys sorted, one per frame, every one inside a clip of `frames` frames.
-fn check_keys(keys: &mut Vec<KeyMark>, frames: usize, name: &str, clip: &str) -> Result<(), ProjectError> {
+fn check_keys(keys: &mut Vec<Key>, frames: usize, name: &str, clip: &str) -> Result<(), ProjectError> {
     if let Some(k) = keys.iter().find(|k| k.frame >= frames.max(1)) {
         return Err(ProjectError::Invalid(name.into(), format!("key at frame {} is outside {clip} ({frames} frames)", k.frame)));
     }

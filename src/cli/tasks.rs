@@ -56,7 +56,7 @@ pub fn inbetween(a: InbetweenArgs) -> Result<()> {
     }
     .iterations(a.solve.iters)
     .root_iterations(a.solve.root_iters);
-    let r = nemf::edit::foreign::inbetween(&prior, &m, map.as_ref(), &keys, &cfg, &AtomicBool::new(false), &mut |_| {})
+    let r = nemf::edit::tasks::inbetween(&prior, &m, map.as_ref(), &keys, &cfg, &AtomicBool::new(false), &mut |_| {})
         .with_context(|| format!("{}:0", a.input.display()))?;
     let cm = metrics::units_to_cm(&m);
     let feet = metrics::FootConfig::detect(&[&m], glam::Vec3::Y);
@@ -138,7 +138,7 @@ pub fn renavigate(a: RenavigateArgs) -> Result<()> {
     let prior = load_prior(a.model.as_deref())?;
     let cfg =
         nemf::edit::renav::RenavConfig { fps: a.fps, tto: nemf::edit::renav::tto_schedule(a.iters), foot_cleanup: !a.no_foot_cleanup, ..Default::default() };
-    let r = nemf::edit::foreign::renavigate(&prior, &m, map.as_ref(), &pts, &cfg, &AtomicBool::new(false), &mut |_| {})
+    let r = nemf::edit::tasks::renavigate(&prior, &m, map.as_ref(), &pts, &cfg, &AtomicBool::new(false), &mut |_| {})
         .with_context(|| format!("{}:0", a.path.display()))?;
     save(&r.motion, &a.out, Some(&a.input))?;
     say_json(&RenavJson { file: a.out.display().to_string(), energy: r.energy, iters: r.iters, path_err: r.path_err })
@@ -149,7 +149,7 @@ pub fn blend(a: BlendArgs) -> Result<()> {
     let (ma, mb) = (load(&a.a)?, load(&a.b)?);
     let (map_a, map_b) = (load_map(a.map.as_deref())?, load_map(a.map_b.as_deref())?);
     let prior = load_prior(a.model.as_deref())?;
-    let m = nemf::edit::foreign::blend(&prior, &ma, &mb, [map_a.as_ref(), map_b.as_ref()], a.alpha, a.alpha_g.unwrap_or(a.alpha), a.fps)
+    let m = nemf::edit::tasks::blend(&prior, &ma, &mb, [map_a.as_ref(), map_b.as_ref()], a.alpha, a.alpha_g.unwrap_or(a.alpha), a.fps)
         .with_context(|| format!("{}:0", a.b.display()))?;
     save(&m, &a.out, Some(&a.a))
 }
@@ -159,7 +159,7 @@ pub fn swap(a: SwapArgs) -> Result<()> {
     let (ma, mb) = (load(&a.a)?, load(&a.b)?);
     let (map_a, map_b) = (load_map(a.map.as_deref())?, load_map(a.map_b.as_deref())?);
     let prior = load_prior(a.model.as_deref())?;
-    let m = nemf::edit::foreign::swap(&prior, &ma, &mb, [map_a.as_ref(), map_b.as_ref()], a.fps).with_context(|| format!("{}:0", a.b.display()))?;
+    let m = nemf::edit::tasks::swap(&prior, &ma, &mb, [map_a.as_ref(), map_b.as_ref()], a.fps).with_context(|| format!("{}:0", a.b.display()))?;
     save(&m, &a.out, Some(&a.a))
 }
 

@@ -6,7 +6,7 @@
 //! frame by frame at the model rate and the result is as long as the
 //! shorter clip), each pair of codes is blended and decoded, and every window
 //! is placed where the previous one stands at its first frame and
-//! cross-faded into it (`edit::long::chain`).
+//! cross-faded into it (`edit::chain::chain`).
 
 use candle_core::Tensor;
 
@@ -68,14 +68,14 @@ fn whole(prior: &Prior, a: &Motion, b: &Motion, fps: f32, codes: CodePick) -> Re
         return Err(PriorError::Skeleton(format!("clip has {n} frames; at least 2 are needed")));
     }
     let mut out: Option<Motion> = None;
-    for s in crate::edit::long::chain_starts(n, prior.window(), OVERLAP) {
+    for s in crate::edit::chain::chain_starts(n, prior.window(), OVERLAP) {
         let e = (s + prior.window()).min(n);
         let (ca, cb) = (encode_range(prior, &a30, s, e)?, encode_range(prior, &b30, s, e)?);
         let (zl, zg) = codes(&ca, &cb)?;
         let piece = decode_at(prior, &zl, &zg, ca.seconds, fps, &ca)?;
         match &mut out {
             None => out = Some(piece),
-            Some(o) => crate::edit::long::chain(o, piece, (s as f32 * fps / prior.meta.fps).round() as usize, &prior.meta.features),
+            Some(o) => crate::edit::chain::chain(o, piece, (s as f32 * fps / prior.meta.fps).round() as usize, &prior.meta.features),
         }
     }
     out.ok_or(PriorError::NonFinite)
@@ -102,9 +102,6 @@ fn lerp(a: &Tensor, b: &Tensor, t: f64) -> candle_core::Result<Tensor> {
 
 /// Blend of A and B: α_l for the local code, α_g for the root orientation code.
 pub fn blend(prior: &Prior, a: &Motion, b: &Motion, alpha_l: f32, alpha_g: f32, fps: f32) -> Result<Motion, PriorError> {
-    if crate::edit::foreign::is_foreign(prior, a) || crate::edit::foreign::is_foreign(prior, b) {
-        return crate::edit::foreign::blend(prior, a, b, [None, None], alpha_l, alpha_g, fps);
-    }
     if a.frames().min(b.frames()) as f32 / a.fps.min(b.fps) > prior.window() as f32 / prior.meta.fps {
         return whole(prior, a, b, fps, &|ca, cb| Ok((lerp(&ca.z_l, &cb.z_l, alpha_l as f64)?, lerp(&ca.z_g, &cb.z_g, alpha_g as f64)?)));
     }
@@ -117,9 +114,6 @@ pub fn blend(prior: &Prior, a: &Motion, b: &Motion, alpha_l: f32, alpha_g: f32, 
 
 /// A's local motion with B's root orientation code.
 pub fn swap(prior: &Prior, a: &Motion, b: &Motion, fps: f32) -> Result<Motion, PriorError> {
-    if crate::edit::foreign::is_foreign(prior, a) || crate::edit::foreign::is_foreign(prior, b) {
-        return crate::edit::foreign::swap(prior, a, b, [None, None], fps);
-    }
     if a.frames().min(b.frames()) as f32 / a.fps.min(b.fps) > prior.window() as f32 / prior.meta.fps {
         return whole(prior, a, b, fps, &|ca, cb| Ok((ca.z_l.clone(), cb.z_g.clone())));
     }

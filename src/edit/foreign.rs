@@ -1,4 +1,5 @@
-//! The editing tasks on clips of the user's own skeleton.
+//! Clips of the user's own skeleton to the prior's and back, for the tasks
+//! (`edit::tasks` runs each task through these; nothing here runs a task).
 //!
 //! A clip whose skeleton is not the prior's is carried onto the prior's
 //! skeleton ([`crate::rig`]), solved there by the same code as any clip, and
@@ -8,18 +9,16 @@
 //! In-betweens then get the same smooth residual correction as on the
 //! prior's rig, on the user's joints, so every key is exact on every joint.
 
-use std::sync::atomic::AtomicBool;
-
 use glam::Vec3;
 
 use super::baselines::slerp_inbetween;
-use super::inbetween::{self, Inbetween, InbetweenConfig, InbetweenError, Key};
-use super::renav::{self, Renav, RenavConfig, RenavError};
-use super::tto::Progress;
-use crate::eval::metrics::FootConfig;
+use super::inbetween::{Inbetween, InbetweenConfig, InbetweenError, Key};
+use super::renav::{Renav, RenavConfig};
 use crate::model::prior::{Prior, PriorError};
+use crate::motion::interp::smoothstep;
 use crate::motion::rotation::{geodesic, quat_to_rotvec, rotvec_to_quat};
 use crate::motion::skeleton::Motion;
+use crate::rig::feet::FootConfig;
 use crate::rig::{JointMap, MapFile, Rig, RigError};
 
 /// True when `m` is not on the prior's own skeleton.
@@ -47,11 +46,6 @@ pub fn onto_prior(prior: &Prior, clip: &Motion, map: Option<&MapFile>) -> Result
     }
     let rig = rig_for(prior, clip, map)?;
     Ok((rig.to_prior(clip), Some(rig)))
-}
-
-fn smoothstep(x: f32) -> f32 {
-    let x = x.clamp(0.0, 1.0);
-    x * x * (3.0 - 2.0 * x)
 }
 
 /// Makes `span` (frames of `clip` from key `first`, at `span.fps`) equal
@@ -117,156 +111,119 @@ fn key_errors(span: &Motion, clip: &Motion, keys: &[Key], first: usize) -> (f32,
     (deg, pos)
 }
 
-/// [`inbetween`] as the studio runs it: the main answer alone first (on
-/// every core), handed to `on_main` with the clip spliced, then its
-/// alternatives — the same ones as in one run — all in the result.
-#[allow(clippy::too_many_arguments)]
-pub fn inbetween_main_first(
-    prior: &Prior,
-    clip: &Motion,
-    map: Option<&MapFile>,
-    keys: &[Key],
-    cfg: &InbetweenConfig,
-    cancel: &AtomicBool,
-    on_progress: &mut dyn FnMut(&Progress),
-    on_main: &mut dyn FnMut(&Inbetween),
-) -> Result<Inbetween, InbetweenError> {
-    let main_cfg = InbetweenConfig { alternatives: 1, first_answer: 0, ..cfg.clone() };
-    let mut r = inbetween(prior, clip, map, keys, &main_cfg, cancel, on_progress)?;
-    on_main(&r);
-    if cfg.alternatives > 1 && !cancel.load(std::sync::atomic::Ordering::Relaxed) {
-        let alt_cfg = InbetweenConfig { first_answer: 1, ..cfg.clone() };
-        let alts = inbetween(prior, clip, map, keys, &alt_cfg, cancel, on_progress)?;
-        r.solutions.extend(alts.solutions);
-    }
-    Ok(r)
+/// Keys of a clip on the user's skeleton carried onto the prior's: the clip
+/// and keys the prior solves, and the rig that brings the answers back.
+pub struct KeysOnPrior {
+    pub clip: Motion,
+    pub keys: Vec<Key>,
+    rig: Rig,
+    /// The user's keys, sorted, one a frame.
+    user_keys: Vec<Key>,
 }
 
-/// In-betweening of a clip on any mapped skeleton; the result's spans are on
-/// the clip's own skeleton, every key exact on every joint.
-pub fn inbetween(
-    prior: &Prior,
-    clip: &Motion,
-    map: Option<&MapFile>,
-    keys: &[Key],
-    cfg: &InbetweenConfig,
-    cancel: &AtomicBool,
-    on_progress: &mut dyn FnMut(&Progress),
-) -> Result<Inbetween, InbetweenError> {
-    if !is_foreign(prior, clip) {
-        return inbetween::inbetween(prior, clip, keys, cfg, cancel, on_progress);
-    }
-    let mut keys = keys.to_vec();
-    keys.sort_by_key(|k| k.frame);
-    keys.dedup_by_key(|k| k.frame);
-    if keys.len() < 2 {
-        return Err(InbetweenError::TooFewKeys(keys.len()));
-    }
-    if let Some(k) = keys.iter().find(|k| k.frame >= clip.frames()) {
-        return Err(InbetweenError::KeyOutside(k.frame, clip.frames()));
-    }
-    let rig = rig_for(prior, clip, map).map_err(PriorError::from)?;
-    let on_prior = rig.to_prior(clip);
-    let pkeys: Vec<Key> = keys
-        .iter()
-        .map(|k| Key { frame: k.frame, root: k.root, joints: k.joints.as_ref().map(|js| js.iter().filter_map(|&j| rig.prior_joint(j)).collect()) })
-        .collect();
-    // The foot cleanup runs once, on the user's legs below (on the prior's
-    // side its pins would be moved again by the joints only the user has).
-    let inner = InbetweenConfig { foot_cleanup: false, ..cfg.clone() };
-    let mut r = inbetween::inbetween(prior, &on_prior, &pkeys, &inner, cancel, on_progress)?;
-    let frames: Vec<usize> = keys.iter().map(|k| k.frame).collect();
-    let (first, last) = (r.first, r.last);
-    let base = slerp_inbetween(clip, &frames)?.slice(first, last + 1).resample(cfg.fps);
-    // Again on the user's own legs (the same for every answer): joints the
-    // prior does not have (a hip joint between pelvis and thigh) keep the
-    // user's motion interpolated between keys, which moves the leg under a
-    // foot the prior's side had pinned or re-timed.
-    let feet = FootConfig::detect(&[clip], Vec3::Y);
-    let cm = crate::motion::units::units_to_cm(clip);
-    let body_root = crate::motion::features::FeatureConfig::detect(clip, Vec3::Y).root;
-    let scale = cfg.fps / clip.fps;
-    // Every answer spans the same frames (`to_user` keeps the count).
-    let span_frames = r.solutions.first().map_or(0, |s| s.span.frames());
-    let frames_of = |pick: fn(&Key) -> bool| -> Vec<usize> {
-        keys.iter().filter(|k| pick(k)).map(|k| (((k.frame - first) as f32 * scale).round() as usize).min(span_frames.saturating_sub(1))).collect()
-    };
-    let (full, rooted, every) = (frames_of(|k| k.joints.is_none()), frames_of(|k| k.root), frames_of(|_| true));
-    for s in &mut r.solutions {
-        let mut span = rig.to_user(&s.span, &base);
-        let (deg_raw, pos_raw) = key_errors(&span, clip, &keys, first);
-        exact_keys(&mut span, clip, &keys, first);
-        if cfg.plant_root {
-            crate::edit::plant::plant_root(&mut span, body_root, &rooted, &feet, cm);
+impl KeysOnPrior {
+    /// Checks the keys (at least two distinct frames, all inside the clip)
+    /// and carries them and the clip onto the prior's skeleton.
+    pub fn new(prior: &Prior, clip: &Motion, map: Option<&MapFile>, keys: &[Key]) -> Result<Self, InbetweenError> {
+        let mut keys = keys.to_vec();
+        keys.sort_by_key(|k| k.frame);
+        keys.dedup_by_key(|k| k.frame);
+        if keys.len() < 2 {
+            return Err(InbetweenError::TooFewKeys(keys.len()));
         }
-        if cfg.lock_planted_feet {
-            crate::edit::footlock::lock_between_keys(&mut span, &full, &feet, cm);
+        if let Some(k) = keys.iter().find(|k| k.frame >= clip.frames()) {
+            return Err(InbetweenError::KeyOutside(k.frame, clip.frames()));
         }
-        if cfg.foot_cleanup {
-            span = crate::edit::footlock::clean(&span, &feet, cm, &Default::default(), &every);
-        }
-        let (deg, pos) = key_errors(&span, clip, &keys, first);
-        s.span = span;
-        (s.key_err_deg_raw, s.key_err_root_raw, s.key_err_deg, s.key_err_root) = (deg_raw, pos_raw, deg, pos);
+        let rig = rig_for(prior, clip, map).map_err(PriorError::from)?;
+        let on_prior = rig.to_prior(clip);
+        let pkeys: Vec<Key> = keys
+            .iter()
+            .map(|k| Key { frame: k.frame, root: k.root, joints: k.joints.as_ref().map(|js| js.iter().filter_map(|&j| rig.prior_joint(j)).collect()) })
+            .collect();
+        Ok(KeysOnPrior { clip: on_prior, keys: pkeys, rig, user_keys: keys })
     }
-    Ok(r)
+
+    /// The solve's config on the prior's side: the foot cleanup runs once,
+    /// on the user's legs in [`KeysOnPrior::back`] (on the prior's side its
+    /// pins would be moved again by the joints only the user has).
+    pub fn inner(cfg: &InbetweenConfig) -> InbetweenConfig {
+        InbetweenConfig { foot_cleanup: false, ..cfg.clone() }
+    }
+
+    /// The prior's answers `r` back on `clip`'s skeleton, every key exact on
+    /// every joint, with the root and foot passes of `cfg` on the user's legs.
+    pub fn back(&self, clip: &Motion, cfg: &InbetweenConfig, mut r: Inbetween) -> Result<Inbetween, InbetweenError> {
+        let (rig, keys) = (&self.rig, &self.user_keys);
+        let frames: Vec<usize> = keys.iter().map(|k| k.frame).collect();
+        let (first, last) = (r.first, r.last);
+        let base = slerp_inbetween(clip, &frames)?.slice(first, last + 1).resample(cfg.fps);
+        // Again on the user's own legs (the same for every answer): joints the
+        // prior does not have (a hip joint between pelvis and thigh) keep the
+        // user's motion interpolated between keys, which moves the leg under a
+        // foot the prior's side had pinned or re-timed.
+        let feet = FootConfig::detect(&[clip], Vec3::Y);
+        let cm = crate::motion::units::units_to_cm(clip);
+        let body_root = crate::motion::features::FeatureConfig::detect(clip, Vec3::Y).root;
+        let scale = cfg.fps / clip.fps;
+        // Every answer spans the same frames (`to_user` keeps the count).
+        let span_frames = r.solutions.first().map_or(0, |s| s.span.frames());
+        let frames_of = |pick: fn(&Key) -> bool| -> Vec<usize> {
+            keys.iter().filter(|k| pick(k)).map(|k| (((k.frame - first) as f32 * scale).round() as usize).min(span_frames.saturating_sub(1))).collect()
+        };
+        let (full, rooted, every) = (frames_of(|k| k.joints.is_none()), frames_of(|k| k.root), frames_of(|_| true));
+        for s in &mut r.solutions {
+            let mut span = rig.to_user(&s.span, &base);
+            let (deg_raw, pos_raw) = key_errors(&span, clip, keys, first);
+            exact_keys(&mut span, clip, keys, first);
+            if cfg.plant_root {
+                crate::edit::plant::plant_root(&mut span, body_root, &rooted, &feet, cm);
+            }
+            if cfg.lock_planted_feet {
+                crate::edit::footlock::lock_between_keys(&mut span, &full, &feet, cm);
+            }
+            if cfg.foot_cleanup {
+                span = crate::edit::footlock::clean(&span, &feet, cm, &Default::default(), &every);
+            }
+            let (deg, pos) = key_errors(&span, clip, keys, first);
+            s.span = span;
+            (s.key_err_deg_raw, s.key_err_root_raw, s.key_err_deg, s.key_err_root) = (deg_raw, pos_raw, deg, pos);
+        }
+        Ok(r)
+    }
 }
 
-/// Re-navigation of a clip on any mapped skeleton along `path` (the clip's
-/// units); the joints without a role keep the clip's own motion, their last
-/// frame held past the clip's end.
-pub fn renavigate(
-    prior: &Prior,
-    clip: &Motion,
-    map: Option<&MapFile>,
-    path: &[[f32; 2]],
-    cfg: &RenavConfig,
-    cancel: &AtomicBool,
-    on_progress: &mut dyn FnMut(&Progress),
-) -> Result<Renav, RenavError> {
-    let (on_prior, rig) = onto_prior(prior, clip, map).map_err(PriorError::from)?;
-    let Some(rig) = rig else {
-        return renav::renavigate(prior, clip, path, cfg, cancel, on_progress);
-    };
+/// A path on the user's floor (their units) on the prior's.
+pub fn path_onto_prior(rig: &Rig, path: &[[f32; 2]]) -> Vec<[f32; 2]> {
     let s = rig.scale();
-    let scaled: Vec<[f32; 2]> = path.iter().map(|p| [p[0] * s, p[1] * s]).collect();
-    // The cleanup once, on the user's own legs (as for in-betweens).
-    let inner = RenavConfig { foot_cleanup: false, ..cfg.clone() };
-    let mut r = renav::renavigate(prior, &on_prior, &scaled, &inner, cancel, on_progress)?;
+    path.iter().map(|p| [p[0] * s, p[1] * s]).collect()
+}
+
+/// The config of a re-navigation on the prior's side (the cleanup runs
+/// once, on the user's legs, as for in-betweens).
+pub fn renav_inner(cfg: &RenavConfig) -> RenavConfig {
+    RenavConfig { foot_cleanup: false, ..cfg.clone() }
+}
+
+/// A re-navigation on the prior's skeleton back on `clip`'s: the joints
+/// without a role keep the clip's own motion, their last frame held past
+/// the clip's end.
+pub fn renav_back(rig: &Rig, clip: &Motion, cfg: &RenavConfig, mut r: Renav) -> Renav {
     r.motion = rig.to_user(&r.motion, &clip.resample(cfg.fps));
     if cfg.foot_cleanup {
         let feet = FootConfig::detect(&[clip], Vec3::Y);
         r.motion = crate::edit::footlock::clean(&r.motion, &feet, crate::motion::units::units_to_cm(clip), &Default::default(), &[]);
     }
-    r.path_err /= s;
-    Ok(r)
+    r.path_err /= rig.scale();
+    r
 }
 
-/// Both clips onto the prior's skeleton; the result comes back on A's.
-fn pair(prior: &Prior, a: &Motion, b: &Motion, maps: [Option<&MapFile>; 2]) -> Result<(Motion, Motion, Option<Rig>), PriorError> {
-    let (pa, rig) = onto_prior(prior, a, maps[0])?;
-    let (pb, _) = onto_prior(prior, b, maps[1])?;
-    Ok((pa, pb, rig))
-}
-
-/// Latent blend of two clips of any mapped skeletons, on A's skeleton.
-pub fn blend(prior: &Prior, a: &Motion, b: &Motion, maps: [Option<&MapFile>; 2], alpha_l: f32, alpha_g: f32, fps: f32) -> Result<Motion, PriorError> {
-    let (pa, pb, rig) = pair(prior, a, b, maps)?;
-    let m = super::blend::blend(prior, &pa, &pb, alpha_l, alpha_g, fps)?;
-    Ok(match rig {
+/// A result on the prior's skeleton back on A's (at `fps`), when A is
+/// foreign (`rig`).
+pub fn back_onto(rig: Option<Rig>, m: Motion, a: &Motion, fps: f32) -> Motion {
+    match rig {
         Some(rig) => rig.to_user(&m, &a.resample(fps)),
         None => m,
-    })
-}
-
-/// A's local motion with B's root orientation code, on A's skeleton.
-pub fn swap(prior: &Prior, a: &Motion, b: &Motion, maps: [Option<&MapFile>; 2], fps: f32) -> Result<Motion, PriorError> {
-    let (pa, pb, rig) = pair(prior, a, b, maps)?;
-    let m = super::blend::swap(prior, &pa, &pb, fps)?;
-    Ok(match rig {
-        Some(rig) => rig.to_user(&m, &a.resample(fps)),
-        None => m,
-    })
+    }
 }
 
 /// A motion on the prior's skeleton carried onto `target`'s (its joints

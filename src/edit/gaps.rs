@@ -15,8 +15,9 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 
-use super::inbetween::{Inbetween, InbetweenConfig, InbetweenError, Key, Solution};
-use super::long::{WindowCache, in_window, window_hash};
+use super::chain::in_window;
+use super::inbetween::{Inbetween, InbetweenConfig, InbetweenError, Key, Solution, WindowCache, inbetween_window};
+use super::long::window_hash;
 use super::tto::{Progress, WindowMark};
 use crate::model::prior::Prior;
 use crate::motion::rotation::slerp;
@@ -74,7 +75,7 @@ pub fn plan(k: &[usize], max_span: usize, context: usize) -> Vec<Link> {
 }
 
 /// In-betweening of keys some of which are more than a window apart (called
-/// by `inbetween::inbetween`): one chain per answer asked for.
+/// by `edit::tasks::inbetween`): one chain per answer asked for.
 pub fn inbetween(
     prior: &Prior,
     clip: &Motion,
@@ -145,7 +146,7 @@ fn chain(
                 // The codes this window was last solved from (the main answer's).
                 let warm = if rank == 0 { cache.lock().ok().and_then(|c| c.warm_for(link.from, link.end)) } else { None };
                 let one = InbetweenConfig { warm, ..one.clone() };
-                let mut r = super::inbetween::inbetween_window(prior, &work, &window, &one, cancel, &mut |p| on_progress(&in_window(p, mark)))?;
+                let mut r = inbetween_window(prior, &work, &window, &one, cancel, &mut |p| on_progress(&in_window(p, mark)))?;
                 if cancel.load(Ordering::Relaxed) || r.solutions.is_empty() {
                     return Ok(None);
                 }

@@ -12,68 +12,15 @@
 //! since the last solve is taken from a [`WindowCache`] instead of solved
 //! again, so an edit re-solves only the windows it touches.
 
-use std::collections::HashMap;
 use std::hash::{Hash, Hasher};
 use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex};
 
-use super::inbetween::{Inbetween, InbetweenConfig, InbetweenError, Key, Solution, WarmStart};
+use super::chain::{MAX_SPAN_S, MIN_OVERLAP_S, crossfade, in_window};
+use super::inbetween::{Inbetween, InbetweenConfig, InbetweenError, Key, Solution, WindowCache, inbetween_window};
 use super::tto::{Progress, WindowMark};
 use crate::model::prior::Prior;
-use crate::motion::rotation::slerp;
 use crate::motion::skeleton::Motion;
-
-/// Neighbouring windows overlap by at least this much where keys allow.
-pub const MIN_OVERLAP_S: f32 = 1.0;
-
-/// The longest span solved (10 minutes): memory and time grow with it.
-pub const MAX_SPAN_S: f32 = 600.0;
-
-/// Solutions of windows already solved, by a hash of everything they depend on.
-#[derive(Default)]
-pub struct WindowCache {
-    map: HashMap<u64, Vec<Solution>>,
-    /// The main answer's codes of the window last solved at each (first key
-    /// frame, span): the warm start of that window when an edit changes it.
-    warm: HashMap<(usize, usize), WarmStart>,
-}
-
-impl std::fmt::Debug for WindowCache {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "WindowCache({} windows)", self.map.len())
-    }
-}
-
-impl WindowCache {
-    /// The solutions of the window with this hash, if solved before.
-    pub(crate) fn get(&self, hash: u64) -> Option<Vec<Solution>> {
-        self.map.get(&hash).cloned()
-    }
-
-    /// Remembers a window's solutions (the whole cache is cleared when full)
-    /// and, given the window's first key frame, its first answer's codes as
-    /// that window's warm start.
-    pub(crate) fn put(&mut self, hash: u64, warm_at: Option<usize>, solutions: Vec<Solution>) {
-        if self.map.len() >= CACHE_WINDOWS {
-            self.map.clear();
-            self.warm.clear();
-        }
-        if let (Some(first), Some(s)) = (warm_at, solutions.first()) {
-            self.warm.insert((first, s.codes.span_frames), s.codes.clone());
-        }
-        self.map.insert(hash, solutions);
-    }
-
-    /// The codes the window of clip frames `first..=last` was last solved
-    /// from, if one was.
-    pub(crate) fn warm_for(&self, first: usize, last: usize) -> Option<WarmStart> {
-        self.warm.get(&(first, last - first)).cloned()
-    }
-}
-
-/// Windows remembered at most (the oldest are dropped first is not needed:
-/// the whole cache is cleared when it fills).
-const CACHE_WINDOWS: usize = 256;
 
 /// Key index ranges `[s, e]` of the windows covering sorted key frames `k`
 /// (clip frames), each spanning at most `max_span` frames.
@@ -137,67 +84,6 @@ pub(crate) fn window_hash(prior: &Prior, clip: &Motion, keys: &[Key], cfg: &Inbe
     h.finish()
 }
 
-/// Window starts (model-rate frames) covering `n` frames with windows of
-/// `w` frames overlapping by `overlap`: the last window ends on frame n − 1.
-pub fn chain_starts(n: usize, w: usize, overlap: usize) -> Vec<usize> {
-    if n <= w {
-        return vec![0];
-    }
-    let step = (w - overlap.min(w - 1)).max(1);
-    let mut s: Vec<usize> = (0..).map(|i| i * step).take_while(|&s| s + w < n).collect();
-    s.push(n - w);
-    s.dedup();
-    s
-}
-
-/// Appends window `next` (its own frames, any placement) to `out` from
-/// output frame `start`: `next` is first placed so that its first frame
-/// stands where `out` is at `start` and faces the same way, then cross-faded.
-pub fn chain(out: &mut Motion, mut next: Motion, start: usize, cfg: &crate::motion::features::FeatureConfig) {
-    let start = start.min(out.frames().saturating_sub(1));
-    let w = out.fk();
-    let pos = w.frame_positions(start)[cfg.root];
-    let heading = crate::edit::compose::root_heading(out, cfg, start);
-    crate::edit::compose::place(&mut next, cfg, 0, pos, heading);
-    crossfade(out, &next, start);
-}
-
-/// Marks a window's reports: which window, and its share of the whole.
-pub fn in_window(p: &Progress, mark: WindowMark) -> Progress {
-    let mut stage = p.stage;
-    stage.window = Some(mark);
-    stage.done_before += mark.index * stage.total;
-    stage.total *= mark.count;
-    Progress { stage, ..p.clone() }
-}
-
-fn smoothstep(x: f32) -> f32 {
-    let x = x.clamp(0.0, 1.0);
-    x * x * (3.0 - 2.0 * x)
-}
-
-/// Cross-fades `next` (starting at output frame `start`) into `out`, which
-/// covers frames up to `out.frames()`; frames after the overlap are appended.
-pub(crate) fn crossfade(out: &mut Motion, next: &Motion, start: usize) {
-    let nj = out.joints();
-    let end = out.frames();
-    let overlap = end.saturating_sub(start);
-    for i in 0..next.frames() {
-        let f = start + i;
-        if f < end {
-            let w = if overlap > 1 { smoothstep(i as f32 / (overlap - 1) as f32) } else { 1.0 };
-            for j in 0..nj {
-                let o = f * nj + j;
-                out.rotations[o] = slerp(out.rotations[o], next.rot(i, j), w);
-                out.translations[o] = out.translations[o].lerp(next.trans(i, j), w);
-            }
-        } else {
-            out.rotations.extend_from_slice(next.frame_rotations(i));
-            out.translations.extend_from_slice(next.frame_translations(i));
-        }
-    }
-}
-
 /// First and last key frame of sorted `frames` and the most clip frames one
 /// window covers; spans over [`MAX_SPAN_S`] are refused.
 pub(crate) fn checked_span(prior: &Prior, clip: &Motion, frames: &[usize]) -> Result<(usize, usize, usize), InbetweenError> {
@@ -209,22 +95,7 @@ pub(crate) fn checked_span(prior: &Prior, clip: &Motion, frames: &[usize]) -> Re
     Ok((k0, k1, prior.window_frames(clip.fps)))
 }
 
-impl Solution {
-    /// Adds the next window's cost and keeps the worst of both key errors.
-    pub(crate) fn absorb(&mut self, next: &Solution) {
-        self.energy += next.energy;
-        self.iters += next.iters;
-        self.key_err_deg_raw = self.key_err_deg_raw.max(next.key_err_deg_raw);
-        self.key_err_deg = self.key_err_deg.max(next.key_err_deg);
-        self.key_err_root_raw = self.key_err_root_raw.max(next.key_err_root_raw);
-        self.key_err_root = self.key_err_root.max(next.key_err_root);
-        self.history.extend_from_slice(&next.history);
-        self.non_finite_at = self.non_finite_at.or(next.non_finite_at);
-        self.warm_started |= next.warm_started;
-    }
-}
-
-/// In-betweening over windows (called by `inbetween::inbetween` when the
+/// In-betweening over windows (called by `edit::tasks::inbetween` when the
 /// keys span more than one window).
 pub fn inbetween(
     prior: &Prior,
@@ -242,7 +113,7 @@ pub fn inbetween(
     let cache = cfg.cache.clone().unwrap_or_else(|| Arc::new(Mutex::new(WindowCache::default())));
     let count = plan.len();
     let hashes: Vec<u64> = plan.iter().map(|&(s, e)| window_hash(prior, clip, &keys[s..=e], cfg)).collect();
-    let mut per_window: Vec<Option<Vec<Solution>>> = hashes.iter().map(|h| cache.lock().ok().and_then(|c| c.map.get(h).cloned())).collect();
+    let mut per_window: Vec<Option<Vec<Solution>>> = hashes.iter().map(|h| cache.lock().ok().and_then(|c| c.get(*h))).collect();
     // The windows to solve, on up to as many threads as there are cores
     // (windows are independent; one window's solve is mostly one core's work).
     let todo: Vec<usize> = (0..count).filter(|&i| per_window[i].is_none()).collect();
@@ -254,7 +125,7 @@ pub fn inbetween(
         // fresh, as one window's does).
         let warm = if cfg.first_answer == 0 { cache.lock().ok().and_then(|c| c.warm_for(frames[s], frames[e])) } else { None };
         let one = InbetweenConfig { cache: None, warm, ..cfg.clone() };
-        super::inbetween::inbetween_window(prior, clip, &keys[s..=e], &one, cancel, &mut |p| report(&in_window(p, mark))).map(|r| r.solutions)
+        inbetween_window(prior, clip, &keys[s..=e], &one, cancel, &mut |p| report(&in_window(p, mark))).map(|r| r.solutions)
     };
     for (index, r) in crate::parallel::run_pieces(&todo, cancel, on_progress, &solve) {
         per_window[index] = Some(r?);
@@ -266,10 +137,7 @@ pub fn inbetween(
     if let Ok(mut c) = cache.lock() {
         // Room for all of this solve's windows at once, so none of them is
         // dropped by the others.
-        if c.map.len() + count > CACHE_WINDOWS {
-            c.map.clear();
-            c.warm.clear();
-        }
+        c.make_room(count);
         for ((h, sols), &(s, _)) in hashes.iter().zip(&per_window).zip(&plan) {
             c.put(*h, (cfg.first_answer == 0).then_some(frames[s]), sols.clone().unwrap_or_default());
         }
@@ -313,21 +181,5 @@ mod tests {
         assert_eq!(p, vec![(0, 1), (1, 2), (2, 3)]);
         // A gap no window covers.
         assert_eq!(plan(&[0, 50, 300], 126, 30), Err((50, 300)));
-    }
-
-    #[test]
-    fn crossfade_starts_on_the_old_and_ends_on_the_new() {
-        use crate::motion::skeleton::{Joint, Skeleton};
-        use glam::{Quat, Vec3};
-        let skel = Skeleton { joints: vec![Joint { name: "r".into(), parent: None, offset: Vec3::ZERO, channels: vec![] }], end_sites: vec![] };
-        let mk = |n: usize, x: f32| Motion { skeleton: skel.clone(), fps: 30.0, rotations: vec![Quat::IDENTITY; n], translations: vec![Vec3::X * x; n] };
-        let mut a = mk(10, 0.0);
-        crossfade(&mut a, &mk(10, 1.0), 6);
-        assert_eq!(a.frames(), 16);
-        assert_eq!(a.trans(5, 0).x, 0.0);
-        assert_eq!(a.trans(6, 0).x, 0.0);
-        assert_eq!(a.trans(9, 0).x, 1.0);
-        assert!(a.trans(7, 0).x > 0.0 && a.trans(8, 0).x < 1.0);
-        assert_eq!(a.trans(15, 0).x, 1.0);
     }
 }

@@ -21,8 +21,8 @@
 
 use glam::Vec3;
 
-use crate::eval::metrics::FootConfig;
 use crate::motion::skeleton::Motion;
+use crate::rig::feet::FootConfig;
 
 /// Weight of keeping each frame's displacement as it was, against a stance
 /// joint's weight of 1 (a stance foot's ankle and toes: 2). Chosen on the
@@ -176,10 +176,10 @@ mod tests {
         let n = 21;
         let m = legs(n, |f| 0.5 * f.min(n - 1 - f) as f32, |f| [0.0, 1.0 + 0.1 * (f as f32 * 0.3).sin()]);
         let feet = feet();
-        let before = crate::eval::metrics::foot_skating(&m, &feet, 1.0);
+        let before = crate::rig::feet::foot_skating(&m, &feet, 1.0);
         let mut out = m.clone();
         plant_root(&mut out, 0, &[0, n - 1], &feet, 1.0);
-        let after = crate::eval::metrics::foot_skating(&out, &feet, 1.0);
+        let after = crate::rig::feet::foot_skating(&out, &feet, 1.0);
         // One standing joint of weight 1 against λ: the drift keeps λ / (1 + λ).
         let keep = LAMBDA / (1.0 + LAMBDA);
         assert!(before > 0.2 && (after - keep * before).abs() < 0.05 * before, "{before} → {after}, expected ×{keep}");

@@ -99,7 +99,7 @@ pub fn reduce(
     let solve_cfg = InbetweenConfig { fps: clip.fps, alternatives: 1, first_answer: 0, warm: None, ..cfg.inbetween.clone() };
     let solve = |keys: &[usize]| -> Result<Vec<(f32, f32)>, ReduceError> {
         let keys: Vec<Key> = keys.iter().copied().map(Key::full).collect();
-        let r = super::foreign::inbetween(prior, clip, map, &keys, &solve_cfg, cancel, &mut |_| {})?;
+        let r = super::tasks::inbetween(prior, clip, map, &keys, &solve_cfg, cancel, &mut |_| {})?;
         if cancel.load(Ordering::Relaxed) || r.solutions.is_empty() {
             return Err(ReduceError::Cancelled);
         }

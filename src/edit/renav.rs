@@ -247,6 +247,8 @@ impl<'a> RootPath<'a> {
     }
 }
 
+/// Re-navigation of a clip on the prior's own skeleton;
+/// `edit::tasks::renavigate` takes a clip of any rig.
 pub fn renavigate(
     prior: &Prior,
     reference: &Motion,
@@ -255,9 +257,6 @@ pub fn renavigate(
     cancel: &AtomicBool,
     on_progress: &mut dyn FnMut(&Progress),
 ) -> Result<Renav, RenavError> {
-    if crate::edit::foreign::is_foreign(prior, reference) {
-        return crate::edit::foreign::renavigate(prior, reference, None, path, cfg, cancel, on_progress);
-    }
     prior.check(reference)?;
     check_path(path)?;
     if let Some(r) = long(prior, reference, path, cfg, cancel, on_progress)? {
@@ -326,10 +325,10 @@ fn long(
     if t < 4 || length <= 1.25 * per {
         return Ok(None);
     }
-    let overlap = (crate::edit::long::MIN_OVERLAP_S * rate).round() as usize;
+    let overlap = (crate::edit::chain::MIN_OVERLAP_S * rate).round() as usize;
     let frac = overlap as f32 / (t - 1) as f32;
     let count = ((length / per - frac) / (1.0 - frac)).ceil().max(2.0) as usize;
-    let limit = (crate::edit::long::MAX_SPAN_S * rate) as usize / (t - overlap);
+    let limit = (crate::edit::chain::MAX_SPAN_S * rate) as usize / (t - overlap);
     if count > limit {
         return Err(RenavError::TooLong(count, limit));
     }
@@ -339,7 +338,7 @@ fn long(
     let solve = |i: usize, report: &mut dyn FnMut(&Progress)| {
         let sub = sub_path(path, i as f32 * step, i as f32 * step + seg);
         let mark = crate::edit::tto::WindowMark { index: i, count, first: i * (t - 1 - overlap), last: i * (t - 1 - overlap) + t - 1 };
-        renavigate_window(prior, reference, &sub, cfg, cancel, &mut |p| report(&crate::edit::long::in_window(p, mark)))
+        renavigate_window(prior, reference, &sub, cfg, cancel, &mut |p| report(&crate::edit::chain::in_window(p, mark)))
     };
     let mut parts: Vec<Option<Renav>> = (0..count).map(|_| None).collect();
     for (i, r) in crate::parallel::run_pieces(&todo, cancel, on_progress, &solve) {
@@ -355,7 +354,7 @@ fn long(
     for (i, r) in parts.iter().enumerate() {
         if i > 0 {
             let start = ((i * (t - 1 - overlap)) as f32 * cfg.fps / rate).round() as usize;
-            crate::edit::long::chain(&mut out, r.motion.clone(), start, &prior.meta.features);
+            crate::edit::chain::chain(&mut out, r.motion.clone(), start, &prior.meta.features);
         }
         energy += r.energy;
         iters += r.iters;
@@ -463,7 +462,7 @@ fn renavigate_window(
     }
     let mut motion = d.to_motion(&r30.slice(0, 1), fcfg);
     if cfg.foot_cleanup {
-        let feet = crate::eval::metrics::FootConfig::detect(&[reference], Vec3::Y);
+        let feet = crate::rig::feet::FootConfig::detect(&[reference], Vec3::Y);
         motion = crate::edit::footlock::clean(&motion, &feet, crate::motion::units::units_to_cm(reference), &Default::default(), &[]);
     }
     Ok(Renav { motion, energy: r.loss, iters: r.iters, path_err: err / d.frames as f32, non_finite_at: r.outcome.non_finite_at() })

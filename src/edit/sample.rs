@@ -48,8 +48,8 @@ pub fn sample_from(prior: &Prior, frames: usize, fps: f32, seed: u64, from: Samp
         let d = prior.decode(&zl, &zg, frames, fps)?.remove(0);
         return Ok(d.to_motion(&prior.rest_template(), &prior.meta.features));
     }
-    let overlap = (fps * crate::edit::long::MIN_OVERLAP_S).round() as usize;
-    let starts = crate::edit::long::chain_starts(frames, per, overlap);
+    let overlap = (fps * crate::edit::chain::MIN_OVERLAP_S).round() as usize;
+    let starts = crate::edit::chain::chain_starts(frames, per, overlap);
     let (zl, zg) = codes_from(prior, starts.len(), seed, from)?;
     let mut out: Option<Motion> = None;
     for (i, &s) in starts.iter().enumerate() {
@@ -57,7 +57,7 @@ pub fn sample_from(prior: &Prior, frames: usize, fps: f32, seed: u64, from: Samp
         let piece = d.to_motion(&prior.rest_template(), &prior.meta.features);
         match &mut out {
             None => out = Some(piece),
-            Some(o) => crate::edit::long::chain(o, piece, s, &prior.meta.features),
+            Some(o) => crate::edit::chain::chain(o, piece, s, &prior.meta.features),
         }
     }
     out.ok_or(PriorError::NonFinite)

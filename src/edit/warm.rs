@@ -8,8 +8,9 @@
 
 use std::sync::atomic::AtomicBool;
 
-use crate::edit::inbetween::{InbetweenConfig, Key, inbetween};
+use crate::edit::inbetween::{InbetweenConfig, Key};
 use crate::edit::renav::{RenavConfig, renavigate, tto_schedule};
+use crate::edit::tasks::inbetween;
 use crate::edit::tto::TtoConfig;
 use crate::model::prior::Prior;
 
@@ -21,7 +22,7 @@ pub fn warm_up(prior: &Prior) {
     let Ok(clip) = crate::edit::sample::sample(prior, prior.window(), prior.meta.fps, 1) else { return };
     let keys: Vec<Key> = (0..clip.frames()).step_by(20).map(Key::full).collect();
     let cfg = InbetweenConfig { tto: TtoConfig { iters: 4, ..Default::default() }, root_iters: 2, ..Default::default() };
-    let _ = inbetween(prior, &clip, &keys, &cfg, &cancel, &mut |_| {});
+    let _ = inbetween(prior, &clip, None, &keys, &cfg, &cancel, &mut |_| {});
     if prior.gmp.is_some() {
         let w = clip.fk();
         let root = prior.meta.features.root;

@@ -221,7 +221,7 @@ fn converged(
     prior: &crate::model::prior::Prior,
     clip: &crate::motion::Motion,
     keys: &[crate::edit::inbetween::Key],
-    cache: Option<std::sync::Arc<std::sync::Mutex<crate::edit::long::WindowCache>>>,
+    cache: Option<std::sync::Arc<std::sync::Mutex<crate::edit::inbetween::WindowCache>>>,
     warm: Option<crate::edit::inbetween::WarmStart>,
 ) -> Result<(f64, Vec<StageTime>, f64, crate::edit::inbetween::WarmStart), crate::edit::inbetween::InbetweenError> {
     use crate::edit::inbetween::InbetweenConfig;
@@ -235,7 +235,7 @@ fn converged(
     let mut clock = StageClock::new();
     let t0 = Instant::now();
     let mut first_answer = 0.0;
-    let r = crate::edit::foreign::inbetween_main_first(prior, clip, None, keys, &cfg, &cancel, &mut |p| clock.report(&p.stage), &mut |r| {
+    let r = crate::edit::tasks::inbetween_main_first(prior, clip, None, keys, &cfg, &cancel, &mut |p| clock.report(&p.stage), &mut |r| {
         std::hint::black_box(r.splice(clip, 0));
         first_answer = t0.elapsed().as_secs_f64() * 1e3;
     })?;
@@ -265,7 +265,8 @@ fn long_clip(prior: &crate::model::prior::Prior, frames: usize) -> Result<crate:
 /// the request to the first progress report (initial encode + first energy
 /// evaluation).
 pub fn tto(prior: &crate::model::prior::Prior, frames: usize) -> Result<TtoBench, crate::edit::inbetween::InbetweenError> {
-    use crate::edit::inbetween::{InbetweenConfig, Key, inbetween};
+    use crate::edit::inbetween::{InbetweenConfig, Key};
+    use crate::edit::tasks::inbetween;
     // An edit in a running studio: its worker warmed up after loading the model.
     crate::edit::warm::warm_up(prior);
     let clip = long_clip(prior, frames.max(2))?;
@@ -276,7 +277,7 @@ pub fn tto(prior: &crate::model::prior::Prior, frames: usize) -> Result<TtoBench
     let cancel = std::sync::atomic::AtomicBool::new(false);
     let t = Instant::now();
     let mut first = None;
-    let r = inbetween(prior, &clip, &keys, &cfg, &cancel, &mut |_| {
+    let r = inbetween(prior, &clip, None, &keys, &cfg, &cancel, &mut |_| {
         if first.is_none() {
             first = Some(t.elapsed().as_secs_f64() * 1e3);
         }
@@ -291,7 +292,7 @@ pub fn tto(prior: &crate::model::prior::Prior, frames: usize) -> Result<TtoBench
         std::hint::black_box(&d);
         best = best.min(t.elapsed().as_secs_f64() * 1e3);
     }
-    let cache = std::sync::Arc::new(std::sync::Mutex::new(crate::edit::long::WindowCache::default()));
+    let cache = std::sync::Arc::new(std::sync::Mutex::new(crate::edit::inbetween::WindowCache::default()));
     let (converged_ms, stages, first_answer_ms, codes) = converged(prior, &clip, &keys, Some(cache.clone()), None)?;
     // An edit in the middle: one key takes another frame's pose; only the
     // windows holding it are solved again (the others come from the cache).

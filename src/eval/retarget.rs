@@ -153,7 +153,7 @@ pub fn evaluate(
             row.clips += 1;
             if with_inbetween {
                 let keys: Vec<Key> = (0..=120).step_by(20).map(Key::full).collect();
-                let r = crate::edit::foreign::inbetween(prior, &f, None, &keys, cfg, &AtomicBool::new(false), &mut |_| {}).map_err(|e| err(e.to_string()))?;
+                let r = crate::edit::tasks::inbetween(prior, &f, None, &keys, cfg, &AtomicBool::new(false), &mut |_| {}).map_err(|e| err(e.to_string()))?;
                 let feet = FootConfig::detect(&[&f], glam::Vec3::Y);
                 let out = r.splice(&f, 0);
                 let slerp = slerp_inbetween(&f, &(0..=120).step_by(20).collect::<Vec<_>>()).map_err(|e| err(e.to_string()))?;

@@ -18,7 +18,7 @@ use serde::Serialize;
 use super::fid::{self, Extractor};
 use super::metrics::{self, FootConfig};
 use crate::edit::baselines;
-use crate::edit::inbetween::{self, InbetweenConfig, Key};
+use crate::edit::inbetween::{InbetweenConfig, Key};
 use crate::model::prior::Prior;
 use crate::motion::{Motion, bvh, dataset};
 
@@ -292,13 +292,14 @@ pub fn inbetween(prior: &Prior, ex: &Extractor, dir: &Path, args: &InbetweenArgs
             .iterations(args.iters)
             .root_iterations(args.root_iters);
             let kk: Vec<Key> = keys.iter().map(|&f| Key::full(f)).collect();
-            let r = inbetween::inbetween(prior, &gt, &kk, &cfg, &cancel, &mut |_| {}).map_err(|e| TaskEvalError::Clip(name.clone(), e.to_string()))?;
+            let r = crate::edit::tasks::inbetween(prior, &gt, None, &kk, &cfg, &cancel, &mut |_| {})
+                .map_err(|e| TaskEvalError::Clip(name.clone(), e.to_string()))?;
             kraw += r.solutions[0].key_err_deg_raw as f64;
             kfix += r.solutions[0].key_err_deg as f64;
             let nemf = r.splice(&gt, 0);
             if args.span.is_some() {
                 let max_span = prior.window() - 1;
-                let overlap = (crate::edit::long::MIN_OVERLAP_S * prior.meta.fps).round() as usize;
+                let overlap = (crate::edit::chain::MIN_OVERLAP_S * prior.meta.fps).round() as usize;
                 if let Ok(plan) = crate::edit::long::plan(&keys, max_span, overlap) {
                     per_span = plan.len();
                     let joins: Vec<(usize, usize)> = plan.windows(2).map(|p| (keys[p[1].0], keys[p[0].1])).collect();

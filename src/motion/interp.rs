@@ -27,3 +27,11 @@ pub fn slerp_keys(m: &Motion, keys: &[usize]) -> Motion {
     }
     out
 }
+
+/// 3x² − 2x³ on [0, 1] (clamped): the weight of every blend between keys and
+/// windows, with zero slope at both ends, so a blend starts and ends without
+/// a kink.
+pub fn smoothstep(x: f32) -> f32 {
+    let x = x.clamp(0.0, 1.0);
+    x * x * (3.0 - 2.0 * x)
+}

@@ -7,6 +7,7 @@
 //! joints, order, offsets, channels and units, with the joints the prior has
 //! no role for keeping the user's own motion.
 
+pub mod feet;
 pub mod map;
 pub mod mirror;
 pub mod retarget;

@@ -84,7 +84,9 @@ pub enum Job {
         map: Option<MapFile>,
         cfg: crate::edit::reduce::ReduceConfig,
     },
-    /// Fault injection for tests and diagnostics: panics inside the worker.
+    /// Fault injection: panics inside the worker. Unit tests only, never
+    /// in a build a user runs.
+    #[cfg(test)]
     Crash,
 }
 
@@ -109,6 +111,7 @@ pub enum JobKind {
     Mirror,
     #[serde(rename = "reduce to keys")]
     ReduceKeys,
+    #[cfg(test)]
     #[serde(rename = "crash")]
     Crash,
 }
@@ -125,6 +128,7 @@ impl JobKind {
             JobKind::Retarget => "retarget",
             JobKind::Mirror => "mirror",
             JobKind::ReduceKeys => "reduce to keys",
+            #[cfg(test)]
             JobKind::Crash => "crash",
         }
     }
@@ -154,6 +158,7 @@ impl Job {
             Job::Retarget { .. } => JobKind::Retarget,
             Job::Mirror { .. } => JobKind::Mirror,
             Job::ReduceKeys { .. } => JobKind::ReduceKeys,
+            #[cfg(test)]
             Job::Crash => JobKind::Crash,
         }
     }
@@ -325,7 +330,7 @@ fn run(load: Loader, rx: Receiver<Request>, tx: Sender<Event>, latest: Latest) {
         crate::edit::warm::warm_up(p);
     }
     // Windows of long in-betweens already solved: an edit re-solves only those it touches.
-    let cache = Arc::new(Mutex::new(crate::edit::long::WindowCache::default()));
+    let cache = Arc::new(Mutex::new(crate::edit::inbetween::WindowCache::default()));
     let mut warm = WarmStarts::new();
     while let Ok(req) = rx.recv() {
         let current = latest.lock().unwrap_or_else(|e| e.into_inner()).get(&req.target).map(|(id, _)| *id);
@@ -389,12 +394,13 @@ fn execute(
     p: &Prior,
     req: &Request,
     tx: &Sender<Event>,
-    cache: &Arc<Mutex<crate::edit::long::WindowCache>>,
+    cache: &Arc<Mutex<crate::edit::inbetween::WindowCache>>,
     warm: &mut WarmStarts,
 ) -> Result<Option<Output>, JobError> {
     let cancel = &req.cancel;
     let (id, target) = (req.id, req.target.clone());
     match &req.job {
+        #[cfg(test)]
         Job::Crash => panic!("fault injection"),
         Job::ReduceKeys { clip, map, cfg } => {
             let mut last = std::time::Instant::now();
@@ -412,9 +418,9 @@ fn execute(
         }
         Job::Sample { frames, fps, seed } => Ok(Output::plain(crate::edit::sample::sample(p, *frames, *fps, *seed)?)),
         Job::Blend { a, b, alpha_l, alpha_g, fps, maps } => {
-            Ok(Output::plain(crate::edit::foreign::blend(p, a, b, [maps[0].as_ref(), maps[1].as_ref()], *alpha_l, *alpha_g, *fps)?))
+            Ok(Output::plain(crate::edit::tasks::blend(p, a, b, [maps[0].as_ref(), maps[1].as_ref()], *alpha_l, *alpha_g, *fps)?))
         }
-        Job::Swap { a, b, fps, maps } => Ok(Output::plain(crate::edit::foreign::swap(p, a, b, [maps[0].as_ref(), maps[1].as_ref()], *fps)?)),
+        Job::Swap { a, b, fps, maps } => Ok(Output::plain(crate::edit::tasks::swap(p, a, b, [maps[0].as_ref(), maps[1].as_ref()], *fps)?)),
         Job::Retarget { clip, map, target, target_map } => {
             let (on_prior, _) = crate::edit::foreign::onto_prior(p, clip, map.as_ref()).map_err(PriorError::from)?;
             Ok(Output::plain(crate::edit::foreign::onto(p, &on_prior, target, target_map.as_ref())?))
@@ -465,7 +471,7 @@ fn execute(
                 let motion = Some(Arc::new(r.splice(clip, 0)));
                 let _ = tx.send(Event::Progress { id, target: target.clone(), iter: stage.iters, loss: r.solutions[0].energy, stage, motion });
             };
-            let r = crate::edit::foreign::inbetween_main_first(p, clip, map.as_ref(), keys, cfg, cancel, &mut on, &mut main_done)?;
+            let r = crate::edit::tasks::inbetween_main_first(p, clip, map.as_ref(), keys, cfg, cancel, &mut on, &mut main_done)?;
             if cancel.load(Ordering::Relaxed) {
                 return Ok(None);
             }
@@ -479,7 +485,7 @@ fn execute(
             let mut on = |pr: &crate::edit::tto::Progress| {
                 let _ = tx.send(Event::Progress { id, target: target.clone(), iter: pr.iter, loss: pr.loss, stage: pr.stage, motion: None });
             };
-            let r = crate::edit::foreign::renavigate(p, reference, map.as_ref(), path, cfg, cancel, &mut on)?;
+            let r = crate::edit::tasks::renavigate(p, reference, map.as_ref(), path, cfg, cancel, &mut on)?;
             if cancel.load(Ordering::Relaxed) {
                 return Ok(None);
             }
@@ -487,3 +493,6 @@ fn execute(
         }
     }
 }
+
+#[cfg(test)]
+mod tests;

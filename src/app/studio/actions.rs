@@ -7,11 +7,11 @@ use std::path::PathBuf;
 use glam::Vec3;
 
 use super::{StudioApp, frame_at_rate};
-use crate::app::document::KeyMark;
 use crate::app::latent::LatentAction;
 use crate::app::timeline::TimelineAction;
 use crate::app::trajectory::PathAction;
 use crate::app::viewport::Tool;
+use crate::edit::inbetween::Key;
 
 /// What the menu bar, the keyboard and the dialogs ask for.
 #[derive(Clone, Debug, PartialEq)]
@@ -309,7 +309,7 @@ impl StudioApp {
         self.edit(|d| {
             let i = d.add_clip(format!("{} + {}", a.name, b.name), None, joined);
             d.switch_to(i);
-            d.keys = (first..span.start).chain(span.end..=last).map(KeyMark::full).collect();
+            d.keys = (first..span.start).chain(span.end..=last).map(Key::full).collect();
             d.result = None;
         });
         self.after_load();

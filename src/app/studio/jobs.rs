@@ -8,8 +8,9 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use super::StudioApp;
-use crate::app::document::{KeyMark, ModelResult};
+use crate::app::document::ModelResult;
 use crate::edit::inbetween::InbetweenConfig;
+use crate::edit::inbetween::Key;
 use crate::edit::renav::RenavConfig;
 use crate::edit::tto::TtoConfig;
 use crate::motion::Motion;
@@ -119,7 +120,7 @@ impl StudioApp {
             self.notice = Some("add at least two keys to in-between".into());
             return;
         }
-        let keys: Vec<_> = self.doc.keys.iter().map(KeyMark::to_key).collect();
+        let keys: Vec<_> = self.doc.keys.clone();
         let s = &self.doc.settings;
         let (alternatives, iters) = if live { (1, s.iterations.min(200)) } else { (s.alternatives.max(1), s.iterations) };
         // `iterations` is the full schedule's (from SLERP, where the model
@@ -128,7 +129,7 @@ impl StudioApp {
         let tto = TtoConfig { iters, report_every: 10, milestones: vec![iters / 3, 2 * iters / 3], ..TtoConfig::default() };
         let polish = TtoConfig::polish(if live { LIVE_POLISH_ITERS } else { crate::edit::tto::POLISH_ITERS });
         // The main answer first, shown when solved, then its alternatives,
-        // in one job (`edit::foreign::inbetween_main_first`); the viewport
+        // in one job (`edit::tasks::inbetween_main_first`); the viewport
         // streams the main answer meanwhile.
         let start = if s.learned_start { crate::edit::inbetween::Start::Learned } else { crate::edit::inbetween::Start::Slerp };
         let cfg = InbetweenConfig { fps: s.rate, alternatives, tto, polish, start, foot_cleanup: s.foot_cleanup, ..InbetweenConfig::default() };
@@ -323,7 +324,7 @@ impl StudioApp {
                 Event::KeysFound { id, reduction, .. } => {
                     if let Some((_, _, what)) = self.jobs.pending.take_if(|p| p.0 == id) {
                         let frames = self.doc.active_clip().map_or(0, |c| c.motion.frames());
-                        self.edit(|doc| doc.keys = reduction.keys.iter().map(|&f| KeyMark::full(f)).collect());
+                        self.edit(|doc| doc.keys = reduction.keys.iter().map(|&f| Key::full(f)).collect());
                         self.timeline.selected.clear();
                         let summary = format!(
                             "{what}: {} keys ({:.1} frames per key), mean error {:.2} cm",

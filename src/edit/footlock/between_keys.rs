@@ -4,8 +4,8 @@
 use glam::Vec3;
 
 use super::{legs, two_bone};
-use crate::eval::metrics::FootConfig;
 use crate::motion::skeleton::Motion;
+use crate::rig::feet::FootConfig;
 
 /// Horizontal distance (cm) under which a foot at two neighbouring keys
 /// counts as standing on the same spot.

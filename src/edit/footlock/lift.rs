@@ -65,8 +65,8 @@ pub(super) fn lift_swings(
 mod tests {
     use super::super::test_rigs::shuffle_clip;
     use super::super::{FootLockConfig, clean};
-    use crate::eval::metrics::FootConfig;
     use crate::motion::skeleton::Motion;
+    use crate::rig::feet::FootConfig;
     use glam::Vec3;
 
     /// The stance foot of a shuffle is pinned; the foot dragged along the
@@ -98,7 +98,7 @@ mod tests {
         }
         let k = feet.joints.iter().position(|&j| j == 6).unwrap();
         let right = FootConfig { joints: vec![6], threshold_cm: vec![feet.threshold_cm[k]], rest_height: vec![rest], up: Vec3::Y };
-        let fs = |x: &Motion| crate::eval::metrics::foot_skating(x, &right, 1.0);
+        let fs = |x: &Motion| crate::rig::feet::foot_skating(x, &right, 1.0);
         assert!(fs(&out) < 0.8 * fs(&m), "{} → {}", fs(&m), fs(&out));
         // With the lift off the dragged foot stays on the floor.
         let flat = clean(&m, &feet, 1.0, &FootLockConfig { swing_lift: 0.0, ..Default::default() }, &keys);

@@ -13,8 +13,8 @@ use std::ops::Range;
 
 use glam::Vec3;
 
-use crate::eval::metrics::FootConfig;
 use crate::motion::skeleton::{Motion, WorldPose};
+use crate::rig::feet::FootConfig;
 
 mod between_keys;
 mod lift;
@@ -329,9 +329,9 @@ mod tests {
     fn pins_a_sliding_planted_foot() {
         let m = leg_clip(20);
         let feet = FootConfig::detect(&[&m], Vec3::Y);
-        let before = crate::eval::metrics::foot_skating(&m, &feet, 1.0);
+        let before = crate::rig::feet::foot_skating(&m, &feet, 1.0);
         let out = clean(&m, &feet, 1.0, &FootLockConfig::default(), &[]);
-        let after = crate::eval::metrics::foot_skating(&out, &feet, 1.0);
+        let after = crate::rig::feet::foot_skating(&out, &feet, 1.0);
         assert!(before > 0.2, "{before}");
         assert!(after < 0.3 * before, "{before} → {after}");
         // Bones keep their lengths and the hips stay where they were.

@@ -9,8 +9,8 @@ use std::ops::Range;
 use glam::{Quat, Vec3};
 
 use super::{FootLockConfig, Leg, fade_weight, held_keys, joint_track, pin_along, runs};
-use crate::eval::metrics::FootConfig;
 use crate::motion::skeleton::Motion;
+use crate::rig::feet::FootConfig;
 
 /// The largest turn of the ankle a toe pin may make on any frame (rad,
 /// 30°): more would fold the foot; such a pin is dropped.

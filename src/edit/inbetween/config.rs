@@ -2,8 +2,8 @@
 //! schedules from each start, the root stage, alternatives and the passes
 //! after the solve.
 
-use candle_core::Tensor;
-
+use super::cache::WindowCache;
+use super::types::WarmStart;
 use crate::edit::tto::{self, TtoConfig};
 
 /// Iterations of the root stage by default. Measured on the validation
@@ -76,7 +76,7 @@ pub struct InbetweenConfig {
     pub warm_polish: TtoConfig,
     /// Windows of long spans solved before (the studio's worker keeps one, so
     /// an edit re-solves only the windows it touches); None: none kept.
-    pub cache: Option<std::sync::Arc<std::sync::Mutex<crate::edit::long::WindowCache>>>,
+    pub cache: Option<std::sync::Arc<std::sync::Mutex<WindowCache>>>,
 }
 
 impl Default for InbetweenConfig {
@@ -106,16 +106,6 @@ impl Default for InbetweenConfig {
 /// Polish iterations from a warm start: the previous answer differs from
 /// the new one by the edit alone.
 pub const WARM_ITERS: usize = 40;
-
-/// A previous answer's codes and the span they decode (clip frames between
-/// its first and last key, and the rate of those frames).
-#[derive(Clone, Debug)]
-pub struct WarmStart {
-    pub span_frames: usize,
-    pub fps: f32,
-    pub z_l: Tensor,
-    pub z_g: Tensor,
-}
 
 impl InbetweenConfig {
     /// `iters` root-stage iterations whichever start runs (None: each's own).

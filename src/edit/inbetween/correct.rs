@@ -5,14 +5,10 @@
 
 use glam::{Quat, Vec3};
 
-use super::Key;
+use super::types::Key;
 use crate::motion::features::Decomposed;
+use crate::motion::interp::smoothstep;
 use crate::motion::rotation::{geodesic as qgeo, quat_to_rotvec, rotvec_to_quat};
-
-pub(super) fn smoothstep(x: f32) -> f32 {
-    let x = x.clamp(0.0, 1.0);
-    x * x * (3.0 - 2.0 * x)
-}
 
 /// Offsets defined at sorted key times, blended between neighbours.
 pub(super) fn blend(times: &[f32], offs: &[Vec3], t: f32) -> Vec3 {

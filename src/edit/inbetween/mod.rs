@@ -14,162 +14,35 @@ use candle_core::{Device, Tensor};
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 
+pub mod cache;
 mod config;
 mod correct;
 mod key_energy;
 pub mod reverse;
 mod root_stage;
+mod types;
 mod weights;
 
-pub use config::{InbetweenConfig, POLISH_ROOT_ITERS, ROOT_ITERS, Start, WARM_ITERS, WarmStart};
+pub use cache::WindowCache;
+pub use config::{InbetweenConfig, POLISH_ROOT_ITERS, ROOT_ITERS, Start, WARM_ITERS};
 use correct::{correct, key_errors};
 use root_stage::RootStage;
+pub use types::{Inbetween, InbetweenError, Key, Solution, WarmStart, splice_span};
 use weights::{key_mask, key_weights};
 
 use crate::edit::baselines::slerp_inbetween;
 use crate::edit::tto::{self, Progress, Stage, Term, TtoConfig};
 use crate::model::loss::Kinematics;
 use crate::model::ops::sixd_to_mat;
-use crate::model::prior::{Prior, PriorError};
+use crate::model::prior::Prior;
 use crate::motion::features::{Decomposed, ancestors};
 use crate::motion::rotation::quat_to_6d;
 use crate::motion::skeleton::Motion;
 
-#[derive(Debug, thiserror::Error)]
-pub enum InbetweenError {
-    #[error("need at least two keys, got {0}")]
-    TooFewKeys(usize),
-    #[error("key frame {0} is outside the clip (0..{1})")]
-    KeyOutside(usize, usize),
-    #[error("keys span {0:.2} s; at most {1:.0} s can be in-betweened at once")]
-    SpanTooLong(f32, f32),
-    #[error("keys at frames {0} and {1} are {2:.2} s apart; neighbouring keys may be at most {3:.2} s apart (one model window)")]
-    GapTooLong(usize, usize, f32, f32),
-    #[error("key frame {0} lists joint {1}, the skeleton has {2}")]
-    BadJoint(usize, usize, usize),
-    #[error(transparent)]
-    Prior(#[from] PriorError),
-    /// The SLERP in-between the solve starts from could not be built.
-    #[error("SLERP start: {0}")]
-    Start(#[from] crate::edit::baselines::BaselineError),
-    /// The root stage (global motion predictor in the loop) failed.
-    #[error("root stage: {0}")]
-    RootStage(#[source] Box<crate::edit::renav::RenavError>),
-}
-
-impl From<candle_core::Error> for InbetweenError {
-    fn from(e: candle_core::Error) -> Self {
-        InbetweenError::Prior(PriorError::Candle(e))
-    }
-}
-
-/// A key on frame `frame` of the clip: the full pose, or only some joints
-/// (`joints`) and/or the root position (`root`).
-#[derive(Clone, Debug, PartialEq)]
-pub struct Key {
-    pub frame: usize,
-    pub joints: Option<Vec<usize>>,
-    pub root: bool,
-}
-
-impl Key {
-    pub fn full(frame: usize) -> Self {
-        Key { frame, joints: None, root: true }
-    }
-}
-
-/// One in-between over the keyed span.
-#[derive(Clone, Debug)]
-pub struct Solution {
-    /// The keyed span `[first key, last key]`, at the requested rate, in the clip's world frame.
-    pub span: Motion,
-    pub energy: f32,
-    pub iters: usize,
-    /// Largest per-joint rotation error at the keys (°) before/after correction.
-    pub key_err_deg_raw: f32,
-    pub key_err_deg: f32,
-    /// Largest root position error at the keys (clip units) before/after correction.
-    pub key_err_root_raw: f32,
-    pub key_err_root: f32,
-    pub history: Vec<f32>,
-    /// The energy became NaN/inf at this iteration (counted over both
-    /// stages): the solution is the last good code's.
-    pub non_finite_at: Option<usize>,
-    /// The codes it decodes from (a later edit's warm start).
-    pub codes: WarmStart,
-    /// Whether it started from [`InbetweenConfig::warm`].
-    pub warm_started: bool,
-}
-
-/// Solutions sorted by energy (best first).
-pub struct Inbetween {
-    pub solutions: Vec<Solution>,
-    /// First and last key frame of the clip.
-    pub first: usize,
-    pub last: usize,
-}
-
-impl Inbetween {
-    /// The clip at `fps` with the keyed span replaced by solution `i`.
-    pub fn splice(&self, clip: &Motion, i: usize) -> Motion {
-        let span = &self.solutions[i].span;
-        splice_span(clip, self.first, self.last, span, span.fps)
-    }
-
-    /// The frames of a spliced result (`spliced_frames` long, at any rate)
-    /// that cover the keyed span of a clip of `clip_frames` frames.
-    pub fn spliced_range(&self, clip_frames: usize, spliced_frames: usize) -> std::ops::Range<usize> {
-        let per = |f: usize| f * spliced_frames / clip_frames.max(1);
-        per(self.first)..spliced_frames.min(per(self.last + 1))
-    }
-}
-
-/// `clip` resampled to `fps` with its frames `first..=last` (clip frames)
-/// replaced by `span` (already at `fps`).
-pub fn splice_span(clip: &Motion, first: usize, last: usize, span: &Motion, fps: f32) -> Motion {
-    let r = clip.resample(fps);
-    let scale = fps / clip.fps;
-    let a = ((first as f32 * scale).round() as usize).min(r.frames());
-    let b = ((last as f32 * scale).round() as usize + 1).min(r.frames());
-    let mut out = r.slice(0, a);
-    out.rotations.extend_from_slice(&span.rotations);
-    out.translations.extend_from_slice(&span.translations);
-    let tail = r.slice(b, r.frames());
-    out.rotations.extend_from_slice(&tail.rotations);
-    out.translations.extend_from_slice(&tail.translations);
-    out
-}
-
-pub fn inbetween(
-    prior: &Prior,
-    clip: &Motion,
-    keys: &[Key],
-    cfg: &InbetweenConfig,
-    cancel: &AtomicBool,
-    on_progress: &mut dyn FnMut(&Progress),
-) -> Result<Inbetween, InbetweenError> {
-    if crate::edit::foreign::is_foreign(prior, clip) {
-        return crate::edit::foreign::inbetween(prior, clip, None, keys, cfg, cancel, on_progress);
-    }
-    let mut sorted = keys.to_vec();
-    sorted.sort_by_key(|k| k.frame);
-    sorted.dedup_by_key(|k| k.frame);
-    if let (Some(a), Some(b)) = (sorted.first(), sorted.last())
-        && b.frame < clip.frames()
-        && (b.frame - a.frame) as f32 / clip.fps > prior.window_seconds() + 1e-4
-    {
-        prior.check(clip)?;
-        let frames: Vec<usize> = sorted.iter().map(|k| k.frame).collect();
-        if crate::edit::gaps::needs_chain(&frames, prior.window_frames(clip.fps)) {
-            return crate::edit::gaps::inbetween(prior, clip, &sorted, cfg, cancel, on_progress);
-        }
-        return crate::edit::long::inbetween(prior, clip, &sorted, cfg, cancel, on_progress);
-    }
-    inbetween_window(prior, clip, keys, cfg, cancel, on_progress)
-}
-
-/// One model window: the keys span at most 4.23 s.
-pub(crate) fn inbetween_window(
+/// In-betweening of one model window (the keys span at most 4.23 s) on the
+/// prior's own skeleton; `edit::tasks::inbetween` is the entry for any span
+/// and any rig.
+pub fn inbetween_window(
     prior: &Prior,
     clip: &Motion,
     keys: &[Key],
@@ -348,7 +221,7 @@ fn solve_window(
     let root_stage =
         if root_iters > 0 && prior.gmp.is_some() && keys.iter().any(|k| k.root) { Some(RootStage::new(prior, &gt, &keys, &key_idx, &key_t)?) } else { None };
     // Feet planted on one spot at two neighbouring keys stay planted between them.
-    let feet = crate::eval::metrics::FootConfig::detect(&[&seg], up);
+    let feet = crate::rig::feet::FootConfig::detect(&[&seg], up);
     let cm = crate::motion::units::units_to_cm(&seg);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(cfg.seed);
     let answers = cfg.alternatives.max(1);

@@ -13,7 +13,8 @@
 
 use glam::{Quat, Vec3};
 
-use super::{Inbetween, InbetweenConfig, Key};
+use super::config::InbetweenConfig;
+use super::types::{Inbetween, Key};
 use crate::edit::tto::Progress;
 use crate::model::prior::Prior;
 use crate::motion::features::FeatureConfig;

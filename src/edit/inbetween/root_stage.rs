@@ -3,7 +3,7 @@
 
 use candle_core::{Device, Tensor};
 
-use super::{InbetweenError, Key};
+use super::types::{InbetweenError, Key};
 use crate::edit::tto::Term;
 use crate::model::prior::Prior;
 use crate::motion::features::Decomposed;

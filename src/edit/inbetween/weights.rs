@@ -1,7 +1,7 @@
 //! What each key tells the solve: the key encoder's mask of keyed joints,
 //! and how much each key weighs in the energy.
 
-use super::Key;
+use super::types::Key;
 use crate::model::prior::Prior;
 
 /// Which joints each model-rate frame of the window keys (the key encoder's mask).
