@@ -51,7 +51,7 @@ fn main() -> ExitCode {
         eprintln!("error: {e}");
         return ExitCode::from(2);
     }
-    match cli::run(parsed.cmd) {
+    match cli::run(parsed.cmd, parsed.animation.as_deref()) {
         Ok(()) => ExitCode::SUCCESS,
         // A reader that closed the pipe (`nemf fk F | head`) is not an error.
         Err(e) if closed_pipe(&e) => ExitCode::SUCCESS,

@@ -20,6 +20,7 @@ use crate::motion::Skeleton;
 pub enum Kind {
     Bvh,
     Gltf,
+    Fbx,
     Project,
     ModelMeta,
     Weights,
@@ -28,13 +29,14 @@ pub enum Kind {
 }
 
 impl Kind {
-    pub const ALL: [Kind; 7] = [Kind::Bvh, Kind::Gltf, Kind::Project, Kind::ModelMeta, Kind::Weights, Kind::RenavPath, Kind::JointMap];
+    pub const ALL: [Kind; 8] = [Kind::Bvh, Kind::Gltf, Kind::Fbx, Kind::Project, Kind::ModelMeta, Kind::Weights, Kind::RenavPath, Kind::JointMap];
 
     /// The fuzz target's name (and its corpus folder).
     pub fn name(self) -> &'static str {
         match self {
             Kind::Bvh => "bvh",
             Kind::Gltf => "gltf",
+            Kind::Fbx => "fbx",
             Kind::Project => "project",
             Kind::ModelMeta => "model_meta",
             Kind::Weights => "weights",
@@ -52,6 +54,11 @@ pub fn bvh(bytes: &[u8], name: &str) -> Result<crate::motion::Motion, String> {
 /// A .glb or .gltf clip (buffers embedded; external ones are refused here).
 pub fn gltf(bytes: &[u8], name: &str) -> Result<crate::motion::Motion, String> {
     crate::io::gltf::parse_with_rate(bytes, name, None, None).map(|(m, _)| m).map_err(|e| e.to_string())
+}
+
+/// An FBX clip (its first animation), read by ufbx's C code.
+pub fn fbx(bytes: &[u8], name: &str) -> Result<crate::motion::Motion, String> {
+    crate::io::fbx::parse(bytes, name, None, &crate::io::AnimationPick::First).map_err(|e| e.to_string())
 }
 
 /// A studio project (`*.nemf.json`, clips embedded as BVH).
@@ -124,6 +131,7 @@ pub fn read(kind: Kind, bytes: &[u8], name: &str, cx: &Context) -> Result<(), St
     match kind {
         Kind::Bvh => bvh(bytes, name).map(drop),
         Kind::Gltf => gltf(bytes, name).map(drop),
+        Kind::Fbx => fbx(bytes, name).map(drop),
         Kind::Project => project(bytes, name).map(drop),
         Kind::ModelMeta => model_meta(bytes, name),
         Kind::Weights => weights(bytes, name, &cx.vars).map(drop),

@@ -181,7 +181,7 @@ fn help_names_the_formats_and_subcommands() {
     let top = help(&["--help"]);
     for line in ["info", "convert", "fk"] {
         let l = top.lines().find(|l| l.trim_start().starts_with(line)).unwrap_or_else(|| panic!("no `{line}` in --help"));
-        assert!(l.contains("BVH") && l.contains("glTF"), "{l}");
+        assert!(l.contains("BVH") && l.contains("glTF") && l.contains("FBX"), "{l}");
     }
     let bench = top.lines().find(|l| l.trim_start().starts_with("bench")).unwrap();
     let eval = top.lines().find(|l| l.trim_start().starts_with("eval")).unwrap();
@@ -200,9 +200,12 @@ fn help_names_the_formats_and_subcommands() {
             assert!(line.contains(&format!("`{c}`")), "`nemf --help` line for {sub} names `{c}`: {line}");
         }
     }
-    for (cmd, words) in
-        [("info", &["BVH", "glTF"][..]), ("convert", &["BVH", "glTF"]), ("train-keys", &["key encoder"]), ("inbetween", &["--start", "learned", "slerp"])]
-    {
+    for (cmd, words) in [
+        ("info", &["BVH", "glTF", "FBX", "--animation"][..]),
+        ("convert", &["BVH", "glTF", "FBX"]),
+        ("train-keys", &["key encoder"]),
+        ("inbetween", &["--start", "learned", "slerp"]),
+    ] {
         let h = help(&[cmd, "--help"]);
         for w in words {
             assert!(h.contains(w), "`nemf {cmd} --help` names {w}");

@@ -89,6 +89,19 @@ fn write_seeds() {
     put("bvh", "seed-mixamo-xyz.bvh", nemf::motion::bvh::write(&mixamo, Some(nemf::motion::rotation::EulerOrder::parse("XYZ").unwrap())).as_bytes());
     put("gltf", "seed-humanoid.glb", &nemf::io::gltf::to_glb(&walk, 1.0).unwrap());
     put("gltf", "seed-mixamo.glb", &nemf::io::gltf::to_glb(&nemf::rig::synth::foreign(&common::walk(2, 30.0), nemf::rig::synth::Style::Plain), 1.0).unwrap());
+    use common::fbx::{Extras, ascii};
+    put("fbx", "seed-humanoid.fbx", ascii(&[("Take", &walk)], Extras::default()).as_bytes());
+    put(
+        "fbx",
+        "seed-two-takes-skinned.fbx",
+        ascii(&[("Idle", &walk), ("Run", &common::walk(3, 30.0))], Extras { skinned_mesh: true, ..Default::default() }).as_bytes(),
+    );
+    put(
+        "fbx",
+        "seed-armature.fbx",
+        ascii(&[("Take", &walk)], Extras { armature: Some(glam::Vec3::new(5.0, 0.0, 1.0)), armature_scale: 0.01, unit_scale: 100.0, ..Default::default() })
+            .as_bytes(),
+    );
     let mut doc = Document::default();
     doc.add_clip("walk".into(), None, walk.clone());
     doc.keys = vec![Key::full(0), Key::full(3)];

@@ -23,7 +23,7 @@ pub enum Purpose {
 impl Purpose {
     fn title(&self) -> &'static str {
         match self {
-            Purpose::Open => "Open BVH / glTF / project",
+            Purpose::Open => "Open BVH / glTF / FBX / project",
             Purpose::SaveProject => "Save project",
             Purpose::Export(f) => f.label(),
         }
@@ -31,7 +31,7 @@ impl Purpose {
 
     fn extensions(&self) -> &'static [&'static str] {
         match self {
-            Purpose::Open => &["bvh", "glb", "gltf", "json"],
+            Purpose::Open => &["bvh", "glb", "gltf", "fbx", "json"],
             Purpose::SaveProject => &["json"],
             Purpose::Export(crate::io::ExportFormat::Glb) => &["glb"],
             Purpose::Export(crate::io::ExportFormat::Bvh) => &["bvh"],

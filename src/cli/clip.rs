@@ -22,17 +22,24 @@ struct InfoJson<'a> {
     frames: usize,
     fps: f32,
     names: Vec<&'a str>,
+    animations: Vec<nemf::io::AnimationInfo>,
 }
 
 pub fn info(a: FileArgs) -> Result<()> {
     let m = load(&a.file)?;
+    let animations = nemf::io::animations(&a.file)?;
     let idx = channel_joints(&m);
     let names = names(&m, &idx);
     if a.json {
-        return say_json(&InfoJson { joints: idx.len(), frames: m.frames(), fps: m.fps, names });
+        return say_json(&InfoJson { joints: idx.len(), frames: m.frames(), fps: m.fps, names, animations });
     }
     say(format_args!("{}: {} joints, {} frames at {} fps ({:.2} s)", a.file.display(), idx.len(), m.frames(), m.fps, m.frames() as f32 / m.fps))?;
-    say(format_args!("joints: {}", names.join(", ")))
+    say(format_args!("joints: {}", names.join(", ")))?;
+    if animations.len() > 1 {
+        let list: Vec<String> = animations.iter().enumerate().map(|(i, x)| format!("{i}: {} ({} frames at {} fps)", x.name, x.frames, x.fps)).collect();
+        say(format_args!("animations (--animation NAME|INDEX): {}", list.join("; ")))?;
+    }
+    Ok(())
 }
 
 #[derive(Serialize)]
@@ -71,7 +78,7 @@ pub fn convert(a: ConvertArgs) -> Result<()> {
         check_fps("--fps", f)?;
     }
     // glTF keys are sampled at the requested rate directly (else the file's own).
-    let (m, rate) = nemf::io::load_motion_with_rate(&a.input, a.fps)?;
+    let (m, rate) = nemf::io::load_animation(&a.input, a.fps, &super::animation())?;
     match rate {
         Some(nemf::io::gltf::KeyRate::FileKeys(f)) => eprintln!("{}: keys at {f} fps (the file's own rate)", a.input.display()),
         Some(nemf::io::gltf::KeyRate::Resampled(f)) => {

@@ -20,8 +20,18 @@ use serde::Serialize;
 use args::{BenchCmd, Cmd, EvalCmd};
 use nemf::motion::Motion;
 
-/// Runs one subcommand (`None`: the studio).
-pub fn run(cmd: Option<Cmd>) -> Result<()> {
+/// The animation `--animation` picks in every file read (set once, at start).
+static ANIMATION: std::sync::OnceLock<nemf::io::AnimationPick> = std::sync::OnceLock::new();
+
+fn animation() -> nemf::io::AnimationPick {
+    ANIMATION.get().cloned().unwrap_or_default()
+}
+
+/// Runs one subcommand (`None`: the studio); `animation`: `--animation`.
+pub fn run(cmd: Option<Cmd>, animation: Option<&str>) -> Result<()> {
+    if let Some(a) = animation {
+        let _ = ANIMATION.set(nemf::io::AnimationPick::parse(a));
+    }
     let Some(cmd) = cmd else {
         return Ok(nemf::app::run_studio(None)?);
     };
@@ -64,9 +74,15 @@ pub fn run(cmd: Option<Cmd>) -> Result<()> {
     }
 }
 
-/// A motion file (BVH or glTF, by extension; glTF at its own key rate).
+/// A motion file (BVH, glTF or FBX, by extension; at the file's own rate),
+/// the animation `--animation` picks.
 fn load(path: &Path) -> Result<Motion> {
-    Ok(nemf::io::load_motion(path, None)?)
+    load_at(path, None)
+}
+
+/// [`load`] with glTF and FBX sampled at `fps` (None: the file's rate).
+fn load_at(path: &Path, fps: Option<f32>) -> Result<Motion> {
+    Ok(nemf::io::load_animation(path, fps, &animation())?.0)
 }
 
 /// An optional joint map file.

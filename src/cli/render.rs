@@ -20,7 +20,7 @@ struct RenderJson<'a> {
 }
 
 fn load_frames(path: &std::path::Path, gltf_fps: Option<f32>) -> Result<Motion> {
-    let m = nemf::io::load_motion(path, gltf_fps)?;
+    let m = super::load_at(path, gltf_fps)?;
     if m.frames() == 0 {
         bail!("{}:0: the motion has no frames", path.display());
     }

@@ -1,6 +1,7 @@
-//! File formats above the motion core: glTF 2.0 export/import, and one
-//! entry point that opens (and one that saves) any supported motion file by
-//! its extension.
+//! File formats above the motion core: glTF 2.0 export/import, FBX import
+//! (through ufbx), and one entry point that opens (and one that saves) any
+//! supported motion file by its extension, with the animation to read from
+//! files that hold several.
 //! (BVH itself lives in `motion::bvh`, the core's own format; atomic writes
 //! in [`crate::atomic_file`].)
 
@@ -9,7 +10,57 @@ use std::path::Path;
 use crate::motion::Motion;
 use crate::motion::rotation::EulerOrder;
 
+pub mod fbx;
 pub mod gltf;
+
+/// One animation of a file (an FBX take or a glTF animation).
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct AnimationInfo {
+    pub name: String,
+    pub frames: usize,
+    pub fps: f32,
+}
+
+/// Which animation of a file to read: `--animation NAME|INDEX`.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub enum AnimationPick {
+    /// The file's first (the default).
+    #[default]
+    First,
+    /// By position, from 0.
+    Index(usize),
+    /// By name: exactly, else ignoring case.
+    Name(String),
+}
+
+impl AnimationPick {
+    /// A number is an index, anything else a name.
+    pub fn parse(s: &str) -> AnimationPick {
+        match s.trim().parse::<usize>() {
+            Ok(i) => AnimationPick::Index(i),
+            Err(_) => AnimationPick::Name(s.to_string()),
+        }
+    }
+
+    /// The index among `names` this pick names, if any.
+    pub fn find(&self, names: &[String]) -> Option<usize> {
+        match self {
+            AnimationPick::First => (!names.is_empty()).then_some(0),
+            AnimationPick::Index(i) => (*i < names.len()).then_some(*i),
+            AnimationPick::Name(n) => names.iter().position(|x| x == n).or_else(|| names.iter().position(|x| x.eq_ignore_ascii_case(n))),
+        }
+    }
+}
+
+impl std::fmt::Display for AnimationPick {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            AnimationPick::First => f.write_str("first"),
+            AnimationPick::Index(i) => write!(f, "{i}"),
+            AnimationPick::Name(n) => write!(f, "'{n}'"),
+        }
+    }
+}
 
 /// Why a motion file could not be opened; every variant names the file.
 #[derive(Debug, thiserror::Error)]
@@ -18,7 +69,9 @@ pub enum LoadMotionError {
     Bvh(#[from] crate::motion::bvh::LoadError),
     #[error(transparent)]
     Gltf(#[from] gltf::GltfImportError),
-    #[error("{path}:0: unsupported file type '.{ext}' (open .bvh, .glb or .gltf)")]
+    #[error(transparent)]
+    Fbx(#[from] fbx::FbxError),
+    #[error("{path}:0: unsupported file type '.{ext}' (open .bvh, .glb, .gltf or .fbx)")]
     Unsupported { path: String, ext: String },
     /// A reader (ours or a dependency's) panicked on this file.
     #[error("{path}:0: the file could not be read (the reader failed: {msg})")]
@@ -37,10 +90,59 @@ pub fn load_motion(path: &Path, gltf_fps: Option<f32>) -> Result<Motion, LoadMot
 /// [`LoadMotionError::ReaderFailed`], so a malformed file never takes the
 /// caller down with it.
 pub fn load_motion_with_rate(path: &Path, gltf_fps: Option<f32>) -> Result<(Motion, Option<gltf::KeyRate>), LoadMotionError> {
-    crate::catch_quietly(|| load_unguarded(path, gltf_fps)).unwrap_or_else(|panic| {
+    load_animation(path, gltf_fps, &AnimationPick::First)
+}
+
+/// [`load_motion_with_rate`] of the animation `pick` names, in files that
+/// hold several (glTF, FBX; a BVH file is one clip and ignores it). FBX is
+/// sampled at `fps`, or at the file's own rate.
+pub fn load_animation(path: &Path, fps: Option<f32>, pick: &AnimationPick) -> Result<(Motion, Option<gltf::KeyRate>), LoadMotionError> {
+    guarded(path, || load_unguarded(path, fps, pick))
+}
+
+/// The animations a file holds (a BVH file: its one clip, named by the file).
+pub fn animations(path: &Path) -> Result<Vec<AnimationInfo>, LoadMotionError> {
+    guarded(path, || match extension(path).as_str() {
+        "glb" | "gltf" => Ok(gltf::animations(path)?),
+        "fbx" => Ok(fbx::animations(path)?),
+        "bvh" => {
+            let m = crate::motion::bvh::load(path)?;
+            let name = path.file_stem().map_or_else(String::new, |s| s.to_string_lossy().into_owned());
+            Ok(vec![AnimationInfo { name, frames: m.frames(), fps: m.fps }])
+        }
+        ext => Err(LoadMotionError::Unsupported { path: path.display().to_string(), ext: ext.to_string() }),
+    })
+}
+
+/// Every animation of a file as a named clip, for opening each as a clip
+/// (BVH: its one clip, named by the file). glTF and FBX are sampled at
+/// `fps`, or at the file's own rate.
+pub fn load_all(path: &Path, fps: Option<f32>) -> Result<Vec<(String, Motion)>, LoadMotionError> {
+    let stem = path.file_stem().map_or_else(String::new, |s| s.to_string_lossy().into_owned());
+    guarded(path, || match extension(path).as_str() {
+        "fbx" => Ok(fbx::load_all(path, fps)?),
+        "glb" | "gltf" => {
+            let names: Vec<String> = gltf::animations(path)?.into_iter().map(|a| a.name).collect();
+            if names.len() <= 1 {
+                return Ok(vec![(stem.clone(), gltf::load_animation(path, fps, &AnimationPick::First)?.0)]);
+            }
+            names.into_iter().enumerate().map(|(i, n)| Ok((n, gltf::load_animation(path, fps, &AnimationPick::Index(i))?.0))).collect()
+        }
+        _ => Ok(vec![(stem.clone(), load_unguarded(path, fps, &AnimationPick::First)?.0)]),
+    })
+}
+
+/// Runs a reader; its panic (ours or a dependency's) is an error naming the file.
+fn guarded<T>(path: &Path, read: impl FnOnce() -> Result<T, LoadMotionError>) -> Result<T, LoadMotionError> {
+    crate::catch_quietly(std::panic::AssertUnwindSafe(read)).unwrap_or_else(|panic| {
         let msg = crate::panic_message(panic.as_ref());
         Err(LoadMotionError::ReaderFailed { path: path.display().to_string(), msg })
     })
+}
+
+/// Whether `path` names a file this module opens (.bvh, .glb, .gltf, .fbx).
+pub fn is_motion_file(path: &Path) -> bool {
+    matches!(extension(path).as_str(), "bvh" | "glb" | "gltf" | "fbx")
 }
 
 /// Whether `path` names a glTF file (.glb or .gltf).
@@ -52,9 +154,10 @@ fn extension(path: &Path) -> String {
     path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default()
 }
 
-fn load_unguarded(path: &Path, gltf_fps: Option<f32>) -> Result<(Motion, Option<gltf::KeyRate>), LoadMotionError> {
+fn load_unguarded(path: &Path, fps: Option<f32>, pick: &AnimationPick) -> Result<(Motion, Option<gltf::KeyRate>), LoadMotionError> {
     match extension(path).as_str() {
-        "glb" | "gltf" => gltf::load_with_rate(path, gltf_fps).map(|(m, r)| (m, Some(r))).map_err(Into::into),
+        "glb" | "gltf" => gltf::load_animation(path, fps, pick).map(|(m, r)| (m, Some(r))).map_err(Into::into),
+        "fbx" => Ok((fbx::load(path, fps, pick)?, None)),
         "bvh" => Ok((crate::motion::bvh::load(path)?, None)),
         ext => Err(LoadMotionError::Unsupported { path: path.display().to_string(), ext: ext.to_string() }),
     }

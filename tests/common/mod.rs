@@ -1,6 +1,8 @@
 //! Synthetic clips for tests: no test needs the shared data set.
 #![allow(dead_code)]
 
+pub mod fbx;
+
 use glam::{Quat, Vec3};
 use nemf::motion::rotation::{Axis, EulerOrder};
 use nemf::motion::{Channel, EndSite, Joint, Motion, Skeleton};

@@ -9,11 +9,17 @@ set -uo pipefail
 cd "$(dirname "$0")/../.."
 secs="${1:-600}"; shift || true
 targets=("$@")
-[ ${#targets[@]} -eq 0 ] && targets=(bvh gltf project model_meta weights renav_path joint_map)
-dict_for() { case "$1" in bvh) echo tests/fuzz/bvh.dict ;; *) echo tests/fuzz/json.dict ;; esac; }
+[ ${#targets[@]} -eq 0 ] && targets=(bvh gltf fbx project model_meta weights renav_path joint_map)
+dict_for() { case "$1" in bvh) echo tests/fuzz/bvh.dict ;; fbx) echo tests/fuzz/fbx.dict ;; *) echo tests/fuzz/json.dict ;; esac; }
 mkdir -p tests/fuzz/logs
 # Build once (NO_BUILD=1 reuses the binaries while the sources change).
-[ -n "${NO_BUILD:-}" ] || cargo +nightly fuzz build --fuzz-dir tests/fuzz -s none -a || exit 1
+# The Rust code runs without a sanitizer (its bugs panic); ufbx's C code
+# (the FBX reader) is compiled with AddressSanitizer, which then needs the
+# Rust side instrumented too, so the fbx target is built apart with -s address.
+if [ -z "${NO_BUILD:-}" ]; then
+  cargo +nightly fuzz build --fuzz-dir tests/fuzz -s none -a || exit 1
+  CFLAGS="-fsanitize=address -fno-omit-frame-pointer -g" cargo +nightly fuzz build --fuzz-dir tests/fuzz -s address -a fbx || exit 1
+fi
 bin=tests/fuzz/target/x86_64-unknown-linux-gnu/release
 for t in "${targets[@]}"; do
   log="tests/fuzz/logs/$t.log"

@@ -51,8 +51,9 @@ pub const BACKGROUND_LOAD_BYTES: u64 = 4 << 20;
 
 /// What a file held.
 pub(super) enum Loaded {
-    Clip(Motion),
-    Project(Document),
+    /// Each animation of the file, with its name in the file.
+    Clips(Vec<(String, Motion)>),
+    Project(Box<Document>),
 }
 
 /// A file being read on its own thread.
@@ -69,13 +70,13 @@ fn is_project(path: &Path) -> bool {
 /// error naming the file).
 fn read_file(path: &Path) -> Result<Loaded, String> {
     if is_project(path) {
-        return document::load(path).map(Loaded::Project).map_err(|e| e.to_string());
+        return document::load(path).map(|d| Loaded::Project(Box::new(d))).map_err(|e| e.to_string());
     }
-    match crate::io::load_motion(path, None) {
-        Ok(m) if m.frames() == 0 => Err(format!("{}:0: the clip has no frames", path.display())),
-        Ok(m) => Ok(Loaded::Clip(m)),
-        Err(e) => Err(e.to_string()),
+    let clips = crate::io::load_all(path, None).map_err(|e| e.to_string())?;
+    if let Some((name, _)) = clips.iter().find(|(_, m)| m.frames() == 0) {
+        return Err(format!("{}:0: animation '{name}' has no frames", path.display()));
     }
+    Ok(Loaded::Clips(clips))
 }
 
 impl StudioApp {
@@ -125,7 +126,7 @@ impl StudioApp {
         match r {
             Ok(Loaded::Project(doc)) => {
                 self.history.record(&self.doc);
-                self.doc = doc;
+                self.doc = *doc;
                 self.files.project_path = Some(path.to_path_buf());
                 self.after_load();
                 self.changed();
@@ -133,18 +134,31 @@ impl StudioApp {
                 self.files.push_recent(path);
                 self.notice = Some(format!("opened project {name}"));
             }
-            Ok(Loaded::Clip(m)) => {
+            Ok(Loaded::Clips(clips)) => {
                 let stem = path.file_stem().map(|n| n.to_string_lossy().into_owned()).unwrap_or(name);
+                let count = clips.len();
+                // A file of several animations opens each as a clip, the first shown.
                 self.edit(|d| {
-                    let i = d.add_clip(stem, Some(path.to_path_buf()), m);
-                    d.switch_to(i);
-                    if d.clips.len() >= 2 {
-                        d.latent.b = i;
+                    let mut first = None;
+                    for (anim, m) in clips {
+                        let label = if count > 1 { format!("{stem}: {anim}") } else { stem.clone() };
+                        let i = d.add_clip(label, Some(path.to_path_buf()), m);
+                        first.get_or_insert(i);
+                    }
+                    if let Some(i) = first {
+                        d.switch_to(i);
+                        if d.clips.len() >= 2 {
+                            d.latent.b = i;
+                        }
                     }
                 });
                 self.after_load();
                 self.files.push_recent(path);
-                self.notice = Some(format!("opened {}", path.display()));
+                self.notice = Some(if count > 1 {
+                    format!("opened {} ({count} animations, one clip each)", path.display())
+                } else {
+                    format!("opened {}", path.display())
+                });
             }
             Err(e) => {
                 self.notice = None;

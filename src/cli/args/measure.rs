@@ -55,7 +55,7 @@ pub struct EvalRetargetArgs {
     /// where they are a forward walk; for comparison).
     #[arg(long)]
     pub no_reverse_backward: bool,
-    /// Also put the clips onto this character's skeleton (a BVH or glTF of any mapped rig; repeatable): one more row each
+    /// Also put the clips onto this character's skeleton (a BVH, glTF or FBX of any mapped rig; repeatable): one more row each
     #[arg(long)]
     pub onto: Vec<PathBuf>,
     #[arg(long)]

@@ -18,15 +18,20 @@ pub use nemf::model::train::Stem;
 pub struct Cli {
     #[command(subcommand)]
     pub cmd: Option<Cmd>,
+    /// Which animation of a glTF or FBX file to read (its name, or its index
+    /// from 0; default: the first), for every motion file the command reads.
+    /// `nemf info FILE` lists them. BVH files are one clip and ignore it.
+    #[arg(long, global = true, value_name = "NAME|INDEX")]
+    pub animation: Option<String>,
 }
 
 #[derive(Subcommand)]
 pub enum Cmd {
-    /// Joint count, frame count, frame rate and joint names of a motion file (BVH, glTF .gltf/.glb).
+    /// Joint count, frame count, frame rate and joint names of a motion file (BVH, glTF .gltf/.glb, FBX), and its animations.
     Info(FileArgs),
-    /// World joint positions of every frame of a motion file (BVH, glTF), in the file's units.
+    /// World joint positions of every frame of a motion file (BVH, glTF, FBX), in the file's units.
     Fk(FileArgs),
-    /// Rewrite a motion file as BVH or glTF (by OUTPUT's extension), optionally resampled or with another Euler order.
+    /// Rewrite a motion file (BVH, glTF, FBX) as BVH or glTF (by OUTPUT's extension), optionally resampled or with another Euler order.
     Convert(ConvertArgs),
     /// Train the generative NeMF (resumable; checkpoints in OUT).
     Train(TrainArgs),
@@ -69,7 +74,7 @@ pub enum Cmd {
     Render(RenderArgs),
     /// Open the studio (also what `nemf` with no arguments does).
     Studio {
-        /// A BVH, glTF or project (.nemf.json) file to open.
+        /// A BVH, glTF, FBX or project (.nemf.json) file to open.
         file: Option<PathBuf>,
     },
     /// Benchmarks: `tto` and `renav` (the editing loop), `load`, `train-step`, `roundtrip`, `render`, `fk`.
@@ -217,7 +222,7 @@ pub struct MirrorArgs {
 #[derive(Args)]
 pub struct RetargetArgs {
     pub input: PathBuf,
-    /// A BVH or glTF file whose skeleton the motion is put onto (its first frame gives the joints without a role).
+    /// A BVH, glTF or FBX file whose skeleton the motion is put onto (its first frame gives the joints without a role).
     #[arg(long)]
     pub onto: PathBuf,
     #[arg(long)]
@@ -379,7 +384,7 @@ pub struct SampleArgs {
     pub fps: f32,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Put the sample onto this file's skeleton (BVH or glTF).
+    /// Put the sample onto this file's skeleton (BVH, glTF or FBX).
     #[arg(long)]
     pub onto: Option<PathBuf>,
     /// Joint map of the --onto file.
@@ -405,7 +410,7 @@ pub struct FitArgs {
 
 #[derive(Args)]
 pub struct RenderArgs {
-    /// BVH or glTF motion.
+    /// BVH, glTF or FBX motion.
     pub input: PathBuf,
     #[arg(long)]
     pub out: PathBuf,

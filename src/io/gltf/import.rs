@@ -7,6 +7,7 @@ use std::path::Path;
 
 use glam::{Quat, Vec3};
 
+use crate::io::{AnimationInfo, AnimationPick};
 use crate::motion::skeleton::Motion;
 
 #[derive(Debug, thiserror::Error)]
@@ -69,6 +70,42 @@ pub fn load(path: &Path, fps: Option<f32>) -> Result<Motion, GltfImportError> {
     load_with_rate(path, fps).map(|(m, _)| m)
 }
 
+/// The animations of a glTF file: name (or "animation N" for an unnamed
+/// one), frames at its rate, and that rate (its keys' own when uniform).
+pub fn animations(path: &Path) -> Result<Vec<AnimationInfo>, GltfImportError> {
+    let p = path.display().to_string();
+    let bytes = std::fs::read(path).map_err(|e| GltfImportError::Io(p.clone(), e.to_string()))?;
+    let g = parse_document(&bytes, &p)?;
+    let buffers = read_buffers(&g, &p, Some(path.parent().unwrap_or(Path::new("."))))?;
+    let out = crate::catch_quietly(std::panic::AssertUnwindSafe(|| {
+        g.animations()
+            .map(|a| {
+                let tracks: Vec<Vec<f32>> =
+                    a.channels().filter_map(|ch| ch.reader(|b| buffers.get(b.index()).map(|v| v.as_slice())).read_inputs().map(|i| i.collect())).collect();
+                let duration = tracks.iter().flatten().cloned().fold(0f32, f32::max);
+                let fps = uniform_rate(tracks.iter().map(Vec::as_slice)).map_or(DEFAULT_FPS, |f| (f * 1000.0).round() / 1000.0);
+                let frames = (f64::from(duration) * f64::from(fps) + 1e-3).floor().clamp(0.0, 1e9) as usize + 1;
+                AnimationInfo { name: animation_name(&a), frames, fps }
+            })
+            .collect()
+    }));
+    out.map_err(|panic| GltfImportError::Malformed(p, format!("the glTF reader failed: {}", crate::panic_message(panic.as_ref()))))
+}
+
+/// An animation's name in the file, or "animation N" when it has none.
+fn animation_name(a: &gltf::Animation) -> String {
+    a.name().filter(|n| !n.is_empty()).map_or_else(|| format!("animation {}", a.index()), String::from)
+}
+
+/// [`load_with_rate`] of the animation `pick` names.
+pub fn load_animation(path: &Path, fps: Option<f32>, pick: &AnimationPick) -> Result<(Motion, KeyRate), GltfImportError> {
+    let p = path.display().to_string();
+    let bytes = std::fs::read(path).map_err(|e| GltfImportError::Io(p.clone(), e.to_string()))?;
+    let g = parse_document(&bytes, &p)?;
+    let buffers = read_buffers(&g, &p, Some(path.parent().unwrap_or(Path::new("."))))?;
+    motion_of_animation(&g, &buffers, &p, fps, pick)
+}
+
 /// Reads a .glb or .gltf (buffers embedded, as data: URIs, or in files beside
 /// it): the one skin becomes the skeleton, its animation the clip (LINEAR and
 /// STEP keys; CUBICSPLINE is refused), sampled at `fps`, or without one at
@@ -102,7 +139,28 @@ pub(super) fn parse_document(bytes: &[u8], p: &str) -> Result<gltf::Gltf, GltfIm
 
 /// The clip in a parsed document whose buffers are `buffers` ([`parse_with_rate`]).
 pub(super) fn motion_of(g: &gltf::Gltf, buffers: &[Vec<u8>], p: &str, fps: Option<f32>) -> Result<(Motion, KeyRate), GltfImportError> {
+    motion_of_animation(g, buffers, p, fps, &AnimationPick::First)
+}
+
+/// [`motion_of`] with the animation `pick` names (a file without any gives
+/// its rest pose).
+pub(super) fn motion_of_animation(
+    g: &gltf::Gltf,
+    buffers: &[Vec<u8>],
+    p: &str,
+    fps: Option<f32>,
+    pick: &AnimationPick,
+) -> Result<(Motion, KeyRate), GltfImportError> {
     let p = p.to_string();
+    let names: Vec<String> = g.animations().map(|a| animation_name(&a)).collect();
+    let chosen = match pick.find(&names) {
+        Some(i) => g.animations().nth(i),
+        None if names.is_empty() && *pick == AnimationPick::First => None,
+        None => {
+            let have = if names.is_empty() { "none".to_string() } else { names.join(", ") };
+            return Err(GltfImportError::Unsupported(p, format!("no animation {pick} in the file (it has: {have})")));
+        }
+    };
     let unsupported = |m: &str| GltfImportError::Unsupported(p.clone(), m.to_string());
     let skins: Vec<_> = g.skins().collect();
     match skins.len() {
@@ -222,7 +280,7 @@ pub(super) fn motion_of(g: &gltf::Gltf, buffers: &[Vec<u8>], p: &str, fps: Optio
     chains.iter().flatten().for_each(|&a| above[a] = true);
     let mut above_rot: std::collections::HashMap<usize, Keyed<Quat>> = Default::default();
     let mut above_pos: std::collections::HashMap<usize, Keyed<Vec3>> = Default::default();
-    if let Some(anim) = g.animations().next() {
+    if let Some(anim) = chosen {
         for ch in anim.channels() {
             // The gltf crate's readers unwrap what its validation let
             // through (an unknown target path, fuzzing found): their panics

@@ -7,5 +7,5 @@ mod import;
 mod onto;
 
 pub use export::{GltfError, save_glb, to_glb};
-pub use import::{DEFAULT_FPS, GltfImportError, KeyRate, MAX_SAMPLES, load, load_with_rate, parse_with_rate};
+pub use import::{DEFAULT_FPS, GltfImportError, KeyRate, MAX_SAMPLES, animations, load, load_animation, load_with_rate, parse_with_rate};
 pub use onto::{OntoError, reanimated_glb, save_onto};
