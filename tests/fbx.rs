@@ -189,3 +189,64 @@ fn quaternions_of_a_take_stay_on_one_hemisphere() {
         assert!(back.rot(f, 1).dot(back.rot(f - 1, 1)) > 0.0, "frame {f} flips");
     }
 }
+
+/// The prior's rig (a sampled clip) renamed as a HumanIK character, with IK
+/// control bones beside the hips under the root: every role is found.
+#[test]
+fn a_humanik_character_with_ik_control_bones_maps_all_roles() {
+    let prior = nemf::model::prior::Prior::load_default().expect("shipped model");
+    let mut m = nemf::edit::sample::sample(&prior, 20, 30.0, 3).unwrap();
+    let hik = |n: &str| -> String {
+        let side = |s: &str| if s == "L" { "Left" } else { "Right" };
+        let name = match n.split_once('_') {
+            Some(("Shoulder", s)) => format!("{}Shoulder", side(s)),
+            Some(("UpperArm", s)) => format!("{}Arm", side(s)),
+            Some(("LowerArm", s)) => format!("{}ForeArm", side(s)),
+            Some(("Hand", s)) => format!("{}Hand", side(s)),
+            Some(("UpperLeg", s)) => format!("{}UpLeg", side(s)),
+            Some(("LowerLeg", s)) => format!("{}Leg", side(s)),
+            Some(("Foot", s)) => format!("{}Foot", side(s)),
+            Some(("Toes", s)) => format!("{}ToeBase", side(s)),
+            _ => match n {
+                "joint_Root" => "Reference".into(),
+                "Chest" => "Spine1".into(),
+                other => other.into(),
+            },
+        };
+        format!("Character1_{name}")
+    };
+    for j in &mut m.skeleton.joints {
+        j.name = hik(&j.name);
+    }
+    // IK helpers: children of the root, standing where the feet and hands are.
+    let nj = m.joints();
+    let root = m.skeleton.joints.iter().position(|j| j.parent.is_none()).unwrap();
+    let w = m.fk();
+    for (name, at) in [("LeftFootIK", "Character1_LeftFoot"), ("RightFootIK", "Character1_RightFoot"), ("LeftHandIK_Ctrl", "Character1_LeftHand")] {
+        let a = m.skeleton.find(at).unwrap();
+        let off = w.frame_positions(0)[a] - w.frame_positions(0)[root];
+        m.skeleton.joints.push(nemf::motion::Joint { name: name.into(), parent: Some(root), offset: off, channels: vec![] });
+    }
+    let k = m.joints();
+    let (mut rot, mut tr) = (Vec::new(), Vec::new());
+    for f in 0..m.frames() {
+        rot.extend_from_slice(&m.rotations[f * nj..(f + 1) * nj]);
+        tr.extend_from_slice(&m.translations[f * nj..(f + 1) * nj]);
+        for j in nj..k {
+            rot.push(Quat::IDENTITY);
+            tr.push(m.skeleton.joints[j].offset);
+        }
+    }
+    (m.rotations, m.translations) = (rot, tr);
+    let dir = tempfile::tempdir().unwrap();
+    let p = write(dir.path(), "character.fbx", &ascii(&[("Take 001", &m)], Extras::default()));
+    let back = nemf::io::load_motion(&p, None).unwrap();
+    assert_eq!(back.joints(), k);
+    let map = nemf::rig::JointMap::detect(&back.skeleton);
+    assert_eq!(map.roles.len(), 21, "roles found: {:?}", map.roles);
+    for (_, &j) in &map.roles {
+        let name = &back.skeleton.joints[j].name;
+        assert!(!name.contains("IK"), "an IK helper got a role: {name}");
+    }
+    assert!(max_world_diff(&back, &m, Vec3::ZERO, 1.0) < 1e-2);
+}

@@ -1,7 +1,8 @@
 //! ASCII FBX 7.4 files written from synthetic clips, for the FBX reader's
 //! tests: a skeleton of LimbNode models (each joint's rest translation as
 //! its `Lcl Translation`), one animation stack per take with a rotation
-//! curve node per joint and a translation curve node on the root, and
+//! curve node per joint and a translation curve node on the root (and on
+//! every joint whose translation moves), and
 //! optionally a quad mesh (skinned to the first two joints, or unskinned).
 
 use std::fmt::Write as _;
@@ -121,7 +122,8 @@ pub fn ascii(takes: &[(&str, &Motion)], extras: Extras) -> String {
             let times: Vec<i64> = (0..n).map(|f| (f as f64 / f64::from(m.fps) * KTIME as f64).round() as i64).collect();
             for j in 0..m.joints() {
                 let mut channels: Vec<(&str, Vec<[f64; 3]>)> = vec![("R", (0..n).map(|f| euler_deg(m.rot(f, j))).collect())];
-                if m.skeleton.joints[j].parent.is_none() {
+                let moves = (0..n).any(|f| (m.trans(f, j) - m.skeleton.joints[j].offset).length() > 1e-6);
+                if m.skeleton.joints[j].parent.is_none() || moves {
                     channels.push(("T", (0..n).map(|f| m.trans(f, j).to_array().map(f64::from)).collect()));
                 }
                 for (kind, values) in channels {
