@@ -244,7 +244,7 @@ fn a_humanik_character_with_ik_control_bones_maps_all_roles() {
     assert_eq!(back.joints(), k);
     let map = nemf::rig::JointMap::detect(&back.skeleton);
     assert_eq!(map.roles.len(), 21, "roles found: {:?}", map.roles);
-    for (_, &j) in &map.roles {
+    for &j in map.roles.values() {
         let name = &back.skeleton.joints[j].name;
         assert!(!name.contains("IK"), "an IK helper got a role: {name}");
     }
