@@ -108,6 +108,58 @@ fn pixels_show_the_figure_where_its_joints_project() {
     assert!(lit > 500 && (lit as f64) < 0.5 * (w * h) as f64, "lit pixels: {lit}");
 }
 
+/// The body skinned on the GPU stands where skinning on the CPU (the plain
+/// reference) puts its vertices: every sampled vertex's pixel is lit.
+#[test]
+fn the_skinned_body_is_drawn_where_cpu_skinning_puts_it() {
+    let Some(mut off) = offscreen() else { return };
+    let m = common::walk(30, 30.0);
+    let world = m.fk();
+    let body = std::sync::Arc::new(nemf::motion::mesh::mannequin(&m));
+    let (w, h) = (400u32, 300u32);
+    let mut cam = OrbitCamera::default();
+    let (lo, hi) = figure::bounds(&world, [12]);
+    cam.frame(lo, hi);
+    let matrices = cam.matrices(w as f32 / h as f32);
+    let mut scene = Scene::new(matrices);
+    scene.background = [0.0, 0.0, 0.0, 1.0];
+    let height = figure::character_height(&m);
+    figure::add_character(&mut scene, &m, &world, 12, height, &FigureStyle::default(), Some(&body), figure::Show::Mesh);
+    assert_eq!(scene.bodies.len(), 1);
+    let img = off.render(&scene, w, h).expect("render");
+    let skinned = body.skin(&scene.bodies[0].skin);
+    // Lit within a pixel of where the vertex projects (a silhouette vertex
+    // sits on the body's edge).
+    let lit = |p: Vec3| {
+        let q = matrices.view_proj.project_point3(p);
+        let (x, y) = (((q.x * 0.5 + 0.5) * w as f32) as i32, ((0.5 - q.y * 0.5) * h as f32) as i32);
+        (-1..=1).any(|dx| {
+            (-1..=1).any(|dy| {
+                let c = img.get_pixel((x + dx).clamp(0, w as i32 - 1) as u32, (y + dy).clamp(0, h as i32 - 1) as u32);
+                c.0[0] as u32 + c.0[1] as u32 + c.0[2] as u32 > 60
+            })
+        })
+    };
+    let sample: Vec<Vec3> = skinned.iter().step_by(7).copied().collect();
+    let covered = sample.iter().filter(|p| lit(**p)).count();
+    assert!(covered as f64 >= 0.97 * sample.len() as f64, "{covered} of {} skinned vertices land on the drawn body", sample.len());
+    // Bones alone draw much less of the image than the body.
+    let mut bones = Scene::new(matrices);
+    bones.background = [0.0, 0.0, 0.0, 1.0];
+    figure::add_character(&mut bones, &m, &world, 12, height, &FigureStyle::default(), Some(&body), figure::Show::Bones);
+    assert!(bones.bodies.is_empty());
+    let count = |img: &image::RgbaImage| img.pixels().filter(|p| p.0[0] > 10 || p.0[1] > 10 || p.0[2] > 10).count();
+    let (n_body, n_bones) = (count(&img), count(&off.render(&bones, w, h).expect("render")));
+    assert!(n_body as f64 > 1.5 * n_bones as f64, "body {n_body} px, bones {n_bones} px");
+    // Another frame moves the body.
+    let mut later = Scene::new(matrices);
+    later.background = [0.0, 0.0, 0.0, 1.0];
+    figure::add_character(&mut later, &m, &world, 27, height, &FigureStyle::default(), Some(&body), figure::Show::Mesh);
+    let img2 = off.render(&later, w, h).expect("render");
+    let moved = img.pixels().zip(img2.pixels()).filter(|(a, b)| a.0.iter().zip(b.0.iter()).any(|(x, y)| x.abs_diff(*y) > 40)).count();
+    assert!(moved > 300, "frames 12 and 27 differ in {moved} pixels");
+}
+
 #[test]
 fn contact_sheet_has_one_tile_per_sampled_frame() {
     let Some(mut off) = offscreen() else { return };
@@ -173,4 +225,24 @@ fn render_cli_writes_pngs_and_rejects_bad_requests() {
         assert!(err.contains(needle), "{args:?}: {err}");
         assert!(!bad.exists());
     }
+}
+
+#[test]
+fn render_draws_the_body_by_default_and_the_bones_with_bones() {
+    if offscreen().is_none() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let clip = dir.path().join("walk.bvh");
+    nemf::motion::bvh::save(&common::walk(30, 30.0), &clip, None).unwrap();
+    let (body, bones) = (dir.path().join("body.png"), dir.path().join("bones.png"));
+    for (out, extra) in [(&body, None), (&bones, Some("--bones"))] {
+        let mut args = vec!["render", clip.to_str().unwrap(), "--out", out.to_str().unwrap(), "--frame", "10", "--width", "320", "--height", "180"];
+        args.extend(extra);
+        let o = nemf(&args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let (a, b) = (image::open(&body).unwrap().to_rgba8(), image::open(&bones).unwrap().to_rgba8());
+    let differ = a.pixels().zip(b.pixels()).filter(|(x, y)| x.0.iter().zip(y.0.iter()).any(|(p, q)| p.abs_diff(*q) > 40)).count();
+    assert!(differ > 800, "the body and the bones differ in {differ} pixels");
 }

@@ -49,6 +49,8 @@ pub struct ViewInput<'a> {
     pub root: usize,
     pub path: &'a [[f32; 2]],
     pub editable: bool,
+    /// The character's skinned body (drawn as `Viewport::show` says).
+    pub body: Option<Arc<crate::motion::mesh::SkinnedMesh>>,
 }
 
 enum Backend {
@@ -64,6 +66,8 @@ type SharedEguiRenderer = egui::mutex::RwLock<eframe::egui_wgpu::Renderer>;
 pub struct Viewport {
     pub camera: OrbitCamera,
     pub follow: bool,
+    /// View → Mesh / Bones / Both.
+    pub show: figure::Show,
     pub tool: Tool,
     backend: Option<Backend>,
     renderer: Option<Renderer>,
@@ -91,6 +95,7 @@ impl Viewport {
         Viewport {
             camera: OrbitCamera::default(),
             follow: false,
+            show: figure::Show::default(),
             tool: Tool::Grab,
             backend,
             renderer: None,
@@ -154,9 +159,21 @@ impl Viewport {
         scene.polyline(&figure::root_path(input.world, input.root, 0..input.world.frames(), lift), 2.0, palette::PATH);
         let sketch: Vec<Vec3> = input.path.iter().map(|p| Vec3::new(p[0], lift * 2.0, p[1])).collect();
         scene.polyline(&sketch, 3.0, palette::SKETCH);
-        figure::add_frame(&mut scene, input.motion, input.world, input.frame, height, &FigureStyle { selected: input.selected, ..FigureStyle::default() });
+        let body = input.body.as_ref();
+        figure::add_character(
+            &mut scene,
+            input.motion,
+            input.world,
+            input.frame,
+            height,
+            &FigureStyle { selected: input.selected, ..FigureStyle::default() },
+            body,
+            self.show,
+        );
         for (m, w, f) in &input.ghosts {
-            figure::add_frame(&mut scene, m, w, *f, height, &FigureStyle::ghost(palette::KEY_GHOST));
+            // A ghost is drawn with the body only when it is on the body's skeleton.
+            let b = body.filter(|b| b.inverse_bind.len() == m.joints());
+            figure::add_character(&mut scene, m, w, *f, height, &FigureStyle::ghost(palette::KEY_GHOST), b, self.show);
         }
         scene
     }

@@ -6,6 +6,7 @@ use serde::Serialize;
 use super::args::RenderArgs;
 use super::{say, say_json};
 use nemf::motion::Motion;
+use nemf::render::figure::Show;
 use nemf::render::sheet::{self, Offscreen, Posed};
 
 /// The `--json` line of `nemf render`.
@@ -58,8 +59,12 @@ pub fn render(r: RenderArgs) -> Result<()> {
     let t0 = std::time::Instant::now();
     let mut off = Offscreen::new()?;
     let setup_ms = t0.elapsed().as_secs_f64() * 1e3;
-    let posed = Posed::new(&main);
-    let posed_cmp = compare.as_ref().map(Posed::new);
+    fn dress(m: &Motion, bones: bool) -> Posed<'_> {
+        let p = Posed::new(m);
+        if bones { p } else { p.with_body(std::sync::Arc::new(nemf::motion::mesh::mannequin(m)), Show::Mesh) }
+    }
+    let posed = dress(&main, r.bones);
+    let posed_cmp = compare.as_ref().map(|c| dress(c, r.bones));
     let frames: Vec<usize> = (0..main.frames()).step_by(r.every).collect();
     let t1 = std::time::Instant::now();
     let img = if r.sheet {

@@ -376,6 +376,12 @@ pub struct RenderBench {
     pub frame_ms_median: f64,
     /// The same without the readback (what the studio's viewport pays per frame).
     pub frame_ms_no_readback_median: f64,
+    /// Vertices of the skinned body of the mesh frames.
+    pub mesh_vertices: usize,
+    /// Frames with that body skinned on the GPU, and with its bones alone
+    /// (no readback; the body's frames include its shadows and picked joint).
+    pub mesh_frame_ms_median: f64,
+    pub bones_frame_ms_median: f64,
 }
 
 /// Renders frames of the bundled rest pose walking in place (the model's rest
@@ -410,11 +416,28 @@ pub fn render(width: u32, height: u32, frames: usize) -> Result<RenderBench, cra
         target.read(&gpu.device, &gpu.queue)?;
         with.push(t.elapsed().as_secs_f64() * 1e3);
     }
+    // The same frames with a skinned body of about 20 000 vertices, and
+    // with its bones alone, without readback: what the viewport draws.
+    let body = std::sync::Arc::new(crate::motion::mesh::mannequin_with(&m, 32, 30));
+    let dressed = Posed::new(&m).with_body(body.clone(), crate::render::figure::Show::Mesh);
+    let (mut mesh, mut bones) = (Vec::new(), Vec::new());
+    for i in 0..frames {
+        for (posed, out) in [(&dressed, &mut mesh), (&posed, &mut bones)] {
+            let scene = sheet::frame_scene(posed, None, i % m.frames(), width as f32 / height as f32);
+            let t = Instant::now();
+            renderer.render(&gpu.device, &gpu.queue, &target, &scene);
+            let _ = gpu.device.poll(wgpu::PollType::Wait { submission_index: None, timeout: Some(std::time::Duration::from_secs(30)) });
+            out.push(t.elapsed().as_secs_f64() * 1e3);
+        }
+    }
     let median = |v: &mut Vec<f64>| {
         v.sort_by(f64::total_cmp);
         v[v.len() / 2]
     };
     Ok(RenderBench {
+        mesh_vertices: body.vertices.len(),
+        mesh_frame_ms_median: median(&mut mesh),
+        bones_frame_ms_median: median(&mut bones),
         adapter: gpu.adapter.clone(),
         width,
         height,

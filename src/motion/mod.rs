@@ -5,6 +5,7 @@ pub mod dataset;
 pub mod features;
 pub mod ik;
 pub mod interp;
+pub mod mesh;
 pub mod rotation;
 pub mod skeleton;
 pub mod units;

@@ -1,9 +1,24 @@
-//! Turns a posed skeleton into scene primitives: bones, joints, shadows, paths.
+//! Turns a posed skeleton into scene primitives: bones, joints, the
+//! character's skinned body, shadows, paths.
+
+use std::sync::Arc;
 
 use glam::{Mat4, Vec3};
 
-use super::scene::{MeshInstance, Scene, ShadowInstance, Shape, bone_matrix, palette};
+use super::scene::{Body, MeshInstance, Scene, ShadowInstance, Shape, bone_matrix, palette};
+use crate::motion::mesh::{SkinnedMesh, joint_matrices};
 use crate::motion::skeleton::{Motion, Skeleton, WorldPose};
+
+/// What of a character is drawn (View → Mesh / Bones / Both).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum Show {
+    /// The skinned body (the selected joint still marked).
+    #[default]
+    Mesh,
+    Bones,
+    /// The body with the bones drawn over it (x-ray).
+    Both,
+}
 
 #[derive(Clone, Copy, Debug)]
 pub struct FigureStyle {
@@ -101,6 +116,46 @@ pub fn add_pose(scene: &mut Scene, skel: &Skeleton, joints: &[Vec3], ends: &[Vec
                 let radius = height * (0.06 + 0.12 * above);
                 scene.shadows.push(ShadowInstance { disc: [p.x, floor + height * 1e-3, p.z, radius], params: [strength, 0.0, 0.0, 0.0] });
             }
+        }
+    }
+}
+
+/// Adds frame `f` as `show` says: the skinned `body` (tinted by
+/// `style.body` when the style is not the default one, translucent for
+/// ghosts), the bones, or both with the bones seen through the body. Without
+/// a body the bones are drawn whatever `show` says.
+#[allow(clippy::too_many_arguments)]
+pub fn add_character(
+    scene: &mut Scene,
+    m: &Motion,
+    world: &WorldPose,
+    f: usize,
+    height: f32,
+    style: &FigureStyle,
+    body: Option<&Arc<SkinnedMesh>>,
+    show: Show,
+) {
+    let Some(mesh) = body.filter(|_| show != Show::Bones && world.frames() > f) else {
+        return add_frame(scene, m, world, f, height, style);
+    };
+    let tint =
+        if style.body == palette::BODY { [1.0, 1.0, 1.0, 1.0] } else { [style.body[0] / 0.62, style.body[1] / 0.66, style.body[2] / 0.72, style.body[3]] };
+    scene.bodies.push(Body { mesh: mesh.clone(), skin: mesh.skin_matrices(&joint_matrices(world, f)), tint });
+    let ghost = style.body[3] < 0.999;
+    if ghost {
+        return;
+    }
+    // Shadows and the bones (over the body, or only the selected joint).
+    let mut bones = Scene::new(scene.camera);
+    bones.floor = scene.floor;
+    add_frame(&mut bones, m, world, f, height, style);
+    scene.shadows.extend(bones.shadows);
+    let xray = |c: [f32; 4]| [c[0], c[1], c[2], 0.85];
+    for mut mi in bones.meshes {
+        let selected = mi.color == palette::SELECTED;
+        if show == Show::Both || selected {
+            mi.color = if selected { mi.color } else { xray(mi.color) };
+            scene.xray.push(mi);
         }
     }
 }

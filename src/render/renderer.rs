@@ -7,6 +7,7 @@ use super::pipelines::grid::GridPipeline;
 use super::pipelines::line::LinePipeline;
 use super::pipelines::mesh::MeshPipeline;
 use super::pipelines::shadow::ShadowPipeline;
+use super::pipelines::skinned::SkinnedPipeline;
 use super::pipelines::{Globals, PipelineContext};
 use super::scene::Scene;
 use super::target::RenderTarget;
@@ -16,6 +17,7 @@ pub struct Renderer {
     globals: wgpu::Buffer,
     globals_group: wgpu::BindGroup,
     mesh: MeshPipeline,
+    skinned: SkinnedPipeline,
     grid: GridPipeline,
     shadow: ShadowPipeline,
     line: LinePipeline,
@@ -47,13 +49,15 @@ impl Renderer {
             globals,
             globals_group,
             mesh: MeshPipeline::new(&cx),
+            skinned: SkinnedPipeline::new(&cx),
             grid: GridPipeline::new(&cx),
             shadow: ShadowPipeline::new(&cx),
             line: LinePipeline::new(&cx),
         }
     }
 
-    /// Records and submits one frame. Order: floor, shadows, solid figures, lines, ghosts.
+    /// Records and submits one frame. Order: floor, shadows, solid figures
+    /// and bodies, lines, ghosts, bones seen through bodies.
     pub fn render(&mut self, device: &wgpu::Device, queue: &wgpu::Queue, target: &RenderTarget, scene: &Scene) {
         let floor = scene.floor;
         let (grid, center) = match floor {
@@ -72,7 +76,8 @@ impl Renderer {
             viewport: [target.width as f32, target.height as f32, 0.0, 0.0],
         };
         queue.write_buffer(&self.globals, 0, bytemuck::bytes_of(&g));
-        self.mesh.prepare(device, queue, &scene.meshes);
+        self.mesh.prepare(device, queue, &scene.meshes, &scene.xray);
+        self.skinned.prepare(device, queue, &scene.bodies);
         self.shadow.prepare(device, queue, &scene.shadows);
         self.line.prepare(device, queue, &scene.lines);
 
@@ -92,8 +97,11 @@ impl Renderer {
             }
             self.shadow.draw(&mut pass);
             self.mesh.draw_opaque(&mut pass);
+            self.skinned.draw_opaque(&mut pass);
             self.line.draw(&mut pass);
+            self.skinned.draw_translucent(&mut pass);
             self.mesh.draw_translucent(&mut pass);
+            self.mesh.draw_xray(&mut pass);
         }
         queue.submit(Some(enc.finish()));
     }

@@ -19,6 +19,16 @@ pub struct MeshInstance {
     pub color: [f32; 4],
 }
 
+/// A character's skinned mesh in one pose.
+#[derive(Clone, Debug)]
+pub struct Body {
+    pub mesh: std::sync::Arc<crate::motion::mesh::SkinnedMesh>,
+    /// Skin matrices (joint world × inverse bind), one per skeleton joint.
+    pub skin: Vec<Mat4>,
+    /// Multiplies the material's colour; alpha < 1 is drawn with the ghosts.
+    pub tint: [f32; 4],
+}
+
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Pod, Zeroable)]
 pub struct ShadowInstance {
@@ -53,13 +63,25 @@ pub struct Scene {
     pub background: [f32; 4],
     pub floor: Option<Floor>,
     pub meshes: Vec<MeshInstance>,
+    /// Drawn over everything (bones seen through the body).
+    pub xray: Vec<MeshInstance>,
+    pub bodies: Vec<Body>,
     pub shadows: Vec<ShadowInstance>,
     pub lines: Vec<LineInstance>,
 }
 
 impl Scene {
     pub fn new(camera: CameraMatrices) -> Scene {
-        Scene { camera, background: [0.055, 0.06, 0.07, 1.0], floor: None, meshes: Vec::new(), shadows: Vec::new(), lines: Vec::new() }
+        Scene {
+            camera,
+            background: [0.055, 0.06, 0.07, 1.0],
+            floor: None,
+            meshes: Vec::new(),
+            xray: Vec::new(),
+            bodies: Vec::new(),
+            shadows: Vec::new(),
+            lines: Vec::new(),
+        }
     }
 
     /// A floor around `center` sized for a character `height` units tall

@@ -6,7 +6,7 @@
 use glam::{Vec2, Vec3};
 
 use super::camera::OrbitCamera;
-use super::figure::{self, FigureStyle};
+use super::figure::{self, FigureStyle, Show};
 use super::scene::{Scene, palette};
 use super::{Gpu, RenderError, RenderTarget, Renderer};
 use crate::motion::skeleton::{Motion, WorldPose};
@@ -18,6 +18,9 @@ pub struct Posed<'a> {
     pub height: f32,
     pub floor: f32,
     pub root: usize,
+    /// The character's skinned body, drawn as `show` says.
+    pub body: Option<std::sync::Arc<crate::motion::mesh::SkinnedMesh>>,
+    pub show: Show,
 }
 
 impl<'a> Posed<'a> {
@@ -33,7 +36,18 @@ impl<'a> Posed<'a> {
         if !floor.is_finite() {
             floor = 0.0;
         }
-        Posed { motion, world, height, floor, root: figure::root_joint(motion) }
+        Posed { motion, world, height, floor, root: figure::root_joint(motion), body: None, show: Show::Bones }
+    }
+
+    /// Drawn with this body, as `show` says.
+    pub fn with_body(mut self, body: std::sync::Arc<crate::motion::mesh::SkinnedMesh>, show: Show) -> Posed<'a> {
+        self.body = Some(body);
+        self.show = show;
+        self
+    }
+
+    fn add(&self, scene: &mut Scene, f: usize, style: &FigureStyle) {
+        figure::add_character(scene, self.motion, &self.world, f.min(self.world.frames().saturating_sub(1)), self.height, style, self.body.as_ref(), self.show);
     }
 
     fn root(&self, f: usize) -> Vec3 {
@@ -102,9 +116,9 @@ pub fn frame_scene(main: &Posed, compare: Option<&Posed>, f: usize, aspect: f32)
     let lift = main.floor + main.height * 2e-3;
     scene.polyline(&figure::root_path(&main.world, main.root, 0..main.world.frames(), lift), 2.0, palette::PATH);
     if let Some(c) = compare {
-        figure::add_frame(&mut scene, c.motion, &c.world, f.min(c.world.frames() - 1), c.height, &style(true, true));
+        c.add(&mut scene, f, &style(true, true));
     }
-    figure::add_frame(&mut scene, main.motion, &main.world, f, main.height, &style(compare.is_some(), false));
+    main.add(&mut scene, f, &style(compare.is_some(), false));
     scene
 }
 
@@ -137,17 +151,10 @@ pub fn onion_scene(main: &Posed, compare: Option<&Posed>, frames: &[usize], aspe
         let fade = |c: [f32; 4]| [c[0] * (0.45 + 0.55 * t), c[1] * (0.45 + 0.55 * t), c[2] * (0.45 + 0.55 * t), 1.0];
         if let Some(c) = compare {
             let s = style(true, true);
-            figure::add_frame(
-                &mut scene,
-                c.motion,
-                &c.world,
-                f.min(c.world.frames() - 1),
-                c.height,
-                &FigureStyle { body: fade(s.body), joint: fade(s.joint), ..s },
-            );
+            c.add(&mut scene, f, &FigureStyle { body: fade(s.body), joint: fade(s.joint), ..s });
         }
         let s = style(compare.is_some(), false);
-        figure::add_frame(&mut scene, main.motion, &main.world, f, main.height, &FigureStyle { body: fade(s.body), joint: fade(s.joint), ..s });
+        main.add(&mut scene, f, &FigureStyle { body: fade(s.body), joint: fade(s.joint), ..s });
     }
     scene
 }

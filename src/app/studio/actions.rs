@@ -36,6 +36,8 @@ pub enum AppAction {
     SetKeyTolerance(f32),
     SetGhosts(crate::app::document::Ghosts),
     SetFollow(bool),
+    /// View → Mesh / Bones / Both.
+    SetShow(crate::render::figure::Show),
     SetTool(Tool),
     FrameSelected,
     ToggleHelp,
@@ -104,6 +106,7 @@ impl StudioApp {
             AppAction::SetGhosts(g) => self.doc.settings.ghosts = g,
             AppAction::SetLearnedStart(on) => self.doc.settings.learned_start = on,
             AppAction::SetFollow(f) => self.viewport.follow = f,
+            AppAction::SetShow(show) => self.viewport.show = show,
             AppAction::SetTool(t) => self.viewport.tool = t,
             AppAction::FrameSelected => self.frame_selected(),
             AppAction::ToggleHelp => self.show_help = !self.show_help,

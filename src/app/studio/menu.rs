@@ -20,6 +20,7 @@ pub(super) struct MenuState<'a> {
     pub ghosts: crate::app::document::Ghosts,
     pub has_clip: bool,
     pub follow: bool,
+    pub show: crate::render::figure::Show,
     pub tool: Tool,
 }
 
@@ -37,6 +38,7 @@ impl StudioApp {
             ghosts: self.doc.settings.ghosts,
             has_clip: self.doc.active_clip().is_some(),
             follow: self.viewport.follow,
+            show: self.viewport.show,
             tool: self.viewport.tool,
         }
     }
@@ -48,6 +50,16 @@ pub(super) fn menu_bar(ui: &mut egui::Ui, s: &MenuState<'_>) -> Vec<AppAction> {
         ui.menu_button("File", |ui| file_menu(ui, s, &mut out));
         ui.menu_button("Edit", |ui| edit_menu(ui, s, &mut out));
         ui.menu_button("View", |ui| {
+            use crate::render::figure::Show;
+            let mut show = s.show;
+            let a =
+                ui.radio_value(&mut show, Show::Mesh, "Mesh").on_hover_text("the character's skinned body (a generated one for rigs without a mesh)").changed();
+            let b = ui.radio_value(&mut show, Show::Bones, "Bones").changed();
+            let c = ui.radio_value(&mut show, Show::Both, "Both").on_hover_text("the bones drawn over the body").changed();
+            if a || b || c {
+                out.push(AppAction::SetShow(show));
+            }
+            ui.separator();
             let mut follow = s.follow;
             if ui.checkbox(&mut follow, "Follow character").changed() {
                 out.push(AppAction::SetFollow(follow));

@@ -109,6 +109,8 @@ pub struct StudioApp {
     /// An undo step was recorded for the gesture that is still running.
     edit_recorded: bool,
     world_cache: WorldCache,
+    /// Bodies drawn for skeletons, by a hash of the skeleton.
+    bodies: std::collections::HashMap<u64, Arc<crate::motion::mesh::SkinnedMesh>>,
 }
 
 /// Advances playback time, wrapping or stopping at `duration`.
@@ -162,6 +164,7 @@ impl StudioApp {
             pose: pose_edit::PoseState::default(),
             edit_recorded: false,
             world_cache: WorldCache::default(),
+            bodies: Default::default(),
         };
         app.restore_offer = app.autosave.pending_recovery();
         match (opts.file, app.restore_offer.is_some()) {
@@ -342,6 +345,21 @@ impl StudioApp {
     /// Forward kinematics and root joint of a drawn motion, cached per edit.
     fn world_of(&mut self, m: &Arc<Motion>) -> (Arc<WorldPose>, usize) {
         self.world_cache.get(self.generation, m)
+    }
+
+    /// The body drawn for a motion's skeleton: generated from its bones
+    /// (`motion::mesh::mannequin`), made once per skeleton.
+    fn body_of(&mut self, m: &Motion) -> Arc<crate::motion::mesh::SkinnedMesh> {
+        use std::hash::{Hash, Hasher};
+        let mut h = std::collections::hash_map::DefaultHasher::new();
+        for j in &m.skeleton.joints {
+            (&j.name, j.parent, j.offset.to_array().map(f32::to_bits)).hash(&mut h);
+        }
+        let key = h.finish();
+        if self.bodies.len() > 32 {
+            self.bodies.clear();
+        }
+        self.bodies.entry(key).or_insert_with(|| Arc::new(crate::motion::mesh::mannequin(m))).clone()
     }
 
     /// Why work is not being autosaved, while it is not (shown in the status bar).

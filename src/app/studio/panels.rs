@@ -91,8 +91,18 @@ impl StudioApp {
                             }
                         }
                     }
-                    let input =
-                        ViewInput { motion: &m, world: &world, frame, ghosts, selected: self.selected, root, path: &self.doc.path, editable: clip.is_some() };
+                    let body = Some(self.body_of(&m));
+                    let input = ViewInput {
+                        motion: &m,
+                        world: &world,
+                        frame,
+                        ghosts,
+                        selected: self.selected,
+                        root,
+                        path: &self.doc.path,
+                        editable: clip.is_some(),
+                        body,
+                    };
                     self.viewport.ui(ui, Some(&input))
                 }
                 None => self.viewport.ui(ui, None),

@@ -431,6 +431,10 @@ pub struct RenderArgs {
     /// A second motion (e.g. ground truth) drawn in blue beside IN in orange.
     #[arg(long)]
     pub compare: Option<PathBuf>,
+    /// Draw the bones alone (default: the character's skinned mesh, or for
+    /// a rig without one a body generated from its bones).
+    #[arg(long)]
+    pub bones: bool,
     /// Image size; for --sheet the size of one tile.
     #[arg(long)]
     pub width: Option<u32>,

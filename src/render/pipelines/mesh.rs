@@ -19,11 +19,14 @@ struct Shaped {
     count: u32,
     opaque: GrowBuffer,
     translucent: GrowBuffer,
+    xray: GrowBuffer,
 }
 
 pub struct MeshPipeline {
     opaque: wgpu::RenderPipeline,
     translucent: wgpu::RenderPipeline,
+    /// Bones over the body: no depth test, drawn last.
+    xray: wgpu::RenderPipeline,
     bone: Shaped,
     sphere: Shaped,
 }
@@ -38,14 +41,18 @@ impl MeshPipeline {
             Some(wgpu::VertexBufferLayout { array_stride: size_of::<Vertex>() as u64, step_mode: wgpu::VertexStepMode::Vertex, attributes: &attrs_v }),
             Some(wgpu::VertexBufferLayout { array_stride: size_of::<GpuInstance>() as u64, step_mode: wgpu::VertexStepMode::Instance, attributes: &attrs_i }),
         ];
-        let make = |label: &str, translucent: bool| {
+        let make = |label: &str, translucent: bool, xray: bool| {
             cx.device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
                 label: Some(label),
                 layout: Some(&layout),
                 vertex: wgpu::VertexState { module: &module, entry_point: Some("vs_main"), buffers: &buffers, compilation_options: Default::default() },
                 primitive: wgpu::PrimitiveState { cull_mode: Some(wgpu::Face::Back), ..Default::default() },
                 // Ghosts test against the solid figure but do not hide each other.
-                depth_stencil: cx.depth(!translucent),
+                depth_stencil: if xray {
+                    Some(wgpu::DepthStencilState { depth_compare: Some(wgpu::CompareFunction::Always), ..cx.depth(false).expect("a depth state") })
+                } else {
+                    cx.depth(!translucent)
+                },
                 multisample: cx.multisample(),
                 fragment: Some(wgpu::FragmentState {
                     module: &module,
@@ -66,16 +73,18 @@ impl MeshPipeline {
             count: verts.len() as u32,
             opaque: GrowBuffer::new("mesh instances"),
             translucent: GrowBuffer::new("mesh ghost instances"),
+            xray: GrowBuffer::new("mesh x-ray instances"),
         };
         MeshPipeline {
-            opaque: make("mesh opaque", false),
-            translucent: make("mesh translucent", true),
+            opaque: make("mesh opaque", false, false),
+            translucent: make("mesh translucent", true, false),
+            xray: make("mesh x-ray", true, true),
             bone: shaped("bone mesh", meshes::bone()),
             sphere: shaped("sphere mesh", meshes::sphere(12, 18)),
         }
     }
 
-    pub fn prepare(&mut self, device: &wgpu::Device, queue: &wgpu::Queue, items: &[MeshInstance]) {
+    pub fn prepare(&mut self, device: &wgpu::Device, queue: &wgpu::Queue, items: &[MeshInstance], xray: &[MeshInstance]) {
         for (shape, target) in [(Shape::Bone, &mut self.bone), (Shape::Sphere, &mut self.sphere)] {
             let pick = |ghost: bool| -> Vec<GpuInstance> {
                 items
@@ -86,6 +95,9 @@ impl MeshPipeline {
             };
             target.opaque.write(device, queue, &pick(false));
             target.translucent.write(device, queue, &pick(true));
+            let over: Vec<GpuInstance> =
+                xray.iter().filter(|m| m.shape == shape).map(|m| GpuInstance { model: m.model.to_cols_array_2d(), color: m.color }).collect();
+            target.xray.write(device, queue, &over);
         }
     }
 
@@ -95,6 +107,17 @@ impl MeshPipeline {
 
     pub fn draw_translucent(&self, pass: &mut wgpu::RenderPass<'_>) {
         self.draw(pass, true);
+    }
+
+    pub fn draw_xray(&self, pass: &mut wgpu::RenderPass<'_>) {
+        pass.set_pipeline(&self.xray);
+        for s in [&self.bone, &self.sphere] {
+            if let Some(inst) = s.xray.slice() {
+                pass.set_vertex_buffer(0, s.vertices.slice(..));
+                pass.set_vertex_buffer(1, inst);
+                pass.draw(0..s.count, 0..s.xray.len);
+            }
+        }
     }
 
     fn draw(&self, pass: &mut wgpu::RenderPass<'_>, translucent: bool) {

@@ -5,6 +5,7 @@ pub mod grid;
 pub mod line;
 pub mod mesh;
 pub mod shadow;
+pub mod skinned;
 
 use bytemuck::{Pod, Zeroable};
 
