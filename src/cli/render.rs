@@ -59,12 +59,19 @@ pub fn render(r: RenderArgs) -> Result<()> {
     let t0 = std::time::Instant::now();
     let mut off = Offscreen::new()?;
     let setup_ms = t0.elapsed().as_secs_f64() * 1e3;
-    fn dress(m: &Motion, bones: bool) -> Posed<'_> {
-        let p = Posed::new(m);
-        if bones { p } else { p.with_body(std::sync::Arc::new(nemf::motion::mesh::mannequin(m)), Show::Mesh) }
+    // The file's own mesh when it has one (FBX), else a body from the bones.
+    let body_of = |path: &std::path::Path, m: &Motion| -> Result<std::sync::Arc<nemf::motion::mesh::SkinnedMesh>> {
+        let mesh = nemf::io::load_mesh(path)?.filter(|b| b.inverse_bind.len() == m.joints());
+        Ok(std::sync::Arc::new(mesh.unwrap_or_else(|| nemf::motion::mesh::mannequin(m))))
+    };
+    let mut posed = Posed::new(&main);
+    let mut posed_cmp = compare.as_ref().map(Posed::new);
+    if !r.bones {
+        posed = posed.with_body(body_of(&r.input, &main)?, Show::Mesh);
+        if let (Some(p), Some(c), Some(path)) = (posed_cmp.take(), compare.as_ref(), r.compare.as_ref()) {
+            posed_cmp = Some(p.with_body(body_of(path, c)?, Show::Mesh));
+        }
     }
-    let posed = dress(&main, r.bones);
-    let posed_cmp = compare.as_ref().map(|c| dress(c, r.bones));
     let frames: Vec<usize> = (0..main.frames()).step_by(r.every).collect();
     let t1 = std::time::Instant::now();
     let img = if r.sheet {

@@ -132,6 +132,16 @@ pub fn load_all(path: &Path, fps: Option<f32>) -> Result<Vec<(String, Motion)>, 
     })
 }
 
+/// The character's skinned mesh in a file, bound to the skeleton the file's
+/// clips are on (FBX; None for files without one, and for BVH and glTF,
+/// whose bodies are generated from the bones for now).
+pub fn load_mesh(path: &Path) -> Result<Option<crate::motion::mesh::SkinnedMesh>, LoadMotionError> {
+    guarded(path, || match extension(path).as_str() {
+        "fbx" => Ok(fbx::load_mesh(path)?),
+        _ => Ok(None),
+    })
+}
+
 /// Runs a reader; its panic (ours or a dependency's) is an error naming the file.
 fn guarded<T>(path: &Path, read: impl FnOnce() -> Result<T, LoadMotionError>) -> Result<T, LoadMotionError> {
     crate::catch_quietly(std::panic::AssertUnwindSafe(read)).unwrap_or_else(|panic| {

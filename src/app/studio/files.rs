@@ -3,6 +3,7 @@
 //! recent-files list on disk. A bad file shows a message; nothing changes.
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::sync::mpsc::{Receiver, TryRecvError, channel};
 
 use super::StudioApp;
@@ -51,8 +52,9 @@ pub const BACKGROUND_LOAD_BYTES: u64 = 4 << 20;
 
 /// What a file held.
 pub(super) enum Loaded {
-    /// Each animation of the file, with its name in the file.
-    Clips(Vec<(String, Motion)>),
+    /// Each animation of the file, with its name in the file, and the
+    /// character's mesh when the file has one.
+    Clips(Vec<(String, Motion)>, Option<Arc<crate::motion::mesh::SkinnedMesh>>),
     Project(Box<Document>),
 }
 
@@ -76,7 +78,10 @@ fn read_file(path: &Path) -> Result<Loaded, String> {
     if let Some((name, _)) = clips.iter().find(|(_, m)| m.frames() == 0) {
         return Err(format!("{}:0: animation '{name}' has no frames", path.display()));
     }
-    Ok(Loaded::Clips(clips))
+    // A mesh that cannot be read leaves the clips readable: the body is then
+    // generated from the bones.
+    let mesh = crate::io::load_mesh(path).ok().flatten().map(Arc::new);
+    Ok(Loaded::Clips(clips, mesh))
 }
 
 impl StudioApp {
@@ -134,7 +139,12 @@ impl StudioApp {
                 self.files.push_recent(path);
                 self.notice = Some(format!("opened project {name}"));
             }
-            Ok(Loaded::Clips(clips)) => {
+            Ok(Loaded::Clips(clips, mesh)) => {
+                if let (Some(mesh), Some((_, m))) = (mesh, clips.first())
+                    && mesh.inverse_bind.len() == m.joints()
+                {
+                    self.characters.insert(skeleton_key(&m.skeleton), mesh);
+                }
                 let stem = path.file_stem().map(|n| n.to_string_lossy().into_owned()).unwrap_or(name);
                 let count = clips.len();
                 // A file of several animations opens each as a clip, the first shown.
@@ -306,4 +316,15 @@ impl StudioApp {
             Err(e) => self.error = Some(e.to_string()),
         }
     }
+}
+
+/// A hash of a skeleton's joints (names, parents, offsets): which body a
+/// motion is drawn with.
+pub(super) fn skeleton_key(s: &crate::motion::Skeleton) -> u64 {
+    use std::hash::{Hash, Hasher};
+    let mut h = std::collections::hash_map::DefaultHasher::new();
+    for j in &s.joints {
+        (&j.name, j.parent, j.offset.to_array().map(f32::to_bits)).hash(&mut h);
+    }
+    h.finish()
 }

@@ -111,6 +111,8 @@ pub struct StudioApp {
     world_cache: WorldCache,
     /// Bodies drawn for skeletons, by a hash of the skeleton.
     bodies: std::collections::HashMap<u64, Arc<crate::motion::mesh::SkinnedMesh>>,
+    /// Meshes of the characters opened from files, by skeleton.
+    characters: std::collections::HashMap<u64, Arc<crate::motion::mesh::SkinnedMesh>>,
 }
 
 /// Advances playback time, wrapping or stopping at `duration`.
@@ -165,6 +167,7 @@ impl StudioApp {
             edit_recorded: false,
             world_cache: WorldCache::default(),
             bodies: Default::default(),
+            characters: Default::default(),
         };
         app.restore_offer = app.autosave.pending_recovery();
         match (opts.file, app.restore_offer.is_some()) {
@@ -347,15 +350,14 @@ impl StudioApp {
         self.world_cache.get(self.generation, m)
     }
 
-    /// The body drawn for a motion's skeleton: generated from its bones
+    /// The body drawn for a motion's skeleton: the character's mesh from
+    /// its file (FBX), else one generated from its bones
     /// (`motion::mesh::mannequin`), made once per skeleton.
     fn body_of(&mut self, m: &Motion) -> Arc<crate::motion::mesh::SkinnedMesh> {
-        use std::hash::{Hash, Hasher};
-        let mut h = std::collections::hash_map::DefaultHasher::new();
-        for j in &m.skeleton.joints {
-            (&j.name, j.parent, j.offset.to_array().map(f32::to_bits)).hash(&mut h);
+        let key = files::skeleton_key(&m.skeleton);
+        if let Some(b) = self.characters.get(&key) {
+            return b.clone();
         }
-        let key = h.finish();
         if self.bodies.len() > 32 {
             self.bodies.clear();
         }

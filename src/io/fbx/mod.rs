@@ -14,6 +14,10 @@ use std::path::Path;
 
 use glam::{DMat3, DMat4, DQuat, DVec3, Quat, Vec3};
 
+mod mesh;
+
+pub use mesh::load_mesh;
+
 use super::{AnimationInfo, AnimationPick};
 use crate::motion::rotation::{Axis, EulerOrder};
 use crate::motion::skeleton::{Channel, Joint, Motion, Skeleton};
