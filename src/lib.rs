@@ -4,14 +4,16 @@
 //! `atomic_file` (the one way files are replaced on disk) and `parallel`
 //! (how many threads a computation may use, pieces of work on them);
 //! `motion`, the core every other module reads (skeletons, rotations, BVH,
-//! features, datasets, units, SLERP between keys); `io` (glTF), `rig`
-//! (joint maps, retargeting, mirroring) and `render` (the wgpu renderer, no
-//! UI code); `model`, the candle networks, their hand-written kernels and
-//! training; `edit`, the editing tasks (baselines and test-time
-//! optimisation); `eval`, metrics and benchmarks, and `worker`, the thread
-//! that runs model jobs for the UI; `app`, the egui studio; `readers`,
-//! every reader of user bytes by kind of file (what the fuzz targets call).
-//! One import runs back up: `edit` measures feet with `eval::metrics::FootConfig`.
+//! features, datasets, units, SLERP between keys, skinned meshes); `io`
+//! (glTF, FBX), `rig` (joint maps, feet, retargeting, mirroring) and
+//! `render` (the wgpu renderer, no UI code); `model`, the candle networks,
+//! their hand-written kernels (`model::kernels`) and training; `edit`, the
+//! editing tasks (`edit::tasks`, one entry each for any rig; baselines and
+//! test-time optimisation below it); `eval`, metrics and benchmarks, and
+//! `worker`, the thread that runs model jobs for the UI; `app`, the egui
+//! studio; `readers`, every reader of user bytes by kind of file (what the
+//! fuzz targets call). No module imports one after it in this list, and no
+//! two files import each other, directly or round a circle.
 
 pub mod app;
 pub mod atomic_file;

@@ -47,7 +47,7 @@ fn main() -> ExitCode {
         }
     };
     // A forced vector path this CPU lacks is refused before any kernel runs.
-    if let Err(e) = nemf::model::simd::select() {
+    if let Err(e) = nemf::model::kernels::simd::select() {
         eprintln!("error: {e}");
         return ExitCode::from(2);
     }

@@ -157,7 +157,7 @@ fn a_forced_vector_path_the_cpu_lacks_is_refused_by_name() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("NEMF_SIMD=sse9"), "{}", String::from_utf8_lossy(&out.stderr));
     assert!(run("portable").status.success(), "the plain path runs everywhere");
-    for path in [nemf::model::simd::Simd::Avx512, nemf::model::simd::Simd::Avx2, nemf::model::simd::Simd::Neon] {
+    for path in [nemf::model::kernels::simd::Simd::Avx512, nemf::model::kernels::simd::Simd::Avx2, nemf::model::kernels::simd::Simd::Neon] {
         let out = run(path.name());
         if path.supported() {
             assert!(out.status.success(), "{}: {}", path.name(), String::from_utf8_lossy(&out.stderr));

@@ -76,7 +76,7 @@ fn fast_decoding_stays_within_millimetres_of_the_f32_decode() {
             let worst = a.local.iter().zip(&b.local).chain(a.root_orient.iter().zip(&b.root_orient)).map(|(x, y)| angle(*x, *y)).fold(0.0, f32::max);
             assert!(worst < 1.0, "seed {seed}, {fps} fps: rotations differ by up to {worst}°");
             let same = a.local == b.local && a.root_orient == b.root_orient;
-            assert_eq!(!same, nemf::model::bf16gemm::available(), "{fps} fps: the bf16 path taken where the CPU has it, only there");
+            assert_eq!(!same, nemf::model::kernels::bf16gemm::available(), "{fps} fps: the bf16 path taken where the CPU has it, only there");
         }
     }
 }

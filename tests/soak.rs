@@ -15,10 +15,10 @@ use std::time::{Duration, Instant};
 use egui::{Key, Modifiers, Pos2};
 use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
-use nemf::app::document::Ghosts;
 use nemf::app::studio::AppAction;
 use nemf::app::timeline::TimelineAction;
 use nemf::app::{StudioApp, StudioOptions};
+use nemf::render::figure::Show;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
@@ -69,8 +69,17 @@ fn seek(h: &mut Harness<'static, StudioApp>, f: usize) {
     h.state_mut().apply(AppAction::Timeline(TimelineAction::Seek(f)));
 }
 
+/// Undo steps of this round: those still to undo (`depth`) and those undone
+/// that redo gives back (`redoable`). Undo and redo stay inside the round,
+/// so undoing `depth` times at its end returns to its start.
+#[derive(Default)]
+struct Round {
+    depth: usize,
+    redoable: usize,
+}
+
 /// One random action; returns its name.
-fn act(h: &mut Harness<'static, StudioApp>, rng: &mut StdRng) -> &'static str {
+fn act(h: &mut Harness<'static, StudioApp>, rng: &mut StdRng, round: &mut Round) -> &'static str {
     let frames = h.state().doc.active_clip().map_or(1, |c| c.motion.frames());
     let keys: Vec<usize> = h.state().doc.keys.iter().map(|k| k.frame).collect();
     let any_key = |rng: &mut StdRng| (!keys.is_empty()).then(|| keys[rng.gen_range(0..keys.len())]);
@@ -96,11 +105,19 @@ fn act(h: &mut Harness<'static, StudioApp>, rng: &mut StdRng) -> &'static str {
             "move key"
         }
         30..40 => {
-            h.key_press_modifiers(Modifiers::COMMAND, Key::Z);
+            if round.depth > 0 {
+                h.key_press_modifiers(Modifiers::COMMAND, Key::Z);
+                round.depth -= 1;
+                round.redoable += 1;
+            }
             "undo (Ctrl+Z)"
         }
         40..46 => {
-            h.key_press_modifiers(Modifiers::COMMAND | Modifiers::SHIFT, Key::Z);
+            if round.redoable > 0 {
+                h.key_press_modifiers(Modifiers::COMMAND | Modifiers::SHIFT, Key::Z);
+                round.depth += 1;
+                round.redoable -= 1;
+            }
             "redo (Ctrl+Shift+Z)"
         }
         46..53 => {
@@ -145,8 +162,10 @@ fn act(h: &mut Harness<'static, StudioApp>, rng: &mut StdRng) -> &'static str {
             "toggle root"
         }
         78..80 => {
-            h.state_mut().apply(AppAction::SetGhosts([Ghosts::All, Ghosts::Selected, Ghosts::None][rng.gen_range(0..3)]));
-            "ghosts"
+            // A view setting, not an edit (ghosts and the other settings are
+            // not undo steps, so they stay out of the undo invariant).
+            h.state_mut().apply(AppAction::SetShow([Show::Mesh, Show::Bones, Show::Both][rng.gen_range(0..3)]));
+            "mesh/bones"
         }
         80..84 => {
             seek(h, rng.gen_range(0..frames));
@@ -204,23 +223,65 @@ fn random_actions_keep_the_studio_consistent_and_undo_returns_to_the_start() {
     let mut rss = vec![rss_mb()];
     while t0.elapsed() < budget && actions < max_actions {
         settle(&mut h);
-        let start = h.state().doc.clone();
+        let mut start = h.state().doc.clone();
+        let mut states: Vec<(&str, nemf::app::document::Document)> = Vec::new();
+        let mut round = Round::default();
         for _ in 0..30 {
-            let what = act(&mut h, &mut rng);
+            // Until the round's first edit, its start is the document just
+            // before it (a solve landing meanwhile is a take, not an undo step).
+            if round.depth == 0 && round.redoable == 0 {
+                settle(&mut h);
+                start = h.state().doc.clone();
+            }
+            let before = h.state().edits_recorded();
+            let what = act(&mut h, &mut rng, &mut round);
             h.step();
+            let made = (h.state().edits_recorded() - before) as usize;
+            if made > 0 {
+                round.depth += made;
+                round.redoable = 0;
+            }
             actions += 1;
             check(h.state(), what);
+            states.push((what, h.state().doc.clone()));
         }
         settle(&mut h);
         check(h.state(), "round end");
         let end = h.state().doc.clone();
-        // Undo to the round's start (the history holds 200 steps; a round
-        // makes at most 30), then redo to its end.
+        // Undo the round's steps (the history holds 200; a round makes at
+        // most 30 and its own undos stay inside it), then redo them.
         let mut undos = 0;
-        while h.state().doc != start {
-            assert!(undos <= 200, "round {rounds}: 200 undos did not return to the round's start");
+        let mut visited = vec![h.state().doc.clone()];
+        for _ in 0..round.depth {
             h.state_mut().undo();
             undos += 1;
+            visited.push(h.state().doc.clone());
+        }
+        if h.state().doc != start {
+            {
+                // The first action whose document no undo step gives back.
+                let lost = states.iter().position(|(_, d)| !visited.contains(d) && d != &start);
+                eprintln!(
+                    "round {rounds}: actions {:?}; first not restored by undo: {:?}",
+                    states.iter().map(|x| x.0).collect::<Vec<_>>(),
+                    lost.map(|i| (i, states[i].0))
+                );
+                let d = &h.state().doc;
+                let differ: Vec<&str> = [
+                    ("clips", d.clips != start.clips),
+                    ("active", d.active != start.active),
+                    ("keys", d.keys != start.keys),
+                    ("path", d.path != start.path),
+                    ("latent", d.latent != start.latent),
+                    ("settings", d.settings != start.settings),
+                    ("result", d.result != start.result),
+                    ("takes", d.takes != start.takes),
+                ]
+                .into_iter()
+                .filter_map(|(n, x)| x.then_some(n))
+                .collect();
+                panic!("round {rounds}: {undos} undos did not return to the round's start (differs in {differ:?})");
+            }
         }
         check(h.state(), "undone to the round's start");
         for _ in 0..undos {

@@ -9,12 +9,15 @@ pub const DEPTH: usize = 200;
 pub struct History {
     past: Vec<Document>,
     future: Vec<Document>,
+    /// Undo steps recorded so far (never decreases).
+    recorded: u64,
 }
 
 impl History {
     /// Call before changing `doc`.
     pub fn record(&mut self, doc: &Document) {
         self.past.push(doc.clone());
+        self.recorded += 1;
         if self.past.len() > DEPTH {
             self.past.remove(0);
         }
@@ -47,6 +50,12 @@ impl History {
 
     pub fn can_redo(&self) -> bool {
         !self.future.is_empty()
+    }
+
+    /// How many undo steps have been recorded, ever (the soak test tells
+    /// from it which actions were edits).
+    pub fn recorded(&self) -> u64 {
+        self.recorded
     }
 }
 

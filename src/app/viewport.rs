@@ -358,7 +358,7 @@ impl Viewport {
             painter.text(
                 rect.center(),
                 egui::Align2::CENTER_CENTER,
-                "Open a BVH or glTF clip (File > Open, or drop it here)",
+                "Open a BVH, glTF or FBX clip (File > Open, or drop it here)",
                 egui::FontId::proportional(16.0),
                 egui::Color32::GRAY,
             );

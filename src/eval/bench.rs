@@ -114,7 +114,7 @@ pub fn roundtrip(dir: &Path) -> Result<RoundtripBench, dataset::DatasetError> {
 #[derive(Debug, serde::Serialize)]
 pub struct TtoBench {
     /// The kernels' vector path that ran (`NEMF_SIMD`).
-    pub simd: crate::model::simd::Simd,
+    pub simd: crate::model::kernels::simd::Simd,
     /// Where the studio's solves started: the key encoder or SLERP (no encoder).
     pub start: &'static str,
     /// From the key release to the main answer solved, corrected and
@@ -303,7 +303,7 @@ pub fn tto(prior: &crate::model::prior::Prior, frames: usize) -> Result<TtoBench
     // As the studio's worker: the edit starts warm from the answer it changes.
     let (edit_ms, edit_stages, _, _) = converged(prior, &edited, &keys, Some(cache), (frames <= prior.window()).then_some(codes))?;
     Ok(TtoBench {
-        simd: crate::model::simd::level(),
+        simd: crate::model::kernels::simd::level(),
         start: if matches!(prior.keys, crate::model::prior::KeyEncoderState::Ready(_)) { "learned" } else { "slerp" },
         first_answer_ms,
         frames: clip.frames(),
@@ -322,7 +322,7 @@ pub fn tto(prior: &crate::model::prior::Prior, frames: usize) -> Result<TtoBench
 #[derive(Debug, serde::Serialize)]
 pub struct RenavBench {
     /// The kernels' vector path that ran (`NEMF_SIMD`).
-    pub simd: crate::model::simd::Simd,
+    pub simd: crate::model::kernels::simd::Simd,
     /// From the request to the first streamed report.
     pub first_result_ms: f64,
     /// The whole re-navigation the studio runs when a path is drawn (300
@@ -356,7 +356,7 @@ pub fn renav(prior: &crate::model::prior::Prior) -> Result<RenavBench, crate::ed
     let (total, stages) = clock.finish();
     let first = first.unwrap_or(total);
     Ok(RenavBench {
-        simd: crate::model::simd::level(),
+        simd: crate::model::kernels::simd::level(),
         first_result_ms: first,
         converged_ms: total,
         stages,

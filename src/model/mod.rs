@@ -1,8 +1,6 @@
 //! The NeMF prior in candle: networks, losses, training, weights on disk.
 
 pub mod adam;
-pub mod amx;
-pub mod bf16gemm;
 pub mod checkpoint;
 pub mod data;
 pub mod fastdec;
@@ -11,13 +9,12 @@ pub mod fit;
 pub mod fk;
 pub mod gmp;
 pub mod init;
+pub mod kernels;
 pub mod keyenc;
 pub mod latent_prior;
 pub mod loss;
 pub mod nemf;
 pub mod ops;
 pub mod prior;
-pub mod sgemm;
-pub mod simd;
 pub mod skelconv;
 pub mod train;

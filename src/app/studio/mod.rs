@@ -268,6 +268,7 @@ impl StudioApp {
         self.cancel_job();
         if self.history.undo(&mut self.doc) {
             self.changed();
+            self.keep_playhead_inside();
             self.notice = Some("undone".into());
         }
     }
@@ -276,11 +277,26 @@ impl StudioApp {
         self.cancel_job();
         if self.history.redo(&mut self.doc) {
             self.changed();
+            self.keep_playhead_inside();
+        }
+    }
+
+    /// After undo or redo brought back a shorter clip or result, the playhead
+    /// (and a key inserted there) stays on its frames.
+    fn keep_playhead_inside(&mut self) {
+        let last = self.timeline_frames().saturating_sub(1);
+        if self.timeline.frame > last {
+            self.seek(last);
         }
     }
 
     pub fn busy(&self) -> bool {
         self.jobs.busy()
+    }
+
+    /// Undo steps recorded since the studio started.
+    pub fn edits_recorded(&self) -> u64 {
+        self.history.recorded()
     }
 
     /// The motion the running job streams (drawn until its result lands).

@@ -66,7 +66,7 @@ pub struct InbetweenConfig {
     /// (`edit::footlock::clean`, the key frames untouched), last.
     pub foot_cleanup: bool,
     /// Solve keys that walk backwards played backwards
-    /// ([`reverse::travels_backward`]), where they are a forward walk.
+    /// ([`super::reverse::travels_backward`]), where they are a forward walk.
     pub reverse_backward: bool,
     /// The codes of the result this solve replaces (an edited key): tried
     /// beside the fresh start, and used with [`InbetweenConfig::warm_polish`]

@@ -78,7 +78,7 @@ pub struct Solution {
     pub non_finite_at: Option<usize>,
     /// The codes it decodes from (a later edit's warm start).
     pub codes: WarmStart,
-    /// Whether it started from [`InbetweenConfig::warm`].
+    /// Whether it started from [`super::InbetweenConfig::warm`].
     pub warm_started: bool,
 }
 

@@ -159,7 +159,7 @@ impl Fbx {
 }
 
 /// The character's skinned meshes of an FBX file, bound to the skeleton
-/// [`load`] reads from it (None: the file has no mesh that follows it).
+/// [`super::load`] reads from it (None: the file has no mesh that follows it).
 pub fn load_mesh(path: &Path) -> Result<Option<crate::motion::mesh::SkinnedMesh>, FbxError> {
     Ok(Fbx::open(path)?.meshes())
 }

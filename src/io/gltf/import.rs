@@ -7,7 +7,7 @@ use std::path::Path;
 
 use glam::{Quat, Vec3};
 
-use crate::io::{AnimationInfo, AnimationPick};
+use crate::io::AnimationPick;
 use crate::motion::skeleton::Motion;
 
 #[derive(Debug, thiserror::Error)]
@@ -50,7 +50,7 @@ pub const DEFAULT_FPS: f32 = 30.0;
 /// The frame rate of keys on one uniform grid shared by all tracks (within
 /// 1 % of the step), if they are. Tracks of one or two keys (a constant
 /// channel keyed at its ends) say nothing about the grid.
-fn uniform_rate<'a>(tracks: impl Iterator<Item = &'a [f32]>) -> Option<f32> {
+pub(super) fn uniform_rate<'a>(tracks: impl Iterator<Item = &'a [f32]>) -> Option<f32> {
     let mut dt: Option<f32> = None;
     for times in tracks.filter(|t| t.len() >= 3) {
         for w in times.windows(2) {
@@ -70,30 +70,8 @@ pub fn load(path: &Path, fps: Option<f32>) -> Result<Motion, GltfImportError> {
     load_with_rate(path, fps).map(|(m, _)| m)
 }
 
-/// The animations of a glTF file: name (or "animation N" for an unnamed
-/// one), frames at its rate, and that rate (its keys' own when uniform).
-pub fn animations(path: &Path) -> Result<Vec<AnimationInfo>, GltfImportError> {
-    let p = path.display().to_string();
-    let bytes = std::fs::read(path).map_err(|e| GltfImportError::Io(p.clone(), e.to_string()))?;
-    let g = parse_document(&bytes, &p)?;
-    let buffers = read_buffers(&g, &p, Some(path.parent().unwrap_or(Path::new("."))))?;
-    let out = crate::catch_quietly(std::panic::AssertUnwindSafe(|| {
-        g.animations()
-            .map(|a| {
-                let tracks: Vec<Vec<f32>> =
-                    a.channels().filter_map(|ch| ch.reader(|b| buffers.get(b.index()).map(|v| v.as_slice())).read_inputs().map(|i| i.collect())).collect();
-                let duration = tracks.iter().flatten().cloned().fold(0f32, f32::max);
-                let fps = uniform_rate(tracks.iter().map(Vec::as_slice)).map_or(DEFAULT_FPS, |f| (f * 1000.0).round() / 1000.0);
-                let frames = (f64::from(duration) * f64::from(fps) + 1e-3).floor().clamp(0.0, 1e9) as usize + 1;
-                AnimationInfo { name: animation_name(&a), frames, fps }
-            })
-            .collect()
-    }));
-    out.map_err(|panic| GltfImportError::Malformed(p, format!("the glTF reader failed: {}", crate::panic_message(panic.as_ref()))))
-}
-
 /// An animation's name in the file, or "animation N" when it has none.
-fn animation_name(a: &gltf::Animation) -> String {
+pub(super) fn animation_name(a: &gltf::Animation) -> String {
     a.name().filter(|n| !n.is_empty()).map_or_else(|| format!("animation {}", a.index()), String::from)
 }
 

@@ -2,10 +2,12 @@
 //! animation), export back onto the user's own character file, and import
 //! of a skinned file into a clip.
 
+mod animations;
 mod export;
 mod import;
 mod onto;
 
+pub use animations::animations;
 pub use export::{GltfError, save_glb, to_glb};
-pub use import::{DEFAULT_FPS, GltfImportError, KeyRate, MAX_SAMPLES, animations, load, load_animation, load_with_rate, parse_with_rate};
+pub use import::{DEFAULT_FPS, GltfImportError, KeyRate, MAX_SAMPLES, load, load_animation, load_with_rate, parse_with_rate};
 pub use onto::{OntoError, reanimated_glb, save_onto};

@@ -4,8 +4,8 @@
 
 use candle_core::{Result, Tensor};
 
-use crate::model::bf16gemm::{self, PackedBf16};
-use crate::model::sgemm::{self, Packed};
+use crate::model::kernels::bf16gemm::{self, PackedBf16};
+use crate::model::kernels::sgemm::{self, Packed};
 
 /// The arithmetic of the decoder's products, in decodes and optimisation
 /// steps alike.

@@ -19,7 +19,7 @@ pub use op::{decode, decode_rows};
 use lin::{Lin, threads_for};
 use norm::{add_and_stats, column_sums, norm_relu};
 
-use super::bf16gemm::{self, PackedBf16};
+use super::kernels::bf16gemm::{self, PackedBf16};
 use super::nemf::{Config, Decoder};
 
 struct Layer {
@@ -189,7 +189,8 @@ impl FastDecoder {
         // tile unit's blocks are 32 rows): the products and the
         // normalisation of a block run while it is hot, not one pass over
         // megabytes each.
-        let block = if precision == Precision::Fast && l.fused.is_some() && crate::model::amx::available() { crate::model::amx::MB } else { 12 };
+        let block =
+            if precision == Precision::Fast && l.fused.is_some() && crate::model::kernels::amx::available() { crate::model::kernels::amx::MB } else { 12 };
         let rows = |a: &mut [f32], pe: &[f32], h: Option<&[f32]>| {
             for (i, a) in a.chunks_mut(block * w).enumerate() {
                 let n = a.len() / w;

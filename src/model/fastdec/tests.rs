@@ -3,7 +3,7 @@ use std::sync::Arc;
 use super::*;
 use candle_core::{Device, Tensor, Var};
 
-use crate::model::bf16gemm;
+use crate::model::kernels::bf16gemm;
 
 #[test]
 fn matches_the_autograd_decoder_values_and_gradients() {

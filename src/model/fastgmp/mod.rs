@@ -10,10 +10,10 @@ use std::sync::{Arc, Mutex};
 
 use candle_core::{CpuStorage, CustomOp1, Layout, Result, Shape, Tensor};
 
-use super::bf16gemm::{self, PackedBf16};
 use super::fastdec::Precision;
 use super::gmp::Gmp;
-use super::sgemm::{self, Packed};
+use super::kernels::bf16gemm::{self, PackedBf16};
+use super::kernels::sgemm::{self, Packed};
 use super::skelconv::{Conv, GroupNormT, PReluT};
 
 /// Cores to split a product of `rows` rows over (one below ~64 rows: the

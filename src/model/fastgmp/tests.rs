@@ -73,7 +73,7 @@ fn input_gradient_matches_autograd() {
         let yf = forward(&f, x.as_tensor(), Precision::Fast).unwrap();
         let rv = rel(&yt, &yf);
         assert!(rv < 0.02, "T = {t}: bf16 values differ by {rv} (relative L2)");
-        assert_eq!(rv > 1e-5, crate::model::bf16gemm::available(), "T = {t}: bf16 path taken where it exists ({rv})");
+        assert_eq!(rv > 1e-5, crate::model::kernels::bf16gemm::available(), "T = {t}: bf16 path taken where it exists ({rv})");
         let c = (yf * &w).unwrap().sum_all().unwrap().backward().unwrap();
         let rg = rel(ga, c.get(x.as_tensor()).unwrap());
         eprintln!("T = {t}: bf16 relative L2 error: values {rv:.2e}, input gradient {rg:.2e}");

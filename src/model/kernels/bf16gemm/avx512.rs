@@ -1,6 +1,6 @@
 //! The vector kernel of [`super::PackedBf16`]: f32 rows into bf16 pairs and
 //! AVX512_BF16's `vdpbf16ps` over one 32-column weight panel, R rows at a
-//! time (the tile unit's products are [`crate::model::amx`]).
+//! time (the tile unit's products are [`crate::model::kernels::amx`]).
 
 use std::arch::x86_64::*;
 
@@ -53,6 +53,6 @@ pub unsafe fn tile<const R: usize>(x: *const u32, ldx: usize, panel: *const u16,
                 c1[r] = _mm512_dpbf16_ps(c1[r], a, w1);
             }
         }
-        crate::model::sgemm::avx512::store(&c0, &c1, y, ldy, cols, accumulate);
+        crate::model::kernels::sgemm::avx512::store(&c0, &c1, y, ldy, cols, accumulate);
     }
 }

@@ -1,4 +1,4 @@
-//! y = x·Wᵀ with bf16 products and f32 sums, for [`super::fastdec::Precision::Fast`]
+//! y = x·Wᵀ with bf16 products and f32 sums, for [`crate::model::fastdec::Precision::Fast`]
 //! decodes and optimisation steps. Where the CPU has AMX-BF16 the products
 //! of 16 rows and more run on the tile unit ([`super::amx`], ~4× the vector
 //! kernel); otherwise, and for the few rows of an optimisation step at the
@@ -23,9 +23,9 @@ const FEW_ROWS: usize = 16;
 /// with one-row products on tiles, 430–475 without).
 const FEW_MIN: usize = 2;
 
-/// Whether the bf16 kernels run here ([`crate::model::simd::bf16`]).
+/// Whether the bf16 kernels run here ([`crate::model::kernels::simd::bf16`]).
 pub fn available() -> bool {
-    crate::model::simd::bf16()
+    crate::model::kernels::simd::bf16()
 }
 
 /// f32 → bf16 bits, rounded to nearest even; NaN stays a (quiet) NaN.

@@ -72,7 +72,7 @@ fn matches_a_plain_product_of_the_rounded_values() {
         // The tile kernels where this CPU has them (row-sized tiles below
         // 16 rows, blocks from 16), and the vector kernel alone.
         for amx in [false, true] {
-            if amx && !(crate::model::amx::available() && p.tiles_fit() && m >= FEW_MIN) {
+            if amx && !(crate::model::kernels::amx::available() && p.tiles_fit() && m >= FEW_MIN) {
                 continue;
             }
             assert_eq!(p.kernel(m, amx) == Kernel::Vector, !amx, "{m} rows, tiles {amx}: kernel {:?}", p.kernel(m, amx));
@@ -103,7 +103,7 @@ fn matches_a_plain_product_of_the_rounded_values() {
         let mut ys = vec![f32::NAN; m * n_out];
         p.apply_small(&mut ys, false, &x, m);
         let mut yv = vec![f32::NAN; m * n_out];
-        p.product(&mut yv, n_out, false, &x, n_in, m, crate::model::amx::available());
+        p.product(&mut yv, n_out, false, &x, n_in, m, crate::model::kernels::amx::available());
         assert!(ys.iter().zip(&yv).all(|(a, b)| a.to_bits() == b.to_bits()), "{m}×{n_in}·{n_in}×{n_out}: apply_small differs");
         // And how far that is from the f32 product: bf16's 8 bits.
         let e = y.iter().zip(&plain).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
@@ -179,7 +179,7 @@ fn bf16_throughput() {
     let p = PackedBf16::new(&w, n, k);
     let mut y = vec![0f32; m * n];
     for amx in [false, true] {
-        if amx && !crate::model::amx::available() {
+        if amx && !crate::model::kernels::amx::available() {
             continue;
         }
         let mut best = f64::INFINITY;

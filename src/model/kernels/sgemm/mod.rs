@@ -1,7 +1,7 @@
 //! y = x·Wᵀ for the decoder's fixed weights, with W packed once into
 //! 32-column panels that a micro-kernel streams contiguously: AVX-512
 //! (12 rows × 32 columns a tile), AVX2 + FMA and NEON (6 rows × 16 columns,
-//! twice a panel), whichever [`crate::model::simd::level`] picks. The `gemm`
+//! twice a panel), whichever [`crate::model::kernels::simd::level`] picks. The `gemm`
 //! crate repacks W on every call — most of the cost of the few-row products
 //! of an optimisation step — and only uses AVX-512 behind a nightly
 //! feature. On the portable path the caller keeps the `gemm` products.
@@ -50,7 +50,7 @@ macro_rules! by_rows {
             9 => $($kernel)::+::<9>($($arg),*),
             8 => $($kernel)::+::<8>($($arg),*),
             7 => $($kernel)::+::<7>($($arg),*),
-            r => $crate::model::sgemm::by_rows_narrow!(r, $($kernel)::+($($arg),*)),
+            r => $crate::model::kernels::sgemm::by_rows_narrow!(r, $($kernel)::+($($arg),*)),
         }
     };
 }
@@ -73,7 +73,7 @@ pub(crate) use by_rows_narrow;
 
 /// Whether this process runs the packed kernel (a vector path was chosen).
 pub fn available() -> bool {
-    crate::model::simd::level() != crate::model::simd::Simd::Portable
+    crate::model::kernels::simd::level() != crate::model::kernels::simd::Simd::Portable
 }
 
 /// W (n_out × n_in, row-major) as ⌈n_out/32⌉ panels of n_in × 32, the
@@ -83,18 +83,18 @@ pub struct Packed {
     pub n_in: usize,
     panels: Vec<f32>,
     /// The vector path its products take (the process's, unless a test chose).
-    simd: crate::model::simd::Simd,
+    simd: crate::model::kernels::simd::Simd,
 }
 
 impl Packed {
     pub fn new(w: &[f32], n_out: usize, n_in: usize) -> Self {
-        Self::for_path(w, n_out, n_in, crate::model::simd::level())
+        Self::for_path(w, n_out, n_in, crate::model::kernels::simd::level())
     }
 
     /// Packed for a given vector path (the reference tests run each one the
     /// CPU supports); panics on a path without a kernel or unsupported here.
-    pub fn for_path(w: &[f32], n_out: usize, n_in: usize, simd: crate::model::simd::Simd) -> Self {
-        assert!(simd != crate::model::simd::Simd::Portable && simd.supported(), "no packed kernel for {simd:?} on this CPU");
+    pub fn for_path(w: &[f32], n_out: usize, n_in: usize, simd: crate::model::kernels::simd::Simd) -> Self {
+        assert!(simd != crate::model::kernels::simd::Simd::Portable && simd.supported(), "no packed kernel for {simd:?} on this CPU");
         assert_eq!(w.len(), n_out * n_in);
         let np = n_out.div_ceil(NR);
         let mut panels = vec![0f32; np * n_in * NR];
@@ -109,11 +109,11 @@ impl Packed {
 
     /// Packs Wᵀ, for products with W itself (dy·W in a backward pass).
     pub fn transposed(w: &[f32], n_out: usize, n_in: usize) -> Self {
-        Self::transposed_for(w, n_out, n_in, crate::model::simd::level())
+        Self::transposed_for(w, n_out, n_in, crate::model::kernels::simd::level())
     }
 
     /// [`Packed::transposed`] for a given vector path.
-    pub fn transposed_for(w: &[f32], n_out: usize, n_in: usize, simd: crate::model::simd::Simd) -> Self {
+    pub fn transposed_for(w: &[f32], n_out: usize, n_in: usize, simd: crate::model::kernels::simd::Simd) -> Self {
         let mut t = vec![0f32; w.len()];
         for o in 0..n_out {
             for i in 0..n_in {
@@ -208,7 +208,7 @@ impl Packed {
         assert!(m == 0 || x.len() >= (m - 1) * ldx + self.n_in, "rows: x shorter than m rows");
         assert_eq!(self.panels.len(), self.n_out.div_ceil(NR) * self.n_in * NR, "rows: panels do not match the shape");
         assert!(panels.end <= self.n_out.div_ceil(NR));
-        use crate::model::simd::Simd;
+        use crate::model::kernels::simd::Simd;
         let simd = self.simd;
         let mr = if simd == Simd::Avx512 { MR } else { MR_NARROW };
         let mut r0 = 0;
@@ -335,7 +335,7 @@ mod tests {
     /// against the plain product.
     #[test]
     fn matches_a_plain_product_at_ragged_sizes() {
-        use crate::model::simd::Simd;
+        use crate::model::kernels::simd::Simd;
         let paths: Vec<Simd> = [Simd::Avx512, Simd::Avx2, Simd::Neon].into_iter().filter(|p| p.supported()).collect();
         if paths.is_empty() {
             eprintln!("no vector path here: the packed kernel is not used");
@@ -345,7 +345,7 @@ mod tests {
         }
     }
 
-    fn matches_a_plain_product_on(path: crate::model::simd::Simd) {
+    fn matches_a_plain_product_on(path: crate::model::kernels::simd::Simd) {
         let mut s = 1u32;
         let mut rnd = || {
             s = s.wrapping_mul(1664525).wrapping_add(1013904223);
