@@ -15,3 +15,19 @@ struct Globals {
 };
 
 @group(0) @binding(0) var<uniform> g: Globals;
+
+// The lighting of every solid surface (bones, joints, bodies): hemisphere
+// ambient, a key light, a specular highlight (`shininess`, `spec`), a rim
+// (`rim`), and a little darkening near the floor (cheap ambient occlusion).
+fn lit(base: vec3<f32>, normal: vec3<f32>, world: vec3<f32>, shininess: f32, spec_k: f32, rim_k: f32) -> vec3<f32> {
+    let n = normalize(normal);
+    let l = normalize(g.light_dir.xyz);
+    let v = normalize(g.eye.xyz - world);
+    let diffuse = max(dot(n, l), 0.0);
+    let hemi = mix(g.ground.rgb, g.sky.rgb, 0.5 + 0.5 * n.y);
+    let h = normalize(l + v);
+    let spec = pow(max(dot(n, h), 0.0), shininess) * spec_k;
+    let rim = pow(1.0 - max(dot(n, v), 0.0), 3.0) * rim_k;
+    let ao = mix(0.75, 1.0, clamp((world.y - g.grid.w) / (g.grid.x * 4.0), 0.0, 1.0));
+    return base * (hemi * 0.6 + vec3<f32>(diffuse * 0.7)) * ao + vec3<f32>(spec + rim);
+}

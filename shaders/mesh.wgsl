@@ -33,16 +33,5 @@ fn vs_main(
 
 @fragment
 fn fs_main(in: VsOut) -> @location(0) vec4<f32> {
-    let n = normalize(in.normal);
-    let l = normalize(g.light_dir.xyz);
-    let v = normalize(g.eye.xyz - in.world);
-    let diffuse = max(dot(n, l), 0.0);
-    let hemi = mix(g.ground.rgb, g.sky.rgb, 0.5 + 0.5 * n.y);
-    let h = normalize(l + v);
-    let spec = pow(max(dot(n, h), 0.0), 40.0) * 0.2;
-    let rim = pow(1.0 - max(dot(n, v), 0.0), 3.0) * 0.12;
-    // Darken what is close to the floor a little: cheap ambient occlusion.
-    let ao = mix(0.75, 1.0, clamp((in.world.y - g.grid.w) / (g.grid.x * 4.0), 0.0, 1.0));
-    let rgb = in.color.rgb * (hemi * 0.6 + vec3<f32>(diffuse * 0.7)) * ao + vec3<f32>(spec + rim);
-    return vec4<f32>(rgb, in.color.a);
+    return vec4<f32>(lit(in.color.rgb, in.normal, in.world, 40.0, 0.2, 0.12), in.color.a);
 }

@@ -50,19 +50,7 @@ fn vs_main(
 
 @fragment
 fn fs_main(in: VsOut, @builtin(front_facing) front: bool) -> @location(0) vec4<f32> {
-    var n = normalize(in.normal);
-    if (!front) {
-        n = -n;
-    }
-    let l = normalize(g.light_dir.xyz);
-    let v = normalize(g.eye.xyz - in.world);
-    let diffuse = max(dot(n, l), 0.0);
-    let hemi = mix(g.ground.rgb, g.sky.rgb, 0.5 + 0.5 * n.y);
-    let h = normalize(l + v);
-    let spec = pow(max(dot(n, h), 0.0), 30.0) * 0.12;
-    let rim = pow(1.0 - max(dot(n, v), 0.0), 3.0) * 0.1;
-    let ao = mix(0.75, 1.0, clamp((in.world.y - g.grid.w) / (g.grid.x * 4.0), 0.0, 1.0));
+    let n = select(-in.normal, in.normal, front);
     let base = draw.color * textureSample(base_tex, base_sampler, in.uv);
-    let rgb = base.rgb * (hemi * 0.6 + vec3<f32>(diffuse * 0.7)) * ao + vec3<f32>(spec + rim);
-    return vec4<f32>(rgb, base.a);
+    return vec4<f32>(lit(base.rgb, n, in.world, 30.0, 0.12, 0.1), base.a);
 }
