@@ -15,6 +15,10 @@ pgrep -x Xvfb >/dev/null || { Xvfb "$DISPLAY" -screen 0 1280x800x24 >/dev/null 2
 NEMF_STUDIO_HOME="$out/home" ./target/release/nemf studio $clip >"$out/studio.log" 2>&1 &
 pid=$!
 sleep 15
+# Keys reach the window only while it has the focus (no window manager under Xvfb).
+wid=$(xdotool search --sync --name "NeMF Studio" | head -1)
+focus() { xdotool windowfocus --sync "$wid" 2>/dev/null || true; }
+focus
 start=$(date +%s); next=0
 keys=(i i i x space Left Right Home End ctrl+z ctrl+z ctrl+shift+z i g r f)
 while [ $(( $(date +%s) - start )) -lt "$secs" ]; do
@@ -22,7 +26,7 @@ while [ $(( $(date +%s) - start )) -lt "$secs" ]; do
   t=$(( $(date +%s) - start ))
   if [ $t -ge $next ]; then echo "$t,$(ps -o rss= -p $pid | tr -d ' ')"; next=$((next + 10)); fi
   case $((RANDOM % 10)) in
-    0|1|2) xdotool key "${keys[$((RANDOM % ${#keys[@]}))]}" ;;
+    0|1|2) focus; xdotool key "${keys[$((RANDOM % ${#keys[@]}))]}" ;;
     3) xdotool mousemove $((250 + RANDOM % 600)) $((100 + RANDOM % 450)) mousedown 1 mousemove_relative -- $((RANDOM % 80 - 40)) $((RANDOM % 80 - 40)) mouseup 1 ;;
     4) xdotool mousemove $((110 + RANDOM % 1150)) $((700 + RANDOM % 60)) click 1 ;;
     5) xdotool mousemove $((110 + RANDOM % 1150)) 692 click 1 ;;
@@ -35,8 +39,14 @@ while [ $(( $(date +%s) - start )) -lt "$secs" ]; do
 done
 echo "$(( $(date +%s) - start )),$(ps -o rss= -p $pid | tr -d ' ')"
 echo "alive: $(kill -0 $pid 2>/dev/null && echo yes || echo no)"
-xdotool key Escape; xdotool mousemove 93 672 click 1; sleep 1
-import -window root "$out/a.png"; sleep 1; import -window root "$out/b.png"
-echo "repainting: $(compare -metric AE "$out/a.png" "$out/b.png" null: 2>&1) pixels differ a second apart after Play"
+# The Play/Pause button toggles: try both states, one of them plays.
+xdotool key Escape
+for try in 1 2; do
+  xdotool mousemove 93 672 click 1; sleep 1
+  import -window root "$out/a.png"; sleep 1; import -window root "$out/b.png"
+  d=$(compare -metric AE "$out/a.png" "$out/b.png" null: 2>&1)
+  [ "${d%% *}" != 0 ] && break
+done
+echo "repainting: $d pixels differ a second apart while playing"
 grep -i panic "$out/studio.log" | head -3
 kill $pid 2>/dev/null
