@@ -97,6 +97,14 @@ fn a_skinned_mesh_file_gives_its_skeleton_and_files_without_one_are_refused() {
     let p = write(dir.path(), "skinned.fbx", &ascii(&[("Take", &m)], Extras { skinned_mesh: true, ..Default::default() }));
     let (back, _) = load_animation(&p, None, &AnimationPick::First).unwrap();
     assert_eq!(back.joints(), m.joints());
+    // The quad comes with it, bound to the skeleton: two triangles, each
+    // vertex following one of the two clustered joints.
+    let (clips, mesh) = nemf::io::load_all_with_mesh(&p, None).unwrap();
+    assert_eq!(clips.len(), 1);
+    let mesh = mesh.expect("the skinned quad");
+    assert_eq!(mesh.inverse_bind.len(), m.joints());
+    assert_eq!(mesh.triangles(), 2);
+    assert!(mesh.vertices.iter().all(|v| v.joints[0] <= 1 && (v.weights[0] - 1.0).abs() < 1e-6), "{:?}", mesh.vertices);
     let p = write(dir.path(), "mesh.fbx", &ascii(&[("Take", &m)], Extras { mesh_only: true, ..Default::default() }));
     let e = nemf::io::load_motion(&p, None).unwrap_err().to_string();
     assert!(e.starts_with(&format!("{}:0:", p.display())) && e.contains("a mesh but no skin"), "{e}");

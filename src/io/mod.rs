@@ -132,6 +132,18 @@ pub fn load_all(path: &Path, fps: Option<f32>) -> Result<Vec<(String, Motion)>, 
     })
 }
 
+/// A file's animations as named clips, and the character's mesh if it has one.
+pub type Character = (Vec<(String, Motion)>, Option<crate::motion::mesh::SkinnedMesh>);
+
+/// [`load_all`] with the character's mesh ([`load_mesh`]), from one read
+/// of the file.
+pub fn load_all_with_mesh(path: &Path, fps: Option<f32>) -> Result<Character, LoadMotionError> {
+    match extension(path).as_str() {
+        "fbx" => guarded(path, || Ok(fbx::load_all_with_mesh(path, fps)?)),
+        _ => Ok((load_all(path, fps)?, None)),
+    }
+}
+
 /// The character's skinned mesh in a file, bound to the skeleton the file's
 /// clips are on (FBX; None for files without one, and for BVH and glTF,
 /// whose bodies are generated from the bones for now).

@@ -74,14 +74,12 @@ fn read_file(path: &Path) -> Result<Loaded, String> {
     if is_project(path) {
         return document::load(path).map(|d| Loaded::Project(Box::new(d))).map_err(|e| e.to_string());
     }
-    let clips = crate::io::load_all(path, None).map_err(|e| e.to_string())?;
+    let (clips, mesh) = crate::io::load_all_with_mesh(path, None).map_err(|e| e.to_string())?;
     if let Some((name, _)) = clips.iter().find(|(_, m)| m.frames() == 0) {
         return Err(format!("{}:0: animation '{name}' has no frames", path.display()));
     }
-    // A mesh that cannot be read leaves the clips readable: the body is then
-    // generated from the bones.
-    let mesh = crate::io::load_mesh(path).ok().flatten().map(Arc::new);
-    Ok(Loaded::Clips(clips, mesh))
+    // Without a mesh of its own the body is generated from the bones.
+    Ok(Loaded::Clips(clips, mesh.map(Arc::new)))
 }
 
 impl StudioApp {

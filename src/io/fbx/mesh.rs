@@ -47,7 +47,7 @@ fn material_of(m: Option<&ufbx::Material>) -> ([f32; 4], Option<std::sync::Arc<c
 impl Fbx {
     /// The skinned meshes of the file bound to our joints (meshes a skin
     /// deforms, and meshes parented under a joint, which follow it rigidly).
-    fn meshes(&self) -> Option<crate::motion::mesh::SkinnedMesh> {
+    pub(super) fn meshes(&self) -> Option<crate::motion::mesh::SkinnedMesh> {
         use crate::motion::mesh::{Part, SkinVertex, SkinnedMesh, top_four};
         let mut joint_of = std::collections::HashMap::new();
         self.nodes.iter().enumerate().for_each(|(k, &i)| {

@@ -290,16 +290,31 @@ pub fn parse(bytes: &[u8], name: &str, fps: Option<f32>, pick: &AnimationPick) -
 /// Every animation of an FBX file with its name (a file without any: its
 /// static pose, named "rest pose"), read from one parse of the file.
 pub fn load_all(path: &Path, fps: Option<f32>) -> Result<Vec<(String, Motion)>, FbxError> {
-    let p = path.display().to_string();
     let fbx = Fbx::open(path)?;
-    let names: Vec<String> = fbx.animations().into_iter().map(|a| a.name).collect();
-    if names.is_empty() {
-        return Ok(vec![("rest pose".into(), fbx.motion(None, fps, &p)?)]);
-    }
-    names.into_iter().enumerate().map(|(i, n)| Ok((n, fbx.motion(Some(i), fps, &p)?))).collect()
+    fbx.clips(fps, &path.display().to_string())
+}
+
+/// [`load_all`] and [`load_mesh`] from one parse of the file (what opening
+/// a character takes). A mesh that cannot be built leaves the clips: the
+/// caller then draws a body generated from the bones.
+pub fn load_all_with_mesh(path: &Path, fps: Option<f32>) -> Result<super::Character, FbxError> {
+    let fbx = Fbx::open(path)?;
+    let clips = fbx.clips(fps, &path.display().to_string())?;
+    let mesh = crate::catch_quietly(std::panic::AssertUnwindSafe(|| fbx.meshes())).ok().flatten();
+    Ok((clips, mesh))
 }
 
 impl Fbx {
+    /// Every animation stack as a named clip (a file without any: its static
+    /// pose, named "rest pose").
+    fn clips(&self, fps: Option<f32>, p: &str) -> Result<Vec<(String, Motion)>, FbxError> {
+        let names: Vec<String> = self.animations().into_iter().map(|a| a.name).collect();
+        if names.is_empty() {
+            return Ok(vec![("rest pose".into(), self.motion(None, fps, p)?)]);
+        }
+        names.into_iter().enumerate().map(|(i, n)| Ok((n, self.motion(Some(i), fps, p)?))).collect()
+    }
+
     /// Stack `stack` (None: the static pose) sampled at `fps` (None: the file's rate).
     fn motion(&self, stack: Option<usize>, fps: Option<f32>, p: &str) -> Result<Motion, FbxError> {
         let p = p.to_string();
