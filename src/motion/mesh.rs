@@ -202,23 +202,25 @@ pub fn mannequin_with(m: &Motion, sides: usize, rings: usize) -> SkinnedMesh {
                 influences.push((g as u32, w_up));
             }
             let (js, ws) = top_four(&influences, p as u32);
+            // The ring's centre (on the bone, or along it in a cap) and how far
+            // its normals lean along the bone.
+            let centre = if (0.0..=1.0).contains(&s) {
+                a + (b - a) * s
+            } else if s < 0.0 {
+                a + axis * (s / 0.35) * r
+            } else {
+                b + axis * ((s - 1.0) / 0.35) * r
+            };
+            let normal_axis = if s < 0.0 {
+                -(1.0 - rr * rr).max(0.0).sqrt()
+            } else if s > 1.0 {
+                (1.0 - rr * rr).max(0.0).sqrt()
+            } else {
+                0.0
+            };
             for k in 0..n_sides {
                 let ang = k as f32 / n_sides as f32 * std::f32::consts::TAU;
                 let radial = side * ang.cos() + up * ang.sin();
-                let centre = if (0.0..=1.0).contains(&s) {
-                    a + (b - a) * s
-                } else if s < 0.0 {
-                    a + axis * (s / 0.35) * r
-                } else {
-                    b + axis * ((s - 1.0) / 0.35) * r
-                };
-                let normal_axis = if s < 0.0 {
-                    -(1.0 - rr * rr).max(0.0).sqrt()
-                } else if s > 1.0 {
-                    (1.0 - rr * rr).max(0.0).sqrt()
-                } else {
-                    0.0
-                };
                 let normal = (radial * rr + axis * normal_axis).normalize_or_zero();
                 vertices.push(SkinVertex {
                     position: centre + radial * (r * rr),

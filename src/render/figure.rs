@@ -138,8 +138,11 @@ pub fn add_character(
     let Some(mesh) = body.filter(|_| show != Show::Bones && world.frames() > f) else {
         return add_frame(scene, m, world, f, height, style);
     };
-    let tint =
-        if style.body == palette::BODY { [1.0, 1.0, 1.0, 1.0] } else { [style.body[0] / 0.62, style.body[1] / 0.66, style.body[2] / 0.72, style.body[3]] };
+    let tint = if style.body == palette::BODY {
+        [1.0, 1.0, 1.0, 1.0]
+    } else {
+        [style.body[0] / palette::BODY[0], style.body[1] / palette::BODY[1], style.body[2] / palette::BODY[2], style.body[3]]
+    };
     scene.bodies.push(Body { mesh: mesh.clone(), skin: mesh.skin_matrices(&joint_matrices(world, f)), tint });
     let ghost = style.body[3] < 0.999;
     if ghost {
