@@ -114,6 +114,41 @@ fn a_skinned_mesh_file_gives_its_skeleton_and_files_without_one_are_refused() {
     assert!(e.contains("no skeleton"), "{e}");
 }
 
+/// Skinned vertex positions of `mesh` at every frame of `m`.
+fn skinned(mesh: &nemf::motion::mesh::SkinnedMesh, m: &Motion) -> Vec<Vec<Vec3>> {
+    let world = m.fk();
+    (0..m.frames()).map(|f| mesh.skin(&mesh.skin_matrices(&nemf::motion::mesh::joint_matrices(&world, f)))).collect()
+}
+
+#[test]
+fn a_clip_on_an_fbx_character_exports_as_a_glb_of_that_character() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = walk(3, 12);
+    let p = write(dir.path(), "hero.fbx", &ascii(&[("Take", &m)], Extras { skinned_mesh: true, ..Default::default() }));
+    let (clips, mesh) = nemf::io::load_all_with_mesh(&p, None).unwrap();
+    let (clip, mesh) = (&clips[0].1, mesh.unwrap());
+    let out = dir.path().join("hero.glb");
+    let saved = nemf::io::save_motion_on(clip, &out, None, Some(&p)).unwrap();
+    assert_eq!(saved, nemf::io::Saved::OnCharacter);
+    if let Some(r) = common::validate(&out) {
+        assert_eq!((r["errors"].as_u64(), r["warnings"].as_u64()), (Some(0), Some(0)), "{r}");
+    }
+    // The .glb carries the character's mesh (not the box figure), and
+    // reading it back skins it where the FBX puts it, on every frame.
+    let back = nemf::io::load_motion(&out, None).unwrap();
+    let back_mesh = nemf::io::load_mesh(&out).unwrap().expect("the character's mesh");
+    assert_eq!(back_mesh.triangles(), mesh.triangles());
+    let (a, b) = (skinned(&mesh, clip), skinned(&back_mesh, &back));
+    assert_eq!(a.len(), b.len());
+    let worst = a.iter().flatten().zip(b.iter().flatten()).map(|(x, y)| (*x - *y).length()).fold(0f32, f32::max);
+    assert!(worst < 0.01, "the exported mesh is {worst} cm from the FBX's");
+    // A clip on another skeleton gets the plain export and says why.
+    let mut other = clip.clone();
+    other.skeleton.joints[1].name = "Renamed".into();
+    let saved = nemf::io::save_motion_on(&other, &dir.path().join("other.glb"), None, Some(&p)).unwrap();
+    assert!(matches!(&saved, nemf::io::Saved::PlainBecause(why) if why.contains("not on this character's skeleton")), "{saved:?}");
+}
+
 #[test]
 fn truncated_and_corrupted_files_are_one_line_errors_naming_the_file() {
     let m = walk(9, 12);

@@ -37,16 +37,7 @@ fn glb_structure() {
     assert!(prim.get(&gltf::Semantic::Joints(0)).is_some() && prim.get(&gltf::Semantic::Weights(0)).is_some());
 }
 
-/// Runs the Khronos validator; `None` when it is not installed here.
-fn validate(path: &Path) -> Option<serde_json::Value> {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let modules = root.join(".ci/validator/node_modules");
-    if !modules.join("gltf-validator").exists() {
-        return None;
-    }
-    let out = Command::new("node").arg(root.join(".ci/gltf-validate.js")).arg(path).env("NODE_PATH", &modules).output().ok()?;
-    Some(serde_json::from_slice(&out.stdout).unwrap_or_else(|_| panic!("validator said: {}", String::from_utf8_lossy(&out.stderr))))
-}
+use common::validate;
 
 #[test]
 fn khronos_validator_reports_no_errors_or_warnings() {
@@ -326,4 +317,48 @@ fn export_onto_the_users_character_keeps_its_file_and_plays_the_clip() {
     }
     // A BVH character, or none: plain.
     assert_eq!(save_motion_on(&edited, &out, None, None).unwrap(), Saved::Plain);
+}
+
+/// Skinned vertex positions of a file's own mesh at frame `f` of its clip.
+fn skinned_at(p: &Path, f: usize) -> Vec<glam::Vec3> {
+    let m = nemf::io::gltf::load(p, Some(30.0)).unwrap();
+    let mesh = nemf::io::load_mesh(p).unwrap().expect("the file's mesh");
+    mesh.skin(&mesh.skin_matrices(&nemf::motion::mesh::joint_matrices(&m.fk(), f)))
+}
+
+#[test]
+fn a_skinned_gltf_character_brings_its_mesh_bound_to_its_skeleton() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = common::walk(20, 30.0);
+    let good = export(&m, dir.path(), "walk.glb");
+    let base = nemf::io::gltf::load(&good, Some(30.0)).unwrap();
+    let mesh = nemf::io::load_mesh(&good).unwrap().expect("the box figure is a skinned mesh");
+    assert_eq!(mesh.inverse_bind.len(), base.joints());
+    // Each box vertex, bound in the rest pose, moves rigidly with its joint:
+    // the joint's world transform applied to where it sits from the joint at rest.
+    let skel = &base.skeleton;
+    let mut rest = vec![glam::Vec3::ZERO; skel.len()];
+    for (j, joint) in skel.joints.iter().enumerate() {
+        rest[j] = joint.parent.map_or(glam::Vec3::ZERO, |p| rest[p]) + joint.offset;
+    }
+    let world = base.fk();
+    for f in [0, 7, 19] {
+        let got = skinned_at(&good, f);
+        for (v, p) in mesh.vertices.iter().zip(&got) {
+            let j = v.joints[0] as usize;
+            let want = world.frame_rotations(f)[j] * (v.position - rest[j]) + world.frame_positions(f)[j];
+            assert!((want - *p).length() < 0.01, "frame {f}: vertex of joint {j} at {p}, want {want}");
+        }
+    }
+    // Under a placed armature (rotated, scaled 2×, moved 1 m) the mesh goes with the skeleton.
+    let q = glam::Quat::from_rotation_x(-std::f32::consts::FRAC_PI_2);
+    let placed = dir.path().join("placed.glb");
+    rewrite_json(&good, &placed, |v| {
+        wrap_in_armature(v, serde_json::json!({"rotation": q.to_array(), "scale": [2.0, 2.0, 2.0], "translation": [1.0, 0.0, 0.0]}));
+    });
+    for f in [0, 11] {
+        let (a, b) = (skinned_at(&good, f), skinned_at(&placed, f));
+        let worst = a.iter().zip(&b).map(|(x, y)| (q * (*x * 2.0) + glam::Vec3::new(100.0, 0.0, 0.0) - *y).length()).fold(0f32, f32::max);
+        assert!(worst < 0.05, "frame {f}: the placed mesh is {worst} cm off");
+    }
 }

@@ -140,16 +140,22 @@ pub type Character = (Vec<(String, Motion)>, Option<crate::motion::mesh::Skinned
 pub fn load_all_with_mesh(path: &Path, fps: Option<f32>) -> Result<Character, LoadMotionError> {
     match extension(path).as_str() {
         "fbx" => guarded(path, || Ok(fbx::load_all_with_mesh(path, fps)?)),
+        "glb" | "gltf" => {
+            let clips = load_all(path, fps)?;
+            // A mesh that cannot be read leaves the clips (and a generated body).
+            Ok((clips, load_mesh(path).ok().flatten()))
+        }
         _ => Ok((load_all(path, fps)?, None)),
     }
 }
 
 /// The character's skinned mesh in a file, bound to the skeleton the file's
-/// clips are on (FBX; None for files without one, and for BVH and glTF,
-/// whose bodies are generated from the bones for now).
+/// clips are on (FBX and glTF; None for files without one, and for BVH,
+/// whose bodies are generated from the bones).
 pub fn load_mesh(path: &Path) -> Result<Option<crate::motion::mesh::SkinnedMesh>, LoadMotionError> {
     guarded(path, || match extension(path).as_str() {
         "fbx" => Ok(fbx::load_mesh(path)?),
+        "glb" | "gltf" => Ok(gltf::load_mesh(path)?),
         _ => Ok(None),
     })
 }
@@ -246,15 +252,39 @@ pub enum Saved {
 /// skeleton, or a character file that cannot be read any more, gives the
 /// plain export and says why.
 pub fn save_motion_on(m: &Motion, path: &Path, order: Option<EulerOrder>, character: Option<&Path>) -> Result<Saved, SaveMotionError> {
-    let gltf_source = character.filter(|c| is_gltf(c));
-    match (extension(path).as_str(), gltf_source) {
-        ("glb", Some(c)) => match gltf::save_onto(c, m, path) {
+    let source = character.map(|c| (c, extension(c)));
+    match (extension(path).as_str(), source) {
+        ("glb", Some((c, ext))) if ext == "glb" || ext == "gltf" => match gltf::save_onto(c, m, path) {
             Ok(()) => Ok(Saved::OnCharacter),
             Err(e @ gltf::OntoError::Io(..)) => Err(SaveMotionError::Onto(e)),
             Err(why) => save_motion(m, path, order).map(|()| Saved::PlainBecause(why.to_string())),
         },
+        ("glb", Some((c, ext))) if ext == "fbx" => match fbx_body(c, m) {
+            Ok(body) => gltf::save_glb_with(m, crate::motion::units::units_to_cm(m), Some(&body), path).map(|()| Saved::OnCharacter).map_err(|e| match e {
+                gltf::GltfError::Io(..) => SaveMotionError::GltfWrite(e),
+                source => SaveMotionError::Gltf { path: path.display().to_string(), source },
+            }),
+            Err(why) => save_motion(m, path, order).map(|()| Saved::PlainBecause(why)),
+        },
         _ => save_motion(m, path, order).map(|()| Saved::Plain),
     }
+}
+
+/// The meshes of the FBX character `c` for a clip on its skeleton (the same
+/// joints and hierarchy its import makes), or why not.
+fn fbx_body(c: &Path, m: &Motion) -> Result<crate::motion::mesh::SkinnedMesh, String> {
+    let (own, mesh) = guarded(c, || {
+        let (clips, mesh) = fbx::load_all_with_mesh(c, None)?;
+        Ok((clips.into_iter().next().map(|(_, m)| m.skeleton), mesh))
+    })
+    .map_err(|e| e.to_string())?;
+    let name = c.display();
+    let (Some(own), Some(mesh)) = (own, mesh) else { return Err(format!("{name}:0: the character has no mesh that follows its skeleton")) };
+    let same = own.len() == m.skeleton.len() && own.joints.iter().zip(&m.skeleton.joints).all(|(a, b)| a.name == b.name && a.parent == b.parent);
+    if !same {
+        return Err(format!("{name}:0: the clip is not on this character's skeleton ({} joints, the file has {})", m.skeleton.len(), own.len()));
+    }
+    Ok(mesh)
 }
 
 /// The one save of a motion, by the extension of `path`: BVH (optionally

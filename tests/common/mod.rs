@@ -96,3 +96,17 @@ pub fn carried(prior: &nemf::model::prior::Prior, frames: usize, seed: u64, cm_s
     }
     m
 }
+
+/// Runs the Khronos glTF validator on a file (its report: `errors`,
+/// `warnings`, `messages`); `None` when it is not installed here (`.ci/run`
+/// installs it, and sets `NEMF_REQUIRE_GLTF_VALIDATOR`).
+pub fn validate(path: &std::path::Path) -> Option<serde_json::Value> {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let modules = root.join(".ci/validator/node_modules");
+    if !modules.join("gltf-validator").exists() {
+        assert!(std::env::var("NEMF_REQUIRE_GLTF_VALIDATOR").is_err(), "gltf-validator is not installed (.ci/run installs it)");
+        return None;
+    }
+    let out = std::process::Command::new("node").arg(root.join(".ci/gltf-validate.js")).arg(path).env("NODE_PATH", &modules).output().ok()?;
+    Some(serde_json::from_slice(&out.stdout).unwrap_or_else(|_| panic!("validator said: {}", String::from_utf8_lossy(&out.stderr))))
+}

@@ -10,6 +10,7 @@ use std::path::Path;
 use glam::{Mat4, Quat, Vec3};
 use gltf::json::{self as gj, validation::Checked::Valid, validation::USize64};
 
+use crate::motion::mesh::SkinnedMesh;
 use crate::motion::skeleton::Motion;
 
 #[derive(Debug, thiserror::Error)]
@@ -81,6 +82,7 @@ impl Bin {
     fn floats(&mut self, v: &[f32], ty: gj::accessor::Type, target: Option<gj::buffer::Target>, bounds: bool) -> gj::Index<gj::Accessor> {
         let width = match ty {
             gj::accessor::Type::Scalar => 1,
+            gj::accessor::Type::Vec2 => 2,
             gj::accessor::Type::Vec3 => 3,
             gj::accessor::Type::Vec4 => 4,
             gj::accessor::Type::Mat4 => 16,
@@ -140,6 +142,179 @@ fn bone_box(a: Vec3, b: Vec3, w: f32, pos: &mut Vec<f32>, nrm: &mut Vec<f32>, id
     }
 }
 
+/// The plain figure: a box from every joint to each child (and end site),
+/// skinned to the parent, bound in the rest pose (`bind`: world positions).
+fn box_figure(bin: &mut Bin, skel: &crate::motion::Skeleton, bind: &[Vec3], s: f32) -> (gj::Mesh, Vec<f32>) {
+    let (mut pos, mut nrm, mut idx, mut jnt, mut wgt) = (vec![], vec![], vec![], vec![], vec![]);
+    let height = bind.iter().map(|p| p.y).fold(f32::MIN, f32::max) - bind.iter().map(|p| p.y).fold(f32::MAX, f32::min);
+    let width = (height.abs().max(0.5) * 0.04).clamp(0.01, 0.08);
+    let mut push_bone = |a: Vec3, b: Vec3, j: usize, pos: &mut Vec<f32>, nrm: &mut Vec<f32>, idx: &mut Vec<u16>| {
+        if (b - a).length() < 1e-4 {
+            return;
+        }
+        let before = pos.len() / 3;
+        bone_box(a, b, width, pos, nrm, idx);
+        for _ in before..pos.len() / 3 {
+            jnt.extend_from_slice(&[j as u16, 0, 0, 0]);
+            wgt.extend_from_slice(&[1.0f32, 0.0, 0.0, 0.0]);
+        }
+    };
+    for (j, joint) in skel.joints.iter().enumerate() {
+        if let Some(p) = joint.parent {
+            push_bone(bind[p], bind[j], p, &mut pos, &mut nrm, &mut idx);
+        }
+    }
+    for site in &skel.end_sites {
+        push_bone(bind[site.parent], bind[site.parent] + site.offset * s, site.parent, &mut pos, &mut nrm, &mut idx);
+    }
+    if pos.is_empty() {
+        // A single joint: still give viewers something to show.
+        push_bone(Vec3::ZERO, Vec3::Y * 0.1, 0, &mut pos, &mut nrm, &mut idx);
+    }
+    let array = Some(gj::buffer::Target::ArrayBuffer);
+    let p_acc = bin.floats(&pos, gj::accessor::Type::Vec3, array, true);
+    let n_acc = bin.floats(&nrm, gj::accessor::Type::Vec3, array, false);
+    let j_bytes: Vec<u8> = jnt.iter().flat_map(|v: &u16| v.to_le_bytes()).collect();
+    let j_acc = bin.accessor(&j_bytes, jnt.len() / 4, gj::accessor::ComponentType::U16, gj::accessor::Type::Vec4, array, None, None);
+    let w_acc = bin.floats(&wgt, gj::accessor::Type::Vec4, array, false);
+    let i_bytes: Vec<u8> = idx.iter().flat_map(|v| v.to_le_bytes()).collect();
+    let i_acc = bin.accessor(
+        &i_bytes,
+        idx.len(),
+        gj::accessor::ComponentType::U16,
+        gj::accessor::Type::Scalar,
+        Some(gj::buffer::Target::ElementArrayBuffer),
+        None,
+        None,
+    );
+    let mut attributes = BTreeMap::new();
+    attributes.insert(Valid(gj::mesh::Semantic::Positions), p_acc);
+    attributes.insert(Valid(gj::mesh::Semantic::Normals), n_acc);
+    attributes.insert(Valid(gj::mesh::Semantic::Joints(0)), j_acc);
+    attributes.insert(Valid(gj::mesh::Semantic::Weights(0)), w_acc);
+    let mesh = gj::Mesh {
+        name: Some("bones".into()),
+        primitives: vec![gj::mesh::Primitive {
+            attributes,
+            indices: Some(i_acc),
+            material: None,
+            mode: Valid(gj::mesh::Mode::Triangles),
+            targets: None,
+            extensions: None,
+            extras: Default::default(),
+        }],
+        weights: None,
+        extensions: None,
+        extras: Default::default(),
+    };
+    let ibm: Vec<f32> = bind.iter().flat_map(|p| Mat4::from_translation(-*p).to_cols_array()).collect();
+    (mesh, ibm)
+}
+
+/// The materials, textures, images and samplers a character's mesh adds.
+#[derive(Default)]
+struct Looks {
+    materials: Vec<gj::Material>,
+    textures: Vec<gj::Texture>,
+    images: Vec<gj::Image>,
+    samplers: Vec<gj::texture::Sampler>,
+}
+
+/// A texture as PNG bytes (None when its pixels do not make an image).
+fn png(t: &crate::motion::mesh::Texture) -> Option<Vec<u8>> {
+    let img = image::RgbaImage::from_raw(t.width, t.height, t.rgba.clone())?;
+    let mut out = std::io::Cursor::new(Vec::new());
+    img.write_to(&mut out, image::ImageFormat::Png).ok()?;
+    Some(out.into_inner())
+}
+
+/// The character's own mesh, `s` × its units in metres: one primitive per
+/// part with its material (base colour, texture as PNG), and its inverse
+/// bind matrices (column-major, translations in metres).
+fn character(bin: &mut Bin, body: &SkinnedMesh, s: f32, looks: &mut Looks) -> (gj::Mesh, Vec<f32>) {
+    let array = Some(gj::buffer::Target::ArrayBuffer);
+    let pos: Vec<f32> = body.vertices.iter().flat_map(|v| (v.position * s).to_array()).collect();
+    let nrm: Vec<f32> = body.vertices.iter().flat_map(|v| v.normal.try_normalize().unwrap_or(Vec3::Y).to_array()).collect();
+    let jnt: Vec<u8> = body.vertices.iter().flat_map(|v| v.joints).flat_map(|j| (j as u16).to_le_bytes()).collect();
+    let wgt: Vec<f32> = body.vertices.iter().flat_map(|v| v.weights).collect();
+    let mut attributes = BTreeMap::new();
+    attributes.insert(Valid(gj::mesh::Semantic::Positions), bin.floats(&pos, gj::accessor::Type::Vec3, array, true));
+    attributes.insert(Valid(gj::mesh::Semantic::Normals), bin.floats(&nrm, gj::accessor::Type::Vec3, array, false));
+    let joints = bin.accessor(&jnt, body.vertices.len(), gj::accessor::ComponentType::U16, gj::accessor::Type::Vec4, array, None, None);
+    attributes.insert(Valid(gj::mesh::Semantic::Joints(0)), joints);
+    attributes.insert(Valid(gj::mesh::Semantic::Weights(0)), bin.floats(&wgt, gj::accessor::Type::Vec4, array, false));
+    if body.parts.iter().any(|p| p.texture.is_some()) {
+        let uv: Vec<f32> = body.vertices.iter().flat_map(|v| v.uv.to_array()).collect();
+        attributes.insert(Valid(gj::mesh::Semantic::TexCoords(0)), bin.floats(&uv, gj::accessor::Type::Vec2, array, false));
+    }
+    let mut images: Vec<(*const crate::motion::mesh::Texture, u32)> = Vec::new();
+    let mut primitives = Vec::new();
+    for part in body.parts.iter().filter(|p| !p.indices.is_empty()) {
+        let texture = part.texture.as_ref().and_then(|t| {
+            let key = std::sync::Arc::as_ptr(t);
+            if let Some(&(_, k)) = images.iter().find(|(p, _)| *p == key) {
+                return Some(k);
+            }
+            let bytes = png(t)?;
+            let view = bin.view(&bytes, None);
+            if looks.samplers.is_empty() {
+                looks.samplers.push(gj::texture::Sampler::default());
+            }
+            looks.images.push(gj::Image {
+                buffer_view: Some(view),
+                mime_type: Some(gj::image::MimeType("image/png".into())),
+                name: None,
+                uri: None,
+                extensions: None,
+                extras: Default::default(),
+            });
+            looks.textures.push(gj::Texture {
+                name: None,
+                sampler: Some(gj::Index::new(0)),
+                source: gj::Index::new(looks.images.len() as u32 - 1),
+                extensions: None,
+                extras: Default::default(),
+            });
+            let k = looks.textures.len() as u32 - 1;
+            images.push((key, k));
+            Some(k)
+        });
+        let c = part.base_color.map(|c| if c.is_finite() { c.clamp(0.0, 1.0) } else { 1.0 });
+        let mut material = gj::Material::default();
+        material.pbr_metallic_roughness.base_color_factor = gj::material::PbrBaseColorFactor(c);
+        material.pbr_metallic_roughness.metallic_factor = gj::material::StrengthFactor(0.0);
+        material.pbr_metallic_roughness.base_color_texture =
+            texture.map(|k| gj::texture::Info { index: gj::Index::new(k), tex_coord: 0, extensions: None, extras: Default::default() });
+        if c[3] < 1.0 {
+            material.alpha_mode = Valid(gj::material::AlphaMode::Blend);
+        }
+        looks.materials.push(material);
+        let i_bytes: Vec<u8> = part.indices.iter().flat_map(|i| i.to_le_bytes()).collect();
+        let target = Some(gj::buffer::Target::ElementArrayBuffer);
+        let indices = bin.accessor(&i_bytes, part.indices.len(), gj::accessor::ComponentType::U32, gj::accessor::Type::Scalar, target, None, None);
+        primitives.push(gj::mesh::Primitive {
+            attributes: attributes.clone(),
+            indices: Some(indices),
+            material: Some(gj::Index::new(looks.materials.len() as u32 - 1)),
+            mode: Valid(gj::mesh::Mode::Triangles),
+            targets: None,
+            extensions: None,
+            extras: Default::default(),
+        });
+    }
+    let mesh = gj::Mesh { name: Some("character".into()), primitives, weights: None, extensions: None, extras: Default::default() };
+    let ibm = body
+        .inverse_bind
+        .iter()
+        .flat_map(|ib| {
+            let mut m = *ib;
+            m.w_axis = (m.w_axis.truncate() * s).extend(1.0);
+            m.to_cols_array()
+        })
+        .collect();
+    (mesh, ibm)
+}
+
 /// One LINEAR sampler and the channel driving `node`'s `path` with it.
 fn add_track(
     samplers: &mut Vec<gj::animation::Sampler>,
@@ -167,6 +342,17 @@ fn add_track(
 /// Encodes a clip as .glb bytes. `cm_per_unit` converts the clip's units
 /// (1 for centimetre BVH) to metres via /100.
 pub fn to_glb(m: &Motion, cm_per_unit: f32) -> Result<Vec<u8>, GltfError> {
+    to_glb_with(m, cm_per_unit, None)
+}
+
+/// [`to_glb`] with the character's own mesh (`body`, bound to the clip's
+/// skeleton: an FBX character's meshes, materials and textures) instead of
+/// the box figure.
+pub fn to_glb_with(m: &Motion, cm_per_unit: f32, body: Option<&SkinnedMesh>) -> Result<Vec<u8>, GltfError> {
+    let body = body.filter(|b| b.parts.iter().any(|p| !p.indices.is_empty()));
+    if let Some(b) = body {
+        b.check(m.skeleton.len()).map_err(|why| GltfError::Encode(format!("the character's mesh does not fit the clip's skeleton: {why}")))?;
+    }
     let n = m.frames();
     if n == 0 {
         return Err(GltfError::Empty);
@@ -205,72 +391,13 @@ pub fn to_glb(m: &Motion, cm_per_unit: f32) -> Result<Vec<u8>, GltfError> {
         }
     }
 
-    // Mesh: a box from every joint to each child (and end site), on the parent.
-    let (mut pos, mut nrm, mut idx, mut jnt, mut wgt) = (vec![], vec![], vec![], vec![], vec![]);
-    let height = bind.iter().map(|p| p.y).fold(f32::MIN, f32::max) - bind.iter().map(|p| p.y).fold(f32::MAX, f32::min);
-    let width = (height.abs().max(0.5) * 0.04).clamp(0.01, 0.08);
-    let mut push_bone = |a: Vec3, b: Vec3, j: usize, pos: &mut Vec<f32>, nrm: &mut Vec<f32>, idx: &mut Vec<u16>| {
-        if (b - a).length() < 1e-4 {
-            return;
-        }
-        let before = pos.len() / 3;
-        bone_box(a, b, width, pos, nrm, idx);
-        for _ in before..pos.len() / 3 {
-            jnt.extend_from_slice(&[j as u16, 0, 0, 0]);
-            wgt.extend_from_slice(&[1.0f32, 0.0, 0.0, 0.0]);
-        }
+    let mut looks = Looks::default();
+    let (mesh, ibm) = match body {
+        Some(b) => character(&mut bin, b, s, &mut looks),
+        None => box_figure(&mut bin, skel, &bind, s),
     };
-    for (j, joint) in skel.joints.iter().enumerate() {
-        if let Some(p) = joint.parent {
-            push_bone(bind[p], bind[j], p, &mut pos, &mut nrm, &mut idx);
-        }
-    }
-    for site in &skel.end_sites {
-        push_bone(bind[site.parent], bind[site.parent] + site.offset * s, site.parent, &mut pos, &mut nrm, &mut idx);
-    }
-    if pos.is_empty() {
-        // A single joint: still give viewers something to show.
-        push_bone(Vec3::ZERO, Vec3::Y * 0.1, 0, &mut pos, &mut nrm, &mut idx);
-    }
-    let mut meshes = vec![];
+    let meshes = vec![mesh];
     let mut skins = vec![];
-    let array = Some(gj::buffer::Target::ArrayBuffer);
-    let p_acc = bin.floats(&pos, gj::accessor::Type::Vec3, array, true);
-    let n_acc = bin.floats(&nrm, gj::accessor::Type::Vec3, array, false);
-    let j_bytes: Vec<u8> = jnt.iter().flat_map(|v: &u16| v.to_le_bytes()).collect();
-    let j_acc = bin.accessor(&j_bytes, jnt.len() / 4, gj::accessor::ComponentType::U16, gj::accessor::Type::Vec4, array, None, None);
-    let w_acc = bin.floats(&wgt, gj::accessor::Type::Vec4, array, false);
-    let i_bytes: Vec<u8> = idx.iter().flat_map(|v| v.to_le_bytes()).collect();
-    let i_acc = bin.accessor(
-        &i_bytes,
-        idx.len(),
-        gj::accessor::ComponentType::U16,
-        gj::accessor::Type::Scalar,
-        Some(gj::buffer::Target::ElementArrayBuffer),
-        None,
-        None,
-    );
-    let mut attributes = BTreeMap::new();
-    attributes.insert(Valid(gj::mesh::Semantic::Positions), p_acc);
-    attributes.insert(Valid(gj::mesh::Semantic::Normals), n_acc);
-    attributes.insert(Valid(gj::mesh::Semantic::Joints(0)), j_acc);
-    attributes.insert(Valid(gj::mesh::Semantic::Weights(0)), w_acc);
-    meshes.push(gj::Mesh {
-        name: Some("bones".into()),
-        primitives: vec![gj::mesh::Primitive {
-            attributes,
-            indices: Some(i_acc),
-            material: None,
-            mode: Valid(gj::mesh::Mode::Triangles),
-            targets: None,
-            extensions: None,
-            extras: Default::default(),
-        }],
-        weights: None,
-        extensions: None,
-        extras: Default::default(),
-    });
-    let ibm: Vec<f32> = bind.iter().flat_map(|p| Mat4::from_translation(-*p).to_cols_array()).collect();
     let ibm_acc = bin.floats(&ibm, gj::accessor::Type::Mat4, None, false);
     skins.push(gj::Skin {
         name: Some("skeleton".into()),
@@ -322,6 +449,10 @@ pub fn to_glb(m: &Motion, cm_per_unit: f32) -> Result<Vec<u8>, GltfError> {
         nodes,
         meshes,
         skins,
+        materials: looks.materials,
+        textures: looks.textures,
+        images: looks.images,
+        samplers: looks.samplers,
         animations: vec![gj::Animation { name: Some("motion".into()), channels, samplers, extensions: None, extras: Default::default() }],
         scenes: vec![gj::Scene { name: Some("scene".into()), nodes: roots, extensions: None, extras: Default::default() }],
         scene: Some(gj::Index::new(0)),
@@ -341,6 +472,11 @@ pub fn to_glb(m: &Motion, cm_per_unit: f32) -> Result<Vec<u8>, GltfError> {
 }
 
 pub fn save_glb(m: &Motion, cm_per_unit: f32, path: &Path) -> Result<(), GltfError> {
-    let bytes = to_glb(m, cm_per_unit)?;
+    save_glb_with(m, cm_per_unit, None, path)
+}
+
+/// [`save_glb`] with the character's own mesh ([`to_glb_with`]).
+pub fn save_glb_with(m: &Motion, cm_per_unit: f32, body: Option<&SkinnedMesh>, path: &Path) -> Result<(), GltfError> {
+    let bytes = to_glb_with(m, cm_per_unit, body)?;
     crate::atomic_file::write(path, &bytes).map_err(|e| GltfError::Io(path.display().to_string(), e))
 }

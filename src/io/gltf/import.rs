@@ -7,6 +7,7 @@ use std::path::Path;
 
 use glam::{Quat, Vec3};
 
+use super::skin::{SkinJoints, skin_joints};
 use crate::io::AnimationPick;
 use crate::motion::skeleton::Motion;
 
@@ -140,47 +141,12 @@ pub(super) fn motion_of_animation(
         }
     };
     let unsupported = |m: &str| GltfImportError::Unsupported(p.clone(), m.to_string());
-    let skins: Vec<_> = g.skins().collect();
-    match skins.len() {
-        0 => {
-            let morph = crate::catch_quietly(std::panic::AssertUnwindSafe(|| {
-                g.animations().any(|a| a.channels().any(|c| c.target().property() == gltf::animation::Property::MorphTargetWeights))
-            }))
-            .unwrap_or(false);
-            return Err(unsupported(if morph { "morph-target animation only: no skin to import" } else { "no skin: only skinned skeletons can be imported" }));
-        }
-        1 => {}
-        n => return Err(unsupported(&format!("{n} skins: only files with one skin are supported"))),
-    }
-    let skin = &skins[0];
-    let joint_nodes: Vec<usize> = skin.joints().map(|n| n.index()).collect();
-    let node_count = g.nodes().count();
-    let mut parent_of = vec![None; node_count];
-    for n in g.nodes() {
-        for c in n.children() {
-            parent_of[c.index()] = Some(n.index());
-        }
-    }
-    // Joints in hierarchy order (parents first), as BVH needs.
+    let SkinJoints { order, parent_of } = skin_joints(g, &p)?;
+    let node_count = parent_of.len();
     let nodes: Vec<gltf::Node> = g.nodes().collect();
     let mut joint_flag = vec![false; node_count];
-    joint_nodes.iter().for_each(|&i| joint_flag[i] = true);
+    order.iter().for_each(|&i| joint_flag[i] = true);
     let is_joint = |i: usize| joint_flag[i];
-    let mut order: Vec<usize> = Vec::new();
-    let mut stack: Vec<usize> = joint_nodes.iter().copied().filter(|&i| parent_of[i].is_none_or(|p| !is_joint(p))).rev().collect();
-    let mut seen = vec![false; node_count];
-    while let Some(i) = stack.pop() {
-        // A node reached twice: the children lists do not form a tree.
-        if std::mem::replace(&mut seen[i], true) {
-            return Err(GltfImportError::Malformed(p.clone(), "skin joints do not form a tree".into()));
-        }
-        order.push(i);
-        let kids: Vec<usize> = nodes[i].children().map(|c| c.index()).filter(|&c| is_joint(c)).collect();
-        stack.extend(kids.into_iter().rev());
-    }
-    if order.len() != joint_nodes.len() {
-        return Err(GltfImportError::Malformed(p.clone(), "skin joints do not form a tree".into()));
-    }
     let mut order_of = vec![None; node_count];
     order.iter().enumerate().for_each(|(k, &n)| order_of[n] = Some(k));
     let index_of = |node: usize| order_of[node];
