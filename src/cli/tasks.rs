@@ -22,6 +22,12 @@ struct SolutionJson {
     key_err_root: f32,
     /// Foot skating of the written span (cm/frame).
     fs_cm: f32,
+    /// With pins: the largest distance of a pinned effector from its pin (cm).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pin_err_cm: Option<f32>,
+    /// With contacts: the largest distance a planted effector moves (cm).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    contact_drift_cm: Option<f32>,
 }
 
 #[derive(Serialize)]
@@ -40,8 +46,19 @@ fn parse_keys(keys: &str) -> Result<Vec<Key>> {
 
 pub fn inbetween(a: InbetweenArgs) -> Result<()> {
     check_fps("--fps", a.fps)?;
-    let keys = parse_keys(&a.keys)?;
+    let mut keys = a.keys.as_deref().map(parse_keys).transpose()?.unwrap_or_default();
     let m = load(&a.input)?;
+    let constraints = match &a.constraints {
+        Some(p) => nemf::edit::constraints::Constraints::load(p, &m)?,
+        None if a.keys.is_none() => bail!("give the keys: --keys 0,20,40 or --constraints FILE.json"),
+        None => Default::default(),
+    };
+    keys.extend(constraints.keys.iter().cloned());
+    keys.sort_by_key(|k| k.frame);
+    if let Some(w) = keys.windows(2).find(|w| w[0].frame == w[1].frame) {
+        bail!("frame {} is keyed twice (--keys and --constraints, or twice in one)", w[0].frame);
+    }
+    let constraints = nemf::edit::constraints::Constraints { keys: keys.clone(), ..constraints };
     let map = load_map(a.map.as_deref())?;
     let prior = load_prior(a.model.as_deref())?;
     super::warn_without_key_encoder(&prior, a.solve.start);
@@ -64,8 +81,13 @@ pub fn inbetween(a: InbetweenArgs) -> Result<()> {
     for (i, s) in r.solutions.iter().enumerate() {
         let ext = a.out.extension().map_or_else(|| "bvh".into(), |e| e.to_string_lossy().into_owned());
         let path = if i == 0 { a.out.clone() } else { a.out.with_extension(format!("alt{i}.{ext}")) };
-        let spliced = r.splice(&m, i);
-        let fs = metrics::foot_skating(&s.span, &feet, cm);
+        let mut spliced = r.splice(&m, i);
+        let fit = constraints.holds_anything().then(|| {
+            constraints.hold(&mut spliced, m.fps);
+            constraints.fit(&spliced, m.fps)
+        });
+        let span = r.spliced_range(m.frames(), spliced.frames());
+        let fs = metrics::foot_skating(&spliced.slice(span.start, span.end), &feet, cm);
         save(&spliced, &path, Some(&a.input))?;
         rows.push(SolutionJson {
             file: path.display().to_string(),
@@ -75,6 +97,8 @@ pub fn inbetween(a: InbetweenArgs) -> Result<()> {
             key_err_root_raw: s.key_err_root_raw,
             key_err_root: s.key_err_root,
             fs_cm: fs,
+            pin_err_cm: fit.map(|f| f.pin_err * cm),
+            contact_drift_cm: fit.map(|f| f.contact_drift * cm),
         });
     }
     if a.json {

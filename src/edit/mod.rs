@@ -9,6 +9,7 @@ pub mod baselines;
 pub mod blend;
 pub mod chain;
 pub mod compose;
+pub mod constraints;
 pub mod footlock;
 pub mod foreign;
 pub mod gaps;

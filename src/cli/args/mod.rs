@@ -258,9 +258,16 @@ pub struct SolveArgs {
 #[derive(Args)]
 pub struct InbetweenArgs {
     pub input: PathBuf,
-    /// Comma-separated key frames, e.g. 0,20,40.
+    /// Comma-separated key frames (whole poses), e.g. 0,20,40: the short
+    /// form of --constraints' keys.
     #[arg(long)]
-    pub keys: String,
+    pub keys: Option<String>,
+    /// A JSON file of keys (whole or partial: `{"frame": 60, "joints":
+    /// ["Hand_R"]}`), pins (`{"joint", "from", "to", "position": [x, y, z]}`
+    /// or `"path"`: one position a frame) and contacts (`{"joint", "from",
+    /// "to"}`), in IN's frames, joint names and units.
+    #[arg(long)]
+    pub constraints: Option<PathBuf>,
     #[arg(long)]
     pub out: PathBuf,
     #[arg(long, default_value_t = 30.0)]
