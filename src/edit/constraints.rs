@@ -253,14 +253,14 @@ fn bring_within_reach(m: &mut Motion, plants: &[(usize, usize, usize, Vec3)], ro
     let mut need = vec![Vec3::ZERO; n];
     for &(j, a, b, plant) in plants {
         let Some((top, mid)) = ik::limb_chain(m, j) else { continue };
-        for f in a..=b.min(n - 1) {
+        for (f, slot) in need.iter_mut().enumerate().take(b + 1).skip(a) {
             let p = w.frame_positions(f);
             let reach = 0.995 * ((p[mid] - p[top]).length() + (p[j] - p[mid]).length());
             let d = plant - p[top];
             if d.length() > reach && d.length() > 1e-6 {
                 let lack = d * (1.0 - reach / d.length());
-                if lack.length() > need[f].length() {
-                    need[f] = lack;
+                if lack.length() > slot.length() {
+                    *slot = lack;
                 }
             }
         }
