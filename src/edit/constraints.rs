@@ -184,27 +184,23 @@ impl Constraints {
 
     /// Holds the pins and contacts on `m`, a result of the clip they were
     /// given for, at `m.fps` (`clip_fps`: the clip's rate; frames scale
-    /// between them). Contacts first (each plants where the effector is at
-    /// the middle of its range), then pins; keys stay exact.
+    /// between them). A contact plants where the effector is at the middle of
+    /// its range; the body moves where a limb cannot reach; keys stay exact.
     pub fn hold(&self, m: &mut Motion, clip_fps: f32) {
         let scale = m.fps / clip_fps;
         let last = m.frames().saturating_sub(1);
         let to_out = |f: usize| ((f as f32 * scale).round() as usize).min(last);
         let keyed: Vec<(usize, Option<Vec<usize>>)> = self.keys.iter().map(|k| (to_out(k.frame), k.joints.clone())).collect();
         let w = m.fk();
-        let plants: Vec<(usize, usize, usize, Vec3)> = self
+        // Every hold as (effector, first and last output frame, a target per frame).
+        let mut holds: Vec<(usize, usize, usize, Vec<Vec3>)> = self
             .contacts
             .iter()
             .map(|c| {
                 let (a, b) = (to_out(c.from), to_out(c.to));
-                (c.joint, a, b, w.frame_positions((a + b) / 2)[c.joint])
+                (c.joint, a, b, vec![w.frame_positions((a + b) / 2)[c.joint]; b - a + 1])
             })
             .collect();
-        let root_keys: Vec<usize> = self.keys.iter().filter(|k| k.root).map(|k| to_out(k.frame)).collect();
-        bring_within_reach(m, &plants, &root_keys);
-        for &(j, a, b, plant) in &plants {
-            hold_range(m, j, a, b, &|_| plant, &keyed);
-        }
         for pin in &self.pins {
             let (a, b) = (to_out(pin.from), to_out(pin.to));
             let path = &pin.path;
@@ -215,7 +211,12 @@ impl Constraints {
                 let k = (i + 1).min(path.len() - 1);
                 path[i].lerp(path[k], t - i as f32)
             };
-            hold_range(m, pin.joint, a, b, &at, &keyed);
+            holds.push((pin.joint, a, b, (a..=b).map(at).collect()));
+        }
+        let root_keys: Vec<usize> = self.keys.iter().filter(|k| k.root).map(|k| to_out(k.frame)).collect();
+        bring_within_reach(m, &holds, &root_keys);
+        for (j, a, b, targets) in &holds {
+            hold_range(m, *j, *a, *b, &|f| targets[f.clamp(*a, *b) - a], &keyed);
         }
     }
 
@@ -242,21 +243,22 @@ impl Constraints {
     }
 }
 
-/// Moves the whole body (the root's translation) where a planted limb
-/// cannot reach its plant from where the body is: by what the limb lacks,
+/// Moves the whole body (the root's translation) where a held limb cannot
+/// reach its target from where the body is: by what the limb lacks,
 /// spread over the neighbouring frames so the body does not jolt, and
 /// faded to nothing at the root keys (which stay exact).
-fn bring_within_reach(m: &mut Motion, plants: &[(usize, usize, usize, Vec3)], root_keys: &[usize]) {
+fn bring_within_reach(m: &mut Motion, holds: &[(usize, usize, usize, Vec<Vec3>)], root_keys: &[usize]) {
     let n = m.frames();
     let Some(root) = (0..m.joints()).find(|&j| m.skeleton.joints[j].parent.is_none()) else { return };
     let w = m.fk();
     let mut need = vec![Vec3::ZERO; n];
-    for &(j, a, b, plant) in plants {
+    for (j, a, b, targets) in holds {
+        let (j, a, b) = (*j, *a, *b);
         let Some((top, mid)) = ik::limb_chain(m, j) else { continue };
         for (f, slot) in need.iter_mut().enumerate().take(b + 1).skip(a) {
             let p = w.frame_positions(f);
             let reach = 0.995 * ((p[mid] - p[top]).length() + (p[j] - p[mid]).length());
-            let d = plant - p[top];
+            let d = targets[f - a] - p[top];
             if d.length() > reach && d.length() > 1e-6 {
                 let lack = d * (1.0 - reach / d.length());
                 if lack.length() > slot.length() {
@@ -340,9 +342,34 @@ fn hold_range(m: &mut Motion, j: usize, a: usize, b: usize, target: &dyn Fn(usiz
         // A key holding the limb inside the range stays as keyed.
         let keyed = keys.iter().any(|(k, js)| *k == f && holds_limb(js, &limb));
         if goal.is_finite() && !keyed {
-            ik::two_bone(m, f, top, mid, j, goal);
+            reach(m, f, (top, mid, j), goal);
         }
     }
+}
+
+/// The most a limb's own parent (a clavicle) turns to bring a goal within
+/// the limb's reach (radians).
+const MAX_CLAVICLE_TURN: f32 = 0.6;
+
+/// Two-bone IK of `limb` (top, mid, end) to `goal` at frame `f`; a goal
+/// out of the limb's reach first turns the top's parent toward it when that
+/// parent carries the limb alone (a shoulder: the clavicle), not a hip.
+fn reach(m: &mut Motion, f: usize, (top, mid, j): (usize, usize, usize), goal: Vec3) {
+    ik::two_bone(m, f, top, mid, j, goal);
+    let p = m.frame_world_positions(f);
+    let miss = (p[j] - goal).length() * crate::motion::units::units_to_cm(m);
+    let Some(up) = m.skeleton.joints[top].parent.filter(|&q| m.skeleton.children(q).len() == 1 && m.skeleton.joints[q].parent.is_some()) else { return };
+    if miss < 0.05 {
+        return;
+    }
+    let (from, to) = ((p[j] - p[up]).normalize_or_zero(), (goal - p[up]).normalize_or_zero());
+    if from == Vec3::ZERO || to == Vec3::ZERO {
+        return;
+    }
+    let turn = glam::Quat::from_rotation_arc(from, to);
+    let (axis, angle) = turn.to_axis_angle();
+    ik::rotate_world(m, f, up, glam::Quat::from_axis_angle(axis, angle.min(MAX_CLAVICLE_TURN)));
+    ik::two_bone(m, f, top, mid, j, goal);
 }
 
 #[cfg(test)]
