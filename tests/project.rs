@@ -93,3 +93,33 @@ fn each_clip_keeps_its_own_solve_settings() {
     let e = document::from_json(&document::to_json(&back), "p.json").unwrap_err().to_string();
     assert!(e.contains("settings of clip 'b'") && e.contains("rate -3"), "{e}");
 }
+
+#[test]
+fn contacts_and_pins_are_kept_per_clip_through_a_save_and_bad_ones_refused_by_field() {
+    use nemf::app::holds::{Holds, PinAt, Span};
+    let clip = common::walk(30, 30.0);
+    let foot = clip.skeleton.find("Foot_L").unwrap();
+    let hand = clip.skeleton.find("Foot_R").unwrap();
+    let mut doc = Document::default();
+    doc.add_clip("walk".into(), None, clip.clone());
+    doc.add_clip("other".into(), None, clip.clone());
+    let mine = Holds { contacts: Some(vec![Span { joint: foot, from: 3, to: 12 }]), pins: vec![PinAt { span: Span { joint: hand, from: 5, to: 9 }, position: [1.0, 90.0, 3.0] }] };
+    doc.holds = mine.clone();
+    // Switching clips shelves them with the clip; a save keeps both clips' own.
+    doc.switch_to(1);
+    assert!(doc.holds.is_empty(), "the other clip has none");
+    let back = document::from_json(&document::to_json(&doc), "p.json").unwrap();
+    assert_eq!(back.clips[0].shelved.holds, mine);
+    let mut back = back;
+    back.switch_to(0);
+    assert_eq!(back.holds, mine, "the active clip's come back with it");
+    let text = document::to_json(&back);
+    assert_eq!(document::from_json(&text, "p.json").unwrap().holds, mine);
+    // A pin past the clip's end, a joint it lacks, a spine joint: refused, naming the hold.
+    for (from, to, bad, why) in [(r#""to":9"#, r#""to":40"#, "pin", "pin 0: frames 5–40"), (&format!(r#""joint":{hand}"#), r#""joint":99"#, "pin", "pin 0: joint 99"), (&format!(r#""joint":{foot}"#), r#""joint":1"#, "contact", "does not end a two-bone limb")] {
+        let broken = text.replacen(from, to, 1);
+        assert_ne!(broken, text, "{bad}: the edit applies");
+        let e = document::from_json(&broken, "p.json").unwrap_err().to_string();
+        assert!(e.starts_with("p.json:0:") && e.contains(why), "{e}");
+    }
+}

@@ -93,6 +93,9 @@ fn key_and_solve(h: &mut Harness<'static, StudioApp>, frames: &[usize], what: &s
         h.step();
     }
     wait_for(h, what, |s| s.doc.result.as_ref().is_some_and(|r| r.kind == "in-between") && !s.busy());
+    // The status says how close the keys came, in words, not an energy.
+    let status = &h.state().monitor.status;
+    assert!(status.contains("keys within") && status.contains(" cm") && !status.contains("energy"), "{status}");
     h.state().doc.result.clone().unwrap().motion
 }
 
@@ -337,6 +340,8 @@ fn first_start_shows_a_moving_character_from_the_model() {
     let dir = tempfile::tempdir().unwrap();
     let mut h = harness(dir.path(), None, None, false);
     wait_for(&mut h, "the startup sample", |s| !s.doc.clips.is_empty());
+    // A hint says what to do first (open or drop a clip, press I).
+    let _ = h.get_by_label_contains("then press I to key the frame");
     let s = h.state();
     assert!(s.timeline.playing, "it should play");
     let m = s.shown_motion().unwrap();
@@ -1011,7 +1016,7 @@ fn the_foot_cleanup_is_a_checkbox_in_the_edit_menu() {
     assert!(h.state().doc.settings.foot_cleanup, "on by default");
     h.get_by_label("Edit").click();
     h.run();
-    h.get_by_label("Clean up feet").click();
+    h.get_by_label("Detected contacts").click();
     h.run();
     assert!(!h.state().doc.settings.foot_cleanup, "the checkbox turns it off");
 }
@@ -1199,4 +1204,522 @@ fn a_posed_key_leaves_the_clip_as_its_file_has_it() {
     assert!(text.contains(&serde_json::to_string(&nemf::motion::bvh::write(&file, None)).unwrap()), "the saved clip is the file's BVH");
     let back = nemf::app::document::load(&project).unwrap();
     assert!(max_diff(&pose(&back.clips[0].motion, 30), &pose(&clip.motion, 30)) < 1e-3);
+}
+
+#[test]
+fn new_and_opening_a_project_over_unsaved_edits_ask_first() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, _) = model_clips(dir.path());
+    let mut h = harness(dir.path(), Some(a), None, false);
+    h.state_mut().timeline.playing = false;
+    h.step();
+    seek(&mut h, 5);
+    h.key_press(egui::Key::I);
+    h.step();
+    let project = dir.path().join("p.nemf.json");
+    h.state_mut().save_project(&project);
+    seek(&mut h, 9);
+    h.key_press(egui::Key::I);
+    h.step();
+    assert!(h.state().dirty());
+    // File → New over unsaved work: Cancel keeps everything.
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::N);
+    h.step();
+    assert_eq!(h.state().replace_pending(), Some(&nemf::app::studio::Replace::New));
+    let _ = h.get_by_label_contains("before starting a new project");
+    h.get_by_label("Cancel").click();
+    h.step();
+    assert!(h.state().replace_pending().is_none());
+    assert_eq!(h.state().doc.keys.len(), 2, "Cancel changes nothing");
+    // Opening a project over it asks too; Discard opens it (its one key).
+    h.state_mut().open_path(&project);
+    h.step();
+    let _ = h.get_by_label_contains("before opening p.nemf.json");
+    assert_eq!(h.state().doc.keys.len(), 2, "nothing replaced while asking");
+    h.get_by_label("Discard").click();
+    h.step();
+    assert_eq!(h.state().doc.keys.len(), 1);
+    assert!(!h.state().dirty());
+    // Save from the question saves to the project, then goes ahead.
+    seek(&mut h, 12);
+    h.key_press(egui::Key::I);
+    h.step();
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::N);
+    h.step();
+    h.get_by_label("Save").click();
+    h.step();
+    assert!(h.state().doc.clips.is_empty(), "saved to its project, then new");
+    assert_eq!(nemf::app::project::load(&project).unwrap().keys.len(), 2);
+    // New with nothing unsaved: no question; undo brings the document back.
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
+    h.step();
+    assert_eq!(h.state().doc.keys.len(), 2, "undo brings the document back");
+    h.state_mut().save_project(&project);
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::N);
+    h.step();
+    assert!(h.state().replace_pending().is_none());
+    assert!(h.state().doc.clips.is_empty() && h.state().doc.keys.is_empty());
+}
+
+/// A model clip with a ring finger three joints long below the right hand
+/// (each bone 3 cm), as dense rigs have.
+fn clip_with_fingers(dir: &Path) -> (PathBuf, usize, usize) {
+    let (a, _) = model_clips(dir);
+    let m = nemf::io::load_motion(&a, None).unwrap();
+    let hand = m.skeleton.joints.iter().position(|j| j.name == "Hand_R").expect("Hand_R");
+    let mut m = nemf::rig::synth::add_leaf(&m, hand, glam::Vec3::new(-3.0, -1.0, 0.0), "RightHandRing1", &|_| glam::Quat::IDENTITY);
+    for k in 2..=3 {
+        let parent = m.joints() - 1;
+        m = nemf::rig::synth::add_leaf(&m, parent, glam::Vec3::new(-3.0, 0.0, 0.0), &format!("RightHandRing{k}"), &|_| glam::Quat::IDENTITY);
+    }
+    let path = dir.join("fingers.bvh");
+    nemf::motion::bvh::save(&m, &path, None).unwrap();
+    (path, hand, m.joints() - 1)
+}
+
+/// A left click at `pos` in the window: moved there, pressed, released.
+fn click_at(h: &mut Harness<'static, StudioApp>, pos: egui::Pos2) {
+    h.hover_at(pos);
+    h.step();
+    let button = |pressed| egui::Event::PointerButton { pos, button: egui::PointerButton::Primary, pressed, modifiers: egui::Modifiers::NONE };
+    h.input_mut().events.push(button(true));
+    h.step();
+    h.input_mut().events.push(button(false));
+}
+
+#[test]
+fn a_click_by_the_hand_picks_the_hand_unless_zoomed_in_on_the_fingers() {
+    let dir = tempfile::tempdir().unwrap();
+    let (path, hand, tip) = clip_with_fingers(dir.path());
+    let mut h = harness(dir.path(), Some(path), None, false);
+    h.state_mut().timeline.playing = false;
+    h.state_mut().viewport.follow = false;
+    seek(&mut h, 30);
+    h.step();
+    let at = joint_on_screen(&h, tip);
+    click_at(&mut h, at);
+    h.step();
+    assert_eq!(h.state().selected, Some(hand), "a click on the fingertip at body zoom picks the hand");
+    // Zoomed in on the hand, the fingers are told apart and picked themselves.
+    let p = {
+        let (m, f) = h.state().drawn_pose().unwrap();
+        m.fk().frame_positions(f)[tip]
+    };
+    h.state_mut().viewport.frame_point(p, 6.0);
+    h.step();
+    h.step();
+    let at = joint_on_screen(&h, tip);
+    click_at(&mut h, at);
+    h.step();
+    assert_eq!(h.state().selected, Some(tip), "zoomed in, the fingertip itself");
+}
+
+#[test]
+fn a_drag_that_ends_where_it_began_adds_no_undo_step_and_no_solve() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, _) = model_clips(dir.path());
+    let mut h = harness(dir.path(), Some(a), None, false);
+    h.state_mut().timeline.playing = false;
+    h.state_mut().viewport.follow = false;
+    seek(&mut h, 30);
+    h.step();
+    let hand = h.state().doc.active_clip().unwrap().motion.skeleton.joints.iter().position(|j| j.name == "Hand_R").unwrap();
+    let at = joint_on_screen(&h, hand);
+    click_at(&mut h, at);
+    h.step();
+    h.key_press(egui::Key::R);
+    h.step();
+    let (doc, recorded) = (h.state().doc.clone(), h.state().edits_recorded());
+    // Round the joint with the rotate tool and come back to the start angle.
+    let start = at + egui::vec2(60.0, 0.0);
+    h.hover_at(start);
+    h.step();
+    h.drag_at(start);
+    h.step();
+    for p in [egui::vec2(50.0, 30.0), egui::vec2(30.0, 50.0), egui::vec2(50.0, 30.0), egui::vec2(60.0, 0.0)] {
+        h.hover_at(at + p);
+        h.step();
+    }
+    assert!(h.state().doc != doc, "the drag turned the hand on its way");
+    h.drop_at(start);
+    h.step();
+    assert_eq!(h.state().edits_recorded(), recorded, "no undo step");
+    assert!(!h.state().busy(), "no solve started");
+    assert_eq!(h.state().doc.keys, doc.keys, "no key inserted");
+    let (now, before) = (h.state().doc.active_clip().unwrap().motion.clone(), doc.active_clip().unwrap().motion.clone());
+    assert!(max_diff(&pose(&now, 30), &pose(&before, 30)) < 1e-3);
+}
+
+#[test]
+fn the_camera_stays_above_the_floor_and_views_frame_the_motion() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, _) = model_clips(dir.path());
+    let mut h = harness(dir.path(), Some(a), None, false);
+    h.state_mut().timeline.playing = false;
+    h.step();
+    // Orbit downwards with the middle button, far past the horizon.
+    let c = h.state().viewport.screen_of(h.state().viewport.camera.target).unwrap();
+    h.input_mut().events.push(egui::Event::PointerMoved(c));
+    h.input_mut().events.push(egui::Event::PointerButton { pos: c, button: egui::PointerButton::Middle, pressed: true, modifiers: egui::Modifiers::NONE });
+    h.step();
+    for k in 1..=12 {
+        h.input_mut().events.push(egui::Event::PointerMoved(c + egui::vec2(0.0, -40.0 * k as f32)));
+        h.step();
+    }
+    h.input_mut().events.push(egui::Event::PointerButton { pos: c, button: egui::PointerButton::Middle, pressed: false, modifiers: egui::Modifiers::NONE });
+    h.step();
+    let cam = h.state().viewport.camera;
+    assert!(cam.pitch < 0.2, "the orbit went down (pitch {})", cam.pitch);
+    assert!(cam.eye().y > 0.0, "the eye is under the floor at {}", cam.eye());
+    // 1 / 3 / 7: front, side, top; each frames the whole motion.
+    h.key_press(egui::Key::Num7);
+    h.step();
+    let top = h.state().viewport.camera;
+    assert!(top.eye().y > top.target.y + 0.9 * top.distance, "7 looks from above");
+    h.key_press(egui::Key::Num3);
+    h.step();
+    let side = h.state().viewport.camera;
+    assert!(side.eye().x > side.target.x + 0.9 * side.distance, "3 looks from the side (+X)");
+    h.key_press(egui::Key::Num1);
+    h.step();
+    h.step();
+    let m = h.state().doc.active_clip().unwrap().motion.clone();
+    let w = m.fk();
+    for f in [0, m.frames() / 2, m.frames() - 1] {
+        for &p in w.frame_positions(f) {
+            let s = h.state().viewport.screen_of(p).expect("in front of the camera");
+            assert!(s.x > 0.0 && s.x < 1280.0 && s.y > 0.0 && s.y < 800.0, "frame {f}: a joint off screen at {s:?}");
+        }
+    }
+    assert!(h.query_by_label_contains("1 / 3 / 7 views").is_some(), "the camera keys are written in the viewport's corner");
+}
+
+#[test]
+fn the_studio_file_dialog_is_modal_filtered_typed_into_and_enter_opens_folders() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = model_clips(dir.path());
+    let data = dir.path().join("data");
+    std::fs::create_dir(&data).unwrap();
+    std::fs::copy(&b, data.join("walk_b.bvh")).unwrap();
+    std::fs::write(data.join("walk_b.json"), r#"{"content": 2, "style": 4}"#).unwrap();
+    let opts = StudioOptions { home: dir.path().to_path_buf(), file: Some(a), native_dialogs: false, ..StudioOptions::default() };
+    let mut h = harness_with(opts);
+    h.state_mut().timeline.playing = false;
+    seek(&mut h, 20);
+    h.key_press(egui::Key::I);
+    h.step();
+    assert_eq!(h.state().doc.keys.len(), 1);
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::O);
+    h.step();
+    h.step();
+    assert!(h.state().modal_open(), "the dialog is open");
+    // The field has the keyboard: typed letters go into it, and editor keys do nothing behind it.
+    h.state_mut().timeline.selected = [20].into();
+    h.key_press(egui::Key::X);
+    h.key_press(egui::Key::Delete);
+    h.step();
+    assert_eq!(h.state().doc.keys.len(), 1, "a key was deleted behind the dialog");
+    // Enter on a folder lists it (no "unsupported file type").
+    h.get_by_label("Path").focus();
+    h.step();
+    let field = h.get_by_label("Path");
+    field.type_text(&format!("{}", data.display()));
+    h.step();
+    h.key_press(egui::Key::Enter);
+    h.step();
+    h.step();
+    assert!(h.state().error.is_none(), "{:?}", h.state().error);
+    assert!(h.query_by_label("walk_b.bvh").is_some(), "the folder is listed");
+    assert!(h.query_by_label("walk_b.json").is_none(), "a label sidecar is not a project");
+    // Type-ahead: one file matches "walk", Enter opens it.
+    h.get_by_label("Path").focus();
+    h.step();
+    h.get_by_label("Path").type_text("walk");
+    h.step();
+    h.key_press(egui::Key::Enter);
+    h.step();
+    wait_for(&mut h, "the clip opened", |s| s.doc.clips.len() == 2);
+    assert!(!h.state().modal_open(), "the dialog closed");
+    // Escape cancels a dialog; a save starts in a folder that can be written to.
+    h.state_mut().apply(nemf::app::studio::AppAction::Export(nemf::io::ExportFormat::Bvh));
+    h.step();
+    h.step();
+    assert!(h.state().modal_open());
+    h.key_press(egui::Key::Escape);
+    h.step();
+    assert!(!h.state().modal_open(), "Escape closed it");
+}
+
+#[test]
+fn clip_lanes_show_whole_names_and_clips_can_be_renamed_and_removed() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = model_clips(dir.path());
+    let long_a = dir.path().join("dataset-1_walk_happy_003.bvh");
+    let long_b = dir.path().join("dataset-1_walk_tired_017.bvh");
+    std::fs::copy(&a, &long_a).unwrap();
+    std::fs::copy(&b, &long_b).unwrap();
+    let mut h = harness(dir.path(), Some(long_a), None, false);
+    h.state_mut().timeline.playing = false;
+    h.step();
+    drop_file(&mut h, &long_b);
+    wait_for(&mut h, "the second clip", |s| s.doc.clips.len() == 2);
+    h.step();
+    let names: Vec<String> = h.state().doc.clips.iter().map(|c| c.name.clone()).collect();
+    for n in &names {
+        assert!(h.query_by_label(&format!("clip {n}")).is_some(), "a lane for {n}");
+    }
+    // Hovering a lane tells its whole name.
+    h.get_by_label(&format!("clip {}", names[0])).hover();
+    for _ in 0..3 {
+        h.step();
+        std::thread::sleep(Duration::from_millis(300));
+    }
+    assert!(h.query_by_label_contains(&format!("{} — 90 frames", names[0])).is_some(), "the lane's tooltip names the clip whole");
+    use nemf::app::studio::AppAction::Timeline as T;
+    use nemf::app::timeline::TimelineAction as TA;
+    h.state_mut().apply(T(TA::RenameClip(1, names[0].clone())));
+    h.step();
+    assert!(h.state().error.as_deref().is_some_and(|e| e.contains("another clip")), "{:?}", h.state().error);
+    h.state_mut().apply(nemf::app::studio::AppAction::DismissError);
+    h.state_mut().apply(T(TA::RenameClip(1, "tired walk".into())));
+    h.step();
+    assert_eq!(h.state().doc.clips[1].name, "tired walk");
+    assert!(h.query_by_label("clip tired walk").is_some());
+    h.state_mut().apply(T(TA::RemoveClip(0)));
+    h.step();
+    assert_eq!(h.state().doc.clips.iter().map(|c| c.name.as_str()).collect::<Vec<_>>(), ["tired walk"]);
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
+    h.step();
+    assert_eq!(h.state().doc.clips.len(), 2, "undo brings the clip back");
+}
+
+#[test]
+fn a_key_selection_is_scaled_in_time_by_its_edge_and_solved_at_the_new_timing() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, _) = model_clips(dir.path());
+    let mut h = harness(dir.path(), Some(a), None, false);
+    key_and_solve(&mut h, &[0, 20, 40], "the in-between of three keys");
+    let posed_before = h.state().doc.active_clip().unwrap().motion.frame_rotations(40).to_vec();
+    // Select the keys at 20 and 40 (Shift+click), then drag the selection's end handle right.
+    h.get_by_label("key 20").click();
+    h.step();
+    h.get_by_label("key 40").click_modifiers(egui::Modifiers::SHIFT);
+    h.step();
+    assert_eq!(h.state().timeline.selected.iter().copied().collect::<Vec<_>>(), [20, 40]);
+    let handle = h.get_by_label("scale selection end").rect().center();
+    let key20 = h.get_by_label("key 20").rect().center();
+    let key40 = h.get_by_label("key 40").rect().center();
+    let per_frame = (key40.x - key20.x) / 20.0;
+    let target = handle + egui::vec2(per_frame * 20.0, 0.0);
+    h.hover_at(handle);
+    h.step();
+    h.drag_at(handle);
+    h.step();
+    for k in 1..=4 {
+        h.hover_at(handle + (target - handle) * (k as f32 / 4.0));
+        h.step();
+    }
+    h.drop_at(target);
+    h.step();
+    let frames: Vec<usize> = h.state().doc.keys.iter().map(|k| k.frame).collect();
+    assert_eq!(frames.len(), 3);
+    assert_eq!(frames[0], 0, "keys outside the selection stay");
+    assert_eq!(frames[1], 20, "the selection's other edge stays");
+    assert!((58..=62).contains(&frames[2]), "the end moved about 20 frames: {frames:?}");
+    assert_eq!(h.state().doc.active_clip().unwrap().motion.frame_rotations(frames[2]), posed_before.as_slice(), "the key's pose went with it");
+    assert!(h.state().busy() || h.state().doc.result.as_ref().is_some_and(|r| r.motion.frames() > frames[2]), "solved at the new timing");
+    wait_for(&mut h, "the solve at the new timing", |s| !s.busy());
+    // One undo step puts the timing back.
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
+    h.step();
+    assert_eq!(h.state().doc.keys.iter().map(|k| k.frame).collect::<Vec<_>>(), [0, 20, 40]);
+    // A play range over the selected keys: playback stays inside it.
+    h.state_mut().timeline.selected = [20, 40].into();
+    h.step();
+    h.get_by_label("Play range: selected keys").click();
+    h.step();
+    assert_eq!(h.state().doc.settings.play_range, Some([20, 40]));
+    h.state_mut().timeline.playing = true;
+    for _ in 0..40 {
+        h.step();
+        std::thread::sleep(Duration::from_millis(15));
+        let f = h.state().timeline.frame;
+        assert!((20..=40).contains(&f), "playback left the range at frame {f}");
+    }
+    h.state_mut().timeline.playing = false;
+    h.get_by_label_contains("Clear play range").click();
+    h.step();
+    assert_eq!(h.state().doc.settings.play_range, None);
+}
+
+#[test]
+fn body_part_lanes_show_partial_keys_and_shift_i_keys_the_selected_part() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, _) = model_clips(dir.path());
+    let mut h = harness(dir.path(), Some(a), None, false);
+    key_and_solve(&mut h, &[0, 40], "the in-between of two keys");
+    let skel = h.state().doc.active_clip().unwrap().motion.skeleton.clone();
+    let hand = skel.joints.iter().position(|j| j.name == "Hand_R").unwrap();
+    // Shift+I with nothing selected says what to do and keys nothing.
+    h.state_mut().selected = None;
+    seek(&mut h, 20);
+    h.key_press_modifiers(egui::Modifiers::SHIFT, egui::Key::I);
+    h.step();
+    assert_eq!(h.state().doc.keys.len(), 2);
+    assert!(h.state().notice.as_deref().is_some_and(|n| n.contains("select a joint")), "{:?}", h.state().notice);
+    h.state_mut().selected = Some(hand);
+    h.key_press_modifiers(egui::Modifiers::SHIFT, egui::Key::I);
+    h.step();
+    let k = h.state().doc.keys.iter().find(|k| k.frame == 20).expect("a key at 20").clone();
+    let joints = k.joints.expect("a partial key");
+    let names: Vec<&str> = joints.iter().map(|&j| skel.joints[j].name.as_str()).collect();
+    assert_eq!(names, ["Shoulder_R", "UpperArm_R", "LowerArm_R", "Hand_R"], "the right arm only");
+    assert!(!k.root, "an arm key leaves the root to the prior");
+    // The lanes: open the body parts, then the right arm's joints.
+    h.get_by_label("body part lanes").click();
+    h.step();
+    for p in ["Root", "Spine / head", "Left arm", "Right arm", "Left leg", "Right leg"] {
+        assert!(h.query_by_label(&format!("lane {p}")).is_some(), "a lane for {p}");
+    }
+    h.get_by_label("lane Right arm").click();
+    h.step();
+    assert!(h.query_by_label_contains("Hand_R").is_some(), "the arm's joints are listed");
+    wait_for(&mut h, "the solve with the arm key", |s| !s.busy());
+    let r = h.state().doc.result.clone().unwrap().motion;
+    let clip = h.state().doc.active_clip().unwrap().motion.clone();
+    // The keyed arm is held: its rotations at the key are the clip's.
+    let (rc, rr) = (clip.frame_rotations(20), r.frame_rotations(20));
+    for &j in &joints {
+        assert!(rc[j].angle_between(rr[j]).to_degrees() < 0.1, "{} off by {}°", skel.joints[j].name, rc[j].angle_between(rr[j]).to_degrees());
+    }
+}
+
+/// The user's contacts and pins of the active clip as the solver's constraints.
+fn holds_fit(h: &Harness<'static, StudioApp>, r: &Motion) -> nemf::edit::constraints::Fit {
+    let d = &h.state().doc;
+    let clip = d.active_clip().unwrap();
+    d.holds.constraints(&d.keys).fit(r, clip.motion.fps)
+}
+
+#[test]
+fn contact_lanes_show_the_detected_contacts_which_are_resized_split_and_deleted_and_held() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, _) = model_clips(dir.path());
+    let mut h = harness(dir.path(), Some(a), None, false);
+    let r = key_and_solve(&mut h, &[0, 80], "the in-between of two keys");
+    h.get_by_label("contact lanes").click();
+    h.step();
+    for l in ["Left foot", "Right foot", "Left hand", "Right hand"] {
+        assert!(h.query_by_label(&format!("contacts {l}")).is_some(), "a contact lane for the {l}");
+    }
+    let clip = h.state().doc.active_clip().unwrap().motion.clone();
+    let detected = nemf::app::holds::detected(&clip, &r);
+    assert!(h.state().doc.holds.contacts.is_none(), "the detected contacts until the user edits them");
+    let joint_label = |j: usize| if clip.skeleton.joints[j].name.ends_with("_L") { "Left foot" } else { "Right foot" };
+    let longest = detected.iter().max_by_key(|c| c.to - c.from).expect("the solved walk stands on a foot somewhere").clone();
+    assert!(longest.to - longest.from >= 6, "a stance of some length: {detected:?}");
+    let name = format!("contact {} {}–{}", joint_label(longest.joint), longest.from, longest.to);
+    assert!(h.query_by_label(&name).is_some(), "the lane shows {name}");
+    // Drag its end half-way back: the contacts become the user's, the stance shorter.
+    let end = h.get_by_label(&format!("{name} end")).rect().center();
+    let start = h.get_by_label(&format!("{name} start")).rect().center();
+    let target = egui::pos2((start.x + end.x) / 2.0, end.y);
+    h.hover_at(end);
+    h.step();
+    h.drag_at(end);
+    h.step();
+    for k in 1..=4 {
+        h.hover_at(end + (target - end) * (k as f32 / 4.0));
+        h.step();
+    }
+    h.drop_at(target);
+    h.step();
+    let mine = h.state().doc.holds.contacts.clone().expect("the user's contacts now");
+    let edited = mine.iter().find(|c| c.joint == longest.joint && c.from == longest.from).expect("the dragged contact").clone();
+    let mid = (longest.from + longest.to) / 2;
+    assert!(edited.to + 2 >= mid && edited.to <= mid + 2 && edited.to < longest.to, "its end went to about frame {mid}: {edited:?}");
+    assert_eq!(mine.len(), detected.len(), "the others are kept as they were found");
+    wait_for(&mut h, "the solve holding the contacts", |s| !s.busy());
+    let held = h.state().doc.result.clone().unwrap().motion;
+    let cm = nemf::motion::units::units_to_cm(&clip);
+    let drift = holds_fit(&h, &held).contact_drift * cm;
+    assert!(drift <= 1.0, "every foot stays within 1 cm over its contacts: {drift} cm");
+    // Split it at the playhead, then delete the second half, from its menu.
+    let at = edited.from + (edited.to - edited.from) / 2 + 1;
+    seek(&mut h, at);
+    let name = format!("contact {} {}–{}", joint_label(edited.joint), edited.from, edited.to);
+    h.get_by_label(&name).click_secondary();
+    h.step();
+    h.get_by_label(&format!("Split at frame {at}")).click();
+    h.step();
+    let split = h.state().doc.holds.contacts.clone().unwrap();
+    assert!(split.contains(&nemf::app::holds::Span { joint: edited.joint, from: edited.from, to: at - 1 }), "{split:?}");
+    let second = format!("contact {} {}–{}", joint_label(edited.joint), at, edited.to);
+    h.get_by_label(&second).click_secondary();
+    h.step();
+    h.get_by_label("Delete contact").click();
+    h.step();
+    assert_eq!(h.state().doc.holds.contacts.as_ref().unwrap().len(), mine.len(), "split in two, one deleted");
+    // Undo steps back through the delete and the split; the lane's menu goes back to the detected ones.
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
+    h.step();
+    assert_eq!(h.state().doc.holds.contacts.as_ref().unwrap().len(), mine.len() + 1);
+    let lane = format!("contacts {}", joint_label(edited.joint));
+    h.get_by_label(&lane).click_secondary();
+    h.step();
+    h.get_by_label("Use the detected contacts").click();
+    h.step();
+    assert!(h.state().doc.holds.contacts.is_none());
+    // Adding one where the foot has none: from the lane's menu.
+    h.state_mut().apply(nemf::app::studio::AppAction::Timeline(nemf::app::timeline::TimelineAction::SetContacts(Some(vec![nemf::app::holds::Span { joint: 1, from: 0, to: 4 }]))));
+    h.step();
+    assert!(h.state().error.as_deref().is_some_and(|e| e.contains("does not end a two-bone limb")), "a contact on the spine is refused: {:?}", h.state().error);
+    assert!(h.state().doc.holds.contacts.is_none(), "and changes nothing");
+}
+
+#[test]
+fn pin_here_holds_the_selected_hand_where_it_is_and_the_pin_is_removed_from_its_lane() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, _) = model_clips(dir.path());
+    let mut h = harness(dir.path(), Some(a), None, false);
+    key_and_solve(&mut h, &[0, 80], "the in-between of two keys");
+    let skel = h.state().doc.active_clip().unwrap().motion.skeleton.clone();
+    let hand = skel.find("Hand_R").unwrap();
+    // Nothing selected: P says what to do.
+    h.state_mut().selected = None;
+    h.state_mut().timeline.selected.clear();
+    seek(&mut h, 40);
+    h.key_press(egui::Key::P);
+    h.step();
+    assert!(h.state().doc.holds.pins.is_empty());
+    assert!(h.state().notice.as_deref().is_some_and(|n| n.contains("select a hand or a foot")), "{:?}", h.state().notice);
+    // The hand selected, no keys selected: pinned over 10 frames either side.
+    h.state_mut().selected = Some(hand);
+    let before = h.state().doc.result.clone().unwrap().motion;
+    let there = before.fk().frame_positions(40)[hand];
+    h.key_press(egui::Key::P);
+    h.step();
+    let pins = h.state().doc.holds.pins.clone();
+    assert_eq!(pins.len(), 1);
+    assert_eq!((pins[0].span.joint, pins[0].span.from, pins[0].span.to), (hand, 30, 50));
+    assert!((glam::Vec3::from(pins[0].position) - there).length() < 1e-3, "where the hand is at the playhead");
+    assert!(h.query_by_label("pin Hand_R 30–50").is_some(), "the pins lane shows it");
+    wait_for(&mut h, "the solve with the pin", |s| !s.busy());
+    let r = h.state().doc.result.clone().unwrap().motion;
+    let cm = nemf::motion::units::units_to_cm(&r);
+    let err = holds_fit(&h, &r).pin_err * cm;
+    assert!(err <= 0.5, "the hand is within 0.5 cm of the pin on every pinned frame: {err} cm");
+    let moved = (30..=50).map(|f| (before.fk().frame_positions(f)[hand] - there).length() * cm).fold(0.0, f32::max);
+    assert!(moved > 1.0, "unpinned, the hand moves ({moved} cm) over those frames: the pin is what holds it");
+    // Keys stay exact.
+    let k = h.state().doc.active_clip().unwrap().motion.clone();
+    assert!(max_diff(&pose(&k, 80), &pose(&r, 80)) * cm < 0.5);
+    h.get_by_label("pin Hand_R 30–50").click_secondary();
+    h.step();
+    h.get_by_label("Remove pin").click();
+    h.step();
+    assert!(h.state().doc.holds.pins.is_empty());
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
+    h.step();
+    assert_eq!(h.state().doc.holds.pins.len(), 1, "undo brings the pin back");
 }

@@ -42,12 +42,12 @@ fn newer_job_cancels_older_and_progress_streams() {
         root_iters: 0,
         ..Default::default()
     };
-    let first = w.submit("clip", Job::Inbetween { clip: clip.clone(), keys: keys.clone(), cfg: slow, map: None });
+    let first = w.submit("clip", Job::Inbetween { clip: clip.clone(), keys: keys.clone(), cfg: slow, map: None, holds: Default::default() });
     // Let the first job start and stream, then replace it.
     let early = until(&w, |e| matches!(e, Event::Progress { .. }));
     assert!(early.iter().any(|e| matches!(e, Event::Started { id, .. } if *id == first)));
     let quick = InbetweenConfig { tto: TtoConfig { iters: 30, report_every: 10, ..Default::default() }, root_iters: 0, ..Default::default() };
-    let second = w.submit("clip", Job::Inbetween { clip: clip.clone(), keys, cfg: quick, map: None });
+    let second = w.submit("clip", Job::Inbetween { clip: clip.clone(), keys, cfg: quick, map: None, holds: Default::default() });
     let events = until(&w, |e| matches!(e, Event::Done { id, .. } if *id == second));
     assert!(events.iter().any(|e| matches!(e, Event::Cancelled { id, .. } if *id == first)), "the stale job is cancelled");
     let done = events.iter().find_map(|e| match e {
@@ -69,7 +69,7 @@ fn a_bad_request_fails_with_a_message_and_the_worker_keeps_serving() {
     let w = worker();
     let prior = Prior::load_default().unwrap();
     let clip = Arc::new(nemf::edit::sample::sample(&prior, 20, 30.0, 4).unwrap());
-    let e = w.submit("b", Job::Inbetween { clip, keys: vec![Key::full(3)], cfg: InbetweenConfig::default(), map: None });
+    let e = w.submit("b", Job::Inbetween { clip, keys: vec![Key::full(3)], cfg: InbetweenConfig::default(), map: None, holds: Default::default() });
     let ev = until(&w, |x| matches!(x, Event::Failed { .. } | Event::Done { .. }));
     assert!(ev.iter().any(|x| matches!(x, Event::Failed { id, error, .. } if *id == e && error.contains("two keys"))));
     let ok = w.submit("a", Job::Sample { frames: 30, fps: 30.0, seed: 1 });
@@ -96,7 +96,7 @@ fn an_energy_that_becomes_nan_keeps_the_last_good_result_and_says_so() {
     let mut cfg = InbetweenConfig { alternatives: 1, ..InbetweenConfig::default() };
     cfg.tto.lr = f64::NAN;
     cfg.polish.lr = f64::NAN;
-    let id = w.submit("a", Job::Inbetween { clip: clip.clone(), keys: vec![Key::full(0), Key::full(30)], cfg, map: None });
+    let id = w.submit("a", Job::Inbetween { clip: clip.clone(), keys: vec![Key::full(0), Key::full(30)], cfg, map: None, holds: Default::default() });
     let ev = until(&w, |e| matches!(e, Event::Done { .. } | Event::Failed { .. }));
     let (motion, note, loss) = ev
         .iter()
@@ -150,7 +150,7 @@ fn a_span_solved_backwards_previews_forwards_in_time() {
     let clip = Arc::new(common::carried(&prior, 121, 21, -100.0));
     let keys: Vec<Key> = (0..=120).step_by(20).map(Key::full).collect();
     let cfg = InbetweenConfig { tto: TtoConfig { iters: 60, report_every: 10, ..Default::default() }, root_iters: 0, alternatives: 1, ..Default::default() };
-    let id = w.submit("clip", Job::Inbetween { clip: clip.clone(), keys, cfg, map: None });
+    let id = w.submit("clip", Job::Inbetween { clip: clip.clone(), keys, cfg, map: None, holds: Default::default() });
     let events = until(&w, |e| matches!(e, Event::Done { id: d, .. } if *d == id));
     let preview = events
         .iter()

@@ -9,7 +9,7 @@ pub const DEPTH: usize = 200;
 pub struct History {
     past: Vec<Document>,
     future: Vec<Document>,
-    /// Undo steps recorded so far (never decreases).
+    /// Undo steps recorded so far (less those reverted).
     recorded: u64,
 }
 
@@ -44,6 +44,19 @@ impl History {
         }
     }
 
+    /// Takes back the last recorded step as if it had never been made (a
+    /// gesture that changed nothing): `doc` returns to it, nothing to redo.
+    pub fn revert(&mut self, doc: &mut Document) -> bool {
+        match self.past.pop() {
+            Some(prev) => {
+                *doc = prev;
+                self.recorded -= 1;
+                true
+            }
+            None => false,
+        }
+    }
+
     pub fn can_undo(&self) -> bool {
         !self.past.is_empty()
     }
@@ -52,8 +65,8 @@ impl History {
         !self.future.is_empty()
     }
 
-    /// How many undo steps have been recorded, ever (the soak test tells
-    /// from it which actions were edits).
+    /// How many undo steps have been recorded, less those reverted (the
+    /// soak test tells from it which actions were edits).
     pub fn recorded(&self) -> u64 {
         self.recorded
     }

@@ -3,7 +3,7 @@
 
 use std::sync::Arc;
 
-use egui::{Color32, Pos2, Sense, Stroke, Vec2};
+use egui::{Color32, Pos2, Rect, Sense, Stroke, Vec2};
 
 use super::document::{Document, LatentSettings};
 use crate::motion::Motion;
@@ -36,14 +36,17 @@ impl Default for LatentPanel {
 
 /// A side-view stick figure at a quarter, half and three quarters of the
 /// motion, for alternative previews.
-fn thumbnail(ui: &mut egui::Ui, m: &Motion, selected: bool) -> egui::Response {
-    let (rect, resp) = ui.allocate_exact_size(Vec2::new(72.0, 96.0), Sense::click());
+/// An alternative as three poses side by side, its rank written under them.
+fn thumbnail(ui: &mut egui::Ui, m: &Motion, selected: bool, caption: &str) -> egui::Response {
+    let (rect, resp) = ui.allocate_exact_size(Vec2::new(72.0, 110.0), Sense::click());
     let painter = ui.painter_at(rect);
     painter.rect_filled(rect, 4.0, if selected { Color32::from_rgb(60, 70, 90) } else { Color32::from_rgb(32, 34, 40) });
+    let figures = Rect::from_min_max(rect.min, Pos2::new(rect.max.x, rect.max.y - 14.0));
+    painter.text(Pos2::new(rect.center().x, rect.bottom() - 3.0), egui::Align2::CENTER_BOTTOM, caption, egui::FontId::proportional(11.0), Color32::from_gray(215));
     let n = m.frames();
     if n > 0 {
         let frames = [n / 4, n / 2, 3 * n / 4];
-        for (k, pts) in thumbnail_figures(&m.fk(), &frames, rect.shrink(6.0)).iter().enumerate() {
+        for (k, pts) in thumbnail_figures(&m.fk(), &frames, figures.shrink(6.0)).iter().enumerate() {
             let alpha = [90, 160, 255][k];
             for (j, joint) in m.skeleton.joints.iter().enumerate() {
                 if let Some(q) = joint.parent {
@@ -165,10 +168,12 @@ impl LatentPanel {
         }
         if let Some(r) = doc.result.as_ref().filter(|r| r.alternatives.len() > 1) {
             ui.separator();
-            ui.label(format!("{} in-betweens, best energy first — click to pick", r.alternatives.len()));
+            ui.label(format!("{} in-betweens, best fit first — click to pick", r.alternatives.len()));
             ui.horizontal_wrapped(|ui| {
                 for (i, alt) in r.alternatives.iter().enumerate() {
-                    let resp = thumbnail(ui, alt, Arc::ptr_eq(alt, &r.motion)).on_hover_text(format!("alternative {}", i + 1));
+                    let caption = if i == 0 { "1 · best".to_string() } else { format!("{}", i + 1) };
+                    let resp = thumbnail(ui, alt, Arc::ptr_eq(alt, &r.motion), &caption)
+                        .on_hover_text(format!("alternative {} of {}: ranked {} by how well it fits the keys and the prior", i + 1, r.alternatives.len(), i + 1));
                     if resp.clicked() {
                         out.push(LatentAction::PickAlternative(i));
                     }

@@ -47,7 +47,9 @@ impl JobMonitor {
             let i = self.losses.partition_point(|p| p[0] <= x);
             self.losses.insert(i, [x, loss as f64]);
         }
-        self.progress = Some(stage.fraction(iter));
+        // Answers solved together report out of turn: the bar only moves on.
+        let p = stage.fraction(iter);
+        self.progress = Some(self.progress.map_or(p, |q| q.max(p)));
     }
 
     /// The job ended (done, failed, cancelled or superseded): its status line stays, nothing runs.
@@ -64,7 +66,15 @@ impl JobMonitor {
         }
         let line = egui_plot::Line::new("energy", egui_plot::PlotPoints::from(self.losses.clone()));
         let marks: Vec<egui_plot::VLine> = self.stage_marks.iter().map(|(x, name)| egui_plot::VLine::new(name.clone(), *x)).collect();
-        egui_plot::Plot::new("loss").height(140.0).allow_scroll(false).x_axis_label("iteration (all stages)").y_axis_label("energy").show(ui, |p| {
+        // The energy's own numbers mean nothing to a user (they are often
+        // negative): the curve shows how the solve settles, lower is better.
+        egui_plot::Plot::new("loss")
+            .height(140.0)
+            .allow_scroll(false)
+            .show_axes([true, false])
+            .x_axis_label("iteration (all stages)")
+            .y_axis_label("energy: lower is better")
+            .show(ui, |p| {
             p.line(line);
             for m in marks {
                 p.vline(m);
@@ -104,6 +114,10 @@ mod tests {
         assert!((m.progress.unwrap() - 300.0 / 1400.0).abs() < 1e-6, "the bar counts both answers");
         m.push(150, 0.8, &Stage { done_all: Some(350), ..main });
         assert_eq!(m.losses.iter().map(|p| p[0]).collect::<Vec<_>>(), vec![100.0, 150.0, 900.0], "each answer keeps its stretch, in order");
+        assert!((m.progress.unwrap() - 350.0 / 1400.0).abs() < 1e-6);
+        // A late report of less done leaves the bar where it is.
+        m.push(10, 0.8, &Stage { done_all: None, ..main });
+        assert!((m.progress.unwrap() - 350.0 / 1400.0).abs() < 1e-6, "the bar never goes back: {:?}", m.progress);
         assert_eq!(m.stage_marks.len(), 2);
     }
 }

@@ -7,6 +7,7 @@ use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
+use super::holds::Holds;
 use super::document::{Document, LatentSettings, ModelResult, PROJECT_VERSION, Settings, Shelved, frame_equal};
 use crate::edit::inbetween::Key;
 use crate::motion::bvh;
@@ -55,6 +56,8 @@ struct ClipFile {
     result: Option<ResultFile>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     settings: Option<Settings>,
+    #[serde(default, skip_serializing_if = "Holds::is_empty")]
+    holds: Holds,
     /// The posed frames over `bvh` (the original); files from before the
     /// pose layer have none (their poses are in `bvh`).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
@@ -80,6 +83,9 @@ struct ProjectFile {
     result: Option<ResultFile>,
     #[serde(default)]
     model: String,
+    /// The active clip's contacts and pins.
+    #[serde(default, skip_serializing_if = "Holds::is_empty")]
+    holds: Holds,
 }
 
 fn result_file(r: &ModelResult) -> ResultFile {
@@ -98,6 +104,11 @@ fn check_settings(s: &Settings, name: &str, what: &str) -> Result<(), ProjectErr
     }
     if !(s.key_tolerance_cm.is_finite() && s.key_tolerance_cm > 0.0) {
         return Err(ProjectError::Invalid(name.into(), format!("{what}: key_tolerance_cm {} is not a positive distance", s.key_tolerance_cm)));
+    }
+    if let Some([a, b]) = s.play_range
+        && a >= b
+    {
+        return Err(ProjectError::Invalid(name.into(), format!("{what}: play_range [{a}, {b}] does not run forward")));
     }
     Ok(())
 }
@@ -131,6 +142,7 @@ pub fn to_json(doc: &Document) -> String {
                 path: c.shelved.path.clone(),
                 result: c.shelved.result.as_ref().map(result_file),
                 settings: c.shelved.settings.clone(),
+                holds: c.shelved.holds.clone(),
             })
             .collect(),
         active: doc.active,
@@ -140,6 +152,7 @@ pub fn to_json(doc: &Document) -> String {
         settings: doc.settings.clone(),
         result: doc.result.as_ref().map(result_file),
         model: doc.model.clone(),
+        holds: doc.holds.clone(),
     };
     serde_json::to_string(&file).expect("project serialises")
 }
@@ -158,6 +171,7 @@ pub fn from_json(text: &str, name: &str) -> Result<Document, ProjectError> {
         latent: file.latent,
         settings: file.settings,
         model: file.model,
+        holds: file.holds,
         ..Document::default()
     };
     for c in file.clips {
@@ -171,6 +185,9 @@ pub fn from_json(text: &str, name: &str) -> Result<Document, ProjectError> {
         check_keys(&mut keys, m.frames(), name, &clip)?;
         if c.path.iter().flatten().any(|v| !v.is_finite()) {
             return Err(ProjectError::Invalid(name.into(), format!("the path of {clip} has a non-finite point")));
+        }
+        if let Some(e) = c.holds.check(&m) {
+            return Err(ProjectError::Invalid(name.into(), format!("{clip}: {e}")));
         }
         let result = c.result.map(|r| read_result(r, name, &format!("result of {clip}"))).transpose()?;
         let original = Arc::new(m.clone());
@@ -194,7 +211,7 @@ pub fn from_json(text: &str, name: &str) -> Result<Document, ProjectError> {
         if let Some(st) = &c.settings {
             check_settings(st, name, &format!("the settings of {clip}"))?;
         }
-        doc.clips[i].shelved = Shelved { keys, path: c.path, takes: result.iter().cloned().collect(), result, settings: c.settings };
+        doc.clips[i].shelved = Shelved { keys, path: c.path, takes: result.iter().cloned().collect(), result, settings: c.settings, holds: c.holds };
     }
     if let Some(r) = file.result {
         // The saved result is the clip's one take (earlier takes are not saved).
@@ -205,6 +222,9 @@ pub fn from_json(text: &str, name: &str) -> Result<Document, ProjectError> {
     }
     let frames = doc.active_clip().map_or(0, |c| c.motion.frames());
     check_keys(&mut doc.keys, frames, name, "the active clip")?;
+    if let Some(e) = doc.active_clip().and_then(|c| doc.holds.check(&c.motion)) {
+        return Err(ProjectError::Invalid(name.into(), format!("the active clip: {e}")));
+    }
     // The active clip's own are the project's.
     if let Some(c) = doc.clips.get_mut(doc.active) {
         c.shelved = Shelved::default();

@@ -7,6 +7,8 @@ use std::collections::BTreeSet;
 use egui::{Color32, Pos2, Rect, Sense, Stroke, Vec2};
 
 use super::document::{Document, RATES};
+use super::holds::{HoldLanes, Span};
+use super::parts::Part;
 
 #[derive(Clone, Debug, PartialEq)]
 pub enum TimelineAction {
@@ -23,8 +25,20 @@ pub enum TimelineAction {
         delta: i64,
     },
     ActivateClip(usize),
+    /// Keys go from the first frame of each pair to the second (a selection
+    /// scaled by its edges), their poses with them.
+    RetimeKeys(Vec<(usize, usize)>),
+    /// Playback over these frames only (None: the whole motion).
+    SetPlayRange(Option<[usize; 2]>),
+    /// The clip lane's menu: remove the clip, or give it a new name.
+    RemoveClip(usize),
+    RenameClip(usize, String),
     /// Toggle the root constraint of the key at this frame.
     ToggleRoot(usize),
+    /// The contact lanes edited: the user's contacts from now on (None:
+    /// back to the detected ones).
+    SetContacts(Option<Vec<Span>>),
+    RemovePin(usize),
 }
 
 #[derive(Default)]
@@ -35,14 +49,65 @@ pub struct Timeline {
     drag_from: Option<f32>,
     drag_delta: i64,
     box_from: Option<Pos2>,
+    /// The name being typed in a clip lane's menu.
+    rename: String,
+    /// An edge of the key selection being dragged (scaling it in time) and
+    /// the frame it is at now.
+    scaling: Option<(Edge, usize)>,
+    /// The body-part lanes are open, and the part whose joints are.
+    pub parts_open: bool,
+    pub part_open: Option<Part>,
+    /// The contact lanes are open (one per foot and hand).
+    pub contacts_open: bool,
+    /// A contact's end being dragged: its index, which end, the frame it is at.
+    contact_drag: Option<(usize, Edge, usize)>,
+    /// The frame a lane's menu was opened at.
+    menu_frame: usize,
+}
+
+/// A lane below the pose keys and root lanes.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Lane {
+    Part(Part),
+    Joint(usize),
+}
+
+/// Which end of the key selection a scale drag holds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Edge {
+    Start,
+    End,
+}
+
+/// Where each selected key goes when the selection `[a, b]` is scaled so
+/// that `edge` lands on `to` (the other edge stays).
+pub fn scaled_frames(selected: &[usize], edge: Edge, to: usize) -> Vec<(usize, usize)> {
+    let (Some(&a), Some(&b)) = (selected.iter().min(), selected.iter().max()) else { return Vec::new() };
+    if a == b {
+        return Vec::new();
+    }
+    let span = (b - a) as f64;
+    selected
+        .iter()
+        .map(|&f| {
+            let g = match edge {
+                Edge::End => a as f64 + (f - a) as f64 * (to.max(a + 1) - a) as f64 / span,
+                Edge::Start => b as f64 - (b - f) as f64 * (b - to.min(b - 1)) as f64 / span,
+            };
+            (f, g.round() as usize)
+        })
+        .collect()
 }
 
 const LANE_H: f32 = 22.0;
 const RULER_H: f32 = 18.0;
 const LABEL_W: f32 = 96.0;
+/// Lanes shown before the timeline scrolls (the key and root lanes and
+/// three clips).
+const MAX_LANES_SHOWN: f32 = 5.0;
 
 impl Timeline {
-    pub fn ui(&mut self, ui: &mut egui::Ui, doc: &Document, frames: usize) -> Vec<TimelineAction> {
+    pub fn ui(&mut self, ui: &mut egui::Ui, doc: &Document, frames: usize, holds: &HoldLanes) -> Vec<TimelineAction> {
         let mut out = Vec::new();
         let last = frames.saturating_sub(1);
         ui.horizontal(|ui| {
@@ -84,12 +149,51 @@ impl Timeline {
             if ui.button("Insert key").on_hover_text("Key the pose at the playhead (I)").clicked() {
                 out.push(TimelineAction::InsertKey);
             }
+            let range = doc.settings.play_range;
+            if self.selected.len() >= 2 {
+                let (a, b) = (*self.selected.first().expect("two"), *self.selected.last().expect("two"));
+                if ui.button("Play range: selected keys").on_hover_text(format!("Play and loop frames {a}–{b} only")).clicked() {
+                    out.push(TimelineAction::SetPlayRange(Some([a, b])));
+                }
+            }
+            if let Some([a, b]) = range
+                && ui.button(format!("Clear play range {a}–{b}")).clicked()
+            {
+                out.push(TimelineAction::SetPlayRange(None));
+            }
             let can_delete = !self.selected.is_empty();
             if ui.add_enabled(can_delete, egui::Button::new("Delete keys")).on_hover_text("Delete selected keys (X / Delete)").clicked() {
                 out.push(TimelineAction::DeleteKeys(self.selected.iter().copied().collect()));
             }
         });
-        let lanes = 2 + doc.clips.len();
+        // Many clips scroll in their lanes rather than push the viewport up.
+        egui::ScrollArea::vertical().id_salt("timeline lanes").max_height(RULER_H + LANE_H * (MAX_LANES_SHOWN + if self.parts_open { 4.0 } else { 0.0 } + if self.contacts_open { 4.0 } else { 0.0 }) + 4.0).show(ui, |ui| self.lanes_ui(ui, doc, frames, holds, &mut out));
+        out
+    }
+
+    /// The ruler, the key and root lanes and a lane per clip.
+    fn lanes_ui(&mut self, ui: &mut egui::Ui, doc: &Document, frames: usize, holds: &HoldLanes, out: &mut Vec<TimelineAction>) {
+        let last = frames.saturating_sub(1);
+        // Body-part lanes (and a part's joints) open under the pose keys.
+        let parts = doc.active_clip().filter(|_| self.parts_open).map(|c| crate::app::parts::parts_of(&c.motion.skeleton));
+        let mut body: Vec<(String, Lane)> = Vec::new();
+        if let (Some(parts), Some(clip)) = (parts.as_ref(), doc.active_clip()) {
+            for p in Part::ALL {
+                let open = self.part_open == Some(p);
+                body.push((format!("{} {}", if open { "▾" } else { "▸" }, p.label()), Lane::Part(p)));
+                if open {
+                    for j in crate::app::parts::joints_of(parts, p) {
+                        body.push((format!("   {}", clip.motion.skeleton.joints[j].name), Lane::Joint(j)));
+                    }
+                }
+            }
+        }
+        // The contacts' header lane, a lane per foot and hand when open, a pins lane when there are pins.
+        let contacts0 = 2 + body.len();
+        let effectors: &[(usize, String)] = if self.contacts_open { &holds.effectors } else { &[] };
+        let pins_lane = contacts0 + 1 + effectors.len();
+        let clip0 = pins_lane + usize::from(!doc.holds.pins.is_empty());
+        let lanes = clip0 + doc.clips.len();
         let height = RULER_H + LANE_H * lanes as f32 + 4.0;
         let (rect, bg) = ui.allocate_exact_size(Vec2::new(ui.available_width(), height), Sense::click_and_drag());
         let painter = ui.painter_at(rect);
@@ -105,35 +209,150 @@ impl Timeline {
             painter.line_segment([Pos2::new(x, rect.top()), Pos2::new(x, rect.top() + 6.0)], Stroke::new(1.0, Color32::GRAY));
             painter.text(Pos2::new(x + 2.0, rect.top() + 2.0), egui::Align2::LEFT_TOP, f.to_string(), egui::FontId::monospace(10.0), Color32::GRAY);
         }
+        if let Some([a, b]) = doc.settings.play_range {
+            let r = Rect::from_min_max(Pos2::new(to_x(a as f32), rect.top()), Pos2::new(to_x(b as f32), rect.top() + RULER_H));
+            painter.rect_filled(r, 0.0, Color32::from_rgba_unmultiplied(90, 160, 90, 60));
+        }
         let lane_rect = |i: usize| Rect::from_min_size(Pos2::new(rect.left(), rect.top() + RULER_H + LANE_H * i as f32), Vec2::new(rect.width(), LANE_H));
-        let names: Vec<String> =
-            ["Pose keys".to_string(), "Root".to_string()].into_iter().chain(doc.clips.iter().map(|c| format!("Clip: {}", c.name))).collect();
+        let keys_label = format!("{} Pose keys", if self.parts_open { "▾" } else { "▸" });
+        let hold_names = std::iter::once(format!("{} Contacts", if self.contacts_open { "▾" } else { "▸" }))
+            .chain(effectors.iter().map(|e| format!("   {}", e.1)))
+            .chain((!doc.holds.pins.is_empty()).then(|| "Pins".to_string()));
+        let names: Vec<String> = [keys_label, "Root".to_string()]
+            .into_iter()
+            .chain(body.iter().map(|b| b.0.clone()))
+            .chain(hold_names)
+            .chain(doc.clips.iter().map(|c| c.name.clone()))
+            .collect();
+        let font = egui::FontId::proportional(12.0);
         for (i, name) in names.iter().enumerate() {
             let r = lane_rect(i);
             if i % 2 == 0 {
                 painter.rect_filled(r, 0.0, Color32::from_rgb(33, 35, 40));
             }
-            painter.text(Pos2::new(r.left() + 6.0, r.center().y), egui::Align2::LEFT_CENTER, name, egui::FontId::proportional(12.0), Color32::LIGHT_GRAY);
+            let shown = elide(ui, name, &font, LABEL_W - 10.0);
+            painter.text(Pos2::new(r.left() + 6.0, r.center().y), egui::Align2::LEFT_CENTER, shown, font.clone(), Color32::LIGHT_GRAY);
         }
+        // A lane's name opens its body parts (the pose keys) or joints (a part).
+        let label_hit = |i: usize| Rect::from_min_size(lane_rect(i).min, Vec2::new(LABEL_W, LANE_H));
+        let r = ui.interact(label_hit(0), ui.scope_id().with("parts toggle"), Sense::click()).on_hover_text("Show the keys of each body part");
+        r.widget_info(|| egui::WidgetInfo::labeled(egui::Role::Button, true, "body part lanes"));
+        if r.clicked() {
+            self.parts_open = !self.parts_open;
+        }
+        for (i, (_, lane)) in body.iter().enumerate() {
+            if let Lane::Part(p) = lane {
+                let r = ui.interact(label_hit(2 + i), ui.scope_id().with(("part lane", *p)), Sense::click()).on_hover_text("Show this part's joints");
+                r.widget_info(|| egui::WidgetInfo::labeled(egui::Role::Button, true, format!("lane {}", p.label())));
+                if r.clicked() {
+                    self.part_open = if self.part_open == Some(*p) { None } else { Some(*p) };
+                }
+            }
+        }
+        // Which keys hold each body lane: full keys all, a partial key those with its joints.
+        if let Some(parts) = parts.as_ref() {
+            for (i, (_, lane)) in body.iter().enumerate() {
+                let joints: Vec<usize> = match lane {
+                    Lane::Part(p) => crate::app::parts::joints_of(parts, *p),
+                    Lane::Joint(j) => vec![*j],
+                };
+                let c = lane_rect(2 + i).center().y;
+                for k in &doc.keys {
+                    let holds = k.joints.as_ref().is_none_or(|js| js.iter().any(|j| joints.contains(j)));
+                    if !holds {
+                        continue;
+                    }
+                    let x = to_x(k.frame as f32);
+                    let fill = if k.joints.is_some() { Color32::from_rgb(160, 200, 255) } else { Color32::from_gray(190) };
+                    let pts = vec![Pos2::new(x, c - 5.0), Pos2::new(x + 5.0, c), Pos2::new(x, c + 5.0), Pos2::new(x - 5.0, c)];
+                    painter.add(egui::Shape::convex_polygon(pts, fill, Stroke::new(1.0, Color32::BLACK)));
+                }
+            }
+        }
+        self.holds_lanes_ui(ui, &HoldGeometry { lane_rect: &lane_rect, to_x: &to_x, to_frame: &to_frame, x0 }, doc, frames, holds, (contacts0, pins_lane), out);
         // Clip lanes: a bar per clip over its duration (at the active clip's rate).
         let fps = doc.active_clip().map_or(30.0, |c| c.motion.fps);
         for (ci, clip) in doc.clips.iter().enumerate() {
-            let r = lane_rect(2 + ci);
+            let r = lane_rect(clip0 + ci);
             let len = clip.motion.frames() as f32 / clip.motion.fps * fps;
             let bar = Rect::from_min_max(Pos2::new(to_x(0.0), r.top() + 4.0), Pos2::new(to_x(len.min(last as f32)).max(to_x(0.0) + 4.0), r.bottom() - 4.0));
             let color = if ci == doc.active { Color32::from_rgb(70, 110, 170) } else { Color32::from_rgb(60, 64, 72) };
             painter.rect_filled(bar, 3.0, color);
+            // The whole name in its bar where it fits, always on hover.
+            let inside = elide(ui, &clip.name, &font, bar.width() - 8.0);
+            if !inside.is_empty() {
+                painter.text(Pos2::new(bar.left() + 4.0, bar.center().y), egui::Align2::LEFT_CENTER, inside, font.clone(), Color32::from_gray(235));
+            }
             let resp = ui.interact(r, ui.scope_id().with(("clip lane", ci)), Sense::click());
+            let from = clip.source.as_ref().map(|p| format!("\n{}", p.display())).unwrap_or_default();
+            let resp = resp.on_hover_text(format!("{} — {} frames at {} fps{from}\nclick: edit this clip · right-click: rename or remove", clip.name, clip.motion.frames(), clip.motion.fps));
+            resp.widget_info(|| egui::WidgetInfo::labeled(egui::Role::Button, true, format!("clip {}", clip.name)));
             if resp.clicked() && ci != doc.active {
                 out.push(TimelineAction::ActivateClip(ci));
             }
+            if resp.secondary_clicked() {
+                self.rename = clip.name.clone();
+            }
+            resp.context_menu(|ui| {
+                let field = ui.horizontal(|ui| {
+                    let l = ui.label("Name");
+                    ui.text_edit_singleline(&mut self.rename).labelled_by(l.id)
+                });
+                let enter = field.inner.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter));
+                if ui.button("Rename").clicked() || enter {
+                    out.push(TimelineAction::RenameClip(ci, self.rename.clone()));
+                    ui.close();
+                }
+                if ui.button("Remove clip").on_hover_text("The clip, its keys and takes leave the project (undo brings them back)").clicked() {
+                    out.push(TimelineAction::RemoveClip(ci));
+                    ui.close();
+                }
+            });
         }
+        // A selection of two keys or more has a handle at each end: drag one
+        // to scale the selection in time about the other end.
+        let sel: Vec<usize> = self.selected.iter().copied().collect();
+        if sel.len() >= 2 && self.drag_from.is_none() {
+            let y = lane_rect(0).bottom() - 2.0;
+            let (a, b) = (sel[0], sel[sel.len() - 1]);
+            let at = |scaling: Option<(Edge, usize)>, e: Edge| match (scaling, e) {
+                (Some((held, f)), e) if held == e => f,
+                (_, Edge::Start) => a,
+                (_, Edge::End) => b,
+            };
+            painter.line_segment([Pos2::new(to_x(at(self.scaling, Edge::Start) as f32), y), Pos2::new(to_x(at(self.scaling, Edge::End) as f32), y)], Stroke::new(1.5, Color32::from_rgb(255, 200, 60)));
+            for (edge, dx, name) in [(Edge::Start, -11.0, "scale selection start"), (Edge::End, 11.0, "scale selection end")] {
+                let x = to_x(at(self.scaling, edge) as f32) + dx;
+                let hit = Rect::from_center_size(Pos2::new(x, lane_rect(0).center().y), Vec2::new(8.0, LANE_H - 4.0));
+                painter.rect_filled(hit.shrink2(Vec2::new(1.5, 2.0)), 1.0, Color32::from_rgb(255, 200, 60));
+                let resp = ui.interact(hit, ui.scope_id().with(("scale", name)), Sense::drag()).on_hover_cursor(egui::CursorIcon::ResizeHorizontal);
+                resp.widget_info(|| egui::WidgetInfo::labeled(egui::Role::Button, true, name));
+                if let Some(p) = resp.interact_pointer_pos().filter(|_| resp.dragged()) {
+                    self.scaling = Some((edge, to_frame(p.x - dx)));
+                }
+                if resp.drag_stopped()
+                    && let Some((e, f)) = self.scaling.take()
+                {
+                    let moves = scaled_frames(&sel, e, f);
+                    if moves.iter().any(|m| m.0 != m.1) {
+                        out.push(TimelineAction::RetimeKeys(moves));
+                    }
+                }
+            }
+        }
+        let scaled = self.scaling.map(|(e, f)| scaled_frames(&sel, e, f));
         // Keys: diamonds in the pose lane, squares in the root lane.
         let shift = ui.input(|i| i.modifiers.shift);
         let mut any_key_clicked = false;
         for k in &doc.keys {
             let selected = self.selected.contains(&k.frame);
-            let shown = if selected && self.drag_from.is_some() { (k.frame as i64 + self.drag_delta).clamp(0, last as i64) as f32 } else { k.frame as f32 };
+            let shown = if selected && self.drag_from.is_some() {
+                (k.frame as i64 + self.drag_delta).clamp(0, last as i64) as f32
+            } else if let (true, Some(m)) = (selected, scaled.as_ref()) {
+                m.iter().find(|p| p.0 == k.frame).map_or(k.frame, |p| p.1).min(last) as f32
+            } else {
+                k.frame as f32
+            };
             let x = to_x(shown);
             let c = lane_rect(0).center().y;
             let fill = if selected {
@@ -229,8 +448,150 @@ impl Timeline {
         }
         let x = to_x(self.frame as f32);
         painter.line_segment([Pos2::new(x, rect.top()), Pos2::new(x, rect.bottom())], Stroke::new(2.0, Color32::from_rgb(230, 70, 60)));
-        out
     }
+}
+
+/// Where the lanes are, for the lanes drawn outside `lanes_ui`.
+struct HoldGeometry<'a> {
+    lane_rect: &'a dyn Fn(usize) -> Rect,
+    to_x: &'a dyn Fn(f32) -> f32,
+    to_frame: &'a dyn Fn(f32) -> usize,
+    /// Where the frames start (right of the labels).
+    x0: f32,
+}
+
+const CONTACT_COLOR: Color32 = Color32::from_rgb(90, 190, 120);
+const PIN_COLOR: Color32 = Color32::from_rgb(220, 120, 200);
+
+impl Timeline {
+    /// The contacts' header lane (a click opens a lane per effector), the
+    /// effectors' lanes with their contacts — the detected ones until the
+    /// user edits any, then theirs — and the pins lane.
+    #[allow(clippy::too_many_arguments)]
+    fn holds_lanes_ui(&mut self, ui: &mut egui::Ui, g: &HoldGeometry, doc: &Document, frames: usize, holds: &HoldLanes, (header, pins_lane): (usize, usize), out: &mut Vec<TimelineAction>) {
+        let painter = ui.painter().clone();
+        let label_hit = Rect::from_min_size((g.lane_rect)(header).min, Vec2::new(LABEL_W, LANE_H));
+        let r = ui.interact(label_hit, ui.scope_id().with("contacts toggle"), Sense::click()).on_hover_text("Show a contact lane per foot and hand");
+        r.widget_info(|| egui::WidgetInfo::labeled(egui::Role::Button, true, "contact lanes"));
+        if r.clicked() {
+            self.contacts_open = !self.contacts_open;
+        }
+        let edited = doc.holds.contacts.is_some();
+        let current: Vec<Span> = doc.holds.contacts.clone().unwrap_or_else(|| holds.detected.clone());
+        let fill = if edited { CONTACT_COLOR } else { CONTACT_COLOR.gamma_multiply(0.55) };
+        let last = frames.saturating_sub(1);
+        // Closed: every effector's contacts in a thin row of the header lane.
+        if !self.contacts_open {
+            let r = (g.lane_rect)(header);
+            let rows = holds.effectors.len().max(1) as f32;
+            for (k, (joint, _)) in holds.effectors.iter().enumerate() {
+                let top = r.top() + 3.0 + (LANE_H - 6.0) * k as f32 / rows;
+                for c in current.iter().filter(|c| c.joint == *joint) {
+                    let bar = Rect::from_min_max(Pos2::new((g.to_x)(c.from as f32), top), Pos2::new((g.to_x)(c.to as f32).max((g.to_x)(c.from as f32) + 2.0), top + (LANE_H - 6.0) / rows - 1.0));
+                    painter.rect_filled(bar, 1.0, fill);
+                }
+            }
+        }
+        let whose = if edited { "yours" } else { "detected" };
+        for (li, (joint, label)) in holds.effectors.iter().enumerate().filter(|_| self.contacts_open) {
+            let r = (g.lane_rect)(header + 1 + li);
+            let lane = ui.interact(Rect::from_min_max(Pos2::new(g.x0, r.top()), r.max), ui.scope_id().with(("contact lane", *joint)), Sense::click());
+            let lane = lane.on_hover_text(format!("{label}: its contacts ({whose})\ndouble-click: add one · right-click: more"));
+            lane.widget_info(|| egui::WidgetInfo::labeled(egui::Role::Button, true, format!("contacts {label}")));
+            if let Some(p) = lane.interact_pointer_pos().filter(|_| lane.secondary_clicked() || lane.double_clicked()) {
+                self.menu_frame = (g.to_frame)(p.x);
+            }
+            if lane.double_clicked() {
+                out.push(TimelineAction::SetContacts(Some(super::holds::add(&current, *joint, self.menu_frame, frames))));
+            }
+            lane.context_menu(|ui| {
+                if ui.button(format!("Add a contact at frame {}", self.menu_frame)).clicked() {
+                    out.push(TimelineAction::SetContacts(Some(super::holds::add(&current, *joint, self.menu_frame, frames))));
+                    ui.close();
+                }
+                if edited && ui.button("Use the detected contacts").on_hover_text("Forget your contacts: the cleanup finds them on every result").clicked() {
+                    out.push(TimelineAction::SetContacts(None));
+                    ui.close();
+                }
+            });
+            for (i, c) in current.iter().enumerate().filter(|(_, c)| c.joint == *joint) {
+                let (from, to) = match self.contact_drag {
+                    Some((k, Edge::Start, f)) if k == i => (f.min(c.to), c.to),
+                    Some((k, Edge::End, f)) if k == i => (c.from, f.max(c.from)),
+                    _ => (c.from, c.to),
+                };
+                let bar = Rect::from_min_max(Pos2::new((g.to_x)(from as f32), r.top() + 5.0), Pos2::new((g.to_x)(to as f32).max((g.to_x)(from as f32) + 3.0), r.bottom() - 5.0));
+                painter.rect_filled(bar, 2.0, fill);
+                let name = format!("contact {label} {}–{}", c.from, c.to);
+                let body = ui.interact(bar, ui.scope_id().with(("contact", i)), Sense::click());
+                let body = body.on_hover_text(format!("{label} planted over frames {}–{} ({whose})\ndrag an end to move it · right-click: split or delete", c.from, c.to));
+                body.widget_info(|| egui::WidgetInfo::labeled(egui::Role::Button, true, name.clone()));
+                let playhead = self.frame;
+                body.context_menu(|ui| {
+                    if playhead > c.from && playhead <= c.to && ui.button(format!("Split at frame {playhead}")).clicked() {
+                        out.push(TimelineAction::SetContacts(Some(super::holds::split(&current, i, playhead))));
+                        ui.close();
+                    }
+                    if ui.button("Delete contact").clicked() {
+                        let mut v = current.clone();
+                        v.remove(i);
+                        out.push(TimelineAction::SetContacts(Some(v)));
+                        ui.close();
+                    }
+                });
+                for (edge, x, end) in [(Edge::Start, bar.left(), "start"), (Edge::End, bar.right(), "end")] {
+                    let hit = Rect::from_center_size(Pos2::new(x, r.center().y), Vec2::new(8.0, LANE_H - 6.0));
+                    let e = ui.interact(hit, ui.scope_id().with(("contact edge", i, end)), Sense::drag()).on_hover_cursor(egui::CursorIcon::ResizeHorizontal);
+                    e.widget_info(|| egui::WidgetInfo::labeled(egui::Role::Button, true, format!("{name} {end}")));
+                    if let Some(p) = e.interact_pointer_pos().filter(|_| e.dragged()) {
+                        self.contact_drag = Some((i, edge, (g.to_frame)(p.x).min(last)));
+                    }
+                    if e.drag_stopped()
+                        && let Some((k, held, f)) = self.contact_drag.take()
+                        && k == i
+                    {
+                        let (a, b) = if held == Edge::Start { (f.min(c.to), c.to) } else { (c.from, f.max(c.from)) };
+                        if (a, b) != (c.from, c.to) {
+                            out.push(TimelineAction::SetContacts(Some(super::holds::resize(&current, i, a, b, frames))));
+                        }
+                    }
+                }
+            }
+        }
+        // Pins: a bar per pin, named by its joint.
+        let Some(clip) = doc.active_clip().filter(|_| !doc.holds.pins.is_empty()) else { return };
+        let r = (g.lane_rect)(pins_lane);
+        for (i, p) in doc.holds.pins.iter().enumerate() {
+            let s = &p.span;
+            let bar = Rect::from_min_max(Pos2::new((g.to_x)(s.from as f32), r.top() + 4.0), Pos2::new((g.to_x)(s.to as f32).max((g.to_x)(s.from as f32) + 3.0), r.bottom() - 4.0));
+            painter.rect_filled(bar, 2.0, PIN_COLOR);
+            let joint = clip.motion.skeleton.joints.get(s.joint).map_or("?", |j| j.name.as_str());
+            let font = egui::FontId::proportional(11.0);
+            let inside = elide(ui, joint, &font, bar.width() - 6.0);
+            painter.text(Pos2::new(bar.left() + 3.0, bar.center().y), egui::Align2::LEFT_CENTER, inside, font, Color32::from_gray(20));
+            let resp = ui.interact(bar, ui.scope_id().with(("pin", i)), Sense::click());
+            let [x, y, z] = p.position;
+            let resp = resp.on_hover_text(format!("{joint} pinned at ({x:.1}, {y:.1}, {z:.1}) over frames {}–{}\nright-click: remove", s.from, s.to));
+            resp.widget_info(|| egui::WidgetInfo::labeled(egui::Role::Button, true, format!("pin {joint} {}–{}", s.from, s.to)));
+            resp.context_menu(|ui| {
+                if ui.button("Remove pin").clicked() {
+                    out.push(TimelineAction::RemovePin(i));
+                    ui.close();
+                }
+            });
+        }
+    }
+}
+
+/// `text` cut to `width` points with an ellipsis (empty when not even
+/// that fits).
+fn elide(ui: &egui::Ui, text: &str, font: &egui::FontId, width: f32) -> String {
+    let fits = |t: &str| ui.ctx().fonts_mut(|f| f.layout_no_wrap(t.to_string(), font.clone(), Color32::WHITE).size().x) <= width;
+    if fits(text) {
+        return text.to_string();
+    }
+    let chars: Vec<char> = text.chars().collect();
+    (1..chars.len()).rev().map(|n| chars[..n].iter().collect::<String>() + "…").find(|t| fits(t)).unwrap_or_default()
 }
 
 /// The playhead as the user counts it: frames at the playback rate (the
@@ -243,6 +604,16 @@ pub fn counter_text(frame: usize, last: usize, clip_fps: f32, rate: f32) -> Stri
 #[cfg(test)]
 mod tests {
     use super::counter_text;
+
+    #[test]
+    fn scaling_a_selection_by_an_edge_keeps_the_other_edge() {
+        use super::{Edge, scaled_frames};
+        assert_eq!(scaled_frames(&[10, 20, 30], Edge::End, 50), [(10, 10), (20, 30), (30, 50)]);
+        assert_eq!(scaled_frames(&[10, 20, 30], Edge::Start, 20), [(10, 20), (20, 25), (30, 30)]);
+        // An edge dragged past the other stops one frame short of it.
+        assert_eq!(scaled_frames(&[10, 30], Edge::End, 0), [(10, 10), (30, 11)]);
+        assert!(scaled_frames(&[10], Edge::End, 40).is_empty());
+    }
 
     #[test]
     fn the_counter_counts_at_the_playback_rate() {

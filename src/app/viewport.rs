@@ -35,6 +35,8 @@ pub enum PoseEdit {
     },
     /// The drag ended: one undo step is complete.
     Finished,
+    /// The context menu's *Pin here*: hold the selected joint where it is.
+    PinHere,
 }
 
 /// Everything the viewport draws this frame.
@@ -51,7 +53,17 @@ pub struct ViewInput<'a> {
     pub editable: bool,
     /// The character's skinned body (drawn as `Viewport::show` says).
     pub body: Option<Arc<crate::motion::mesh::SkinnedMesh>>,
+    /// Which joints are the body's (a humanoid role or above one), so a
+    /// click near a hand picks the hand, not a finger; `None`: all are.
+    pub body_joints: Option<&'a [bool]>,
+    /// Pins in the world, and whether each holds at this frame (drawn
+    /// bright) or at others (dim).
+    pub pins: Vec<(Vec3, bool)>,
 }
+
+/// A finger (or other joint below the body's) is picked itself only when
+/// zoomed in this far: this many pixels from its body joint on screen.
+const ZOOMED_IN_PX: f32 = 48.0;
 
 enum Backend {
     /// eframe's own device: we draw into a texture egui samples directly.
@@ -138,6 +150,13 @@ impl Viewport {
             .collect();
         self.camera.fit_points(&corners, aspect);
         self.framed = true;
+    }
+
+    /// View → Front / Side / Top: the standard directions, framing the
+    /// whole motion from there.
+    pub fn look_from(&mut self, view: crate::render::StandardView, world: &WorldPose) {
+        self.camera.look_from(view);
+        self.frame_motion(world);
     }
 
     pub fn frame_point(&mut self, p: Vec3, radius: f32) {
@@ -244,14 +263,31 @@ impl Viewport {
             .map(|(a, _)| a)
     }
 
+    /// The joint under `pos`: the nearest within 14 px, except that a joint
+    /// below the body's (a finger) stands for its body joint (the hand) until
+    /// zoomed in far enough to tell them apart ([`ZOOMED_IN_PX`]).
     fn pick(&self, rect: Rect, input: &ViewInput, pos: Pos2) -> Option<usize> {
         let pts = input.world.frame_positions(input.frame);
-        pts.iter()
+        let j = pts
+            .iter()
             .enumerate()
             .filter_map(|(j, p)| self.project(rect, *p).map(|s| (j, s.distance(pos))))
             .filter(|(_, d)| *d < 14.0)
             .min_by(|a, b| a.1.total_cmp(&b.1))
-            .map(|(j, _)| j)
+            .map(|(j, _)| j)?;
+        let Some(body) = input.body_joints.filter(|b| b.len() == pts.len()) else { return Some(j) };
+        if body[j] {
+            return Some(j);
+        }
+        let joints = &input.motion.skeleton.joints;
+        let mut a = joints[j].parent;
+        while let Some(p) = a.filter(|&p| !body[p]) {
+            a = joints[p].parent;
+        }
+        match (a, self.project(rect, pts[j])) {
+            (Some(a), Some(sj)) if self.project(rect, pts[a]).is_some_and(|sa| sa.distance(sj) < ZOOMED_IN_PX) => Some(a),
+            _ => Some(j),
+        }
     }
 
     pub fn ui(&mut self, ui: &mut egui::Ui, input: Option<&ViewInput>) -> Vec<PoseEdit> {
@@ -259,7 +295,7 @@ impl Viewport {
         let size = ui.available_size().max(Vec2::splat(32.0));
         let (rect, resp) = ui.allocate_exact_size(size, Sense::click_and_drag());
         self.last_rect = rect;
-        let resp = resp.on_hover_text_at_pointer("MMB / Alt+LMB orbit · Shift+MMB pan · wheel zoom · F frame");
+
         let (alt, shift) = ui.input(|i| (i.modifiers.alt, i.modifiers.shift));
         // Camera.
         let mmb = resp.dragged_by(egui::PointerButton::Middle);
@@ -281,6 +317,8 @@ impl Viewport {
                 let root = input.world.frame_positions(input.frame)[input.root];
                 self.camera.target = Vec3::new(root.x, self.camera.target.y, root.z);
             }
+            // Never from under the floor (it would hide the character).
+            self.camera.keep_above(0.0, figure::character_height(input.motion) * 0.02);
             // Selection and pose edits with the left button (no Alt).
             if resp.clicked()
                 && !alt
@@ -340,6 +378,16 @@ impl Viewport {
             }
             if resp.drag_stopped() {
                 self.gizmo = None;
+            }
+            // Right-click (without dragging, which pans): the selected joint's menu.
+            if let Some(j) = input.selected.filter(|_| input.editable) {
+                let name = &input.motion.skeleton.joints[j].name;
+                resp.context_menu(|ui| {
+                    if ui.button(format!("Pin {name} here  (P)")).on_hover_text("Hold it where it is over the selected keys' frames").clicked() {
+                        edits.push(PoseEdit::PinHere);
+                        ui.close();
+                    }
+                });
             }
             if resp.drag_stopped() && self.dragging.take().is_some() {
                 edits.push(PoseEdit::Finished);
@@ -426,6 +474,23 @@ impl Viewport {
                 };
                 let active = self.gizmo.is_some_and(|(a, _)| a == axis);
                 painter.add(egui::Shape::line(pts, egui::Stroke::new(if active { 3.0 } else { 1.5 }, color)));
+            }
+        }
+        // How to move the camera, in a corner (a tooltip would cover the
+        // joint names and show over dialogs).
+        painter.text(
+            rect.left_bottom() + Vec2::new(8.0, -6.0),
+            egui::Align2::LEFT_BOTTOM,
+            "MMB / Alt+LMB orbit · Shift+MMB pan · wheel zoom · F frame · 1 / 3 / 7 views",
+            egui::FontId::proportional(11.0),
+            egui::Color32::from_gray(120),
+        );
+        // Pins: a ring where each holds its effector.
+        for (p, now) in &input.pins {
+            if let Some(c) = self.project(rect, *p) {
+                let color = if *now { egui::Color32::from_rgb(240, 130, 220) } else { egui::Color32::from_rgba_unmultiplied(240, 130, 220, 90) };
+                painter.circle_stroke(c, 7.0, egui::Stroke::new(2.0, color));
+                painter.line_segment([c - Vec2::new(0.0, 11.0), c + Vec2::new(0.0, 11.0)], egui::Stroke::new(1.0, color));
             }
         }
         // Joint names on hover help picking.

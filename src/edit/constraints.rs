@@ -133,10 +133,8 @@ impl Constraints {
             frame(format!("{f}.from"), a)?;
             frame(format!("{f}.to"), b).map(|_| ())
         };
-        // A limb's top joint (a shoulder's upper arm, a hip's thigh) has the
-        // limb alone below it: bending a spine to reach would turn the head.
         let limb = |f: String, j: usize| {
-            ik::limb_chain(m, j).filter(|&(top, _)| m.skeleton.children(top).len() == 1).map(|_| j).ok_or_else(|| {
+            ends_limb(m, j).then_some(j).ok_or_else(|| {
                 field(f, format!("joint '{}' does not end a two-bone limb (a hand, foot or toe), so it cannot be held", m.skeleton.joints[j].name))
             })
         };
@@ -241,6 +239,13 @@ impl Constraints {
         }
         fit
     }
+}
+
+/// Whether joint `j` ends a two-bone limb that can hold it (a hand, foot or
+/// toe): the limb's top joint (a shoulder's upper arm, a hip's thigh) has
+/// the limb alone below it, since bending a spine to reach would turn the head.
+pub fn ends_limb(m: &Motion, j: usize) -> bool {
+    ik::limb_chain(m, j).is_some_and(|(top, _)| m.skeleton.children(top).len() == 1)
 }
 
 /// Moves the whole body (the root's translation) where a held limb cannot

@@ -13,6 +13,14 @@ pub struct OrbitCamera {
     pub fov_y: f32,
 }
 
+/// The view presets: from the front (+Z), the side (+X), above.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StandardView {
+    Front,
+    Side,
+    Top,
+}
+
 /// What the pipelines need from a camera for one frame.
 #[derive(Clone, Copy, Debug)]
 pub struct CameraMatrices {
@@ -62,6 +70,33 @@ impl OrbitCamera {
     /// Wheel steps → multiplicative zoom.
     pub fn zoom(&mut self, steps: f32) {
         self.distance = (self.distance * 0.9f32.powf(steps)).clamp(1e-2, 1e6);
+    }
+
+    /// Keeps the eye at least `margin` above the floor at height `floor`
+    /// (seen from below, the floor hides the character): the pitch is raised
+    /// as little as needed, and a target under the floor is lifted onto it.
+    pub fn keep_above(&mut self, floor: f32, margin: f32) {
+        if !(floor.is_finite() && margin.is_finite() && self.distance > 0.0) {
+            return;
+        }
+        if self.target.y < floor {
+            self.target.y = floor;
+        }
+        let need = ((floor + margin - self.target.y) / self.distance).clamp(-1.0, 0.99);
+        if self.pitch.sin() < need {
+            self.pitch = need.asin();
+        }
+    }
+
+    /// Looks from a standard direction at the same target and distance.
+    pub fn look_from(&mut self, view: StandardView) {
+        let (yaw, pitch) = match view {
+            StandardView::Front => (0.0, 0.05),
+            StandardView::Side => (std::f32::consts::FRAC_PI_2, 0.05),
+            StandardView::Top => (0.0, 1.45),
+        };
+        self.yaw = yaw;
+        self.pitch = pitch;
     }
 
     /// Centres the box and backs off until it fits the vertical field of view.
@@ -128,6 +163,26 @@ mod tests {
             widest = widest.max(q.x.abs()).max(q.y.abs());
         }
         assert!(widest > 0.8, "framing too loose: {widest}");
+    }
+
+    #[test]
+    fn the_eye_stays_above_the_floor_however_the_camera_is_turned() {
+        let mut c = OrbitCamera { target: Vec3::new(0.0, 90.0, 0.0), distance: 400.0, ..OrbitCamera::default() };
+        c.orbit(0.0, -140.0);
+        assert!(c.eye().y < 0.0, "orbiting can go under the floor: {}", c.eye());
+        c.keep_above(0.0, 5.0);
+        assert!((c.eye().y - 5.0).abs() < 1e-3, "{}", c.eye());
+        // A camera already above keeps its angle; a target under the floor is lifted.
+        let before = c;
+        c.keep_above(0.0, 5.0);
+        assert_eq!(c, before);
+        c.target.y = -50.0;
+        c.keep_above(0.0, 5.0);
+        assert!(c.target.y >= 0.0 && c.eye().y >= 5.0 - 1e-3);
+        c.look_from(StandardView::Top);
+        assert!(c.eye().y > c.target.y + 0.9 * c.distance);
+        c.look_from(StandardView::Side);
+        assert!(c.eye().x > c.target.x + 0.9 * c.distance);
     }
 
     #[test]

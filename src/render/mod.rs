@@ -16,7 +16,7 @@ pub mod scene;
 pub mod sheet;
 pub mod target;
 
-pub use camera::OrbitCamera;
+pub use camera::{OrbitCamera, StandardView};
 pub use gpu::Gpu;
 pub use renderer::Renderer;
 pub use scene::Scene;

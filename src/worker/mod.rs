@@ -39,6 +39,9 @@ pub enum Job {
         cfg: InbetweenConfig,
         /// The clip's joint map when it is not on the prior's skeleton.
         map: Option<MapFile>,
+        /// Pins and contacts held on every answer after its solve (the
+        /// clip's joints and frames; its keys are `keys`).
+        holds: crate::edit::constraints::Constraints,
     },
     Renavigate {
         reference: Arc<Motion>,
@@ -432,7 +435,16 @@ fn execute(
                 .apply(clip);
             Ok(Output::plain(mirrored))
         }
-        Job::Inbetween { clip, keys, cfg, map } => {
+        Job::Inbetween { clip, keys, cfg, map, holds } => {
+            let holds = crate::edit::constraints::Constraints { keys: keys.clone(), ..holds.clone() };
+            // Every answer as shown: spliced into the clip, pins and contacts held.
+            let answer = |r: &crate::edit::inbetween::Inbetween, i: usize| {
+                let mut m = r.splice(clip, i);
+                if holds.holds_anything() {
+                    holds.hold(&mut m, clip.fps);
+                }
+                m
+            };
             let first = keys.iter().map(|k| k.frame).min().unwrap_or(0);
             let last = keys.iter().map(|k| k.frame).max().unwrap_or(0);
             // A clip on another rig previews on the prior's skeleton and
@@ -468,7 +480,7 @@ fn execute(
             // alternatives follow in the same job.
             let mut main_done = |r: &crate::edit::inbetween::Inbetween| {
                 let stage = crate::edit::tto::Stage { name: "main answer", answers: cfg.alternatives.max(1), ..last_stage.get() };
-                let motion = Some(Arc::new(r.splice(clip, 0)));
+                let motion = Some(Arc::new(answer(r, 0)));
                 let _ = tx.send(Event::Progress { id, target: target.clone(), iter: stage.iters, loss: r.solutions[0].energy, stage, motion });
             };
             let r = crate::edit::tasks::inbetween_main_first(p, clip, map.as_ref(), keys, cfg, cancel, &mut on, &mut main_done)?;
@@ -477,9 +489,9 @@ fn execute(
             }
             warm.insert(target.clone(), r.solutions[0].codes.clone());
             let loss = r.solutions[0].energy;
-            let alternatives = (1..r.solutions.len()).map(|i| r.splice(clip, i)).collect();
+            let alternatives = (1..r.solutions.len()).map(|i| answer(&r, i)).collect();
             let note = non_finite_note(r.solutions[0].non_finite_at);
-            Ok(Some(Output::Motion { motion: r.splice(clip, 0), loss, alternatives, note }))
+            Ok(Some(Output::Motion { motion: answer(&r, 0), loss, alternatives, note }))
         }
         Job::Renavigate { reference, path, cfg, map } => {
             let mut on = |pr: &crate::edit::tto::Progress| {

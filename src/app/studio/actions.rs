@@ -44,12 +44,27 @@ pub enum AppAction {
     CopyPose,
     PastePose,
     DismissError,
+    /// Shift+I: a key of the selected joint's body part at the playhead.
+    InsertPartKey,
+    /// Edit → Pin here (P): the selected hand or foot held where it is now,
+    /// over the selected keys' frames (else the play range, else ±10 frames).
+    PinHere,
+    /// View → Front / Side / Top (1 / 3 / 7), framing the whole motion.
+    LookFrom(crate::render::StandardView),
+    /// View → Frame all (A): the whole motion, whatever is selected.
+    FrameAll,
+    /// File → New (Ctrl+N): an empty document, asking first over unsaved work.
+    New,
     /// Ctrl+Q (the window's close button asks the same).
     Quit,
     /// Answers to "unsaved changes": save then quit, quit without saving, stay.
     QuitSave,
     QuitDiscard,
     QuitCancel,
+    /// Answers to the question before New or opening a project.
+    ReplaceSave,
+    ReplaceDiscard,
+    ReplaceCancel,
     RestoreRecovery,
     DiscardRecovery,
     Timeline(TimelineAction),
@@ -109,11 +124,32 @@ impl StudioApp {
             AppAction::SetShow(show) => self.viewport.show = show,
             AppAction::SetTool(t) => self.viewport.tool = t,
             AppAction::FrameSelected => self.frame_selected(),
+            AppAction::InsertPartKey => self.insert_part_key(),
+            AppAction::PinHere => self.pin_here(),
+            AppAction::FrameAll => {
+                if let Some(m) = self.shown_motion() {
+                    self.viewport.frame_motion(&m.fk());
+                }
+            }
+            AppAction::LookFrom(v) => {
+                if let Some(m) = self.shown_motion() {
+                    self.viewport.look_from(v, &m.fk());
+                }
+            }
             AppAction::ToggleHelp => self.show_help = !self.show_help,
             AppAction::CopyPose => self.copy_pose(),
             AppAction::PastePose => self.paste_pose(),
             AppAction::DismissError => self.error = None,
+            AppAction::New => self.request_replace(super::Replace::New),
             AppAction::Quit => self.request_quit(),
+            // As for quitting: a save that goes through goes ahead (`save_project`).
+            AppAction::ReplaceSave => self.save(),
+            AppAction::ReplaceDiscard => {
+                if let Some(r) = self.replace.take() {
+                    self.replace_now(r);
+                }
+            }
+            AppAction::ReplaceCancel => self.replace = None,
             // A save that goes through confirms the quit (`save_project`); a
             // cancelled dialog keeps the question open.
             AppAction::QuitSave => self.save(),
@@ -138,6 +174,113 @@ impl StudioApp {
                 }
             }
             AppAction::Timeline(t) => self.apply_timeline(t),
+        }
+    }
+
+    /// Keys the body part of the selected joint at the playhead (what is on
+    /// screen there becomes the key), the rest of the pose left to the
+    /// prior; a partial key there gains the part, a full key stays.
+    fn insert_part_key(&mut self) {
+        let f = self.timeline.frame;
+        let Some(clip) = self.doc.active_clip() else { return };
+        if f >= clip.motion.frames() {
+            return;
+        }
+        let parts = crate::app::parts::parts_of(&clip.motion.skeleton);
+        let Some(part) = self.selected.and_then(|j| parts.get(j).copied()) else {
+            self.notice = Some("select a joint first: Shift+I keys its body part".into());
+            return;
+        };
+        if self.doc.key_at(f).is_some_and(|i| self.doc.keys[i].joints.is_none()) {
+            self.notice = Some(format!("frame {f} has a full key already"));
+            return;
+        }
+        let joints = crate::app::parts::joints_of(&parts, part);
+        let root = part == crate::app::parts::Part::Root;
+        let shown = self.doc.result.as_ref().map(|r| r.motion.clone());
+        let fps = self.clip_fps();
+        self.edit(|d| {
+            if let (Some(s), Some(m)) = (shown, d.active_motion_mut()) {
+                m.copy_frame_from(f, &s, frame_at_rate(f, fps, s.fps));
+            }
+            match d.key_at(f) {
+                Some(i) => {
+                    let k = &mut d.keys[i];
+                    let mut js = k.joints.take().unwrap_or_default();
+                    js.extend(&joints);
+                    js.sort_unstable();
+                    js.dedup();
+                    k.joints = Some(js);
+                    k.root |= root;
+                }
+                None => {
+                    d.keys.push(Key { frame: f, joints: Some(joints), root });
+                    d.keys.sort_by_key(|k| k.frame);
+                }
+            }
+        });
+        self.notice = Some(format!("keyed the {} at frame {f}", part.label().to_lowercase()));
+        self.timeline.selected = [f].into();
+        self.solve_inbetween();
+    }
+
+    /// Pins the selected effector where the shown motion has it at the
+    /// playhead, over the selected keys' frames (or the play range, or 10
+    /// frames either side), then solves.
+    fn pin_here(&mut self) {
+        let Some(clip) = self.doc.active_clip() else { return };
+        let (Some(j), Some(shown)) = (self.selected, self.doc.shown().cloned()) else {
+            self.notice = Some("select a hand or a foot first: Pin here holds it where it is".into());
+            return;
+        };
+        let frames = clip.motion.frames();
+        let f = self.timeline.frame.min(frames.saturating_sub(1));
+        let (from, to) = match (self.timeline.selected.first(), self.timeline.selected.last(), self.doc.settings.play_range) {
+            (Some(&a), Some(&b), _) if a < b => (a, b),
+            (_, _, Some([a, b])) => (a, b),
+            _ => (f.saturating_sub(10), (f + 10).min(frames.saturating_sub(1))),
+        };
+        let at = frame_at_rate(f, clip.motion.fps, shown.fps).min(shown.frames().saturating_sub(1));
+        let p = shown.frame_world_positions(at)[j];
+        let mut holds = self.doc.holds.clone();
+        holds.pins.push(crate::app::holds::PinAt { span: crate::app::holds::Span { joint: j, from, to: to.min(frames.saturating_sub(1)) }, position: p.to_array() });
+        let name = clip.motion.skeleton.joints[j].name.clone();
+        self.set_holds(holds, format!("pinned {name} over frames {from}–{to}"));
+    }
+
+    /// New contacts and pins for the active clip, one undo step, then
+    /// solved; holds that do not fit the clip: a message, nothing changed.
+    pub(super) fn set_holds(&mut self, holds: crate::app::holds::Holds, notice: String) {
+        let Some(clip) = self.doc.active_clip() else { return };
+        if let Some(e) = holds.check(&clip.motion) {
+            self.error = Some(format!("cannot hold that: {e}"));
+            return;
+        }
+        if holds == self.doc.holds {
+            return;
+        }
+        self.edit(|d| d.holds = holds);
+        self.notice = Some(notice);
+        if self.doc.keys.len() >= 2 {
+            self.solve_inbetween();
+        }
+    }
+
+    /// Keys moved in time (slid or scaled), one undo step, then solved at
+    /// the new timing; two keys on one frame: a message, nothing changed.
+    fn retime(&mut self, moves: &[(usize, usize)]) {
+        if moves.iter().all(|(a, b)| a == b) {
+            return;
+        }
+        let mut next = self.doc.clone();
+        match next.retime_keys(moves) {
+            Ok(()) => {
+                self.edit(|d| *d = next);
+                self.world_cache.clear();
+                self.timeline.selected = moves.iter().map(|m| m.1).collect();
+                self.solve_inbetween();
+            }
+            Err(e) => self.error = Some(format!("cannot move the keys: {e}")),
         }
     }
 
@@ -203,24 +346,20 @@ impl StudioApp {
             }
             TimelineAction::MoveKeys { frames: fs, delta } => {
                 let last = frames.saturating_sub(1) as i64;
-                self.edit(|d| {
-                    // The pose moves with its key: copy it to the new frame.
-                    let mut keys = std::mem::take(&mut d.keys);
-                    if let Some(m) = d.active_motion_mut() {
-                        let src = m.clone();
-                        for k in keys.iter_mut().filter(|k| fs.contains(&k.frame)) {
-                            let to = (k.frame as i64 + delta).clamp(0, last) as usize;
-                            m.copy_frame_from(to, &src, k.frame);
-                            k.frame = to;
-                        }
-                    }
-                    d.keys = keys;
-                    d.keys.sort_by_key(|k| k.frame);
-                    d.keys.dedup_by_key(|k| k.frame);
-                    // The frames left behind show the original again.
-                    d.unpose(&fs);
+                let moves: Vec<(usize, usize)> = fs.iter().map(|&f| (f, (f as i64 + delta).clamp(0, last) as usize)).collect();
+                self.retime(&moves);
+            }
+            TimelineAction::RetimeKeys(moves) => {
+                let last = frames.saturating_sub(1);
+                let moves: Vec<(usize, usize)> = moves.into_iter().map(|(a, b)| (a, b.min(last))).collect();
+                self.retime(&moves);
+            }
+            TimelineAction::SetPlayRange(r) => {
+                self.edit(|d| d.settings.play_range = r.filter(|[a, b]| a < b));
+                self.notice = Some(match self.doc.settings.play_range {
+                    Some([a, b]) => format!("playing frames {a}–{b}"),
+                    None => "playing the whole motion".into(),
                 });
-                self.solve_inbetween();
             }
             TimelineAction::ActivateClip(i) => {
                 if i == self.doc.active {
@@ -232,6 +371,47 @@ impl StudioApp {
                 self.notice = Some(format!("switched to '{name}' (its keys and result come with it)"));
                 self.timeline.selected.clear();
                 self.after_load();
+            }
+            TimelineAction::RemoveClip(i) => {
+                let Some(name) = self.doc.clips.get(i).map(|c| c.name.clone()) else { return };
+                let was_active = i == self.doc.active;
+                if was_active {
+                    self.cancel_job();
+                }
+                self.edit(|d| d.remove_clip(i));
+                self.world_cache.clear();
+                self.notice = Some(format!("removed clip '{name}' (Ctrl+Z brings it back)"));
+                if was_active {
+                    self.timeline.selected.clear();
+                    self.after_load();
+                }
+            }
+            TimelineAction::RenameClip(i, name) => {
+                let mut probe = self.doc.clone();
+                match probe.rename_clip(i, &name) {
+                    Ok(()) if probe.clips == self.doc.clips => {}
+                    Ok(()) => {
+                        self.edit(|d| *d = probe);
+                        self.notice = Some(format!("renamed the clip '{}'", name.trim()));
+                    }
+                    Err(e) => self.error = Some(format!("cannot rename the clip: {e}")),
+                }
+            }
+            TimelineAction::SetContacts(contacts) => {
+                let notice = match &contacts {
+                    None => "contacts: the detected ones again".to_string(),
+                    Some(v) => format!("{} contact{} of yours held", v.len(), if v.len() == 1 { "" } else { "s" }),
+                };
+                let holds = crate::app::holds::Holds { contacts, ..self.doc.holds.clone() };
+                self.set_holds(holds, notice);
+            }
+            TimelineAction::RemovePin(i) => {
+                let mut holds = self.doc.holds.clone();
+                if i < holds.pins.len() {
+                    let p = holds.pins.remove(i);
+                    let name = self.doc.active_clip().and_then(|c| c.motion.skeleton.joints.get(p.span.joint)).map_or_else(String::new, |j| j.name.clone());
+                    self.set_holds(holds, format!("removed the pin of {name}"));
+                }
             }
             TimelineAction::ToggleRoot(f) => {
                 self.edit(|d| {

@@ -3,20 +3,31 @@
 
 use super::AppAction;
 
-pub(super) fn show(ctx: &egui::Context, error: Option<&str>, restore_pending: bool, asking_quit: bool, show_help: &mut bool) -> Vec<AppAction> {
+/// What the "unsaved changes" question is asked before.
+pub(super) enum Unsaved {
+    Quit,
+    /// New, or opening a project (what, in words).
+    Replace(String),
+}
+
+pub(super) fn show(ctx: &egui::Context, error: Option<&str>, restore_pending: bool, unsaved: Option<Unsaved>, show_help: &mut bool) -> Vec<AppAction> {
     let mut out = Vec::new();
-    if asking_quit {
+    if let Some(u) = unsaved {
+        let (before, [save, discard, cancel]) = match u {
+            Unsaved::Quit => ("quitting".to_string(), [AppAction::QuitSave, AppAction::QuitDiscard, AppAction::QuitCancel]),
+            Unsaved::Replace(what) => (what, [AppAction::ReplaceSave, AppAction::ReplaceDiscard, AppAction::ReplaceCancel]),
+        };
         egui::Window::new("Unsaved changes").collapsible(false).resizable(false).anchor(egui::Align2::CENTER_CENTER, [0.0, 0.0]).show(ctx, |ui| {
-            ui.label("The project has changes that are not saved. Save them before quitting?");
+            ui.label(format!("The project has changes that are not saved. Save them before {before}?"));
             ui.horizontal(|ui| {
                 if ui.button("Save").clicked() {
-                    out.push(AppAction::QuitSave);
+                    out.push(save);
                 }
                 if ui.button("Discard").clicked() {
-                    out.push(AppAction::QuitDiscard);
+                    out.push(discard);
                 }
                 if ui.button("Cancel").clicked() {
-                    out.push(AppAction::QuitCancel);
+                    out.push(cancel);
                 }
             });
         });

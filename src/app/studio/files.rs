@@ -26,6 +26,11 @@ pub(super) struct Files {
 }
 
 impl Files {
+    /// A new document belongs to no project file.
+    pub(super) fn forget_project(&mut self) {
+        self.project_path = None;
+    }
+
     /// Reads the recent-files list kept in `home`.
     pub fn load(home: &Path, native_dialogs: bool) -> Files {
         let recent_path = home.join("recent.json");
@@ -85,7 +90,17 @@ fn read_file(path: &Path) -> Result<Loaded, String> {
 impl StudioApp {
     /// Opens a clip (BVH/glTF) or a project; a bad file changes nothing.
     /// Large files are read off the UI thread ([`BACKGROUND_LOAD_BYTES`]).
+    /// A project over unsaved work asks Save / Discard / Cancel first.
     pub fn open_path(&mut self, path: &Path) {
+        if is_project(path) {
+            self.request_replace(super::Replace::Project(path.to_path_buf()));
+        } else {
+            self.open_path_now(path);
+        }
+    }
+
+    /// [`Self::open_path`] without asking.
+    pub(super) fn open_path_now(&mut self, path: &Path) {
         let bytes = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
         if bytes >= BACKGROUND_LOAD_BYTES {
             let (tx, rx) = channel();
@@ -219,6 +234,10 @@ impl StudioApp {
                 self.files.project_path = Some(path.to_path_buf());
                 self.files.push_recent(path);
                 self.notice = Some(format!("saved {}", path.display()));
+                // ... and so does "Save" before New or opening a project.
+                if let Some(r) = self.replace.take() {
+                    self.replace_now(r);
+                }
             }
             Err(e) => self.error = Some(e.to_string()),
         }
@@ -255,13 +274,19 @@ impl StudioApp {
         self.open_path_dialog(purpose, None);
     }
 
+    /// The studio's dialog, in the project's folder or the last file's; a
+    /// save or export starts in the first of those (then the working folder,
+    /// then home) it can write to, not in a read-only data folder.
     fn open_path_dialog(&mut self, purpose: Purpose, note: Option<String>) {
-        let start = self
-            .files
-            .project_path
-            .clone()
-            .or_else(|| self.files.recent.first().cloned())
-            .or_else(|| std::env::current_dir().ok())
+        let folder = |p: &PathBuf| if p.is_dir() { Some(p.clone()) } else { p.parent().map(Path::to_path_buf) };
+        let candidates: Vec<PathBuf> = [self.files.project_path.as_ref().and_then(folder), self.files.recent.first().and_then(folder), std::env::current_dir().ok(), std::env::home_dir()]
+            .into_iter()
+            .flatten()
+            .filter(|d| d.is_dir())
+            .collect();
+        let start = if purpose.saves() { candidates.iter().find(|d| file_dialog::writable(d)) } else { None }
+            .or(candidates.first())
+            .cloned()
             .unwrap_or_else(|| PathBuf::from("."));
         self.files.dialog = Some(PathDialog::new(purpose, &start, note));
     }

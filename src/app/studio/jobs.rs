@@ -132,9 +132,12 @@ impl StudioApp {
         // in one job (`edit::tasks::inbetween_main_first`); the viewport
         // streams the main answer meanwhile.
         let start = if s.learned_start { crate::edit::inbetween::Start::Learned } else { crate::edit::inbetween::Start::Slerp };
-        let cfg = InbetweenConfig { fps: s.rate, alternatives, tto, polish, start, foot_cleanup: s.foot_cleanup, ..InbetweenConfig::default() };
+        // Contacts the user drew replace the detected ones (the cleanup's).
+        let foot_cleanup = s.foot_cleanup && self.doc.holds.detected();
+        let cfg = InbetweenConfig { fps: s.rate, alternatives, tto, polish, start, foot_cleanup, ..InbetweenConfig::default() };
         let what = format!("in-between of {} keys", self.doc.keys.len());
-        let job = Job::Inbetween { clip: clip.motion.clone(), keys, cfg, map: clip.map.clone() };
+        let holds = self.doc.holds.constraints(&[]);
+        let job = Job::Inbetween { clip: clip.motion.clone(), keys, cfg, map: clip.map.clone(), holds };
         self.submit(job, what);
     }
 
@@ -223,7 +226,7 @@ impl StudioApp {
         let Some(clip) = self.doc.active_clip() else { return };
         let s = &self.doc.settings;
         let start = if s.learned_start { crate::edit::inbetween::Start::Learned } else { crate::edit::inbetween::Start::Slerp };
-        let inbetween = InbetweenConfig { start, foot_cleanup: s.foot_cleanup, ..InbetweenConfig::default() };
+        let inbetween = InbetweenConfig { start, foot_cleanup: s.foot_cleanup && self.doc.holds.detected(), ..InbetweenConfig::default() };
         let cfg = crate::edit::reduce::ReduceConfig { tolerance_cm: s.key_tolerance_cm, max_gap: None, inbetween };
         let what = format!("reduce '{}' to keys", clip.name);
         let job = Job::ReduceKeys { clip: clip.motion.clone(), map: clip.map.clone(), cfg };
@@ -258,7 +261,7 @@ impl StudioApp {
                         // A key search has no energy: how far along the clip it is.
                         self.monitor.status = match kind {
                             JobKind::ReduceKeys => format!("{what}: frame {iter} of {}", stage.total),
-                            _ => format!("{what}: {}, energy {loss:.4}", stage.describe(iter)),
+                            _ => format!("{what}: {}", stage.describe(iter)),
                         };
                         self.monitor.push(iter, loss, &stage);
                         // The viewport streams the main answer (the worker previews no other).
@@ -267,7 +270,7 @@ impl StudioApp {
                         }
                     }
                 }
-                Event::Done { id, motion, loss, alternatives, note, .. } => {
+                Event::Done { id, motion, alternatives, note, .. } => {
                     if self.jobs.startup_sample == Some(id) {
                         self.jobs.startup_sample = None;
                         if self.doc.clips.is_empty() {
@@ -283,6 +286,8 @@ impl StudioApp {
                         let mut alts = vec![motion.clone()];
                         alts.extend(alternatives);
                         let frames = motion.frames();
+                        let answers = alts.len();
+                        let fit = (kind == JobKind::Inbetween).then(|| self.doc.active_clip().and_then(|c| key_fit_cm(&c.motion, &motion, &self.doc.keys))).flatten();
                         let result = ModelResult { kind, motion, alternatives: alts };
                         // A solve while a gesture runs is shown; the one after it is a take.
                         if self.edit_recorded || self.pose.dragging {
@@ -291,10 +296,11 @@ impl StudioApp {
                             self.doc.add_take(result);
                         }
                         self.jobs.preview = None;
-                        // Optimisations end at an energy; the others just did what they say.
-                        self.monitor.finish(match kind {
-                            JobKind::Inbetween | JobKind::Renavigate => format!("{what}: done (energy {loss:.4})"),
-                            _ => format!("{what}: done, {frames} frames"),
+                        // What a user can check: how close the keys are, how many answers.
+                        let answers = if answers > 1 { format!(", {answers} answers") } else { String::new() };
+                        self.monitor.finish(match fit {
+                            Some(cm) => format!("{what}: done, keys within {cm:.1} cm{answers}"),
+                            None => format!("{what}: done, {frames} frames{answers}"),
                         });
                         self.monitor.last_error = note.map(|n| format!("{what}: {n}"));
                         self.changed();
@@ -347,4 +353,30 @@ impl StudioApp {
             }
         }
     }
+}
+
+/// How far the result's joints are from the clip's at the full keys (the
+/// largest distance, in cm): what "keys exact" means to the user. `None`
+/// without a full key on a frame both have.
+pub(super) fn key_fit_cm(clip: &Motion, result: &Motion, keys: &[Key]) -> Option<f32> {
+    if clip.joints() != result.joints() {
+        return None;
+    }
+    let (wc, wr) = (clip.fk(), result.fk());
+    let cm = crate::motion::units::units_to_cm(clip);
+    let root = crate::render::figure::root_joint(clip);
+    keys.iter()
+        .filter(|k| k.joints.is_none() && k.frame < clip.frames())
+        .filter_map(|k| {
+            let t = k.frame as f32 / clip.fps;
+            let f = (t * result.fps).round() as usize;
+            // Only where the result has a frame at the key's time.
+            ((f as f32 / result.fps - t).abs() < 1e-4 && f < result.frames()).then(|| {
+                let (pc, pr) = (wc.frame_positions(k.frame), wr.frame_positions(f));
+                // A key without its root position holds the pose about the root.
+                let (oc, or) = if k.root { (glam::Vec3::ZERO, glam::Vec3::ZERO) } else { (pc[root], pr[root]) };
+                pc.iter().zip(pr).map(|(a, b)| (*a - oc).distance(*b - or)).fold(0.0, f32::max) * cm
+            })
+        })
+        .reduce(f32::max)
 }

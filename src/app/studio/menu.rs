@@ -64,8 +64,19 @@ pub(super) fn menu_bar(ui: &mut egui::Ui, s: &MenuState<'_>) -> Vec<AppAction> {
             if ui.checkbox(&mut follow, "Follow character").changed() {
                 out.push(AppAction::SetFollow(follow));
             }
-            if ui.button("Frame (F)").clicked() {
+            if ui.button("Frame selected (F)").clicked() {
                 out.push(AppAction::FrameSelected);
+            }
+            if ui.button("Frame all (A)").clicked() {
+                out.push(AppAction::FrameAll);
+            }
+            {
+                use crate::render::StandardView;
+                for (label, v) in [("Front (1)", StandardView::Front), ("Side (3)", StandardView::Side), ("Top (7)", StandardView::Top)] {
+                    if ui.button(label).clicked() {
+                        out.push(AppAction::LookFrom(v));
+                    }
+                }
             }
             ui.menu_button("Key ghosts", |ui| {
                 use crate::app::document::Ghosts;
@@ -99,7 +110,8 @@ fn file_menu(ui: &mut egui::Ui, s: &MenuState<'_>, out: &mut Vec<AppAction>) {
             out.push(a);
         }
     };
-    item(ui, "Open BVH / glTF / project…  (Ctrl+O)", AppAction::Open);
+    item(ui, "New  (Ctrl+N)", AppAction::New);
+    item(ui, "Open BVH / glTF / FBX / project…  (Ctrl+O)", AppAction::Open);
     ui.menu_button("Open recent", |ui| {
         if s.recent.is_empty() {
             ui.label("(none)");
@@ -115,6 +127,8 @@ fn file_menu(ui: &mut egui::Ui, s: &MenuState<'_>, out: &mut Vec<AppAction>) {
     for f in [crate::io::ExportFormat::Glb, crate::io::ExportFormat::Bvh] {
         item(ui, &format!("{}…", f.label()), AppAction::Export(f));
     }
+    ui.separator();
+    item(ui, "Quit  (Ctrl+Q)", AppAction::Quit);
 }
 
 fn edit_menu(ui: &mut egui::Ui, s: &MenuState<'_>, out: &mut Vec<AppAction>) {
@@ -141,6 +155,13 @@ fn edit_menu(ui: &mut egui::Ui, s: &MenuState<'_>, out: &mut Vec<AppAction>) {
         .clicked()
     {
         out.push(AppAction::BakePoses);
+    }
+    if ui
+        .add_enabled(s.has_clip, egui::Button::new("Pin here  (P)"))
+        .on_hover_text("Hold the selected hand or foot where it is now, over the selected keys' frames (else the play range, else 10 frames either side)")
+        .clicked()
+    {
+        out.push(AppAction::PinHere);
     }
     ui.horizontal(|ui| {
         let l = ui.label("Key tolerance (cm)");
@@ -173,8 +194,10 @@ fn edit_menu(ui: &mut egui::Ui, s: &MenuState<'_>, out: &mut Vec<AppAction>) {
     });
     let mut clean = s.foot_cleanup;
     if ui
-        .checkbox(&mut clean, "Clean up feet")
-        .on_hover_text("In-betweens keep the standing foot planted and lift a foot that would slide along the floor")
+        .checkbox(&mut clean, "Detected contacts")
+        .on_hover_text(
+            "In-betweens hold the contacts detected on the feet (the contact lanes show them): the standing foot stays planted, a sliding one steps.\nContacts you edit in the lanes replace them; off: only those you draw.",
+        )
         .changed()
     {
         out.push(AppAction::SetFootCleanup(clean));

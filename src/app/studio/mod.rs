@@ -53,6 +53,14 @@ impl Default for StudioOptions {
     }
 }
 
+/// What waits on the "unsaved changes" question besides quitting: a new
+/// document, or a project opened over the current one.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Replace {
+    New,
+    Project(PathBuf),
+}
+
 /// Where quitting stands.
 #[derive(Clone, Copy, PartialEq, Eq, Debug, Default)]
 pub enum Quit {
@@ -84,6 +92,8 @@ pub struct StudioApp {
     /// anything else is unsaved work that quitting asks about.
     saved_generation: u64,
     quit: Quit,
+    /// File → New or a project to open, waiting on Save / Discard / Cancel.
+    replace: Option<Replace>,
     /// A file given at start-up while a recovery was pending: opened as a
     /// clip once the user restores or discards.
     open_after_recovery: Option<PathBuf>,
@@ -111,8 +121,13 @@ pub struct StudioApp {
     world_cache: WorldCache,
     /// Bodies drawn for skeletons, by a hash of the skeleton.
     bodies: std::collections::HashMap<u64, Arc<crate::motion::mesh::SkinnedMesh>>,
+    /// Which joints are the body's, by skeleton (picking prefers them).
+    body_joints: std::collections::HashMap<u64, Arc<Vec<bool>>>,
     /// Meshes of the characters opened from files, by skeleton.
     characters: std::collections::HashMap<u64, Arc<crate::motion::mesh::SkinnedMesh>>,
+    /// The contact lanes of the take they were found on (by the clip's and
+    /// the take's motions).
+    hold_lanes: Option<((usize, usize), Arc<crate::app::holds::HoldLanes>)>,
 }
 
 /// Advances playback time, wrapping or stopping at `duration`.
@@ -125,6 +140,16 @@ pub fn advance_time(time: f32, dt: f32, duration: f32, looping: bool) -> (f32, b
     } else {
         (duration, false)
     }
+}
+
+/// Advances playback time inside `[start, end]` (seconds): from outside it,
+/// playback jumps to its start; at its end it wraps or stops.
+pub fn advance_in_range(time: f32, dt: f32, start: f32, end: f32, looping: bool) -> (f32, bool) {
+    if !(start..=end).contains(&time) {
+        return (start, true);
+    }
+    let (t, playing) = advance_time(time - start, dt, end - start, looping);
+    (start + t, playing)
 }
 
 /// The frame of a `to_fps` motion at the time of frame `frame` of a `from_fps` one.
@@ -145,6 +170,7 @@ impl StudioApp {
             generation: 0,
             saved_generation: 0,
             quit: Quit::No,
+            replace: None,
             open_after_recovery: None,
             jobs: jobs::Jobs::spawn(opts.model.clone(), opts.precision),
             viewport: Viewport::new(cc.wgpu_render_state.as_ref()),
@@ -168,6 +194,8 @@ impl StudioApp {
             world_cache: WorldCache::default(),
             bodies: Default::default(),
             characters: Default::default(),
+            body_joints: Default::default(),
+            hold_lanes: None,
         };
         app.restore_offer = app.autosave.pending_recovery();
         match (opts.file, app.restore_offer.is_some()) {
@@ -187,11 +215,13 @@ impl StudioApp {
     /// One UI frame; `pub` so tests drive it without a window.
     pub fn frame_ui(&mut self, root: &mut egui::Ui) {
         let ctx = &root.ctx().clone();
+        let before = (self.generation, self.notice.clone(), self.doc.keys.len(), self.doc.clips.len());
         self.check_close(ctx);
         self.handle_events();
         self.poll_loading(ctx);
         self.open_dropped(ctx);
-        let keys = shortcuts::read(ctx, &self.timeline);
+        // A question or dialog open has the keyboard: nothing typed edits behind it.
+        let keys = if self.modal_open() { Vec::new() } else { shortcuts::read(ctx, &self.timeline) };
         self.apply_all(keys);
         self.advance_playback(ctx);
         let menu = egui::Panel::top("menu").show(root, |ui| menu::menu_bar(ui, &self.menu_state())).inner;
@@ -202,12 +232,17 @@ impl StudioApp {
         self.timeline_panel(root);
         self.side_panel(root);
         self.viewport_panel(root);
-        let dialog = dialogs::show(ctx, self.error.as_deref(), self.restore_offer.is_some(), self.quit == Quit::Asking, &mut self.show_help);
+        let dialog = dialogs::show(ctx, self.error.as_deref(), self.restore_offer.is_some(), self.unsaved_question(), &mut self.show_help);
         self.apply_all(dialog);
         self.path_dialog(ctx);
         self.autosave.tick(&self.doc, self.generation, false);
         if let Some(e) = self.autosave.last_error.take() {
             self.monitor.last_error = Some(e);
+        }
+        // The status bar was drawn before the panels below it acted: one more
+        // frame shows what they changed (the key count, the notice).
+        if before != (self.generation, self.notice.clone(), self.doc.keys.len(), self.doc.clips.len()) {
+            ctx.request_repaint();
         }
     }
 
@@ -223,6 +258,24 @@ impl StudioApp {
     /// The document as it is now counts as saved.
     fn mark_saved(&mut self) {
         self.saved_generation = self.generation;
+    }
+
+    /// A dialog or question is open (the editor behind takes no keys).
+    pub fn modal_open(&self) -> bool {
+        self.files.dialog.is_some() || self.restore_offer.is_some() || self.unsaved_question().is_some()
+    }
+
+    /// The "unsaved changes" question to ask, if one is open.
+    fn unsaved_question(&self) -> Option<dialogs::Unsaved> {
+        match (&self.replace, self.quit) {
+            (Some(Replace::New), _) => Some(dialogs::Unsaved::Replace("starting a new project".into())),
+            (Some(Replace::Project(p)), _) => {
+                let name = p.file_name().map_or_else(|| p.display().to_string(), |n| n.to_string_lossy().into_owned());
+                Some(dialogs::Unsaved::Replace(format!("opening {name}")))
+            }
+            (None, Quit::Asking) => Some(dialogs::Unsaved::Quit),
+            (None, _) => None,
+        }
     }
 
     pub fn quit_state(&self) -> Quit {
@@ -278,6 +331,41 @@ impl StudioApp {
         if self.history.redo(&mut self.doc) {
             self.changed();
             self.keep_playhead_inside();
+            self.notice = Some("redone".into());
+        }
+    }
+
+    /// File → New, or a project opened over the document: asks first when
+    /// work is unsaved, else goes ahead.
+    pub fn request_replace(&mut self, r: Replace) {
+        if self.dirty() {
+            self.replace = Some(r);
+        } else {
+            self.replace_now(r);
+        }
+    }
+
+    /// What the "unsaved changes" question waits on (New or a project), if anything.
+    pub fn replace_pending(&self) -> Option<&Replace> {
+        self.replace.as_ref()
+    }
+
+    /// Starts the new document or opens the project, without asking (the
+    /// old document stays one undo step away).
+    fn replace_now(&mut self, r: Replace) {
+        self.replace = None;
+        match r {
+            Replace::New => {
+                self.cancel_job();
+                self.history.record(&self.doc);
+                self.doc = Document::default();
+                self.files.forget_project();
+                self.after_load();
+                self.changed();
+                self.mark_saved();
+                self.notice = Some("new project".into());
+            }
+            Replace::Project(p) => self.open_path_now(&p),
         }
     }
 
@@ -346,7 +434,13 @@ impl StudioApp {
         if self.timeline.playing {
             if let Some(m) = self.shown_motion() {
                 let duration = (m.frames().saturating_sub(1)) as f32 / m.fps;
-                let (t, playing) = advance_time(self.time, dt, duration, self.doc.settings.looping);
+                let (t, playing) = match self.doc.settings.play_range {
+                    Some([a, b]) => {
+                        let fps = self.clip_fps();
+                        advance_in_range(self.time, dt, (a as f32 / fps).min(duration), (b as f32 / fps).min(duration), self.doc.settings.looping)
+                    }
+                    None => advance_time(self.time, dt, duration, self.doc.settings.looping),
+                };
                 self.time = t;
                 self.timeline.playing = playing;
                 self.timeline.frame = ((t * self.clip_fps()).round() as usize).min(self.timeline_frames().saturating_sub(1));
@@ -378,6 +472,34 @@ impl StudioApp {
             self.bodies.clear();
         }
         self.bodies.entry(key).or_insert_with(|| Arc::new(crate::motion::mesh::mannequin(m))).clone()
+    }
+
+    /// Which joints of a skeleton are the body's (see `ViewInput::body_joints`),
+    /// worked out once per skeleton.
+    fn body_joints_of(&mut self, m: &Motion) -> Arc<Vec<bool>> {
+        let key = files::skeleton_key(&m.skeleton);
+        if self.body_joints.len() > 32 {
+            self.body_joints.clear();
+        }
+        self.body_joints.entry(key).or_insert_with(|| Arc::new(body_joints(&m.skeleton))).clone()
+    }
+
+    /// The contact lanes for the active clip: its feet and hands, and the
+    /// contacts the cleanup finds on its take (found again when either changes).
+    fn hold_lanes(&mut self) -> Arc<crate::app::holds::HoldLanes> {
+        let (Some(clip), Some(take)) = (self.doc.active_clip().map(|c| c.motion.clone()), self.doc.take_of(self.doc.active)) else {
+            return Arc::default();
+        };
+        let key = (Arc::as_ptr(&clip) as usize, Arc::as_ptr(&take) as usize);
+        if let Some((k, lanes)) = &self.hold_lanes
+            && *k == key
+        {
+            return lanes.clone();
+        }
+        let effectors = crate::app::parts::contact_joints(&clip.skeleton).into_iter().map(|(j, l)| (j, l.to_string())).collect();
+        let lanes = Arc::new(crate::app::holds::HoldLanes { effectors, detected: crate::app::holds::detected(&clip, &take) });
+        self.hold_lanes = Some((key, lanes.clone()));
+        lanes
     }
 
     /// Why work is not being autosaved, while it is not (shown in the status bar).
@@ -433,7 +555,15 @@ impl eframe::App for StudioApp {
 
 #[cfg(test)]
 mod tests {
-    use super::{advance_time, frame_at_rate};
+    use super::{advance_in_range, advance_time, frame_at_rate};
+
+    #[test]
+    fn playback_in_a_range_starts_there_and_wraps_inside_it() {
+        assert_eq!(advance_in_range(0.0, 0.1, 1.0, 2.0, true), (1.0, true), "from before the range: its start");
+        let (t, p) = advance_in_range(1.9, 0.3, 1.0, 2.0, true);
+        assert!(p && (t - 1.2).abs() < 1e-5, "{t}");
+        assert_eq!(advance_in_range(1.9, 0.3, 1.0, 2.0, false), (2.0, false));
+    }
 
     #[test]
     fn playback_wraps_when_looping_and_stops_otherwise() {
@@ -449,4 +579,20 @@ mod tests {
         assert_eq!(frame_at_rate(45, 60.0, 30.0), 23);
         assert_eq!(frame_at_rate(7, 30.0, 30.0), 7);
     }
+}
+
+/// The joints that have a humanoid role or lie above one (the spine between
+/// hips and chest, a root above the hips); on a rig where no role is found,
+/// every joint.
+pub fn body_joints(s: &crate::motion::Skeleton) -> Vec<bool> {
+    let map = crate::rig::JointMap::detect(s);
+    let mut body = vec![map.roles.is_empty(); s.joints.len()];
+    for &j in map.roles.values() {
+        let mut a = Some(j);
+        while let Some(k) = a.filter(|&k| k < body.len() && !body[k]) {
+            body[k] = true;
+            a = s.joints[k].parent;
+        }
+    }
+    body
 }

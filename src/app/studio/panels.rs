@@ -8,7 +8,8 @@ use crate::app::viewport::ViewInput;
 impl StudioApp {
     pub(super) fn timeline_panel(&mut self, root: &mut egui::Ui) {
         let frames = self.timeline_frames();
-        let actions = egui::Panel::bottom("timeline").resizable(true).min_size(90.0).show(root, |ui| self.timeline.ui(ui, &self.doc, frames)).inner;
+        let holds = self.hold_lanes();
+        let actions = egui::Panel::bottom("timeline").resizable(true).min_size(90.0).show(root, |ui| self.timeline.ui(ui, &self.doc, frames, &holds)).inner;
         for a in actions {
             self.apply_timeline(a);
         }
@@ -92,6 +93,7 @@ impl StudioApp {
                         }
                     }
                     let body = Some(self.body_of(&m));
+                    let body_joints = self.body_joints_of(&m);
                     let input = ViewInput {
                         motion: &m,
                         world: &world,
@@ -102,14 +104,46 @@ impl StudioApp {
                         path: &self.doc.path,
                         editable: clip.is_some(),
                         body,
+                        body_joints: Some(&body_joints),
+                        pins: self
+                            .doc
+                            .holds
+                            .pins
+                            .iter()
+                            .map(|p| (glam::Vec3::from(p.position), (p.span.from..=p.span.to).contains(&self.timeline.frame)))
+                            .collect(),
                     };
                     self.viewport.ui(ui, Some(&input))
                 }
                 None => self.viewport.ui(ui, None),
             };
+            // Nothing of the user's yet: no clip from a file (the start-up
+            // sample at most) and no key.
+            if self.doc.keys.is_empty() && self.doc.clips.len() <= 1 && self.doc.clips.iter().all(|c| c.source.is_none()) {
+                first_start_hint(ui);
+            }
             for e in edits {
                 self.apply_pose_edit(e);
             }
         });
     }
+}
+
+/// What to do first, over the viewport while no clip is open (the motion
+/// playing is a sample of the prior).
+pub(super) const FIRST_START_HINT: &str = "A motion sampled from the model. Open a clip (File > Open, Ctrl+O) or drop a BVH, glTF or FBX file here, then press I to key the frame under the playhead: the model fills the frames between keys.";
+
+fn first_start_hint(ui: &egui::Ui) {
+    let rect = ui.min_rect();
+    let width = (rect.width() - 60.0).clamp(200.0, 640.0);
+    egui::Area::new(egui::Id::unique("first-start-hint"))
+        .order(egui::Order::Middle)
+        .fixed_pos(rect.center_top() + egui::vec2(-width / 2.0, 14.0))
+        .interactable(false)
+        .show(ui.ctx(), |ui| {
+            egui::Frame::new().fill(egui::Color32::from_black_alpha(170)).corner_radius(6.0).inner_margin(8.0).show(ui, |ui| {
+                ui.set_width(width);
+                ui.label(egui::RichText::new(FIRST_START_HINT).color(egui::Color32::from_gray(225)));
+            });
+        });
 }

@@ -16,7 +16,14 @@ pub(super) struct PoseState {
     clipboard: Option<(Vec<Quat>, Vec<Vec3>)>,
     /// While a drag runs the edited frame is drawn from the clip itself.
     pub dragging: bool,
+    /// The joints' world positions at the edited frame as shown when the
+    /// gesture began: a gesture that ends where it began is no edit.
+    before: Option<Vec<Vec3>>,
 }
+
+/// A gesture moving no joint farther than this fraction of the
+/// character's height changed nothing.
+const UNCHANGED: f32 = 1e-4;
 
 impl StudioApp {
     /// Pose edits from the viewport, applied to the active clip at the playhead.
@@ -24,16 +31,29 @@ impl StudioApp {
         let frame = self.timeline.frame;
         match e {
             PoseEdit::Select(j) => self.selected = j,
+            PoseEdit::PinHere => self.apply(super::actions::AppAction::PinHere),
             PoseEdit::Finished => {
+                let unchanged = self.edit_recorded && self.pose_unchanged();
                 self.edit_recorded = false;
                 self.pose.dragging = false;
-                self.solve_inbetween();
+                self.pose.before = None;
+                if unchanged {
+                    // No undo step and no solve for a drag that moved nothing.
+                    self.cancel_job();
+                    self.history.revert(&mut self.doc);
+                    self.world_cache.clear();
+                    self.changed();
+                    self.notice = Some("the drag changed nothing".into());
+                } else {
+                    self.solve_inbetween();
+                }
             }
             PoseEdit::Reach { .. } | PoseEdit::Rotate { .. } => {
                 if frame >= self.clip_frames() {
                     return;
                 }
                 if !self.edit_recorded {
+                    self.pose.before = self.drawn_pose().map(|(m, f)| m.fk().frame_positions(f).to_vec());
                     self.begin_pose_edit(frame);
                 }
                 self.pose.dragging = true;
@@ -41,7 +61,7 @@ impl StudioApp {
                 match e {
                     PoseEdit::Reach { joint, target } => ik::reach(m, frame, joint, target),
                     PoseEdit::Rotate { joint, delta } => ik::rotate_world(m, frame, joint, delta),
-                    PoseEdit::Select(_) | PoseEdit::Finished => {}
+                    PoseEdit::Select(_) | PoseEdit::Finished | PoseEdit::PinHere => {}
                 }
                 self.world_cache.clear();
                 self.changed();
@@ -65,6 +85,15 @@ impl StudioApp {
             self.doc.insert_key(frame);
             self.notice = Some(format!("key inserted at frame {frame}"));
         }
+    }
+
+    /// Whether the pose drawn now is the one the gesture began on.
+    fn pose_unchanged(&self) -> bool {
+        let (Some(before), Some((m, f))) = (self.pose.before.as_ref(), self.drawn_pose()) else { return false };
+        let now = m.fk();
+        let now = now.frame_positions(f);
+        let tol = crate::render::figure::character_height(&m) * UNCHANGED;
+        now.len() == before.len() && now.iter().zip(before).all(|(a, b)| a.distance(*b) <= tol)
     }
 
     /// What the viewport draws during a pose drag: `m` with the edited clip

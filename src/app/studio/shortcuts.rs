@@ -14,15 +14,19 @@ pub(super) fn read(ctx: &egui::Context, timeline: &Timeline) -> Vec<AppAction> {
         return Vec::new();
     }
     let mut out = Vec::new();
-    let (undo, redo, save, open, quit) = ctx.input_mut(|i| {
+    let (undo, redo, save, open, quit, new) = ctx.input_mut(|i| {
         let redo = i.consume_shortcut(&KeyboardShortcut::new(Modifiers::COMMAND | Modifiers::SHIFT, Key::Z))
             || i.consume_shortcut(&KeyboardShortcut::new(Modifiers::COMMAND, Key::Y));
         let undo = i.consume_shortcut(&KeyboardShortcut::new(Modifiers::COMMAND, Key::Z));
         let save = i.consume_shortcut(&KeyboardShortcut::new(Modifiers::COMMAND, Key::S));
         let open = i.consume_shortcut(&KeyboardShortcut::new(Modifiers::COMMAND, Key::O));
         let quit = i.consume_shortcut(&KeyboardShortcut::new(Modifiers::COMMAND, Key::Q));
-        (undo, redo, save, open, quit)
+        let new = i.consume_shortcut(&KeyboardShortcut::new(Modifiers::COMMAND, Key::N));
+        (undo, redo, save, open, quit, new)
     });
+    if new {
+        out.push(AppAction::New);
+    }
     if quit {
         out.push(AppAction::Quit);
     }
@@ -48,11 +52,18 @@ pub(super) fn read(ctx: &egui::Context, timeline: &Timeline) -> Vec<AppAction> {
         if i.key_pressed(Key::End) {
             timeline_action(TimelineAction::Seek(usize::MAX));
         }
-        if plain && i.key_pressed(Key::I) {
+        if plain && !i.modifiers.shift && i.key_pressed(Key::I) {
             timeline_action(TimelineAction::InsertKey);
         }
         if plain && (i.key_pressed(Key::X) || i.key_pressed(Key::Delete)) {
             timeline_action(TimelineAction::DeleteKeys(timeline.selected.iter().copied().collect()));
+        }
+        // Shift+I keys the selected joint's body part only.
+        if plain && i.modifiers.shift && i.key_pressed(Key::I) {
+            out.push(AppAction::InsertPartKey);
+        }
+        if plain && i.key_pressed(Key::P) {
+            out.push(AppAction::PinHere);
         }
         if plain && i.key_pressed(Key::G) {
             out.push(AppAction::SetTool(Tool::Grab));
@@ -65,6 +76,15 @@ pub(super) fn read(ctx: &egui::Context, timeline: &Timeline) -> Vec<AppAction> {
         }
         if plain && i.key_pressed(Key::F) {
             out.push(AppAction::FrameSelected);
+        }
+        if plain && i.key_pressed(Key::A) {
+            out.push(AppAction::FrameAll);
+        }
+        // Blender's numpad views, on the number row.
+        for (k, v) in [(Key::Num1, crate::render::StandardView::Front), (Key::Num3, crate::render::StandardView::Side), (Key::Num7, crate::render::StandardView::Top)] {
+            if plain && i.key_pressed(k) {
+                out.push(AppAction::LookFrom(v));
+            }
         }
         if save {
             out.push(AppAction::Save);

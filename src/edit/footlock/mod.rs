@@ -226,6 +226,22 @@ const MAX_RELEASE_FRAMES: usize = 12;
 /// A pinned leg reaches at most this fraction of its length (knee ~170°).
 const REACH_FRACTION: f32 = 0.995;
 
+/// The contacts the cleanup would find on `m`: per ankle of `feet` (in
+/// the order of [`FootConfig::joints`], toes left out), the frame ranges
+/// where it is planted. The studio shows them in its contact lanes, where
+/// the user takes them over to edit.
+pub fn detect_contacts(m: &Motion, feet: &FootConfig, cm: f32, cfg: &FootLockConfig) -> Vec<(usize, Vec<Range<usize>>)> {
+    let all = legs(m, feet);
+    let w = m.fk();
+    let tracks: Vec<Vec<(f32, f32)>> = all.iter().map(|l| joint_track(&w, m.fps, l.ankle, l.rest, feet.up, cm)).collect();
+    (0..all.len())
+        .map(|i| {
+            let contact = contacts(&tracks, &all, i, cfg);
+            (all[i].ankle, runs(m.frames(), |f| contact[f]))
+        })
+        .collect()
+}
+
 /// Pins planted feet; returns the cleaned clip. `keys`: frames that must
 /// stay as they are (an in-between's keys): they are not touched, the pin
 /// fades out over `blend_frames` before and after each, and a contact that
