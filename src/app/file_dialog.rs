@@ -107,6 +107,8 @@ pub struct PathDialog {
     /// save's default name does not narrow the listing.
     set_text: String,
     focused: bool,
+    /// Why the last Enter or Open did not close the dialog (a path that is not there).
+    problem: Option<String>,
 }
 
 /// One line of the listing.
@@ -164,7 +166,7 @@ impl PathDialog {
     pub fn new(purpose: Purpose, start: &Path, note: Option<String>) -> PathDialog {
         let dir = if start.is_dir() { start.to_path_buf() } else { start.parent().filter(|p| !p.as_os_str().is_empty()).map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from(".")) };
         let text = dir.join(purpose.default_name()).display().to_string();
-        let mut d = PathDialog { purpose, dir, set_text: text.clone(), text, note, kind: 0, listing: Vec::new(), focused: false };
+        let mut d = PathDialog { purpose, dir, set_text: text.clone(), text, note, kind: 0, listing: Vec::new(), focused: false, problem: None };
         d.reload();
         d
     }
@@ -264,7 +266,11 @@ impl PathDialog {
             if let [only] = files.as_slice() {
                 return Answer::Chosen(only.path.clone());
             }
+            // Nothing there to open: say so here, and stay.
+            self.problem = Some(format!("no file or folder '{}'", p.display()));
+            return Answer::Open;
         }
+        self.problem = None;
         Answer::Chosen(p)
     }
 
@@ -275,6 +281,9 @@ impl PathDialog {
             ui.heading(self.purpose.title());
             if let Some(n) = &self.note {
                 ui.colored_label(egui::Color32::from_rgb(230, 190, 90), n);
+            }
+            if let Some(p) = &self.problem {
+                ui.colored_label(egui::Color32::LIGHT_RED, p);
             }
             ui.horizontal(|ui| {
                 ui.label("Folder:");
@@ -332,7 +341,9 @@ impl PathDialog {
             if field.inner.changed() {
                 self.follow_text();
             }
-            let enter = field.inner.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter));
+            // Enter confirms from the field, or when nothing else has the keyboard.
+            let nothing_focused = ui.ctx().memory(|m| m.focused().is_none());
+            let enter = (field.inner.lost_focus() || field.inner.has_focus() || nothing_focused) && ui.input(|i| i.key_pressed(egui::Key::Enter));
             ui.horizontal(|ui| {
                 let ok = if self.purpose.saves() { "Save here" } else { "Open this file" };
                 if ui.button(ok).clicked() || enter {

@@ -170,10 +170,13 @@ impl LatentPanel {
             ui.separator();
             ui.label(format!("{} in-betweens, best fit first — click to pick", r.alternatives.len()));
             ui.horizontal_wrapped(|ui| {
+                let best = &r.alternatives[0];
                 for (i, alt) in r.alternatives.iter().enumerate() {
-                    let caption = if i == 0 { "1 · best".to_string() } else { format!("{}", i + 1) };
+                    let apart = apart_cm(best, alt);
+                    let caption = if i == 0 { "1 · best".to_string() } else { format!("{} · {apart:.0} cm off", i + 1) };
+                    let how = if i == 0 { "the best fit".to_string() } else { format!("its joints are {apart:.1} cm from the best answer's on average") };
                     let resp = thumbnail(ui, alt, Arc::ptr_eq(alt, &r.motion), &caption)
-                        .on_hover_text(format!("alternative {} of {}: ranked {} by how well it fits the keys and the prior", i + 1, r.alternatives.len(), i + 1));
+                        .on_hover_text(format!("alternative {} of {}, ranked by how well it fits the keys and the prior: {how}", i + 1, r.alternatives.len()));
                     if resp.clicked() {
                         out.push(LatentAction::PickAlternative(i));
                     }
@@ -184,9 +187,35 @@ impl LatentPanel {
     }
 }
 
+/// How far an alternative is from the best answer: the mean distance of
+/// their joints (cm) over up to 48 frames spread over the motion.
+pub fn apart_cm(best: &Motion, alt: &Motion) -> f32 {
+    let n = best.frames().min(alt.frames());
+    if n == 0 || best.joints() != alt.joints() {
+        return 0.0;
+    }
+    let k = n.min(48);
+    let frames: Vec<usize> = (0..k).map(|i| if k == 1 { 0 } else { i * (n - 1) / (k - 1) }).collect();
+    let sum: f32 = frames.iter().map(|&f| best.frame_world_positions(f).iter().zip(alt.frame_world_positions(f)).map(|(a, b)| a.distance(b)).sum::<f32>()).sum();
+    sum / (frames.len() * best.joints()) as f32 * crate::motion::units::units_to_cm(best)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_alternative_is_scored_by_how_far_its_joints_are_from_the_best() {
+        let best = crate::app::parts::tests_rig(100);
+        assert_eq!(apart_cm(&best, &best), 0.0);
+        let mut moved = best.clone();
+        let cm = 1.0 / crate::motion::units::units_to_cm(&best);
+        let n = moved.joints();
+        for f in 0..100 {
+            moved.translations[f * n] += glam::Vec3::X * 10.0 * cm;
+        }
+        assert!((apart_cm(&best, &moved) - 10.0).abs() < 1e-3, "{}", apart_cm(&best, &moved));
+    }
 
     #[test]
     fn thumbnails_frame_the_whole_figure_of_a_travelling_motion() {

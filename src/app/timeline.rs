@@ -167,8 +167,37 @@ impl Timeline {
             }
         });
         // Many clips scroll in their lanes rather than push the viewport up.
-        egui::ScrollArea::vertical().id_salt("timeline lanes").max_height(RULER_H + LANE_H * (MAX_LANES_SHOWN + if self.parts_open { 4.0 } else { 0.0 } + if self.contacts_open { 4.0 } else { 0.0 }) + 4.0).show(ui, |ui| self.lanes_ui(ui, doc, frames, holds, &mut out));
+        let lanes = self.lanes_height(doc, holds);
+        egui::ScrollArea::vertical().id_salt("timeline lanes").max_height(lanes).min_scrolled_height(lanes).show(ui, |ui| self.lanes_ui(ui, doc, frames, holds, &mut out));
         out
+    }
+
+    /// The lanes there are now: pose keys and root, the open body parts
+    /// (and a part's joints), the contacts' header and open effectors, the
+    /// pins, the clips.
+    fn lane_count(&self, doc: &Document, holds: &HoldLanes) -> usize {
+        let body = match doc.active_clip().filter(|_| self.parts_open) {
+            Some(c) => {
+                let parts = crate::app::parts::parts_of(&c.motion.skeleton);
+                Part::ALL.len() + self.part_open.map_or(0, |p| crate::app::parts::joints_of(&parts, p).len())
+            }
+            None => 0,
+        };
+        let effectors = if self.contacts_open { holds.effectors.len() } else { 0 };
+        2 + body + 1 + effectors + usize::from(!doc.holds.pins.is_empty()) + doc.clips.len()
+    }
+
+    /// How tall the lanes' area is: every lane, up to as many as the open
+    /// body parts and contacts need (then they scroll).
+    fn lanes_height(&self, doc: &Document, holds: &HoldLanes) -> f32 {
+        let cap = MAX_LANES_SHOWN + if self.parts_open { 4.0 } else { 0.0 } + if self.contacts_open { 4.0 } else { 0.0 };
+        RULER_H + LANE_H * (self.lane_count(doc, holds) as f32).min(cap) + 4.0
+    }
+
+    /// The height the timeline panel asks for: the transport row and the
+    /// lanes (a panel sized by its last frame would hide lanes just opened).
+    pub fn wanted_height(&self, doc: &Document, holds: &HoldLanes, spacing: &egui::style::Spacing) -> f32 {
+        spacing.interact_size.y + 2.0 * spacing.item_spacing.y + self.lanes_height(doc, holds) + 2.0 * 8.0
     }
 
     /// The ruler, the key and root lanes and a lane per clip.
@@ -180,7 +209,7 @@ impl Timeline {
         if let (Some(parts), Some(clip)) = (parts.as_ref(), doc.active_clip()) {
             for p in Part::ALL {
                 let open = self.part_open == Some(p);
-                body.push((format!("{} {}", if open { "▾" } else { "▸" }, p.label()), Lane::Part(p)));
+                body.push((format!("{} {}", if open { "-" } else { "+" }, p.label()), Lane::Part(p)));
                 if open {
                     for j in crate::app::parts::joints_of(parts, p) {
                         body.push((format!("   {}", clip.motion.skeleton.joints[j].name), Lane::Joint(j)));
@@ -214,8 +243,8 @@ impl Timeline {
             painter.rect_filled(r, 0.0, Color32::from_rgba_unmultiplied(90, 160, 90, 60));
         }
         let lane_rect = |i: usize| Rect::from_min_size(Pos2::new(rect.left(), rect.top() + RULER_H + LANE_H * i as f32), Vec2::new(rect.width(), LANE_H));
-        let keys_label = format!("{} Pose keys", if self.parts_open { "▾" } else { "▸" });
-        let hold_names = std::iter::once(format!("{} Contacts", if self.contacts_open { "▾" } else { "▸" }))
+        let keys_label = format!("{} Pose keys", if self.parts_open { "-" } else { "+" });
+        let hold_names = std::iter::once(format!("{} Contacts", if self.contacts_open { "-" } else { "+" }))
             .chain(effectors.iter().map(|e| format!("   {}", e.1)))
             .chain((!doc.holds.pins.is_empty()).then(|| "Pins".to_string()));
         let names: Vec<String> = [keys_label, "Root".to_string()]
@@ -241,11 +270,18 @@ impl Timeline {
             self.parts_open = !self.parts_open;
         }
         for (i, (_, lane)) in body.iter().enumerate() {
-            if let Lane::Part(p) = lane {
-                let r = ui.interact(label_hit(2 + i), ui.scope_id().with(("part lane", *p)), Sense::click()).on_hover_text("Show this part's joints");
-                r.widget_info(|| egui::WidgetInfo::labeled(egui::Role::Button, true, format!("lane {}", p.label())));
-                if r.clicked() {
-                    self.part_open = if self.part_open == Some(*p) { None } else { Some(*p) };
+            match lane {
+                Lane::Part(p) => {
+                    let r = ui.interact(label_hit(2 + i), ui.scope_id().with(("part lane", *p)), Sense::click()).on_hover_text("Show this part's joints");
+                    r.widget_info(|| egui::WidgetInfo::labeled(egui::Role::Button, true, format!("lane {}", p.label())));
+                    if r.clicked() {
+                        self.part_open = if self.part_open == Some(*p) { None } else { Some(*p) };
+                    }
+                }
+                Lane::Joint(j) => {
+                    let name = doc.active_clip().and_then(|c| c.motion.skeleton.joints.get(*j)).map_or("?", |jt| jt.name.as_str());
+                    let r = ui.interact(label_hit(2 + i), ui.scope_id().with(("joint lane", *j)), Sense::hover()).on_hover_text(format!("The keys that hold {name}"));
+                    r.widget_info(|| egui::WidgetInfo::labeled(egui::Role::Label, true, format!("lane {name}")));
                 }
             }
         }
@@ -536,6 +572,10 @@ impl Timeline {
                         let mut v = current.clone();
                         v.remove(i);
                         out.push(TimelineAction::SetContacts(Some(v)));
+                        ui.close();
+                    }
+                    if edited && ui.button("Use the detected contacts").on_hover_text("Forget your contacts: the cleanup finds them on every result").clicked() {
+                        out.push(TimelineAction::SetContacts(None));
                         ui.close();
                     }
                 });

@@ -93,6 +93,12 @@ impl StudioApp {
     /// A project over unsaved work asks Save / Discard / Cancel first.
     pub fn open_path(&mut self, path: &Path) {
         if is_project(path) {
+            // A project that cannot be read is said at once, without asking
+            // about the work it would not replace.
+            if let Err(e) = document::load(path) {
+                self.error = Some(e.to_string());
+                return;
+            }
             self.request_replace(super::Replace::Project(path.to_path_buf()));
         } else {
             self.open_path_now(path);

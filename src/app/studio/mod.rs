@@ -558,6 +558,26 @@ mod tests {
     use super::{advance_in_range, advance_time, frame_at_rate};
 
     #[test]
+    fn the_body_is_the_roles_and_what_is_above_them_not_the_fingers() {
+        let m = crate::app::parts::tests_rig(2);
+        let body = super::body_joints(&m.skeleton);
+        let is = |n: &str| body[m.skeleton.find(n).unwrap()];
+        assert!(is("Hand_R") && is("Hips") && is("Foot_L") && is("Head"));
+        let roles: Vec<_> = crate::rig::JointMap::detect(&m.skeleton).roles.iter().map(|(r, j)| (format!("{r:?}"), m.skeleton.joints[*j].name.clone())).collect();
+        assert!(!is("RightHandIndex1"), "a finger is not the body's: {roles:?}");
+        // Mixamo's ring finger, three joints long, beside it.
+        let mut m = crate::rig::synth::add_leaf(&m, m.skeleton.find("Hand_R").unwrap(), glam::Vec3::new(-3.0, -1.0, 0.0), "RightHandRing1", &|_| glam::Quat::IDENTITY);
+        for k in 2..=3 {
+            m = crate::rig::synth::add_leaf(&m, m.joints() - 1, glam::Vec3::new(-3.0, 0.0, 0.0), &format!("RightHandRing{k}"), &|_| glam::Quat::IDENTITY);
+        }
+        let body = super::body_joints(&m.skeleton);
+        let roles: Vec<_> = crate::rig::JointMap::detect(&m.skeleton).roles.iter().map(|(r, j)| (format!("{r:?}"), m.skeleton.joints[*j].name.clone())).collect();
+        for k in 1..=3 {
+            assert!(!body[m.skeleton.find(&format!("RightHandRing{k}")).unwrap()], "ring {k}: {roles:?}");
+        }
+    }
+
+    #[test]
     fn playback_in_a_range_starts_there_and_wraps_inside_it() {
         assert_eq!(advance_in_range(0.0, 0.1, 1.0, 2.0, true), (1.0, true), "from before the range: its start");
         let (t, p) = advance_in_range(1.9, 0.3, 1.0, 2.0, true);

@@ -9,7 +9,8 @@ impl StudioApp {
     pub(super) fn timeline_panel(&mut self, root: &mut egui::Ui) {
         let frames = self.timeline_frames();
         let holds = self.hold_lanes();
-        let actions = egui::Panel::bottom("timeline").resizable(true).min_size(90.0).show(root, |ui| self.timeline.ui(ui, &self.doc, frames, &holds)).inner;
+        let height = self.timeline.wanted_height(&self.doc, &holds, &root.style().spacing);
+        let actions = egui::Panel::bottom("timeline").resizable(false).exact_size(height).show(root, |ui| self.timeline.ui(ui, &self.doc, frames, &holds)).inner;
         for a in actions {
             self.apply_timeline(a);
         }
