@@ -103,7 +103,10 @@ fn contacts_and_pins_are_kept_per_clip_through_a_save_and_bad_ones_refused_by_fi
     let mut doc = Document::default();
     doc.add_clip("walk".into(), None, clip.clone());
     doc.add_clip("other".into(), None, clip.clone());
-    let mine = Holds { contacts: Some(vec![Span { joint: foot, from: 3, to: 12 }]), pins: vec![PinAt { span: Span { joint: hand, from: 5, to: 9 }, position: [1.0, 90.0, 3.0] }] };
+    let mine = Holds {
+        contacts: Some(vec![Span { joint: foot, from: 3, to: 12 }]),
+        pins: vec![PinAt { span: Span { joint: hand, from: 5, to: 9 }, position: [1.0, 90.0, 3.0] }],
+    };
     doc.holds = mine.clone();
     // Switching clips shelves them with the clip; a save keeps both clips' own.
     doc.switch_to(1);
@@ -116,7 +119,11 @@ fn contacts_and_pins_are_kept_per_clip_through_a_save_and_bad_ones_refused_by_fi
     let text = document::to_json(&back);
     assert_eq!(document::from_json(&text, "p.json").unwrap().holds, mine);
     // A pin past the clip's end, a joint it lacks, a spine joint: refused, naming the hold.
-    for (from, to, bad, why) in [(r#""to":9"#, r#""to":40"#, "pin", "pin 0: frames 5–40"), (&format!(r#""joint":{hand}"#), r#""joint":99"#, "pin", "pin 0: joint 99"), (&format!(r#""joint":{foot}"#), r#""joint":1"#, "contact", "does not end a two-bone limb")] {
+    for (from, to, bad, why) in [
+        (r#""to":9"#, r#""to":40"#, "pin", "pin 0: frames 5–40"),
+        (&format!(r#""joint":{hand}"#), r#""joint":99"#, "pin", "pin 0: joint 99"),
+        (&format!(r#""joint":{foot}"#), r#""joint":1"#, "contact", "does not end a two-bone limb"),
+    ] {
         let broken = text.replacen(from, to, 1);
         assert_ne!(broken, text, "{bad}: the edit applies");
         let e = document::from_json(&broken, "p.json").unwrap_err().to_string();

@@ -1703,7 +1703,11 @@ fn contact_lanes_show_the_detected_contacts_which_are_resized_split_and_deleted_
     h.step();
     assert!(h.state().doc.holds.contacts.is_none());
     // Adding one where the foot has none: from the lane's menu.
-    h.state_mut().apply(nemf::app::studio::AppAction::Timeline(nemf::app::timeline::TimelineAction::SetContacts(Some(vec![nemf::app::holds::Span { joint: 1, from: 0, to: 4 }]))));
+    h.state_mut().apply(nemf::app::studio::AppAction::Timeline(nemf::app::timeline::TimelineAction::SetContacts(Some(vec![nemf::app::holds::Span {
+        joint: 1,
+        from: 0,
+        to: 4,
+    }]))));
     h.step();
     assert!(h.state().error.as_deref().is_some_and(|e| e.contains("does not end a two-bone limb")), "a contact on the spine is refused: {:?}", h.state().error);
     assert!(h.state().doc.holds.contacts.is_none(), "and changes nothing");

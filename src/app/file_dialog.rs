@@ -164,7 +164,11 @@ fn of_type(path: &Path, exts: &[&str]) -> bool {
 
 impl PathDialog {
     pub fn new(purpose: Purpose, start: &Path, note: Option<String>) -> PathDialog {
-        let dir = if start.is_dir() { start.to_path_buf() } else { start.parent().filter(|p| !p.as_os_str().is_empty()).map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from(".")) };
+        let dir = if start.is_dir() {
+            start.to_path_buf()
+        } else {
+            start.parent().filter(|p| !p.as_os_str().is_empty()).map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from("."))
+        };
         let text = dir.join(purpose.default_name()).display().to_string();
         let mut d = PathDialog { purpose, dir, set_text: text.clone(), text, note, kind: 0, listing: Vec::new(), focused: false, problem: None };
         d.reload();
@@ -203,7 +207,11 @@ impl PathDialog {
 
     /// Lists `dir` with `name` in the field (a save keeps its file name).
     fn go_to(&mut self, dir: PathBuf) {
-        let name = if self.purpose.saves() { Path::new(self.text.trim()).file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default() } else { String::new() };
+        let name = if self.purpose.saves() {
+            Path::new(self.text.trim()).file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()
+        } else {
+            String::new()
+        };
         let mut text = dir.join(name).display().to_string();
         if !self.purpose.saves() && !text.ends_with(std::path::MAIN_SEPARATOR) {
             text.push(std::path::MAIN_SEPARATOR);

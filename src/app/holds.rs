@@ -64,7 +64,11 @@ impl Holds {
     pub fn constraints(&self, keys: &[Key]) -> Constraints {
         Constraints {
             keys: keys.to_vec(),
-            pins: self.pins.iter().map(|p| Pin { joint: p.span.joint, from: p.span.from, to: p.span.to, path: vec![glam::Vec3::from(p.position); p.span.to - p.span.from + 1] }).collect(),
+            pins: self
+                .pins
+                .iter()
+                .map(|p| Pin { joint: p.span.joint, from: p.span.from, to: p.span.to, path: vec![glam::Vec3::from(p.position); p.span.to - p.span.from + 1] })
+                .collect(),
             contacts: self.contacts.iter().flatten().map(|c| Contact { joint: c.joint, from: c.from, to: c.to }).collect(),
         }
     }
@@ -224,7 +228,8 @@ mod tests {
     fn holds_become_the_solvers_constraints_and_bad_ones_are_named() {
         let m = crate::app::parts::tests_rig(30);
         let hand = m.skeleton.find("Hand_R").unwrap();
-        let h = Holds { contacts: Some(vec![s(m.skeleton.find("Foot_L").unwrap(), 2, 8)]), pins: vec![PinAt { span: s(hand, 5, 9), position: [1.0, 2.0, 3.0] }] };
+        let h =
+            Holds { contacts: Some(vec![s(m.skeleton.find("Foot_L").unwrap(), 2, 8)]), pins: vec![PinAt { span: s(hand, 5, 9), position: [1.0, 2.0, 3.0] }] };
         assert_eq!(h.check(&m), None);
         let c = h.constraints(&[Key::full(0), Key::full(29)]);
         assert_eq!((c.keys.len(), c.contacts.len(), c.pins.len()), (2, 1, 1));

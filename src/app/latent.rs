@@ -42,7 +42,13 @@ fn thumbnail(ui: &mut egui::Ui, m: &Motion, selected: bool, caption: &str) -> eg
     let painter = ui.painter_at(rect);
     painter.rect_filled(rect, 4.0, if selected { Color32::from_rgb(60, 70, 90) } else { Color32::from_rgb(32, 34, 40) });
     let figures = Rect::from_min_max(rect.min, Pos2::new(rect.max.x, rect.max.y - 14.0));
-    painter.text(Pos2::new(rect.center().x, rect.bottom() - 3.0), egui::Align2::CENTER_BOTTOM, caption, egui::FontId::proportional(11.0), Color32::from_gray(215));
+    painter.text(
+        Pos2::new(rect.center().x, rect.bottom() - 3.0),
+        egui::Align2::CENTER_BOTTOM,
+        caption,
+        egui::FontId::proportional(11.0),
+        Color32::from_gray(215),
+    );
     let n = m.frames();
     if n > 0 {
         let frames = [n / 4, n / 2, 3 * n / 4];
@@ -175,8 +181,11 @@ impl LatentPanel {
                     let apart = apart_cm(best, alt);
                     let caption = if i == 0 { "1 · best".to_string() } else { format!("{} · {apart:.0} cm off", i + 1) };
                     let how = if i == 0 { "the best fit".to_string() } else { format!("its joints are {apart:.1} cm from the best answer's on average") };
-                    let resp = thumbnail(ui, alt, Arc::ptr_eq(alt, &r.motion), &caption)
-                        .on_hover_text(format!("alternative {} of {}, ranked by how well it fits the keys and the prior: {how}", i + 1, r.alternatives.len()));
+                    let resp = thumbnail(ui, alt, Arc::ptr_eq(alt, &r.motion), &caption).on_hover_text(format!(
+                        "alternative {} of {}, ranked by how well it fits the keys and the prior: {how}",
+                        i + 1,
+                        r.alternatives.len()
+                    ));
                     if resp.clicked() {
                         out.push(LatentAction::PickAlternative(i));
                     }
@@ -196,7 +205,8 @@ pub fn apart_cm(best: &Motion, alt: &Motion) -> f32 {
     }
     let k = n.min(48);
     let frames: Vec<usize> = (0..k).map(|i| if k == 1 { 0 } else { i * (n - 1) / (k - 1) }).collect();
-    let sum: f32 = frames.iter().map(|&f| best.frame_world_positions(f).iter().zip(alt.frame_world_positions(f)).map(|(a, b)| a.distance(b)).sum::<f32>()).sum();
+    let sum: f32 =
+        frames.iter().map(|&f| best.frame_world_positions(f).iter().zip(alt.frame_world_positions(f)).map(|(a, b)| a.distance(b)).sum::<f32>()).sum();
     sum / (frames.len() * best.joints()) as f32 * crate::motion::units::units_to_cm(best)
 }
 

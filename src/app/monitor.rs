@@ -75,11 +75,11 @@ impl JobMonitor {
             .x_axis_label("iteration (all stages)")
             .y_axis_label("energy: lower is better")
             .show(ui, |p| {
-            p.line(line);
-            for m in marks {
-                p.vline(m);
-            }
-        });
+                p.line(line);
+                for m in marks {
+                    p.vline(m);
+                }
+            });
         if let Some(e) = &self.last_error {
             ui.colored_label(Color32::LIGHT_RED, e);
         }

@@ -85,7 +85,8 @@ pub fn contact_joints(s: &Skeleton) -> Vec<(usize, &'static str)> {
 pub(crate) fn tests_rig(frames: usize) -> crate::motion::Motion {
     let skeleton = tests::rig();
     let n = skeleton.joints.len();
-    let translations = (0..frames).flat_map(|_| skeleton.joints.iter().map(|j| j.offset + if j.parent.is_none() { glam::Vec3::Y * 90.0 } else { glam::Vec3::ZERO })).collect();
+    let translations =
+        (0..frames).flat_map(|_| skeleton.joints.iter().map(|j| j.offset + if j.parent.is_none() { glam::Vec3::Y * 90.0 } else { glam::Vec3::ZERO })).collect();
     crate::motion::Motion { skeleton, fps: 30.0, rotations: vec![glam::Quat::IDENTITY; frames * n], translations }
 }
 
@@ -120,7 +121,13 @@ mod tests {
             ("RightHandIndex1", Some(12)),
         ];
         let offset = |name: &str| {
-            let x = if name.ends_with("_L") { 10.0 } else if name.ends_with("_R") || name.starts_with("Right") { -10.0 } else { 0.0 };
+            let x = if name.ends_with("_L") {
+                10.0
+            } else if name.ends_with("_R") || name.starts_with("Right") {
+                -10.0
+            } else {
+                0.0
+            };
             let y = if name.contains("Leg") || name.contains("Foot") || name.contains("Arm") || name.contains("Hand") { -30.0 } else { 12.0 };
             glam::Vec3::new(x, y, if name.starts_with("Toes") { 12.0 } else { 0.0 })
         };

@@ -7,8 +7,8 @@ use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
-use super::holds::Holds;
 use super::document::{Document, LatentSettings, ModelResult, PROJECT_VERSION, Settings, Shelved, frame_equal};
+use super::holds::Holds;
 use crate::edit::inbetween::Key;
 use crate::motion::bvh;
 use crate::worker::JobKind;

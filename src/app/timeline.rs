@@ -168,7 +168,11 @@ impl Timeline {
         });
         // Many clips scroll in their lanes rather than push the viewport up.
         let lanes = self.lanes_height(doc, holds);
-        egui::ScrollArea::vertical().id_salt("timeline lanes").max_height(lanes).min_scrolled_height(lanes).show(ui, |ui| self.lanes_ui(ui, doc, frames, holds, &mut out));
+        egui::ScrollArea::vertical()
+            .id_salt("timeline lanes")
+            .max_height(lanes)
+            .min_scrolled_height(lanes)
+            .show(ui, |ui| self.lanes_ui(ui, doc, frames, holds, &mut out));
         out
     }
 
@@ -280,7 +284,9 @@ impl Timeline {
                 }
                 Lane::Joint(j) => {
                     let name = doc.active_clip().and_then(|c| c.motion.skeleton.joints.get(*j)).map_or("?", |jt| jt.name.as_str());
-                    let r = ui.interact(label_hit(2 + i), ui.scope_id().with(("joint lane", *j)), Sense::hover()).on_hover_text(format!("The keys that hold {name}"));
+                    let r = ui
+                        .interact(label_hit(2 + i), ui.scope_id().with(("joint lane", *j)), Sense::hover())
+                        .on_hover_text(format!("The keys that hold {name}"));
                     r.widget_info(|| egui::WidgetInfo::labeled(egui::Role::Label, true, format!("lane {name}")));
                 }
             }
@@ -321,7 +327,12 @@ impl Timeline {
             }
             let resp = ui.interact(r, ui.scope_id().with(("clip lane", ci)), Sense::click());
             let from = clip.source.as_ref().map(|p| format!("\n{}", p.display())).unwrap_or_default();
-            let resp = resp.on_hover_text(format!("{} — {} frames at {} fps{from}\nclick: edit this clip · right-click: rename or remove", clip.name, clip.motion.frames(), clip.motion.fps));
+            let resp = resp.on_hover_text(format!(
+                "{} — {} frames at {} fps{from}\nclick: edit this clip · right-click: rename or remove",
+                clip.name,
+                clip.motion.frames(),
+                clip.motion.fps
+            ));
             resp.widget_info(|| egui::WidgetInfo::labeled(egui::Role::Button, true, format!("clip {}", clip.name)));
             if resp.clicked() && ci != doc.active {
                 out.push(TimelineAction::ActivateClip(ci));
@@ -356,7 +367,10 @@ impl Timeline {
                 (_, Edge::Start) => a,
                 (_, Edge::End) => b,
             };
-            painter.line_segment([Pos2::new(to_x(at(self.scaling, Edge::Start) as f32), y), Pos2::new(to_x(at(self.scaling, Edge::End) as f32), y)], Stroke::new(1.5, Color32::from_rgb(255, 200, 60)));
+            painter.line_segment(
+                [Pos2::new(to_x(at(self.scaling, Edge::Start) as f32), y), Pos2::new(to_x(at(self.scaling, Edge::End) as f32), y)],
+                Stroke::new(1.5, Color32::from_rgb(255, 200, 60)),
+            );
             for (edge, dx, name) in [(Edge::Start, -11.0, "scale selection start"), (Edge::End, 11.0, "scale selection end")] {
                 let x = to_x(at(self.scaling, edge) as f32) + dx;
                 let hit = Rect::from_center_size(Pos2::new(x, lane_rect(0).center().y), Vec2::new(8.0, LANE_H - 4.0));
@@ -504,7 +518,16 @@ impl Timeline {
     /// effectors' lanes with their contacts — the detected ones until the
     /// user edits any, then theirs — and the pins lane.
     #[allow(clippy::too_many_arguments)]
-    fn holds_lanes_ui(&mut self, ui: &mut egui::Ui, g: &HoldGeometry, doc: &Document, frames: usize, holds: &HoldLanes, (header, pins_lane): (usize, usize), out: &mut Vec<TimelineAction>) {
+    fn holds_lanes_ui(
+        &mut self,
+        ui: &mut egui::Ui,
+        g: &HoldGeometry,
+        doc: &Document,
+        frames: usize,
+        holds: &HoldLanes,
+        (header, pins_lane): (usize, usize),
+        out: &mut Vec<TimelineAction>,
+    ) {
         let painter = ui.painter().clone();
         let label_hit = Rect::from_min_size((g.lane_rect)(header).min, Vec2::new(LABEL_W, LANE_H));
         let r = ui.interact(label_hit, ui.scope_id().with("contacts toggle"), Sense::click()).on_hover_text("Show a contact lane per foot and hand");
@@ -523,7 +546,10 @@ impl Timeline {
             for (k, (joint, _)) in holds.effectors.iter().enumerate() {
                 let top = r.top() + 3.0 + (LANE_H - 6.0) * k as f32 / rows;
                 for c in current.iter().filter(|c| c.joint == *joint) {
-                    let bar = Rect::from_min_max(Pos2::new((g.to_x)(c.from as f32), top), Pos2::new((g.to_x)(c.to as f32).max((g.to_x)(c.from as f32) + 2.0), top + (LANE_H - 6.0) / rows - 1.0));
+                    let bar = Rect::from_min_max(
+                        Pos2::new((g.to_x)(c.from as f32), top),
+                        Pos2::new((g.to_x)(c.to as f32).max((g.to_x)(c.from as f32) + 2.0), top + (LANE_H - 6.0) / rows - 1.0),
+                    );
                     painter.rect_filled(bar, 1.0, fill);
                 }
             }
@@ -556,11 +582,15 @@ impl Timeline {
                     Some((k, Edge::End, f)) if k == i => (c.from, f.max(c.from)),
                     _ => (c.from, c.to),
                 };
-                let bar = Rect::from_min_max(Pos2::new((g.to_x)(from as f32), r.top() + 5.0), Pos2::new((g.to_x)(to as f32).max((g.to_x)(from as f32) + 3.0), r.bottom() - 5.0));
+                let bar = Rect::from_min_max(
+                    Pos2::new((g.to_x)(from as f32), r.top() + 5.0),
+                    Pos2::new((g.to_x)(to as f32).max((g.to_x)(from as f32) + 3.0), r.bottom() - 5.0),
+                );
                 painter.rect_filled(bar, 2.0, fill);
                 let name = format!("contact {label} {}–{}", c.from, c.to);
                 let body = ui.interact(bar, ui.scope_id().with(("contact", i)), Sense::click());
-                let body = body.on_hover_text(format!("{label} planted over frames {}–{} ({whose})\ndrag an end to move it · right-click: split or delete", c.from, c.to));
+                let body = body
+                    .on_hover_text(format!("{label} planted over frames {}–{} ({whose})\ndrag an end to move it · right-click: split or delete", c.from, c.to));
                 body.widget_info(|| egui::WidgetInfo::labeled(egui::Role::Button, true, name.clone()));
                 let playhead = self.frame;
                 body.context_menu(|ui| {
@@ -574,7 +604,8 @@ impl Timeline {
                         out.push(TimelineAction::SetContacts(Some(v)));
                         ui.close();
                     }
-                    if edited && ui.button("Use the detected contacts").on_hover_text("Forget your contacts: the cleanup finds them on every result").clicked() {
+                    if edited && ui.button("Use the detected contacts").on_hover_text("Forget your contacts: the cleanup finds them on every result").clicked()
+                    {
                         out.push(TimelineAction::SetContacts(None));
                         ui.close();
                     }
@@ -603,7 +634,10 @@ impl Timeline {
         let r = (g.lane_rect)(pins_lane);
         for (i, p) in doc.holds.pins.iter().enumerate() {
             let s = &p.span;
-            let bar = Rect::from_min_max(Pos2::new((g.to_x)(s.from as f32), r.top() + 4.0), Pos2::new((g.to_x)(s.to as f32).max((g.to_x)(s.from as f32) + 3.0), r.bottom() - 4.0));
+            let bar = Rect::from_min_max(
+                Pos2::new((g.to_x)(s.from as f32), r.top() + 4.0),
+                Pos2::new((g.to_x)(s.to as f32).max((g.to_x)(s.from as f32) + 3.0), r.bottom() - 4.0),
+            );
             painter.rect_filled(bar, 2.0, PIN_COLOR);
             let joint = clip.motion.skeleton.joints.get(s.joint).map_or("?", |j| j.name.as_str());
             let font = egui::FontId::proportional(11.0);

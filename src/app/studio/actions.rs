@@ -243,7 +243,9 @@ impl StudioApp {
         let at = frame_at_rate(f, clip.motion.fps, shown.fps).min(shown.frames().saturating_sub(1));
         let p = shown.frame_world_positions(at)[j];
         let mut holds = self.doc.holds.clone();
-        holds.pins.push(crate::app::holds::PinAt { span: crate::app::holds::Span { joint: j, from, to: to.min(frames.saturating_sub(1)) }, position: p.to_array() });
+        holds
+            .pins
+            .push(crate::app::holds::PinAt { span: crate::app::holds::Span { joint: j, from, to: to.min(frames.saturating_sub(1)) }, position: p.to_array() });
         let name = clip.motion.skeleton.joints[j].name.clone();
         self.set_holds(holds, format!("pinned {name} over frames {from}–{to}"));
     }

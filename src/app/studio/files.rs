@@ -285,11 +285,12 @@ impl StudioApp {
     /// then home) it can write to, not in a read-only data folder.
     fn open_path_dialog(&mut self, purpose: Purpose, note: Option<String>) {
         let folder = |p: &PathBuf| if p.is_dir() { Some(p.clone()) } else { p.parent().map(Path::to_path_buf) };
-        let candidates: Vec<PathBuf> = [self.files.project_path.as_ref().and_then(folder), self.files.recent.first().and_then(folder), std::env::current_dir().ok(), std::env::home_dir()]
-            .into_iter()
-            .flatten()
-            .filter(|d| d.is_dir())
-            .collect();
+        let candidates: Vec<PathBuf> =
+            [self.files.project_path.as_ref().and_then(folder), self.files.recent.first().and_then(folder), std::env::current_dir().ok(), std::env::home_dir()]
+                .into_iter()
+                .flatten()
+                .filter(|d| d.is_dir())
+                .collect();
         let start = if purpose.saves() { candidates.iter().find(|d| file_dialog::writable(d)) } else { None }
             .or(candidates.first())
             .cloned()

@@ -287,7 +287,8 @@ impl StudioApp {
                         alts.extend(alternatives);
                         let frames = motion.frames();
                         let answers = alts.len();
-                        let fit = (kind == JobKind::Inbetween).then(|| self.doc.active_clip().and_then(|c| key_fit_cm(&c.motion, &motion, &self.doc.keys))).flatten();
+                        let fit =
+                            (kind == JobKind::Inbetween).then(|| self.doc.active_clip().and_then(|c| key_fit_cm(&c.motion, &motion, &self.doc.keys))).flatten();
                         let result = ModelResult { kind, motion, alternatives: alts };
                         // A solve while a gesture runs is shown; the one after it is a take.
                         if self.edit_recorded || self.pose.dragging {

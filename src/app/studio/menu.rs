@@ -237,7 +237,8 @@ pub(super) fn status_bar(ui: &mut egui::Ui, monitor: &JobMonitor, status: &Statu
             ui.colored_label(egui::Color32::LIGHT_RED, e);
         }
         ui.with_layout(egui::Layout::right_to_left(egui::Align::Center), |ui| {
-            ui.label(format!("{} clips · {} keys", doc.clips.len(), doc.keys.len()));
+            let (c, k) = (doc.clips.len(), doc.keys.len());
+            ui.label(format!("{c} clip{} · {k} key{}", if c == 1 { "" } else { "s" }, if k == 1 { "" } else { "s" }));
         });
     });
 }

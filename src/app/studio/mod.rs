@@ -553,6 +553,22 @@ impl eframe::App for StudioApp {
     }
 }
 
+/// The joints that have a humanoid role or lie above one (the spine between
+/// hips and chest, a root above the hips); on a rig where no role is found,
+/// every joint.
+pub fn body_joints(s: &crate::motion::Skeleton) -> Vec<bool> {
+    let map = crate::rig::JointMap::detect(s);
+    let mut body = vec![map.roles.is_empty(); s.joints.len()];
+    for &j in map.roles.values() {
+        let mut a = Some(j);
+        while let Some(k) = a.filter(|&k| k < body.len() && !body[k]) {
+            body[k] = true;
+            a = s.joints[k].parent;
+        }
+    }
+    body
+}
+
 #[cfg(test)]
 mod tests {
     use super::{advance_in_range, advance_time, frame_at_rate};
@@ -563,15 +579,18 @@ mod tests {
         let body = super::body_joints(&m.skeleton);
         let is = |n: &str| body[m.skeleton.find(n).unwrap()];
         assert!(is("Hand_R") && is("Hips") && is("Foot_L") && is("Head"));
-        let roles: Vec<_> = crate::rig::JointMap::detect(&m.skeleton).roles.iter().map(|(r, j)| (format!("{r:?}"), m.skeleton.joints[*j].name.clone())).collect();
+        let roles: Vec<_> =
+            crate::rig::JointMap::detect(&m.skeleton).roles.iter().map(|(r, j)| (format!("{r:?}"), m.skeleton.joints[*j].name.clone())).collect();
         assert!(!is("RightHandIndex1"), "a finger is not the body's: {roles:?}");
         // Mixamo's ring finger, three joints long, beside it.
-        let mut m = crate::rig::synth::add_leaf(&m, m.skeleton.find("Hand_R").unwrap(), glam::Vec3::new(-3.0, -1.0, 0.0), "RightHandRing1", &|_| glam::Quat::IDENTITY);
+        let mut m =
+            crate::rig::synth::add_leaf(&m, m.skeleton.find("Hand_R").unwrap(), glam::Vec3::new(-3.0, -1.0, 0.0), "RightHandRing1", &|_| glam::Quat::IDENTITY);
         for k in 2..=3 {
             m = crate::rig::synth::add_leaf(&m, m.joints() - 1, glam::Vec3::new(-3.0, 0.0, 0.0), &format!("RightHandRing{k}"), &|_| glam::Quat::IDENTITY);
         }
         let body = super::body_joints(&m.skeleton);
-        let roles: Vec<_> = crate::rig::JointMap::detect(&m.skeleton).roles.iter().map(|(r, j)| (format!("{r:?}"), m.skeleton.joints[*j].name.clone())).collect();
+        let roles: Vec<_> =
+            crate::rig::JointMap::detect(&m.skeleton).roles.iter().map(|(r, j)| (format!("{r:?}"), m.skeleton.joints[*j].name.clone())).collect();
         for k in 1..=3 {
             assert!(!body[m.skeleton.find(&format!("RightHandRing{k}")).unwrap()], "ring {k}: {roles:?}");
         }
@@ -599,20 +618,4 @@ mod tests {
         assert_eq!(frame_at_rate(45, 60.0, 30.0), 23);
         assert_eq!(frame_at_rate(7, 30.0, 30.0), 7);
     }
-}
-
-/// The joints that have a humanoid role or lie above one (the spine between
-/// hips and chest, a root above the hips); on a rig where no role is found,
-/// every joint.
-pub fn body_joints(s: &crate::motion::Skeleton) -> Vec<bool> {
-    let map = crate::rig::JointMap::detect(s);
-    let mut body = vec![map.roles.is_empty(); s.joints.len()];
-    for &j in map.roles.values() {
-        let mut a = Some(j);
-        while let Some(k) = a.filter(|&k| k < body.len() && !body[k]) {
-            body[k] = true;
-            a = s.joints[k].parent;
-        }
-    }
-    body
 }

@@ -10,7 +10,8 @@ impl StudioApp {
         let frames = self.timeline_frames();
         let holds = self.hold_lanes();
         let height = self.timeline.wanted_height(&self.doc, &holds, &root.style().spacing);
-        let actions = egui::Panel::bottom("timeline").resizable(false).exact_size(height).show(root, |ui| self.timeline.ui(ui, &self.doc, frames, &holds)).inner;
+        let actions =
+            egui::Panel::bottom("timeline").resizable(false).exact_size(height).show(root, |ui| self.timeline.ui(ui, &self.doc, frames, &holds)).inner;
         for a in actions {
             self.apply_timeline(a);
         }

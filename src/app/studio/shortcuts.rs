@@ -81,7 +81,9 @@ pub(super) fn read(ctx: &egui::Context, timeline: &Timeline) -> Vec<AppAction> {
             out.push(AppAction::FrameAll);
         }
         // Blender's numpad views, on the number row.
-        for (k, v) in [(Key::Num1, crate::render::StandardView::Front), (Key::Num3, crate::render::StandardView::Side), (Key::Num7, crate::render::StandardView::Top)] {
+        for (k, v) in
+            [(Key::Num1, crate::render::StandardView::Front), (Key::Num3, crate::render::StandardView::Side), (Key::Num7, crate::render::StandardView::Top)]
+        {
             if plain && i.key_pressed(k) {
                 out.push(AppAction::LookFrom(v));
             }
