@@ -6,6 +6,7 @@ use serde::Serialize;
 use super::args::RenderArgs;
 use super::{say, say_json};
 use nemf::motion::Motion;
+use nemf::motion::mesh::SkinnedMesh;
 use nemf::render::figure::Show;
 use nemf::render::sheet::{self, Offscreen, Posed};
 
@@ -20,12 +21,13 @@ struct RenderJson<'a> {
     render_ms: f64,
 }
 
-fn load_frames(path: &std::path::Path, gltf_fps: Option<f32>) -> Result<Motion> {
-    let m = super::load_at(path, gltf_fps)?;
+/// The motion to draw and the file's own mesh (FBX, glTF), read together.
+fn load_frames(path: &std::path::Path, gltf_fps: Option<f32>) -> Result<(Motion, Option<SkinnedMesh>)> {
+    let (m, mesh) = nemf::io::load_animation_with_mesh(path, gltf_fps, &super::animation())?;
     if m.frames() == 0 {
         bail!("{}:0: the motion has no frames", path.display());
     }
-    Ok(m)
+    Ok((m, mesh))
 }
 
 /// Image size from `--width` / `--height` (16:9 when one is given; tiles
@@ -41,10 +43,13 @@ fn image_size(r: &RenderArgs) -> (u32, u32) {
 }
 
 pub fn render(r: RenderArgs) -> Result<()> {
-    let main = load_frames(&r.input, None)?;
-    let compare = match &r.compare {
-        Some(p) => Some(load_frames(p, Some(main.fps))?),
-        None => None,
+    let (main, main_mesh) = load_frames(&r.input, None)?;
+    let (compare, compare_mesh) = match &r.compare {
+        Some(p) => {
+            let (m, mesh) = load_frames(p, Some(main.fps))?;
+            (Some(m), mesh)
+        }
+        None => (None, None),
     };
     if r.sheet && r.onion {
         bail!("--sheet and --onion: choose one");
@@ -60,16 +65,15 @@ pub fn render(r: RenderArgs) -> Result<()> {
     let mut off = Offscreen::new()?;
     let setup_ms = t0.elapsed().as_secs_f64() * 1e3;
     // The file's own mesh when it has one (FBX), else a body from the bones.
-    let body_of = |path: &std::path::Path, m: &Motion| -> Result<std::sync::Arc<nemf::motion::mesh::SkinnedMesh>> {
-        let mesh = nemf::io::load_mesh(path)?.filter(|b| b.inverse_bind.len() == m.joints());
-        Ok(std::sync::Arc::new(mesh.unwrap_or_else(|| nemf::motion::mesh::mannequin(m))))
+    let body_of = |mesh: Option<SkinnedMesh>, m: &Motion| {
+        std::sync::Arc::new(mesh.filter(|b| b.inverse_bind.len() == m.joints()).unwrap_or_else(|| nemf::motion::mesh::mannequin(m)))
     };
     let mut posed = Posed::new(&main);
     let mut posed_cmp = compare.as_ref().map(Posed::new);
     if !r.bones {
-        posed = posed.with_body(body_of(&r.input, &main)?, Show::Mesh);
-        if let (Some(p), Some(c), Some(path)) = (posed_cmp.take(), compare.as_ref(), r.compare.as_ref()) {
-            posed_cmp = Some(p.with_body(body_of(path, c)?, Show::Mesh));
+        posed = posed.with_body(body_of(main_mesh, &main), Show::Mesh);
+        if let (Some(p), Some(c)) = (posed_cmp.take(), compare.as_ref()) {
+            posed_cmp = Some(p.with_body(body_of(compare_mesh, c), Show::Mesh));
         }
     }
     let frames: Vec<usize> = (0..main.frames()).step_by(r.every).collect();

@@ -149,6 +149,22 @@ pub fn load_all_with_mesh(path: &Path, fps: Option<f32>) -> Result<Character, Lo
     }
 }
 
+/// The animation `pick` names and the file's skinned mesh (if it has one),
+/// an FBX file parsed once for both; errors as [`load_animation`]'s.
+pub fn load_animation_with_mesh(
+    path: &Path,
+    fps: Option<f32>,
+    pick: &AnimationPick,
+) -> Result<(Motion, Option<crate::motion::mesh::SkinnedMesh>), LoadMotionError> {
+    match extension(path).as_str() {
+        "fbx" => guarded(path, || Ok(fbx::load_with_mesh(path, fps, pick)?)),
+        _ => {
+            let (m, _) = load_animation(path, fps, pick)?;
+            Ok((m, load_mesh(path)?))
+        }
+    }
+}
+
 /// The character's skinned mesh in a file, bound to the skeleton the file's
 /// clips are on (FBX and glTF; None for files without one, and for BVH,
 /// whose bodies are generated from the bones).

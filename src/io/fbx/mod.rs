@@ -294,6 +294,18 @@ pub fn load_all(path: &Path, fps: Option<f32>) -> Result<Vec<(String, Motion)>, 
     fbx.clips(fps, &path.display().to_string())
 }
 
+/// [`load`] and [`load_mesh`] from one parse of the file (what `nemf
+/// render` takes); a mesh that cannot be built is None, as in
+/// [`load_all_with_mesh`].
+pub fn load_with_mesh(path: &Path, fps: Option<f32>, pick: &AnimationPick) -> Result<(Motion, Option<crate::motion::mesh::SkinnedMesh>), FbxError> {
+    let p = path.display().to_string();
+    let fbx = Fbx::open(path)?;
+    let stack = fbx.stack(pick, &p)?;
+    let m = fbx.motion(stack, fps, &p)?;
+    let mesh = crate::catch_quietly(std::panic::AssertUnwindSafe(|| fbx.meshes())).ok().flatten();
+    Ok((m, mesh))
+}
+
 /// [`load_all`] and [`load_mesh`] from one parse of the file (what opening
 /// a character takes). A mesh that cannot be built leaves the clips: the
 /// caller then draws a body generated from the bones.
