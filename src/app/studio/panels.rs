@@ -121,7 +121,8 @@ impl StudioApp {
             };
             // Nothing of the user's yet: no clip from a file (the start-up
             // sample at most) and no key.
-            if self.doc.keys.is_empty() && self.doc.clips.len() <= 1 && self.doc.clips.iter().all(|c| c.source.is_none()) {
+            // (Not over a question such as the restore offer: nothing plays yet.)
+            if !self.modal_open() && self.doc.keys.is_empty() && self.doc.clips.len() <= 1 && self.doc.clips.iter().all(|c| c.source.is_none()) {
                 first_start_hint(ui);
             }
             for e in edits {
