@@ -190,12 +190,7 @@ fn keys_drive_the_worker_drag_reshapes_and_undo_restores() {
 #[test]
 fn dragging_a_hand_in_the_viewport_poses_it_by_ik_and_keys_it() {
     let dir = tempfile::tempdir().unwrap();
-    let (a, _) = model_clips(dir.path());
-    let mut h = harness(dir.path(), Some(a), None, false);
-    h.state_mut().timeline.playing = false;
-    h.state_mut().viewport.follow = false;
-    seek(&mut h, 30);
-    h.step();
+    let mut h = still_at_30(dir.path());
     let clip = h.state().doc.active_clip().unwrap().motion.clone();
     let hand = clip.skeleton.joints.iter().position(|j| j.name.to_ascii_lowercase().contains("hand")).expect("a hand joint");
     let before = clip.fk().frame_positions(30)[hand];
@@ -436,17 +431,34 @@ fn harness_with(opts: StudioOptions) -> Harness<'static, StudioApp> {
     Harness::builder().with_size(egui::vec2(1280.0, 800.0)).with_max_steps(10_000).build_eframe(move |cc| StudioApp::new(cc, opts))
 }
 
-#[test]
-fn quitting_with_unsaved_changes_asks_first() {
-    use nemf::app::studio::Quit;
-    let dir = tempfile::tempdir().unwrap();
-    let (a, _) = model_clips(dir.path());
-    let mut h = harness(dir.path(), Some(a), None, false);
+/// The studio on a model clip held still at frame 30, the camera not following.
+fn still_at_30(dir: &Path) -> Harness<'static, StudioApp> {
+    let (a, _) = model_clips(dir);
+    let mut h = harness(dir, Some(a), None, false);
+    h.state_mut().timeline.playing = false;
+    h.state_mut().viewport.follow = false;
+    seek(&mut h, 30);
+    h.step();
+    h
+}
+
+/// The studio on a model clip with a key inserted at frame 5 (unsaved work).
+fn keyed_at_5(dir: &Path) -> Harness<'static, StudioApp> {
+    let (a, _) = model_clips(dir);
+    let mut h = harness(dir, Some(a), None, false);
     h.state_mut().timeline.playing = false;
     h.step();
     seek(&mut h, 5);
     h.key_press(egui::Key::I);
     h.step();
+    h
+}
+
+#[test]
+fn quitting_with_unsaved_changes_asks_first() {
+    use nemf::app::studio::Quit;
+    let dir = tempfile::tempdir().unwrap();
+    let mut h = keyed_at_5(dir.path());
     assert!(h.state().dirty());
     h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Q);
     h.step();
@@ -1209,13 +1221,7 @@ fn a_posed_key_leaves_the_clip_as_its_file_has_it() {
 #[test]
 fn new_and_opening_a_project_over_unsaved_edits_ask_first() {
     let dir = tempfile::tempdir().unwrap();
-    let (a, _) = model_clips(dir.path());
-    let mut h = harness(dir.path(), Some(a), None, false);
-    h.state_mut().timeline.playing = false;
-    h.step();
-    seek(&mut h, 5);
-    h.key_press(egui::Key::I);
-    h.step();
+    let mut h = keyed_at_5(dir.path());
     let project = dir.path().join("p.nemf.json");
     h.state_mut().save_project(&project);
     seek(&mut h, 9);
@@ -1281,6 +1287,20 @@ fn clip_with_fingers(dir: &Path) -> (PathBuf, usize, usize) {
     (path, back.skeleton.find("Hand_R").unwrap(), back.skeleton.find("RightHandRing3").unwrap())
 }
 
+/// A left-button drag from `from` to `to` in four moves, as a hand would.
+fn drag_from_to(h: &mut Harness<'static, StudioApp>, from: egui::Pos2, to: egui::Pos2) {
+    h.hover_at(from);
+    h.step();
+    h.drag_at(from);
+    h.step();
+    for k in 1..=4 {
+        h.hover_at(from + (to - from) * (k as f32 / 4.0));
+        h.step();
+    }
+    h.drop_at(to);
+    h.step();
+}
+
 /// A left click at `pos` in the window: moved there, pressed, released.
 fn click_at(h: &mut Harness<'static, StudioApp>, pos: egui::Pos2) {
     h.hover_at(pos);
@@ -1338,12 +1358,7 @@ fn a_click_by_the_hand_picks_the_hand_unless_zoomed_in_on_the_fingers() {
 #[test]
 fn a_drag_that_ends_where_it_began_adds_no_undo_step_and_no_solve() {
     let dir = tempfile::tempdir().unwrap();
-    let (a, _) = model_clips(dir.path());
-    let mut h = harness(dir.path(), Some(a), None, false);
-    h.state_mut().timeline.playing = false;
-    h.state_mut().viewport.follow = false;
-    seek(&mut h, 30);
-    h.step();
+    let mut h = still_at_30(dir.path());
     let hand = h.state().doc.active_clip().unwrap().motion.skeleton.joints.iter().position(|j| j.name == "Hand_R").unwrap();
     let at = joint_on_screen(&h, hand);
     h.state_mut().selected = Some(hand);
@@ -1535,16 +1550,7 @@ fn a_key_selection_is_scaled_in_time_by_its_edge_and_solved_at_the_new_timing() 
     let key40 = h.get_by_label("key 40").rect().center();
     let per_frame = (key40.x - key20.x) / 20.0;
     let target = handle + egui::vec2(per_frame * 20.0, 0.0);
-    h.hover_at(handle);
-    h.step();
-    h.drag_at(handle);
-    h.step();
-    for k in 1..=4 {
-        h.hover_at(handle + (target - handle) * (k as f32 / 4.0));
-        h.step();
-    }
-    h.drop_at(target);
-    h.step();
+    drag_from_to(&mut h, handle, target);
     let frames: Vec<usize> = h.state().doc.keys.iter().map(|k| k.frame).collect();
     assert_eq!(frames.len(), 3);
     assert_eq!(frames[0], 0, "keys outside the selection stay");
@@ -1651,16 +1657,7 @@ fn contact_lanes_show_the_detected_contacts_which_are_resized_split_and_deleted_
     let end = h.get_by_label(&format!("{name} end")).rect().center();
     let start = h.get_by_label(&format!("{name} start")).rect().center();
     let target = egui::pos2((start.x + end.x) / 2.0, end.y);
-    h.hover_at(end);
-    h.step();
-    h.drag_at(end);
-    h.step();
-    for k in 1..=4 {
-        h.hover_at(end + (target - end) * (k as f32 / 4.0));
-        h.step();
-    }
-    h.drop_at(target);
-    h.step();
+    drag_from_to(&mut h, end, target);
     let mine = h.state().doc.holds.contacts.clone().expect("the user's contacts now");
     let edited = mine.iter().find(|c| c.joint == longest.joint && c.from == longest.from).expect("the dragged contact").clone();
     let mid = (longest.from + longest.to) / 2;
