@@ -55,6 +55,16 @@ fn every_corpus_and_regression_input_is_read_or_refused_by_name() {
     }
 }
 
+/// The fuzzer's 126 kB FBX whose array asks ufbx for 3.96 GB: refused by
+/// the memory bound that scales with the file, before anything that size
+/// is allocated (unbounded, ufbx took the allocation and failed later).
+#[test]
+fn an_fbx_declaring_a_huge_array_is_refused_before_it_is_allocated() {
+    let bytes = std::fs::read(fuzz_dir().join("regressions/fbx/oom-huge-array.fbx")).unwrap();
+    let e = readers::read(Kind::Fbx, &bytes, "fbx/oom-huge-array.fbx", &context()).unwrap_err();
+    assert!(e.starts_with("fbx/oom-huge-array.fbx:0:") && e.contains("Memory limit exceeded"), "{e}");
+}
+
 /// The crash that opened the fuzzing issue: gltf-json's validation indexes
 /// out of bounds; the reader says the file is malformed.
 #[test]

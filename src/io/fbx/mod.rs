@@ -35,8 +35,15 @@ pub enum FbxError {
 /// The largest FBX file read (larger ones are refused before reading).
 pub const MAX_FILE_BYTES: u64 = 2 << 30;
 
-/// Memory ufbx may use for its scene and for its work while loading.
-const MEMORY_LIMIT: usize = 4 << 30;
+/// Memory ufbx may use for its scene and for its work while loading: 256
+/// times the file's size, at least 512 MiB and at most 4 GiB. A few
+/// hundred kilobytes can declare an array of billions of elements; bounded
+/// by the file, such a file is an error rather than gigabytes taken (the
+/// fuzzer found one: 126 kB asking for 3.96 GB). Real scenes, their
+/// compressed arrays inflated, stay well inside it.
+fn memory_limit(file_bytes: usize) -> usize {
+    file_bytes.saturating_mul(256).clamp(512 << 20, 4 << 30)
+}
 
 /// A loaded FBX scene with its skeleton chosen.
 struct Fbx {
@@ -64,7 +71,7 @@ fn read_bytes(path: &Path) -> Result<Vec<u8>, FbxError> {
 /// textures are found beside it).
 fn read_scene(bytes: &[u8], name: &str) -> Result<ufbx::SceneRoot, FbxError> {
     let p = name.to_string();
-    let limit = || ufbx::AllocatorOpts { memory_limit: MEMORY_LIMIT, ..Default::default() };
+    let limit = || ufbx::AllocatorOpts { memory_limit: memory_limit(bytes.len()), ..Default::default() };
     let opts = ufbx::LoadOpts {
         temp_allocator: limit(),
         result_allocator: limit(),
