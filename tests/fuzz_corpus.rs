@@ -65,6 +65,16 @@ fn an_fbx_declaring_a_huge_array_is_refused_before_it_is_allocated() {
     assert!(e.starts_with("fbx/oom-huge-array.fbx:0:") && e.contains("Memory limit exceeded"), "{e}");
 }
 
+/// The fuzzer's 8.7 kB FBX whose take over a rest pose lasts 3 000 001
+/// frames: refused for its size (it was sampled, seconds of work into
+/// hundreds of megabytes).
+#[test]
+fn a_tiny_fbx_declaring_a_take_of_hours_is_refused_at_once() {
+    let bytes = std::fs::read(fuzz_dir().join("regressions/fbx/timeout-long-empty-take.fbx")).unwrap();
+    let e = readers::read(Kind::Fbx, &bytes, "fbx/timeout-long-empty-take.fbx", &context()).unwrap_err();
+    assert!(e.contains("3000001 frames") && e.contains("from a file of 8779 bytes"), "{e}");
+}
+
 /// The crash that opened the fuzzing issue: gltf-json's validation indexes
 /// out of bounds; the reader says the file is malformed.
 #[test]

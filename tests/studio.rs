@@ -726,7 +726,7 @@ fn a_gltf_that_panics_its_reader_is_a_message_not_a_crash() {
     let before = h.state().doc.clone();
     let found = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fuzz/regressions");
     let mut opened = 0;
-    for kind in ["bvh", "gltf", "project"] {
+    for kind in ["bvh", "gltf", "fbx", "project"] {
         for f in std::fs::read_dir(found.join(kind)).into_iter().flatten().flatten() {
             let name = f.file_name().to_string_lossy().into_owned();
             // Projects are told by their extension.

@@ -56,6 +56,18 @@ struct Fbx {
     /// ancestors, baked into the root), root first.
     above: Vec<usize>,
     fps: f64,
+    /// The file's size: how many joint samples it may ask for ([`max_samples`]).
+    file_bytes: usize,
+}
+
+/// Joint samples (frames × joints) an animation of a file of `file_bytes`
+/// may be sampled into: 256 per byte, at least a million, at most
+/// [`super::gltf::MAX_SAMPLES`]. A few kilobytes can declare a take of
+/// hours over a rest pose (the fuzzer found 8.7 kB asking for 3 000 001
+/// frames: seconds of work and hundreds of megabytes); a real take of that
+/// length keys its joints and is that much larger.
+fn max_samples(file_bytes: usize) -> usize {
+    file_bytes.saturating_mul(256).clamp(1_000_000, super::gltf::MAX_SAMPLES)
 }
 
 fn read_bytes(path: &Path) -> Result<Vec<u8>, FbxError> {
@@ -177,7 +189,7 @@ impl Fbx {
         above.reverse();
         let fps = scene.settings.frames_per_second;
         let fps = if fps.is_finite() && fps > 0.0 && fps <= 10_000.0 { fps } else { 30.0 };
-        Ok(Fbx { scene, nodes, parents, above, fps })
+        Ok(Fbx { scene, nodes, parents, above, fps, file_bytes: bytes.len() })
     }
 
     fn animations(&self) -> Vec<AnimationInfo> {
@@ -352,10 +364,11 @@ impl Fbx {
             None => (None, 0.0, 1),
         };
         let nj = fbx.nodes.len();
-        if frames.saturating_mul(nj) > super::gltf::MAX_SAMPLES {
+        let most = max_samples(fbx.file_bytes);
+        if frames.saturating_mul(nj) > most {
             return Err(FbxError::Unsupported(
                 p,
-                format!("the animation has {frames} frames of {nj} joints; at most {} joint samples are read", super::gltf::MAX_SAMPLES),
+                format!("the animation has {frames} frames of {nj} joints; at most {most} joint samples are read from a file of {} bytes", fbx.file_bytes),
             ));
         }
         let mut rotations = Vec::with_capacity(frames * nj);
