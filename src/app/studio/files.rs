@@ -92,9 +92,11 @@ impl StudioApp {
     /// Large files are read off the UI thread ([`BACKGROUND_LOAD_BYTES`]).
     /// A project over unsaved work asks Save / Discard / Cancel first.
     pub fn open_path(&mut self, path: &Path) {
-        if is_project(path) {
+        if is_project(path) && self.dirty() {
             // A project that cannot be read is said at once, without asking
-            // about the work it would not replace.
+            // about the work it would not replace. (With nothing unsaved it
+            // opens straight away, large ones off the UI thread, and says
+            // its own errors.)
             if let Err(e) = document::load(path) {
                 self.error = Some(e.to_string());
                 return;
