@@ -2,7 +2,8 @@
 //! in its own style. Energy = λ_sim soft-DTW between canonical joint
 //! positions + λ_traj L1 between the root path and the drawn path + λ_angle
 //! soft-DTW on the facing-vs-tangent angle (0.5, 1, 1). z_l starts from the
-//! reference's code, z_g from zero; the root path comes from the global
+//! reference's code, z_g from the code of the reference turned along the
+//! path (the paper starts it at zero); the root path comes from the global
 //! motion predictor inside the loop, integrated differentiably.
 
 use std::sync::atomic::AtomicBool;
@@ -15,7 +16,7 @@ use super::tto::{self, Progress, Term, TtoConfig};
 use crate::model::loss::Kinematics;
 use crate::model::ops::sixd_to_mat;
 use crate::model::prior::{Prior, PriorError};
-use crate::motion::features::JOINT_FEATURES;
+use crate::motion::features::{Decomposed, FeatureConfig, JOINT_FEATURES};
 use crate::motion::skeleton::Motion;
 
 #[derive(Debug, thiserror::Error)]
@@ -86,16 +87,16 @@ pub fn check_path(path: &[[f32; 2]]) -> Result<(), RenavError> {
 }
 
 /// Iterations of a re-navigation (the studio, the CLI and `bench renav`).
-pub const RENAV_ITERS: usize = 200;
+pub const RENAV_ITERS: usize = 140;
 
-/// Adam's schedule for re-navigation: lr 0.1, halved at half and at three
-/// quarters of `iters`. Measured against the in-betweening schedule at 300
-/// iterations (×0.7 at 200), 3 validation walks × 3 drawn paths: energy
-/// −0.2257 vs −0.2243, path error 1.54 vs 1.97 cm (max 1.78 vs 3.09); on 4
-/// other walks × 3 paths −0.2646 vs −0.2699, 1.77 vs 1.67 cm: as good, in
-/// two thirds of the iterations.
+/// Adam's schedule for re-navigation: lr 0.1, halved at 70 % and at 90 % of
+/// `iters`. From the steered start ([`steered`]), 140 iterations of it
+/// against the earlier 200 from z_g = 0 (halved at half and three
+/// quarters), 5 validation walks × 3 drawn paths not used to choose it:
+/// energy −0.229 vs −0.213 (lower on 12 of 14), path error 1.10 vs 1.12 cm
+/// (max 1.68 vs 2.27).
 pub fn tto_schedule(iters: usize) -> TtoConfig {
-    TtoConfig { iters, lr: 0.1, decay: 0.5, milestones: vec![iters / 2, iters * 3 / 4], report_every: 10 }
+    TtoConfig { iters, lr: 0.1, decay: 0.5, milestones: vec![iters * 7 / 10, iters * 9 / 10], report_every: 10 }
 }
 
 #[derive(Clone, Debug)]
@@ -390,7 +391,6 @@ fn renavigate_window(
     let fcfg = &prior.meta.features;
     let (d_ref, _) = crate::motion::dataset::window(&r30, 0, t, prior.window(), fcfg);
     let (zl0, _) = prior.encode(std::slice::from_ref(&d_ref))?;
-    let zg0 = Tensor::zeros((1, prior.meta.config.z_global), candle_core::DType::F32, &Device::Cpu)?;
     let dev = Device::Cpu;
     let nj = prior.meta.config.joints;
     let m = (prior.meta.cm_per_unit / 100.0) as f64;
@@ -427,6 +427,7 @@ fn renavigate_window(
         let d = glam::Vec2::new(pts[b][0] - pts[a][0], pts[b][1] - pts[a][1]).normalize_or_zero();
         tang.extend_from_slice(&[d.x, d.y]);
     }
+    let zg0 = prior.encode(std::slice::from_ref(&steered(&d_ref, t, &tang, fcfg)))?.1;
     let tang = Tensor::from_vec(tang, (t, 2), &dev)?;
     let times: Vec<f32> = (0..t).map(|f| prior.t_of(f as f32 / rate)).collect();
     let rp = RootPath::new(prior)?;
@@ -466,6 +467,44 @@ fn renavigate_window(
         motion = crate::edit::footlock::clean(&motion, &feet, crate::motion::units::units_to_cm(reference), &Default::default(), &[]);
     }
     Ok(Renav { motion, energy: r.loss, iters: r.iters, path_err: err / d.frames as f32, non_finite_at: r.outcome.non_finite_at() })
+}
+
+/// The reference window turned to walk the drawn path: each frame's root
+/// orientation yawed by the angle from the reference's direction of travel
+/// (smoothed over ±8 frames; its facing where it hardly moves) to the path's
+/// tangent there, unwrapped and smoothed over time. Its global code is where
+/// the optimisation of z_g starts: the prior's own orientation track for a
+/// body that already turns with the path, so the solve refines the turn
+/// instead of discovering it from the mean (z_g = 0).
+fn steered(d: &Decomposed, t: usize, tang: &[f32], fcfg: &FeatureConfig) -> Decomposed {
+    let up = fcfg.up;
+    let flat = |v: Vec3| (v - up * up.dot(v)).normalize_or_zero();
+    let signed = |a: Vec3, b: Vec3| a.cross(b).dot(up).atan2(a.dot(b));
+    let mut delta = Vec::with_capacity(t);
+    for f in 0..t {
+        let (a, b) = (f.saturating_sub(8), (f + 8).min(t - 1));
+        let travel = flat(d.root_pos[b] - d.root_pos[a]);
+        let moving = (d.root_pos[b] - d.root_pos[a]).length() > 1e-6 && travel != Vec3::ZERO;
+        let from = if moving { travel } else { flat(d.root_orient[f] * fcfg.forward) };
+        let to = flat(Vec3::new(tang[2 * f], 0.0, tang[2 * f + 1]));
+        let mut a = if from == Vec3::ZERO || to == Vec3::ZERO { 0.0 } else { signed(from, to) };
+        if let Some(&p) = delta.last() {
+            let p: f32 = p;
+            a = p + (a - p + std::f32::consts::PI).rem_euclid(std::f32::consts::TAU) - std::f32::consts::PI;
+        }
+        delta.push(a);
+    }
+    let smooth: Vec<f32> = (0..t)
+        .map(|f| {
+            let (a, b) = (f.saturating_sub(4), (f + 4).min(t - 1));
+            delta[a..=b].iter().sum::<f32>() / (b - a + 1) as f32
+        })
+        .collect();
+    let mut out = d.clone();
+    for (f, a) in smooth.iter().enumerate() {
+        out.root_orient[f] = Quat::from_axis_angle(up, *a) * d.root_orient[f];
+    }
+    out
 }
 
 #[cfg(test)]

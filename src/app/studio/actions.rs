@@ -6,7 +6,8 @@ use std::path::PathBuf;
 
 use glam::Vec3;
 
-use super::{StudioApp, frame_at_rate};
+use super::StudioApp;
+use super::playback::frame_at_rate;
 use crate::app::latent::LatentAction;
 use crate::app::timeline::TimelineAction;
 use crate::app::trajectory::PathAction;

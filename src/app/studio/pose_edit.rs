@@ -6,7 +6,8 @@ use std::sync::Arc;
 
 use glam::{Quat, Vec3};
 
-use super::{StudioApp, frame_at_rate};
+use super::StudioApp;
+use super::playback::frame_at_rate;
 use crate::app::viewport::PoseEdit;
 use crate::motion::{Motion, ik};
 

@@ -9,8 +9,8 @@ use super::{Edge, LABEL_W, LANE_H, Timeline, TimelineAction, elide};
 use crate::app::document::Document;
 use crate::app::holds::{self, HoldLanes, Span};
 
-/// Where the lanes are, for the lanes drawn outside `lanes_ui`.
-pub(super) struct HoldGeometry<'a> {
+/// Where the lanes are, for the lanes drawn outside `lanes_ui` (holds, clips).
+pub(super) struct LaneGeometry<'a> {
     pub lane_rect: &'a dyn Fn(usize) -> Rect,
     pub to_x: &'a dyn Fn(f32) -> f32,
     pub to_frame: &'a dyn Fn(f32) -> usize,
@@ -29,7 +29,7 @@ impl Timeline {
     pub(super) fn holds_lanes_ui(
         &mut self,
         ui: &mut egui::Ui,
-        g: &HoldGeometry,
+        g: &LaneGeometry,
         doc: &Document,
         frames: usize,
         holds: &HoldLanes,

@@ -1,6 +1,8 @@
 //! The timeline: transport, a frame ruler with a playhead, and keyframe
 //! lanes (pose keys, root constraints, one lane per clip). It only reports
-//! what the user did; the studio applies it to the document.
+//! what the user did; the studio applies it to the document. The contact
+//! and pin lanes are `holds_lanes`, the clip lanes `clip_lanes`, the
+//! arithmetic of scaling a key selection `retime`.
 
 use std::collections::BTreeSet;
 
@@ -10,8 +12,11 @@ use super::document::{Document, RATES};
 use super::holds::{HoldLanes, Span};
 use super::parts::Part;
 
+mod clip_lanes;
 mod holds_lanes;
-use holds_lanes::HoldGeometry;
+mod retime;
+use holds_lanes::LaneGeometry;
+pub use retime::{Edge, scaled_frames};
 
 #[derive(Clone, Debug, PartialEq)]
 pub enum TimelineAction {
@@ -73,33 +78,6 @@ pub struct Timeline {
 enum Lane {
     Part(Part),
     Joint(usize),
-}
-
-/// Which end of the key selection a scale drag holds.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Edge {
-    Start,
-    End,
-}
-
-/// Where each selected key goes when the selection `[a, b]` is scaled so
-/// that `edge` lands on `to` (the other edge stays).
-pub fn scaled_frames(selected: &[usize], edge: Edge, to: usize) -> Vec<(usize, usize)> {
-    let (Some(&a), Some(&b)) = (selected.iter().min(), selected.iter().max()) else { return Vec::new() };
-    if a == b {
-        return Vec::new();
-    }
-    let span = (b - a) as f64;
-    selected
-        .iter()
-        .map(|&f| {
-            let g = match edge {
-                Edge::End => a as f64 + (f - a) as f64 * (to.max(a + 1) - a) as f64 / span,
-                Edge::Start => b as f64 - (b - f) as f64 * (b - to.min(b - 1)) as f64 / span,
-            };
-            (f, g.round() as usize)
-        })
-        .collect()
 }
 
 const LANE_H: f32 = 22.0;
@@ -314,51 +292,8 @@ impl Timeline {
                 }
             }
         }
-        self.holds_lanes_ui(ui, &HoldGeometry { lane_rect: &lane_rect, to_x: &to_x, to_frame: &to_frame, x0 }, doc, frames, holds, (contacts0, pins_lane), out);
-        // Clip lanes: a bar per clip over its duration (at the active clip's rate).
-        let fps = doc.active_clip().map_or(30.0, |c| c.motion.fps);
-        for (ci, clip) in doc.clips.iter().enumerate() {
-            let r = lane_rect(clip0 + ci);
-            let len = clip.motion.frames() as f32 / clip.motion.fps * fps;
-            let bar = Rect::from_min_max(Pos2::new(to_x(0.0), r.top() + 4.0), Pos2::new(to_x(len.min(last as f32)).max(to_x(0.0) + 4.0), r.bottom() - 4.0));
-            let color = if ci == doc.active { Color32::from_rgb(70, 110, 170) } else { Color32::from_rgb(60, 64, 72) };
-            painter.rect_filled(bar, 3.0, color);
-            // The whole name in its bar where it fits, always on hover.
-            let inside = elide(ui, &clip.name, &font, bar.width() - 8.0);
-            if !inside.is_empty() {
-                painter.text(Pos2::new(bar.left() + 4.0, bar.center().y), egui::Align2::LEFT_CENTER, inside, font.clone(), Color32::from_gray(235));
-            }
-            let resp = ui.interact(r, ui.scope_id().with(("clip lane", ci)), Sense::click());
-            let from = clip.source.as_ref().map(|p| format!("\n{}", p.display())).unwrap_or_default();
-            let resp = resp.on_hover_text(format!(
-                "{} — {} frames at {} fps{from}\nclick: edit this clip · right-click: rename or remove",
-                clip.name,
-                clip.motion.frames(),
-                clip.motion.fps
-            ));
-            resp.widget_info(|| egui::WidgetInfo::labeled(egui::Role::Button, true, format!("clip {}", clip.name)));
-            if resp.clicked() && ci != doc.active {
-                out.push(TimelineAction::ActivateClip(ci));
-            }
-            if resp.secondary_clicked() {
-                self.rename = clip.name.clone();
-            }
-            resp.context_menu(|ui| {
-                let field = ui.horizontal(|ui| {
-                    let l = ui.label("Name");
-                    ui.text_edit_singleline(&mut self.rename).labelled_by(l.id)
-                });
-                let enter = field.inner.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter));
-                if ui.button("Rename").clicked() || enter {
-                    out.push(TimelineAction::RenameClip(ci, self.rename.clone()));
-                    ui.close();
-                }
-                if ui.button("Remove clip").on_hover_text("The clip, its keys and takes leave the project (undo brings them back)").clicked() {
-                    out.push(TimelineAction::RemoveClip(ci));
-                    ui.close();
-                }
-            });
-        }
+        self.holds_lanes_ui(ui, &LaneGeometry { lane_rect: &lane_rect, to_x: &to_x, to_frame: &to_frame, x0 }, doc, frames, holds, (contacts0, pins_lane), out);
+        self.clip_lanes_ui(ui, &LaneGeometry { lane_rect: &lane_rect, to_x: &to_x, to_frame: &to_frame, x0 }, doc, last, clip0, out);
         // A selection of two keys or more has a handle at each end: drag one
         // to scale the selection in time about the other end.
         let sel: Vec<usize> = self.selected.iter().copied().collect();
@@ -525,16 +460,6 @@ pub fn counter_text(frame: usize, last: usize, clip_fps: f32, rate: f32) -> Stri
 #[cfg(test)]
 mod tests {
     use super::counter_text;
-
-    #[test]
-    fn scaling_a_selection_by_an_edge_keeps_the_other_edge() {
-        use super::{Edge, scaled_frames};
-        assert_eq!(scaled_frames(&[10, 20, 30], Edge::End, 50), [(10, 10), (20, 30), (30, 50)]);
-        assert_eq!(scaled_frames(&[10, 20, 30], Edge::Start, 20), [(10, 20), (20, 25), (30, 30)]);
-        // An edge dragged past the other stops one frame short of it.
-        assert_eq!(scaled_frames(&[10, 30], Edge::End, 0), [(10, 10), (30, 11)]);
-        assert!(scaled_frames(&[10], Edge::End, 40).is_empty());
-    }
 
     #[test]
     fn the_counter_counts_at_the_playback_rate() {

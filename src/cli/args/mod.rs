@@ -326,7 +326,7 @@ pub struct RenavigateArgs {
     pub out: PathBuf,
     #[arg(long, default_value_t = 30.0)]
     pub fps: f32,
-    /// Adam iterations (lr halved at half and three quarters, as the studio).
+    /// Adam iterations (lr halved at 70 % and 90 %, as the studio).
     #[arg(long, default_value_t = nemf::edit::renav::RENAV_ITERS)]
     pub iters: usize,
     /// Leave the feet as the prior decodes them (no stance pins, no lifts).
