@@ -5,6 +5,7 @@
 pub mod autosave;
 pub mod document;
 pub mod file_dialog;
+pub mod frame_clock;
 pub mod help;
 pub mod history;
 pub mod holds;

@@ -35,7 +35,11 @@ pub fn roundtrip(data: &Path) -> Result<()> {
     say_json(&bench::roundtrip(data)?)
 }
 
-pub fn render(width: u32, height: u32, frames: usize) -> Result<()> {
+pub fn render(width: u32, height: u32, frames: usize, save_character: Option<&Path>) -> Result<()> {
+    if let Some(path) = save_character {
+        let (m, body) = bench::timed_character();
+        nemf::io::gltf::save_glb_with(&m, nemf::motion::units::units_to_cm(&m), Some(&body), path)?;
+    }
     say_json(&bench::render(width, height, frames.max(1))?)
 }
 

@@ -68,7 +68,7 @@ pub fn run(cmd: Option<Cmd>, animation: Option<&str>) -> Result<()> {
             BenchCmd::Tto { frames, model, json } => bench::tto(frames, model.as_deref(), json),
             BenchCmd::Renav { model, json } => bench::renav(model.as_deref(), json),
             BenchCmd::Roundtrip { data } => bench::roundtrip(&data),
-            BenchCmd::Render { width, height, frames } => bench::render(width, height, frames),
+            BenchCmd::Render { width, height, frames, save_character } => bench::render(width, height, frames, save_character.as_deref()),
             BenchCmd::Fk { frames, joints } => bench::fk(frames, joints),
         },
     }

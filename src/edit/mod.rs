@@ -19,6 +19,7 @@ pub mod long;
 pub mod plant;
 pub mod reduce;
 pub mod renav;
+pub mod root_path;
 pub mod sample;
 pub mod softdtw;
 pub mod tasks;

@@ -384,6 +384,27 @@ pub struct RenderBench {
     pub bones_frame_ms_median: f64,
 }
 
+/// The clip `render` draws: the bundled model's rest template at 30 fps
+/// (a synthetic clip without a model).
+fn bench_clip() -> Motion {
+    let m = crate::model::prior::Prior::load_default().map(|p| p.rest_template()).unwrap_or_else(|_| synthetic_clip(2, 22));
+    let m = m.resample(30.0);
+    if m.frames() < 2 { synthetic_clip(60, m.joints().max(2)) } else { m }
+}
+
+/// The skinned body of `render`'s mesh frames: the generated one, dense
+/// (32 sides × 30 rings a bone: about 20 000 vertices).
+fn dense_body(m: &Motion) -> crate::motion::mesh::SkinnedMesh {
+    crate::motion::mesh::mannequin_with(m, 32, 30)
+}
+
+/// The character `render` times, clip and body, for timing the studio with it.
+pub fn timed_character() -> (Motion, crate::motion::mesh::SkinnedMesh) {
+    let m = bench_clip();
+    let body = dense_body(&m);
+    (m, body)
+}
+
 /// Renders frames of the bundled rest pose walking in place (the model's rest
 /// template swung about the root), offscreen, like `nemf render`.
 pub fn render(width: u32, height: u32, frames: usize) -> Result<RenderBench, crate::render::RenderError> {
@@ -393,11 +414,7 @@ pub fn render(width: u32, height: u32, frames: usize) -> Result<RenderBench, cra
     let setup = t.elapsed().as_secs_f64() * 1e3;
     let mut renderer = crate::render::Renderer::new(&gpu.device);
     let target = crate::render::RenderTarget::new(&gpu.device, width, height)?;
-    let m = crate::model::prior::Prior::load_default().map(|p| p.rest_template()).unwrap_or_else(|_| synthetic_clip(2, 22));
-    let mut m = m.resample(30.0);
-    if m.frames() < 2 {
-        m = synthetic_clip(60, m.joints().max(2));
-    }
+    let m = bench_clip();
     let posed = Posed::new(&m);
     let scene = sheet::frame_scene(&posed, None, 0, width as f32 / height as f32);
     let t = Instant::now();
@@ -418,7 +435,7 @@ pub fn render(width: u32, height: u32, frames: usize) -> Result<RenderBench, cra
     }
     // The same frames with a skinned body of about 20 000 vertices, and
     // with its bones alone, without readback: what the viewport draws.
-    let body = std::sync::Arc::new(crate::motion::mesh::mannequin_with(&m, 32, 30));
+    let body = std::sync::Arc::new(dense_body(&m));
     let dressed = Posed::new(&m).with_body(body.clone(), crate::render::figure::Show::Mesh);
     let (mut mesh, mut bones) = (Vec::new(), Vec::new());
     for i in 0..frames {

@@ -1,11 +1,12 @@
 //! The studio window: owns the document, history, worker and panels. Each
 //! job lives in its own file: `jobs` (model jobs and their events), `files`
 //! (open, save, export, recent files), `pose_edit` (viewport edits, pose
-//! copy/paste), `actions` (applying panel and menu actions to the
-//! document), `menu` (menu bar and status bar), `dialogs` (messages,
-//! crash recovery, help), `shortcuts` (keys to actions), `panels` (side
-//! panel and viewport), `playback` (the clock, the playhead and the FK of
-//! what is drawn). [`StudioApp::frame_ui`] only calls them in order.
+//! copy/paste), `actions` (applying menu, shortcut and timeline actions to
+//! the document), `panel_actions` (the latent panel's and the path
+//! canvas's), `menu` (menu bar and status bar), `dialogs` (messages, crash
+//! recovery, help), `shortcuts` (keys to actions), `panels` (side panel and
+//! viewport), `playback` (the clock, the playhead and the FK of what is
+//! drawn). [`StudioApp::frame_ui`] only calls them in order.
 
 mod actions;
 mod derived;
@@ -14,6 +15,7 @@ mod dialogs;
 mod files;
 mod jobs;
 mod menu;
+mod panel_actions;
 mod panels;
 mod playback;
 mod pose_edit;
@@ -121,6 +123,7 @@ pub struct StudioApp {
     /// Playback time in seconds and when the last frame was drawn.
     time: f32,
     last_paint: Option<Instant>,
+    frame_clock: crate::app::frame_clock::FrameClock,
     pose: pose_edit::PoseState,
     /// An undo step was recorded for the gesture that is still running.
     edit_recorded: bool,
@@ -168,6 +171,7 @@ impl StudioApp {
             selected: None,
             time: 0.0,
             last_paint: None,
+            frame_clock: Default::default(),
             pose: pose_edit::PoseState::default(),
             edit_recorded: false,
             world_cache: WorldCache::default(),
@@ -202,6 +206,7 @@ impl StudioApp {
         // A question or dialog open has the keyboard: nothing typed edits behind it.
         let keys = if self.modal_open() { Vec::new() } else { shortcuts::read(ctx, &self.timeline) };
         self.apply_all(keys);
+        self.frame_clock.tick(Instant::now(), self.timeline.playing);
         self.advance_playback(ctx);
         let menu = egui::Panel::top("menu").show(root, |ui| menu::menu_bar(ui, &self.menu_state())).inner;
         self.apply_all(menu);

@@ -35,7 +35,7 @@ impl StudioApp {
                 }
                 SidePanel::Optimisation => {
                     self.monitor.ui(ui);
-                    ui.label(format!("viewport draw: {:.1} ms", self.viewport.frame_time_ms()));
+                    ui.label(format!("{} · viewport draw {:.1} ms", self.frame_clock.text(), self.viewport.frame_time_ms()));
                     (Vec::new(), Vec::new(), Vec::new())
                 }
                 SidePanel::Rig => {

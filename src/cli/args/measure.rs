@@ -173,6 +173,10 @@ pub enum BenchCmd {
         height: u32,
         #[arg(long, default_value_t = 20)]
         frames: usize,
+        /// Also write the timed character (the dense generated body on its
+        /// clip) as a .glb, to time the studio with it (View → Mesh / Bones).
+        #[arg(long)]
+        save_character: Option<PathBuf>,
     },
     /// Forward kinematics of a long 22-joint clip.
     Fk {

@@ -11,7 +11,7 @@ use crate::motion::features::Decomposed;
 /// L_trans: the predictor's root path (floor and height) at the keyed frames
 /// against the keyed root positions, metres.
 pub(super) struct RootStage<'a> {
-    path: crate::edit::renav::RootPath<'a>,
+    path: crate::edit::root_path::RootPath<'a>,
     times: Vec<f32>,
     frames: Tensor,
     target_floor: Tensor,
@@ -20,7 +20,7 @@ pub(super) struct RootStage<'a> {
 
 impl<'a> RootStage<'a> {
     pub(super) fn new(prior: &'a Prior, gt: &Decomposed, keys: &[Key], idx: &[usize], key_t: &[f32]) -> Result<Self, InbetweenError> {
-        let path = crate::edit::renav::RootPath::new(prior).map_err(|e| InbetweenError::RootStage(Box::new(e)))?;
+        let path = crate::edit::root_path::RootPath::new(prior).map_err(|e| InbetweenError::RootStage(Box::new(e)))?;
         let rate = prior.meta.fps;
         let last = key_t.last().copied().unwrap_or(0.0);
         let n = (last * rate).round() as usize + 1;
