@@ -229,18 +229,7 @@ pub fn train_gmp(args: TrainArgs) -> Result<(), TrainError> {
     if let Some(m) = cfg.max_windows {
         n_train = n_train.min(m);
     }
-    // A config that differs from the initial weights' only by a narrower
-    // kernel starts from their central taps (a lighter predictor distilled
-    // from the shipped one, not trained from scratch).
-    let narrower = |m: &GmpMeta, c: &GmpConfig| {
-        resume_dir.is_none() && c.kernel % 2 == 1 && c.kernel < m.config.kernel && GmpConfig { kernel: m.config.kernel, ..c.clone() } == m.config
-    };
-    let crop_from = match (&init_meta, &cfg.gmp) {
-        (Some(m), Some(c)) if narrower(m, c) => Some(m.config.kernel),
-        _ => None,
-    };
     let gcfg = match (&init_meta, &cfg.gmp) {
-        (Some(_), Some(c)) if crop_from.is_some() => c.clone(),
         (Some(m), _) => m.config.clone(),
         (None, Some(c)) => c.clone(),
         (None, None) => GmpConfig::cpu(prep.skeleton.len(), prep.skeleton.parents()),
@@ -249,15 +238,7 @@ pub fn train_gmp(args: TrainArgs) -> Result<(), TrainError> {
     let model = Gmp::load(init::seeded(&varmap, cfg.seed), &gcfg)?;
     let mut opt = Adam::new(init::named_vars(&varmap), cfg.lr, cfg.weight_decay)?;
     let mut state = State { epoch: 0, step: 0, best: None };
-    match (crop_from, &args.init) {
-        (Some(from), Some(p)) => {
-            let path = crate::model::checkpoint::pair(p, "gmp").0;
-            let tensors = central_taps(crate::model::checkpoint::read_tensors(&path)?, &varmap, from, gcfg.kernel);
-            crate::model::checkpoint::set_vars(&varmap, &tensors, &path.display().to_string())?;
-            eprintln!("initialised from the central {} of the {from} taps of {}", gcfg.kernel, p.display());
-        }
-        _ => restore(&args, &resume_dir, "gmp", &varmap, &mut opt, &mut state)?,
-    }
+    restore(&args, &resume_dir, "gmp", &varmap, &mut opt, &mut state)?;
     let dev = Device::Cpu;
     let g_std = Tensor::from_vec(g_norm.std.clone(), (1, 1, GLOBAL_FEATURES), &dev)?;
     let g_mean = Tensor::from_vec(g_norm.mean.clone(), (1, 1, GLOBAL_FEATURES), &dev)?;
@@ -281,50 +262,4 @@ pub fn train_gmp(args: TrainArgs) -> Result<(), TrainError> {
         noise: cfg.gmp_input_noise,
     };
     epoch::run(&p, &args, &varmap, &mut opt, &mut state)
-}
-
-/// The convolution weights of `tensors` ((from·cin) × cout, rows by tap
-/// then channel) cut to their central `to` taps where `varmap` wants
-/// (to·cin) × cout; every other tensor as it is.
-fn central_taps(mut tensors: std::collections::HashMap<String, Tensor>, varmap: &VarMap, from: usize, to: usize) -> std::collections::HashMap<String, Tensor> {
-    let data = varmap.data().lock().unwrap_or_else(|e| e.into_inner());
-    for (name, var) in data.iter() {
-        let Some(t) = tensors.get(name) else { continue };
-        let (Ok((r, c)), Ok((rv, cv))) = (t.dims2(), var.dims2()) else { continue };
-        if c != cv || r == rv || !r.is_multiple_of(from) || r / from * to != rv {
-            continue;
-        }
-        let cin = r / from;
-        if let Ok(cut) = t.narrow(0, (from - to) / 2 * cin, to * cin) {
-            tensors.insert(name.clone(), cut);
-        }
-    }
-    tensors
-}
-
-#[cfg(test)]
-mod tests {
-    use candle_core::{DType, Device, Tensor};
-    use candle_nn::{Init, VarMap};
-
-    use super::central_taps;
-
-    #[test]
-    fn a_narrower_kernel_takes_the_central_taps_and_leaves_other_tensors() {
-        let varmap = VarMap::new();
-        // A 3-tap convolution over 2 channels (rows by tap, then channel), and a bias.
-        varmap.get((3 * 2, 4), "conv.weight", Init::Const(0.0), DType::F32, &Device::Cpu).unwrap();
-        varmap.get(4, "conv.bias", Init::Const(0.0), DType::F32, &Device::Cpu).unwrap();
-        let w: Vec<f32> = (0..7 * 2 * 4).map(|v| v as f32).collect();
-        let mut tensors = std::collections::HashMap::new();
-        tensors.insert("conv.weight".to_string(), Tensor::from_vec(w, (7 * 2, 4), &Device::Cpu).unwrap());
-        tensors.insert("conv.bias".to_string(), Tensor::ones(4, DType::F32, &Device::Cpu).unwrap());
-        let out = central_taps(tensors, &varmap, 7, 3);
-        // Taps 2, 3 and 4 of 0..7: rows 4..10 of the 14.
-        let cut: Vec<Vec<f32>> = out["conv.weight"].to_vec2().unwrap();
-        assert_eq!(cut.len(), 6);
-        assert_eq!(cut[0][0], (4 * 4) as f32);
-        assert_eq!(cut[5][3], (9 * 4 + 3) as f32);
-        assert_eq!(out["conv.bias"].dims(), [4]);
-    }
 }
