@@ -40,6 +40,15 @@ pub enum RenavError {
     Prior(#[from] PriorError),
 }
 
+impl From<super::root_path::RootPathError> for RenavError {
+    fn from(e: super::root_path::RootPathError) -> Self {
+        match e {
+            super::root_path::RootPathError::NoPredictor => RenavError::NoPredictor,
+            super::root_path::RootPathError::Candle(e) => RenavError::Prior(PriorError::Candle(e)),
+        }
+    }
+}
+
 impl From<candle_core::Error> for RenavError {
     fn from(e: candle_core::Error) -> Self {
         RenavError::Prior(PriorError::Candle(e))

@@ -5,11 +5,19 @@
 
 use candle_core::{Device, Tensor};
 
-use super::renav::RenavError;
 use crate::model::loss::Kinematics;
 use crate::model::ops::sixd_to_mat;
 use crate::model::prior::Prior;
 use crate::motion::features::JOINT_FEATURES;
+
+/// Why the root path cannot be set up for a prior.
+#[derive(Debug, thiserror::Error)]
+pub enum RootPathError {
+    #[error("global motion predictor missing beside the model")]
+    NoPredictor,
+    #[error(transparent)]
+    Candle(#[from] candle_core::Error),
+}
 
 /// The root path of a decoded clip, differentiable in the decoder outputs:
 /// local-motion features → global motion predictor → velocities turned by the
@@ -43,8 +51,8 @@ pub struct Decoded {
 }
 
 impl<'a> RootPath<'a> {
-    pub fn new(prior: &'a Prior) -> Result<Self, RenavError> {
-        let Some((_, gm)) = &prior.gmp else { return Err(RenavError::NoPredictor) };
+    pub fn new(prior: &'a Prior) -> Result<Self, RootPathError> {
+        let Some((_, gm)) = &prior.gmp else { return Err(RootPathError::NoPredictor) };
         let dev = Device::Cpu;
         let nj = prior.meta.config.joints;
         let fcfg = &prior.meta.features;

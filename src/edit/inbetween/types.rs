@@ -26,7 +26,7 @@ pub enum InbetweenError {
     Start(#[from] crate::edit::baselines::BaselineError),
     /// The root stage (global motion predictor in the loop) failed.
     #[error("root stage: {0}")]
-    RootStage(#[source] Box<crate::edit::renav::RenavError>),
+    RootStage(#[source] Box<crate::edit::root_path::RootPathError>),
 }
 
 impl From<candle_core::Error> for InbetweenError {

@@ -3,7 +3,8 @@
 
 use std::path::Path;
 
-use super::import::{DEFAULT_FPS, GltfImportError, animation_name, parse_document, read_buffers, uniform_rate};
+use super::document::{GltfImportError, parse_document, read_buffers};
+use super::import::{DEFAULT_FPS, animation_name, uniform_rate};
 use crate::io::AnimationInfo;
 
 /// The animations of a glTF file: name (or "animation N" for an unnamed

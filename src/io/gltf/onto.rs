@@ -19,7 +19,8 @@ use base64::Engine as _;
 use glam::{Quat, Vec3};
 use serde_json::{Value, json};
 
-use super::import::{GltfImportError, motion_of, parse_document, read_buffers};
+use super::document::{GltfImportError, parse_document, read_buffers};
+use super::import::motion_of;
 use crate::motion::skeleton::Motion;
 
 #[derive(Debug, thiserror::Error)]

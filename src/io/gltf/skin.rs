@@ -15,7 +15,7 @@ use std::sync::Arc;
 
 use glam::{Mat4, Vec2, Vec3};
 
-use super::import::{GltfImportError, parse_document, read_buffers};
+use super::document::{GltfImportError, parse_document, read_buffers};
 use crate::motion::mesh::{Part, SkinVertex, SkinnedMesh, Texture, top_four};
 
 /// Metres (glTF) to centimetres (the importer's unit).
