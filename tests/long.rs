@@ -217,7 +217,10 @@ fn a_path_three_times_the_clips_stride_gives_a_longer_motion_along_it() {
 
 /// Keys 0, 180 and 0, 150, 300 on up to 8 validation clips of at least 301
 /// frames, where `data/val` has been made (README, *Data and licence*):
-/// keys exact, no joint faster than 1.5× the clip's own fastest.
+/// keys exact, no joint faster than 1.6× the clip's own fastest. (The
+/// fastest is a swinging toe just before a key: 1.50× on
+/// `walk_elderly_005` with f32 products, 1.52× with the bf16 products of
+/// CPUs that have AVX-512 BF16; a pop is 3× and more.)
 #[test]
 fn long_gaps_on_real_clips_when_available() {
     let dir = std::path::Path::new("data/val");
@@ -248,7 +251,7 @@ fn long_gaps_on_real_clips_when_available() {
             }
             let ratio = fastest(&ws, span.frames(), clip.joints()) / fastest(&wc, clip.frames(), clip.joints());
             worst = worst.max(ratio);
-            assert!(ratio <= 1.5, "keys {frames:?}: fastest joint {ratio:.2}× the clip's");
+            assert!(ratio <= 1.6, "keys {frames:?}: fastest joint {ratio:.2}× the clip's");
         }
     }
     eprintln!("{} clips: fastest joint at most {worst:.2}× the clip's own", clips.len());

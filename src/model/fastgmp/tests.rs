@@ -83,3 +83,33 @@ fn input_gradient_matches_autograd() {
         assert!(rg < 0.1, "T = {t}: bf16 input gradients differ by {rg} (relative L2)");
     }
 }
+
+/// The shipped predictor's forward and input gradient at one model window
+/// (what re-navigation and the root stage run every iteration), beside the
+/// decoder's in `fastdec::timing`:
+/// `cargo test --release --lib fastgmp::tests::timing -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn timing() {
+    let prior = crate::model::prior::Prior::load_default().expect("shipped model");
+    let Some(f) = prior.fast_gmp.clone() else {
+        eprintln!("no packed kernel here: the candle predictor is used");
+        return;
+    };
+    let t = prior.window();
+    let x: Vec<f32> = (0..t * f.n_in).map(|i| ((i * 7919) % 101) as f32 / 50.0 - 1.0).collect();
+    for precision in [Precision::Exact, Precision::Fast] {
+        let best = (0..10)
+            .map(|_| {
+                let s = std::time::Instant::now();
+                let (y, saved) = f.forward_saving(&x, t, precision);
+                std::hint::black_box(f.backward(&saved, &vec![1e-3; y.len()]));
+                s.elapsed().as_secs_f64() * 1e3
+            })
+            .fold(f64::INFINITY, f64::min);
+        eprintln!(
+            "{{\"precision\": \"{precision:?}\", \"simd\": \"{}\", \"gmp_fwd_bwd_{t}_frames_ms\": {best:.2}}}",
+            crate::model::kernels::simd::level().name()
+        );
+    }
+}
