@@ -77,9 +77,11 @@ pub const MB: usize = 32;
 /// The tile configuration: palette 1, all eight tiles 16 rows × 64 bytes
 /// (tmm0–3 the 2 × 2 f32 sums, tmm4–5 two row tiles of x, tmm6–7 the two
 /// halves of a weight panel).
+#[cfg(target_arch = "x86_64")]
 #[repr(C, align(64))]
 struct Config([u8; 64]);
 
+#[cfg(target_arch = "x86_64")]
 impl Config {
     fn new() -> Self {
         Self::with_rows(16)

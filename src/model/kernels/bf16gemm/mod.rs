@@ -311,14 +311,18 @@ enum Kernel {
 /// it; the same rounding (to nearest even) either way for normal numbers.
 fn convert_row(x: &[f32], out: &mut [u32]) {
     assert_eq!(out.len(), x.len().div_ceil(2));
-    let mut done = 0;
     #[cfg(target_arch = "x86_64")]
-    if available() {
-        done = x.len() - x.len() % 32;
+    let done = if available() {
+        let done = x.len() - x.len() % 32;
         // SAFETY: available() checked; x holds `done` values read in blocks
         // of 32 and out ≥ done/2 words written in blocks of 16.
         unsafe { avx512::convert(x.as_ptr(), done, out.as_mut_ptr()) };
-    }
+        done
+    } else {
+        0
+    };
+    #[cfg(not(target_arch = "x86_64"))]
+    let done = 0;
     for (i, o) in out.iter_mut().enumerate().skip(done / 2) {
         *o = pair(x[2 * i], x.get(2 * i + 1).copied().unwrap_or(0.0));
     }

@@ -40,7 +40,8 @@ unsafe impl Sync for SharedOut {}
 
 /// `$kernel::<R>(args…)` for the R = `$r` rows (1..=12) of a micro-tile:
 /// the kernels take the row count as a constant so their accumulators stay
-/// in registers.
+/// in registers. Only the AVX-512 kernels have 7..=12-row tiles.
+#[cfg(target_arch = "x86_64")]
 macro_rules! by_rows {
     ($r:expr, $($kernel:ident)::+ ($($arg:expr),* $(,)?)) => {
         match $r {
@@ -54,6 +55,7 @@ macro_rules! by_rows {
         }
     };
 }
+#[cfg(target_arch = "x86_64")]
 pub(crate) use by_rows;
 
 /// [`by_rows!`] for the narrow kernels' 1..=6 rows (and its own 1..=6).
@@ -69,6 +71,8 @@ macro_rules! by_rows_narrow {
         }
     };
 }
+// Named by `by_rows!`'s expansion (the narrow kernels' own dispatch is in this module).
+#[cfg(target_arch = "x86_64")]
 pub(crate) use by_rows_narrow;
 
 /// Whether this process runs the packed kernel (a vector path was chosen).
