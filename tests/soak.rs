@@ -37,12 +37,19 @@ fn rss_mb() -> f64 {
 /// Steps the UI until no job runs (60 s at most: a stuck job fails the soak).
 fn settle(h: &mut Harness<'static, StudioApp>) {
     let t0 = Instant::now();
-    while h.state().busy() {
-        assert!(t0.elapsed() < Duration::from_secs(60), "a job never ended; status: {}", h.state().monitor.status);
+    loop {
+        while h.state().busy() {
+            assert!(t0.elapsed() < Duration::from_secs(60), "a job never ended; status: {}", h.state().monitor.status);
+            h.step();
+            std::thread::sleep(Duration::from_millis(10));
+        }
         h.step();
-        std::thread::sleep(Duration::from_millis(10));
+        // That frame may start a job of its own (a solve the last action
+        // asked for): idle means idle after it too.
+        if !h.state().busy() {
+            break;
+        }
     }
-    h.step();
 }
 
 /// What must hold after every action.
