@@ -236,15 +236,25 @@ fn random_actions_keep_the_studio_consistent_and_undo_returns_to_the_start() {
         for _ in 0..30 {
             // Until the round's first edit, its start is the document just
             // before it (a solve landing meanwhile is a take, not an undo step).
-            if round.depth == 0 && round.redoable == 0 {
+            // An edit made with all of the round's steps undone drops their
+            // redo and starts the chain again: the start is then the document
+            // just before that edit (takes may have landed since).
+            let at_start = round.depth == 0;
+            if at_start {
                 settle(&mut h);
-                start = h.state().doc.clone();
+                if round.redoable == 0 {
+                    start = h.state().doc.clone();
+                }
             }
+            let restart = (at_start && round.redoable > 0).then(|| h.state().doc.clone());
             let before = h.state().edits_recorded();
             let what = act(&mut h, &mut rng, &mut round);
             h.step();
             let made = (h.state().edits_recorded() - before) as usize;
             if made > 0 {
+                if let Some(d) = restart {
+                    start = d;
+                }
                 round.depth += made;
                 round.redoable = 0;
             }
@@ -252,7 +262,15 @@ fn random_actions_keep_the_studio_consistent_and_undo_returns_to_the_start() {
             check(h.state(), what);
             states.push((what, h.state().doc.clone()));
         }
+        // An undo step the round's actions record while it settles (a
+        // gesture closed on a later frame) is one of its steps too.
+        let before = h.state().edits_recorded();
         settle(&mut h);
+        let made = (h.state().edits_recorded() - before) as usize;
+        if made > 0 {
+            round.depth += made;
+            round.redoable = 0;
+        }
         check(h.state(), "round end");
         let end = h.state().doc.clone();
         // Undo the round's steps (the history holds 200; a round makes at
