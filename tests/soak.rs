@@ -85,6 +85,16 @@ struct Round {
     redoable: usize,
 }
 
+impl Round {
+    /// `made` new undo steps: each can be undone, and they drop the redo.
+    fn recorded(&mut self, made: usize) {
+        if made > 0 {
+            self.depth += made;
+            self.redoable = 0;
+        }
+    }
+}
+
 /// One random action; returns its name.
 fn act(h: &mut Harness<'static, StudioApp>, rng: &mut StdRng, round: &mut Round) -> &'static str {
     let frames = h.state().doc.active_clip().map_or(1, |c| c.motion.frames());
@@ -251,13 +261,10 @@ fn random_actions_keep_the_studio_consistent_and_undo_returns_to_the_start() {
             let what = act(&mut h, &mut rng, &mut round);
             h.step();
             let made = (h.state().edits_recorded() - before) as usize;
-            if made > 0 {
-                if let Some(d) = restart {
-                    start = d;
-                }
-                round.depth += made;
-                round.redoable = 0;
+            if let (true, Some(d)) = (made > 0, restart) {
+                start = d;
             }
+            round.recorded(made);
             actions += 1;
             check(h.state(), what);
             states.push((what, h.state().doc.clone()));
@@ -266,11 +273,7 @@ fn random_actions_keep_the_studio_consistent_and_undo_returns_to_the_start() {
         // gesture closed on a later frame) is one of its steps too.
         let before = h.state().edits_recorded();
         settle(&mut h);
-        let made = (h.state().edits_recorded() - before) as usize;
-        if made > 0 {
-            round.depth += made;
-            round.redoable = 0;
-        }
+        round.recorded((h.state().edits_recorded() - before) as usize);
         check(h.state(), "round end");
         let end = h.state().doc.clone();
         // Undo the round's steps (the history holds 200; a round makes at
