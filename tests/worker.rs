@@ -170,3 +170,36 @@ fn a_span_solved_backwards_previews_forwards_in_time() {
     let cos = dp.normalize_or_zero().dot(dc.normalize_or_zero());
     assert!(cos > 0.7 && dp.length() > 50.0, "the preview travels {dp} against the keys' {dc}");
 }
+
+/// A re-navigation streams the walk as it converges, and a redrawn path on
+/// the same target starts from the walk it replaces (the shorter schedule).
+#[test]
+fn a_re_navigation_streams_its_walk_and_a_redrawn_path_starts_warm() {
+    use nemf::edit::renav::{RENAV_ITERS, RENAV_WARM_ITERS, RenavConfig};
+    let w = worker();
+    let prior = Prior::load_default().unwrap();
+    let clip = Arc::new(nemf::edit::sample::sample(&prior, 128, 30.0, 11).unwrap());
+    // A quarter circle as long as the clip's own walk: one window.
+    let fk = clip.fk();
+    let root = prior.meta.features.root;
+    let travel: f32 = (1..fk.frames()).map(|f| (fk.frame_positions(f)[root] - fk.frame_positions(f - 1)[root]).with_y(0.0).length()).sum();
+    let r = travel.max(50.0) / std::f32::consts::FRAC_PI_2;
+    let arc: Vec<[f32; 2]> = (0..=20).map(|i| i as f32 / 20.0 * std::f32::consts::FRAC_PI_2).map(|a| [r * (1.0 - a.cos()), r * a.sin()]).collect();
+    let solve = |path: Vec<[f32; 2]>| {
+        let id = w.submit("path", Job::Renavigate { reference: clip.clone(), path, cfg: RenavConfig::default(), map: None });
+        let ev = until(&w, |e| matches!(e, Event::Done { id: d, .. } | Event::Failed { id: d, .. } if *d == id));
+        assert!(ev.iter().any(|e| matches!(e, Event::Done { id: d, .. } if *d == id)), "{:?}", failures(&ev));
+        let previews = ev.iter().filter(|e| matches!(e, Event::Progress { motion: Some(m), .. } if m.frames() > 100)).count();
+        let iters = ev.iter().filter_map(|e| if let Event::Progress { stage, .. } = e { Some(stage.iters) } else { None }).max().unwrap_or(0);
+        (previews, iters)
+    };
+    let (previews, iters) = solve(arc.clone());
+    assert!(previews >= 2, "{previews} previews of the walk while it was solved");
+    assert_eq!(iters, RENAV_ITERS);
+    // The end of the path dragged aside.
+    let n = arc.len() as f32 - 1.0;
+    let dragged: Vec<[f32; 2]> =
+        arc.iter().enumerate().map(|(i, p)| [p[0] + 0.12 * r * (i as f32 / n).powi(2), p[1] - 0.08 * r * (i as f32 / n).powi(2)]).collect();
+    let (_, iters) = solve(dragged);
+    assert_eq!(iters, RENAV_WARM_ITERS, "the redrawn path re-solves warm");
+}

@@ -99,6 +99,16 @@ pub fn check_path(path: &[[f32; 2]]) -> Result<(), RenavError> {
 /// Iterations of a re-navigation (the studio, the CLI and `bench renav`).
 pub const RENAV_ITERS: usize = 140;
 
+/// Iterations from a warm start (the previous re-navigation of the same
+/// clip, where it fits the new path better than the steered start): a
+/// redrawn path differs from the one solved by the edit alone. On 4
+/// validation walks × 3 paths, each path's end then dragged aside by 15 % of
+/// its length (`tests/renav_warm.rs`), 80 from the warm start end at energy
+/// −0.228 and 1.57 cm from the path (max 1.95) against a fresh solve's
+/// −0.227 and 1.69 cm (max 2.13) in 140, in 0.6 of its time; 60 at −0.226
+/// and 1.66 cm, 40 at −0.225 and 1.80 cm.
+pub const RENAV_WARM_ITERS: usize = 80;
+
 /// Adam's schedule for re-navigation: lr 0.1, halved at 70 % and at 90 % of
 /// `iters`. From the steered start ([`steered`]), 140 iterations of it
 /// against the earlier 200 from z_g = 0 (halved at half and three
@@ -120,11 +130,33 @@ pub struct RenavConfig {
     /// Pin the stance foot and lift a dragged one in the result
     /// (`edit::footlock::clean`; the root path, and so `path_err`, untouched).
     pub foot_cleanup: bool,
+    /// The codes of the re-navigation this one replaces (one window): the
+    /// start where they fit the new path better than the steered start,
+    /// then [`RenavConfig::warm_iters`] iterations.
+    pub warm: Option<RenavCodes>,
+    pub warm_iters: usize,
+}
+
+/// The codes a one-window re-navigation ended at.
+#[derive(Clone, Debug)]
+pub struct RenavCodes {
+    pub z_l: Tensor,
+    pub z_g: Tensor,
 }
 
 impl Default for RenavConfig {
     fn default() -> Self {
-        RenavConfig { fps: 30.0, tto: tto_schedule(RENAV_ITERS), gamma: 0.1, lambda_sim: 0.5, lambda_traj: 1.0, lambda_angle: 1.0, foot_cleanup: true }
+        RenavConfig {
+            fps: 30.0,
+            tto: tto_schedule(RENAV_ITERS),
+            gamma: 0.1,
+            lambda_sim: 0.5,
+            lambda_traj: 1.0,
+            lambda_angle: 1.0,
+            foot_cleanup: true,
+            warm: None,
+            warm_iters: RENAV_WARM_ITERS,
+        }
     }
 }
 
@@ -136,6 +168,10 @@ pub struct Renav {
     pub path_err: f32,
     /// The energy became NaN/inf at this iteration: the result is the last good code's.
     pub non_finite_at: Option<usize>,
+    /// The codes of a one-window solve (the next edit's warm start).
+    pub codes: Option<RenavCodes>,
+    /// The solve started from [`RenavConfig::warm`].
+    pub warm_started: bool,
 }
 
 /// `n` points spaced evenly along the polyline by arc length.
@@ -245,10 +281,12 @@ fn long(
     let seg = length / (count as f32 - (count - 1) as f32 * frac);
     let step = seg * (1.0 - frac);
     let todo: Vec<usize> = (0..count).collect();
+    // A warm start holds one window's codes.
+    let cold = RenavConfig { warm: None, ..cfg.clone() };
     let solve = |i: usize, report: &mut dyn FnMut(&Progress)| {
         let sub = sub_path(path, i as f32 * step, i as f32 * step + seg);
         let mark = crate::edit::tto::WindowMark { index: i, count, first: i * (t - 1 - overlap), last: i * (t - 1 - overlap) + t - 1 };
-        renavigate_window(prior, reference, &sub, cfg, cancel, &mut |p| report(&crate::edit::chain::in_window(p, mark)))
+        renavigate_window(prior, reference, &sub, &cold, cancel, &mut |p| report(&crate::edit::chain::in_window(p, mark)))
     };
     let mut parts: Vec<Option<Renav>> = (0..count).map(|_| None).collect();
     for (i, r) in crate::parallel::run_pieces(&todo, cancel, on_progress, &solve) {
@@ -271,7 +309,7 @@ fn long(
         err += r.path_err / count as f32;
     }
     let non_finite_at = parts.iter().find_map(|r| r.non_finite_at);
-    Ok(Some(Renav { motion: out, energy, iters, path_err: err, non_finite_at }))
+    Ok(Some(Renav { motion: out, energy, iters, path_err: err, non_finite_at, codes: None, warm_started: false }))
 }
 
 /// Re-navigation within one model window.
@@ -288,11 +326,7 @@ fn renavigate_window(
         return Err(RenavError::NoPredictor);
     }
     let rate = prior.meta.fps;
-    let r30 = if (reference.fps - rate).abs() > 1e-3 { reference.resample(rate) } else { reference.clone() };
-    let t = r30.frames().min(prior.window());
-    if t < 4 {
-        return Err(RenavError::Prior(PriorError::Skeleton(format!("reference has {} frames; at least 4 are needed", r30.frames()))));
-    }
+    let (r30, t) = window_of(prior, reference)?;
     let length = path_length(path);
     if length <= 1e-6 {
         return Err(RenavError::ZeroLength);
@@ -359,23 +393,82 @@ fn renavigate_window(
             Term { name: "angle", weight: cfg.lambda_angle, value: angle },
         ])
     };
-    let stage = tto::Stage { name: "re-navigation", iters: cfg.tto.iters, answers: 1, total: cfg.tto.iters, ..Default::default() };
-    let r = tto::optimise(&zl0, &zg0, &cfg.tto, &energy, cancel, &mut tto::in_stage(stage, on_progress))?;
-    let frames = ((t - 1) as f32 / rate * cfg.fps + 1e-3).floor() as usize + 1;
-    let mut d = prior.decode(&r.z_l, &r.z_g, frames, cfg.fps)?.remove(0);
-    let origin = Vec3::new(start[0], 0.0, start[1]);
-    let mut err = 0f32;
-    for f in 0..d.frames {
-        d.root_pos[f] += origin;
-        let p = pts[((f as f32 / cfg.fps * rate).round() as usize).min(t - 1)];
-        err += glam::Vec2::new(d.root_pos[f].x - p[0], d.root_pos[f].z - p[1]).length();
-    }
-    let mut motion = d.to_motion(&r30.slice(0, 1), fcfg);
+    // The previous answer's codes, or its gait (z_l) turned along this path
+    // (the steered z_g), where either fits this path better than the steered
+    // start: a redrawn path, most of the walk solved already.
+    let warm = match &cfg.warm {
+        Some(w) if w.z_l.dims() == zl0.dims() && w.z_g.dims() == zg0.dims() => {
+            let e0 = tto::value(&energy, &zl0, &zg0)?;
+            let mut best: Option<(f32, RenavCodes)> = None;
+            for c in [w.clone(), RenavCodes { z_l: w.z_l.clone(), z_g: zg0.clone() }] {
+                let e = tto::value(&energy, &c.z_l, &c.z_g)?;
+                if e.is_finite() && e < e0 && best.as_ref().is_none_or(|b| e < b.0) {
+                    best = Some((e, c));
+                }
+            }
+            best.map(|b| b.1)
+        }
+        _ => None,
+    };
+    let warm_started = warm.is_some();
+    let (zl0, zg0, schedule) = match warm {
+        Some(w) => (w.z_l, w.z_g, warm_schedule(cfg.warm_iters.min(cfg.tto.iters))),
+        None => (zl0, zg0, cfg.tto.clone()),
+    };
+    let stage = tto::Stage { name: "re-navigation", iters: schedule.iters, answers: 1, total: schedule.iters, ..Default::default() };
+    let r = tto::optimise(&zl0, &zg0, &schedule, &energy, cancel, &mut tto::in_stage(stage, on_progress))?;
+    let (mut motion, path_err) = place(prior, &r30, &pts, start, &r.z_l, &r.z_g, cfg.fps)?;
     if cfg.foot_cleanup {
         let feet = crate::rig::feet::FootConfig::detect(&[reference], Vec3::Y);
         motion = crate::edit::footlock::clean(&motion, &feet, crate::motion::units::units_to_cm(reference), &Default::default(), &[]);
     }
-    Ok(Renav { motion, energy: r.loss, iters: r.iters, path_err: err / d.frames as f32, non_finite_at: r.outcome.non_finite_at() })
+    let codes = Some(RenavCodes { z_l: r.z_l.clone(), z_g: r.z_g.clone() });
+    Ok(Renav { motion, energy: r.loss, iters: r.iters, path_err, non_finite_at: r.outcome.non_finite_at(), codes, warm_started })
+}
+
+/// The schedule from a warm start: half [`tto_schedule`]'s step, halved at
+/// 70 % and 90 % (the codes are near the answer; a full step would first
+/// undo part of the walk already solved).
+pub fn warm_schedule(iters: usize) -> TtoConfig {
+    TtoConfig { lr: 0.05, ..tto_schedule(iters) }
+}
+
+/// The motion of one window's codes along `pts` (the path resampled to the
+/// window's frames, starting at `start`) at `fps`, on the reference's
+/// skeleton, and the mean floor distance of its root from the path.
+fn place(prior: &Prior, r30: &Motion, pts: &[[f32; 2]], start: [f32; 2], z_l: &Tensor, z_g: &Tensor, fps: f32) -> Result<(Motion, f32), RenavError> {
+    let rate = prior.meta.fps;
+    let t = pts.len();
+    let frames = ((t - 1) as f32 / rate * fps + 1e-3).floor() as usize + 1;
+    let mut d = prior.decode(z_l, z_g, frames, fps)?.remove(0);
+    let origin = Vec3::new(start[0], 0.0, start[1]);
+    let mut err = 0f32;
+    for f in 0..d.frames {
+        d.root_pos[f] += origin;
+        let p = pts[((f as f32 / fps * rate).round() as usize).min(t - 1)];
+        err += glam::Vec2::new(d.root_pos[f].x - p[0], d.root_pos[f].z - p[1]).length();
+    }
+    Ok((d.to_motion(&r30.slice(0, 1), &prior.meta.features), err / d.frames as f32))
+}
+
+/// The reference at the model's rate and the frames of it one window
+/// re-navigates (at least 4).
+fn window_of(prior: &Prior, reference: &Motion) -> Result<(Motion, usize), RenavError> {
+    let rate = prior.meta.fps;
+    let r30 = if (reference.fps - rate).abs() > 1e-3 { reference.resample(rate) } else { reference.clone() };
+    let t = r30.frames().min(prior.window());
+    if t < 4 {
+        return Err(RenavError::Prior(PriorError::Skeleton(format!("reference has {} frames; at least 4 are needed", r30.frames()))));
+    }
+    Ok((r30, t))
+}
+
+/// What a one-window re-navigation's codes look like along `path` at `fps`
+/// (no foot cleanup): the studio streams these while the solve runs.
+pub fn preview(prior: &Prior, reference: &Motion, path: &[[f32; 2]], codes: &RenavCodes, fps: f32) -> Result<Motion, RenavError> {
+    check_path(path)?;
+    let (r30, t) = window_of(prior, reference)?;
+    Ok(place(prior, &r30, &resample_path(path, t), path[0], &codes.z_l, &codes.z_g, fps)?.0)
 }
 
 /// The reference window turned to walk the drawn path: each frame's root

@@ -87,6 +87,39 @@ pub fn inbetween_main_first(
     Ok(r)
 }
 
+/// The streamed previews of a running one-window re-navigation of a clip on
+/// any mapped skeleton: each report's codes decoded along the path and
+/// carried onto the clip's own rig (no foot cleanup; the result has it).
+pub struct RenavPreview {
+    on_prior: Motion,
+    /// A foreign clip's rig, and the clip at the preview's rate (for the
+    /// joints without a role).
+    rig: Option<(crate::rig::Rig, Motion)>,
+    path: Vec<[f32; 2]>,
+    fps: f32,
+}
+
+impl RenavPreview {
+    pub fn new(prior: &Prior, clip: &Motion, map: Option<&MapFile>, path: &[[f32; 2]], fps: f32) -> Result<Self, RenavError> {
+        let (on_prior, rig) = onto_prior(prior, clip, map).map_err(PriorError::from)?;
+        let path = match &rig {
+            Some(rig) => foreign::path_onto_prior(rig, path),
+            None => path.to_vec(),
+        };
+        let rig = rig.map(|r| (r, clip.resample(fps)));
+        Ok(RenavPreview { on_prior, rig, path, fps })
+    }
+
+    /// The motion of `codes` (a report of the solve).
+    pub fn of(&self, prior: &Prior, codes: &super::renav::RenavCodes) -> Result<Motion, RenavError> {
+        let m = super::renav::preview(prior, &self.on_prior, &self.path, codes, self.fps)?;
+        Ok(match &self.rig {
+            Some((rig, base)) => rig.to_user(&m, base),
+            None => m,
+        })
+    }
+}
+
 /// Re-navigation of a clip on any mapped skeleton along `path` (the clip's
 /// units); the joints without a role keep the clip's own motion, their last
 /// frame held past the clip's end.

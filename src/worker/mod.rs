@@ -18,6 +18,7 @@ use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 
 use crate::edit::inbetween::InbetweenConfig;
+use crate::edit::renav::RenavConfig;
 use crate::model::checkpoint::WeightsError;
 use crate::model::prior::{Prior, PriorError};
 
@@ -126,7 +127,7 @@ fn run(load: Loader, rx: Receiver<Request>, tx: Sender<Event>, latest: Latest) {
     }
     // Windows of long in-betweens already solved: an edit re-solves only those it touches.
     let cache = Arc::new(Mutex::new(crate::edit::inbetween::WindowCache::default()));
-    let mut warm = WarmStarts::new();
+    let mut warm = WarmStarts::default();
     while let Ok(req) = rx.recv() {
         let current = latest.lock().unwrap_or_else(|e| e.into_inner()).get(&req.target).map(|(id, _)| *id);
         if current != Some(req.id) || req.cancel.load(Ordering::Relaxed) {
@@ -182,8 +183,20 @@ fn run(load: Loader, rx: Receiver<Request>, tx: Sender<Event>, latest: Latest) {
 const PREVIEW_INTERVAL: std::time::Duration = std::time::Duration::from_millis(40);
 
 /// Runs one job; `Ok(None)` when it was cancelled.
-/// The codes of each target's last in-between, the warm start of its next.
-type WarmStarts = std::collections::HashMap<String, crate::edit::inbetween::WarmStart>;
+/// The codes of each target's last in-between and last one-window
+/// re-navigation, the warm starts of its next.
+#[derive(Default)]
+struct WarmStarts {
+    inbetween: HashMap<String, crate::edit::inbetween::WarmStart>,
+    renav: HashMap<String, crate::edit::renav::RenavCodes>,
+}
+
+impl WarmStarts {
+    fn clear(&mut self) {
+        self.inbetween.clear();
+        self.renav.clear();
+    }
+}
 
 fn execute(
     p: &Prior,
@@ -267,7 +280,7 @@ fn execute(
             };
             // An edit re-solves from the codes of the result it changes
             // (where they fit the new keys better than a fresh start).
-            let cfg = &InbetweenConfig { cache: Some(cache.clone()), warm: cfg.warm.clone().or_else(|| warm.get(&target).cloned()), ..cfg.clone() };
+            let cfg = &InbetweenConfig { cache: Some(cache.clone()), warm: cfg.warm.clone().or_else(|| warm.inbetween.get(&target).cloned()), ..cfg.clone() };
             // The main answer is shown as soon as it is solved; its
             // alternatives follow in the same job.
             let mut main_done = |r: &crate::edit::inbetween::Inbetween| {
@@ -279,20 +292,40 @@ fn execute(
             if cancel.load(Ordering::Relaxed) {
                 return Ok(None);
             }
-            warm.insert(target.clone(), r.solutions[0].codes.clone());
+            warm.inbetween.insert(target.clone(), r.solutions[0].codes.clone());
             let loss = r.solutions[0].energy;
             let alternatives = (1..r.solutions.len()).map(|i| answer(&r, i)).collect();
             let note = non_finite_note(r.solutions[0].non_finite_at);
             Ok(Some(Output::Motion { motion: answer(&r, 0), loss, alternatives, note }))
         }
         Job::Renavigate { reference, path, cfg, map } => {
+            // The walk as it converges (a path of one window; a longer one
+            // solves its windows apart and shows the joined result).
+            let previews = crate::edit::tasks::RenavPreview::new(p, reference, map.as_ref(), path, cfg.fps).ok();
+            let mut last_preview: Option<std::time::Instant> = None;
             let mut on = |pr: &crate::edit::tto::Progress| {
-                let _ = tx.send(Event::Progress { id, target: target.clone(), iter: pr.iter, loss: pr.loss, stage: pr.stage, motion: None });
+                let due = last_preview.is_none_or(|t| t.elapsed() >= PREVIEW_INTERVAL) || pr.iter + 1 >= pr.stage.iters;
+                let motion = match &previews {
+                    Some(v) if due && pr.stage.window.is_none() => {
+                        last_preview = Some(std::time::Instant::now());
+                        let codes = crate::edit::renav::RenavCodes { z_l: pr.z_l.clone(), z_g: pr.z_g.clone() };
+                        v.of(p, &codes).ok().map(Arc::new)
+                    }
+                    _ => None,
+                };
+                let _ = tx.send(Event::Progress { id, target: target.clone(), iter: pr.iter, loss: pr.loss, stage: pr.stage, motion });
             };
+            // A redrawn path re-solves from the walk it replaces (where that
+            // fits the new path better than a fresh start).
+            let cfg = &RenavConfig { warm: cfg.warm.clone().or_else(|| warm.renav.get(&target).cloned()), ..cfg.clone() };
             let r = crate::edit::tasks::renavigate(p, reference, map.as_ref(), path, cfg, cancel, &mut on)?;
             if cancel.load(Ordering::Relaxed) {
                 return Ok(None);
             }
+            match &r.codes {
+                Some(c) => warm.renav.insert(target.clone(), c.clone()),
+                None => warm.renav.remove(&target),
+            };
             Ok(Some(Output::Motion { motion: r.motion, loss: r.energy, alternatives: Vec::new(), note: non_finite_note(r.non_finite_at) }))
         }
     }

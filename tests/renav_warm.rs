@@ -1,0 +1,143 @@
+//! A redrawn path re-navigates from the walk it replaces: the warm start
+//! is taken only where it fits the new path better than the steered start,
+//! and it ends as close to the path as a fresh solve in fewer iterations.
+
+use std::sync::atomic::AtomicBool;
+
+use nemf::edit::renav::{RENAV_ITERS, RENAV_WARM_ITERS, RenavConfig, renavigate};
+use nemf::model::prior::Prior;
+use nemf::motion::skeleton::Motion;
+
+/// The floor distance the clip's root covers over its first window.
+fn travel(p: &Prior, clip: &Motion) -> f32 {
+    let w = clip.fk();
+    let root = p.meta.features.root;
+    let n = w.frames().min(p.window());
+    (1..n)
+        .map(|f| {
+            let (a, b) = (w.frame_positions(f - 1)[root], w.frame_positions(f)[root]);
+            glam::Vec2::new(b.x - a.x, b.z - a.z).length()
+        })
+        .sum::<f32>()
+        .max(50.0 / p.meta.cm_per_unit)
+}
+
+/// A path of `length` from the origin: a quarter circle, an S or a straight
+/// diagonal.
+fn path(shape: &str, length: f32) -> Vec<[f32; 2]> {
+    let n = 40;
+    match shape {
+        "arc" => {
+            let r = length / std::f32::consts::FRAC_PI_2;
+            (0..=n).map(|i| i as f32 / n as f32 * std::f32::consts::FRAC_PI_2).map(|a| [r * (1.0 - a.cos()), r * a.sin()]).collect()
+        }
+        "s" => (0..=n).map(|i| i as f32 / n as f32).map(|u| [0.12 * length * (u * std::f32::consts::TAU).sin(), 0.95 * length * u]).collect(),
+        _ => (0..=n).map(|i| i as f32 / n as f32 * length * std::f32::consts::FRAC_1_SQRT_2).map(|d| [d, d]).collect(),
+    }
+}
+
+/// `p` with its end dragged sideways by `amount` of its length, the drag
+/// fading in along the path (as a stroke redrawn over its second half).
+fn dragged(p: &[[f32; 2]], amount: f32) -> Vec<[f32; 2]> {
+    let (a, b) = (p[0], p[p.len() - 1]);
+    let (dx, dz) = (b[0] - a[0], b[1] - a[1]);
+    let len = (dx * dx + dz * dz).sqrt().max(1e-6);
+    let side = [-dz / len * amount * len, dx / len * amount * len];
+    let n = (p.len() - 1) as f32;
+    p.iter()
+        .enumerate()
+        .map(|(i, q)| {
+            let w = (i as f32 / n).powi(2);
+            [q[0] + w * side[0], q[1] + w * side[1]]
+        })
+        .collect()
+}
+
+fn cm(p: &Prior, units: f32) -> f32 {
+    units * p.meta.cm_per_unit
+}
+
+#[test]
+fn a_redrawn_path_re_solves_from_the_walk_it_replaces() {
+    let p = Prior::load_default().unwrap();
+    let clip = nemf::edit::sample::sample(&p, 128, 30.0, 11).unwrap();
+    let arc = path("arc", travel(&p, &clip));
+    let cancel = AtomicBool::new(false);
+    let cold = RenavConfig::default();
+    let first = renavigate(&p, &clip, &arc, &cold, &cancel, &mut |_| {}).unwrap();
+    let codes = first.codes.clone().expect("one window keeps its codes");
+    assert!(!first.warm_started);
+    // The user drags the end of the path aside.
+    let edit = dragged(&arc, 0.15);
+    let fresh = renavigate(&p, &clip, &edit, &cold, &cancel, &mut |_| {}).unwrap();
+    let warm = renavigate(&p, &clip, &edit, &RenavConfig { warm: Some(codes.clone()), ..cold.clone() }, &cancel, &mut |_| {}).unwrap();
+    assert!(warm.warm_started, "the previous walk fits the dragged path better than the steered start");
+    assert_eq!((warm.iters, fresh.iters), (RENAV_WARM_ITERS, RENAV_ITERS));
+    let (w, f) = (cm(&p, warm.path_err), cm(&p, fresh.path_err));
+    assert!(w <= 1.25 * f + 0.5, "warm start {w:.2} cm off the path against a fresh solve's {f:.2}");
+    assert!(warm.energy <= fresh.energy + 0.01, "warm energy {} against fresh {}", warm.energy, fresh.energy);
+    // Codes far from any walk fit worse than the steered start, alone or
+    // with the steered z_g: not taken.
+    let (zl, zg) = (codes.z_l.ones_like().unwrap() * 3.0, codes.z_g.ones_like().unwrap() * 3.0);
+    let junk = nemf::edit::renav::RenavCodes { z_l: zl.unwrap(), z_g: zg.unwrap() };
+    let not_taken = renavigate(&p, &clip, &edit, &RenavConfig { warm: Some(junk), ..cold }, &cancel, &mut |_| {}).unwrap();
+    assert!(!not_taken.warm_started && not_taken.iters == RENAV_ITERS);
+}
+
+/// The warm start on validation walks, each along 3 paths, each path's end
+/// then dragged aside by 15 % of its length: fresh 140 iterations against
+/// warm starts of N. The first 4 walks chose [`RENAV_WARM_ITERS`]; the
+/// others check it (`cargo test --release --test renav_warm -- --ignored
+/// --nocapture`, with `data/val` made).
+#[test]
+#[ignore]
+fn warm_start_on_validation_walks() {
+    let p = Prior::load_default().unwrap();
+    measure(&p, "chosen on", &["walk_active_013", "walk_elderly_005", "walk_masculine_025", "walk_normal_001"]);
+    measure(&p, "checked on", &["walk_exhausted_007", "walk_feminine_009", "walk_normal_003", "walk_youthful_011"]);
+}
+
+fn measure(p: &Prior, label: &str, names: &[&str]) {
+    let cancel = AtomicBool::new(false);
+    let lens = [40usize, 60, 80];
+    let (mut fresh_sum, mut warm_sum) = ((0f32, 0f32, 0f32, 0f32), vec![(0f32, 0f32, 0f32, 0f32); lens.len()]);
+    let mut n = 0;
+    for name in names {
+        let file = std::path::PathBuf::from(format!("data/val/dataset-2_{name}.bvh"));
+        let Ok(clip) = nemf::motion::bvh::load(&file) else {
+            eprintln!("{} not present: skipped", file.display());
+            continue;
+        };
+        for shape in ["arc", "s", "diag"] {
+            let before = path(shape, travel(p, &clip));
+            let first = renavigate(p, &clip, &before, &RenavConfig::default(), &cancel, &mut |_| {}).unwrap();
+            let edit = dragged(&before, 0.15);
+            let t = std::time::Instant::now();
+            let fresh = renavigate(p, &clip, &edit, &RenavConfig::default(), &cancel, &mut |_| {}).unwrap();
+            let fresh_ms = t.elapsed().as_secs_f32() * 1e3;
+            let mut row = format!("{name} {shape}: fresh {:.3} {:.2} cm {fresh_ms:.0} ms", fresh.energy, cm(p, fresh.path_err));
+            for (k, &iters) in lens.iter().enumerate() {
+                let cfg = RenavConfig { warm: first.codes.clone(), warm_iters: iters, ..RenavConfig::default() };
+                let t = std::time::Instant::now();
+                let w = renavigate(p, &clip, &edit, &cfg, &cancel, &mut |_| {}).unwrap();
+                let ms = t.elapsed().as_secs_f32() * 1e3;
+                row.push_str(&format!(" | warm {iters}{} {:.3} {:.2} cm {ms:.0} ms", if w.warm_started { "" } else { " (cold)" }, w.energy, cm(p, w.path_err)));
+                let s = &mut warm_sum[k];
+                *s = (s.0 + w.energy, s.1 + cm(p, w.path_err), s.2.max(cm(p, w.path_err)), s.3 + ms);
+            }
+            let f = &mut fresh_sum;
+            *f = (f.0 + fresh.energy, f.1 + cm(p, fresh.path_err), f.2.max(cm(p, fresh.path_err)), f.3 + fresh_ms);
+            n += 1;
+            eprintln!("{row}");
+        }
+    }
+    if n == 0 {
+        return;
+    }
+    let k = n as f32;
+    let f = fresh_sum;
+    eprintln!("{label}: fresh {RENAV_ITERS}: energy {:.3}, path error {:.2} cm (max {:.2}), {:.0} ms", f.0 / k, f.1 / k, f.2, f.3 / k);
+    for (i, s) in warm_sum.iter().enumerate() {
+        eprintln!("{label}: warm {}: energy {:.3}, path error {:.2} cm (max {:.2}), {:.0} ms", lens[i], s.0 / k, s.1 / k, s.2, s.3 / k);
+    }
+}
