@@ -303,16 +303,22 @@ fn execute(
             // solves its windows apart and shows the joined result).
             let previews = crate::edit::tasks::RenavPreview::new(p, reference, map.as_ref(), path, cfg.fps).ok();
             let mut last_preview: Option<std::time::Instant> = None;
+            // The latest codes reported: a job replaced while the path is
+            // still being drawn hands them on to the next one.
+            let mut reached: Option<crate::edit::renav::RenavCodes> = None;
             let mut on = |pr: &crate::edit::tto::Progress| {
+                let codes = pr.stage.window.is_none().then(|| crate::edit::renav::RenavCodes { z_l: pr.z_l.clone(), z_g: pr.z_g.clone() });
                 let due = last_preview.is_none_or(|t| t.elapsed() >= PREVIEW_INTERVAL) || pr.iter + 1 >= pr.stage.iters;
-                let motion = match &previews {
-                    Some(v) if due && pr.stage.window.is_none() => {
+                let motion = match (&previews, &codes) {
+                    (Some(v), Some(c)) if due => {
                         last_preview = Some(std::time::Instant::now());
-                        let codes = crate::edit::renav::RenavCodes { z_l: pr.z_l.clone(), z_g: pr.z_g.clone() };
-                        v.of(p, &codes).ok().map(Arc::new)
+                        v.of(p, c).ok().map(Arc::new)
                     }
                     _ => None,
                 };
+                if codes.is_some() {
+                    reached = codes;
+                }
                 let _ = tx.send(Event::Progress { id, target: target.clone(), iter: pr.iter, loss: pr.loss, stage: pr.stage, motion });
             };
             // A redrawn path re-solves from the walk it replaces (where that
@@ -320,6 +326,9 @@ fn execute(
             let cfg = &RenavConfig { warm: cfg.warm.clone().or_else(|| warm.renav.get(&target).cloned()), ..cfg.clone() };
             let r = crate::edit::tasks::renavigate(p, reference, map.as_ref(), path, cfg, cancel, &mut on)?;
             if cancel.load(Ordering::Relaxed) {
+                if let Some(c) = reached {
+                    warm.renav.insert(target.clone(), c);
+                }
                 return Ok(None);
             }
             match &r.codes {
