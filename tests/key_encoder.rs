@@ -140,7 +140,7 @@ fn training_keys_include_root_only_keys_marked_as_the_solve_marks_them() {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
     let (mut root_only, mut partial) = (0, 0);
     for _ in 0..3000 {
-        let p = nemf::model::train::draw_pattern(128, 22, 1, &mut rng);
+        let p = nemf::model::train::draw_pattern(128, 22, 1, false, &mut rng);
         let frames = p.frames();
         assert!(frames.windows(2).all(|w| w[0] < w[1]) && *frames.last().unwrap() < p.len && p.len <= 128, "{frames:?}");
         for (_, joints, orient) in &p.keys {
@@ -153,4 +153,28 @@ fn training_keys_include_root_only_keys_marked_as_the_solve_marks_them() {
         }
     }
     assert!(partial > 100 && root_only * 5 > partial && root_only * 2 < partial, "{root_only} root-only of {partial} partial keys");
+}
+
+/// `keys_short_gaps` draws short gaps as often as long ones on a log scale:
+/// regular keys 5–15 frames apart become about as common as 40–120 apart.
+#[test]
+fn short_gap_training_draws_favour_short_gaps() {
+    use rand::SeedableRng;
+    let share = |short: bool| {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let (mut few, mut all) = (0usize, 0usize);
+        for _ in 0..4000 {
+            let p = nemf::model::train::draw_pattern(128, 22, 1, short, &mut rng);
+            let f = p.frames();
+            // The regular patterns: all gaps equal.
+            let gaps: Vec<usize> = f.windows(2).map(|w| w[1] - w[0]).collect();
+            if gaps.len() >= 1 && gaps.iter().all(|&g| g == gaps[0]) && gaps[0] >= 5 {
+                all += 1;
+                few += usize::from(gaps[0] <= 15);
+            }
+        }
+        few as f64 / all.max(1) as f64
+    };
+    let (uniform, log) = (share(false), share(true));
+    assert!(uniform < 0.15 && log > 0.25, "gaps of 5–15 frames: {uniform:.2} of regular patterns uniformly, {log:.2} log-uniformly");
 }

@@ -49,14 +49,23 @@ impl Pattern {
 
 /// Keys inside the first `avail` (≥ 2) frames of a window; `root` is the
 /// root joint (a key on it keys the root orientation, as in the solve).
-pub fn draw_pattern(avail: usize, joints: usize, root: usize, rng: &mut impl Rng) -> Pattern {
+/// `short`: gaps drawn log-uniformly (see `TrainConfig::keys_short_gaps`).
+pub fn draw_pattern(avail: usize, joints: usize, root: usize, short: bool, rng: &mut impl Rng) -> Pattern {
     let avail = avail.max(2);
+    let draw_gap = |lo: usize, hi: usize, rng: &mut dyn rand::RngCore| -> usize {
+        if short && hi > lo {
+            let (a, b) = ((lo as f64).ln(), (hi as f64 + 1.0).ln());
+            ((rng.gen_range(a..b)).exp() as usize).clamp(lo, hi)
+        } else {
+            rng.gen_range(lo..=hi)
+        }
+    };
     let full = |f: usize| (f, None, true);
     let kind = rng.gen_range(0..10);
     let mut keys: Vec<(usize, Option<Vec<usize>>, bool)> = if kind < 5 || avail < 12 {
         // Regular keys `gap` apart.
         let gmax = (avail - 1).min(120);
-        let gap = rng.gen_range(gmax.min(5)..=gmax);
+        let gap = draw_gap(gmax.min(5), gmax, rng);
         let n = rng.gen_range(1..=((avail - 1) / gap).max(1));
         (0..=n).map(|i| full(i * gap)).collect()
     } else if kind < 7 {
@@ -78,7 +87,7 @@ pub fn draw_pattern(avail: usize, joints: usize, root: usize, rng: &mut impl Rng
         if gmax < 5 {
             vec![full(0), full(avail - 1)]
         } else {
-            let gap = rng.gen_range(5..=gmax);
+            let gap = draw_gap(5, gmax, rng);
             (0..c0).chain(c0 + gap..c0 + gap + c1).map(full).collect()
         }
     };
@@ -111,6 +120,8 @@ struct KeyData<'a> {
     clips: Vec<Motion>,
     /// (clip, first frame) of every window.
     windows: Vec<(usize, usize)>,
+    /// Draw gaps log-uniformly (training only).
+    short_gaps: bool,
 }
 
 impl KeyData<'_> {
@@ -120,7 +131,7 @@ impl KeyData<'_> {
         let t = self.prior.window();
         let fcfg = &self.prior.meta.features;
         let avail = (m.frames() - s).min(t);
-        let pattern = draw_pattern(avail, m.joints(), fcfg.root, rng);
+        let pattern = draw_pattern(avail, m.joints(), fcfg.root, self.short_gaps, rng);
         let seg = m.slice(s, s + pattern.len);
         let slerp_m = crate::motion::interp::slerp_keys(&seg, &pattern.frames());
         let (gt, _) = dataset::window(&seg, 0, pattern.len, t, fcfg);
@@ -359,8 +370,8 @@ pub fn train_keys(args: TrainArgs) -> Result<(), TrainError> {
     let kin = Kinematics::new(&prior.meta.skeleton, &prior.meta.features, prior.meta.cm_per_unit)?;
     eprintln!("training the key encoder on {} windows of {} clips, validating on {} windows of {} clips", train_w.len(), tr.len(), val_w.len(), va.len());
     let keys = Keys {
-        data: KeyData { prior: &prior, clips: tr, windows: train_w },
-        val: KeyData { prior: &prior, clips: va, windows: val_w },
+        data: KeyData { prior: &prior, clips: tr, windows: train_w, short_gaps: cfg.keys_short_gaps },
+        val: KeyData { prior: &prior, clips: va, windows: val_w, short_gaps: false },
         enc,
         kin,
         frames_per_window: cfg.frames_per_window,

@@ -115,6 +115,10 @@ pub struct TrainConfig {
     /// Key encoder only: a fresh run starts from the prior's VAE encoders
     /// even when a key encoder is shipped beside the prior.
     pub keys_from_vae: bool,
+    /// Key encoder only: draw the gaps of regular keys and clip contexts
+    /// log-uniformly over 5–120 frames (short gaps as often as long ones on
+    /// a log scale) instead of uniformly; validation keeps the uniform draw.
+    pub keys_short_gaps: bool,
 }
 
 impl Default for TrainConfig {
@@ -142,6 +146,7 @@ impl Default for TrainConfig {
             reversed: false,
             keys_prior: None,
             keys_from_vae: false,
+            keys_short_gaps: false,
         }
     }
 }
