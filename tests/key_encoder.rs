@@ -168,7 +168,7 @@ fn short_gap_training_draws_favour_short_gaps() {
             let f = p.frames();
             // The regular patterns: all gaps equal.
             let gaps: Vec<usize> = f.windows(2).map(|w| w[1] - w[0]).collect();
-            if gaps.len() >= 1 && gaps.iter().all(|&g| g == gaps[0]) && gaps[0] >= 5 {
+            if !gaps.is_empty() && gaps.iter().all(|&g| g == gaps[0]) && gaps[0] >= 5 {
                 all += 1;
                 few += usize::from(gaps[0] <= 15);
             }
