@@ -235,3 +235,18 @@ fn keys_reduces_a_clip_and_refuses_bad_requests_by_name() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("one.bvh:0:") && err.contains("1 frame"), "{err}");
 }
+
+/// `bench renav --json`: the fresh solve and the redrawn path's warm
+/// re-solve (the shorter schedule), both near their paths.
+#[test]
+fn bench_renav_reports_the_redrawn_paths_warm_re_solve() {
+    let out = nemf(&["bench", "renav", "--json"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["stages"][0]["iterations"], nemf::edit::renav::RENAV_ITERS);
+    assert_eq!(v["edit_iterations"], nemf::edit::renav::RENAV_WARM_ITERS, "{v}");
+    for k in ["converged_ms", "edit_converged_ms", "path_err_cm", "edit_path_err_cm"] {
+        assert!(v[k].as_f64().is_some_and(|x| x.is_finite() && x > 0.0), "{k}: {v}");
+    }
+    assert!(v["path_err_cm"].as_f64().unwrap() < 3.0 && v["edit_path_err_cm"].as_f64().unwrap() < 3.0, "{v}");
+}

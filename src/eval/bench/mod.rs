@@ -334,6 +334,11 @@ pub struct RenavBench {
     pub stages: Vec<StageTime>,
     /// Mean floor distance of the result's root path to the drawn path (cm).
     pub path_err_cm: f64,
+    /// The path redrawn (its end dragged aside by 15 % of its length): the
+    /// re-solve from the walk it replaces, as the studio runs it.
+    pub edit_converged_ms: f64,
+    pub edit_iterations: usize,
+    pub edit_path_err_cm: f64,
 }
 
 /// Re-navigation of a 128-frame clip sampled from the prior along a quarter
@@ -358,12 +363,30 @@ pub fn renav(prior: &crate::model::prior::Prior) -> Result<RenavBench, crate::ed
     let first = clock.first_report_ms();
     let (total, stages) = clock.finish();
     let first = first.unwrap_or(total);
+    // The end of the path dragged aside, the drag fading in along it.
+    let (a, b) = (path[0], path[path.len() - 1]);
+    let (dx, dz) = (b[0] - a[0], b[1] - a[1]);
+    let n = (path.len() - 1) as f32;
+    let redrawn: Vec<[f32; 2]> = path
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let w = 0.15 * (i as f32 / n).powi(2);
+            [p[0] - w * dz, p[1] + w * dx]
+        })
+        .collect();
+    let warm = RenavConfig { warm: out.codes.clone(), ..cfg };
+    let t = Instant::now();
+    let edit = renavigate(prior, &clip, &redrawn, &warm, &cancel, &mut |_| {})?;
     Ok(RenavBench {
         simd: crate::model::kernels::simd::level(),
         first_result_ms: first,
         converged_ms: total,
         stages,
         path_err_cm: (out.path_err * prior.meta.cm_per_unit) as f64,
+        edit_converged_ms: t.elapsed().as_secs_f64() * 1e3,
+        edit_iterations: edit.iters,
+        edit_path_err_cm: (edit.path_err * prior.meta.cm_per_unit) as f64,
     })
 }
 
