@@ -65,13 +65,13 @@ fn a_redrawn_path_re_solves_from_the_walk_it_replaces() {
     let cancel = AtomicBool::new(false);
     let cold = RenavConfig::default();
     let first = renavigate(&p, &clip, &arc, &cold, &cancel, &mut |_| {}).unwrap();
-    let codes = first.codes.clone().expect("one window keeps its codes");
-    assert!(!first.warm_started);
+    let codes = first.codes[0].clone();
+    assert_eq!((first.codes.len(), first.warm_started), (1, 0));
     // The user drags the end of the path aside.
     let edit = dragged(&arc, 0.15);
     let fresh = renavigate(&p, &clip, &edit, &cold, &cancel, &mut |_| {}).unwrap();
-    let warm = renavigate(&p, &clip, &edit, &RenavConfig { warm: Some(codes.clone()), ..cold.clone() }, &cancel, &mut |_| {}).unwrap();
-    assert!(warm.warm_started, "the previous walk fits the dragged path better than the steered start");
+    let warm = renavigate(&p, &clip, &edit, &RenavConfig { warm: vec![codes.clone()], ..cold.clone() }, &cancel, &mut |_| {}).unwrap();
+    assert_eq!(warm.warm_started, 1, "the previous walk fits the dragged path better than the steered start");
     assert_eq!((warm.iters, fresh.iters), (RENAV_WARM_ITERS, RENAV_ITERS));
     let (w, f) = (cm(&p, warm.path_err), cm(&p, fresh.path_err));
     assert!(w <= 1.25 * f + 0.5, "warm start {w:.2} cm off the path against a fresh solve's {f:.2}");
@@ -80,8 +80,30 @@ fn a_redrawn_path_re_solves_from_the_walk_it_replaces() {
     // with the steered z_g: not taken.
     let (zl, zg) = (codes.z_l.ones_like().unwrap() * 3.0, codes.z_g.ones_like().unwrap() * 3.0);
     let junk = nemf::edit::renav::RenavCodes { z_l: zl.unwrap(), z_g: zg.unwrap() };
-    let not_taken = renavigate(&p, &clip, &edit, &RenavConfig { warm: Some(junk), ..cold }, &cancel, &mut |_| {}).unwrap();
-    assert!(!not_taken.warm_started && not_taken.iters == RENAV_ITERS);
+    let not_taken = renavigate(&p, &clip, &edit, &RenavConfig { warm: vec![junk], ..cold }, &cancel, &mut |_| {}).unwrap();
+    assert!(not_taken.warm_started == 0 && not_taken.iters == RENAV_ITERS);
+}
+
+/// A path longer than a window keeps each window's codes, and a redrawn one
+/// re-solves each window from its own.
+#[test]
+fn a_long_redrawn_path_re_solves_each_window_warm() {
+    let p = Prior::load_default().unwrap();
+    let clip = nemf::edit::sample::sample(&p, 128, 30.0, 11).unwrap();
+    let long = path("diag", 2.2 * travel(&p, &clip));
+    let cancel = AtomicBool::new(false);
+    let first = renavigate(&p, &clip, &long, &RenavConfig::default(), &cancel, &mut |_| {}).unwrap();
+    let windows = first.codes.len();
+    assert!(windows >= 2 && first.iters == windows * RENAV_ITERS, "{windows} windows, {} iterations", first.iters);
+    let edit = dragged(&long, 0.1);
+    let warm = RenavConfig { warm: first.codes.clone(), ..RenavConfig::default() };
+    let again = renavigate(&p, &clip, &edit, &warm, &cancel, &mut |_| {}).unwrap();
+    assert_eq!(again.codes.len(), windows);
+    assert!(again.warm_started >= 1 && again.iters < windows * RENAV_ITERS, "{} of {windows} windows warm, {} iterations", again.warm_started, again.iters);
+    let fresh = renavigate(&p, &clip, &edit, &RenavConfig::default(), &cancel, &mut |_| {}).unwrap();
+    let (w, f) = (cm(&p, again.path_err), cm(&p, fresh.path_err));
+    eprintln!("{windows} windows: warm {} iterations, {w:.2} cm; fresh {} iterations, {f:.2} cm", again.iters, fresh.iters);
+    assert!(w <= 1.25 * f + 0.5, "warm windows {w:.2} cm off the path against fresh {f:.2}");
 }
 
 /// The warm start on validation walks, each along 3 paths, each path's end
@@ -121,7 +143,12 @@ fn measure(p: &Prior, label: &str, names: &[&str]) {
                 let t = std::time::Instant::now();
                 let w = renavigate(p, &clip, &edit, &cfg, &cancel, &mut |_| {}).unwrap();
                 let ms = t.elapsed().as_secs_f32() * 1e3;
-                row.push_str(&format!(" | warm {iters}{} {:.3} {:.2} cm {ms:.0} ms", if w.warm_started { "" } else { " (cold)" }, w.energy, cm(p, w.path_err)));
+                row.push_str(&format!(
+                    " | warm {iters}{} {:.3} {:.2} cm {ms:.0} ms",
+                    if w.warm_started > 0 { "" } else { " (cold)" },
+                    w.energy,
+                    cm(p, w.path_err)
+                ));
                 let s = &mut warm_sum[k];
                 *s = (s.0 + w.energy, s.1 + cm(p, w.path_err), s.2.max(cm(p, w.path_err)), s.3 + ms);
             }

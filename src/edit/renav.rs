@@ -130,14 +130,14 @@ pub struct RenavConfig {
     /// Pin the stance foot and lift a dragged one in the result
     /// (`edit::footlock::clean`; the root path, and so `path_err`, untouched).
     pub foot_cleanup: bool,
-    /// The codes of the re-navigation this one replaces (one window): the
-    /// start where they fit the new path better than the steered start,
-    /// then [`RenavConfig::warm_iters`] iterations.
-    pub warm: Option<RenavCodes>,
+    /// The codes of the re-navigation this one replaces, one per window:
+    /// each window's start where they fit its stretch of the new path better
+    /// than the steered start, then [`RenavConfig::warm_iters`] iterations.
+    pub warm: Vec<RenavCodes>,
     pub warm_iters: usize,
 }
 
-/// The codes a one-window re-navigation ended at.
+/// The codes one window of a re-navigation ended at.
 #[derive(Clone, Debug)]
 pub struct RenavCodes {
     pub z_l: Tensor,
@@ -154,7 +154,7 @@ impl Default for RenavConfig {
             lambda_traj: 1.0,
             lambda_angle: 1.0,
             foot_cleanup: true,
-            warm: None,
+            warm: Vec::new(),
             warm_iters: RENAV_WARM_ITERS,
         }
     }
@@ -168,10 +168,10 @@ pub struct Renav {
     pub path_err: f32,
     /// The energy became NaN/inf at this iteration: the result is the last good code's.
     pub non_finite_at: Option<usize>,
-    /// The codes of a one-window solve (the next edit's warm start).
-    pub codes: Option<RenavCodes>,
-    /// The solve started from [`RenavConfig::warm`].
-    pub warm_started: bool,
+    /// Each window's codes, in path order (the next edit's warm start).
+    pub codes: Vec<RenavCodes>,
+    /// Windows that started from [`RenavConfig::warm`].
+    pub warm_started: usize,
 }
 
 /// `n` points spaced evenly along the polyline by arc length.
@@ -281,12 +281,12 @@ fn long(
     let seg = length / (count as f32 - (count - 1) as f32 * frac);
     let step = seg * (1.0 - frac);
     let todo: Vec<usize> = (0..count).collect();
-    // A warm start holds one window's codes.
-    let cold = RenavConfig { warm: None, ..cfg.clone() };
     let solve = |i: usize, report: &mut dyn FnMut(&Progress)| {
         let sub = sub_path(path, i as f32 * step, i as f32 * step + seg);
         let mark = crate::edit::tto::WindowMark { index: i, count, first: i * (t - 1 - overlap), last: i * (t - 1 - overlap) + t - 1 };
-        renavigate_window(prior, reference, &sub, &cold, cancel, &mut |p| report(&crate::edit::chain::in_window(p, mark)))
+        // Each window from its own earlier codes (where they still fit).
+        let cfg = RenavConfig { warm: cfg.warm.get(i).cloned().into_iter().collect(), ..cfg.clone() };
+        renavigate_window(prior, reference, &sub, &cfg, cancel, &mut |p| report(&crate::edit::chain::in_window(p, mark)))
     };
     let mut parts: Vec<Option<Renav>> = (0..count).map(|_| None).collect();
     for (i, r) in crate::parallel::run_pieces(&todo, cancel, on_progress, &solve) {
@@ -309,7 +309,9 @@ fn long(
         err += r.path_err / count as f32;
     }
     let non_finite_at = parts.iter().find_map(|r| r.non_finite_at);
-    Ok(Some(Renav { motion: out, energy, iters, path_err: err, non_finite_at, codes: None, warm_started: false }))
+    let codes = parts.iter().flat_map(|r| r.codes.iter().cloned()).collect();
+    let warm_started = parts.iter().map(|r| r.warm_started).sum();
+    Ok(Some(Renav { motion: out, energy, iters, path_err: err, non_finite_at, codes, warm_started }))
 }
 
 /// Re-navigation within one model window.
@@ -396,7 +398,7 @@ fn renavigate_window(
     // The previous answer's codes, or its gait (z_l) turned along this path
     // (the steered z_g), where either fits this path better than the steered
     // start: a redrawn path, most of the walk solved already.
-    let warm = match &cfg.warm {
+    let warm = match cfg.warm.first() {
         Some(w) if w.z_l.dims() == zl0.dims() && w.z_g.dims() == zg0.dims() => {
             let e0 = tto::value(&energy, &zl0, &zg0)?;
             let mut best: Option<(f32, RenavCodes)> = None;
@@ -410,7 +412,7 @@ fn renavigate_window(
         }
         _ => None,
     };
-    let warm_started = warm.is_some();
+    let warm_started = usize::from(warm.is_some());
     let (zl0, zg0, schedule) = match warm {
         Some(w) => (w.z_l, w.z_g, warm_schedule(cfg.warm_iters.min(cfg.tto.iters))),
         None => (zl0, zg0, cfg.tto.clone()),
@@ -422,7 +424,7 @@ fn renavigate_window(
         let feet = crate::rig::feet::FootConfig::detect(&[reference], Vec3::Y);
         motion = crate::edit::footlock::clean(&motion, &feet, crate::motion::units::units_to_cm(reference), &Default::default(), &[]);
     }
-    let codes = Some(RenavCodes { z_l: r.z_l.clone(), z_g: r.z_g.clone() });
+    let codes = vec![RenavCodes { z_l: r.z_l.clone(), z_g: r.z_g.clone() }];
     Ok(Renav { motion, energy: r.loss, iters: r.iters, path_err, non_finite_at: r.outcome.non_finite_at(), codes, warm_started })
 }
 

@@ -183,12 +183,12 @@ fn run(load: Loader, rx: Receiver<Request>, tx: Sender<Event>, latest: Latest) {
 const PREVIEW_INTERVAL: std::time::Duration = std::time::Duration::from_millis(40);
 
 /// Runs one job; `Ok(None)` when it was cancelled.
-/// The codes of each target's last in-between and last one-window
-/// re-navigation, the warm starts of its next.
+/// The codes of each target's last in-between and last re-navigation (per
+/// window), the warm starts of its next.
 #[derive(Default)]
 struct WarmStarts {
     inbetween: HashMap<String, crate::edit::inbetween::WarmStart>,
-    renav: HashMap<String, crate::edit::renav::RenavCodes>,
+    renav: HashMap<String, Vec<crate::edit::renav::RenavCodes>>,
 }
 
 impl WarmStarts {
@@ -323,18 +323,16 @@ fn execute(
             };
             // A redrawn path re-solves from the walk it replaces (where that
             // fits the new path better than a fresh start).
-            let cfg = &RenavConfig { warm: cfg.warm.clone().or_else(|| warm.renav.get(&target).cloned()), ..cfg.clone() };
+            let earlier = if cfg.warm.is_empty() { warm.renav.get(&target).cloned().unwrap_or_default() } else { cfg.warm.clone() };
+            let cfg = &RenavConfig { warm: earlier, ..cfg.clone() };
             let r = crate::edit::tasks::renavigate(p, reference, map.as_ref(), path, cfg, cancel, &mut on)?;
             if cancel.load(Ordering::Relaxed) {
                 if let Some(c) = reached {
-                    warm.renav.insert(target.clone(), c);
+                    warm.renav.insert(target.clone(), vec![c]);
                 }
                 return Ok(None);
             }
-            match &r.codes {
-                Some(c) => warm.renav.insert(target.clone(), c.clone()),
-                None => warm.renav.remove(&target),
-            };
+            warm.renav.insert(target.clone(), r.codes.clone());
             Ok(Some(Output::Motion { motion: r.motion, loss: r.energy, alternatives: Vec::new(), note: non_finite_note(r.non_finite_at) }))
         }
     }
