@@ -4,22 +4,14 @@
 
 use std::sync::atomic::AtomicBool;
 
-use nemf::edit::renav::{RENAV_ITERS, RENAV_WARM_ITERS, RenavConfig, renavigate};
+use nemf::edit::renav::{RENAV_ITERS, RENAV_WARM_ITERS, RenavConfig, drag_end, renavigate};
 use nemf::model::prior::Prior;
 use nemf::motion::skeleton::Motion;
 
-/// The floor distance the clip's root covers over its first window.
+/// The floor distance the clip's root covers over its first window (at
+/// least 50 cm).
 fn travel(p: &Prior, clip: &Motion) -> f32 {
-    let w = clip.fk();
-    let root = p.meta.features.root;
-    let n = w.frames().min(p.window());
-    (1..n)
-        .map(|f| {
-            let (a, b) = (w.frame_positions(f - 1)[root], w.frame_positions(f)[root]);
-            glam::Vec2::new(b.x - a.x, b.z - a.z).length()
-        })
-        .sum::<f32>()
-        .max(50.0 / p.meta.cm_per_unit)
+    nemf::edit::renav::travel(clip, p.window(), p.meta.features.root).max(50.0 / p.meta.cm_per_unit)
 }
 
 /// A path of `length` from the origin: a quarter circle, an S or a straight
@@ -34,23 +26,6 @@ fn path(shape: &str, length: f32) -> Vec<[f32; 2]> {
         "s" => (0..=n).map(|i| i as f32 / n as f32).map(|u| [0.12 * length * (u * std::f32::consts::TAU).sin(), 0.95 * length * u]).collect(),
         _ => (0..=n).map(|i| i as f32 / n as f32 * length * std::f32::consts::FRAC_1_SQRT_2).map(|d| [d, d]).collect(),
     }
-}
-
-/// `p` with its end dragged sideways by `amount` of its length, the drag
-/// fading in along the path (as a stroke redrawn over its second half).
-fn dragged(p: &[[f32; 2]], amount: f32) -> Vec<[f32; 2]> {
-    let (a, b) = (p[0], p[p.len() - 1]);
-    let (dx, dz) = (b[0] - a[0], b[1] - a[1]);
-    let len = (dx * dx + dz * dz).sqrt().max(1e-6);
-    let side = [-dz / len * amount * len, dx / len * amount * len];
-    let n = (p.len() - 1) as f32;
-    p.iter()
-        .enumerate()
-        .map(|(i, q)| {
-            let w = (i as f32 / n).powi(2);
-            [q[0] + w * side[0], q[1] + w * side[1]]
-        })
-        .collect()
 }
 
 fn cm(p: &Prior, units: f32) -> f32 {
@@ -68,7 +43,7 @@ fn a_redrawn_path_re_solves_from_the_walk_it_replaces() {
     let codes = first.codes[0].clone();
     assert_eq!((first.codes.len(), first.warm_started), (1, 0));
     // The user drags the end of the path aside.
-    let edit = dragged(&arc, 0.15);
+    let edit = drag_end(&arc, 0.15);
     let fresh = renavigate(&p, &clip, &edit, &cold, &cancel, &mut |_| {}).unwrap();
     let warm = renavigate(&p, &clip, &edit, &RenavConfig { warm: vec![codes.clone()], ..cold.clone() }, &cancel, &mut |_| {}).unwrap();
     assert_eq!(warm.warm_started, 1, "the previous walk fits the dragged path better than the steered start");
@@ -95,7 +70,7 @@ fn a_long_redrawn_path_re_solves_each_window_warm() {
     let first = renavigate(&p, &clip, &long, &RenavConfig::default(), &cancel, &mut |_| {}).unwrap();
     let windows = first.codes.len();
     assert!(windows >= 2 && first.iters == windows * RENAV_ITERS, "{windows} windows, {} iterations", first.iters);
-    let edit = dragged(&long, 0.1);
+    let edit = drag_end(&long, 0.1);
     let warm = RenavConfig { warm: first.codes.clone(), ..RenavConfig::default() };
     let again = renavigate(&p, &clip, &edit, &warm, &cancel, &mut |_| {}).unwrap();
     assert_eq!(again.codes.len(), windows);
@@ -133,7 +108,7 @@ fn measure(p: &Prior, label: &str, names: &[&str]) {
         for shape in ["arc", "s", "diag"] {
             let before = path(shape, travel(p, &clip));
             let first = renavigate(p, &clip, &before, &RenavConfig::default(), &cancel, &mut |_| {}).unwrap();
-            let edit = dragged(&before, 0.15);
+            let edit = drag_end(&before, 0.15);
             let t = std::time::Instant::now();
             let fresh = renavigate(p, &clip, &edit, &RenavConfig::default(), &cancel, &mut |_| {}).unwrap();
             let fresh_ms = t.elapsed().as_secs_f32() * 1e3;

@@ -180,9 +180,7 @@ fn a_re_navigation_streams_its_walk_and_a_redrawn_path_starts_warm() {
     let prior = Prior::load_default().unwrap();
     let clip = Arc::new(nemf::edit::sample::sample(&prior, 128, 30.0, 11).unwrap());
     // A quarter circle as long as the clip's own walk: one window.
-    let fk = clip.fk();
-    let root = prior.meta.features.root;
-    let travel: f32 = (1..fk.frames()).map(|f| (fk.frame_positions(f)[root] - fk.frame_positions(f - 1)[root]).with_y(0.0).length()).sum();
+    let travel = nemf::edit::renav::travel(&clip, clip.frames(), prior.meta.features.root);
     let r = travel.max(50.0) / std::f32::consts::FRAC_PI_2;
     let arc: Vec<[f32; 2]> = (0..=20).map(|i| i as f32 / 20.0 * std::f32::consts::FRAC_PI_2).map(|a| [r * (1.0 - a.cos()), r * a.sin()]).collect();
     let solve = |path: Vec<[f32; 2]>| {
@@ -197,9 +195,6 @@ fn a_re_navigation_streams_its_walk_and_a_redrawn_path_starts_warm() {
     assert!(previews >= 2, "{previews} previews of the walk while it was solved");
     assert_eq!(iters, RENAV_ITERS);
     // The end of the path dragged aside.
-    let n = arc.len() as f32 - 1.0;
-    let dragged: Vec<[f32; 2]> =
-        arc.iter().enumerate().map(|(i, p)| [p[0] + 0.12 * r * (i as f32 / n).powi(2), p[1] - 0.08 * r * (i as f32 / n).powi(2)]).collect();
-    let (_, iters) = solve(dragged);
+    let (_, iters) = solve(nemf::edit::renav::drag_end(&arc, 0.15));
     assert_eq!(iters, RENAV_WARM_ITERS, "the redrawn path re-solves warm");
 }

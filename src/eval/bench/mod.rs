@@ -364,17 +364,7 @@ pub fn renav(prior: &crate::model::prior::Prior) -> Result<RenavBench, crate::ed
     let (total, stages) = clock.finish();
     let first = first.unwrap_or(total);
     // The end of the path dragged aside, the drag fading in along it.
-    let (a, b) = (path[0], path[path.len() - 1]);
-    let (dx, dz) = (b[0] - a[0], b[1] - a[1]);
-    let n = (path.len() - 1) as f32;
-    let redrawn: Vec<[f32; 2]> = path
-        .iter()
-        .enumerate()
-        .map(|(i, p)| {
-            let w = 0.15 * (i as f32 / n).powi(2);
-            [p[0] - w * dz, p[1] + w * dx]
-        })
-        .collect();
+    let redrawn = crate::edit::renav::drag_end(&path, 0.15);
     let warm = RenavConfig { warm: out.codes.clone(), ..cfg };
     let t = Instant::now();
     let edit = renavigate(prior, &clip, &redrawn, &warm, &cancel, &mut |_| {})?;

@@ -11,14 +11,20 @@ use std::sync::atomic::AtomicBool;
 use candle_core::{Device, Tensor};
 use glam::{Quat, Vec3};
 
+mod long;
+mod path;
+mod steered;
+
+pub use path::{MAX_PATH_COORD, MAX_PATH_POINTS, PathFileError, check_path, drag_end, path_from_json, resample_path, travel};
+
 use super::root_path::RootPath;
 use super::softdtw::{soft_dtw, sq_dist};
 use super::tto::{self, Progress, Term, TtoConfig};
 use crate::model::loss::Kinematics;
 use crate::model::ops::sixd_to_mat;
 use crate::model::prior::{Prior, PriorError};
-use crate::motion::features::{Decomposed, FeatureConfig};
 use crate::motion::skeleton::Motion;
+use path::path_length;
 
 #[derive(Debug, thiserror::Error)]
 pub enum RenavError {
@@ -53,47 +59,6 @@ impl From<candle_core::Error> for RenavError {
     fn from(e: candle_core::Error) -> Self {
         RenavError::Prior(PriorError::Candle(e))
     }
-}
-
-/// The most points a drawn or loaded path may have (a stroke sampled at
-/// 1 kHz for 100 s).
-pub const MAX_PATH_POINTS: usize = 100_000;
-/// The farthest a path point may lie from the origin, in clip units (10 km in
-/// centimetres): farther is a broken file, and lengths stay finite.
-pub const MAX_PATH_COORD: f32 = 1e6;
-
-/// Why a path file (`[[x, z], ...]`) was refused; names the file.
-#[derive(Debug, thiserror::Error)]
-pub enum PathFileError {
-    #[error("{0}:{1}: expected [[x, z], ...]: {2}")]
-    Json(String, usize, String),
-    #[error("{0}:0: {1}")]
-    Invalid(String, RenavError),
-}
-
-/// Parses and checks a path file; `name` names it in errors.
-pub fn path_from_json(bytes: &[u8], name: &str) -> Result<Vec<[f32; 2]>, PathFileError> {
-    let pts: Vec<[f32; 2]> = serde_json::from_slice(bytes).map_err(|e| PathFileError::Json(name.into(), e.line(), e.to_string()))?;
-    check_path(&pts).map_err(|e| PathFileError::Invalid(name.into(), e))?;
-    Ok(pts)
-}
-
-/// A path the solver accepts: 2 to [`MAX_PATH_POINTS`] finite points within
-/// [`MAX_PATH_COORD`] of the origin.
-pub fn check_path(path: &[[f32; 2]]) -> Result<(), RenavError> {
-    if path.len() < 2 {
-        return Err(RenavError::TooFewPoints(path.len()));
-    }
-    if path.len() > MAX_PATH_POINTS {
-        return Err(RenavError::TooManyPoints(path.len()));
-    }
-    if let Some(i) = path.iter().position(|p| !(p[0].is_finite() && p[1].is_finite())) {
-        return Err(RenavError::NonFinite(i));
-    }
-    if let Some(i) = path.iter().position(|p| p[0].abs().max(p[1].abs()) > MAX_PATH_COORD) {
-        return Err(RenavError::TooFar(i, path[i][0].abs().max(path[i][1].abs())));
-    }
-    Ok(())
 }
 
 /// Iterations of a re-navigation (the studio, the CLI and `bench renav`).
@@ -174,25 +139,6 @@ pub struct Renav {
     pub warm_started: usize,
 }
 
-/// `n` points spaced evenly along the polyline by arc length.
-pub fn resample_path(p: &[[f32; 2]], n: usize) -> Vec<[f32; 2]> {
-    let mut acc = vec![0f32];
-    for w in p.windows(2) {
-        let d = ((w[1][0] - w[0][0]).powi(2) + (w[1][1] - w[0][1]).powi(2)).sqrt();
-        acc.push(acc.last().unwrap() + d);
-    }
-    let total = *acc.last().unwrap();
-    (0..n)
-        .map(|i| {
-            let s = total * i as f32 / (n - 1).max(1) as f32;
-            let k = acc.partition_point(|&a| a <= s).clamp(1, p.len() - 1);
-            let seg = (acc[k] - acc[k - 1]).max(1e-9);
-            let t = ((s - acc[k - 1]) / seg).clamp(0.0, 1.0);
-            [p[k - 1][0] + (p[k][0] - p[k - 1][0]) * t, p[k - 1][1] + (p[k][1] - p[k - 1][1]) * t]
-        })
-        .collect()
-}
-
 /// Re-navigation of a clip on the prior's own skeleton;
 /// `edit::tasks::renavigate` takes a clip of any rig.
 pub fn renavigate(
@@ -205,117 +151,14 @@ pub fn renavigate(
 ) -> Result<Renav, RenavError> {
     prior.check(reference)?;
     check_path(path)?;
-    if let Some(r) = long(prior, reference, path, cfg, cancel, on_progress)? {
+    if let Some(r) = long::long(prior, reference, path, cfg, cancel, on_progress)? {
         return Ok(r);
     }
     renavigate_window(prior, reference, path, cfg, cancel, on_progress)
 }
 
-/// The floor distance `r30`'s root covers over its first `t` frames.
-fn travel(r30: &Motion, t: usize, root: usize) -> f32 {
-    let w = r30.fk();
-    (1..t.min(w.frames()))
-        .map(|f| {
-            let (a, b) = (w.frame_positions(f - 1)[root], w.frame_positions(f)[root]);
-            glam::Vec2::new(b.x - a.x, b.z - a.z).length()
-        })
-        .sum()
-}
-
-/// Length of a floor polyline.
-fn path_length(p: &[[f32; 2]]) -> f32 {
-    p.windows(2).map(|w| ((w[1][0] - w[0][0]).powi(2) + (w[1][1] - w[0][1]).powi(2)).sqrt()).sum()
-}
-
-/// The part of polyline `p` between arc lengths `a` and `b`.
-fn sub_path(p: &[[f32; 2]], a: f32, b: f32) -> Vec<[f32; 2]> {
-    let mut acc = 0f32;
-    let mut out = vec![];
-    let lerp = |u: [f32; 2], v: [f32; 2], t: f32| [u[0] + (v[0] - u[0]) * t, u[1] + (v[1] - u[1]) * t];
-    for w in p.windows(2) {
-        let d = ((w[1][0] - w[0][0]).powi(2) + (w[1][1] - w[0][1]).powi(2)).sqrt();
-        let (s, e) = (acc, acc + d);
-        if e >= a && s <= b && d > 0.0 {
-            if out.is_empty() {
-                out.push(lerp(w[0], w[1], ((a - s) / d).clamp(0.0, 1.0)));
-            }
-            if e <= b {
-                out.push(w[1]);
-            } else {
-                out.push(lerp(w[0], w[1], ((b - s) / d).clamp(0.0, 1.0)));
-            }
-        }
-        acc = e;
-    }
-    out
-}
-
-/// A path longer than the reference walks in one window (by a quarter):
-/// windows chained along it, each re-navigating the reference along its
-/// stretch, every window starting where the previous stands, cross-faded.
-fn long(
-    prior: &Prior,
-    reference: &Motion,
-    path: &[[f32; 2]],
-    cfg: &RenavConfig,
-    cancel: &AtomicBool,
-    on_progress: &mut dyn FnMut(&Progress),
-) -> Result<Option<Renav>, RenavError> {
-    let rate = prior.meta.fps;
-    let r30 = if (reference.fps - rate).abs() > 1e-3 { reference.resample(rate) } else { reference.clone() };
-    let t = r30.frames().min(prior.window());
-    // A clip that hardly moves still walks at least a metre per window (a
-    // slow walk), so a long path does not become hundreds of windows.
-    let per = travel(&r30, t, prior.meta.features.root).max(100.0 / prior.meta.cm_per_unit);
-    let length = path_length(path);
-    if t < 4 || length <= 1.25 * per {
-        return Ok(None);
-    }
-    let overlap = (crate::edit::chain::MIN_OVERLAP_S * rate).round() as usize;
-    let frac = overlap as f32 / (t - 1) as f32;
-    let count = ((length / per - frac) / (1.0 - frac)).ceil().max(2.0) as usize;
-    let limit = (crate::edit::chain::MAX_SPAN_S * rate) as usize / (t - overlap);
-    if count > limit {
-        return Err(RenavError::TooLong(count, limit));
-    }
-    let seg = length / (count as f32 - (count - 1) as f32 * frac);
-    let step = seg * (1.0 - frac);
-    let todo: Vec<usize> = (0..count).collect();
-    let solve = |i: usize, report: &mut dyn FnMut(&Progress)| {
-        let sub = sub_path(path, i as f32 * step, i as f32 * step + seg);
-        let mark = crate::edit::tto::WindowMark { index: i, count, first: i * (t - 1 - overlap), last: i * (t - 1 - overlap) + t - 1 };
-        // Each window from its own earlier codes (where they still fit).
-        let cfg = RenavConfig { warm: cfg.warm.get(i).cloned().into_iter().collect(), ..cfg.clone() };
-        renavigate_window(prior, reference, &sub, &cfg, cancel, &mut |p| report(&crate::edit::chain::in_window(p, mark)))
-    };
-    let mut parts: Vec<Option<Renav>> = (0..count).map(|_| None).collect();
-    for (i, r) in crate::parallel::run_pieces(&todo, cancel, on_progress, &solve) {
-        parts[i] = Some(r?);
-    }
-    let parts: Vec<Renav> = parts.into_iter().flatten().collect();
-    if parts.len() < count {
-        // Cancelled: what was solved, the caller discards it.
-        return Ok(parts.into_iter().next());
-    }
-    let mut out = parts[0].motion.clone();
-    let (mut energy, mut iters, mut err) = (0.0, 0, 0.0);
-    for (i, r) in parts.iter().enumerate() {
-        if i > 0 {
-            let start = ((i * (t - 1 - overlap)) as f32 * cfg.fps / rate).round() as usize;
-            crate::edit::chain::chain(&mut out, r.motion.clone(), start, &prior.meta.features);
-        }
-        energy += r.energy;
-        iters += r.iters;
-        err += r.path_err / count as f32;
-    }
-    let non_finite_at = parts.iter().find_map(|r| r.non_finite_at);
-    let codes = parts.iter().flat_map(|r| r.codes.iter().cloned()).collect();
-    let warm_started = parts.iter().map(|r| r.warm_started).sum();
-    Ok(Some(Renav { motion: out, energy, iters, path_err: err, non_finite_at, codes, warm_started }))
-}
-
 /// Re-navigation within one model window.
-fn renavigate_window(
+pub(super) fn renavigate_window(
     prior: &Prior,
     reference: &Motion,
     path: &[[f32; 2]],
@@ -372,7 +215,7 @@ fn renavigate_window(
         let d = glam::Vec2::new(pts[b][0] - pts[a][0], pts[b][1] - pts[a][1]).normalize_or_zero();
         tang.extend_from_slice(&[d.x, d.y]);
     }
-    let zg0 = prior.encode(std::slice::from_ref(&steered(&d_ref, t, &tang, fcfg)))?.1;
+    let zg0 = prior.encode(std::slice::from_ref(&steered::steered(&d_ref, t, &tang, fcfg)))?.1;
     let tang = Tensor::from_vec(tang, (t, 2), &dev)?;
     let times: Vec<f32> = (0..t).map(|f| prior.t_of(f as f32 / rate)).collect();
     let rp = RootPath::new(prior)?;
@@ -471,57 +314,4 @@ pub fn preview(prior: &Prior, reference: &Motion, path: &[[f32; 2]], codes: &Ren
     check_path(path)?;
     let (r30, t) = window_of(prior, reference)?;
     Ok(place(prior, &r30, &resample_path(path, t), path[0], &codes.z_l, &codes.z_g, fps)?.0)
-}
-
-/// The reference window turned to walk the drawn path: each frame's root
-/// orientation yawed by the angle from the reference's direction of travel
-/// (smoothed over ±8 frames; its facing where it hardly moves) to the path's
-/// tangent there, unwrapped and smoothed over time. Its global code is where
-/// the optimisation of z_g starts: the prior's own orientation track for a
-/// body that already turns with the path, so the solve refines the turn
-/// instead of discovering it from the mean (z_g = 0).
-fn steered(d: &Decomposed, t: usize, tang: &[f32], fcfg: &FeatureConfig) -> Decomposed {
-    let up = fcfg.up;
-    let flat = |v: Vec3| (v - up * up.dot(v)).normalize_or_zero();
-    let signed = |a: Vec3, b: Vec3| a.cross(b).dot(up).atan2(a.dot(b));
-    let mut delta = Vec::with_capacity(t);
-    for f in 0..t {
-        let (a, b) = (f.saturating_sub(8), (f + 8).min(t - 1));
-        let travel = flat(d.root_pos[b] - d.root_pos[a]);
-        let moving = (d.root_pos[b] - d.root_pos[a]).length() > 1e-6 && travel != Vec3::ZERO;
-        let from = if moving { travel } else { flat(d.root_orient[f] * fcfg.forward) };
-        let to = flat(Vec3::new(tang[2 * f], 0.0, tang[2 * f + 1]));
-        let mut a = if from == Vec3::ZERO || to == Vec3::ZERO { 0.0 } else { signed(from, to) };
-        if let Some(&p) = delta.last() {
-            let p: f32 = p;
-            a = p + (a - p + std::f32::consts::PI).rem_euclid(std::f32::consts::TAU) - std::f32::consts::PI;
-        }
-        delta.push(a);
-    }
-    let smooth: Vec<f32> = (0..t)
-        .map(|f| {
-            let (a, b) = (f.saturating_sub(4), (f + 4).min(t - 1));
-            delta[a..=b].iter().sum::<f32>() / (b - a + 1) as f32
-        })
-        .collect();
-    let mut out = d.clone();
-    for (f, a) in smooth.iter().enumerate() {
-        out.root_orient[f] = Quat::from_axis_angle(up, *a) * d.root_orient[f];
-    }
-    out
-}
-
-#[cfg(test)]
-mod tests {
-    use super::resample_path;
-
-    #[test]
-    fn resampling_spaces_points_by_arc_length() {
-        // An L of legs 3 and 1: 5 points land every unit of length.
-        let p = resample_path(&[[0.0, 0.0], [3.0, 0.0], [3.0, 1.0]], 5);
-        let want = [[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [3.0, 0.0], [3.0, 1.0]];
-        for (a, b) in p.iter().zip(want) {
-            assert!((a[0] - b[0]).abs() < 1e-5 && (a[1] - b[1]).abs() < 1e-5, "{a:?} vs {b:?}");
-        }
-    }
 }

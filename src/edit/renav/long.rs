@@ -1,0 +1,74 @@
+//! Re-navigation of a path longer than the reference walks in one window:
+//! windows chained along it, solved in parallel.
+
+use std::sync::atomic::AtomicBool;
+
+use super::path::{path_length, sub_path, travel};
+use super::{Renav, RenavConfig, RenavError, renavigate_window};
+use crate::edit::tto::Progress;
+use crate::model::prior::Prior;
+use crate::motion::skeleton::Motion;
+
+/// A path longer than the reference walks in one window (by a quarter):
+/// windows chained along it, each re-navigating the reference along its
+/// stretch, every window starting where the previous stands, cross-faded.
+pub(super) fn long(
+    prior: &Prior,
+    reference: &Motion,
+    path: &[[f32; 2]],
+    cfg: &RenavConfig,
+    cancel: &AtomicBool,
+    on_progress: &mut dyn FnMut(&Progress),
+) -> Result<Option<Renav>, RenavError> {
+    let rate = prior.meta.fps;
+    let r30 = if (reference.fps - rate).abs() > 1e-3 { reference.resample(rate) } else { reference.clone() };
+    let t = r30.frames().min(prior.window());
+    // A clip that hardly moves still walks at least a metre per window (a
+    // slow walk), so a long path does not become hundreds of windows.
+    let per = travel(&r30, t, prior.meta.features.root).max(100.0 / prior.meta.cm_per_unit);
+    let length = path_length(path);
+    if t < 4 || length <= 1.25 * per {
+        return Ok(None);
+    }
+    let overlap = (crate::edit::chain::MIN_OVERLAP_S * rate).round() as usize;
+    let frac = overlap as f32 / (t - 1) as f32;
+    let count = ((length / per - frac) / (1.0 - frac)).ceil().max(2.0) as usize;
+    let limit = (crate::edit::chain::MAX_SPAN_S * rate) as usize / (t - overlap);
+    if count > limit {
+        return Err(RenavError::TooLong(count, limit));
+    }
+    let seg = length / (count as f32 - (count - 1) as f32 * frac);
+    let step = seg * (1.0 - frac);
+    let todo: Vec<usize> = (0..count).collect();
+    let solve = |i: usize, report: &mut dyn FnMut(&Progress)| {
+        let sub = sub_path(path, i as f32 * step, i as f32 * step + seg);
+        let mark = crate::edit::tto::WindowMark { index: i, count, first: i * (t - 1 - overlap), last: i * (t - 1 - overlap) + t - 1 };
+        // Each window from its own earlier codes (where they still fit).
+        let cfg = RenavConfig { warm: cfg.warm.get(i).cloned().into_iter().collect(), ..cfg.clone() };
+        renavigate_window(prior, reference, &sub, &cfg, cancel, &mut |p| report(&crate::edit::chain::in_window(p, mark)))
+    };
+    let mut parts: Vec<Option<Renav>> = (0..count).map(|_| None).collect();
+    for (i, r) in crate::parallel::run_pieces(&todo, cancel, on_progress, &solve) {
+        parts[i] = Some(r?);
+    }
+    let parts: Vec<Renav> = parts.into_iter().flatten().collect();
+    if parts.len() < count {
+        // Cancelled: what was solved, the caller discards it.
+        return Ok(parts.into_iter().next());
+    }
+    let mut out = parts[0].motion.clone();
+    let (mut energy, mut iters, mut err) = (0.0, 0, 0.0);
+    for (i, r) in parts.iter().enumerate() {
+        if i > 0 {
+            let start = ((i * (t - 1 - overlap)) as f32 * cfg.fps / rate).round() as usize;
+            crate::edit::chain::chain(&mut out, r.motion.clone(), start, &prior.meta.features);
+        }
+        energy += r.energy;
+        iters += r.iters;
+        err += r.path_err / count as f32;
+    }
+    let non_finite_at = parts.iter().find_map(|r| r.non_finite_at);
+    let codes = parts.iter().flat_map(|r| r.codes.iter().cloned()).collect();
+    let warm_started = parts.iter().map(|r| r.warm_started).sum();
+    Ok(Some(Renav { motion: out, energy, iters, path_err: err, non_finite_at, codes, warm_started }))
+}
