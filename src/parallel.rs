@@ -202,6 +202,50 @@ pub fn join(a: impl FnOnce(), b: impl Fn() + Sync) {
     assert_eq!(job.state.load(Ordering::Acquire), 1, "parallel::join: the helper's half panicked");
 }
 
+/// Marks this thread as running one of the pieces counted by `running`
+/// until dropped (then the count drops by one and the mark is undone), as
+/// [`run_pieces`] marks its threads.
+struct PieceMark(Option<Arc<AtomicUsize>>, Arc<AtomicUsize>);
+
+impl PieceMark {
+    fn new(running: &Arc<AtomicUsize>) -> Self {
+        PieceMark(RUNNING.replace(Some(running.clone())), running.clone())
+    }
+}
+
+impl Drop for PieceMark {
+    fn drop(&mut self) {
+        self.1.fetch_sub(1, Ordering::Relaxed);
+        RUNNING.set(self.0.take());
+    }
+}
+
+/// [`run_pieces`] for two pieces without spawning a thread: `a` here and
+/// `b` on [`join`]'s helper, each marked as one of two pieces running, so
+/// the products inside either see half the cores (and do not split again)
+/// and the one left running sees them all. An optimisation step decodes
+/// its two blocks of rows this way, where two spawned threads per pass cost
+/// tens of microseconds and two context switches each.
+pub fn join_pieces<A: Send, B: Send>(a: impl FnOnce() -> A, b: impl Fn() -> B + Sync) -> (A, B) {
+    let running = Arc::new(AtomicUsize::new(2));
+    let mut out_a = None;
+    let out_b = Mutex::new(None);
+    join(
+        || {
+            let _mark = PieceMark::new(&running);
+            out_a = Some(a());
+        },
+        || {
+            let _mark = PieceMark::new(&running);
+            let r = b();
+            *out_b.lock().unwrap_or_else(|e| e.into_inner()) = Some(r);
+        },
+    );
+    let b = out_b.into_inner().unwrap_or_else(|e| e.into_inner());
+    // `join` returns only after both ran (or re-raises a panic of either).
+    (out_a.expect("join ran a"), b.expect("join ran b"))
+}
+
 /// `f(block, first_row)` over `threads` contiguous blocks of whole rows of
 /// `data` (rows of `row_len` values), at once. Two blocks go through
 /// [`join`] (no thread spawned: a long decode does this once per layer);
@@ -337,6 +381,20 @@ mod tests {
         r.sort_by_key(|x| x.0);
         assert_eq!(r[0].1.0, cores() / 2, "{r:?}");
         assert_eq!(r[1].1, (cores() / 2, cores()), "{r:?}");
+    }
+
+    #[test]
+    fn joined_pieces_return_both_results_and_share_the_cores() {
+        let (a, b) = join_pieces(|| (1, threads()), || (2, threads()));
+        assert_eq!((a.0, b.0), (1, 2));
+        // Each saw half the cores while the other was (or may have been) running.
+        assert!(a.1 >= (cores() / 2).max(1) && a.1 <= cores(), "{a:?}");
+        assert!(b.1 >= (cores() / 2).max(1) && b.1 <= cores(), "{b:?}");
+        // The mark is undone afterwards.
+        assert_eq!(threads(), cores());
+        let r = std::panic::catch_unwind(|| join_pieces(|| 0, || -> i32 { panic!("b") }));
+        assert!(r.is_err());
+        assert_eq!(threads(), cores());
     }
 
     #[test]

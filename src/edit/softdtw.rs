@@ -27,8 +27,14 @@ fn forward(d: &[f64], n: usize, m: usize, g: f64) -> Tables {
     let mut r = vec![f64::INFINITY; (n + 1) * w];
     let mut p = vec![[0f64; 3]; (n + 1) * w];
     r[0] = 0.0;
-    for i in 1..=n {
-        for j in 1..=m {
+    // Anti-diagonal by anti-diagonal (i + j = s): the cells of one depend
+    // only on the two before it, so the exponentials and logarithms of
+    // neighbouring cells overlap in the CPU instead of each cell waiting for
+    // its left neighbour's (row order: one long chain of exp → ln → exp).
+    // Every cell computes the same arithmetic as in row order.
+    for s in 2..=n + m {
+        for i in s.saturating_sub(m).max(1)..=(s - 1).min(n) {
+            let j = s - i;
             let x = [r[(i - 1) * w + j - 1], r[(i - 1) * w + j], r[i * w + j - 1]];
             let lo = x[0].min(x[1]).min(x[2]);
             let c = i * w + j;
@@ -227,6 +233,30 @@ mod tests {
             }
         }
         out
+    }
+
+    /// R[n][m] by the plain row-order recursion.
+    fn row_order_value(d: &[f64], n: usize, m: usize, g: f64) -> f64 {
+        let w = m + 1;
+        let mut r = vec![f64::INFINITY; (n + 1) * w];
+        r[0] = 0.0;
+        for i in 1..=n {
+            for j in 1..=m {
+                r[i * w + j] = d[(i - 1) * m + (j - 1)] + softmin(r[(i - 1) * w + j - 1], r[(i - 1) * w + j], r[i * w + j - 1], g);
+            }
+        }
+        r[n * w + m]
+    }
+
+    #[test]
+    fn diagonal_order_gives_the_row_order_value() {
+        for (n, m) in [(1, 1), (1, 9), (9, 1), (40, 57), (57, 40), (128, 128)] {
+            let d: Vec<f64> = (0..n * m).map(|k| ((k * 7919) % 101) as f64 * 0.01).collect();
+            for g in [0.1, 1.0] {
+                let (got, want) = (forward(&d, n, m, g).value(), row_order_value(&d, n, m, g));
+                assert!((got - want).abs() <= 1e-9 * want.abs().max(1.0), "{n}×{m} γ={g}: {got} vs {want}");
+            }
+        }
     }
 
     #[test]

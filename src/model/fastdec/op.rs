@@ -43,7 +43,13 @@ impl DecodeOp {
         }
         let todo: Vec<usize> = (0..blocks.len()).collect();
         let solve = |i: usize, _: &mut dyn FnMut(&())| self.dec.forward(&self.t[blocks[i].clone()], zl, zg, true, self.precision);
-        let mut done = crate::parallel::run_pieces(&todo, &std::sync::atomic::AtomicBool::new(false), &mut |_| {}, &solve);
+        let mut done = match todo.as_slice() {
+            [a, b] => {
+                let (ra, rb) = crate::parallel::join_pieces(|| solve(*a, &mut |_| {}), || solve(*b, &mut |_| {}));
+                vec![(*a, ra), (*b, rb)]
+            }
+            _ => crate::parallel::run_pieces(&todo, &std::sync::atomic::AtomicBool::new(false), &mut |_| {}, &solve),
+        };
         done.sort_by_key(|d| d.0);
         let (mut out, mut saved) = (Vec::new(), Vec::new());
         for (i, r) in done {
@@ -66,7 +72,14 @@ impl DecodeOp {
             self.dec.backward(s, &grad[b.start * row..b.end * row], b.len(), self.precision)
         };
         let (mut dl, mut dg) = (vec![0f32; self.dec.cfg.z_local], vec![0f32; self.dec.cfg.z_global]);
-        for (_, r) in crate::parallel::run_pieces(&todo, &std::sync::atomic::AtomicBool::new(false), &mut |_| {}, &solve) {
+        let done = match todo.as_slice() {
+            [a, b] => {
+                let (ra, rb) = crate::parallel::join_pieces(|| solve(*a, &mut |_| {}), || solve(*b, &mut |_| {}));
+                vec![(*a, ra), (*b, rb)]
+            }
+            _ => crate::parallel::run_pieces(&todo, &std::sync::atomic::AtomicBool::new(false), &mut |_| {}, &solve),
+        };
+        for (_, r) in done {
             let (a, b) = r?;
             dl.iter_mut().zip(a).for_each(|(x, y)| *x += y);
             dg.iter_mut().zip(b).for_each(|(x, y)| *x += y);

@@ -176,15 +176,17 @@ impl Norm {
     }
 
     /// Row by row (the rows are contiguous; a group's channels are not):
-    /// one pass for every group's sums, one to normalise.
+    /// one pass for every group's sums, one to normalise. Each row's group
+    /// is a contiguous run of channels, summed in eight f32 lanes (then f64
+    /// across rows) and normalised in one loop per run, so both passes
+    /// vectorise.
     fn run(&self, x: &mut [f32], t: usize, mut keep: Option<&mut NormSaved>) {
         let c = self.w.len();
         let per = c / self.groups;
         let (mut s, mut s2) = (vec![0f64; self.groups], vec![0f64; self.groups]);
         for row in x[..t * c].chunks_exact(c) {
             for (g, ch) in row.chunks_exact(per).enumerate() {
-                // f32 partial sums per row, f64 across rows.
-                let (a, b) = ch.iter().fold((0f32, 0f32), |(a, b), &v| (a + v, b + v * v));
+                let (a, b) = lane_sums(ch, ch);
                 s[g] += a as f64;
                 s2[g] += b as f64;
             }
@@ -203,46 +205,85 @@ impl Norm {
             }
         }
         for (r, row) in x[..t * c].chunks_exact_mut(c).enumerate() {
-            for (ch, v) in row.iter_mut().enumerate() {
-                let (mean, iv) = stats[ch / per];
-                let xh = (*v - mean) * iv;
-                if let Some(k) = keep.as_deref_mut() {
-                    k.xhat[r * c + ch] = xh;
+            for (g, run) in row.chunks_exact_mut(per).enumerate() {
+                let (mean, iv) = stats[g];
+                let ch = g * per..(g + 1) * per;
+                let (w, b, slope) = (&self.w[ch.clone()], &self.b[ch.clone()], &self.slope[ch]);
+                let act = |xh: f32, w: f32, b: f32, a: f32| {
+                    let y = xh * w + b;
+                    if y >= 0.0 { y } else { y * a }
+                };
+                match keep.as_deref_mut() {
+                    Some(k) => {
+                        let xhat = &mut k.xhat[r * c + g * per..r * c + (g + 1) * per];
+                        for ((((v, xo), &w), &b), &a) in run.iter_mut().zip(xhat).zip(w).zip(b).zip(slope) {
+                            let xh = (*v - mean) * iv;
+                            *xo = xh;
+                            *v = act(xh, w, b, a);
+                        }
+                    }
+                    None => {
+                        for (((v, &w), &b), &a) in run.iter_mut().zip(w).zip(b).zip(slope) {
+                            *v = act((*v - mean) * iv, w, b, a);
+                        }
+                    }
                 }
-                let y = xh * self.w[ch] + self.b[ch];
-                *v = if y >= 0.0 { y } else { y * self.slope[ch] };
             }
         }
     }
 
-    /// Gradient at the output → gradient at the input, in place.
+    /// Gradient at the output → gradient at the input, in place, row by
+    /// row as the forward (each group's sums in f32 lanes per row, f64
+    /// across rows).
     fn backward(&self, dy: &mut [f32], s: &NormSaved, t: usize) {
         let c = self.w.len();
         let per = c / self.groups;
-        for g in 0..self.groups {
-            // Through PReLU and the affine map: d x̂.
-            let (mut m1, mut m2) = (0f64, 0f64);
-            for r in 0..t {
-                for ch in g * per..(g + 1) * per {
-                    let i = r * c + ch;
-                    let xh = s.xhat[i];
-                    let y = xh * self.w[ch] + self.b[ch];
-                    let d = if y >= 0.0 { dy[i] } else { dy[i] * self.slope[ch] } * self.w[ch];
-                    dy[i] = d;
-                    m1 += d as f64;
-                    m2 += (d * xh) as f64;
+        // Through PReLU and the affine map: d x̂, and per group Σ d x̂ and Σ d x̂·x̂.
+        let (mut m1, mut m2) = (vec![0f64; self.groups], vec![0f64; self.groups]);
+        for (row, xrow) in dy[..t * c].chunks_exact_mut(c).zip(s.xhat.chunks_exact(c)) {
+            for (g, (run, xh)) in row.chunks_exact_mut(per).zip(xrow.chunks_exact(per)).enumerate() {
+                let ch = g * per..(g + 1) * per;
+                let (w, b, slope) = (&self.w[ch.clone()], &self.b[ch.clone()], &self.slope[ch]);
+                for ((((d, &xh), &w), &b), &a) in run.iter_mut().zip(xh).zip(w).zip(b).zip(slope) {
+                    let y = xh * w + b;
+                    *d = if y >= 0.0 { *d } else { *d * a } * w;
                 }
+                let (a, b) = lane_sums(run, xh);
+                m1[g] += a as f64;
+                m2[g] += b as f64;
             }
-            let n = (t * per) as f64;
-            let (m1, m2, iv) = ((m1 / n) as f32, (m2 / n) as f32, s.inv[g]);
-            for r in 0..t {
-                for ch in g * per..(g + 1) * per {
-                    let i = r * c + ch;
-                    dy[i] = iv * (dy[i] - m1 - s.xhat[i] * m2);
+        }
+        let n = (t * per) as f64;
+        let coef: Vec<(f32, f32, f32)> = (0..self.groups).map(|g| ((m1[g] / n) as f32, (m2[g] / n) as f32, s.inv[g])).collect();
+        for (row, xrow) in dy[..t * c].chunks_exact_mut(c).zip(s.xhat.chunks_exact(c)) {
+            for (g, (run, xh)) in row.chunks_exact_mut(per).zip(xrow.chunks_exact(per)).enumerate() {
+                let (m1, m2, iv) = coef[g];
+                for (d, &xh) in run.iter_mut().zip(xh) {
+                    *d = iv * (*d - m1 - xh * m2);
                 }
             }
         }
     }
+}
+
+/// (Σ a, Σ a·b) over a run, in eight f32 lanes (so the loop vectorises)
+/// added up at the end.
+fn lane_sums(a: &[f32], b: &[f32]) -> (f32, f32) {
+    let (mut s, mut s2) = ([0f32; 8], [0f32; 8]);
+    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for l in 0..8 {
+            s[l] += x[l];
+            s2[l] += x[l] * y[l];
+        }
+    }
+    let (mut a, mut b) = (s.iter().sum::<f32>(), s2.iter().sum::<f32>());
+    for (x, y) in ra.iter().zip(rb) {
+        a += x;
+        b += x * y;
+    }
+    (a, b)
 }
 
 /// What a group norm's backward needs from its forward.
