@@ -98,7 +98,7 @@ struct Handoff {
 }
 
 /// One helper thread that runs the second half of a [`join`]: it spins
-/// 0.2 ms after each job (the products of an optimisation step come every
+/// 1 ms after each job (the products of an optimisation step come every
 /// few microseconds), then parks; a caller that finds its half not taken
 /// runs it itself, so a parked helper never makes anyone wait.
 struct Helper {
@@ -133,7 +133,7 @@ fn helper() -> Option<&'static Helper> {
                     let ok = std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)).is_ok();
                     job.state.store(if ok { 1 } else { 2 }, Ordering::Release);
                     idle = std::time::Instant::now();
-                } else if idle.elapsed() > std::time::Duration::from_micros(200) {
+                } else if idle.elapsed() > std::time::Duration::from_micros(1000) {
                     h.parked.store(true, Ordering::SeqCst);
                     if h.slot.load(Ordering::SeqCst).is_null() {
                         std::thread::park_timeout(std::time::Duration::from_millis(100));

@@ -198,3 +198,25 @@ fn a_re_navigation_streams_its_walk_and_a_redrawn_path_starts_warm() {
     let (_, iters) = solve(nemf::edit::renav::drag_end(&arc, 0.15));
     assert_eq!(iters, RENAV_WARM_ITERS, "the redrawn path re-solves warm");
 }
+
+/// A path longer than one window streams its walk too: the windows
+/// reported so far, joined along the path, grow to the whole result.
+#[test]
+fn a_long_re_navigation_streams_its_windows_joined() {
+    use nemf::edit::renav::RenavConfig;
+    let w = worker();
+    let prior = Prior::load_default().unwrap();
+    let clip = Arc::new(nemf::edit::sample::sample(&prior, 128, 30.0, 11).unwrap());
+    let travel = nemf::edit::renav::travel(&clip, clip.frames(), prior.meta.features.root).max(50.0);
+    let long: Vec<[f32; 2]> = (0..=40).map(|i| i as f32 / 40.0 * 2.2 * travel * std::f32::consts::FRAC_1_SQRT_2).map(|d| [d, d]).collect();
+    let windows = nemf::edit::renav::windows(&prior, &clip, &long).unwrap();
+    assert!(windows >= 2, "{windows} windows");
+    let id = w.submit("path", Job::Renavigate { reference: clip.clone(), path: long.clone(), cfg: RenavConfig::default(), map: None });
+    let ev = until(&w, |e| matches!(e, Event::Done { id: d, .. } | Event::Failed { id: d, .. } if *d == id));
+    let done = ev.iter().find_map(|e| if let Event::Done { id: d, motion, .. } = e { (*d == id).then(|| motion.clone()) } else { None });
+    let done = done.unwrap_or_else(|| panic!("{:?}", failures(&ev)));
+    let previews: Vec<usize> = ev.iter().filter_map(|e| if let Event::Progress { motion: Some(m), .. } = e { Some(m.frames()) } else { None }).collect();
+    assert!(previews.len() >= 2, "{previews:?}");
+    let widest = previews.iter().copied().max().unwrap_or(0);
+    assert!(widest > 150 && widest == done.frames(), "previews {previews:?} frames against the result's {}", done.frames());
+}

@@ -110,13 +110,20 @@ impl RenavPreview {
         Ok(RenavPreview { on_prior, rig, path, fps })
     }
 
-    /// The motion of `codes` (a report of the solve).
-    pub fn of(&self, prior: &Prior, codes: &super::renav::RenavCodes) -> Result<Motion, RenavError> {
-        let m = super::renav::preview(prior, &self.on_prior, &self.path, codes, self.fps)?;
-        Ok(match &self.rig {
+    /// The motion of the windows' latest codes (`codes[i]`: window i's, from
+    /// the reports of the solve; [`super::renav::preview`]), None until the
+    /// first window has codes.
+    pub fn of(&self, prior: &Prior, codes: &[Option<super::renav::RenavCodes>]) -> Result<Option<Motion>, RenavError> {
+        let Some(m) = super::renav::preview(prior, &self.on_prior, &self.path, codes, self.fps)? else { return Ok(None) };
+        Ok(Some(match &self.rig {
             Some((rig, base)) => rig.to_user(&m, base),
             None => m,
-        })
+        }))
+    }
+
+    /// Windows the solve runs (1 where the path fits one).
+    pub fn windows(&self, prior: &Prior) -> Result<usize, RenavError> {
+        super::renav::windows(prior, &self.on_prior, &self.path)
     }
 }
 

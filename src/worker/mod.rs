@@ -299,26 +299,30 @@ fn execute(
             Ok(Some(Output::Motion { motion: answer(&r, 0), loss, alternatives, note }))
         }
         Job::Renavigate { reference, path, cfg, map } => {
-            // The walk as it converges (a path of one window; a longer one
-            // solves its windows apart and shows the joined result).
+            // The walk as it converges: every window's latest codes, the
+            // windows reported so far from the first joined along the path.
             let previews = crate::edit::tasks::RenavPreview::new(p, reference, map.as_ref(), path, cfg.fps).ok();
+            let windows = previews.as_ref().and_then(|v| v.windows(p).ok()).unwrap_or(1);
             let mut last_preview: Option<std::time::Instant> = None;
-            // The latest codes reported: a job replaced while the path is
-            // still being drawn hands them on to the next one.
-            let mut reached: Option<crate::edit::renav::RenavCodes> = None;
+            // The latest codes reported, per window: a job replaced while
+            // the path is still being drawn hands them on to the next one.
+            let mut reached: Vec<Option<crate::edit::renav::RenavCodes>> = vec![None; windows];
             let mut on = |pr: &crate::edit::tto::Progress| {
-                let codes = pr.stage.window.is_none().then(|| crate::edit::renav::RenavCodes { z_l: pr.z_l.clone(), z_g: pr.z_g.clone() });
-                let due = last_preview.is_none_or(|t| t.elapsed() >= PREVIEW_INTERVAL) || pr.iter + 1 >= pr.stage.iters;
-                let motion = match (&previews, &codes) {
-                    (Some(v), Some(c)) if due => {
+                let i = pr.stage.window.map_or(0, |w| w.index);
+                if let Some(slot) = reached.get_mut(i) {
+                    *slot = Some(crate::edit::renav::RenavCodes { z_l: pr.z_l.clone(), z_g: pr.z_g.clone() });
+                }
+                // Each preview decodes every window reported: spaced by
+                // their number (up to 4), so they cost a long path no more
+                // of the solve's time than a short one.
+                let due = last_preview.is_none_or(|t| t.elapsed() >= PREVIEW_INTERVAL * windows.clamp(1, 4) as u32) || pr.iter + 1 >= pr.stage.iters;
+                let motion = match &previews {
+                    Some(v) if due => {
                         last_preview = Some(std::time::Instant::now());
-                        v.of(p, c).ok().map(Arc::new)
+                        v.of(p, &reached).ok().flatten().map(Arc::new)
                     }
                     _ => None,
                 };
-                if codes.is_some() {
-                    reached = codes;
-                }
                 let _ = tx.send(Event::Progress { id, target: target.clone(), iter: pr.iter, loss: pr.loss, stage: pr.stage, motion });
             };
             // A redrawn path re-solves from the walk it replaces (where that
@@ -327,8 +331,11 @@ fn execute(
             let cfg = &RenavConfig { warm: earlier, ..cfg.clone() };
             let r = crate::edit::tasks::renavigate(p, reference, map.as_ref(), path, cfg, cancel, &mut on)?;
             if cancel.load(Ordering::Relaxed) {
-                if let Some(c) = reached {
-                    warm.renav.insert(target.clone(), vec![c]);
+                // The windows reached from the first (each window's warm
+                // start is the code at its own index).
+                let codes: Vec<_> = reached.into_iter().map_while(|c| c).collect();
+                if !codes.is_empty() {
+                    warm.renav.insert(target.clone(), codes);
                 }
                 return Ok(None);
             }

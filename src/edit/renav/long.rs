@@ -9,9 +9,63 @@ use crate::edit::tto::Progress;
 use crate::model::prior::Prior;
 use crate::motion::skeleton::Motion;
 
-/// A path longer than the reference walks in one window (by a quarter):
-/// windows chained along it, each re-navigating the reference along its
-/// stretch, every window starting where the previous stands, cross-faded.
+/// How a path longer than the reference walks in one window (by a
+/// quarter) is cut: `count` windows, each re-navigating the reference along
+/// a stretch of `seg`, the next starting `step` further along the path so
+/// consecutive windows overlap by [`crate::edit::chain::MIN_OVERLAP_S`].
+pub(super) struct Plan {
+    pub(super) count: usize,
+    seg: f32,
+    step: f32,
+    /// Frames of one window at the model's rate, and of the overlap.
+    t: usize,
+    overlap: usize,
+    rate: f32,
+}
+
+impl Plan {
+    /// None: the path fits one window.
+    pub(super) fn of(prior: &Prior, reference: &Motion, path: &[[f32; 2]]) -> Result<Option<Plan>, RenavError> {
+        let rate = prior.meta.fps;
+        let r30 = if (reference.fps - rate).abs() > 1e-3 { reference.resample(rate) } else { reference.clone() };
+        let t = r30.frames().min(prior.window());
+        // A clip that hardly moves still walks at least a metre per window
+        // (a slow walk), so a long path does not become hundreds of windows.
+        let per = travel(&r30, t, prior.meta.features.root).max(100.0 / prior.meta.cm_per_unit);
+        let length = path_length(path);
+        if t < 4 || length <= 1.25 * per {
+            return Ok(None);
+        }
+        let overlap = (crate::edit::chain::MIN_OVERLAP_S * rate).round() as usize;
+        let frac = overlap as f32 / (t - 1) as f32;
+        let count = ((length / per - frac) / (1.0 - frac)).ceil().max(2.0) as usize;
+        let limit = (crate::edit::chain::MAX_SPAN_S * rate) as usize / (t - overlap);
+        if count > limit {
+            return Err(RenavError::TooLong(count, limit));
+        }
+        let seg = length / (count as f32 - (count - 1) as f32 * frac);
+        Ok(Some(Plan { count, seg, step: seg * (1.0 - frac), t, overlap, rate }))
+    }
+
+    /// Window i's stretch of the path.
+    pub(super) fn stretch(&self, path: &[[f32; 2]], i: usize) -> Vec<[f32; 2]> {
+        sub_path(path, i as f32 * self.step, i as f32 * self.step + self.seg)
+    }
+
+    fn mark(&self, i: usize) -> crate::edit::tto::WindowMark {
+        let first = i * (self.t - 1 - self.overlap);
+        crate::edit::tto::WindowMark { index: i, count: self.count, first, last: first + self.t - 1 }
+    }
+
+    /// The output frame (at `fps`) window i starts at.
+    pub(super) fn start(&self, i: usize, fps: f32) -> usize {
+        ((i * (self.t - 1 - self.overlap)) as f32 * fps / self.rate).round() as usize
+    }
+}
+
+/// A path longer than the reference walks in one window: windows chained
+/// along it ([`Plan`]), each re-navigating the reference along its stretch,
+/// every window starting where the previous stands, cross-faded.
 pub(super) fn long(
     prior: &Prior,
     reference: &Motion,
@@ -20,29 +74,12 @@ pub(super) fn long(
     cancel: &AtomicBool,
     on_progress: &mut dyn FnMut(&Progress),
 ) -> Result<Option<Renav>, RenavError> {
-    let rate = prior.meta.fps;
-    let r30 = if (reference.fps - rate).abs() > 1e-3 { reference.resample(rate) } else { reference.clone() };
-    let t = r30.frames().min(prior.window());
-    // A clip that hardly moves still walks at least a metre per window (a
-    // slow walk), so a long path does not become hundreds of windows.
-    let per = travel(&r30, t, prior.meta.features.root).max(100.0 / prior.meta.cm_per_unit);
-    let length = path_length(path);
-    if t < 4 || length <= 1.25 * per {
-        return Ok(None);
-    }
-    let overlap = (crate::edit::chain::MIN_OVERLAP_S * rate).round() as usize;
-    let frac = overlap as f32 / (t - 1) as f32;
-    let count = ((length / per - frac) / (1.0 - frac)).ceil().max(2.0) as usize;
-    let limit = (crate::edit::chain::MAX_SPAN_S * rate) as usize / (t - overlap);
-    if count > limit {
-        return Err(RenavError::TooLong(count, limit));
-    }
-    let seg = length / (count as f32 - (count - 1) as f32 * frac);
-    let step = seg * (1.0 - frac);
+    let Some(plan) = Plan::of(prior, reference, path)? else { return Ok(None) };
+    let count = plan.count;
     let todo: Vec<usize> = (0..count).collect();
     let solve = |i: usize, report: &mut dyn FnMut(&Progress)| {
-        let sub = sub_path(path, i as f32 * step, i as f32 * step + seg);
-        let mark = crate::edit::tto::WindowMark { index: i, count, first: i * (t - 1 - overlap), last: i * (t - 1 - overlap) + t - 1 };
+        let sub = plan.stretch(path, i);
+        let mark = plan.mark(i);
         // Each window from its own earlier codes (where they still fit).
         let cfg = RenavConfig { warm: cfg.warm.get(i).cloned().into_iter().collect(), ..cfg.clone() };
         renavigate_window(prior, reference, &sub, &cfg, cancel, &mut |p| report(&crate::edit::chain::in_window(p, mark)))
@@ -60,8 +97,7 @@ pub(super) fn long(
     let (mut energy, mut iters, mut err) = (0.0, 0, 0.0);
     for (i, r) in parts.iter().enumerate() {
         if i > 0 {
-            let start = ((i * (t - 1 - overlap)) as f32 * cfg.fps / rate).round() as usize;
-            crate::edit::chain::chain(&mut out, r.motion.clone(), start, &prior.meta.features);
+            crate::edit::chain::chain(&mut out, r.motion.clone(), plan.start(i, cfg.fps), &prior.meta.features);
         }
         energy += r.energy;
         iters += r.iters;

@@ -308,10 +308,34 @@ fn window_of(prior: &Prior, reference: &Motion) -> Result<(Motion, usize), Renav
     Ok((r30, t))
 }
 
-/// What a one-window re-navigation's codes look like along `path` at `fps`
-/// (no foot cleanup): the studio streams these while the solve runs.
-pub fn preview(prior: &Prior, reference: &Motion, path: &[[f32; 2]], codes: &RenavCodes, fps: f32) -> Result<Motion, RenavError> {
+/// What a re-navigation's codes so far look like along `path` at `fps` (no
+/// foot cleanup): the studio streams these while the solve runs. `codes[i]`
+/// is window i's latest (one window on a path that fits one); on a longer
+/// path the windows reported so far from the first, each along its stretch,
+/// chained as the result is. None until the first window has codes.
+pub fn preview(prior: &Prior, reference: &Motion, path: &[[f32; 2]], codes: &[Option<RenavCodes>], fps: f32) -> Result<Option<Motion>, RenavError> {
     check_path(path)?;
     let (r30, t) = window_of(prior, reference)?;
-    Ok(place(prior, &r30, &resample_path(path, t), path[0], &codes.z_l, &codes.z_g, fps)?.0)
+    let Some(plan) = long::Plan::of(prior, reference, path)? else {
+        let Some(Some(c)) = codes.first() else { return Ok(None) };
+        return Ok(Some(place(prior, &r30, &resample_path(path, t), path[0], &c.z_l, &c.z_g, fps)?.0));
+    };
+    let mut out: Option<Motion> = None;
+    for (i, c) in codes.iter().take(plan.count).enumerate() {
+        let Some(c) = c else { break };
+        let sub = plan.stretch(path, i);
+        let m = place(prior, &r30, &resample_path(&sub, t), sub[0], &c.z_l, &c.z_g, fps)?.0;
+        match &mut out {
+            None => out = Some(m),
+            Some(o) => crate::edit::chain::chain(o, m, plan.start(i, fps), &prior.meta.features),
+        }
+    }
+    Ok(out)
+}
+
+/// How many model windows a re-navigation of `reference` along `path`
+/// solves (1 where the path fits one).
+pub fn windows(prior: &Prior, reference: &Motion, path: &[[f32; 2]]) -> Result<usize, RenavError> {
+    check_path(path)?;
+    Ok(long::Plan::of(prior, reference, path)?.map_or(1, |p| p.count))
 }
