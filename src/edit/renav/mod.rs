@@ -69,9 +69,9 @@ pub const RENAV_ITERS: usize = 140;
 /// redrawn path differs from the one solved by the edit alone. On 4
 /// validation walks × 3 paths, each path's end then dragged aside by 15 % of
 /// its length (`tests/renav_warm.rs`), 80 from the warm start end at energy
-/// −0.228 and 1.57 cm from the path (max 1.95) against a fresh solve's
-/// −0.227 and 1.69 cm (max 2.13) in 140, in 0.6 of its time; 60 at −0.226
-/// and 1.66 cm, 40 at −0.225 and 1.80 cm.
+/// −0.227 and 1.61 cm from the path (max 2.03) against a fresh solve's
+/// −0.227 and 1.65 cm (max 2.12) in 140, in 0.6 of its time; 60 at −0.226
+/// and 1.67 cm, 40 at −0.225 and 1.82 cm.
 pub const RENAV_WARM_ITERS: usize = 80;
 
 /// Adam's schedule for re-navigation: lr 0.1, halved at 70 % and at 90 % of
