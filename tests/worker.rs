@@ -220,3 +220,29 @@ fn a_long_re_navigation_streams_its_windows_joined() {
     let widest = previews.iter().copied().max().unwrap_or(0);
     assert!(widest > 150 && widest == done.frames(), "previews {previews:?} frames against the result's {}", done.frames());
 }
+
+/// The window's waker runs when a job ends (and for its main answer), so
+/// the result shows without waiting for the window's next poll.
+#[test]
+fn the_waker_runs_when_a_job_ends() {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let w = worker();
+    let woken = Arc::new(AtomicUsize::new(0));
+    let count = woken.clone();
+    w.set_waker(move || {
+        count.fetch_add(1, Ordering::SeqCst);
+    });
+    let prior = Prior::load_default().unwrap();
+    let clip = Arc::new(nemf::edit::sample::sample(&prior, 60, 30.0, 4).unwrap());
+    let keys: Vec<Key> = [0, 59].into_iter().map(Key::full).collect();
+    let quick = InbetweenConfig { tto: TtoConfig { iters: 10, report_every: 5, ..Default::default() }, root_iters: 0, alternatives: 1, ..Default::default() };
+    let id = w.submit("clip", Job::Inbetween { clip, keys, cfg: quick, map: None, holds: Default::default() });
+    let ev = until(&w, |e| matches!(e, Event::Done { id: d, .. } | Event::Failed { id: d, .. } if *d == id));
+    assert!(ev.iter().any(|e| matches!(e, Event::Done { id: d, .. } if *d == id)), "{:?}", failures(&ev));
+    let t = std::time::Instant::now();
+    while woken.load(Ordering::SeqCst) < 2 && t.elapsed() < Duration::from_secs(5) {
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    // The main answer and the end of the job.
+    assert!(woken.load(Ordering::SeqCst) >= 2, "woken {} times", woken.load(Ordering::SeqCst));
+}

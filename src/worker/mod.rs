@@ -39,12 +39,23 @@ type Latest = Arc<Mutex<HashMap<String, (u64, Arc<AtomicBool>)>>>;
 
 type Loader = Box<dyn Fn() -> Result<Prior, WeightsError> + Send>;
 
+/// What the worker calls when a job ends or its main answer lands (the
+/// window redraws then, not at its next poll); shared with the thread.
+type Waker = Arc<Mutex<Option<Box<dyn Fn() + Send>>>>;
+
+fn wake(w: &Waker) {
+    if let Some(f) = w.lock().unwrap_or_else(|e| e.into_inner()).as_ref() {
+        f();
+    }
+}
+
 pub struct Worker {
     tx: Option<Sender<Request>>,
     rx: Receiver<Event>,
     next: AtomicU64,
     /// Latest job id and cancel flag per target.
     latest: Latest,
+    waker: Waker,
     handle: Option<JoinHandle<()>>,
 }
 
@@ -56,8 +67,18 @@ impl Worker {
         let latest: Latest = Arc::default();
         let l2 = latest.clone();
         let load: Loader = Box::new(load);
-        let handle = std::thread::Builder::new().name("nemf-worker".into()).spawn(move || run(load, req_rx, ev_tx, l2)).expect("spawn worker thread");
-        Worker { tx: Some(tx), rx, next: AtomicU64::new(1), latest, handle: Some(handle) }
+        let waker: Waker = Arc::default();
+        let w2 = waker.clone();
+        let handle = std::thread::Builder::new().name("nemf-worker".into()).spawn(move || run(load, req_rx, ev_tx, l2, w2)).expect("spawn worker thread");
+        Worker { tx: Some(tx), rx, next: AtomicU64::new(1), latest, waker, handle: Some(handle) }
+    }
+
+    /// `f` is called (on the worker's thread) whenever a job ends — done,
+    /// failed or cancelled — and when an in-between's main answer lands:
+    /// the window's repaint, so the result shows at once rather than at the
+    /// next poll of a running job.
+    pub fn set_waker(&self, f: impl Fn() + Send + 'static) {
+        *self.waker.lock().unwrap_or_else(|e| e.into_inner()) = Some(Box::new(f));
     }
 
     /// Queues a job for `target`, cancelling the one that was running or
@@ -114,7 +135,7 @@ impl Drop for Worker {
     }
 }
 
-fn run(load: Loader, rx: Receiver<Request>, tx: Sender<Event>, latest: Latest) {
+fn run(load: Loader, rx: Receiver<Request>, tx: Sender<Event>, latest: Latest, waker: Waker) {
     // Loaded at once, while the user looks at the window: the first edit
     // should not wait for it (~1 s). A failure is reported with the first
     // job, which tries again.
@@ -132,6 +153,7 @@ fn run(load: Loader, rx: Receiver<Request>, tx: Sender<Event>, latest: Latest) {
         let current = latest.lock().unwrap_or_else(|e| e.into_inner()).get(&req.target).map(|(id, _)| *id);
         if current != Some(req.id) || req.cancel.load(Ordering::Relaxed) {
             let _ = tx.send(Event::Cancelled { id: req.id, target: req.target });
+            wake(&waker);
             continue;
         }
         if prior.is_none() {
@@ -145,13 +167,14 @@ fn run(load: Loader, rx: Receiver<Request>, tx: Sender<Event>, latest: Latest) {
                 Err(e) => {
                     let _ = tx.send(Event::ModelUnavailable { error: e.to_string() });
                     let _ = tx.send(Event::Failed { id: req.id, target: req.target, error: e.to_string() });
+                    wake(&waker);
                     continue;
                 }
             }
         }
         let p = prior.as_ref().expect("loaded above");
         let _ = tx.send(Event::Started { id: req.id, target: req.target.clone(), what: req.job.kind() });
-        let outcome = catch_unwind(AssertUnwindSafe(|| execute(p, &req, &tx, &cache, &mut warm)));
+        let outcome = catch_unwind(AssertUnwindSafe(|| execute(p, &req, &tx, &waker, &cache, &mut warm)));
         match outcome {
             Ok(Ok(Some(Output::Keys(reduction)))) => {
                 let _ = tx.send(Event::KeysFound { id: req.id, target: req.target, reduction });
@@ -174,6 +197,7 @@ fn run(load: Loader, rx: Receiver<Request>, tx: Sender<Event>, latest: Latest) {
                 warm.clear();
             }
         }
+        wake(&waker);
     }
 }
 
@@ -202,6 +226,7 @@ fn execute(
     p: &Prior,
     req: &Request,
     tx: &Sender<Event>,
+    waker: &Waker,
     cache: &Arc<Mutex<crate::edit::inbetween::WindowCache>>,
     warm: &mut WarmStarts,
 ) -> Result<Option<Output>, JobError> {
@@ -287,6 +312,7 @@ fn execute(
                 let stage = crate::edit::tto::Stage { name: "main answer", answers: cfg.alternatives.max(1), ..last_stage.get() };
                 let motion = Some(Arc::new(answer(r, 0)));
                 let _ = tx.send(Event::Progress { id, target: target.clone(), iter: stage.iters, loss: r.solutions[0].energy, stage, motion });
+                wake(waker);
             };
             let r = crate::edit::tasks::inbetween_main_first(p, clip, map.as_ref(), keys, cfg, cancel, &mut on, &mut main_done)?;
             if cancel.load(Ordering::Relaxed) {

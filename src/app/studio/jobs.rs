@@ -37,6 +37,7 @@ pub(super) struct Jobs {
     /// The motion streamed by the running job, drawn until its result lands.
     pub preview: Option<Arc<Motion>>,
     last_live: Option<Instant>,
+    waker_set: bool,
 }
 
 impl Jobs {
@@ -50,7 +51,17 @@ impl Jobs {
             }
             Ok(prior)
         });
-        Jobs { worker, pending: None, startup_sample: None, preview: None, last_live: None }
+        Jobs { worker, pending: None, startup_sample: None, preview: None, last_live: None, waker_set: false }
+    }
+
+    /// Has the worker redraw `ctx` when a job ends or its main answer
+    /// lands (once; the context lives as long as the window).
+    pub fn wake(&mut self, ctx: &egui::Context) {
+        if !self.waker_set {
+            let ctx = ctx.clone();
+            self.worker.set_waker(move || ctx.request_repaint());
+            self.waker_set = true;
+        }
     }
 
     pub fn busy(&self) -> bool {

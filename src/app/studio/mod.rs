@@ -200,6 +200,7 @@ impl StudioApp {
         let ctx = &root.ctx().clone();
         let before = (self.generation, self.notice.clone(), self.doc.keys.len(), self.doc.clips.len());
         self.check_close(ctx);
+        self.jobs.wake(ctx);
         self.handle_events();
         self.poll_loading(ctx);
         self.open_dropped(ctx);
