@@ -131,19 +131,35 @@ impl TrajectoryCanvas {
         }
         let pos = resp.interact_pointer_pos();
         if !self.edit_mode {
+            // The stroke starts where the button went down, and takes every
+            // position the pointer passed this frame, not only the last: a
+            // slow frame (the solver busy, drawing in software) must not cut
+            // the stroke's start or its corners.
+            let mut passed: Vec<Pos2> = Vec::new();
             if resp.drag_started() {
                 self.drawing = true;
                 self.stroke.clear();
+                passed.extend(ui.input(|i| i.pointer.press_origin()));
             }
             if self.drawing {
-                if let Some(p) = pos {
+                ui.input(|i| {
+                    passed.extend(i.events.iter().filter_map(|e| match e {
+                        egui::Event::PointerMoved(p) => Some(*p),
+                        _ => None,
+                    }))
+                });
+                passed.extend(pos);
+                let before = self.stroke.len();
+                for p in passed {
                     let w = to_world(p);
                     if self.stroke.last().is_none_or(|l| (l[0] - w[0]).hypot(l[1] - w[1]) > spacing * 0.25) {
                         self.stroke.push(w);
-                        let s = smooth_and_resample(&self.stroke, spacing);
-                        if s.len() >= 2 {
-                            out.push(PathAction::Changed(s));
-                        }
+                    }
+                }
+                if self.stroke.len() > before {
+                    let s = smooth_and_resample(&self.stroke, spacing);
+                    if s.len() >= 2 {
+                        out.push(PathAction::Changed(s));
                     }
                 }
                 if resp.drag_stopped() {
@@ -205,5 +221,52 @@ mod tests {
             assert!((d - 10.0).abs() < 0.5, "{d}");
         }
         assert!(smooth_and_resample(&[[0.0, 0.0], [f32::NAN, 1.0]], 1.0).len() == 1);
+    }
+
+    /// A stroke drawn while the window is slow: the press and a corner
+    /// passed within one frame still shape the path (the start where the
+    /// button went down, every position the pointer passed).
+    #[test]
+    fn a_stroke_keeps_its_start_and_corners_when_frames_are_slow() {
+        use std::cell::RefCell;
+        use std::rc::Rc;
+        let actions: Rc<RefCell<Vec<PathAction>>> = Rc::default();
+        let canvas = Rc::new(RefCell::new(TrajectoryCanvas::default()));
+        let reference: Vec<[f32; 2]> = (0..=30).map(|i| [0.0, i as f32 * 10.0]).collect();
+        let (a, c) = (actions.clone(), canvas.clone());
+        let mut h = egui_kittest::Harness::builder().with_size(egui::vec2(600.0, 640.0)).build_ui(move |ui| {
+            let out = c.borrow_mut().ui(ui, &reference, &[], 10.0);
+            a.borrow_mut().extend(out);
+        });
+        let (p0, p1, p2) = (egui::pos2(150.0, 200.0), egui::pos2(420.0, 200.0), egui::pos2(150.0, 470.0));
+        let button = |pos, pressed| egui::Event::PointerButton { pos, button: egui::PointerButton::Primary, pressed, modifiers: egui::Modifiers::NONE };
+        h.input_mut().events.push(egui::Event::PointerMoved(p0));
+        h.input_mut().events.push(button(p0, true));
+        h.step();
+        // One slow frame: the pointer went right along the top, then down to the lower left.
+        for k in 1..=8 {
+            h.input_mut().events.push(egui::Event::PointerMoved(p0 + (p1 - p0) * (k as f32 / 8.0)));
+        }
+        for k in 1..=8 {
+            h.input_mut().events.push(egui::Event::PointerMoved(p1 + (p2 - p1) * (k as f32 / 8.0)));
+        }
+        h.step();
+        h.input_mut().events.push(button(p2, false));
+        h.step();
+        let committed = actions.borrow().iter().rev().find_map(|a| if let PathAction::Committed(p) = a { Some(p.clone()) } else { None });
+        let path = committed.expect("the stroke was committed");
+        let (xs, ys): (Vec<f32>, Vec<f32>) = path.iter().map(|p| (p[0], p[1])).unzip();
+        let extent = |v: &[f32]| v.iter().cloned().fold(f32::MIN, f32::max) - v.iter().cloned().fold(f32::MAX, f32::min);
+        let (wx, wy) = (extent(&xs), extent(&ys));
+        // The corner at the upper right is in the path (a stroke cut to the
+        // frame's last position would run straight down the left side).
+        assert!(wx > 0.6 * wy && wy > 0.0, "x extent {wx}, y extent {wy}: {path:?}");
+        // It starts at the press: its first point is the leftmost and the topmost.
+        let (x0, y0) = (path[0][0], path[0][1]);
+        assert!(
+            x0 <= xs.iter().cloned().fold(f32::MAX, f32::min) + 0.1 * wx && y0 <= ys.iter().cloned().fold(f32::MAX, f32::min) + 0.1 * wy,
+            "starts at {:?}",
+            path[0]
+        );
     }
 }
