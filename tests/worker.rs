@@ -219,6 +219,20 @@ fn a_long_re_navigation_streams_its_windows_joined() {
     assert!(previews.len() >= 2, "{previews:?}");
     let widest = previews.iter().copied().max().unwrap_or(0);
     assert!(widest > 150 && widest == done.frames(), "previews {previews:?} frames against the result's {}", done.frames());
+    // The windows run at once; the progress counts all of their work (a
+    // later window's first report is not its predecessors' share done).
+    let fractions: Vec<f32> = ev.iter().filter_map(|e| if let Event::Progress { iter, stage, .. } = e { Some(stage.fraction(*iter)) } else { None }).collect();
+    assert!(fractions[0] < 0.1 && fractions.iter().all(|f| *f <= 1.0), "{fractions:?}");
+    let early_later_windows: Vec<f32> = ev
+        .iter()
+        .filter_map(|e| match e {
+            Event::Progress { iter, stage, .. } if stage.window.is_some_and(|w| w.index >= 1) && *iter <= 10 => Some(stage.fraction(*iter)),
+            _ => None,
+        })
+        .collect();
+    assert!(!early_later_windows.is_empty() && early_later_windows.iter().all(|f| *f < 0.3), "{early_later_windows:?}");
+    let running_max = fractions.iter().fold(0f32, |m, f| m.max(*f));
+    assert!(running_max > 0.9, "{fractions:?}");
 }
 
 /// The window's waker runs when a job ends (and for its main answer), so

@@ -71,9 +71,70 @@ pub fn crossfade(out: &mut Motion, next: &Motion, start: usize) {
     }
 }
 
+/// The reports of windows solved at once, merged for the one progress bar:
+/// each report's `done_all` becomes the iterations done over all windows so
+/// far. Without it a window's first report counts every window before it as
+/// done (its `done_before`), and with all windows started together the bar
+/// jumps to the last one's share at once.
+pub struct WindowsProgress {
+    done: Vec<usize>,
+}
+
+impl WindowsProgress {
+    pub fn new(count: usize) -> Self {
+        WindowsProgress { done: vec![0; count] }
+    }
+
+    /// Window `i` needs no solve (its answer is cached): counted as done.
+    pub fn skip(&mut self, i: usize, per_window: usize) {
+        if let Some(d) = self.done.get_mut(i) {
+            *d = per_window;
+        }
+    }
+
+    /// A report of one window ([`in_window`]'s marks), as the whole's.
+    pub fn merge(&mut self, p: &Progress) -> Progress {
+        let Some(w) = p.stage.window.filter(|w| w.index < self.done.len()) else { return p.clone() };
+        let per = p.stage.total / w.count.max(1);
+        // This window's own iterations: its `done_all` where its answers run
+        // at once, else the stages before this one plus this one's.
+        let own = p.stage.done_all.unwrap_or(p.stage.done_before.saturating_sub(w.index * per) + p.iter.min(p.stage.iters)).min(per);
+        self.done[w.index] = self.done[w.index].max(own);
+        let mut stage = p.stage;
+        stage.done_all = Some(self.done.iter().sum());
+        Progress { stage, ..p.clone() }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn windows_solved_at_once_count_each_windows_work() {
+        use super::super::tto::Stage;
+        let one = Stage { name: "re-navigation", iters: 100, answers: 1, total: 100, ..Default::default() };
+        let report = |index: usize, iter: usize| {
+            let z = candle_core::Tensor::zeros(1, candle_core::DType::F32, &candle_core::Device::Cpu).unwrap();
+            let p = Progress { iter, loss: 0.0, terms: vec![], z_l: z.clone(), z_g: z, stage: one };
+            in_window(&p, WindowMark { index, count: 4, first: 0, last: 0 })
+        };
+        let mut w = WindowsProgress::new(4);
+        // The last window's first report: a 40th of its share, not three quarters.
+        let p = w.merge(&report(3, 10));
+        assert!((p.stage.fraction(p.iter) - 0.025).abs() < 1e-6, "{}", p.stage.fraction(p.iter));
+        w.merge(&report(0, 50));
+        w.skip(1, 100);
+        let p = w.merge(&report(2, 99));
+        // 10 + 50 + 100 (cached) + 99 of 400; a stale report moves nothing back.
+        assert!((p.stage.fraction(p.iter) - 259.0 / 400.0).abs() < 1e-6);
+        let p = w.merge(&report(0, 20));
+        assert!((p.stage.fraction(p.iter) - 259.0 / 400.0).abs() < 1e-6);
+        // Reports of no window pass through.
+        let z = candle_core::Tensor::zeros(1, candle_core::DType::F32, &candle_core::Device::Cpu).unwrap();
+        let plain = Progress { iter: 5, loss: 0.0, terms: vec![], z_l: z.clone(), z_g: z, stage: one };
+        assert_eq!(w.merge(&plain).stage, one);
+    }
 
     #[test]
     fn crossfade_starts_on_the_old_and_ends_on_the_new() {

@@ -85,7 +85,8 @@ pub(super) fn long(
         renavigate_window(prior, reference, &sub, &cfg, cancel, &mut |p| report(&crate::edit::chain::in_window(p, mark)))
     };
     let mut parts: Vec<Option<Renav>> = (0..count).map(|_| None).collect();
-    for (i, r) in crate::parallel::run_pieces(&todo, cancel, on_progress, &solve) {
+    let mut merged = crate::edit::chain::WindowsProgress::new(count);
+    for (i, r) in crate::parallel::run_pieces(&todo, cancel, &mut |p| on_progress(&merged.merge(p)), &solve) {
         parts[i] = Some(r?);
     }
     let parts: Vec<Renav> = parts.into_iter().flatten().collect();
