@@ -74,16 +74,17 @@ fn a_long_redrawn_path_re_solves_each_window_warm() {
     // path (the foot cleanup leaves it alone); of the first window alone,
     // that window's.
     let all: Vec<Option<_>> = first.codes.iter().cloned().map(Some).collect();
-    let pv = nemf::edit::renav::preview(&p, &clip, &long, &all, 30.0).unwrap().expect("codes for every window");
+    let preview = nemf::edit::renav::Preview::new(&p, &clip, &long).unwrap();
+    let pv = preview.of(&p, &all, 30.0).unwrap().expect("codes for every window");
     assert_eq!(pv.frames(), first.motion.frames());
     let root = p.meta.features.root;
     let (nj, fj) = (pv.joints(), first.motion.joints());
     let floor = |v: glam::Vec3| glam::Vec2::new(v.x, v.z);
     let off = (0..pv.frames()).map(|f| (floor(pv.translations[f * nj + root]) - floor(first.motion.translations[f * fj + root])).length()).fold(0f32, f32::max);
     assert!(off < 1e-3 * travel(&p, &clip), "the preview's root is {off} from the result's");
-    let one = nemf::edit::renav::preview(&p, &clip, &long, &all[..1], 30.0).unwrap().expect("the first window's codes");
+    let one = preview.of(&p, &all[..1], 30.0).unwrap().expect("the first window's codes");
     assert_eq!(one.frames(), clip.frames().min(p.window()));
-    assert!(nemf::edit::renav::preview(&p, &clip, &long, &[None], 30.0).unwrap().is_none());
+    assert!(preview.of(&p, &[None], 30.0).unwrap().is_none());
     let edit = drag_end(&long, 0.1);
     let warm = RenavConfig { warm: first.codes.clone(), ..RenavConfig::default() };
     let again = renavigate(&p, &clip, &edit, &warm, &cancel, &mut |_| {}).unwrap();

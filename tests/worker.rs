@@ -209,7 +209,7 @@ fn a_long_re_navigation_streams_its_windows_joined() {
     let clip = Arc::new(nemf::edit::sample::sample(&prior, 128, 30.0, 11).unwrap());
     let travel = nemf::edit::renav::travel(&clip, clip.frames(), prior.meta.features.root).max(50.0);
     let long: Vec<[f32; 2]> = (0..=40).map(|i| i as f32 / 40.0 * 2.2 * travel * std::f32::consts::FRAC_1_SQRT_2).map(|d| [d, d]).collect();
-    let windows = nemf::edit::renav::windows(&prior, &clip, &long).unwrap();
+    let windows = nemf::edit::renav::Preview::new(&prior, &clip, &long).unwrap().windows();
     assert!(windows >= 2, "{windows} windows");
     let id = w.submit("path", Job::Renavigate { reference: clip.clone(), path: long.clone(), cfg: RenavConfig::default(), map: None });
     let ev = until(&w, |e| matches!(e, Event::Done { id: d, .. } | Event::Failed { id: d, .. } if *d == id));

@@ -78,18 +78,13 @@ pub fn crossfade(out: &mut Motion, next: &Motion, start: usize) {
 /// jumps to the last one's share at once.
 pub struct WindowsProgress {
     done: Vec<usize>,
+    /// Windows that need no solve (their answers are cached): counted as done.
+    cached: Vec<bool>,
 }
 
 impl WindowsProgress {
-    pub fn new(count: usize) -> Self {
-        WindowsProgress { done: vec![0; count] }
-    }
-
-    /// Window `i` needs no solve (its answer is cached): counted as done.
-    pub fn skip(&mut self, i: usize, per_window: usize) {
-        if let Some(d) = self.done.get_mut(i) {
-            *d = per_window;
-        }
+    pub fn new(count: usize, cached: &[usize]) -> Self {
+        WindowsProgress { done: vec![0; count], cached: (0..count).map(|i| cached.contains(&i)).collect() }
     }
 
     /// A report of one window ([`in_window`]'s marks), as the whole's.
@@ -101,7 +96,7 @@ impl WindowsProgress {
         let own = p.stage.done_all.unwrap_or(p.stage.done_before.saturating_sub(w.index * per) + p.iter.min(p.stage.iters)).min(per);
         self.done[w.index] = self.done[w.index].max(own);
         let mut stage = p.stage;
-        stage.done_all = Some(self.done.iter().sum());
+        stage.done_all = Some(self.done.iter().zip(&self.cached).map(|(&d, &c)| if c { per } else { d }).sum());
         Progress { stage, ..p.clone() }
     }
 }
@@ -119,12 +114,13 @@ mod tests {
             let p = Progress { iter, loss: 0.0, terms: vec![], z_l: z.clone(), z_g: z, stage: one };
             in_window(&p, WindowMark { index, count: 4, first: 0, last: 0 })
         };
-        let mut w = WindowsProgress::new(4);
+        let mut w = WindowsProgress::new(4, &[]);
         // The last window's first report: a 40th of its share, not three quarters.
         let p = w.merge(&report(3, 10));
         assert!((p.stage.fraction(p.iter) - 0.025).abs() < 1e-6, "{}", p.stage.fraction(p.iter));
         w.merge(&report(0, 50));
-        w.skip(1, 100);
+        // Window 1 comes from the cache.
+        let mut w = WindowsProgress { cached: vec![false, true, false, false], ..w };
         let p = w.merge(&report(2, 99));
         // 10 + 50 + 100 (cached) + 99 of 400; a stale report moves nothing back.
         assert!((p.stage.fraction(p.iter) - 259.0 / 400.0).abs() < 1e-6);

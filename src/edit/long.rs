@@ -127,18 +127,10 @@ pub fn inbetween(
         let one = InbetweenConfig { cache: None, warm, ..cfg.clone() };
         inbetween_window(prior, clip, &keys[s..=e], &one, cancel, &mut |p| report(&in_window(p, mark))).map(|r| r.solutions)
     };
-    // Windows from the cache count as done, once the first report says a window's share.
-    let mut merged = crate::edit::chain::WindowsProgress::new(count);
+    // Windows from the cache count as done.
     let cached: Vec<usize> = (0..count).filter(|i| !todo.contains(i)).collect();
-    let mut forward = |p: &Progress| {
-        if let Some(w) = p.stage.window {
-            for &i in &cached {
-                merged.skip(i, p.stage.total / w.count.max(1));
-            }
-        }
-        on_progress(&merged.merge(p))
-    };
-    for (index, r) in crate::parallel::run_pieces(&todo, cancel, &mut forward, &solve) {
+    let mut merged = crate::edit::chain::WindowsProgress::new(count, &cached);
+    for (index, r) in crate::parallel::run_pieces(&todo, cancel, &mut |p| on_progress(&merged.merge(p)), &solve) {
         per_window[index] = Some(r?);
     }
     if cancel.load(std::sync::atomic::Ordering::Relaxed) || per_window.iter().any(Option::is_none) {

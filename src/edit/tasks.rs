@@ -87,15 +87,15 @@ pub fn inbetween_main_first(
     Ok(r)
 }
 
-/// The streamed previews of a running one-window re-navigation of a clip on
-/// any mapped skeleton: each report's codes decoded along the path and
-/// carried onto the clip's own rig (no foot cleanup; the result has it).
+/// The streamed previews of a running re-navigation of a clip on any
+/// mapped skeleton: the reported codes decoded along the path and carried
+/// onto the clip's own rig (no foot cleanup; the result has it).
 pub struct RenavPreview {
-    on_prior: Motion,
+    /// The walk on the prior's skeleton, along the path in its units.
+    walk: super::renav::Preview,
     /// A foreign clip's rig, and the clip at the preview's rate (for the
     /// joints without a role).
     rig: Option<(crate::rig::Rig, Motion)>,
-    path: Vec<[f32; 2]>,
     fps: f32,
 }
 
@@ -106,15 +106,16 @@ impl RenavPreview {
             Some(rig) => foreign::path_onto_prior(rig, path),
             None => path.to_vec(),
         };
+        let walk = super::renav::Preview::new(prior, &on_prior, &path)?;
         let rig = rig.map(|r| (r, clip.resample(fps)));
-        Ok(RenavPreview { on_prior, rig, path, fps })
+        Ok(RenavPreview { walk, rig, fps })
     }
 
     /// The motion of the windows' latest codes (`codes[i]`: window i's, from
-    /// the reports of the solve; [`super::renav::preview`]), None until the
-    /// first window has codes.
+    /// the reports of the solve; [`super::renav::Preview::of`]), None until
+    /// the first window has codes.
     pub fn of(&self, prior: &Prior, codes: &[Option<super::renav::RenavCodes>]) -> Result<Option<Motion>, RenavError> {
-        let Some(m) = super::renav::preview(prior, &self.on_prior, &self.path, codes, self.fps)? else { return Ok(None) };
+        let Some(m) = self.walk.of(prior, codes, self.fps)? else { return Ok(None) };
         Ok(Some(match &self.rig {
             Some((rig, base)) => rig.to_user(&m, base),
             None => m,
@@ -122,8 +123,8 @@ impl RenavPreview {
     }
 
     /// Windows the solve runs (1 where the path fits one).
-    pub fn windows(&self, prior: &Prior) -> Result<usize, RenavError> {
-        super::renav::windows(prior, &self.on_prior, &self.path)
+    pub fn windows(&self) -> usize {
+        self.walk.windows()
     }
 }
 

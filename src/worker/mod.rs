@@ -328,7 +328,7 @@ fn execute(
             // The walk as it converges: every window's latest codes, the
             // windows reported so far from the first joined along the path.
             let previews = crate::edit::tasks::RenavPreview::new(p, reference, map.as_ref(), path, cfg.fps).ok();
-            let windows = previews.as_ref().and_then(|v| v.windows(p).ok()).unwrap_or(1);
+            let windows = previews.as_ref().map_or(1, |v| v.windows());
             let mut last_preview: Option<std::time::Instant> = None;
             // The latest codes reported, per window: a job replaced while
             // the path is still being drawn hands them on to the next one.

@@ -4,7 +4,7 @@
 use std::sync::atomic::AtomicBool;
 
 use super::path::{path_length, sub_path, travel};
-use super::{Renav, RenavConfig, RenavError, renavigate_window};
+use super::{Renav, RenavConfig, RenavError, renavigate_window, window_of};
 use crate::edit::tto::Progress;
 use crate::model::prior::Prior;
 use crate::motion::skeleton::Motion;
@@ -24,16 +24,15 @@ pub(super) struct Plan {
 }
 
 impl Plan {
-    /// None: the path fits one window.
-    pub(super) fn of(prior: &Prior, reference: &Motion, path: &[[f32; 2]]) -> Result<Option<Plan>, RenavError> {
+    /// None: the path fits one window. `r30`, `t`: the reference at the
+    /// model's rate and one window's frames of it (`window_of`).
+    pub(super) fn of(prior: &Prior, r30: &Motion, t: usize, path: &[[f32; 2]]) -> Result<Option<Plan>, RenavError> {
         let rate = prior.meta.fps;
-        let r30 = if (reference.fps - rate).abs() > 1e-3 { reference.resample(rate) } else { reference.clone() };
-        let t = r30.frames().min(prior.window());
         // A clip that hardly moves still walks at least a metre per window
         // (a slow walk), so a long path does not become hundreds of windows.
-        let per = travel(&r30, t, prior.meta.features.root).max(100.0 / prior.meta.cm_per_unit);
+        let per = travel(r30, t, prior.meta.features.root).max(100.0 / prior.meta.cm_per_unit);
         let length = path_length(path);
-        if t < 4 || length <= 1.25 * per {
+        if length <= 1.25 * per {
             return Ok(None);
         }
         let overlap = (crate::edit::chain::MIN_OVERLAP_S * rate).round() as usize;
@@ -74,7 +73,9 @@ pub(super) fn long(
     cancel: &AtomicBool,
     on_progress: &mut dyn FnMut(&Progress),
 ) -> Result<Option<Renav>, RenavError> {
-    let Some(plan) = Plan::of(prior, reference, path)? else { return Ok(None) };
+    // A reference too short for a window: `renavigate_window` says so.
+    let Ok((r30, t)) = window_of(prior, reference) else { return Ok(None) };
+    let Some(plan) = Plan::of(prior, &r30, t, path)? else { return Ok(None) };
     let count = plan.count;
     let todo: Vec<usize> = (0..count).collect();
     let solve = |i: usize, report: &mut dyn FnMut(&Progress)| {
@@ -85,7 +86,7 @@ pub(super) fn long(
         renavigate_window(prior, reference, &sub, &cfg, cancel, &mut |p| report(&crate::edit::chain::in_window(p, mark)))
     };
     let mut parts: Vec<Option<Renav>> = (0..count).map(|_| None).collect();
-    let mut merged = crate::edit::chain::WindowsProgress::new(count);
+    let mut merged = crate::edit::chain::WindowsProgress::new(count, &[]);
     for (i, r) in crate::parallel::run_pieces(&todo, cancel, &mut |p| on_progress(&merged.merge(p)), &solve) {
         parts[i] = Some(r?);
     }

@@ -308,34 +308,49 @@ fn window_of(prior: &Prior, reference: &Motion) -> Result<(Motion, usize), Renav
     Ok((r30, t))
 }
 
-/// What a re-navigation's codes so far look like along `path` at `fps` (no
-/// foot cleanup): the studio streams these while the solve runs. `codes[i]`
-/// is window i's latest (one window on a path that fits one); on a longer
-/// path the windows reported so far from the first, each along its stretch,
-/// chained as the result is. None until the first window has codes.
-pub fn preview(prior: &Prior, reference: &Motion, path: &[[f32; 2]], codes: &[Option<RenavCodes>], fps: f32) -> Result<Option<Motion>, RenavError> {
-    check_path(path)?;
-    let (r30, t) = window_of(prior, reference)?;
-    let Some(plan) = long::Plan::of(prior, reference, path)? else {
-        let Some(Some(c)) = codes.first() else { return Ok(None) };
-        return Ok(Some(place(prior, &r30, &resample_path(path, t), path[0], &c.z_l, &c.z_g, fps)?.0));
-    };
-    let mut out: Option<Motion> = None;
-    for (i, c) in codes.iter().take(plan.count).enumerate() {
-        let Some(c) = c else { break };
-        let sub = plan.stretch(path, i);
-        let m = place(prior, &r30, &resample_path(&sub, t), sub[0], &c.z_l, &c.z_g, fps)?.0;
-        match &mut out {
-            None => out = Some(m),
-            Some(o) => crate::edit::chain::chain(o, m, plan.start(i, fps), &prior.meta.features),
-        }
-    }
-    Ok(out)
+/// What a re-navigation's codes so far look like along its path (no foot
+/// cleanup): the studio streams these while the solve runs. Set up once per
+/// job (the reference at the model's rate, the window plan), decoded at
+/// every preview.
+pub struct Preview {
+    r30: Motion,
+    t: usize,
+    plan: Option<long::Plan>,
+    path: Vec<[f32; 2]>,
 }
 
-/// How many model windows a re-navigation of `reference` along `path`
-/// solves (1 where the path fits one).
-pub fn windows(prior: &Prior, reference: &Motion, path: &[[f32; 2]]) -> Result<usize, RenavError> {
-    check_path(path)?;
-    Ok(long::Plan::of(prior, reference, path)?.map_or(1, |p| p.count))
+impl Preview {
+    pub fn new(prior: &Prior, reference: &Motion, path: &[[f32; 2]]) -> Result<Self, RenavError> {
+        check_path(path)?;
+        let (r30, t) = window_of(prior, reference)?;
+        let plan = long::Plan::of(prior, &r30, t, path)?;
+        Ok(Preview { r30, t, plan, path: path.to_vec() })
+    }
+
+    /// How many model windows the re-navigation solves (1 where the path fits one).
+    pub fn windows(&self) -> usize {
+        self.plan.as_ref().map_or(1, |p| p.count)
+    }
+
+    /// The walk at `fps` of `codes[i]`, window i's latest codes: on a path
+    /// of one window its codes', on a longer path the windows reported so
+    /// far from the first, each along its stretch, chained as the result
+    /// is. None until the first window has codes.
+    pub fn of(&self, prior: &Prior, codes: &[Option<RenavCodes>], fps: f32) -> Result<Option<Motion>, RenavError> {
+        let Some(plan) = &self.plan else {
+            let Some(Some(c)) = codes.first() else { return Ok(None) };
+            return Ok(Some(place(prior, &self.r30, &resample_path(&self.path, self.t), self.path[0], &c.z_l, &c.z_g, fps)?.0));
+        };
+        let mut out: Option<Motion> = None;
+        for (i, c) in codes.iter().take(plan.count).enumerate() {
+            let Some(c) = c else { break };
+            let sub = plan.stretch(&self.path, i);
+            let m = place(prior, &self.r30, &resample_path(&sub, self.t), sub[0], &c.z_l, &c.z_g, fps)?.0;
+            match &mut out {
+                None => out = Some(m),
+                Some(o) => crate::edit::chain::chain(o, m, plan.start(i, fps), &prior.meta.features),
+            }
+        }
+        Ok(out)
+    }
 }

@@ -34,6 +34,19 @@ fn row_blocks(k: usize) -> Vec<std::ops::Range<usize>> {
     (0..k).step_by(per).map(|a| a..(a + per).min(k)).collect()
 }
 
+/// `solve(i)` for the blocks `todo` on their own cores: two on the join
+/// helper (no thread spawned; a 128-frame optimisation step does this twice),
+/// more through [`crate::parallel::run_pieces`].
+fn on_cores<R: Send>(todo: &[usize], solve: crate::parallel::PieceSolve<R, ()>) -> Vec<(usize, R)> {
+    match todo {
+        [a, b] => {
+            let (ra, rb) = crate::parallel::join_pieces(|| solve(*a, &mut |_| {}), || solve(*b, &mut |_| {}));
+            vec![(*a, ra), (*b, rb)]
+        }
+        _ => crate::parallel::run_pieces(todo, &std::sync::atomic::AtomicBool::new(false), &mut |_| {}, solve),
+    }
+}
+
 impl DecodeOp {
     fn forward(&self, zl: &[f32], zg: &[f32]) -> Result<(Vec<f32>, Blocks)> {
         let blocks = row_blocks(self.t.len());
@@ -43,13 +56,7 @@ impl DecodeOp {
         }
         let todo: Vec<usize> = (0..blocks.len()).collect();
         let solve = |i: usize, _: &mut dyn FnMut(&())| self.dec.forward(&self.t[blocks[i].clone()], zl, zg, true, self.precision);
-        let mut done = match todo.as_slice() {
-            [a, b] => {
-                let (ra, rb) = crate::parallel::join_pieces(|| solve(*a, &mut |_| {}), || solve(*b, &mut |_| {}));
-                vec![(*a, ra), (*b, rb)]
-            }
-            _ => crate::parallel::run_pieces(&todo, &std::sync::atomic::AtomicBool::new(false), &mut |_| {}, &solve),
-        };
+        let mut done = on_cores(&todo, &solve);
         done.sort_by_key(|d| d.0);
         let (mut out, mut saved) = (Vec::new(), Vec::new());
         for (i, r) in done {
@@ -72,13 +79,7 @@ impl DecodeOp {
             self.dec.backward(s, &grad[b.start * row..b.end * row], b.len(), self.precision)
         };
         let (mut dl, mut dg) = (vec![0f32; self.dec.cfg.z_local], vec![0f32; self.dec.cfg.z_global]);
-        let done = match todo.as_slice() {
-            [a, b] => {
-                let (ra, rb) = crate::parallel::join_pieces(|| solve(*a, &mut |_| {}), || solve(*b, &mut |_| {}));
-                vec![(*a, ra), (*b, rb)]
-            }
-            _ => crate::parallel::run_pieces(&todo, &std::sync::atomic::AtomicBool::new(false), &mut |_| {}, &solve),
-        };
+        let done = on_cores(&todo, &solve);
         for (_, r) in done {
             let (a, b) = r?;
             dl.iter_mut().zip(a).for_each(|(x, y)| *x += y);
