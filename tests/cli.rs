@@ -102,6 +102,13 @@ fn bad_input_exits_2_with_one_line() {
     assert_eq!(out.status.code(), Some(2));
     let out = nemf(&["convert", &good, "/tmp/x.bvh", "--fps", "-3"]);
     assert_eq!(out.status.code(), Some(2));
+    let path = write(dir.path(), "path.json", "[[0, 0], [100, 0]]");
+    for follow in ["-1", "nan", "11"] {
+        let out = nemf(&["renavigate", &good, "--path", &path, "--out", "/tmp/never.bvh", &format!("--follow={follow}")]);
+        assert_eq!(out.status.code(), Some(2), "--follow {follow}");
+        let err = String::from_utf8(out.stderr).unwrap();
+        assert!(err.lines().count() == 1 && err.starts_with("error: --follow:"), "{err}");
+    }
 }
 
 #[test]

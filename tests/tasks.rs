@@ -106,12 +106,14 @@ fn renavigation_follows_the_drawn_path() {
     let prior = Prior::load_default().unwrap();
     let clip = nemf::edit::sample::sample(&prior, 90, 30.0, 9).unwrap();
     let path = vec![[10.0f32, 20.0], [60.0, 120.0], [180.0, 200.0]];
-    let run = |iters: usize| {
-        let cfg = RenavConfig { tto: TtoConfig { iters, ..Default::default() }, ..Default::default() };
+    let run = |iters: usize, path_follow_s: f32| {
+        let cfg = RenavConfig { tto: TtoConfig { iters, ..Default::default() }, path_follow_s, ..Default::default() };
         renavigate(&prior, &clip, &path, &cfg, &AtomicBool::new(false), &mut |_| {}).unwrap()
     };
-    let (before, after) = (run(0), run(60));
-    assert!(after.path_err < 0.5 * before.path_err, "{} → {}", before.path_err, after.path_err);
+    // The solve brings the walk to the path; the root then follows it closer.
+    let (before, solved, after) = (run(0, 0.0), run(60, 0.0), run(60, nemf::edit::renav::PATH_FOLLOW_S));
+    assert!(solved.path_err < 0.5 * before.path_err, "{} → {}", before.path_err, solved.path_err);
+    assert!(after.path_err < solved.path_err, "{} → {}", solved.path_err, after.path_err);
     // The foot cleanup moves only the legs: the same path (each chained
     // window starts from the cleaned one before it, so nearly), and feet
     // that skate no more.

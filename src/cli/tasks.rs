@@ -155,13 +155,21 @@ struct RenavJson {
 
 pub fn renavigate(a: RenavigateArgs) -> Result<()> {
     check_fps("--fps", a.fps)?;
+    if !(a.follow.is_finite() && (0.0..=10.0).contains(&a.follow)) {
+        bail!("--follow: {} is not a number of seconds in [0, 10]", a.follow);
+    }
     let bytes = std::fs::read(&a.path).with_context(|| format!("{}:0: cannot read", a.path.display()))?;
     let pts = nemf::edit::renav::path_from_json(&bytes, &a.path.display().to_string())?;
     let m = load(&a.input)?;
     let map = load_map(a.map.as_deref())?;
     let prior = load_prior(a.model.as_deref())?;
-    let cfg =
-        nemf::edit::renav::RenavConfig { fps: a.fps, tto: nemf::edit::renav::tto_schedule(a.iters), foot_cleanup: !a.no_foot_cleanup, ..Default::default() };
+    let cfg = nemf::edit::renav::RenavConfig {
+        fps: a.fps,
+        tto: nemf::edit::renav::tto_schedule(a.iters),
+        foot_cleanup: !a.no_foot_cleanup,
+        path_follow_s: a.follow,
+        ..Default::default()
+    };
     let r = nemf::edit::tasks::renavigate(&prior, &m, map.as_ref(), &pts, &cfg, &AtomicBool::new(false), &mut |_| {})
         .with_context(|| format!("{}:0", a.path.display()))?;
     save(&r.motion, &a.out, Some(&a.input))?;

@@ -100,13 +100,14 @@ pub struct RenavPreview {
 }
 
 impl RenavPreview {
-    pub fn new(prior: &Prior, clip: &Motion, map: Option<&MapFile>, path: &[[f32; 2]], fps: f32) -> Result<Self, RenavError> {
+    pub fn new(prior: &Prior, clip: &Motion, map: Option<&MapFile>, path: &[[f32; 2]], cfg: &super::renav::RenavConfig) -> Result<Self, RenavError> {
+        let fps = cfg.fps;
         let (on_prior, rig) = onto_prior(prior, clip, map).map_err(PriorError::from)?;
         let path = match &rig {
             Some(rig) => foreign::path_onto_prior(rig, path),
             None => path.to_vec(),
         };
-        let walk = super::renav::Preview::new(prior, &on_prior, &path)?;
+        let walk = super::renav::Preview::new(prior, &on_prior, &path)?.following(cfg.path_follow_s);
         let rig = rig.map(|r| (r, clip.resample(fps)));
         Ok(RenavPreview { walk, rig, fps })
     }

@@ -327,7 +327,7 @@ fn execute(
         Job::Renavigate { reference, path, cfg, map } => {
             // The walk as it converges: every window's latest codes, the
             // windows reported so far from the first joined along the path.
-            let previews = crate::edit::tasks::RenavPreview::new(p, reference, map.as_ref(), path, cfg.fps).ok();
+            let previews = crate::edit::tasks::RenavPreview::new(p, reference, map.as_ref(), path, cfg).ok();
             let windows = previews.as_ref().map_or(1, |v| v.windows());
             let mut last_preview: Option<std::time::Instant> = None;
             // The latest codes reported, per window: a job replaced while

@@ -332,6 +332,11 @@ pub struct RenavigateArgs {
     /// Leave the feet as the prior decodes them (no stance pins, no lifts).
     #[arg(long)]
     pub no_foot_cleanup: bool,
+    /// Seconds over which the root's drift off the path is smoothed before
+    /// it is taken out after the solve (the stepping sway stays); 0 keeps
+    /// the solve's root as it is.
+    #[arg(long, default_value_t = nemf::edit::renav::PATH_FOLLOW_S)]
+    pub follow: f32,
     /// Joint map of IN when its skeleton is not the prior's.
     #[arg(long)]
     pub map: Option<PathBuf>,

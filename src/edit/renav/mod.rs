@@ -62,24 +62,29 @@ impl From<candle_core::Error> for RenavError {
 }
 
 /// Iterations of a re-navigation (the studio, the CLI and `bench renav`).
-pub const RENAV_ITERS: usize = 140;
+/// With the root then brought onto the path ([`PATH_FOLLOW_S`]), 100 end
+/// as close to the path as 140 without it did, 0.7 of the time: on 4
+/// validation walks × 3 paths as long as each walk, 1.65 cm mean (max 2.15)
+/// against 1.71 (2.18), on 4 others 1.55 (1.72) against 1.58 (1.80); the
+/// style term is level (−0.1634 / −0.1644 against −0.1635 / −0.1645), the
+/// facing 0.13–0.17° further from the reference's, the feet skate no more
+/// (1.02 / 1.09 cm a frame against 1.07 / 1.12; `tests/renav_iters.rs`).
+pub const RENAV_ITERS: usize = 100;
 
 /// Iterations from a warm start (the previous re-navigation of the same
 /// clip, where it fits the new path better than the steered start): a
 /// redrawn path differs from the one solved by the edit alone. On 4
 /// validation walks × 3 paths, each path's end then dragged aside by 15 % of
-/// its length (`tests/renav_warm.rs`), 80 from the warm start end at energy
-/// −0.227 and 1.61 cm from the path (max 2.03) against a fresh solve's
-/// −0.227 and 1.65 cm (max 2.12) in 140, in 0.6 of its time; 60 at −0.226
-/// and 1.67 cm, 40 at −0.225 and 1.82 cm.
-pub const RENAV_WARM_ITERS: usize = 80;
+/// its length (`tests/renav_warm.rs`), 60 from the warm start end at energy
+/// −0.225 and 1.58 cm from the path (max 2.03) against a fresh solve's
+/// −0.225 and 1.62 cm (max 2.08) in 100; 40 at −0.223 and 1.64 cm, 80 at
+/// −0.226 and 1.52 cm.
+pub const RENAV_WARM_ITERS: usize = 60;
 
 /// Adam's schedule for re-navigation: lr 0.1, halved at 70 % and at 90 % of
-/// `iters`. From the steered start ([`steered`]), 140 iterations of it
-/// against the earlier 200 from z_g = 0 (halved at half and three
-/// quarters), 5 validation walks × 3 drawn paths not used to choose it:
-/// energy −0.229 vs −0.213 (lower on 12 of 14), path error 1.10 vs 1.12 cm
-/// (max 1.68 vs 2.27).
+/// `iters`, from the steered start ([`steered`]). Its iteration count
+/// against the path, the style and the feet is in docs/results.md
+/// (*Re-navigation*, `tests/renav_iters.rs`).
 pub fn tto_schedule(iters: usize) -> TtoConfig {
     TtoConfig { iters, lr: 0.1, decay: 0.5, milestones: vec![iters * 7 / 10, iters * 9 / 10], report_every: 10 }
 }
@@ -100,6 +105,11 @@ pub struct RenavConfig {
     /// than the steered start, then [`RenavConfig::warm_iters`] iterations.
     pub warm: Vec<RenavCodes>,
     pub warm_iters: usize,
+    /// Bring the root onto the drawn path after the solve: its offset from
+    /// the path, smoothed over this many seconds (a Gaussian's σ), is added
+    /// to the root, so the walk follows the path's line and keeps its own
+    /// sway; 0 leaves the solve's root as it is ([`follow_path`]).
+    pub path_follow_s: f32,
 }
 
 /// The codes one window of a re-navigation ended at.
@@ -121,6 +131,7 @@ impl Default for RenavConfig {
             foot_cleanup: true,
             warm: Vec::new(),
             warm_iters: RENAV_WARM_ITERS,
+            path_follow_s: PATH_FOLLOW_S,
         }
     }
 }
@@ -262,7 +273,7 @@ pub(super) fn renavigate_window(
     };
     let stage = tto::Stage { name: "re-navigation", iters: schedule.iters, answers: 1, total: schedule.iters, ..Default::default() };
     let r = tto::optimise(&zl0, &zg0, &schedule, &energy, cancel, &mut tto::in_stage(stage, on_progress))?;
-    let (mut motion, path_err) = place(prior, &r30, &pts, start, &r.z_l, &r.z_g, cfg.fps)?;
+    let (mut motion, path_err) = place(prior, &r30, &pts, start, &r.z_l, &r.z_g, cfg.fps, cfg.path_follow_s)?;
     if cfg.foot_cleanup {
         let feet = crate::rig::feet::FootConfig::detect(&[reference], Vec3::Y);
         motion = crate::edit::footlock::clean(&motion, &feet, crate::motion::units::units_to_cm(reference), &Default::default(), &[]);
@@ -278,22 +289,88 @@ pub fn warm_schedule(iters: usize) -> TtoConfig {
     TtoConfig { lr: 0.05, ..tto_schedule(iters) }
 }
 
+/// The default of [`RenavConfig::path_follow_s`]: a quarter second keeps
+/// about 70 % of a 1 Hz hip sway and takes out what changes slower. On the
+/// first 4 walks of [`RENAV_ITERS`] after 100 iterations the root's mean
+/// distance from the path is 1.65 cm with it, 1.89 without, 1.82 and 1.86
+/// with a half and a whole second, the feet skating alike (1.02–1.03 cm a
+/// frame). A tenth of a second (0.81 cm) would take out 80 % of the sway:
+/// hips gliding along the line.
+pub const PATH_FOLLOW_S: f32 = 0.25;
+
 /// The motion of one window's codes along `pts` (the path resampled to the
 /// window's frames, starting at `start`) at `fps`, on the reference's
-/// skeleton, and the mean floor distance of its root from the path.
-fn place(prior: &Prior, r30: &Motion, pts: &[[f32; 2]], start: [f32; 2], z_l: &Tensor, z_g: &Tensor, fps: f32) -> Result<(Motion, f32), RenavError> {
+/// skeleton, its root brought onto the path over `follow_s` seconds
+/// ([`follow_path`]), and the mean floor distance of its root from the path.
+#[allow(clippy::too_many_arguments)]
+fn place(
+    prior: &Prior,
+    r30: &Motion,
+    pts: &[[f32; 2]],
+    start: [f32; 2],
+    z_l: &Tensor,
+    z_g: &Tensor,
+    fps: f32,
+    follow_s: f32,
+) -> Result<(Motion, f32), RenavError> {
     let rate = prior.meta.fps;
     let t = pts.len();
     let frames = ((t - 1) as f32 / rate * fps + 1e-3).floor() as usize + 1;
     let mut d = prior.decode(z_l, z_g, frames, fps)?.remove(0);
     let origin = Vec3::new(start[0], 0.0, start[1]);
-    let mut err = 0f32;
-    for f in 0..d.frames {
-        d.root_pos[f] += origin;
-        let p = pts[((f as f32 / fps * rate).round() as usize).min(t - 1)];
-        err += glam::Vec2::new(d.root_pos[f].x - p[0], d.root_pos[f].z - p[1]).length();
+    for p in &mut d.root_pos {
+        *p += origin;
     }
+    // The path at each output frame (linear between the model's frames).
+    let on_path: Vec<glam::Vec2> = (0..d.frames)
+        .map(|f| {
+            let u = (f as f32 / fps * rate).clamp(0.0, (t - 1) as f32);
+            let (i, w) = ((u.floor() as usize).min(t - 1), u - u.floor());
+            let (a, b) = (pts[i], pts[(i + 1).min(t - 1)]);
+            glam::Vec2::new(a[0] + (b[0] - a[0]) * w, a[1] + (b[1] - a[1]) * w)
+        })
+        .collect();
+    if follow_s > 0.0 {
+        follow_path(&mut d.root_pos, &on_path, follow_s * fps, FOLLOW_MAX_CM / prior.meta.cm_per_unit);
+    }
+    let err: f32 = d.root_pos.iter().zip(&on_path).map(|(r, p)| glam::Vec2::new(r.x - p.x, r.z - p.y).length()).sum();
     Ok((d.to_motion(&r30.slice(0, 1), &prior.meta.features), err / d.frames as f32))
+}
+
+/// The most [`follow_path`] moves the root: a converged solve is within a
+/// few centimetres of the path; one that is not is shown as it is rather
+/// than dragged along it with its feet sliding.
+pub const FOLLOW_MAX_CM: f32 = 5.0;
+
+/// Moves the root's floor position by its offset from the path smoothed
+/// over time (a Gaussian of σ = `sigma` frames, normalised where it runs
+/// past either end), at most `max_shift` a frame, faded in over the first
+/// 2σ frames so that the walk still starts where it stood (on the path's
+/// first point, or where the window before it ended): what the solve left
+/// of a slow drift off the drawn line goes, the stepping sway around it
+/// (faster than σ) stays. The offset changes slowly, so the feet slide by
+/// at most its rate of change, which the foot cleanup then pins.
+pub fn follow_path(root: &mut [Vec3], path: &[glam::Vec2], sigma: f32, max_shift: f32) {
+    let n = root.len().min(path.len());
+    if n == 0 || !sigma.is_finite() || sigma <= 0.0 || max_shift.is_nan() || max_shift <= 0.0 {
+        return;
+    }
+    let off: Vec<glam::Vec2> = (0..n).map(|f| path[f] - glam::Vec2::new(root[f].x, root[f].z)).collect();
+    let reach = (3.0 * sigma).ceil() as usize;
+    let weights: Vec<f32> = (0..=reach).map(|k| (-0.5 * (k as f32 / sigma).powi(2)).exp()).collect();
+    for f in 0..n {
+        let (a, b) = (f.saturating_sub(reach), (f + reach).min(n - 1));
+        let (mut sum, mut wsum) = (glam::Vec2::ZERO, 0f32);
+        for (g, o) in off.iter().enumerate().take(b + 1).skip(a) {
+            let w = weights[f.abs_diff(g)];
+            sum += *o * w;
+            wsum += w;
+        }
+        let u = (f as f32 / (2.0 * sigma)).min(1.0);
+        let s = (sum / wsum).clamp_length_max(max_shift) * (u * u * (3.0 - 2.0 * u));
+        root[f].x += s.x;
+        root[f].z += s.y;
+    }
 }
 
 /// The reference at the model's rate and the frames of it one window
@@ -317,6 +394,7 @@ pub struct Preview {
     t: usize,
     plan: Option<long::Plan>,
     path: Vec<[f32; 2]>,
+    follow_s: f32,
 }
 
 impl Preview {
@@ -324,7 +402,12 @@ impl Preview {
         check_path(path)?;
         let (r30, t) = window_of(prior, reference)?;
         let plan = long::Plan::of(prior, &r30, t, path)?;
-        Ok(Preview { r30, t, plan, path: path.to_vec() })
+        Ok(Preview { r30, t, plan, path: path.to_vec(), follow_s: PATH_FOLLOW_S })
+    }
+
+    /// Previews with the result's [`RenavConfig::path_follow_s`].
+    pub fn following(self, follow_s: f32) -> Self {
+        Preview { follow_s, ..self }
     }
 
     /// How many model windows the re-navigation solves (1 where the path fits one).
@@ -339,18 +422,68 @@ impl Preview {
     pub fn of(&self, prior: &Prior, codes: &[Option<RenavCodes>], fps: f32) -> Result<Option<Motion>, RenavError> {
         let Some(plan) = &self.plan else {
             let Some(Some(c)) = codes.first() else { return Ok(None) };
-            return Ok(Some(place(prior, &self.r30, &resample_path(&self.path, self.t), self.path[0], &c.z_l, &c.z_g, fps)?.0));
+            return Ok(Some(place(prior, &self.r30, &resample_path(&self.path, self.t), self.path[0], &c.z_l, &c.z_g, fps, self.follow_s)?.0));
         };
         let mut out: Option<Motion> = None;
         for (i, c) in codes.iter().take(plan.count).enumerate() {
             let Some(c) = c else { break };
             let sub = plan.stretch(&self.path, i);
-            let m = place(prior, &self.r30, &resample_path(&sub, self.t), sub[0], &c.z_l, &c.z_g, fps)?.0;
+            let m = place(prior, &self.r30, &resample_path(&sub, self.t), sub[0], &c.z_l, &c.z_g, fps, self.follow_s)?.0;
             match &mut out {
                 None => out = Some(m),
                 Some(o) => crate::edit::chain::chain(o, m, plan.start(i, fps), &prior.meta.features),
             }
         }
         Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::follow_path;
+    use glam::{Vec2, Vec3};
+
+    /// A root a constant step beside a curved path, plus a sway of period
+    /// 1 s (30 frames) across it: the step goes, most of the sway stays.
+    #[test]
+    fn following_the_path_takes_out_drift_and_keeps_the_sway() {
+        let n = 150;
+        let path: Vec<Vec2> = (0..n).map(|f| Vec2::new(f as f32 * 2.0, (f as f32 * 0.03).sin() * 40.0)).collect();
+        let sway = |f: usize| (f as f32 * std::f32::consts::TAU / 30.0).sin() * 3.0;
+        let mut root: Vec<Vec3> = path.iter().enumerate().map(|(f, p)| Vec3::new(p.x + 10.0, 90.0, p.y - 6.0 + sway(f))).collect();
+        follow_path(&mut root, &path, 7.5, 20.0);
+        for f in 30..n - 30 {
+            let off = Vec2::new(root[f].x, root[f].z) - path[f];
+            // What remains across the path is the sway, attenuated by the
+            // Gaussian's response at 1 Hz (exp(−(2π·7.5/30)²/2) ≈ 0.29 taken out).
+            assert!(off.x.abs() < 0.05, "frame {f}: {off}");
+            assert!((off.y - sway(f) * (1.0 - 0.292)).abs() < 0.25, "frame {f}: {off} against sway {}", sway(f));
+            assert_eq!(root[f].y, 90.0);
+        }
+        // A constant offset goes from 2σ on, the end included; the first
+        // frame stays where it stood and the correction fades in.
+        let mut root: Vec<Vec3> = path.iter().map(|p| Vec3::new(p.x - 4.0, 0.0, p.y + 4.0)).collect();
+        follow_path(&mut root, &path, 7.5, 20.0);
+        let off: Vec<f32> = root.iter().zip(&path).map(|(r, p)| (Vec2::new(r.x, r.z) - *p).length()).collect();
+        assert!(off[15..].iter().all(|d| *d < 1e-3), "{off:?}");
+        assert!((off[0] - 32f32.sqrt()).abs() < 1e-4 && off[..15].windows(2).all(|w| w[1] <= w[0]), "{off:?}");
+        // A root far off (an unconverged solve) moves by the cap, no more.
+        let mut root: Vec<Vec3> = path.iter().map(|p| Vec3::new(p.x + 30.0, 0.0, p.y + 40.0)).collect();
+        follow_path(&mut root, &path, 7.5, 5.0);
+        assert!(root.iter().zip(&path).skip(15).all(|(r, p)| ((Vec2::new(r.x, r.z) - *p).length() - 45.0).abs() < 1e-3));
+        let mut root = vec![Vec3::ZERO; 4];
+        follow_path(&mut root, &path, 2.0, 0.0);
+        assert!(root.iter().all(|r| *r == Vec3::ZERO), "no shift allowed");
+    }
+
+    #[test]
+    fn no_smoothing_or_no_frames_leaves_the_root() {
+        let path = vec![Vec2::new(1.0, 1.0); 4];
+        let mut root = vec![Vec3::ZERO; 4];
+        for sigma in [0.0, -1.0, f32::NAN] {
+            follow_path(&mut root, &path, sigma, 1.0);
+            assert!(root.iter().all(|r| *r == Vec3::ZERO));
+        }
+        follow_path(&mut [], &path, 5.0, 1.0);
     }
 }
