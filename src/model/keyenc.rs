@@ -21,9 +21,6 @@ use serde::{Deserialize, Serialize};
 
 use std::path::{Path, PathBuf};
 
-use candle_core::DType;
-use candle_nn::VarMap;
-
 use super::checkpoint::{self, CheckedMeta, ModelMeta, WeightsError};
 use super::nemf::{Config, LocalEncoder, RootEncoder};
 use crate::motion::features::{Decomposed, FeatureConfig, JOINT_FEATURES, Normalizer};
@@ -133,10 +130,7 @@ pub fn load_beside(dir: &Path, meta: &ModelMeta) -> KeyEncoderState {
         if let Some(why) = km.mismatch(&meta.config, meta.epoch) {
             return Err(WeightsError::Meta { path: json.display().to_string(), msg: why });
         }
-        let varmap = VarMap::new();
-        checkpoint::build(&json, KeyEncoder::load(VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu), &km.config))?;
-        checkpoint::load_into(&varmap, &weights)?;
-        checkpoint::build(&json, KeyEncoder::load(checkpoint::frozen(&varmap), &km.config))
+        super::weights_in::build(&weights, &json, |vb| KeyEncoder::load(vb, &km.config))
     };
     match crate::catch_quietly(load) {
         Ok(Ok(e)) => KeyEncoderState::Ready(std::sync::Arc::new(e)),

@@ -18,3 +18,4 @@ pub mod ops;
 pub mod prior;
 pub mod skelconv;
 pub mod train;
+pub mod weights_in;

@@ -4,8 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
-use candle_core::{DType, Device, Tensor};
-use candle_nn::{VarBuilder, VarMap};
+use candle_core::{Device, Tensor};
 use glam::{Quat, Vec3};
 
 use super::checkpoint::{self, GmpMeta, ModelMeta, WeightsError};
@@ -131,19 +130,12 @@ impl Prior {
     fn load_unguarded(path: &Path) -> Result<Self, WeightsError> {
         let (weights, json) = checkpoint::pair(path, "nemf");
         let meta: ModelMeta = checkpoint::read_meta(&json)?;
-        let varmap = VarMap::new();
-        let vb = VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu);
-        checkpoint::build(&json, Nemf::load(vb, &meta.config))?;
-        checkpoint::load_into(&varmap, &weights)?;
-        let model = checkpoint::build(&json, Nemf::load(checkpoint::frozen(&varmap), &meta.config))?;
+        let model = super::weights_in::build(&weights, &json, |vb| Nemf::load(vb, &meta.config))?;
         let dir = weights.parent().map(Path::to_path_buf).unwrap_or_default();
         let (gw, gj) = checkpoint::pair(&dir.join("gmp.json"), "gmp");
         let gmp = if gj.exists() {
             let gmeta: GmpMeta = checkpoint::read_meta(&gj)?;
-            let gvm = VarMap::new();
-            checkpoint::build(&gj, Gmp::load(VarBuilder::from_varmap(&gvm, DType::F32, &Device::Cpu), &gmeta.config))?;
-            checkpoint::load_into(&gvm, &gw)?;
-            let g = checkpoint::build(&gj, Gmp::load(checkpoint::frozen(&gvm), &gmeta.config))?;
+            let g = super::weights_in::build(&gw, &gj, |vb| Gmp::load(vb, &gmeta.config))?;
             Some((g, gmeta))
         } else {
             None
