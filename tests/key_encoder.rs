@@ -36,7 +36,7 @@ fn start_error(p: &Prior, clip: &Motion, start: Start) -> f32 {
 #[test]
 fn the_learned_start_is_closer_to_the_motion_than_the_slerp_code() {
     let p = Prior::load_default().unwrap();
-    assert!(matches!(p.keys, KeyEncoderState::Ready(_)), "assets/keys.* ship beside the model: {:?}", p.keys.warning());
+    assert!(matches!(p.keys(), KeyEncoderState::Ready(_)), "assets/keys.* ship beside the model: {:?}", p.keys().warning());
     let (mut learned, mut slerp) = (0.0, 0.0);
     for seed in [21, 22, 23] {
         let clip = nemf::edit::sample::sample(&p, 121, 30.0, seed).unwrap();
@@ -99,11 +99,11 @@ fn a_missing_damaged_or_foreign_encoder_falls_back_to_the_full_schedule() {
         [(&missing, true, "keys.json"), (&damaged, false, "keys.safetensors"), (&foreign, false, "prior epoch 9999"), (&bad_json, false, "keys.json")]
     {
         let p = Prior::load(&dir.path().join("nemf.json")).expect("the prior itself loads");
-        match (&p.keys, missing_file) {
+        match (p.keys(), missing_file) {
             (KeyEncoderState::Missing(_), true) | (KeyEncoderState::Unusable(_), false) => {}
-            _ => panic!("{says}: unexpected state {:?}", p.keys.warning()),
+            _ => panic!("{says}: unexpected state {:?}", p.keys().warning()),
         }
-        let w = p.keys.warning().expect("a warning for the user");
+        let w = p.keys().warning().expect("a warning for the user");
         assert!(w.contains(says), "warning names the problem: {w}");
         assert!(w.contains("full schedule"), "{w}");
         assert_eq!(iterations_run(&p), 7, "{says}: the full schedule from SLERP");

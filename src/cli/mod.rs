@@ -119,7 +119,7 @@ fn load_prior(path: Option<&Path>) -> Result<nemf::model::prior::Prior> {
 /// (missing, damaged or another model's: the message names the file).
 fn warn_without_key_encoder(prior: &nemf::model::prior::Prior, start: nemf::edit::inbetween::Start) {
     if start == nemf::edit::inbetween::Start::Learned
-        && let Some(w) = prior.keys.warning()
+        && let Some(w) = prior.keys().warning()
     {
         eprintln!("warning: {w}");
     }

@@ -96,8 +96,11 @@ pub struct Prior {
     pub path: PathBuf,
     /// Arithmetic of the decoder's products, in decodes and optimisation steps alike.
     pub precision: super::fastdec::Precision,
-    /// The learned key encoder beside the weights, or why there is none.
-    pub keys: KeyEncoderState,
+    /// The learned key encoder beside the weights, or why there is none:
+    /// read on first use ([`Prior::keys`]), so the commands and jobs that
+    /// do not in-between do not wait for it.
+    keys: std::sync::OnceLock<KeyEncoderState>,
+    dir: PathBuf,
 }
 
 pub use super::keyenc::KeyEncoderState;
@@ -158,8 +161,7 @@ impl Prior {
             }
             fits
         });
-        let keys = super::keyenc::load_beside(&dir, &meta);
-        Ok(Prior { model, fast, meta, gmp, fast_gmp, latent, path: weights, precision: precision_from_env(), keys })
+        Ok(Prior { model, fast, meta, gmp, fast_gmp, latent, path: weights, precision: precision_from_env(), keys: Default::default(), dir })
     }
 
     /// A one-frame rest pose on the model's skeleton, the template for
@@ -243,10 +245,16 @@ impl Prior {
         Ok((ml, mg))
     }
 
+    /// The learned key encoder beside the weights, or why there is none
+    /// (read from disk by the first call).
+    pub fn keys(&self) -> &KeyEncoderState {
+        self.keys.get_or_init(|| super::keyenc::load_beside(&self.dir, &self.meta))
+    }
+
     /// The learned key encoder's codes of a canonical SLERP window of the keys
     /// (`mask` says which joints each frame keys); None without an encoder.
     pub fn encode_keys(&self, slerp: &Decomposed, mask: &super::keyenc::KeyMask) -> Option<Result<(Tensor, Tensor), PriorError>> {
-        let KeyEncoderState::Ready(enc) = &self.keys else { return None };
+        let KeyEncoderState::Ready(enc) = self.keys() else { return None };
         let input = super::keyenc::input(slerp, mask, &self.meta.skeleton, &self.meta.features, &self.meta.x_norm);
         Some(super::keyenc::encode(enc, &[input], self.window(), self.meta.config.joints).map_err(PriorError::from))
     }

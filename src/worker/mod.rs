@@ -141,7 +141,7 @@ fn run(load: Loader, rx: Receiver<Request>, tx: Sender<Event>, latest: Latest, w
     // job, which tries again.
     let mut prior: Option<Prior> = load().ok();
     if let Some(p) = &prior {
-        if let Some(warning) = p.keys.warning() {
+        if let Some(warning) = p.keys().warning() {
             let _ = tx.send(Event::ModelWarning { warning });
         }
         crate::edit::warm::warm_up(p);
@@ -159,7 +159,7 @@ fn run(load: Loader, rx: Receiver<Request>, tx: Sender<Event>, latest: Latest, w
         if prior.is_none() {
             match load() {
                 Ok(p) => {
-                    if let Some(warning) = p.keys.warning() {
+                    if let Some(warning) = p.keys().warning() {
                         let _ = tx.send(Event::ModelWarning { warning });
                     }
                     prior = Some(p)

@@ -307,7 +307,7 @@ pub fn tto(prior: &crate::model::prior::Prior, frames: usize) -> Result<TtoBench
     let (edit_ms, edit_stages, _, _) = converged(prior, &edited, &keys, Some(cache), (frames <= prior.window()).then_some(codes))?;
     Ok(TtoBench {
         simd: crate::model::kernels::simd::level(),
-        start: if matches!(prior.keys, crate::model::prior::KeyEncoderState::Ready(_)) { "learned" } else { "slerp" },
+        start: if matches!(prior.keys(), crate::model::prior::KeyEncoderState::Ready(_)) { "learned" } else { "slerp" },
         first_answer_ms,
         frames: clip.frames(),
         first_result_ms: first.unwrap_or(total),
