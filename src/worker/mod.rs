@@ -201,10 +201,12 @@ fn run(load: Loader, rx: Receiver<Request>, tx: Sender<Event>, latest: Latest, w
     }
 }
 
-/// Least time between two preview decodes of a running in-between (the
-/// viewport redraws at most at the display rate; the decodes take cores
-/// from the solve).
-const PREVIEW_INTERVAL: std::time::Duration = std::time::Duration::from_millis(40);
+/// Least time between two preview decodes of a running job: the studio
+/// reads the worker's events every 100 ms while a job runs and draws the
+/// latest preview only, so one decoded sooner is replaced unseen, and each
+/// decode is taken from the solve (on two cores under a software renderer
+/// 40 ms made a 0.13 s main answer take 0.44 s in the window).
+const PREVIEW_INTERVAL: std::time::Duration = std::time::Duration::from_millis(100);
 
 /// Runs one job; `Ok(None)` when it was cancelled.
 /// The codes of each target's last in-between and last re-navigation (per
@@ -291,7 +293,9 @@ fn execute(
                 // Previews of the main answer only (the viewport shows no
                 // other), at most every PREVIEW_INTERVAL and at each stage's
                 // end: each is a decode on the thread the answers report to.
-                let due = last_preview.is_none_or(|t| t.elapsed() >= PREVIEW_INTERVAL) || pr.iter + 1 >= pr.stage.iters;
+                // The last stage's end is not previewed: the answer itself follows.
+                let stage_end = pr.iter + 1 >= pr.stage.iters && pr.stage.done_before + pr.stage.iters < pr.stage.total;
+                let due = last_preview.is_none_or(|t| t.elapsed() >= PREVIEW_INTERVAL) || stage_end;
                 let motion = if last > first && pr.stage.answer == 0 && due {
                     last_preview = Some(std::time::Instant::now());
                     preview(p, &on_prior, first, last, pr, cfg.fps).map(|m| match (&rig, &base) {
