@@ -13,22 +13,8 @@ use nemf::edit::renav::{RenavConfig, renavigate, tto_schedule};
 use nemf::model::prior::Prior;
 use nemf::motion::skeleton::Motion;
 
-fn travel(p: &Prior, clip: &Motion) -> f32 {
-    nemf::edit::renav::travel(clip, p.window(), p.meta.features.root).max(50.0 / p.meta.cm_per_unit)
-}
-
-/// A quarter circle, an S or a straight diagonal of `length` from the origin.
-fn path(shape: &str, length: f32) -> Vec<[f32; 2]> {
-    let n = 40;
-    match shape {
-        "arc" => {
-            let r = length / std::f32::consts::FRAC_PI_2;
-            (0..=n).map(|i| i as f32 / n as f32 * std::f32::consts::FRAC_PI_2).map(|a| [r * (1.0 - a.cos()), r * a.sin()]).collect()
-        }
-        "s" => (0..=n).map(|i| i as f32 / n as f32).map(|u| [0.12 * length * (u * std::f32::consts::TAU).sin(), 0.95 * length * u]).collect(),
-        _ => (0..=n).map(|i| i as f32 / n as f32 * length * std::f32::consts::FRAC_1_SQRT_2).map(|d| [d, d]).collect(),
-    }
-}
+mod common;
+use common::paths::{path, travel};
 
 #[test]
 #[ignore]

@@ -6,27 +6,9 @@ use std::sync::atomic::AtomicBool;
 
 use nemf::edit::renav::{RENAV_ITERS, RENAV_WARM_ITERS, RenavConfig, drag_end, renavigate};
 use nemf::model::prior::Prior;
-use nemf::motion::skeleton::Motion;
 
-/// The floor distance the clip's root covers over its first window (at
-/// least 50 cm).
-fn travel(p: &Prior, clip: &Motion) -> f32 {
-    nemf::edit::renav::travel(clip, p.window(), p.meta.features.root).max(50.0 / p.meta.cm_per_unit)
-}
-
-/// A path of `length` from the origin: a quarter circle, an S or a straight
-/// diagonal.
-fn path(shape: &str, length: f32) -> Vec<[f32; 2]> {
-    let n = 40;
-    match shape {
-        "arc" => {
-            let r = length / std::f32::consts::FRAC_PI_2;
-            (0..=n).map(|i| i as f32 / n as f32 * std::f32::consts::FRAC_PI_2).map(|a| [r * (1.0 - a.cos()), r * a.sin()]).collect()
-        }
-        "s" => (0..=n).map(|i| i as f32 / n as f32).map(|u| [0.12 * length * (u * std::f32::consts::TAU).sin(), 0.95 * length * u]).collect(),
-        _ => (0..=n).map(|i| i as f32 / n as f32 * length * std::f32::consts::FRAC_1_SQRT_2).map(|d| [d, d]).collect(),
-    }
-}
+mod common;
+use common::paths::{path, travel};
 
 fn cm(p: &Prior, units: f32) -> f32 {
     units * p.meta.cm_per_unit

@@ -2,6 +2,7 @@
 #![allow(dead_code)]
 
 pub mod fbx;
+pub mod paths;
 
 use glam::{Quat, Vec3};
 use nemf::motion::rotation::{Axis, EulerOrder};
