@@ -14,7 +14,7 @@ use nemf::model::prior::Prior;
 use nemf::motion::skeleton::Motion;
 
 mod common;
-use common::paths::{path, travel};
+use common::paths::{CHECK, CHOOSE, path, travel, validation_walk};
 
 #[test]
 #[ignore]
@@ -24,10 +24,7 @@ fn iterations_against_quality_on_validation_walks() {
         std::env::var("RENAV_ITERS_LIST").ok().map(|s| s.split(',').map(|x| x.trim().parse().unwrap()).collect()).unwrap_or_else(|| vec![60, 80, 100, 140]);
     let follows: Vec<f32> =
         std::env::var("RENAV_FOLLOW_LIST").ok().map(|s| s.split(',').map(|x| x.trim().parse().unwrap()).collect()).unwrap_or_else(|| vec![0.0, 0.5]);
-    for (label, names) in [
-        ("chosen on", ["walk_active_013", "walk_elderly_005", "walk_masculine_025", "walk_normal_001"]),
-        ("checked on", ["walk_exhausted_007", "walk_feminine_009", "walk_normal_003", "walk_youthful_011"]),
-    ] {
+    for (label, names) in [("chosen on", CHOOSE), ("checked on", CHECK)] {
         for &n in &iters {
             for &follow in &follows {
                 measure(&p, label, &names, n, follow);
@@ -42,11 +39,7 @@ fn measure(p: &Prior, label: &str, names: &[&str], iters: usize, follow: f32) {
     let (mut k, mut sum) = (0usize, [0f32; 7]);
     let mut worst = 0f32;
     for name in names {
-        let file = std::path::PathBuf::from(format!("data/val/dataset-2_{name}.bvh"));
-        let Ok(clip) = nemf::motion::bvh::load(&file) else {
-            eprintln!("{} not present: skipped", file.display());
-            continue;
-        };
+        let Some(clip) = validation_walk(name) else { continue };
         let feet = nemf::rig::feet::FootConfig::detect(&[&clip], glam::Vec3::Y);
         let clip_cm = nemf::motion::units::units_to_cm(&clip);
         for shape in ["arc", "s", "diag"] {

@@ -8,7 +8,7 @@ use nemf::edit::renav::{RENAV_ITERS, RENAV_WARM_ITERS, RenavConfig, drag_end, re
 use nemf::model::prior::Prior;
 
 mod common;
-use common::paths::{path, travel};
+use common::paths::{CHECK, CHOOSE, path, travel, validation_walk};
 
 fn cm(p: &Prior, units: f32) -> f32 {
     units * p.meta.cm_per_unit
@@ -87,8 +87,8 @@ fn a_long_redrawn_path_re_solves_each_window_warm() {
 #[ignore]
 fn warm_start_on_validation_walks() {
     let p = Prior::load_default().unwrap();
-    measure(&p, "chosen on", &["walk_active_013", "walk_elderly_005", "walk_masculine_025", "walk_normal_001"]);
-    measure(&p, "checked on", &["walk_exhausted_007", "walk_feminine_009", "walk_normal_003", "walk_youthful_011"]);
+    measure(&p, "chosen on", &CHOOSE);
+    measure(&p, "checked on", &CHECK);
 }
 
 fn measure(p: &Prior, label: &str, names: &[&str]) {
@@ -97,11 +97,7 @@ fn measure(p: &Prior, label: &str, names: &[&str]) {
     let (mut fresh_sum, mut warm_sum) = ((0f32, 0f32, 0f32, 0f32), vec![(0f32, 0f32, 0f32, 0f32); lens.len()]);
     let mut n = 0;
     for name in names {
-        let file = std::path::PathBuf::from(format!("data/val/dataset-2_{name}.bvh"));
-        let Ok(clip) = nemf::motion::bvh::load(&file) else {
-            eprintln!("{} not present: skipped", file.display());
-            continue;
-        };
+        let Some(clip) = validation_walk(name) else { continue };
         for shape in ["arc", "s", "diag"] {
             let before = path(shape, travel(p, &clip));
             let first = renavigate(p, &clip, &before, &RenavConfig::default(), &cancel, &mut |_| {}).unwrap();

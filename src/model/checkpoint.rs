@@ -257,20 +257,29 @@ pub fn set_vars(varmap: &VarMap, tensors: &HashMap<String, Tensor>, p: &str) -> 
     names.sort();
     for name in names {
         let var = &data[name];
-        let Some(t) = tensors.get(name) else {
-            return Err(WeightsError::Missing { path: p, name: name.clone() });
-        };
-        if t.dims() != var.dims() {
-            return Err(WeightsError::Shape { path: p, name: name.clone(), got: t.dims().to_vec(), want: var.dims().to_vec() });
-        }
-        let t = t.to_dtype(DType::F32).map_err(|e| WeightsError::Format { path: p.clone(), msg: e.to_string() })?;
-        let finite = t.flatten_all().and_then(|f| f.to_vec1::<f32>()).map(|v| v.iter().all(|x| x.is_finite())).unwrap_or(false);
-        if !finite {
-            return Err(WeightsError::NonFinite { path: p, name: name.clone() });
-        }
+        let t = checked_f32(tensors, name, Some(var.dims()), &p)?;
         var.set(&t).map_err(|e| WeightsError::Format { path: p.clone(), msg: e.to_string() })?;
     }
     Ok(())
+}
+
+/// The file's tensor `name` as f32, checked: present, of shape `want` (any
+/// where None) and finite; `p` names the file in errors.
+pub fn checked_f32(tensors: &HashMap<String, Tensor>, name: &str, want: Option<&[usize]>, p: &str) -> Result<Tensor, WeightsError> {
+    let Some(t) = tensors.get(name) else {
+        return Err(WeightsError::Missing { path: p.into(), name: name.into() });
+    };
+    if let Some(want) = want
+        && t.dims() != want
+    {
+        return Err(WeightsError::Shape { path: p.into(), name: name.into(), got: t.dims().to_vec(), want: want.to_vec() });
+    }
+    let t = t.to_dtype(DType::F32).map_err(|e| WeightsError::Format { path: p.into(), msg: e.to_string() })?;
+    let finite = t.flatten_all().and_then(|f| f.to_vec1::<f32>()).map(|v| v.iter().all(|x| x.is_finite())).unwrap_or(false);
+    if !finite {
+        return Err(WeightsError::NonFinite { path: p.into(), name: name.into() });
+    }
+    Ok(t)
 }
 
 /// Writes tensors atomically, optionally as f16 (half the size on disk).

@@ -181,19 +181,10 @@ impl LatentPrior {
         let path = w.display().to_string();
         let d = meta.z_local + meta.z_global;
         let get = |name: &str, want: Vec<usize>| -> Result<Vec<f32>, WeightsError> {
-            let x = t.get(name).ok_or_else(|| WeightsError::Missing { path: path.clone(), name: name.into() })?;
-            if x.dims() != want.as_slice() {
-                return Err(WeightsError::Shape { path: path.clone(), name: name.into(), got: x.dims().to_vec(), want });
-            }
-            let v: Vec<f32> = x
+            checkpoint::checked_f32(&t, name, Some(&want), &path)?
                 .flatten_all()
-                .and_then(|f| f.to_dtype(candle_core::DType::F32))
                 .and_then(|f| f.to_vec1())
-                .map_err(|e| WeightsError::Format { path: path.clone(), msg: e.to_string() })?;
-            if v.iter().any(|x| !x.is_finite()) {
-                return Err(WeightsError::NonFinite { path: path.clone(), name: name.into() });
-            }
-            Ok(v)
+                .map_err(|e| WeightsError::Format { path: path.clone(), msg: e.to_string() })
         };
         let wide = |v: Vec<f32>| v.into_iter().map(f64::from).collect();
         let centres = if meta.bandwidth.is_some() { get("centres", vec![meta.windows, d])? } else { Vec::new() };

@@ -5,8 +5,8 @@
 //! shipped model drew ~11 M random numbers and held every weight twice
 //! before the first edit, most of a CLI command's start-up. Here each
 //! variable the network asks for is read from the file as it is built,
-//! checked as `load_into` checks it (present, the shape the network
-//! expects, finite) and converted to f32 once.
+//! checked as `load_into` checks it (`checkpoint::checked_f32`: present,
+//! the shape the network expects, finite) and converted to f32 once.
 
 use std::collections::HashMap;
 use std::path::Path;
@@ -25,7 +25,7 @@ pub fn build<T>(weights: &Path, json: &Path, f: impl FnOnce(VarBuilder<'static>)
 }
 
 /// [`build`] from tensors already read; `path` names their file in errors.
-pub fn build_from<T>(
+fn build_from<T>(
     tensors: HashMap<String, Tensor>,
     path: &str,
     json: &Path,
@@ -57,20 +57,7 @@ impl Checked {
     }
 
     fn take(&self, name: &str, want: Option<&Shape>) -> candle_core::Result<Tensor> {
-        let Some(t) = self.tensors.get(name) else {
-            return Err(self.fail(WeightsError::Missing { path: self.path.clone(), name: name.into() }));
-        };
-        if let Some(want) = want
-            && t.dims() != want.dims()
-        {
-            return Err(self.fail(WeightsError::Shape { path: self.path.clone(), name: name.into(), got: t.dims().to_vec(), want: want.dims().to_vec() }));
-        }
-        let t = t.to_dtype(DType::F32).map_err(|e| self.fail(WeightsError::Format { path: self.path.clone(), msg: e.to_string() }))?;
-        let finite = t.flatten_all().and_then(|f| f.to_vec1::<f32>()).map(|v| v.iter().all(|x| x.is_finite())).unwrap_or(false);
-        if !finite {
-            return Err(self.fail(WeightsError::NonFinite { path: self.path.clone(), name: name.into() }));
-        }
-        Ok(t)
+        checkpoint::checked_f32(&self.tensors, name, want.map(|s| s.dims()), &self.path).map_err(|e| self.fail(e))
     }
 }
 

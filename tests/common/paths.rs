@@ -22,3 +22,19 @@ pub fn path(shape: &str, length: f32) -> Vec<[f32; 2]> {
         _ => (0..=n).map(|i| i as f32 / n as f32 * length * std::f32::consts::FRAC_1_SQRT_2).map(|d| [d, d]).collect(),
     }
 }
+
+/// The validation walks that choose a re-navigation setting and those that
+/// check it (`data/val`, README).
+pub const CHOOSE: [&str; 4] = ["walk_active_013", "walk_elderly_005", "walk_masculine_025", "walk_normal_001"];
+pub const CHECK: [&str; 4] = ["walk_exhausted_007", "walk_feminine_009", "walk_normal_003", "walk_youthful_011"];
+
+/// The validation walk `data/val/dataset-2_{name}.bvh`, or None (said on
+/// stderr) where the data set is not made.
+pub fn validation_walk(name: &str) -> Option<Motion> {
+    let file = std::path::PathBuf::from(format!("data/val/dataset-2_{name}.bvh"));
+    let clip = nemf::motion::bvh::load(&file).ok();
+    if clip.is_none() {
+        eprintln!("{} not present: skipped", file.display());
+    }
+    clip
+}
