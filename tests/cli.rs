@@ -109,6 +109,12 @@ fn bad_input_exits_2_with_one_line() {
         let err = String::from_utf8(out.stderr).unwrap();
         assert!(err.lines().count() == 1 && err.starts_with("error: --follow:"), "{err}");
     }
+    for every in ["0", "-2", "x"] {
+        let out = nemf(&["inbetween", &good, "--keys", "0,2", "--out", "/tmp/never.bvh", &format!("--root-gradient-every={every}")]);
+        assert_eq!(out.status.code(), Some(2), "--root-gradient-every {every}");
+        let err = String::from_utf8(out.stderr).unwrap();
+        assert!(err.lines().count() == 1 && err.contains("--root-gradient-every"), "{err}");
+    }
 }
 
 #[test]

@@ -64,6 +64,7 @@ pub fn inbetween(a: EvalInbetweenArgs) -> Result<()> {
         max_windows: a.max_windows,
         iters: a.solve.iters,
         root_iters: a.solve.root_iters,
+        root_gradient_every: a.solve.root_gradient_every.map(|n| n as usize),
         start: a.solve.start,
         span: a.span,
         plant_root: !a.no_plant_root,

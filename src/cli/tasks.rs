@@ -72,7 +72,8 @@ pub fn inbetween(a: InbetweenArgs) -> Result<()> {
         ..Default::default()
     }
     .iterations(a.solve.iters)
-    .root_iterations(a.solve.root_iters);
+    .root_iterations(a.solve.root_iters)
+    .root_gradient(a.solve.root_gradient_every.map(|n| n as usize));
     let r = nemf::edit::tasks::inbetween(&prior, &m, map.as_ref(), &keys, &cfg, &AtomicBool::new(false), &mut |_| {})
         .with_context(|| format!("{}:0", a.input.display()))?;
     let cm = metrics::units_to_cm(&m);

@@ -70,7 +70,7 @@ pub(crate) fn window_hash(prior: &Prior, clip: &Motion, keys: &[Key], cfg: &Inbe
         cfg.fps.to_bits(),
         cfg.alternatives,
         (cfg.tto.iters, cfg.polish.iters, cfg.start == crate::edit::inbetween::Start::Learned),
-        cfg.root_iters,
+        (cfg.root_iters, cfg.polish_root_iters, cfg.root_gradient_every),
         cfg.sigma.to_bits(),
         cfg.seed,
         cfg.first_answer,

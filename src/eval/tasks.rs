@@ -121,6 +121,8 @@ pub struct InbetweenArgs {
     pub start: crate::edit::inbetween::Start,
     /// None: each start's own.
     pub root_iters: Option<usize>,
+    /// None: [`crate::edit::inbetween::ROOT_GRADIENT_EVERY`].
+    pub root_gradient_every: Option<usize>,
     /// Re-time the root path by the stance foot (`edit::plant`).
     pub plant_root: bool,
     /// [`crate::edit::inbetween::InbetweenConfig::foot_cleanup`].
@@ -290,7 +292,8 @@ pub fn inbetween(prior: &Prior, ex: &Extractor, dir: &Path, args: &InbetweenArgs
                 ..InbetweenConfig::default()
             }
             .iterations(args.iters)
-            .root_iterations(args.root_iters);
+            .root_iterations(args.root_iters)
+            .root_gradient(args.root_gradient_every);
             let kk: Vec<Key> = keys.iter().map(|&f| Key::full(f)).collect();
             let r = crate::edit::tasks::inbetween(prior, &gt, None, &kk, &cfg, &cancel, &mut |_| {})
                 .map_err(|e| TaskEvalError::Clip(name.clone(), e.to_string()))?;

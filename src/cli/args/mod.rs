@@ -249,10 +249,15 @@ pub struct SolveArgs {
     #[arg(long, value_enum, default_value_t = nemf::edit::inbetween::Start::Learned)]
     pub start: nemf::edit::inbetween::Start,
     /// Iterations of the second stage that fits the keyed root positions
-    /// through the global motion predictor (0: off; default 5 after the key
+    /// through the global motion predictor (0: off; default 6 after the key
     /// encoder's start, 20 after SLERP's).
     #[arg(long)]
     pub root_iters: Option<usize>,
+    /// The root stage takes the predictor's gradient at every N-th
+    /// iteration and holds its term linear between (1: exact at each;
+    /// default 2).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=1000))]
+    pub root_gradient_every: Option<u32>,
 }
 
 #[derive(Args)]

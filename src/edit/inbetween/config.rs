@@ -16,9 +16,20 @@ pub const ROOT_ITERS: usize = 20;
 /// Root-stage iterations after the key encoder's start. Measured on 24
 /// validation windows (`nemf eval inbetween --data data/val --gaps 10,20
 /// --max-windows 24 --root-iters N`): position error at gap 20 2.33 / 2.27
-/// / 2.22 cm with 0 / 5 / 20 (SLERP 5.00); 5 keep the main answer within
-/// a third of a second on two AVX2 cores.
-pub const POLISH_ROOT_ITERS: usize = 5;
+/// / 2.22 cm with 0 / 5 / 20 (SLERP 5.00). With the predictor's gradient
+/// taken at every second of them ([`ROOT_GRADIENT_EVERY`]), 6 cost what 3
+/// exact ones do.
+pub const POLISH_ROOT_ITERS: usize = 6;
+
+/// The root stage takes the predictor's gradient (the decoder and the
+/// predictor over every frame, forward and backward: ~10 polish
+/// iterations' cost) at every this many of its iterations and holds
+/// L_trans linear between. On the tuning split (`nemf eval inbetween --data
+/// data/tune --mode keyframe|clip --root-iters R --root-gradient-every N`)
+/// 6 iterations at every 2nd leave FID, foot skating and position error
+/// level with 5 exact ones (within 2.5 % at every gap of both modes), 5 at
+/// every 5th (one gradient) do not (FID 8.1 against 5.2 at keyframe gap 20).
+pub const ROOT_GRADIENT_EVERY: usize = 2;
 
 /// Where the optimisation of an in-between starts.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
@@ -49,6 +60,10 @@ pub struct InbetweenConfig {
     /// answer only; its codes are close, and the stage costs ~10 polish
     /// iterations each).
     pub polish_root_iters: usize,
+    /// The root stage's predictor gradient is taken at every this many of
+    /// its iterations, L_trans held linear about it between (1: the exact
+    /// term at each; [`ROOT_GRADIENT_EVERY`]).
+    pub root_gradient_every: usize,
     /// Spread of the perturbed starts for alternatives.
     pub sigma: f32,
     pub seed: u64,
@@ -89,6 +104,7 @@ impl Default for InbetweenConfig {
             start: Start::Learned,
             root_iters: ROOT_ITERS,
             polish_root_iters: POLISH_ROOT_ITERS,
+            root_gradient_every: ROOT_GRADIENT_EVERY,
             sigma: 0.5,
             seed: 0,
             first_answer: 0,
@@ -113,6 +129,14 @@ impl InbetweenConfig {
         if let Some(n) = iters {
             self.root_iters = n;
             self.polish_root_iters = n;
+        }
+        self
+    }
+
+    /// The root stage's predictor gradient at every `n`th iteration (None: [`ROOT_GRADIENT_EVERY`]).
+    pub fn root_gradient(mut self, n: Option<usize>) -> Self {
+        if let Some(n) = n {
+            self.root_gradient_every = n.max(1);
         }
         self
     }

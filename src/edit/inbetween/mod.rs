@@ -24,7 +24,7 @@ mod types;
 mod weights;
 
 pub use cache::WindowCache;
-pub use config::{InbetweenConfig, POLISH_ROOT_ITERS, ROOT_ITERS, Start, WARM_ITERS};
+pub use config::{InbetweenConfig, POLISH_ROOT_ITERS, ROOT_GRADIENT_EVERY, ROOT_ITERS, Start, WARM_ITERS};
 use correct::{correct, key_errors};
 use root_stage::RootStage;
 pub use types::{Inbetween, InbetweenError, Key, Solution, WarmStart, splice_span};
@@ -258,9 +258,26 @@ fn solve_window(
         let mut non_finite_at = r.outcome.non_finite_at();
         if let Some(stage2) = root_for(a).filter(|_| non_finite_at.is_none()) {
             let two = TtoConfig { iters: root_iters, lr: 0.02, milestones: vec![], ..schedule.clone() };
+            // L_trans exact at every `every`th iteration, linear about it
+            // between; the energy's calls count the iterations (the last
+            // call, the final step's score, takes no new gradient).
+            let every = cfg.root_gradient_every;
+            let calls = std::cell::Cell::new(0usize);
+            let linear = std::cell::RefCell::new(None::<root_stage::LinearTrans>);
             let energy2 = |zl: &Tensor, zg: &Tensor| -> candle_core::Result<Vec<Term>> {
                 let mut t = energy(zl, zg)?;
-                t.push(stage2.term(zl, zg)?);
+                if every <= 1 {
+                    t.push(stage2.term(zl, zg)?);
+                    return Ok(t);
+                }
+                let c = calls.replace(calls.get() + 1);
+                let mut held = linear.borrow_mut();
+                let lin = match held.take() {
+                    Some(l) if !c.is_multiple_of(every) || c >= root_iters => l,
+                    _ => stage2.linearise(zl, zg)?,
+                };
+                t.push(lin.term(zl, zg)?);
+                *held = Some(lin);
                 Ok(t)
             };
             let root = Stage { name: "root path", iters: root_iters, done_before: main.done_before + schedule.iters, ..main };
