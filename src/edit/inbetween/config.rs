@@ -61,8 +61,8 @@ pub struct InbetweenConfig {
     /// iterations each).
     pub polish_root_iters: usize,
     /// The root stage's predictor gradient is taken at every this many of
-    /// its iterations, L_trans held linear about it between (1: the exact
-    /// term at each; [`ROOT_GRADIENT_EVERY`]).
+    /// its iterations, L_trans held linear about it between (0 or 1: the
+    /// exact term at each; [`ROOT_GRADIENT_EVERY`]).
     pub root_gradient_every: usize,
     /// Spread of the perturbed starts for alternatives.
     pub sigma: f32,
@@ -136,7 +136,7 @@ impl InbetweenConfig {
     /// The root stage's predictor gradient at every `n`th iteration (None: [`ROOT_GRADIENT_EVERY`]).
     pub fn root_gradient(mut self, n: Option<usize>) -> Self {
         if let Some(n) = n {
-            self.root_gradient_every = n.max(1);
+            self.root_gradient_every = n;
         }
         self
     }
