@@ -6,12 +6,75 @@ same batch (one code): a test-time-optimisation step at the 7 key times of a
 respect to z, a squared-error energy on its output, Adam), 600 of them; the
 128-frame forward + backward of the root stage and re-navigation; a
 2400-frame decode. Forward kinematics and the key terms are not in the JAX
-step (the Rust step has them). Run: python3 screenshots/jax_decoder_bench.py"""
-import json, struct, time, sys
+step (the Rust step has them). Run: python3 screenshots/jax_decoder_bench.py
+[--isa avx2] [WEIGHTS]
+
+`--isa avx2` makes JAX run as it would on a CPU without AVX-512, for a fair
+side-by-side with `NEMF_SIMD=avx2` on a machine that has it: XLA's own code
+is generated for AVX2 (`--xla_cpu_max_isa=AVX2`), oneDNN is capped the same
+way, and the AVX-512 and AMX entries of the `cpuinfo` table that YNNPACK and
+XNNPACK choose their kernels by (jaxlib's copy of pytorch/cpuinfo) are
+cleared before anything is compiled, so their AVX2 + FMA kernels run. The
+table is found through jaxlib's symbol table; the script refuses to run if
+the symbols are missing or the table does not match /proc/cpuinfo."""
+import json, os, struct, subprocess, time, sys
+
+args = sys.argv[1:]
+isa = "native"
+if args[:1] == ["--isa"]:
+    isa, args = args[1], args[2:]
+    if isa != "avx2":
+        sys.exit(f"--isa: only avx2 is supported, not {isa!r}")
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_max_isa=AVX2").strip()
+    os.environ["ONEDNN_MAX_CPU_ISA"] = "AVX2"
+
 import numpy as np
 import jax, jax.numpy as jnp
 
-path = sys.argv[1] if len(sys.argv) > 1 else "assets/nemf.safetensors"
+
+def cap_cpuinfo_at_avx2():
+    """Clear AVX-512 and AMX in jaxlib's cpuinfo table (x86-64 layout of
+    `struct cpuinfo_x86_isa`: avx2 at byte 0x1c, avx512f at 0x1d, through
+    amx_fp16 at 0x34), after initialising it and before any kernel choice."""
+    import ctypes, jaxlib
+    lib = None
+    for root, _, files in os.walk(os.path.dirname(jaxlib.__file__)):
+        if "libjax_common.so" in files:
+            lib = os.path.join(root, "libjax_common.so")
+    if lib is None:
+        sys.exit("--isa avx2: libjax_common.so not found in jaxlib")
+    syms = {}
+    for line in subprocess.run(["nm", lib], capture_output=True, text=True).stdout.splitlines():
+        f = line.split()
+        if len(f) == 3 and f[2] in ("cpuinfo_initialize", "cpuinfo_isa"):
+            syms[f[2]] = int(f[0], 16)
+    if len(syms) != 2:
+        sys.exit(f"--isa avx2: {lib} lacks cpuinfo_initialize / cpuinfo_isa")
+    jax.devices()  # loads the library
+    base = None
+    for line in open("/proc/self/maps"):
+        f = line.split()
+        if f[-1].endswith("libjax_common.so") and int(f[2], 16) == 0:
+            base = int(f[0].split("-")[0], 16)
+            break
+    if base is None or not ctypes.CFUNCTYPE(ctypes.c_bool)(base + syms["cpuinfo_initialize"])():
+        sys.exit("--isa avx2: could not initialise jaxlib's cpuinfo")
+    table = (ctypes.c_uint8 * 0x35).from_address(base + syms["cpuinfo_isa"])
+    flags = open("/proc/cpuinfo").read().split("\nflags", 1)[1].split("\n", 1)[0].split()
+    expect = {0x18: "fma", 0x1c: "avx2", 0x1d: "avx512f", 0x22: "avx512bw", 0x23: "avx512vl"}
+    for at, name in expect.items():
+        if table[at] != (name in flags):
+            sys.exit(f"--isa avx2: jaxlib's cpuinfo table does not have the expected layout ({name} at {at:#x})")
+    if not table[0x1c]:
+        sys.exit("--isa avx2: this CPU has no AVX2")
+    for at in range(0x1d, 0x35):
+        table[at] = 0
+
+
+if isa == "avx2":
+    cap_cpuinfo_at_avx2()
+
+path = args[0] if args else "assets/nemf.safetensors"
 raw = open(path, "rb").read()
 n = struct.unpack("<Q", raw[:8])[0]
 head = json.loads(raw[8:8 + n])
@@ -97,5 +160,5 @@ t2400 = jnp.asarray(np.arange(2400) / 2399.0 * (127 / 127.0), dtype=jnp.float32)
 dec = jax.jit(lambda z: decode(t2400, z[0], z[1]))
 jax.block_until_ready(dec(z0))
 d_ms = timeit(lambda: dec(z0), 5)
-print(json.dumps({"jax": jax.__version__, "devices": str(jax.devices()), "iters_600_ms": best, "iters_600_one_compiled_loop_ms": best_loop,
+print(json.dumps({"jax": jax.__version__, "devices": str(jax.devices()), "isa": isa, "iters_600_ms": best, "iters_600_one_compiled_loop_ms": best_loop,
                   "fwd_bwd_128_frames_ms": fb_ms, "decode_2400_frames_ms": d_ms}))

@@ -2,14 +2,19 @@
 # One speed batch for docs/results.md: JAX's reference, `bench tto` and
 # `bench renav` twice each, and process start to exit of `nemf inbetween`
 # (4 walks) and `nemf renavigate` (3 walks along a quarter circle of radius
-# 100), on the AVX2 path (NEMF_SIMD=avx2) and the default; JAX again at the
-# end. Needs `data/val` (README) and jax (`pip install jax`); run from the
+# 100), on the AVX2 path (NEMF_SIMD=avx2) and the default; JAX before and
+# after, as it runs here and held to AVX2 (`--isa avx2`, the reference for
+# the AVX2 path on a machine with AVX-512). Needs `data/val` (README) and jax (`pip install jax`); run from the
 # repository root after `cargo build --release`, with nothing else running.
 set -u
 B=target/release/nemf
 arc="$(mktemp --suffix .json)"
 python3 -c "import json, math; json.dump([[100 - 100 * math.cos(t * math.pi / 40), 100 * math.sin(t * math.pi / 40)] for t in range(21)], open('$arc', 'w'))"
-echo "== jax"; python3 screenshots/jax_decoder_bench.py 2>&1 | tail -1
+jax() { for isa in native avx2; do
+  if [ $isa = avx2 ]; then A=(--isa avx2); else A=(); fi
+  echo "== jax $isa"; python3 screenshots/jax_decoder_bench.py "${A[@]}" 2>&1 | tail -1
+done; }
+jax
 for simd in avx2 default; do
   if [ $simd = default ]; then E=(); else E=(NEMF_SIMD=avx2); fi
   for _ in 1 2; do echo "== tto $simd"; env "${E[@]}" $B bench tto --json; done
@@ -23,4 +28,4 @@ for simd in avx2 default; do
     echo "== renavigate $simd $c $(echo "$e - $s" | bc) s"
   done
 done
-echo "== jax again"; python3 screenshots/jax_decoder_bench.py 2>&1 | tail -1
+jax

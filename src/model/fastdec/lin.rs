@@ -126,14 +126,17 @@ impl Lin {
     }
 
     /// `bf16`: also pack W for bf16 products (the hidden layers).
-    pub(super) fn new(w: &Tensor, b: Option<&Tensor>, packed: bool, bf16: bool) -> Result<Self> {
+    /// `relu_inputs`: x is a ReLU's output (the hidden and output layers),
+    /// so the f32 products skip its zeros ([`Packed::skipping_zero_inputs`]).
+    pub(super) fn new(w: &Tensor, b: Option<&Tensor>, packed: bool, bf16: bool, relu_inputs: bool) -> Result<Self> {
         let (n_out, n_in) = w.dims2()?;
         let w: Vec<f32> = w.flatten_all()?.to_vec1()?;
         let bf16 = packed && bf16 && bf16gemm::available();
         let wt = || -> Vec<f32> { (0..n_in).flat_map(|i| (0..n_out).map(move |o| (o, i))).map(|(o, i)| w[o * n_in + i]).collect() };
         let bf16_t = bf16.then(|| PackedBf16::new(&wt(), n_in, n_out));
         let bf16 = bf16.then(|| PackedBf16::new(&w, n_out, n_in));
-        let packed = (packed && sgemm::available()).then(|| (Packed::new(&w, n_out, n_in), Packed::transposed(&w, n_out, n_in)));
+        let forward = |p: Packed| if relu_inputs { p.skipping_zero_inputs() } else { p };
+        let packed = (packed && sgemm::available()).then(|| (forward(Packed::new(&w, n_out, n_in)), Packed::transposed(&w, n_out, n_in)));
         Ok(Lin { w, n_out, n_in, b: b.map(|b| b.to_vec1()).transpose()?, packed, bf16, bf16_t })
     }
     /// x (k, in) → x·Wᵀ + b (k, out).

@@ -96,8 +96,8 @@ impl FastDecoder {
                 _ => None,
             };
             Ok(Layer {
-                wh: wh.map(|w| Lin::new(w.weight(), None, packed, true)).transpose()?,
-                wpe: Lin::new(wpe.weight(), None, packed, false)?,
+                wh: wh.map(|w| Lin::new(w.weight(), None, packed, true, true)).transpose()?,
+                wpe: Lin::new(wpe.weight(), None, packed, false, false)?,
                 fused,
                 gamma: g.to_vec1()?,
                 beta: b.to_vec1()?,
@@ -105,13 +105,13 @@ impl FastDecoder {
         };
         let (local, lo, global, go, cfg) = dec.parts();
         let lid: Vec<f32> = [1f32, 0.0, 0.0, 0.0, 1.0, 0.0].repeat(cfg.joints);
-        let mut local_out = Lin::new(lo.weight(), lo.bias(), packed, true)?;
+        let mut local_out = Lin::new(lo.weight(), lo.bias(), packed, true, true)?;
         if let Some(b) = &mut local_out.b {
             for (v, i) in b.iter_mut().zip(&lid) {
                 *v += i;
             }
         }
-        let mut global_out = Lin::new(go.weight(), go.bias(), packed, false)?;
+        let mut global_out = Lin::new(go.weight(), go.bias(), packed, false, true)?;
         if let Some(b) = &mut global_out.b {
             for (v, i) in b.iter_mut().zip([1f32, 0.0, 0.0, 0.0, 1.0, 0.0]) {
                 *v += i;
@@ -122,7 +122,7 @@ impl FastDecoder {
             let bs: Option<Vec<&candle_core::Tensor>> = layers.iter().map(|l| l.parts().2.bias()).collect();
             let w = candle_core::Tensor::cat(&ws, 0)?;
             let b = bs.map(|bs| candle_core::Tensor::cat(&bs, 0)).transpose()?;
-            Lin::new(&w, b.as_ref(), packed, true)
+            Lin::new(&w, b.as_ref(), packed, true, false)
         };
         Ok(FastDecoder {
             local: local.iter().map(conv).collect::<Result<_>>()?,

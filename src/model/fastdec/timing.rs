@@ -56,3 +56,21 @@ fn decoder_pieces() {
         );
     }
 }
+
+/// The 2400-frame display decode alone, 50 times, for a profile:
+/// `perf record` on `cargo test --release --lib fastdec::timing::long_decode -- --ignored`.
+#[test]
+#[ignore]
+fn long_decode() {
+    let prior = crate::model::prior::Prior::load_default().expect("shipped model");
+    let (zl, zg) = (vec![0.1f32; prior.meta.config.z_local], vec![0.1f32; prior.meta.config.z_global]);
+    let t2400: Vec<f32> = (0..2400).map(|f| f as f32 / 2399.0).collect();
+    let precision = if std::env::var("NEMF_DECODE").is_ok_and(|v| v == "exact") { Precision::Exact } else { Precision::Fast };
+    let mut best = f64::INFINITY;
+    for _ in 0..50 {
+        let t = std::time::Instant::now();
+        std::hint::black_box(prior.fast.decode_with(&t2400, &zl, &zg, precision).unwrap());
+        best = best.min(t.elapsed().as_secs_f64() * 1e3);
+    }
+    eprintln!("2400-frame field, {precision:?}: best of 50 {best:.1} ms");
+}

@@ -6,7 +6,10 @@
 //! of an optimisation step — and only uses AVX-512 behind a nightly
 //! feature. On the portable path the caller keeps the `gemm` products.
 
+mod depth;
 mod narrow;
+
+use depth::{All, Listed, nonzero_columns};
 
 /// Columns per panel: two 16-lane registers.
 const NR: usize = 32;
@@ -88,7 +91,16 @@ pub struct Packed {
     panels: Vec<f32>,
     /// The vector path its products take (the process's, unless a test chose).
     simd: crate::model::kernels::simd::Simd,
+    /// The inputs are mostly exact zeros (a ReLU's output): each micro-tile
+    /// sums only over the input columns not zero in all its rows
+    /// ([`Packed::skipping_zero_inputs`]).
+    sparse: bool,
 }
+
+/// A micro-tile sums over its listed columns when they are at most this
+/// fraction (in eighths) of the depth; denser lists run the full depth,
+/// where the kernel's addressing is simplest.
+const LISTED_MAX_EIGHTHS: usize = 7;
 
 impl Packed {
     pub fn new(w: &[f32], n_out: usize, n_in: usize) -> Self {
@@ -108,7 +120,18 @@ impl Packed {
                 panels[(p * n_in + i) * NR + c] = w[o * n_in + i];
             }
         }
-        Packed { n_out, n_in, panels, simd }
+        Packed { n_out, n_in, panels, simd, sparse: false }
+    }
+
+    /// This map's inputs are a ReLU's outputs, mostly exact zeros: every
+    /// micro-tile then lists the input columns that are not zero in at
+    /// least one of its rows and sums over those alone. The result is the
+    /// full product's (the same sums in the same order, less terms that
+    /// are exactly 0·w); the work falls with the share of zeros that
+    /// neighbouring rows have in common — consecutive frames of a decode.
+    pub fn skipping_zero_inputs(mut self) -> Self {
+        self.sparse = true;
+        self
     }
 
     /// Packs Wᵀ, for products with W itself (dy·W in a backward pass).
@@ -215,36 +238,73 @@ impl Packed {
         use crate::model::kernels::simd::Simd;
         let simd = self.simd;
         let mr = if simd == Simd::Avx512 { MR } else { MR_NARROW };
+        let k = self.n_in;
+        let mut listed = Vec::new();
         let mut r0 = 0;
         while r0 < m {
             let r = (m - r0).min(mr);
+            if self.sparse {
+                nonzero_columns(&x[r0 * ldx..], ldx, r, k, &mut listed);
+            }
+            let sparse = self.sparse && listed.len() * 8 <= k * LISTED_MAX_EIGHTHS;
             for p in panels.clone() {
                 let cols = (self.n_out - p * NR).min(NR);
-                let panel = &self.panels[p * self.n_in * NR..(p + 1) * self.n_in * NR];
-                let k = self.n_in;
-                // SAFETY: the path is supported (checked in `for_path`);
-                // rows r0..r0+r of x (n_in values from r·ldx each, asserted
-                // above) and of y (from r·ldy, this panel's cols ≤ 32 from
-                // column p·32; the caller's contract) are in bounds, and the
-                // panel slice holds n_in·32 values.
+                let panel = &self.panels[p * k * NR..(p + 1) * k * NR];
+                // SAFETY: rows r0..r0+r of y (from r·ldy, this panel's cols
+                // ≤ 32 from column p·32) are in bounds (the caller's
+                // contract); x's rows and the panel as in `tile_at`.
                 unsafe {
-                    let xp = x.as_ptr().add(r0 * ldx);
                     let yp = y.add(r0 * ldy + p * NR);
-                    match simd {
-                        #[cfg(target_arch = "x86_64")]
-                        Simd::Avx512 => by_rows!(r, avx512::tile(xp, ldx, panel.as_ptr(), k, yp, ldy, cols, accumulate)),
-                        #[cfg(target_arch = "x86_64")]
-                        Simd::Avx2 => by_rows_narrow!(r, narrow::avx2::tile(xp, ldx, panel.as_ptr(), k, yp, ldy, cols, accumulate)),
-                        #[cfg(target_arch = "aarch64")]
-                        Simd::Neon => by_rows_narrow!(r, narrow::neon::tile(xp, ldx, panel.as_ptr(), k, yp, ldy, cols, accumulate)),
-                        _ => {
-                            let _ = (xp, yp, k, cols, accumulate);
-                            unreachable!("packed kernel without a vector path")
-                        }
+                    if sparse {
+                        self.tile_at(x, ldx, r0, r, panel, Listed(&listed), yp, ldy, cols, accumulate);
+                    } else {
+                        self.tile_at(x, ldx, r0, r, panel, All(k), yp, ldy, cols, accumulate);
                     }
                 }
             }
             r0 += r;
+        }
+    }
+
+    /// One micro-tile: rows r0..r0 + r of x against one panel, over `depth`.
+    ///
+    /// # Safety
+    /// Rows r0..r0 + r of x hold n_in values from r·ldx each (`x` is a
+    /// slice: checked by the caller's assert); `panel` holds n_in·32 values;
+    /// every index of `depth` is below n_in; `y` points at r rows of `cols`
+    /// (≤ 32) writable values, row i from `y + i·ldy`.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    unsafe fn tile_at(
+        &self,
+        x: &[f32],
+        ldx: usize,
+        r0: usize,
+        r: usize,
+        panel: &[f32],
+        depth: impl depth::Depth,
+        yp: *mut f32,
+        ldy: usize,
+        cols: usize,
+        accumulate: bool,
+    ) {
+        use crate::model::kernels::simd::Simd;
+        // SAFETY: the path is supported (checked in `for_path`); the rest is
+        // this function's contract, which is each kernel's.
+        unsafe {
+            let xp = x.as_ptr().add(r0 * ldx);
+            match self.simd {
+                #[cfg(target_arch = "x86_64")]
+                Simd::Avx512 => by_rows!(r, avx512::tile(xp, ldx, panel.as_ptr(), depth, yp, ldy, cols, accumulate)),
+                #[cfg(target_arch = "x86_64")]
+                Simd::Avx2 => by_rows_narrow!(r, narrow::avx2::tile(xp, ldx, panel.as_ptr(), depth, yp, ldy, cols, accumulate)),
+                #[cfg(target_arch = "aarch64")]
+                Simd::Neon => by_rows_narrow!(r, narrow::neon::tile(xp, ldx, panel.as_ptr(), depth, yp, ldy, cols, accumulate)),
+                _ => {
+                    let _ = (xp, yp, depth, cols, accumulate);
+                    unreachable!("packed kernel without a vector path")
+                }
+            }
         }
     }
 }
@@ -253,27 +313,38 @@ impl Packed {
 pub(crate) mod avx512 {
     use std::arch::x86_64::*;
 
-    /// R rows × up to 32 columns over the full depth k: y[r, c] (+)= Σ_kk
-    /// x[r, kk] · panel[kk, c] for r < R, c < `cols`.
+    /// R rows × up to 32 columns over the depth indices `depth`: y[r, c]
+    /// (+)= Σ_kk x[r, kk] · panel[kk, c] for r < R, c < `cols`, kk in
+    /// `depth`.
     ///
     /// # Safety
     /// * The CPU supports AVX-512F ([`super::available`]).
     /// * `x` points at R rows of at least `k` readable `f32`s, row r starting
-    ///   at `x + r·ldx`.
+    ///   at `x + r·ldx`, where every index of `depth` is below k.
     /// * `panel` points at `k · 32` readable `f32`s (one packed panel).
     /// * `y` points at R rows of at least `cols` writable `f32`s, row r
     ///   starting at `y + r·ldy`, not aliasing `x` or `panel`; `cols ≤ 32`.
     ///   Only the first `cols` values of a row are read or written (masked).
     #[target_feature(enable = "avx512f")]
     #[allow(clippy::too_many_arguments)]
-    pub unsafe fn tile<const R: usize>(x: *const f32, ldx: usize, panel: *const f32, k: usize, y: *mut f32, ldy: usize, cols: usize, accumulate: bool) {
+    pub unsafe fn tile<const R: usize>(
+        x: *const f32,
+        ldx: usize,
+        panel: *const f32,
+        depth: impl super::depth::Depth,
+        y: *mut f32,
+        ldy: usize,
+        cols: usize,
+        accumulate: bool,
+    ) {
         let mut c0 = [_mm512_setzero_ps(); R];
         let mut c1 = [_mm512_setzero_ps(); R];
         // SAFETY: every load and store below stays inside the regions the
         // caller guarantees (see `# Safety`): x rows up to k, the panel up to
         // k·32, y rows up to `cols` through the masks m0/m1.
         unsafe {
-            for kk in 0..k {
+            for j in 0..depth.len() {
+                let kk = depth.at(j);
                 let w0 = _mm512_loadu_ps(panel.add(kk * 32));
                 let w1 = _mm512_loadu_ps(panel.add(kk * 32 + 16));
                 for r in 0..R {
@@ -346,6 +417,51 @@ mod tests {
         }
         for path in paths {
             matches_a_plain_product_on(path);
+        }
+    }
+
+    /// Inputs with a ReLU's zeros: the tiles that skip them give the full
+    /// product's result bit for bit, whether a tile's list is short (rows
+    /// sharing their zeros), too long to use (scattered zeros) or empty.
+    #[test]
+    fn skipping_zero_inputs_changes_no_bit() {
+        use crate::model::kernels::simd::Simd;
+        let mut s = 7u32;
+        let mut rnd = || {
+            s = s.wrapping_mul(1664525).wrapping_add(1013904223);
+            (s >> 8) as f32 / (1 << 24) as f32 - 0.5
+        };
+        for path in [Simd::Avx512, Simd::Avx2, Simd::Neon].into_iter().filter(|p| p.supported()) {
+            for (m, n_out, n_in) in [(40, 70, 512), (13, 33, 19), (7, 512, 512), (1, 6, 100)] {
+                let w: Vec<f32> = (0..n_out * n_in).map(|_| rnd()).collect();
+                let mut x = vec![0f32; m * n_in];
+                for r in 0..m {
+                    for c in 0..n_in {
+                        let v = rnd();
+                        // Rows 0..12: zero wherever the column's own draw says
+                        // (mostly shared); rows 12..24: scattered zeros;
+                        // rows 24..30 all zero; the rest dense.
+                        x[r * n_in + c] = match r {
+                            0..12 if (c * 7919) % 5 < 3 => 0.0,
+                            12..24 if v < 0.0 => 0.0,
+                            24..30 => 0.0,
+                            _ => v,
+                        };
+                    }
+                }
+                let dense = Packed::for_path(&w, n_out, n_in, path);
+                let sparse = Packed::for_path(&w, n_out, n_in, path).skipping_zero_inputs();
+                let want = reference(&w, n_out, n_in, &x, m);
+                let (mut a, mut b) = (vec![f32::NAN; m * n_out], vec![f32::NAN; m * n_out]);
+                dense.apply(&mut a, false, &x, m, 1);
+                sparse.apply(&mut b, false, &x, m, 2);
+                assert!(a.iter().zip(&b).all(|(a, b)| a == b), "{path:?} {m}×{n_in}·{n_in}×{n_out}: sparse differs");
+                let d = b.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+                assert!(d < 1e-4, "{path:?}: max error {d}");
+                let mut c = vec![1f32; m * n_out];
+                sparse.apply_small(&mut c, true, &x, m);
+                assert!(c.iter().zip(&a).all(|(c, a)| *c == a + 1.0), "{path:?}: accumulated sparse differs");
+            }
         }
     }
 

@@ -22,21 +22,32 @@ pub(super) unsafe fn store_row(row: *mut f32, buf: &[f32; 16], n: usize, accumul
 pub(super) mod avx2 {
     use std::arch::x86_64::*;
 
-    /// R (≤ 6) rows × up to 32 columns over the full depth k, as two
-    /// 16-column halves: y[r, c] (+)= Σ_kk x[r, kk] · panel[kk, c] for
-    /// r < R, c < `cols`. The same sums in the same order as the plain
-    /// product, in f32 with fused multiply-adds.
+    use super::super::depth::Depth;
+
+    /// R (≤ 6) rows × up to 32 columns over the depth indices `depth`, as
+    /// two 16-column halves: y[r, c] (+)= Σ_kk x[r, kk] · panel[kk, c] for
+    /// r < R, c < `cols`, kk in `depth`. The same sums in the same order as
+    /// the plain product, in f32 with fused multiply-adds.
     ///
     /// # Safety
     /// * The CPU supports AVX2 and FMA.
     /// * `x` points at R rows of at least `k` readable `f32`s, row r starting
-    ///   at `x + r·ldx`.
+    ///   at `x + r·ldx`, where every index of `depth` is below k.
     /// * `panel` points at `k · 32` readable `f32`s (one packed panel).
     /// * `y` points at R rows of at least `cols` writable `f32`s, row r
     ///   starting at `y + r·ldy`, not aliasing `x` or `panel`; `cols ≤ 32`.
     #[target_feature(enable = "avx2,fma")]
     #[allow(clippy::too_many_arguments)]
-    pub unsafe fn tile<const R: usize>(x: *const f32, ldx: usize, panel: *const f32, k: usize, y: *mut f32, ldy: usize, cols: usize, accumulate: bool) {
+    pub unsafe fn tile<const R: usize>(
+        x: *const f32,
+        ldx: usize,
+        panel: *const f32,
+        depth: impl Depth,
+        y: *mut f32,
+        ldy: usize,
+        cols: usize,
+        accumulate: bool,
+    ) {
         for c0 in [0, 16] {
             if c0 >= cols {
                 break;
@@ -47,7 +58,8 @@ pub(super) mod avx2 {
             // (`# Safety`); the stores write `cols − c0` ≤ 16 values of each
             // row from column c0, inside the rows' `cols`.
             unsafe {
-                for kk in 0..k {
+                for j in 0..depth.len() {
+                    let kk = depth.at(j);
                     let w = panel.add(kk * 32 + c0);
                     let w0 = _mm256_loadu_ps(w);
                     let w1 = _mm256_loadu_ps(w.add(8));
@@ -59,10 +71,22 @@ pub(super) mod avx2 {
                 }
                 let n = (cols - c0).min(16);
                 for r in 0..R {
+                    let row = y.add(r * ldy + c0);
+                    if n == 16 {
+                        // A whole half: two vector stores (after two loads).
+                        let (mut v0, mut v1) = (a0[r], a1[r]);
+                        if accumulate {
+                            v0 = _mm256_add_ps(v0, _mm256_loadu_ps(row));
+                            v1 = _mm256_add_ps(v1, _mm256_loadu_ps(row.add(8)));
+                        }
+                        _mm256_storeu_ps(row, v0);
+                        _mm256_storeu_ps(row.add(8), v1);
+                        continue;
+                    }
                     let mut buf = [0f32; 16];
                     _mm256_storeu_ps(buf.as_mut_ptr(), a0[r]);
                     _mm256_storeu_ps(buf.as_mut_ptr().add(8), a1[r]);
-                    super::store_row(y.add(r * ldy + c0), &buf, n, accumulate);
+                    super::store_row(row, &buf, n, accumulate);
                 }
             }
         }
@@ -73,13 +97,24 @@ pub(super) mod avx2 {
 pub(super) mod neon {
     use std::arch::aarch64::*;
 
+    use super::super::depth::Depth;
+
     /// [`super::avx2::tile`] with four 4-lane NEON accumulators a row-half.
     ///
     /// # Safety
     /// As [`super::avx2::tile`], with NEON in place of AVX2 and FMA.
     #[target_feature(enable = "neon")]
     #[allow(clippy::too_many_arguments)]
-    pub unsafe fn tile<const R: usize>(x: *const f32, ldx: usize, panel: *const f32, k: usize, y: *mut f32, ldy: usize, cols: usize, accumulate: bool) {
+    pub unsafe fn tile<const R: usize>(
+        x: *const f32,
+        ldx: usize,
+        panel: *const f32,
+        depth: impl Depth,
+        y: *mut f32,
+        ldy: usize,
+        cols: usize,
+        accumulate: bool,
+    ) {
         for c0 in [0, 16] {
             if c0 >= cols {
                 break;
@@ -88,7 +123,8 @@ pub(super) mod neon {
             // SAFETY: as in the AVX2 kernel: reads inside x's rows and the
             // panel, writes `cols − c0` ≤ 16 values of each row from c0.
             unsafe {
-                for kk in 0..k {
+                for j in 0..depth.len() {
+                    let kk = depth.at(j);
                     let w = panel.add(kk * 32 + c0);
                     let wv = [vld1q_f32(w), vld1q_f32(w.add(4)), vld1q_f32(w.add(8)), vld1q_f32(w.add(12))];
                     for r in 0..R {

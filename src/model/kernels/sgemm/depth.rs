@@ -1,0 +1,105 @@
+//! Which input columns a micro-tile sums over. The decoder's hidden layers
+//! read the output of a ReLU, where half or more of the values are exactly
+//! zero — and neighbouring frames (a tile's rows) are zero in mostly the
+//! same columns. A tile then sums only over the columns that are not zero
+//! in every one of its rows: the same sums in the same order as the full
+//! product (only exact zeros are left out), for a fraction of the work.
+
+/// The depth indices a micro-tile runs over, in increasing order.
+pub(crate) trait Depth: Copy {
+    /// How many.
+    fn len(self) -> usize;
+    /// The j-th (j < `len`).
+    ///
+    /// # Safety
+    /// j < `self.len()`.
+    unsafe fn at(self, j: usize) -> usize;
+}
+
+/// Every column 0..k.
+#[derive(Clone, Copy)]
+pub(crate) struct All(pub usize);
+
+impl Depth for All {
+    #[inline(always)]
+    fn len(self) -> usize {
+        self.0
+    }
+    #[inline(always)]
+    unsafe fn at(self, j: usize) -> usize {
+        j
+    }
+}
+
+/// The listed columns.
+#[derive(Clone, Copy)]
+pub(crate) struct Listed<'a>(pub &'a [u32]);
+
+impl Depth for Listed<'_> {
+    #[inline(always)]
+    fn len(self) -> usize {
+        self.0.len()
+    }
+    #[inline(always)]
+    unsafe fn at(self, j: usize) -> usize {
+        // SAFETY: j < len (the caller's contract).
+        unsafe { *self.0.get_unchecked(j) as usize }
+    }
+}
+
+/// The columns c < k where at least one of the `rows` rows of x (row i
+/// from `x[i·ldx]`) is not zero, written into `idx` (cleared first), in
+/// increasing order.
+pub(crate) fn nonzero_columns(x: &[f32], ldx: usize, rows: usize, k: usize, idx: &mut Vec<u32>) {
+    assert!(rows == 0 || x.len() >= (rows - 1) * ldx + k, "nonzero_columns: x shorter than its rows");
+    idx.clear();
+    idx.resize(k, 0);
+    // First the rows' bit patterns OR-ed column by column, each row read
+    // front to back (a plain integer OR that vectorises, over memory the
+    // prefetcher sees coming: this scan is the first touch of the rows, so
+    // it takes their cache misses for the tile that follows).
+    for i in 0..rows {
+        for (b, v) in idx.iter_mut().zip(&x[i * ldx..i * ldx + k]) {
+            *b |= v.to_bits();
+        }
+    }
+    // Then, in place, the columns whose bits are not all zero but for the
+    // sign (a negative zero is a zero, a NaN is kept), without branches:
+    // each index is written and kept only if it counts. `n ≤ c`, so the
+    // write lands on a slot already read.
+    let mut n = 0;
+    for c in 0..k {
+        let keep = idx[c] << 1 != 0;
+        idx[n] = c as u32;
+        n += keep as usize;
+    }
+    idx.truncate(n);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lists_the_columns_some_row_uses() {
+        // 3 rows of 21 columns (two full steps and a tail), row stride 25.
+        let (rows, k, ldx) = (3, 21, 25);
+        let mut x = vec![0f32; (rows - 1) * ldx + k];
+        for (i, c) in [(0, 0), (1, 0), (2, 7), (1, 9), (0, 16), (2, 20), (1, 15)] {
+            x[i * ldx + c] = 1.0 + c as f32;
+        }
+        // Beyond k in a row's stride: never read as a column.
+        x[ldx - 1] = 5.0;
+        // A negative zero is a zero; a NaN is not (it must reach the sum).
+        x[2 * ldx + 3] = -0.0;
+        x[4] = f32::NAN;
+        let mut idx = vec![99];
+        nonzero_columns(&x, ldx, rows, k, &mut idx);
+        assert_eq!(idx, vec![0, 4, 7, 9, 15, 16, 20]);
+        nonzero_columns(&x, ldx, 0, k, &mut idx);
+        assert!(idx.is_empty());
+        let dense = vec![0.5f32; k];
+        nonzero_columns(&dense, k, 1, k, &mut idx);
+        assert_eq!(idx, (0..k as u32).collect::<Vec<_>>());
+    }
+}
