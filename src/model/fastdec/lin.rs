@@ -134,7 +134,7 @@ impl Lin {
         let bf16 = packed && bf16 && bf16gemm::available();
         let wt = || -> Vec<f32> { (0..n_in).flat_map(|i| (0..n_out).map(move |o| (o, i))).map(|(o, i)| w[o * n_in + i]).collect() };
         let bf16_t = bf16.then(|| PackedBf16::new(&wt(), n_in, n_out));
-        let bf16 = bf16.then(|| PackedBf16::new(&w, n_out, n_in));
+        let bf16 = bf16.then(|| PackedBf16::new(&w, n_out, n_in)).map(|p| if relu_inputs { p.skipping_zero_inputs() } else { p });
         let forward = |p: Packed| if relu_inputs { p.skipping_zero_inputs() } else { p };
         let packed = (packed && sgemm::available()).then(|| (forward(Packed::new(&w, n_out, n_in)), Packed::transposed(&w, n_out, n_in)));
         Ok(Lin { w, n_out, n_in, b: b.map(|b| b.to_vec1()).transpose()?, packed, bf16, bf16_t })

@@ -91,7 +91,8 @@ impl FastDecoder {
                     let (n_out, n1) = wh.weight().dims2()?;
                     let n2 = wpe.weight().dims2()?.1;
                     let (w1, w2): (Vec<f32>, Vec<f32>) = (wh.weight().flatten_all()?.to_vec1()?, wpe.weight().flatten_all()?.to_vec1()?);
-                    n1.is_multiple_of(2).then(|| PackedBf16::concat(&w1, n1, &w2, n2, n_out))
+                    // [h | encoding]: h is the previous layer's ReLU.
+                    n1.is_multiple_of(2).then(|| PackedBf16::concat(&w1, n1, &w2, n2, n_out).skipping_zero_inputs())
                 }
                 _ => None,
             };

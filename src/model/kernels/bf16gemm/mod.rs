@@ -59,6 +59,10 @@ pub struct PackedBf16 {
     /// ⌈n_in / 2⌉.
     pairs: usize,
     panels: Vec<u16>,
+    /// The inputs are mostly a ReLU's zeros: the vector kernel's tiles sum
+    /// over the depth pairs not zero in all their rows
+    /// ([`PackedBf16::skipping_zero_inputs`]).
+    sparse: bool,
 }
 
 impl PackedBf16 {
@@ -75,7 +79,15 @@ impl PackedBf16 {
                 panels[((p * pairs + q) * 2 + half) * 32 + lane * 2 + j] = to_bf16(w[o * n_in + d]);
             }
         }
-        PackedBf16 { n_out, n_in, pairs, panels }
+        PackedBf16 { n_out, n_in, pairs, panels, sparse: false }
+    }
+
+    /// As [`super::sgemm::Packed::skipping_zero_inputs`], by pairs of input
+    /// columns (a pair counts where either value is not zero), on the
+    /// vector kernel; the tile unit's products run every pair.
+    pub fn skipping_zero_inputs(mut self) -> Self {
+        self.sparse = true;
+        self
     }
 
     /// y (m × n_out) = x (m × n_in) · Wᵀ, or y += … when `accumulate`, on
@@ -188,8 +200,23 @@ impl PackedBf16 {
             // SAFETY: as above, with xq holding a whole block of amx::MB rows.
             Kernel::Blocks => unsafe { super::amx::block(xq, q, w, c1 - c0, y.add(c0), ldy, rows, accumulate) },
             Kernel::Vector => {
+                use super::sgemm::depth::{All, Gathered, nonzero_words};
+                let (mut listed, mut gathered) = (Vec::new(), Vec::new());
                 for r0 in (0..rows).step_by(MR) {
                     let r = (rows - r0).min(MR);
+                    if self.sparse {
+                        nonzero_words(&xq[r0 * q..], q, r, q, |w| w, 0x7fff_7fff, &mut listed);
+                    }
+                    let sparse = self.sparse && listed.len() * 8 <= q * super::sgemm::LISTED_MAX_EIGHTHS;
+                    // The tile's listed pairs side by side, row after row.
+                    let nl = listed.len();
+                    if sparse {
+                        gathered.clear();
+                        for rr in 0..r {
+                            let row = &xq[(r0 + rr) * q..(r0 + rr + 1) * q];
+                            gathered.extend(listed.iter().map(|&c| row[c as usize]));
+                        }
+                    }
                     for p in panels.clone() {
                         let cols = (self.n_out - p * NR).min(NR);
                         let panel = &self.panels[p * q * 2 * NR..(p + 1) * q * 2 * NR];
@@ -199,7 +226,13 @@ impl PackedBf16 {
                         // are y's (`# Safety`), `cols` of them through masks.
                         unsafe {
                             let (xp, wp, yp) = (xq.as_ptr().add(r0 * q), panel.as_ptr(), y.add(r0 * ldy + p * NR));
-                            super::sgemm::by_rows!(r, avx512::tile(xp, q, wp, q, yp, ldy, cols, accumulate));
+                            if sparse {
+                                // SAFETY: `gathered` holds r rows of nl pairs.
+                                let gp = gathered.as_ptr();
+                                super::sgemm::by_rows!(r, avx512::tile(gp, nl, wp, Gathered(&listed), yp, ldy, cols, accumulate));
+                            } else {
+                                super::sgemm::by_rows!(r, avx512::tile(xp, q, wp, All(q), yp, ldy, cols, accumulate));
+                            }
                         }
                     }
                 }

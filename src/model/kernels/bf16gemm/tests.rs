@@ -204,3 +204,67 @@ fn bf16_throughput() {
     }
     eprintln!("7 rows, 16 weights streamed: {:.3} ms for 16 products, {:.1} GFLOP/s", best * 1e3, 16.0 * 2.0 * (7 * n * k) as f64 / best / 1e9);
 }
+
+/// Inputs with a ReLU's zeros on the vector kernel: skipping the pairs that
+/// are zero in every row of a tile changes no bit of the product, whether a
+/// tile's list is short, too long to use or empty.
+#[test]
+fn skipping_zero_inputs_changes_no_bit() {
+    if !available() {
+        eprintln!("no AVX512_BF16 here: the bf16 kernel is not used");
+        return;
+    }
+    let mut s = 9;
+    for (m, n_out, n_in) in [(40, 70, 512), (13, 33, 19), (7, 512, 512), (1, 6, 100)] {
+        let w: Vec<f32> = (0..n_out * n_in).map(|_| rnd(&mut s)).collect();
+        let mut x = vec![0f32; m * n_in];
+        for r in 0..m {
+            for c in 0..n_in {
+                let v = rnd(&mut s);
+                // Rows 0..12 share their zeros, 12..24 scatter them, 24..30
+                // are all zero, the rest dense.
+                x[r * n_in + c] = match r {
+                    0..12 if (c / 2 * 7919) % 5 < 3 => 0.0,
+                    12..24 if v < 0.0 => 0.0,
+                    24..30 => 0.0,
+                    _ => v,
+                };
+            }
+        }
+        let dense = PackedBf16::new(&w, n_out, n_in);
+        let sparse = PackedBf16::new(&w, n_out, n_in).skipping_zero_inputs();
+        let (mut a, mut b) = (vec![f32::NAN; m * n_out], vec![f32::NAN; m * n_out]);
+        // The vector kernel, as on a CPU without the tile unit.
+        dense.product(&mut a, n_out, false, &x, n_in, m, false);
+        sparse.product(&mut b, n_out, false, &x, n_in, m, false);
+        assert!(a.iter().zip(&b).all(|(a, b)| a.to_bits() == b.to_bits()), "{m}×{n_in}·{n_in}×{n_out}: sparse differs");
+    }
+}
+
+/// The vector kernel on 2400 rows of a ReLU-like input (half the columns
+/// zero, mostly the same ones in neighbouring rows), with and without
+/// skipping the zeros:
+/// `cargo test --release --lib bf16gemm::tests::sparse_throughput -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn sparse_throughput() {
+    if !available() {
+        return;
+    }
+    let (m, n, k) = (2400, 512, 512);
+    let mut s = 3;
+    let w: Vec<f32> = (0..n * k).map(|_| rnd(&mut s)).collect();
+    let x: Vec<f32> = (0..m * k).map(|i| if ((i % k) / 2 * 7919 + (i / k) / 40) % 2 == 0 { 0.0 } else { rnd(&mut s).abs() }).collect();
+    let dense = PackedBf16::new(&w, n, k);
+    let sparse = PackedBf16::new(&w, n, k).skipping_zero_inputs();
+    let mut y = vec![0f32; m * n];
+    for (label, p) in [("every pair", &dense), ("skipping zero pairs", &sparse)] {
+        let mut best = f64::INFINITY;
+        for _ in 0..10 {
+            let t = std::time::Instant::now();
+            p.product(&mut y, n, false, &x, k, m, false);
+            best = best.min(t.elapsed().as_secs_f64());
+        }
+        eprintln!("{label}: {:.2} ms on one core", best * 1e3);
+    }
+}

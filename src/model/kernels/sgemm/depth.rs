@@ -9,11 +9,21 @@
 pub(crate) trait Depth: Copy {
     /// How many.
     fn len(self) -> usize;
-    /// The j-th (j < `len`).
+    /// The j-th (j < `len`): the weights' row.
     ///
     /// # Safety
     /// j < `self.len()`.
     unsafe fn at(self, j: usize) -> usize;
+    /// Where the j-th is in a row of the input: the same column, unless the
+    /// input's listed columns were gathered side by side ([`Gathered`]).
+    ///
+    /// # Safety
+    /// j < `self.len()`.
+    #[inline(always)]
+    unsafe fn x_at(self, j: usize) -> usize {
+        // SAFETY: the caller's contract.
+        unsafe { self.at(j) }
+    }
 }
 
 /// Every column 0..k.
@@ -47,10 +57,42 @@ impl Depth for Listed<'_> {
     }
 }
 
+/// The listed columns, whose input values were copied side by side: the
+/// j-th is the weights' row `list[j]` and the input's column j. A tile of
+/// many rows then reads its input as it reads a full one (one pointer a
+/// row, stepping by one), where indexing every row through the list ran out
+/// of registers (the bf16 kernel's twelve rows).
+#[derive(Clone, Copy)]
+pub(crate) struct Gathered<'a>(pub &'a [u32]);
+
+impl Depth for Gathered<'_> {
+    #[inline(always)]
+    fn len(self) -> usize {
+        self.0.len()
+    }
+    #[inline(always)]
+    unsafe fn at(self, j: usize) -> usize {
+        // SAFETY: j < len (the caller's contract).
+        unsafe { *self.0.get_unchecked(j) as usize }
+    }
+    #[inline(always)]
+    unsafe fn x_at(self, j: usize) -> usize {
+        j
+    }
+}
+
 /// The columns c < k where at least one of the `rows` rows of x (row i
 /// from `x[i·ldx]`) is not zero, written into `idx` (cleared first), in
 /// increasing order.
 pub(crate) fn nonzero_columns(x: &[f32], ldx: usize, rows: usize, k: usize, idx: &mut Vec<u32>) {
+    // A negative zero is a zero, a NaN is kept.
+    nonzero_words(x, ldx, rows, k, f32::to_bits, 0x7fff_ffff, idx);
+}
+
+/// [`nonzero_columns`] over 32-bit words: a column counts where some row's
+/// word, `bits` of it, has a bit of `mask` set (for two bf16 values in one
+/// word, 0x7fff_7fff: either value not a zero of either sign).
+pub(crate) fn nonzero_words<T: Copy>(x: &[T], ldx: usize, rows: usize, k: usize, bits: impl Fn(T) -> u32, mask: u32, idx: &mut Vec<u32>) {
     assert!(rows == 0 || x.len() >= (rows - 1) * ldx + k, "nonzero_columns: x shorter than its rows");
     idx.clear();
     idx.resize(k, 0);
@@ -59,17 +101,16 @@ pub(crate) fn nonzero_columns(x: &[f32], ldx: usize, rows: usize, k: usize, idx:
     // prefetcher sees coming: this scan is the first touch of the rows, so
     // it takes their cache misses for the tile that follows).
     for i in 0..rows {
-        for (b, v) in idx.iter_mut().zip(&x[i * ldx..i * ldx + k]) {
-            *b |= v.to_bits();
+        for (b, &v) in idx.iter_mut().zip(&x[i * ldx..i * ldx + k]) {
+            *b |= bits(v);
         }
     }
-    // Then, in place, the columns whose bits are not all zero but for the
-    // sign (a negative zero is a zero, a NaN is kept), without branches:
+    // Then, in place, the columns with a bit of `mask`, without branches:
     // each index is written and kept only if it counts. `n ≤ c`, so the
     // write lands on a slot already read.
     let mut n = 0;
     for c in 0..k {
-        let keep = idx[c] << 1 != 0;
+        let keep = idx[c] & mask != 0;
         idx[n] = c as u32;
         n += keep as usize;
     }
@@ -101,5 +142,9 @@ mod tests {
         let dense = vec![0.5f32; k];
         nonzero_columns(&dense, k, 1, k, &mut idx);
         assert_eq!(idx, (0..k as u32).collect::<Vec<_>>());
+        // bf16 pairs: a word counts when either half is not a zero.
+        let words = [0x8000_8000u32, 0x0000_3f80, 0x3f80_0000, 0, 0x8000_0000];
+        nonzero_words(&words, 5, 1, 5, |w| w, 0x7fff_7fff, &mut idx);
+        assert_eq!(idx, vec![1, 2]);
     }
 }

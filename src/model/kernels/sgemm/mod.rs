@@ -6,7 +6,7 @@
 //! of an optimisation step — and only uses AVX-512 behind a nightly
 //! feature. On the portable path the caller keeps the `gemm` products.
 
-mod depth;
+pub(crate) mod depth;
 mod narrow;
 
 use depth::{All, Listed, nonzero_columns};
@@ -100,7 +100,7 @@ pub struct Packed {
 /// A micro-tile sums over its listed columns when they are at most this
 /// fraction (in eighths) of the depth; denser lists run the full depth,
 /// where the kernel's addressing is simplest.
-const LISTED_MAX_EIGHTHS: usize = 7;
+pub(crate) const LISTED_MAX_EIGHTHS: usize = 7;
 
 impl Packed {
     pub fn new(w: &[f32], n_out: usize, n_in: usize) -> Self {
@@ -239,7 +239,7 @@ impl Packed {
         let simd = self.simd;
         let mr = if simd == Simd::Avx512 { MR } else { MR_NARROW };
         let k = self.n_in;
-        let mut listed = Vec::new();
+        let (mut listed, mut gathered) = (Vec::new(), Vec::new());
         let mut r0 = 0;
         while r0 < m {
             let r = (m - r0).min(mr);
@@ -247,6 +247,17 @@ impl Packed {
                 nonzero_columns(&x[r0 * ldx..], ldx, r, k, &mut listed);
             }
             let sparse = self.sparse && listed.len() * 8 <= k * LISTED_MAX_EIGHTHS;
+            // The twelve-row AVX-512 tiles read their listed columns copied
+            // side by side ([`depth::Gathered`]): indexing twelve rows through
+            // the list spills registers. The six-row tiles index in place.
+            let gather = sparse && mr > MR_NARROW;
+            if gather {
+                gathered.clear();
+                for rr in 0..r {
+                    let row = &x[(r0 + rr) * ldx..];
+                    gathered.extend(listed.iter().map(|&c| row[c as usize]));
+                }
+            }
             for p in panels.clone() {
                 let cols = (self.n_out - p * NR).min(NR);
                 let panel = &self.panels[p * k * NR..(p + 1) * k * NR];
@@ -255,7 +266,9 @@ impl Packed {
                 // contract); x's rows and the panel as in `tile_at`.
                 unsafe {
                     let yp = y.add(r0 * ldy + p * NR);
-                    if sparse {
+                    if gather {
+                        self.tile_at(&gathered, listed.len(), 0, r, panel, depth::Gathered(&listed), yp, ldy, cols, accumulate);
+                    } else if sparse {
                         self.tile_at(x, ldx, r0, r, panel, Listed(&listed), yp, ldy, cols, accumulate);
                     } else {
                         self.tile_at(x, ldx, r0, r, panel, All(k), yp, ldy, cols, accumulate);
@@ -347,8 +360,9 @@ pub(crate) mod avx512 {
                 let kk = depth.at(j);
                 let w0 = _mm512_loadu_ps(panel.add(kk * 32));
                 let w1 = _mm512_loadu_ps(panel.add(kk * 32 + 16));
+                let xk = depth.x_at(j);
                 for r in 0..R {
-                    let a = _mm512_set1_ps(*x.add(r * ldx + kk));
+                    let a = _mm512_set1_ps(*x.add(r * ldx + xk));
                     c0[r] = _mm512_fmadd_ps(a, w0, c0[r]);
                     c1[r] = _mm512_fmadd_ps(a, w1, c1[r]);
                 }
@@ -548,6 +562,35 @@ mod timing {
                 best = best.min(t.elapsed().as_secs_f64());
             }
             eprintln!("{label}: {:.3} ms for 16 products, {:.1} GFLOP/s", best * 1e3, 16.0 * 2.0 * (m * n * k) as f64 / best / 1e9);
+        }
+    }
+
+    /// 2400 rows of a ReLU-like input (half the columns zero, mostly the
+    /// same ones in neighbouring rows) on one core, every column against
+    /// skipping the zeros, on each vector path the CPU has:
+    /// `cargo test --release --lib sgemm::timing::sparse_throughput -- --ignored --nocapture`.
+    #[test]
+    #[ignore]
+    fn sparse_throughput() {
+        use crate::model::kernels::simd::Simd;
+        let (m, n, k) = (2400, 512, 512);
+        let w: Vec<f32> = (0..n * k).map(|i| ((i * 7919) % 1000) as f32 / 1000.0 - 0.5).collect();
+        let x: Vec<f32> = (0..m * k).map(|i| if ((i % k) * 7919 + (i / k) / 40) % 2 == 0 { 0.0 } else { ((i * 31) % 97) as f32 / 97.0 }).collect();
+        let mut y = vec![0f32; m * n];
+        for path in [Simd::Avx512, Simd::Avx2, Simd::Neon].into_iter().filter(|p| p.supported()) {
+            let dense = super::Packed::for_path(&w, n, k, path);
+            let sparse = super::Packed::for_path(&w, n, k, path).skipping_zero_inputs();
+            for _ in 0..2 {
+                for (label, p) in [("every column", &dense), ("skipping zeros", &sparse)] {
+                    let mut best = f64::INFINITY;
+                    for _ in 0..10 {
+                        let t = std::time::Instant::now();
+                        p.apply(&mut y, false, &x, m, 1);
+                        best = best.min(t.elapsed().as_secs_f64());
+                    }
+                    eprintln!("{path:?} {label}: {:.2} ms", best * 1e3);
+                }
+            }
         }
     }
 

@@ -63,8 +63,9 @@ pub(super) mod avx2 {
                     let w = panel.add(kk * 32 + c0);
                     let w0 = _mm256_loadu_ps(w);
                     let w1 = _mm256_loadu_ps(w.add(8));
+                    let xk = depth.x_at(j);
                     for r in 0..R {
-                        let a = _mm256_set1_ps(*x.add(r * ldx + kk));
+                        let a = _mm256_set1_ps(*x.add(r * ldx + xk));
                         a0[r] = _mm256_fmadd_ps(a, w0, a0[r]);
                         a1[r] = _mm256_fmadd_ps(a, w1, a1[r]);
                     }
@@ -127,8 +128,9 @@ pub(super) mod neon {
                     let kk = depth.at(j);
                     let w = panel.add(kk * 32 + c0);
                     let wv = [vld1q_f32(w), vld1q_f32(w.add(4)), vld1q_f32(w.add(8)), vld1q_f32(w.add(12))];
+                    let xk = depth.x_at(j);
                     for r in 0..R {
-                        let a = vdupq_n_f32(*x.add(r * ldx + kk));
+                        let a = vdupq_n_f32(*x.add(r * ldx + xk));
                         for q in 0..4 {
                             acc[r][q] = vfmaq_f32(acc[r][q], wv[q], a);
                         }
