@@ -200,22 +200,18 @@ impl PackedBf16 {
             // SAFETY: as above, with xq holding a whole block of amx::MB rows.
             Kernel::Blocks => unsafe { super::amx::block(xq, q, w, c1 - c0, y.add(c0), ldy, rows, accumulate) },
             Kernel::Vector => {
-                use super::sgemm::depth::{All, Gathered, nonzero_words};
+                use super::sgemm::depth::{All, Gathered, gather, nonzero_words, worth_listing};
                 let (mut listed, mut gathered) = (Vec::new(), Vec::new());
                 for r0 in (0..rows).step_by(MR) {
                     let r = (rows - r0).min(MR);
                     if self.sparse {
                         nonzero_words(&xq[r0 * q..], q, r, q, |w| w, 0x7fff_7fff, &mut listed);
                     }
-                    let sparse = self.sparse && listed.len() * 8 <= q * super::sgemm::LISTED_MAX_EIGHTHS;
+                    let sparse = self.sparse && worth_listing(&listed, q);
                     // The tile's listed pairs side by side, row after row.
                     let nl = listed.len();
                     if sparse {
-                        gathered.clear();
-                        for rr in 0..r {
-                            let row = &xq[(r0 + rr) * q..(r0 + rr + 1) * q];
-                            gathered.extend(listed.iter().map(|&c| row[c as usize]));
-                        }
+                        gather(&xq[r0 * q..], q, r, &listed, &mut gathered);
                     }
                     for p in panels.clone() {
                         let cols = (self.n_out - p * NR).min(NR);

@@ -81,6 +81,27 @@ impl Depth for Gathered<'_> {
     }
 }
 
+/// A micro-tile sums over its listed columns when they are at most this
+/// fraction (in eighths) of the depth; denser lists run the full depth,
+/// where the kernel's addressing is simplest.
+const LISTED_MAX_EIGHTHS: usize = 7;
+
+/// Whether a tile of depth `k` sums over `listed` rather than every column.
+pub(crate) fn worth_listing(listed: &[u32], k: usize) -> bool {
+    listed.len() * 8 <= k * LISTED_MAX_EIGHTHS
+}
+
+/// The `listed` columns of `rows` rows of x (row i from `x[i·ldx]`) side
+/// by side, row after row, into `out` (cleared first): a tile's input over
+/// [`Gathered`], `listed.len()` values a row.
+pub(crate) fn gather<T: Copy>(x: &[T], ldx: usize, rows: usize, listed: &[u32], out: &mut Vec<T>) {
+    out.clear();
+    for i in 0..rows {
+        let row = &x[i * ldx..];
+        out.extend(listed.iter().map(|&c| row[c as usize]));
+    }
+}
+
 /// The columns c < k where at least one of the `rows` rows of x (row i
 /// from `x[i·ldx]`) is not zero, written into `idx` (cleared first), in
 /// increasing order.

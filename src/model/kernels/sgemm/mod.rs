@@ -9,7 +9,7 @@
 pub(crate) mod depth;
 mod narrow;
 
-use depth::{All, Listed, nonzero_columns};
+use depth::{All, Gathered, Listed, gather, nonzero_columns, worth_listing};
 
 /// Columns per panel: two 16-lane registers.
 const NR: usize = 32;
@@ -96,11 +96,6 @@ pub struct Packed {
     /// ([`Packed::skipping_zero_inputs`]).
     sparse: bool,
 }
-
-/// A micro-tile sums over its listed columns when they are at most this
-/// fraction (in eighths) of the depth; denser lists run the full depth,
-/// where the kernel's addressing is simplest.
-pub(crate) const LISTED_MAX_EIGHTHS: usize = 7;
 
 impl Packed {
     pub fn new(w: &[f32], n_out: usize, n_in: usize) -> Self {
@@ -246,17 +241,13 @@ impl Packed {
             if self.sparse {
                 nonzero_columns(&x[r0 * ldx..], ldx, r, k, &mut listed);
             }
-            let sparse = self.sparse && listed.len() * 8 <= k * LISTED_MAX_EIGHTHS;
+            let sparse = self.sparse && worth_listing(&listed, k);
             // The twelve-row AVX-512 tiles read their listed columns copied
-            // side by side ([`depth::Gathered`]): indexing twelve rows through
-            // the list spills registers. The six-row tiles index in place.
-            let gather = sparse && mr > MR_NARROW;
-            if gather {
-                gathered.clear();
-                for rr in 0..r {
-                    let row = &x[(r0 + rr) * ldx..];
-                    gathered.extend(listed.iter().map(|&c| row[c as usize]));
-                }
+            // side by side ([`Gathered`]): indexing twelve rows through the
+            // list spills registers. The six-row tiles index in place.
+            let gathers = sparse && mr > MR_NARROW;
+            if gathers {
+                gather(&x[r0 * ldx..], ldx, r, &listed, &mut gathered);
             }
             for p in panels.clone() {
                 let cols = (self.n_out - p * NR).min(NR);
@@ -266,8 +257,8 @@ impl Packed {
                 // contract); x's rows and the panel as in `tile_at`.
                 unsafe {
                     let yp = y.add(r0 * ldy + p * NR);
-                    if gather {
-                        self.tile_at(&gathered, listed.len(), 0, r, panel, depth::Gathered(&listed), yp, ldy, cols, accumulate);
+                    if gathers {
+                        self.tile_at(&gathered, listed.len(), 0, r, panel, Gathered(&listed), yp, ldy, cols, accumulate);
                     } else if sparse {
                         self.tile_at(x, ldx, r0, r, panel, Listed(&listed), yp, ldy, cols, accumulate);
                     } else {
