@@ -64,8 +64,9 @@ fn fast_decoding_stays_within_millimetres_of_the_f32_decode() {
             p.precision = Precision::Fast;
             let b = p.decode(&zl, &zg, frames, fps).unwrap().remove(0);
             assert_eq!(a.frames, b.frames);
-            // The root path comes from the predictor (its products in bf16
-            // too) reading bf16-decoded frames: `nemf eval precision` measures
+            // The root path comes from the predictor (its products in the
+            // reduced arithmetic too: bf16, or 16-bit integers on the AVX2
+            // path) reading frames decoded the same way: `nemf eval precision` measures
             // 0.14 cm on average and 1.3 cm at most on the validation windows.
             let path = a.root_pos.iter().zip(&b.root_pos).map(|(x, y)| (*x - *y).length() * cm).fold(0.0, f32::max);
             assert!(path < 2.0, "seed {seed}, {fps} fps: root paths differ by up to {path} cm");
@@ -76,7 +77,7 @@ fn fast_decoding_stays_within_millimetres_of_the_f32_decode() {
             let worst = a.local.iter().zip(&b.local).chain(a.root_orient.iter().zip(&b.root_orient)).map(|(x, y)| angle(*x, *y)).fold(0.0, f32::max);
             assert!(worst < 1.0, "seed {seed}, {fps} fps: rotations differ by up to {worst}°");
             let same = a.local == b.local && a.root_orient == b.root_orient;
-            assert_eq!(!same, nemf::model::kernels::bf16gemm::available(), "{fps} fps: the bf16 path taken where the CPU has it, only there");
+            assert_eq!(!same, nemf::model::kernels::reduced::available(), "{fps} fps: the reduced path taken where the path has one, only there");
         }
     }
 }

@@ -4,7 +4,7 @@
 
 use candle_core::{Result, Tensor};
 
-use crate::model::kernels::bf16gemm::{self, PackedBf16};
+use crate::model::kernels::reduced::Reduced;
 use crate::model::kernels::sgemm::{self, Packed};
 
 /// The arithmetic of the decoder's products, in decodes and optimisation
@@ -32,10 +32,11 @@ pub(super) struct Lin {
     pub(super) b: Option<Vec<f32>>,
     /// W and Wᵀ packed for the AVX-512 kernel, where the CPU has it.
     packed: Option<(Packed, Packed)>,
-    /// W in bf16 for [`Precision::Fast`] decodes, where the CPU has it.
-    bf16: Option<PackedBf16>,
-    /// Wᵀ in bf16, for the backward of [`Precision::Fast`] optimisation steps.
-    bf16_t: Option<PackedBf16>,
+    /// W in the path's reduced arithmetic (bf16 or 16-bit integers) for
+    /// [`Precision::Fast`] decodes, where the path has one.
+    fast: Option<Reduced>,
+    /// Wᵀ the same way, for the backward of [`Precision::Fast`] optimisation steps.
+    fast_t: Option<Reduced>,
 }
 
 /// Threads for a product of this size: one below ~4 MFLOP.
@@ -57,10 +58,10 @@ fn packed_product(p: &Packed, y: &mut [f32], x: &[f32], k: usize) {
     }
 }
 
-/// y = x·Wᵀ in bf16 as [`packed_product`] splits it: the few rows of an
-/// optimisation step by columns over two cores, long decodes by rows.
-fn bf16_product(p: &PackedBf16, x: &[f32], k: usize) -> Vec<f32> {
-    let (n_in, n_out) = (p.n_in, p.n_out);
+/// y = x·Wᵀ in reduced precision as [`packed_product`] splits it: the few
+/// rows of an optimisation step by columns over two cores, long decodes by rows.
+fn reduced_product(p: &Reduced, x: &[f32], k: usize) -> Vec<f32> {
+    let (n_in, n_out) = p.dims();
     let mut y = vec![0f32; k * n_out];
     let threads = threads_for(k, n_out, n_in);
     if threads == 1 && k < 64 {
@@ -115,29 +116,30 @@ fn matmul(lhs: &[f32], m: usize, k: usize, rhs: &[f32], n: usize, rs: isize, cs:
 }
 
 impl Lin {
-    /// y (+)= x·Wᵀ (no bias) on the calling thread; bf16 products when
-    /// `precision` is Fast and this map has them.
+    /// y (+)= x·Wᵀ (no bias) on the calling thread; reduced-precision
+    /// products when `precision` is Fast and this map has them.
     pub(super) fn apply_into(&self, y: &mut [f32], accumulate: bool, x: &[f32], k: usize, precision: Precision) {
-        match (&self.packed, &self.bf16) {
+        match (&self.packed, &self.fast) {
             (_, Some(b)) if precision == Precision::Fast => b.apply(y, accumulate, x, k),
             (Some((p, _)), _) => p.apply(y, accumulate, x, k, 1),
             _ => gemm_into(y, accumulate, x, k, self.n_in, &self.w, self.n_out, 1, self.n_in as isize, false),
         }
     }
 
-    /// `bf16`: also pack W for bf16 products (the hidden layers).
+    /// `reduced`: also pack W for reduced-precision products (the hidden
+    /// layers; bf16 or 16-bit integers, [`Reduced`]).
     /// `relu_inputs`: x is a ReLU's output (the hidden and output layers),
     /// so the f32 products skip its zeros ([`Packed::skipping_zero_inputs`]).
-    pub(super) fn new(w: &Tensor, b: Option<&Tensor>, packed: bool, bf16: bool, relu_inputs: bool) -> Result<Self> {
+    pub(super) fn new(w: &Tensor, b: Option<&Tensor>, packed: bool, reduced: bool, relu_inputs: bool) -> Result<Self> {
         let (n_out, n_in) = w.dims2()?;
         let w: Vec<f32> = w.flatten_all()?.to_vec1()?;
-        let bf16 = packed && bf16 && bf16gemm::available();
+        let reduced = packed && reduced;
         let wt = || -> Vec<f32> { (0..n_in).flat_map(|i| (0..n_out).map(move |o| (o, i))).map(|(o, i)| w[o * n_in + i]).collect() };
-        let bf16_t = bf16.then(|| PackedBf16::new(&wt(), n_in, n_out));
-        let bf16 = bf16.then(|| PackedBf16::new(&w, n_out, n_in)).map(|p| if relu_inputs { p.skipping_zero_inputs() } else { p });
+        let fast_t = if reduced { Reduced::new(&wt(), n_in, n_out, false) } else { None };
+        let fast = if reduced { Reduced::new(&w, n_out, n_in, relu_inputs) } else { None };
         let forward = |p: Packed| if relu_inputs { p.skipping_zero_inputs() } else { p };
         let packed = (packed && sgemm::available()).then(|| (forward(Packed::new(&w, n_out, n_in)), Packed::transposed(&w, n_out, n_in)));
-        Ok(Lin { w, n_out, n_in, b: b.map(|b| b.to_vec1()).transpose()?, packed, bf16, bf16_t })
+        Ok(Lin { w, n_out, n_in, b: b.map(|b| b.to_vec1()).transpose()?, packed, fast, fast_t })
     }
     /// x (k, in) → x·Wᵀ + b (k, out).
     pub(super) fn apply(&self, x: &[f32], k: usize) -> Result<Vec<f32>> {
@@ -158,13 +160,13 @@ impl Lin {
         }
         Ok(y)
     }
-    /// [`Lin::apply`] with bf16 products for [`Precision::Fast`] where this
-    /// map has them (the rows split over the cores as the f32 path's).
+    /// [`Lin::apply`] with reduced-precision products for [`Precision::Fast`]
+    /// where this map has them (the rows split over the cores as the f32 path's).
     pub(super) fn apply_with(&self, x: &[f32], k: usize, precision: Precision) -> Result<Vec<f32>> {
-        let Some(b16) = self.bf16.as_ref().filter(|_| precision == Precision::Fast) else {
+        let Some(r) = self.fast.as_ref().filter(|_| precision == Precision::Fast) else {
             return self.apply(x, k);
         };
-        let mut y = bf16_product(b16, x, k);
+        let mut y = reduced_product(r, x, k);
         if let Some(b) = &self.b {
             for r in y.chunks_exact_mut(self.n_out) {
                 for (v, bb) in r.iter_mut().zip(b) {
@@ -175,11 +177,11 @@ impl Lin {
         Ok(y)
     }
 
-    /// [`Lin::back`] with bf16 products for [`Precision::Fast`] where this
-    /// map has them.
+    /// [`Lin::back`] with reduced-precision products for [`Precision::Fast`]
+    /// where this map has them.
     pub(super) fn back_with(&self, dy: &[f32], k: usize, precision: Precision) -> Result<Vec<f32>> {
-        match self.bf16_t.as_ref().filter(|_| precision == Precision::Fast) {
-            Some(b16) => Ok(bf16_product(b16, dy, k)),
+        match self.fast_t.as_ref().filter(|_| precision == Precision::Fast) {
+            Some(r) => Ok(reduced_product(r, dy, k)),
             None => self.back(dy, k),
         }
     }

@@ -3,7 +3,7 @@ use std::sync::Arc;
 use super::*;
 use candle_core::{Device, Tensor, Var};
 
-use crate::model::kernels::bf16gemm;
+use crate::model::kernels::reduced;
 
 #[test]
 fn matches_the_autograd_decoder_values_and_gradients() {
@@ -43,11 +43,12 @@ fn matches_the_autograd_decoder_values_and_gradients() {
     let (lb, ob) = portable.decode(&long, &zlv, &zgv).unwrap();
     let dl = la.iter().zip(&lb).chain(oa.iter().zip(&ob)).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
     assert!(dl < 1e-4 && la.len() == 4500 * 24 && oa.len() == 4500 * 6, "packed and portable decodes differ by {dl}");
-    // bf16 hidden products: close to f32, and taken where the CPU has them.
+    // Reduced-precision hidden products (bf16 or 16-bit integers): close
+    // to f32, and taken where the path has them.
     let (lf, of) = fast.decode_with(&long, &zlv, &zgv, Precision::Fast).unwrap();
     let df = la.iter().zip(&lf).chain(oa.iter().zip(&of)).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
-    assert!(df < 0.05, "bf16 decode differs from f32 by {df}");
-    assert_eq!(df > 0.0, bf16gemm::available(), "bf16 path taken: {}", df > 0.0);
+    assert!(df < 0.05, "reduced-precision decode differs from f32 by {df}");
+    assert_eq!(df > 0.0, reduced::available(), "reduced path taken: {}", df > 0.0);
     let (lp, op) = portable.decode_with(&long, &zlv, &zgv, Precision::Fast).unwrap();
     assert!(lp == lb && op == ob, "without packed weights Fast is the f32 path");
     // 150 samples: past the size where blocks of rows go to their own cores.

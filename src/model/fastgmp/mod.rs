@@ -13,6 +13,7 @@ use candle_core::{CpuStorage, CustomOp1, Layout, Result, Shape, Tensor};
 use super::fastdec::Precision;
 use super::gmp::Gmp;
 use super::kernels::bf16gemm::{self, PackedBf16};
+use super::kernels::i16gemm::{self, PackedI16, quantise_all};
 use super::kernels::sgemm::{self, Packed};
 use super::skelconv::{Conv, GroupNormT, PReluT};
 
@@ -47,12 +48,67 @@ struct ConvBlock {
     outs: Vec<usize>,
     /// (outs × k·ins), columns ordered [tap][input channel].
     w: Packed,
-    /// The same in bf16 for [`Precision::Fast`] (where the CPU has it).
-    wb: Option<PackedBf16>,
+    /// The same in the path's reduced arithmetic for [`Precision::Fast`]
+    /// (where it has one).
+    wb: Option<FastWeights>,
     /// `outs` is first_out..first_out + |outs| (written in place).
     first_out: Option<usize>,
     /// `ins` is 0..cin: the padded input is read in place.
     all_inputs: bool,
+}
+
+/// A block's weights for [`Precision::Fast`], in the arithmetic the path has.
+enum FastWeights {
+    /// bf16, reading the f32 windows as the f32 kernel does.
+    Bf16(PackedBf16),
+    /// 16-bit integers over the convolution's input quantised once with one
+    /// scale (the overlapping windows cannot each have their own), each
+    /// tap's inputs padded to an even count, columns [tap][input, zero].
+    Int16(PackedI16),
+}
+
+impl FastWeights {
+    /// `w`: (n_out × k·ni), columns [tap][input].
+    fn new(w: &[f32], n_out: usize, k: usize, ni: usize) -> Option<Self> {
+        if bf16gemm::available() {
+            return Some(FastWeights::Bf16(PackedBf16::new(w, n_out, k * ni)));
+        }
+        if !i16gemm::available() {
+            return None;
+        }
+        let ne = ni.next_multiple_of(2);
+        let mut padded = vec![0f32; n_out * k * ne];
+        for o in 0..n_out {
+            for t in 0..k {
+                padded[(o * k + t) * ne..(o * k + t) * ne + ni].copy_from_slice(&w[(o * k + t) * ni..(o * k + t + 1) * ni]);
+            }
+        }
+        Some(FastWeights::Int16(PackedI16::new(&padded, n_out, k * ne)))
+    }
+}
+
+impl ConvBlock {
+    /// `product(y, ldy, accumulate)` of this block's n rows summed into y's
+    /// (n × cout) columns `outs`: in place where they are consecutive, else
+    /// through `out`.
+    fn add_into(&self, y: &mut [f32], out: &mut Vec<f32>, cout: usize, n: usize, product: impl Fn(&mut [f32], usize, bool)) {
+        match self.first_out {
+            // Consecutive output channels: summed into y in place.
+            Some(o0) => product(&mut y[o0..], cout, true),
+            None => {
+                let no = self.outs.len();
+                out.clear();
+                out.resize(n * no, 0.0);
+                product(out, no, false);
+                for (r, o) in out.chunks_exact(no).enumerate() {
+                    let yr = &mut y[r * cout..(r + 1) * cout];
+                    for (&c, v) in self.outs.iter().zip(o) {
+                        yr[c] += v;
+                    }
+                }
+            }
+        }
+    }
 }
 
 impl FastConv {
@@ -86,8 +142,7 @@ impl FastConv {
             let w = Packed::new(&fw, outs.len(), k * ins.len());
             let back = Packed::new(&bw, ins.len(), k * outs.len());
             let consecutive = |v: &[usize]| v.windows(2).all(|p| p[1] == p[0] + 1).then_some(v[0]);
-            let bf16 = bf16gemm::available();
-            let (wb, backb) = (bf16.then(|| PackedBf16::new(&fw, outs.len(), k * ins.len())), bf16.then(|| PackedBf16::new(&bw, ins.len(), k * outs.len())));
+            let (wb, backb) = (FastWeights::new(&fw, outs.len(), k, ins.len()), FastWeights::new(&bw, ins.len(), k, outs.len()));
             fwd_blocks.push(ConvBlock { first_out: consecutive(&outs), ins: ins.clone(), outs: outs.clone(), w, wb, all_inputs });
             bwd_blocks.push(ConvBlock { first_out: consecutive(&ins), all_inputs: outs.len() == cout, ins: outs, outs: ins, w: back, wb: backb });
         }
@@ -96,12 +151,23 @@ impl FastConv {
         Ok((fwd, bwd))
     }
 
-    /// x (T × Cin) → (T × Cout), zero padding; bf16 products for
-    /// [`Precision::Fast`] where the blocks have them.
+    /// x (T × Cin) → (T × Cout), zero padding; reduced-precision products
+    /// for [`Precision::Fast`] where the blocks have them.
     fn apply(&self, x: &[f32], t: usize, precision: Precision) -> Vec<f32> {
         let k = self.k;
-        let mut padded = vec![0f32; (t + k - 1) * self.cin];
+        // An even count for the 16-bit pairs (the extra value zero).
+        let mut padded = vec![0f32; ((t + k - 1) * self.cin).next_multiple_of(2)];
         padded[self.left * self.cin..(self.left + t) * self.cin].copy_from_slice(&x[..t * self.cin]);
+        // The 16-bit blocks read the padded input quantised once, with one
+        // scale, to the narrowest range of its blocks.
+        let int16 = (precision == Precision::Fast)
+            .then(|| self.blocks.iter().filter_map(|b| if let Some(FastWeights::Int16(p)) = &b.wb { Some(p.range()) } else { None }).min())
+            .flatten()
+            .map(|range| {
+                let mut words = Vec::new();
+                let scale = quantise_all(&padded, range, &mut words);
+                (words, scale, range)
+            });
         let mut y = Vec::with_capacity(t * self.cout);
         for _ in 0..t {
             y.extend_from_slice(&self.bias);
@@ -110,9 +176,27 @@ impl FastConv {
         let rows = |y: &mut [f32], r0: usize| {
             let n = y.len() / self.cout;
             let mut gathered = Vec::new();
+            let mut gathered_q = Vec::new();
             let mut out = Vec::new();
             for b in &self.blocks {
                 let ni = b.ins.len();
+                if let (Some(FastWeights::Int16(p)), Some((words, scale, range))) = (&b.wb, &int16) {
+                    let cin = self.cin;
+                    let (src, ldq): (&[u32], usize) = if b.all_inputs && cin.is_multiple_of(2) {
+                        (&words[r0 * cin / 2..], cin / 2)
+                    } else {
+                        // Each frame's inputs, paired, the odd last one with zero.
+                        let at = |idx: usize| (words[idx / 2] >> (16 * (idx % 2))) & 0xffff;
+                        gathered_q.clear();
+                        for r in r0..r0 + n + k - 1 {
+                            gathered_q.extend(b.ins.chunks(2).map(|c| at(r * cin + c[0]) | c.get(1).map_or(0, |&i| at(r * cin + i) << 16)));
+                        }
+                        (&gathered_q[..], ni.div_ceil(2))
+                    };
+                    let product = |y: &mut [f32], ldy: usize, acc: bool| p.apply_quantised(y, ldy, acc, src, ldq, n, *scale, *range);
+                    b.add_into(y, &mut out, self.cout, n, product);
+                    continue;
+                }
                 let src: &[f32] = if b.all_inputs {
                     &padded[r0 * self.cin..(r0 + n + k - 1) * self.cin]
                 } else {
@@ -124,25 +208,10 @@ impl FastConv {
                     &gathered
                 };
                 let product = |y: &mut [f32], ldy: usize, acc: bool| match b.wb.as_ref().filter(|_| precision == Precision::Fast) {
-                    Some(wb) => wb.apply_strided(y, ldy, acc, src, ni, n),
-                    None => b.w.apply_strided(y, ldy, acc, src, ni, n),
+                    Some(FastWeights::Bf16(wb)) => wb.apply_strided(y, ldy, acc, src, ni, n),
+                    _ => b.w.apply_strided(y, ldy, acc, src, ni, n),
                 };
-                match b.first_out {
-                    // Consecutive output channels: summed into y in place.
-                    Some(o0) => product(&mut y[o0..], self.cout, true),
-                    None => {
-                        out.clear();
-                        out.resize(n * b.outs.len(), 0.0);
-                        let no = b.outs.len();
-                        product(&mut out, no, false);
-                        for (r, o) in out.chunks_exact(no).enumerate() {
-                            let yr = &mut y[r * self.cout..(r + 1) * self.cout];
-                            for (&c, v) in b.outs.iter().zip(o) {
-                                yr[c] += v;
-                            }
-                        }
-                    }
-                }
+                b.add_into(y, &mut out, self.cout, n, product);
             }
         };
         crate::parallel::for_row_blocks(&mut y, self.cout, threads_for(t), rows);

@@ -61,10 +61,10 @@ fn input_gradient_matches_autograd() {
         let d = (ga - gb).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
         let s = ga.abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
         assert!(s > 1e-3 && d < 1e-3 * s.max(1.0), "T = {t}: input gradients differ by {d} (scale {s})");
-        // bf16 products: values and gradients close to f32's as a whole
-        // (relative L2: single elements of a gradient through GroupNorm
-        // can lose more than bf16's three digits), and taken where the
-        // CPU has them.
+        // Reduced-precision products (bf16 or 16-bit integers): values and
+        // gradients close to f32's as a whole (relative L2: single elements
+        // of a gradient through GroupNorm can lose more than three digits),
+        // and taken where the path has them.
         let rel = |a: &Tensor, b: &Tensor| -> f32 {
             let d = (a - b).unwrap().sqr().unwrap().sum_all().unwrap().to_scalar::<f32>().unwrap().sqrt();
             d / a.sqr().unwrap().sum_all().unwrap().to_scalar::<f32>().unwrap().sqrt().max(1e-12)
@@ -72,15 +72,15 @@ fn input_gradient_matches_autograd() {
         let yt = g.forward(x.as_tensor()).unwrap();
         let yf = forward(&f, x.as_tensor(), Precision::Fast).unwrap();
         let rv = rel(&yt, &yf);
-        assert!(rv < 0.02, "T = {t}: bf16 values differ by {rv} (relative L2)");
-        assert_eq!(rv > 1e-5, crate::model::kernels::bf16gemm::available(), "T = {t}: bf16 path taken where it exists ({rv})");
+        assert!(rv < 0.02, "T = {t}: reduced-precision values differ by {rv} (relative L2)");
+        assert_eq!(rv > 1e-5, crate::model::kernels::reduced::available(), "T = {t}: reduced path taken where it exists ({rv})");
         let c = (yf * &w).unwrap().sum_all().unwrap().backward().unwrap();
         let rg = rel(ga, c.get(x.as_tensor()).unwrap());
-        eprintln!("T = {t}: bf16 relative L2 error: values {rv:.2e}, input gradient {rg:.2e}");
+        eprintln!("T = {t}: reduced-precision relative L2 error: values {rv:.2e}, input gradient {rg:.2e}");
         // Measured over 30 random draws: 0.8–5.6 % (this small random net's
         // GroupNorm over few channels amplifies rounding more than the
         // trained predictor does; `nemf eval precision` measures that).
-        assert!(rg < 0.1, "T = {t}: bf16 input gradients differ by {rg} (relative L2)");
+        assert!(rg < 0.1, "T = {t}: reduced-precision input gradients differ by {rg} (relative L2)");
     }
 }
 

@@ -90,6 +90,12 @@ pub fn bf16() -> bool {
     }
 }
 
+/// Whether the 16-bit integer kernels run (`i16gemm`, the AVX2 path's
+/// counterpart of the bf16 products).
+pub fn int16() -> bool {
+    level() == Simd::Avx2
+}
+
 /// The path every kernel of this process takes (chosen once).
 pub fn level() -> Simd {
     static LEVEL: OnceLock<Simd> = OnceLock::new();

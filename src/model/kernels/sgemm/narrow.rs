@@ -8,7 +8,7 @@
 /// # Safety
 /// `row` points at `n` ≤ 16 writable `f32`s.
 #[inline(always)]
-pub(super) unsafe fn store_row(row: *mut f32, buf: &[f32; 16], n: usize, accumulate: bool) {
+pub(crate) unsafe fn store_row(row: *mut f32, buf: &[f32; 16], n: usize, accumulate: bool) {
     for (c, &v) in buf.iter().enumerate().take(n) {
         // SAFETY: c < n and `row` holds n values (the caller's contract).
         unsafe {
