@@ -1,6 +1,7 @@
-//! `nemf eval precision`: how far the default (bf16) decode lands from the
-//! f32 one on real windows — the measurement behind decoding every frame,
-//! the root predictor's input included, with bf16 products.
+//! `nemf eval precision`: how far the default decode (bf16 products, or
+//! 16-bit integer ones on the AVX2 path) lands from the f32 one on real
+//! windows — the measurement behind decoding every frame, the root
+//! predictor's input included, in the reduced arithmetic.
 
 use std::path::Path;
 

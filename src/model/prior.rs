@@ -283,8 +283,9 @@ impl Prior {
         let covered = if whole { ((frames - 1) / r + 1).min(n) } else { n };
         let seconds: Vec<f32> = (0..frames).map(|i| i as f32 / fps).chain((covered..n).map(|i| i as f32 / rate)).collect();
         // Every frame in the prior's precision, the predictor's input too:
-        // bf16 products move the root path by 0.016 cm on average and 0.24 cm
-        // at most over the validation windows (README, "Decoding precision").
+        // the reduced products move the root path by a fraction of a
+        // centimetre over the validation windows (docs/results.md,
+        // "Decoding precision").
         let mut out = self.decode_at(z_l, z_g, &seconds, fps)?;
         let extra: Vec<Decomposed> = out.iter_mut().map(|d| split_off(d, frames, rate)).collect();
         if (fps - rate).abs() < 1e-3 && n == frames {

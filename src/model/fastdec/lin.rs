@@ -1,6 +1,7 @@
 //! The decoder's linear maps on host memory: W kept plain, packed for the
-//! f32 AVX-512 kernel (W and Wᵀ, for the backward) and, for the hidden
-//! layers, in bf16; each product picks its path and its threads by size.
+//! f32 kernels (W and Wᵀ, for the backward) and, for the hidden layers, in
+//! the path's reduced arithmetic (bf16, or 16-bit integers on AVX2); each
+//! product picks its path and its threads by size.
 
 use candle_core::{Result, Tensor};
 
@@ -13,11 +14,13 @@ use crate::model::kernels::sgemm::{self, Packed};
 pub enum Precision {
     /// f32 throughout (`NEMF_DECODE=exact`: bit-stable across CPUs).
     Exact,
-    /// The hidden, code and joint-rotation products with bf16 operands and
-    /// f32 sums where the CPU has AVX512_BF16 (on the tile unit where it has
-    /// AMX), f32 elsewhere; the first layer's encoding product and the root
-    /// orientation's output (6 values) stay f32. The root predictor always
-    /// runs in f32.
+    /// The hidden, code and joint-rotation products, and the predictor's
+    /// convolutions, with bf16 operands and f32 sums where the CPU has
+    /// AVX512_BF16 (on the tile unit where it has AMX), with 16-bit integer
+    /// operands and exact 32-bit sums on the AVX2 path
+    /// (`kernels::i16gemm`), f32 elsewhere (NEON); the first layer's
+    /// encoding product, the root orientation's output (6 values) and the
+    /// predictor's output stay f32.
     #[default]
     Fast,
 }
@@ -30,7 +33,7 @@ pub(super) struct Lin {
     pub(super) n_out: usize,
     pub(super) n_in: usize,
     pub(super) b: Option<Vec<f32>>,
-    /// W and Wᵀ packed for the AVX-512 kernel, where the CPU has it.
+    /// W and Wᵀ packed for the f32 kernels, where the CPU has one.
     packed: Option<(Packed, Packed)>,
     /// W in the path's reduced arithmetic (bf16 or 16-bit integers) for
     /// [`Precision::Fast`] decodes, where the path has one.
