@@ -5,9 +5,10 @@
 # 100), on the AVX2 path (NEMF_SIMD=avx2) and the default; JAX before and
 # after, as it runs here and held to AVX2 (`--isa avx2`, the reference for
 # the AVX2 path on a machine with AVX-512). Needs `data/val` (README) and jax (`pip install jax`); run from the
-# repository root after `cargo build --release`, with nothing else running.
+# repository root after `cargo build --release`, with nothing else running
+# (NEMF_BIN=PATH times another build of the binary).
 set -u
-B=target/release/nemf
+B=${NEMF_BIN:-target/release/nemf}
 arc="$(mktemp --suffix .json)"
 python3 -c "import json, math; json.dump([[100 - 100 * math.cos(t * math.pi / 40), 100 * math.sin(t * math.pi / 40)] for t in range(21)], open('$arc', 'w'))"
 jax() { for isa in native avx2; do

@@ -186,10 +186,19 @@ impl FastConv {
                         (&words[r0 * cin / 2..], cin / 2)
                     } else {
                         // Each frame's inputs, paired, the odd last one with zero.
-                        let at = |idx: usize| (words[idx / 2] >> (16 * (idx % 2))) & 0xffff;
+                        // SAFETY: the words' storage read as its 16-bit halves,
+                        // low half first (both targets are little-endian): u16
+                        // needs no more alignment than u32, every bit pattern
+                        // is a u16, and the length covers the same bytes.
+                        let q: &[u16] = unsafe { std::slice::from_raw_parts(words.as_ptr() as *const u16, words.len() * 2) };
+                        let (pairs, odd) = (b.ins.chunks_exact(2), b.ins.len() % 2 == 1);
                         gathered_q.clear();
                         for r in r0..r0 + n + k - 1 {
-                            gathered_q.extend(b.ins.chunks(2).map(|c| at(r * cin + c[0]) | c.get(1).map_or(0, |&i| at(r * cin + i) << 16)));
+                            let row = &q[r * cin..(r + 1) * cin];
+                            gathered_q.extend(pairs.clone().map(|c| row[c[0]] as u32 | (row[c[1]] as u32) << 16));
+                            if odd {
+                                gathered_q.push(row[b.ins[ni - 1]] as u32);
+                            }
                         }
                         (&gathered_q[..], ni.div_ceil(2))
                     };

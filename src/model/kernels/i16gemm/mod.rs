@@ -82,6 +82,7 @@ impl PackedI16 {
         let np = n_out.div_ceil(NR);
         let mut panels = vec![0i16; np * depth * NR];
         let mut scale = vec![0f32; np * NR];
+        let mut q = Vec::new();
         for o in 0..n_out {
             let col = &w[o * n_in..(o + 1) * n_in];
             let top = col.iter().fold(0f32, |m, v| m.max(v.abs()));
@@ -93,8 +94,13 @@ impl PackedI16 {
             let inv = range as f32 / top;
             let (p, c) = (o / NR, o % NR);
             let pos = ORDER.iter().position(|&k| k == c).expect("ORDER holds every column");
-            for (d, v) in col.iter().enumerate() {
-                panels[(p * depth + d) * NR + pos] = ((v * inv).round_ties_even() as i32).clamp(-range, range) as i16;
+            // The rounding of the inputs' (ties to even; |v·inv| ≤ range),
+            // vectorised where the CPU can (a plain `round_ties_even` is a
+            // library call a value: most of a model's load on this path).
+            q.resize(n_in.next_multiple_of(2), 0);
+            quantise_into(col, inv, &mut q);
+            for (d, v) in q[..n_in].iter().enumerate() {
+                panels[(p * depth + d) * NR + pos] = *v;
             }
         }
         PackedI16 { n_out, n_in, depth, panels, scale, range, sparse: false }
@@ -349,6 +355,25 @@ pub fn quantise_all(x: &[f32], range: i32, out: &mut Vec<u32>) -> f32 {
     // SAFETY: AVX2 (asserted); out holds x.len() i16s; |x·inv| ≤ range.
     unsafe { avx2_quantise(x, range as f32 / top, out.as_mut_ptr() as *mut i16) };
     top / range as f32
+}
+
+/// `x` · inv rounded to the nearest integer (ties to even) into `out`
+/// (x.len() rounded up to even values, the extra one zero): on AVX2 where
+/// the CPU has it, else value by value, with the same results.
+fn quantise_into(x: &[f32], inv: f32, out: &mut [i16]) {
+    assert!(out.len() >= x.len().next_multiple_of(2));
+    if cpu_has_it() {
+        // SAFETY: AVX2 is there; out holds x.len() rounded up to even i16s;
+        // the callers keep |x·inv| within ±32767.
+        unsafe { avx2_quantise(x, inv, out.as_mut_ptr()) };
+        return;
+    }
+    for (o, v) in out.iter_mut().zip(x) {
+        *o = (v * inv).round_ties_even() as i16;
+    }
+    if x.len() % 2 == 1 {
+        out[x.len()] = 0;
+    }
 }
 
 /// [`avx2::quantise`] of `src` into `out`, zero-filled to an even count.
