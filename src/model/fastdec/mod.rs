@@ -20,17 +20,47 @@ use lin::{Lin, threads_for};
 use norm::{add_and_stats, column_sums, norm_relu};
 
 use super::kernels::bf16gemm::{self, PackedBf16};
+use super::kernels::i16gemm::{self, PackedI16};
 use super::nemf::{Config, Decoder};
 
 struct Layer {
     wh: Option<Lin>,
     wpe: Lin,
-    /// [W_h | W_pe] in bf16 for [`Precision::Fast`] decodes of the layers
-    /// that read the trunk: one product per block of rows instead of an f32
-    /// pass for the encoding and a bf16 one for the trunk.
-    fused: Option<PackedBf16>,
+    /// [W_h | W_pe] in the path's reduced arithmetic for [`Precision::Fast`]
+    /// decodes of the layers that read the trunk: one product per block of
+    /// rows instead of an f32 pass for the encoding and a reduced one for
+    /// the trunk.
+    fused: Option<Fused>,
     gamma: Vec<f32>,
     beta: Vec<f32>,
+}
+
+/// A layer's [W_h | W_pe] in reduced precision.
+enum Fused {
+    /// Each row's two parts converted into one bf16 row.
+    Bf16(PackedBf16),
+    /// Each block's rows copied side by side first (h's width, the
+    /// encoding's): the row's scale is then [h | encoding]'s.
+    Int16(PackedI16, usize, usize),
+}
+
+impl Fused {
+    /// a (n × out) = [h | pe] · Wᵀ for n rows; `both` is scratch.
+    #[allow(clippy::too_many_arguments)]
+    fn apply(&self, a: &mut [f32], h: &[f32], nh: usize, pe: &[f32], np: usize, n: usize, both: &mut Vec<f32>) {
+        match self {
+            Fused::Bf16(f) => f.apply_concat(a, false, h, nh, pe, np, n),
+            Fused::Int16(f, n1, n2) => {
+                assert!(*n1 == nh && *n2 == np, "fused map: widths");
+                both.clear();
+                for r in 0..n {
+                    both.extend_from_slice(&h[r * nh..(r + 1) * nh]);
+                    both.extend_from_slice(&pe[r * np..(r + 1) * np]);
+                }
+                f.apply(a, false, both, n);
+            }
+        }
+    }
 }
 
 /// What one layer's backward needs from its forward.
@@ -87,12 +117,17 @@ impl FastDecoder {
             let (wh, wpe, _, ln) = l.parts();
             let (g, b) = ln.params();
             let fused = match wh {
-                Some(wh) if packed && bf16gemm::available() => {
+                Some(wh) if packed && (bf16gemm::available() || i16gemm::available()) => {
                     let (n_out, n1) = wh.weight().dims2()?;
                     let n2 = wpe.weight().dims2()?.1;
                     let (w1, w2): (Vec<f32>, Vec<f32>) = (wh.weight().flatten_all()?.to_vec1()?, wpe.weight().flatten_all()?.to_vec1()?);
                     // [h | encoding]: h is the previous layer's ReLU.
-                    n1.is_multiple_of(2).then(|| PackedBf16::concat(&w1, n1, &w2, n2, n_out).skipping_zero_inputs())
+                    if bf16gemm::available() {
+                        n1.is_multiple_of(2).then(|| Fused::Bf16(PackedBf16::concat(&w1, n1, &w2, n2, n_out).skipping_zero_inputs()))
+                    } else {
+                        let w: Vec<f32> = (0..n_out).flat_map(|o| w1[o * n1..(o + 1) * n1].iter().chain(&w2[o * n2..(o + 1) * n2]).copied()).collect();
+                        Some(Fused::Int16(PackedI16::new(&w, n_out, n1 + n2).skipping_zero_inputs(), n1, n2))
+                    }
                 }
                 _ => None,
             };
@@ -193,11 +228,12 @@ impl FastDecoder {
         let block =
             if precision == Precision::Fast && l.fused.is_some() && crate::model::kernels::amx::available() { crate::model::kernels::amx::MB } else { 12 };
         let rows = |a: &mut [f32], pe: &[f32], h: Option<&[f32]>| {
+            let mut both = Vec::new();
             for (i, a) in a.chunks_mut(block * w).enumerate() {
                 let n = a.len() / w;
                 let pe = &pe[i * block * np..(i * block + n) * np];
                 match (&l.fused, &l.wh, h) {
-                    (Some(f), _, Some(h)) if precision == Precision::Fast => f.apply_concat(a, false, &h[i * block * nh..(i * block + n) * nh], nh, pe, np, n),
+                    (Some(f), _, Some(h)) if precision == Precision::Fast => f.apply(a, &h[i * block * nh..(i * block + n) * nh], nh, pe, np, n, &mut both),
                     (_, Some(wh), Some(h)) => {
                         l.wpe.apply_into(a, false, pe, n, Precision::Exact);
                         wh.apply_into(a, true, &h[i * block * nh..(i * block + n) * nh], n, precision);
