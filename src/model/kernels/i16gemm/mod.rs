@@ -294,7 +294,7 @@ impl PackedI16 {
         }
         #[cfg(not(target_arch = "x86_64"))]
         {
-            let _ = (xq, ldq, rows, listed, scale, y, ldy, accumulate, panels);
+            let _ = (xq, ldq, rows, listed, scale, y, ldy, accumulate, panels, &self.panels, &self.scale);
             unreachable!("16-bit kernel needs AVX2");
         }
     }

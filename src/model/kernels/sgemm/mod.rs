@@ -8,6 +8,7 @@
 
 pub(crate) mod depth;
 mod narrow;
+#[cfg(target_arch = "x86_64")]
 pub(crate) use narrow::store_row;
 
 use depth::{All, Gathered, Listed, gather, nonzero_columns, worth_listing};
