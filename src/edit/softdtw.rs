@@ -2,7 +2,7 @@
 //! matrix: the value is R[n][m] of the soft-min recursion, the gradient the
 //! expected alignment matrix E from the backward recursion.
 
-use candle_core::{CpuStorage, CustomOp1, Layout, Result, Shape, Tensor};
+use candle_core::{CpuStorage, CustomOp1, CustomOp2, Layout, Result, Shape, Tensor};
 
 struct SoftDtw {
     gamma: f64,
@@ -140,6 +140,84 @@ pub fn soft_dtw(cost: &Tensor, gamma: f64) -> Result<Tensor> {
     cost.contiguous()?.apply_op1(SoftDtw { gamma, saved: Default::default() })
 }
 
+/// The cost matrix of a storage as f64 (contiguous f32 or f64).
+fn costs(s: &CpuStorage, l: &Layout) -> Result<(Vec<f64>, usize, usize)> {
+    let (n, m) = l.shape().dims2()?;
+    let Some((a, b)) = l.contiguous_offsets() else { candle_core::bail!("soft-dtw: contiguous input expected") };
+    let d = match s {
+        CpuStorage::F32(v) => v[a..b].iter().map(|&x| x as f64).collect(),
+        CpuStorage::F64(v) => v[a..b].to_vec(),
+        _ => candle_core::bail!("soft-dtw: f32/f64 only"),
+    };
+    Ok((d, n, m))
+}
+
+/// Two soft-DTWs side by side, each recursion on its own core
+/// ([`crate::parallel::join`]): re-navigation's two alignments, whose
+/// recursions are serial chains of exponentials (a few percent of an
+/// iteration each, on one core while the other waited).
+struct SoftDtwPair {
+    gamma: f64,
+    /// Each forward's input and tables, for the backward that follows it.
+    saved: std::sync::Mutex<Option<[Saved; 2]>>,
+}
+
+/// A cost matrix and its forward tables.
+type Saved = (Vec<f64>, Tables);
+
+/// `forward` of both cost matrices at once.
+fn forward_pair(a: (&[f64], usize, usize), b: (&[f64], usize, usize), g: f64) -> [Tables; 2] {
+    let second = std::sync::Mutex::new(None);
+    let mut first = None;
+    crate::parallel::join(|| first = Some(forward(a.0, a.1, a.2, g)), || *second.lock().unwrap_or_else(|e| e.into_inner()) = Some(forward(b.0, b.1, b.2, g)));
+    let second = second.into_inner().unwrap_or_else(|e| e.into_inner());
+    [first.expect("join ran the first"), second.expect("join ran the second")]
+}
+
+impl CustomOp2 for SoftDtwPair {
+    fn name(&self) -> &'static str {
+        "soft-dtw-pair"
+    }
+    fn cpu_fwd(&self, s1: &CpuStorage, l1: &Layout, s2: &CpuStorage, l2: &Layout) -> Result<(CpuStorage, Shape)> {
+        let ((da, na, ma), (db, nb, mb)) = (costs(s1, l1)?, costs(s2, l2)?);
+        let [ta, tb] = forward_pair((&da, na, ma), (&db, nb, mb), self.gamma);
+        let v = [ta.value(), tb.value()];
+        *self.saved.lock().unwrap_or_else(|e| e.into_inner()) = Some([(da, ta), (db, tb)]);
+        let st = match s1 {
+            CpuStorage::F64(_) => CpuStorage::F64(v.to_vec()),
+            _ => CpuStorage::F32(v.map(|x| x as f32).to_vec()),
+        };
+        Ok((st, Shape::from(2)))
+    }
+    fn bwd(&self, a: &Tensor, b: &Tensor, _res: &Tensor, grad: &Tensor) -> Result<(Option<Tensor>, Option<Tensor>)> {
+        let (da, db): (Vec<f64>, Vec<f64>) =
+            (a.to_dtype(candle_core::DType::F64)?.flatten_all()?.to_vec1()?, b.to_dtype(candle_core::DType::F64)?.flatten_all()?.to_vec1()?);
+        let ((na, ma), (nb, mb)) = (a.dims2()?, b.dims2()?);
+        let tables = match self.saved.lock().unwrap_or_else(|e| e.into_inner()).take() {
+            Some([(x, ta), (y, tb)]) if x == da && y == db => [ta, tb],
+            _ => forward_pair((&da, na, ma), (&db, nb, mb), self.gamma),
+        };
+        let [ta, tb] = &tables;
+        let (mut ga, gb) = (None, std::sync::Mutex::new(None));
+        crate::parallel::join(|| ga = Some(ta.gradient()), || *gb.lock().unwrap_or_else(|e| e.into_inner()) = Some(tb.gradient()));
+        let gb = gb.into_inner().unwrap_or_else(|e| e.into_inner());
+        let (ga, gb) = (ga.expect("join ran the first"), gb.expect("join ran the second"));
+        let g = grad.to_dtype(a.dtype())?;
+        let ea = Tensor::from_vec(ga, (na, ma), a.device())?.to_dtype(a.dtype())?.broadcast_mul(&g.narrow(0, 0, 1)?.reshape(())?)?;
+        let eb = Tensor::from_vec(gb, (nb, mb), b.device())?.to_dtype(b.dtype())?.broadcast_mul(&g.narrow(0, 1, 1)?.reshape(())?)?;
+        Ok((Some(ea), Some(eb)))
+    }
+}
+
+/// [`soft_dtw`] of two cost matrices (of the same dtype) at once, one on
+/// each core: a (2,) tensor of their values, differentiable in both.
+pub fn soft_dtw_pair(a: &Tensor, b: &Tensor, gamma: f64) -> Result<Tensor> {
+    if a.dtype() != b.dtype() {
+        candle_core::bail!("soft-dtw pair: {:?} and {:?} costs", a.dtype(), b.dtype());
+    }
+    a.contiguous()?.apply_op2(&b.contiguous()?, SoftDtwPair { gamma, saved: Default::default() })
+}
+
 /// Squared Euclidean cost between rows of x (n, d) and y (m, d).
 pub fn sq_dist(x: &Tensor, y: &Tensor) -> Result<Tensor> {
     let (n, m) = (x.dim(0)?, y.dim(0)?);
@@ -269,6 +347,24 @@ mod tests {
             let diff = want.iter().zip(&got).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
             assert!(diff < 1e-9, "γ={g}: gradients differ by {diff}");
         }
+    }
+
+    #[test]
+    fn a_pair_is_two_soft_dtws() {
+        use candle_core::{Device, Var};
+        let dev = Device::Cpu;
+        let a = Var::from_tensor(&Tensor::rand(0f32, 2.0, (7, 5), &dev).unwrap()).unwrap();
+        let b = Var::from_tensor(&Tensor::rand(0f32, 2.0, (4, 9), &dev).unwrap()).unwrap();
+        let (g, w) = (0.3, Tensor::new(&[0.7f32, -1.3], &dev).unwrap());
+        let pair = super::soft_dtw_pair(a.as_tensor(), b.as_tensor(), g).unwrap();
+        let one = Tensor::stack(&[soft_dtw(a.as_tensor(), g).unwrap(), soft_dtw(b.as_tensor(), g).unwrap()], 0).unwrap();
+        assert_eq!(pair.to_vec1::<f32>().unwrap(), one.to_vec1::<f32>().unwrap());
+        let (gp, g1) = ((pair * &w).unwrap().sum_all().unwrap().backward().unwrap(), (one * &w).unwrap().sum_all().unwrap().backward().unwrap());
+        for v in [&a, &b] {
+            let d = (gp.get(v.as_tensor()).unwrap() - g1.get(v.as_tensor()).unwrap()).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+            assert!(d < 1e-6, "gradients differ by {d}");
+        }
+        assert!(super::soft_dtw_pair(a.as_tensor(), &b.as_tensor().to_dtype(candle_core::DType::F64).unwrap(), g).is_err());
     }
 
     #[test]

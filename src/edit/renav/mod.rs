@@ -18,7 +18,7 @@ mod steered;
 pub use path::{MAX_PATH_COORD, MAX_PATH_POINTS, PathFileError, check_path, drag_end, path_from_json, resample_path, travel};
 
 use super::root_path::RootPath;
-use super::softdtw::{soft_dtw, sq_dist};
+use super::softdtw::{soft_dtw_pair, sq_dist};
 use super::tto::{self, Progress, Term, TtoConfig};
 use crate::model::loss::Kinematics;
 use crate::model::ops::sixd_to_mat;
@@ -234,7 +234,7 @@ pub(super) fn renavigate_window(
     let energy = |zl: &Tensor, zg: &Tensor| -> candle_core::Result<Vec<Term>> {
         let dec = rp.decode(&times, zl, zg)?;
         let pos = dec.pos.reshape((t, nj * 3))?;
-        let sim = (soft_dtw(&(sq_dist(&pos, &ref_pos)? / nj as f64)?, gamma)? / t as f64)?;
+        let sim_cost = (sq_dist(&pos, &ref_pos)? / nj as f64)?;
         let traj = (&dec.floor - &target)?.abs()?.mean_all()?;
         // Facing (sin, cos of the yaw) against the drawn tangent, as (cos, sin) of the difference.
         let face = &dec.facing;
@@ -242,7 +242,9 @@ pub(super) fn renavigate_window(
         let cosd = ((face.narrow(1, 0, 1)? * &tx)? + (face.narrow(1, 1, 1)? * &tz)?)?;
         let sind = ((face.narrow(1, 1, 1)? * &tx)? - (face.narrow(1, 0, 1)? * &tz)?)?;
         let ang = Tensor::cat(&[cosd, sind], 1)?;
-        let angle = (soft_dtw(&sq_dist(&ang, &ref_ang)?, gamma)? / t as f64)?;
+        // Both alignments at once, one on each core.
+        let both = (soft_dtw_pair(&sim_cost, &sq_dist(&ang, &ref_ang)?, gamma)? / t as f64)?;
+        let (sim, angle) = (both.get(0)?, both.get(1)?);
         Ok(vec![
             Term { name: "sim", weight: cfg.lambda_sim, value: sim },
             Term { name: "traj", weight: cfg.lambda_traj, value: traj },
