@@ -106,13 +106,7 @@ impl CustomOp1 for SoftDtw {
         "soft-dtw"
     }
     fn cpu_fwd(&self, s: &CpuStorage, l: &Layout) -> Result<(CpuStorage, Shape)> {
-        let (n, m) = l.shape().dims2()?;
-        let Some((a, b)) = l.contiguous_offsets() else { candle_core::bail!("soft-dtw: contiguous input expected") };
-        let d: Vec<f64> = match s {
-            CpuStorage::F32(v) => v[a..b].iter().map(|&x| x as f64).collect(),
-            CpuStorage::F64(v) => v[a..b].to_vec(),
-            _ => candle_core::bail!("soft-dtw: f32/f64 only"),
-        };
+        let (d, n, m) = costs(s, l)?;
         let t = forward(&d, n, m, self.gamma);
         let v = t.value();
         *self.saved.lock().unwrap_or_else(|e| e.into_inner()) = Some((d, t));

@@ -50,14 +50,6 @@ impl Reduced {
         }
     }
 
-    /// [`Reduced::apply`] with strided (possibly overlapping) rows.
-    pub fn apply_strided(&self, y: &mut [f32], ldy: usize, accumulate: bool, x: &[f32], ldx: usize, m: usize) {
-        match self {
-            Reduced::Bf16(p) => p.apply_strided(y, ldy, accumulate, x, ldx, m),
-            Reduced::Int16(p) => p.apply_strided(y, ldy, accumulate, x, ldx, m),
-        }
-    }
-
     /// [`Reduced::apply`] for a few rows, the columns split over two cores.
     pub fn apply_small(&self, y: &mut [f32], accumulate: bool, x: &[f32], m: usize) {
         match self {

@@ -85,13 +85,11 @@ impl PackedI16 {
         let mut q = Vec::new();
         for o in 0..n_out {
             let col = &w[o * n_in..(o + 1) * n_in];
-            let top = col.iter().fold(0f32, |m, v| m.max(v.abs()));
-            if top == 0.0 || !top.is_finite() {
-                scale[o] = if top.is_finite() { 0.0 } else { f32::NAN };
+            let (inv, s) = scale_to(col, range);
+            scale[o] = s;
+            if inv == 0.0 {
                 continue;
             }
-            scale[o] = top / range as f32;
-            let inv = range as f32 / top;
             let (p, c) = (o / NR, o % NR);
             let pos = ORDER.iter().position(|&k| k == c).expect("ORDER holds every column");
             // The rounding of the inputs' (ties to even; |v·inv| ≤ range),
@@ -204,14 +202,7 @@ impl PackedI16 {
             } else {
                 row
             };
-            let top = f32::from_bits(src.iter().fold(0u32, |m, v| m.max(v.to_bits() & 0x7fff_ffff)));
-            let (inv, scale) = if !top.is_finite() {
-                (0.0, f32::NAN)
-            } else if top == 0.0 {
-                (0.0, 0.0)
-            } else {
-                (self.range as f32 / top, top / self.range as f32)
-            };
+            let (inv, scale) = scale_to(src, self.range);
             t.scale[r] = scale;
             let out = t.xq[r * t.words..].as_mut_ptr() as *mut i16;
             // SAFETY: AVX2 is there (`check`, called first by every entry); `src` holds
@@ -345,16 +336,28 @@ pub fn quantise_all(x: &[f32], range: i32, out: &mut Vec<u32>) -> f32 {
     assert!(cpu_has_it(), "16-bit kernel needs AVX2");
     out.clear();
     out.resize(x.len() / 2, 0);
+    let (inv, scale) = scale_to(x, range);
+    if inv != 0.0 {
+        // SAFETY: AVX2 (asserted); out holds x.len() i16s; |x·inv| ≤ range.
+        unsafe { avx2_quantise(x, inv, out.as_mut_ptr() as *mut i16) };
+    }
+    scale
+}
+
+/// The factor that takes x's largest magnitude to ±`range`, and back:
+/// (range / max|x|, max|x| / range); (0, 0) for all zeros and (0, NaN)
+/// where x has a NaN or an infinity (its values then quantise to zero and
+/// every output is NaN). The largest magnitude is taken on the bit
+/// patterns, where a NaN or an infinity is above every finite value.
+fn scale_to(x: &[f32], range: i32) -> (f32, f32) {
     let top = f32::from_bits(x.iter().fold(0u32, |m, v| m.max(v.to_bits() & 0x7fff_ffff)));
     if !top.is_finite() {
-        return f32::NAN;
+        (0.0, f32::NAN)
+    } else if top == 0.0 {
+        (0.0, 0.0)
+    } else {
+        (range as f32 / top, top / range as f32)
     }
-    if top == 0.0 {
-        return 0.0;
-    }
-    // SAFETY: AVX2 (asserted); out holds x.len() i16s; |x·inv| ≤ range.
-    unsafe { avx2_quantise(x, range as f32 / top, out.as_mut_ptr() as *mut i16) };
-    top / range as f32
 }
 
 /// `x` · inv rounded to the nearest integer (ties to even) into `out`
