@@ -6,13 +6,15 @@
 //! ops each way on tensors of 128 × 22 × 9. Same layout as
 //! `motion::features::local_features`: per joint position, velocity
 //! (forward difference), the first two rotation columns, and the angular
-//! velocity by the small-angle vee map of R(t+1)R(t)ᵀ.
+//! velocity by the small-angle vee map of R(t+1)R(t)ᵀ; normalised by the
+//! predictor's statistics in the same pass (as two broadcast ops each way
+//! they took as long as the rest of the op).
 
 use std::sync::Arc;
 
 use candle_core::{CpuStorage, CustomOp2, Layout, Result, Shape, Tensor};
 
-use crate::motion::features::JOINT_FEATURES;
+use crate::motion::features::{JOINT_FEATURES, Normalizer};
 
 #[derive(Clone, Copy)]
 struct Scales {
@@ -24,6 +26,8 @@ struct Scales {
 struct FeaturesOp {
     s: Scales,
     joints: usize,
+    /// The predictor's per-column normalisation, (x − mean) / std.
+    norm: Option<Arc<Normalizer>>,
 }
 
 /// The frame after and before `f` that a difference at `f` reads: forward
@@ -70,13 +74,27 @@ impl CustomOp2 for FeaturesOp {
                 o[14] = (rel(1, 0) - rel(0, 1)) * h;
             }
         }
+        if let Some(n) = &self.norm {
+            for row in x.chunks_exact_mut(nj * JOINT_FEATURES) {
+                for ((v, m), s) in row.iter_mut().zip(&n.mean).zip(&n.std) {
+                    *v = (*v - m) / s;
+                }
+            }
+        }
         Ok((CpuStorage::F32(x), Shape::from((t, nj * JOINT_FEATURES))))
     }
 
     fn bwd(&self, pos: &Tensor, rot: &Tensor, _res: &Tensor, grad: &Tensor) -> Result<(Option<Tensor>, Option<Tensor>)> {
         let rv: Vec<f32> = rot.flatten_all()?.to_vec1()?;
-        let g: Vec<f32> = grad.flatten_all()?.to_vec1()?;
+        let mut g: Vec<f32> = grad.flatten_all()?.to_vec1()?;
         let nj = self.joints;
+        if let Some(n) = &self.norm {
+            for row in g.chunks_exact_mut(nj * JOINT_FEATURES) {
+                for (v, s) in row.iter_mut().zip(&n.std) {
+                    *v /= s;
+                }
+            }
+        }
         let t = rv.len() / (nj * 9);
         let Scales { fps, to_units } = self.s;
         let mut dpos = vec![0f32; t * nj * 3];
@@ -117,10 +135,17 @@ impl CustomOp2 for FeaturesOp {
 }
 
 /// X (T, J·15) in clip units from root-relative positions `pos_m` (T, J, 3,
-/// metres) and local rotations `rot` (T, J, 3, 3); T ≥ 2.
-pub fn features(pos_m: &Tensor, rot: &Tensor, fps: f64, to_units: f64) -> Result<Tensor> {
+/// metres) and local rotations `rot` (T, J, 3, 3), normalised by `norm`
+/// where given (J·15 means and deviations); T ≥ 2.
+pub fn features(pos_m: &Tensor, rot: &Tensor, fps: f64, to_units: f64, norm: Option<&Arc<Normalizer>>) -> Result<Tensor> {
     let joints = rot.dim(1)?;
-    let op = FeaturesOp { s: Scales { fps: fps as f32, to_units: to_units as f32 }, joints };
+    if let Some(n) = norm {
+        let c = joints * JOINT_FEATURES;
+        if n.mean.len() != c || n.std.len() != c {
+            candle_core::bail!("predictor input: {c} columns, normalised by {} means and {} deviations", n.mean.len(), n.std.len());
+        }
+    }
+    let op = FeaturesOp { s: Scales { fps: fps as f32, to_units: to_units as f32 }, joints, norm: norm.cloned() };
     pos_m.contiguous()?.apply_op2_arc(&rot.contiguous()?, Arc::new(Box::new(op)))
 }
 
@@ -148,22 +173,33 @@ mod tests {
     fn matches_the_candle_features_values_and_gradients() {
         let dev = Device::Cpu;
         let (t, j) = (9, 4);
+        let c = j * JOINT_FEATURES;
         let pos = Var::from_tensor(&Tensor::randn(0f32, 1.0, (t, j, 3), &dev).unwrap()).unwrap();
         let six = Tensor::randn(0f32, 1.0, (t, j, 6), &dev).unwrap();
         let rot = Var::from_tensor(&crate::model::ops::sixd_to_mat(&six).unwrap()).unwrap();
-        let w = Tensor::randn(0f32, 1.0, (t, j * JOINT_FEATURES), &dev).unwrap();
-        let a = reference(pos.as_tensor(), rot.as_tensor(), 30.0, 100.0).unwrap();
-        let b = features(pos.as_tensor(), rot.as_tensor(), 30.0, 100.0).unwrap();
-        let scale = a.abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
-        let d = (&a - &b).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
-        assert!(d < 1e-5 * scale, "features differ by {d} (scale {scale})");
-        let ga = (a * &w).unwrap().sum_all().unwrap().backward().unwrap();
-        let gb = (b * &w).unwrap().sum_all().unwrap().backward().unwrap();
-        for v in [&pos, &rot] {
-            let (x, y) = (ga.get(v.as_tensor()).unwrap(), gb.get(v.as_tensor()).unwrap());
-            let s = x.abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
-            let d = (x - y).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
-            assert!(s > 1.0 && d < 1e-4 * s, "gradients differ by {d} (scale {s})");
+        let w = Tensor::randn(0f32, 1.0, (t, c), &dev).unwrap();
+        let norm = Arc::new(Normalizer { mean: (0..c).map(|i| (i as f32 * 0.37).sin() * 50.0).collect(), std: (0..c).map(|i| 0.2 + (i % 7) as f32).collect() });
+        let (mean, std) = (Tensor::from_slice(&norm.mean, (1, c), &dev).unwrap(), Tensor::from_slice(&norm.std, (1, c), &dev).unwrap());
+        for normalised in [false, true] {
+            let mut a = reference(pos.as_tensor(), rot.as_tensor(), 30.0, 100.0).unwrap();
+            if normalised {
+                a = a.broadcast_sub(&mean).unwrap().broadcast_div(&std).unwrap();
+            }
+            let b = features(pos.as_tensor(), rot.as_tensor(), 30.0, 100.0, normalised.then_some(&norm)).unwrap();
+            let scale = a.abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+            let d = (&a - &b).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+            assert!(d < 1e-5 * scale, "normalised {normalised}: features differ by {d} (scale {scale})");
+            let ga = (a * &w).unwrap().sum_all().unwrap().backward().unwrap();
+            let gb = (b * &w).unwrap().sum_all().unwrap().backward().unwrap();
+            for v in [&pos, &rot] {
+                let (x, y) = (ga.get(v.as_tensor()).unwrap(), gb.get(v.as_tensor()).unwrap());
+                let s = x.abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+                let d = (x - y).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+                assert!(s > 1.0 && d < 1e-4 * s, "normalised {normalised}: gradients differ by {d} (scale {s})");
+            }
         }
+        // Statistics of another width: an error, not a panic.
+        let short = Arc::new(Normalizer { mean: vec![0.0; c - 1], std: vec![1.0; c - 1] });
+        assert!(features(pos.as_tensor(), rot.as_tensor(), 30.0, 100.0, Some(&short)).is_err());
     }
 }

@@ -8,7 +8,6 @@ use candle_core::{Device, Tensor};
 use crate::model::loss::Kinematics;
 use crate::model::ops::sixd_to_mat;
 use crate::model::prior::Prior;
-use crate::motion::features::JOINT_FEATURES;
 
 /// Why the root path cannot be set up for a prior.
 #[derive(Debug, thiserror::Error)]
@@ -25,8 +24,7 @@ pub enum RootPathError {
 pub struct RootPath<'a> {
     prior: &'a Prior,
     kin: Kinematics,
-    x_mean: Tensor,
-    x_std: Tensor,
+    x_norm: std::sync::Arc<crate::motion::features::Normalizer>,
     g_mean: Tensor,
     g_std: Tensor,
     skip_mask: Tensor,
@@ -61,8 +59,7 @@ impl<'a> RootPath<'a> {
         let fwd = fcfg.forward;
         Ok(RootPath {
             prior,
-            x_mean: v(&gm.x_norm.mean, nj * JOINT_FEATURES)?,
-            x_std: v(&gm.x_norm.std, nj * JOINT_FEATURES)?,
+            x_norm: std::sync::Arc::new(gm.x_norm.clone()),
             g_mean: v(&gm.g_norm.mean, 4)?,
             g_std: v(&gm.g_norm.std, 4)?,
             skip_mask: Tensor::from_vec((0..nj).flat_map(|j| if kin.skip[j] { [0f32; 6] } else { [1f32; 6] }).collect::<Vec<_>>(), (1, nj, 6), &dev)?,
@@ -93,7 +90,7 @@ impl<'a> RootPath<'a> {
         let rot = sixd_to_mat(&local)?;
         // Predictor input in clip units, as it was trained.
         let pos = self.kin.positions(&rot)?;
-        let x = crate::edit::gmp_input::features(&pos, &rot, fps, 1.0 / self.m)?.broadcast_sub(&self.x_mean)?.broadcast_div(&self.x_std)?;
+        let x = crate::edit::gmp_input::features(&pos, &rot, fps, 1.0 / self.m, Some(&self.x_norm))?;
         let x = x.unsqueeze(0)?;
         let g = match &self.prior.fast_gmp {
             Some(f) => crate::model::fastgmp::forward(f, &x, self.prior.precision)?,
@@ -113,7 +110,7 @@ impl<'a> RootPath<'a> {
         let (vx, vz) = (g.narrow(1, 0, 1)?, g.narrow(1, 2, 1)?);
         let wx = ((&c * &vx)? + (&s * &vz)?)?;
         let wz = ((&c * &vz)? - (&s * &vx)?)?;
-        let steps = (Tensor::cat(&[wx, wz], 1)? * (self.m / fps))?.cumsum(0)?;
+        let steps = crate::model::ops::cumsum_rows(&(Tensor::cat(&[wx, wz], 1)? * (self.m / fps))?)?;
         let floor = Tensor::cat(&[Tensor::zeros((1, 2), candle_core::DType::F32, &Device::Cpu)?, steps.narrow(0, 0, t - 1)?], 0)?;
         let height = (g.narrow(1, 3, 1)? * self.m)?;
         Ok(Decoded { rot, pos, facing: Tensor::cat(&[ux, uz], 1)?, floor, height })

@@ -117,8 +117,64 @@ pub fn small_matmul(a: &Tensor, b: &Tensor) -> Result<Tensor> {
     a.contiguous()?.apply_op2(&b.contiguous()?, SmallMatMul { m: da[nd - 2], k: da[nd - 1], n: db[nd - 1] })
 }
 
+/// Running sums down the rows of a (T, C) tensor, y[t] = Σ_{k≤t} x[k], as
+/// one op on the CPU in f32: candle's cumsum builds a T × T triangle and
+/// multiplies by it, each way, at every step of an optimisation that
+/// integrates a root path. Other dtypes and devices take candle's.
+pub fn cumsum_rows(x: &Tensor) -> Result<Tensor> {
+    if x.dtype() != DType::F32 || !x.device().is_cpu() || x.rank() != 2 {
+        return x.cumsum(0);
+    }
+    x.contiguous()?.apply_op1(CumsumRows)
+}
+
+struct CumsumRows;
+
+impl CustomOp1 for CumsumRows {
+    fn name(&self) -> &'static str {
+        "cumsum-rows"
+    }
+    fn cpu_fwd(&self, s: &CpuStorage, l: &Layout) -> Result<(CpuStorage, Shape)> {
+        let x = contiguous_f32(s, l, "running sums")?;
+        let c = l.shape().dims()[1];
+        let mut y = x.to_vec();
+        for t in 1..y.len() / c.max(1) {
+            let (done, row) = y.split_at_mut(t * c);
+            for (v, p) in row[..c].iter_mut().zip(&done[(t - 1) * c..]) {
+                *v += p;
+            }
+        }
+        Ok((CpuStorage::F32(y), l.shape().clone()))
+    }
+    fn bwd(&self, arg: &Tensor, _res: &Tensor, grad: &Tensor) -> Result<Option<Tensor>> {
+        // dx[k] = Σ_{t≥k} dy[t]: running sums from the last row up.
+        let mut g: Vec<f32> = grad.flatten_all()?.to_vec1()?;
+        let c = arg.dim(1)?;
+        let rows = g.len() / c.max(1);
+        for t in (0..rows.saturating_sub(1)).rev() {
+            let (row, after) = g.split_at_mut((t + 1) * c);
+            for (v, n) in row[t * c..].iter_mut().zip(&after[..c]) {
+                *v += n;
+            }
+        }
+        Ok(Some(Tensor::from_vec(g, arg.shape(), arg.device())?))
+    }
+}
+
 /// 6D (…, 6) → rotation matrices (…, 3, 3) by Gram–Schmidt; columns x, y, z.
+/// One op with its own gradient on the CPU in f32 (the composition of some
+/// twenty candle ops, and twice as many in the backward pass, took a sixth
+/// of a re-navigation step for 128 frames × 22 joints); the composition
+/// otherwise.
 pub fn sixd_to_mat(d: &Tensor) -> Result<Tensor> {
+    if d.dtype() != DType::F32 || !d.device().is_cpu() || d.dims().last() != Some(&6) {
+        return sixd_to_mat_composed(d);
+    }
+    d.contiguous()?.apply_op1(SixdToMat)
+}
+
+/// [`sixd_to_mat`] as candle ops: the reference of the fused op.
+fn sixd_to_mat_composed(d: &Tensor) -> Result<Tensor> {
     let a = d.narrow(D::Minus1, 0, 3)?;
     let b = d.narrow(D::Minus1, 3, 3)?;
     let x = normalize(&a)?;
@@ -127,6 +183,87 @@ pub fn sixd_to_mat(d: &Tensor) -> Result<Tensor> {
     let z = cross(&x, &y)?;
     // Stack as columns: m[..., r, c] = col_c[r].
     Tensor::stack(&[x, y, z], D::Minus1)
+}
+
+/// Gram–Schmidt of one 6D vector, with what its gradient needs.
+struct Frame {
+    x: glam::Vec3,
+    y: glam::Vec3,
+    /// |a| and |b − (x·b)x|, each with the composition's 1e-8 under the root.
+    na: f32,
+    nu: f32,
+    /// x·b.
+    p: f32,
+}
+
+impl Frame {
+    fn of(d: &[f32]) -> Self {
+        let (a, b) = (glam::Vec3::new(d[0], d[1], d[2]), glam::Vec3::new(d[3], d[4], d[5]));
+        let na = (a.length_squared() + 1e-8).sqrt();
+        let x = a / na;
+        let p = x.dot(b);
+        let u = b - x * p;
+        let nu = (u.length_squared() + 1e-8).sqrt();
+        Frame { x, y: u / nu, na, nu, p }
+    }
+}
+
+/// The fused [`sixd_to_mat`].
+struct SixdToMat;
+
+impl CustomOp1 for SixdToMat {
+    fn name(&self) -> &'static str {
+        "sixd-to-mat"
+    }
+    fn cpu_fwd(&self, s: &CpuStorage, l: &Layout) -> Result<(CpuStorage, Shape)> {
+        let d = contiguous_f32(s, l, "6D to matrix")?;
+        let mut out = Vec::with_capacity(d.len() / 6 * 9);
+        for v in d.chunks_exact(6) {
+            let f = Frame::of(v);
+            let z = f.x.cross(f.y);
+            for r in 0..3 {
+                out.extend_from_slice(&[f.x[r], f.y[r], z[r]]);
+            }
+        }
+        let mut dims = l.shape().dims().to_vec();
+        dims.pop();
+        dims.extend_from_slice(&[3, 3]);
+        Ok((CpuStorage::F32(out), Shape::from(dims)))
+    }
+    fn bwd(&self, arg: &Tensor, _res: &Tensor, grad: &Tensor) -> Result<Option<Tensor>> {
+        let d: Vec<f32> = arg.flatten_all()?.to_vec1()?;
+        let g: Vec<f32> = grad.flatten_all()?.to_vec1()?;
+        let mut out = vec![0f32; d.len()];
+        // A window's joints (thousands of vectors) on both cores.
+        let n = d.len() / 6;
+        let threads = if n >= 1024 { crate::parallel::threads() } else { 1 };
+        crate::parallel::for_row_blocks(&mut out, 6, threads, |block, v0| {
+            for (o, i) in block.chunks_exact_mut(6).zip(v0..) {
+                o.copy_from_slice(&sixd_gradient(&d[i * 6..i * 6 + 6], &g[i * 9..i * 9 + 9]));
+            }
+        });
+        Ok(Some(Tensor::from_vec(out, arg.shape(), arg.device())?))
+    }
+}
+
+/// The gradient at a 6D vector `v` of a loss whose gradient at its matrix
+/// (row-major, columns x, y, z) is `g`.
+fn sixd_gradient(v: &[f32], g: &[f32]) -> [f32; 6] {
+    let f = Frame::of(v);
+    let b = glam::Vec3::new(v[3], v[4], v[5]);
+    let col = |c: usize| glam::Vec3::new(g[c], g[3 + c], g[6 + c]);
+    let (gx, gy, gz) = (col(0), col(1), col(2));
+    // z = x × y.
+    let gx = gx + f.y.cross(gz);
+    let gy = gy + gz.cross(f.x);
+    // y = u/|u|, u = b − p·x, p = x·b.
+    let gu = (gy - f.y * f.y.dot(gy)) / f.nu;
+    let gp = -f.x.dot(gu);
+    let gb = gu + f.x * gp;
+    let gx = gx - gu * f.p + b * gp;
+    // x = a/|a|.
+    let ga = (gx - f.x * f.x.dot(gx)) / f.na;
+    [ga.x, ga.y, ga.z, gb.x, gb.y, gb.z]
 }
 
 fn normalize(v: &Tensor) -> Result<Tensor> {
@@ -303,6 +440,67 @@ mod tests {
         let b = m.narrow(0, 1, 1).unwrap();
         let ang: Vec<f32> = geodesic(&a, &b).unwrap().to_vec1().unwrap();
         assert!((ang[0] - glam_geodesic(qs[0], qs[1])).abs() < 1e-4);
+    }
+
+    #[test]
+    fn running_sums_match_candle_in_values_and_gradients() {
+        let dev = Device::Cpu;
+        for (t, c) in [(1, 2), (2, 3), (37, 2)] {
+            let x = candle_core::Var::from_tensor(&Tensor::randn(0f32, 1.0, (t, c), &dev).unwrap()).unwrap();
+            let w = Tensor::randn(0f32, 1.0, (t, c), &dev).unwrap();
+            let (want, got) = (x.as_tensor().cumsum(0).unwrap(), cumsum_rows(x.as_tensor()).unwrap());
+            let d = (&want - &got).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+            assert!(d < 1e-4, "{t}×{c}: values differ by {d}");
+            let g1 = (want * &w).unwrap().sum_all().unwrap().backward().unwrap();
+            let g2 = (got * &w).unwrap().sum_all().unwrap().backward().unwrap();
+            let (a, b) = (g1.get(x.as_tensor()).unwrap(), g2.get(x.as_tensor()).unwrap());
+            let d = (a - b).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+            assert!(d < 1e-4, "{t}×{c}: gradients differ by {d}");
+        }
+    }
+
+    #[test]
+    fn fused_sixd_matches_the_composition_in_values_and_gradients() {
+        let dev = Device::Cpu;
+        let mut d: Vec<f32> = Tensor::randn(0f32, 1.0, (4, 7, 6), &dev).unwrap().flatten_all().unwrap().to_vec1().unwrap();
+        // Edge cases: a zero first column, b along a, tiny and huge scales.
+        d[..6].copy_from_slice(&[0.0, 0.0, 0.0, 0.3, -0.2, 0.9]);
+        d[6..12].copy_from_slice(&[1.0, 2.0, -1.0, 2.0, 4.0, -2.0 + 1e-3]);
+        d[12..18].copy_from_slice(&[1e-3, 2e-3, -5e-4, 3e-3, 0.0, 1e-3]);
+        d[18..24].copy_from_slice(&[300.0, -20.0, 7.0, 1.0, 500.0, 2.0]);
+        let wide = candle_core::Var::from_vec(d, (4, 7, 6), &dev).unwrap();
+        // A strided view: the fused op takes any layout.
+        let v = wide.as_tensor().transpose(0, 1).unwrap();
+        let w = Tensor::randn(0f32, 1.0, (7, 4, 3, 3), &dev).unwrap();
+        let (got, want) = (sixd_to_mat(&v).unwrap(), sixd_to_mat_composed(&v).unwrap());
+        assert_eq!(got.dims(), &[7, 4, 3, 3]);
+        let dv = (&got - &want).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+        assert!(dv < 1e-5, "values differ by {dv}");
+        let gg = (got * &w).unwrap().sum_all().unwrap().backward().unwrap();
+        let gw = (want * &w).unwrap().sum_all().unwrap().backward().unwrap();
+        let (a, b): (Vec<f32>, Vec<f32>) = (
+            gg.get(wide.as_tensor()).unwrap().flatten_all().unwrap().to_vec1().unwrap(),
+            gw.get(wide.as_tensor()).unwrap().flatten_all().unwrap().to_vec1().unwrap(),
+        );
+        for (i, (x, y)) in a.iter().zip(&b).enumerate() {
+            // Relative to the gradient's own size (the tiny vector's is ~10³).
+            assert!((x - y).abs() <= 1e-4 * (1.0 + y.abs()), "gradient {i}: {x} against {y}");
+        }
+        // A window's worth, whose gradient is split over the cores.
+        let big = candle_core::Var::from_tensor(&Tensor::randn(0f32, 1.0, (64, 22, 6), &dev).unwrap()).unwrap();
+        let wb = Tensor::randn(0f32, 1.0, (64, 22, 3, 3), &dev).unwrap();
+        let gg = (sixd_to_mat(big.as_tensor()).unwrap() * &wb).unwrap().sum_all().unwrap().backward().unwrap();
+        let gw = (sixd_to_mat_composed(big.as_tensor()).unwrap() * &wb).unwrap().sum_all().unwrap().backward().unwrap();
+        let (x, y) = (gg.get(big.as_tensor()).unwrap(), gw.get(big.as_tensor()).unwrap());
+        let d = ((x - y).unwrap().abs().unwrap() / (y.abs().unwrap() + 1.0).unwrap()).unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+        assert!(d < 1e-4, "a window's gradients differ by {d} (relative)");
+        // Other dtypes take the composition (compared away from the edge
+        // cases, where f32 and f64 round apart).
+        let plain = wide.as_tensor().narrow(0, 1, 3).unwrap();
+        let m64 = sixd_to_mat(&plain.to_dtype(DType::F64).unwrap()).unwrap();
+        assert_eq!(m64.dtype(), DType::F64);
+        let d = (m64.to_dtype(DType::F32).unwrap() - sixd_to_mat(&plain).unwrap()).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+        assert!(d < 1e-5);
     }
 
     #[test]

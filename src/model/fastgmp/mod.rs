@@ -79,7 +79,7 @@ impl Norm {
                 let (w, b, slope) = (&self.w[ch.clone()], &self.b[ch.clone()], &self.slope[ch]);
                 let act = |xh: f32, w: f32, b: f32, a: f32| {
                     let y = xh * w + b;
-                    if y >= 0.0 { y } else { y * a }
+                    y * prelu_slope(y, a)
                 };
                 match keep.as_deref_mut() {
                     Some(k) => {
@@ -114,7 +114,7 @@ impl Norm {
                 let (w, b, slope) = (&self.w[ch.clone()], &self.b[ch.clone()], &self.slope[ch]);
                 for ((((d, &xh), &w), &b), &a) in run.iter_mut().zip(xh).zip(w).zip(b).zip(slope) {
                     let y = xh * w + b;
-                    *d = if y >= 0.0 { *d } else { *d * a } * w;
+                    *d = *d * prelu_slope(y, a) * w;
                 }
                 let (a, b) = lane_sums(run, xh);
                 m1[g] += a as f64;
@@ -132,6 +132,15 @@ impl Norm {
             }
         }
     }
+}
+
+/// PReLU's slope at y: 1 where y ≥ 0, else `a` (NaN included, as a branch
+/// `if y >= 0.0` would), chosen by a bit mask so that the loops around it
+/// vectorise; y·1 = y, so the values are the branch's.
+#[inline(always)]
+fn prelu_slope(y: f32, a: f32) -> f32 {
+    let neg = 0u32.wrapping_sub(u32::from(y < 0.0 || y.is_nan()));
+    f32::from_bits((a.to_bits() & neg) | (1f32.to_bits() & !neg))
 }
 
 /// (Σ a, Σ a·b) over a run, in eight f32 lanes (so the loop vectorises)

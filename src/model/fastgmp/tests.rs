@@ -27,6 +27,14 @@ fn matches_the_candle_predictor() {
 }
 
 #[test]
+fn prelu_slope_is_the_branch_on_the_sign() {
+    for y in [-2.5f32, -1e-30, -0.0, 0.0, 1e-30, 3.0, f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+        let want = if y >= 0.0 { 1.0 } else { 0.25 };
+        assert_eq!(prelu_slope(y, 0.25).to_bits(), (want as f32).to_bits(), "y = {y}");
+    }
+}
+
+#[test]
 fn input_gradient_matches_autograd() {
     let parents = vec![None, Some(0), Some(1), Some(1), Some(0)];
     let mut cfg = GmpConfig::cpu(5, parents);
