@@ -185,8 +185,11 @@ fn sixd_to_mat_composed(d: &Tensor) -> Result<Tensor> {
     Tensor::stack(&[x, y, z], D::Minus1)
 }
 
-/// Gram–Schmidt of one 6D vector, with what its gradient needs.
-struct Frame {
+/// Gram–Schmidt of one 6D vector: the matrix (row-major, columns x, y, z)
+/// and what its gradient needs. The fused [`sixd_to_mat`] and the
+/// in-betweening's key energy both run on it.
+#[derive(Clone, Copy)]
+pub(crate) struct SixdFrame {
     x: glam::Vec3,
     y: glam::Vec3,
     /// |a| and |b − (x·b)x|, each with the composition's 1e-8 under the root.
@@ -194,17 +197,43 @@ struct Frame {
     nu: f32,
     /// x·b.
     p: f32,
+    b: glam::Vec3,
 }
 
-impl Frame {
-    fn of(d: &[f32]) -> Self {
+impl SixdFrame {
+    pub(crate) fn of(d: &[f32]) -> Self {
         let (a, b) = (glam::Vec3::new(d[0], d[1], d[2]), glam::Vec3::new(d[3], d[4], d[5]));
         let na = (a.length_squared() + 1e-8).sqrt();
         let x = a / na;
         let p = x.dot(b);
         let u = b - x * p;
         let nu = (u.length_squared() + 1e-8).sqrt();
-        Frame { x, y: u / nu, na, nu, p }
+        SixdFrame { x, y: u / nu, na, nu, p, b }
+    }
+
+    pub(crate) fn mat(&self) -> [f32; 9] {
+        let z = self.x.cross(self.y);
+        let (x, y) = (self.x, self.y);
+        [x.x, y.x, z.x, x.y, y.y, z.y, x.z, y.z, z.z]
+    }
+
+    /// d(matrix) (row-major) → d(6D) in `out[..6]`.
+    pub(crate) fn back(&self, dm: &[f32; 9], out: &mut [f32]) {
+        let col = |c: usize| glam::Vec3::new(dm[c], dm[3 + c], dm[6 + c]);
+        let (mut dx, mut dy, dz) = (col(0), col(1), col(2));
+        // z = x × y.
+        dx += self.y.cross(dz);
+        dy += dz.cross(self.x);
+        // y = u/|u|.
+        let du = (dy - self.y * self.y.dot(dy)) / self.nu;
+        // u = b − p x, p = x·b.
+        let dp = -self.x.dot(du);
+        dx += -du * self.p + self.b * dp;
+        let db = du + self.x * dp;
+        // x = a/|a|.
+        let da = (dx - self.x * self.x.dot(dx)) / self.na;
+        out[..3].copy_from_slice(&da.to_array());
+        out[3..6].copy_from_slice(&db.to_array());
     }
 }
 
@@ -219,11 +248,7 @@ impl CustomOp1 for SixdToMat {
         let d = contiguous_f32(s, l, "6D to matrix")?;
         let mut out = Vec::with_capacity(d.len() / 6 * 9);
         for v in d.chunks_exact(6) {
-            let f = Frame::of(v);
-            let z = f.x.cross(f.y);
-            for r in 0..3 {
-                out.extend_from_slice(&[f.x[r], f.y[r], z[r]]);
-            }
+            out.extend_from_slice(&SixdFrame::of(v).mat());
         }
         let mut dims = l.shape().dims().to_vec();
         dims.pop();
@@ -239,31 +264,12 @@ impl CustomOp1 for SixdToMat {
         let threads = if n >= 1024 { crate::parallel::threads() } else { 1 };
         crate::parallel::for_row_blocks(&mut out, 6, threads, |block, v0| {
             for (o, i) in block.chunks_exact_mut(6).zip(v0..) {
-                o.copy_from_slice(&sixd_gradient(&d[i * 6..i * 6 + 6], &g[i * 9..i * 9 + 9]));
+                let dm: &[f32; 9] = g[i * 9..i * 9 + 9].try_into().expect("nine values a matrix");
+                SixdFrame::of(&d[i * 6..i * 6 + 6]).back(dm, o);
             }
         });
         Ok(Some(Tensor::from_vec(out, arg.shape(), arg.device())?))
     }
-}
-
-/// The gradient at a 6D vector `v` of a loss whose gradient at its matrix
-/// (row-major, columns x, y, z) is `g`.
-fn sixd_gradient(v: &[f32], g: &[f32]) -> [f32; 6] {
-    let f = Frame::of(v);
-    let b = glam::Vec3::new(v[3], v[4], v[5]);
-    let col = |c: usize| glam::Vec3::new(g[c], g[3 + c], g[6 + c]);
-    let (gx, gy, gz) = (col(0), col(1), col(2));
-    // z = x × y.
-    let gx = gx + f.y.cross(gz);
-    let gy = gy + gz.cross(f.x);
-    // y = u/|u|, u = b − p·x, p = x·b.
-    let gu = (gy - f.y * f.y.dot(gy)) / f.nu;
-    let gp = -f.x.dot(gu);
-    let gb = gu + f.x * gp;
-    let gx = gx - gu * f.p + b * gp;
-    // x = a/|a|.
-    let ga = (gx - f.x * f.x.dot(gx)) / f.na;
-    [ga.x, ga.y, ga.z, gb.x, gb.y, gb.z]
 }
 
 fn normalize(v: &Tensor) -> Result<Tensor> {

@@ -12,6 +12,7 @@ use candle_core::{CpuStorage, CustomOp1, Layout, Result, Shape, Tensor};
 use glam::Vec3;
 
 use crate::model::fk::Chain;
+use crate::model::ops::SixdFrame;
 
 /// Acos is clamped here, as `model::ops::safe_acos` does.
 const ACOS_EDGE: f32 = 1.0 - 1e-6;
@@ -41,56 +42,6 @@ pub struct KeyTargets {
     /// Per key weight of the orientation term, and their sum (0: no term).
     pub ori_mask: Vec<f32>,
     pub osum: f32,
-}
-
-/// Gram–Schmidt of one 6D vector: the matrix (row-major, columns x, y, z)
-/// and what the backward needs.
-#[derive(Clone, Copy)]
-struct Frame {
-    x: Vec3,
-    y: Vec3,
-    na: f32,
-    nu: f32,
-    p: f32,
-    b: Vec3,
-}
-
-fn frame(d: &[f32]) -> Frame {
-    let a = Vec3::new(d[0], d[1], d[2]);
-    let b = Vec3::new(d[3], d[4], d[5]);
-    let na = (a.length_squared() + 1e-8).sqrt();
-    let x = a / na;
-    let p = x.dot(b);
-    let u = b - x * p;
-    let nu = (u.length_squared() + 1e-8).sqrt();
-    Frame { x, y: u / nu, na, nu, p, b }
-}
-
-impl Frame {
-    fn mat(&self) -> [f32; 9] {
-        let z = self.x.cross(self.y);
-        let (x, y) = (self.x, self.y);
-        [x.x, y.x, z.x, x.y, y.y, z.y, x.z, y.z, z.z]
-    }
-
-    /// d(matrix) (row-major) → d(6D).
-    fn back(&self, dm: &[f32; 9], out: &mut [f32]) {
-        let col = |c: usize| Vec3::new(dm[c], dm[3 + c], dm[6 + c]);
-        let (mut dx, mut dy, dz) = (col(0), col(1), col(2));
-        // z = x × y.
-        dx += self.y.cross(dz);
-        dy += dz.cross(self.x);
-        // y = u/|u|.
-        let du = (dy - self.y * self.y.dot(dy)) / self.nu;
-        // u = b − p x, p = x·b.
-        let dp = -self.x.dot(du);
-        dx += -du * self.p + self.b * dp;
-        let db = du + self.x * dp;
-        // x = a/|a|.
-        let da = (dx - self.x * self.x.dot(dx)) / self.na;
-        out[..3].copy_from_slice(&da.to_array());
-        out[3..6].copy_from_slice(&db.to_array());
-    }
 }
 
 /// d|x|/dx, taken as 1 at 0 (as candle's abs).
@@ -128,7 +79,7 @@ impl KeyTargets {
             let dk = &d[k * row..(k + 1) * row];
             let mut mats = vec![[0f32; 9]; nj];
             for j in 0..nj {
-                let f = frame(&dk[j * 6..j * 6 + 6]);
+                let f = SixdFrame::of(&dk[j * 6..j * 6 + 6]);
                 mats[j] = f.mat();
                 frames[j] = Some(f);
             }
@@ -157,7 +108,7 @@ impl KeyTargets {
                 }
             }
             let wo = self.ori_mask[k];
-            let fo = frame(&dk[nj * 6..nj * 6 + 6]);
+            let fo = SixdFrame::of(&dk[nj * 6..nj * 6 + 6]);
             let (angle, da) = geodesic(&fo.mat(), &self.orient[k]);
             if self.osum > 0.0 {
                 terms[2] += (wo * angle) as f64;
