@@ -246,10 +246,19 @@ pub fn join_pieces<A: Send, B: Send>(a: impl FnOnce() -> A, b: impl Fn() -> B + 
     (out_a.expect("join ran a"), b.expect("join ran b"))
 }
 
-/// `f(block, first_row)` over `threads` contiguous blocks of whole rows of
-/// `data` (rows of `row_len` values), at once. Two blocks go through
-/// [`join`] (no thread spawned: a long decode does this once per layer);
-/// more through scoped threads; one runs here.
+/// Rows at which two threads share a product's rows in chunks taken in
+/// turn rather than in two fixed halves.
+const SHARED_FROM: usize = 512;
+
+/// `f(block, first_row)` over contiguous blocks of whole rows of `data`
+/// (rows of `row_len` values) on `threads` threads at once; `f` may be
+/// called more than once per thread. Two threads go through [`join`] (no
+/// thread spawned: a long decode does this once per layer): two halves,
+/// or from [`SHARED_FROM`] rows chunks of about a sixteenth (a multiple
+/// of 96 rows: whole tiles of every kernel, the tile unit's 32 included)
+/// that each takes as it finishes the last, so a core the system takes
+/// away for a while holds up one chunk, not half the product. More
+/// threads go through scoped threads; one runs here.
 pub fn for_row_blocks<T: Send>(data: &mut [T], row_len: usize, threads: usize, f: impl Fn(&mut [T], usize) + Sync) {
     let rows = data.len() / row_len.max(1);
     let threads = threads.clamp(1, rows.max(1));
@@ -258,6 +267,23 @@ pub fn for_row_blocks<T: Send>(data: &mut [T], row_len: usize, threads: usize, f
         return;
     }
     let per = rows.div_ceil(threads);
+    if threads == 2 && rows >= SHARED_FROM {
+        let chunk = (rows / 16).next_multiple_of(96);
+        let chunks: Vec<Mutex<Option<&mut [T]>>> = data.chunks_mut(chunk * row_len).map(|c| Mutex::new(Some(c))).collect();
+        let next = AtomicUsize::new(0);
+        let work = || {
+            loop {
+                let i = next.fetch_add(1, Ordering::Relaxed);
+                let Some(c) = chunks.get(i) else { break };
+                // Each index is handed out once, so each chunk is taken once.
+                if let Some(block) = c.lock().unwrap_or_else(|e| e.into_inner()).take() {
+                    f(block, i * chunk);
+                }
+            }
+        };
+        join(work, work);
+        return;
+    }
     if threads == 2 {
         let (a, b) = data.split_at_mut(per * row_len);
         let b = Mutex::new(b);
@@ -399,17 +425,20 @@ mod tests {
 
     #[test]
     fn row_blocks_cover_every_row_once_with_its_index() {
-        for threads in [1, 2, 3, 8] {
-            let mut data = vec![0f32; 7 * 3];
-            super::for_row_blocks(&mut data, 3, threads, |block, first| {
-                for (i, row) in block.chunks_mut(3).enumerate() {
-                    for v in row {
-                        *v += (first + i) as f32 + 1.0;
+        // Below and above the rows shared in chunks, and a last chunk short.
+        for rows in [7, super::SHARED_FROM, 2400, 2401] {
+            for threads in [1, 2, 3, 8] {
+                let mut data = vec![0f32; rows * 3];
+                super::for_row_blocks(&mut data, 3, threads, |block, first| {
+                    for (i, row) in block.chunks_mut(3).enumerate() {
+                        for v in row {
+                            *v += (first + i) as f32 + 1.0;
+                        }
                     }
-                }
-            });
-            let want: Vec<f32> = (0..7).flat_map(|r| [r as f32 + 1.0; 3]).collect();
-            assert_eq!(data, want, "{threads} threads");
+                });
+                let want: Vec<f32> = (0..rows).flat_map(|r| [r as f32 + 1.0; 3]).collect();
+                assert_eq!(data, want, "{rows} rows, {threads} threads");
+            }
         }
     }
 }
