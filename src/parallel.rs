@@ -267,10 +267,12 @@ pub fn for_row_blocks<T: Send>(data: &mut [T], row_len: usize, threads: usize, f
         return;
     }
     let per = rows.div_ceil(threads);
-    if threads == 2 && rows >= SHARED_FROM {
-        let chunk = (rows / 16).next_multiple_of(96);
+    if threads == 2 {
+        let chunk = if rows >= SHARED_FROM { (rows / 16).next_multiple_of(96) } else { per };
         let chunks: Vec<Mutex<Option<&mut [T]>>> = data.chunks_mut(chunk * row_len).map(|c| Mutex::new(Some(c))).collect();
         let next = AtomicUsize::new(0);
+        // Both threads take the next chunk until none is left (two halves:
+        // one each, or both here while the helper is slow to start).
         let work = || {
             loop {
                 let i = next.fetch_add(1, Ordering::Relaxed);
@@ -282,12 +284,6 @@ pub fn for_row_blocks<T: Send>(data: &mut [T], row_len: usize, threads: usize, f
             }
         };
         join(work, work);
-        return;
-    }
-    if threads == 2 {
-        let (a, b) = data.split_at_mut(per * row_len);
-        let b = Mutex::new(b);
-        join(|| f(a, 0), || f(&mut b.lock().unwrap_or_else(|e| e.into_inner()), per));
         return;
     }
     std::thread::scope(|s| {
